@@ -64,3 +64,18 @@ class CoMTask(Task):
             + self.kd * (self.reference_velocity - self.velocity())
             + self.kp * self.error()
         )
+
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+        robot = self.robot
+        rhs = (
+            self.reference_acceleration
+            + self.kd * (self.reference_velocity - robot.com_velocity)
+            + self.kp * (self.reference_position - robot.com)
+            - robot.com_drift
+        )
+        if self._masked:
+            A[:] = robot.Jcom[self._mask]
+            b[:] = rhs[self._mask]
+        else:
+            A[:] = robot.Jcom
+            b[:] = rhs

@@ -92,3 +92,12 @@ class ContactTask(Task):
 
     def desired_acceleration(self) -> np.ndarray:
         return self.kp * self.error() - self.kd * self.velocity()
+
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+        robot, fid, n = self.robot, self.frame_index, self.full_dim
+        A[:] = robot.frame_jacobian(fid)[:n]
+        b[:] = (
+            self.kp * self.error()
+            - self.kd * robot.frame_velocity(fid)[:n]
+            - robot.frame_drift(fid)[:n]
+        )

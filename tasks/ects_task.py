@@ -37,7 +37,7 @@ from wbc.errors import (
     check_finite_array,
 )
 from wbc.reference import as_se3, as_vector
-from wbc.task import Task, TaskRows, parse_mask, pd_gains
+from wbc.task import Task, parse_mask, pd_gains
 
 #: The four 3-row parts of the task, in row order.
 PARTS = ("absolute_position", "absolute_orientation", "relative_position", "relative_orientation")
@@ -736,15 +736,17 @@ class ECTSTask(Task):
         """ÿ_des = ÿ_d + K_d (ẏ_d − ẏ) + K_p e (12,)."""
         return self._desired(self._evaluate(), self.kp, self.kd)
 
-    def rows(self) -> TaskRows:
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         """The masked rows, computed from one evaluation of the state."""
         k = self._evaluate()
-        m = self.mask
-        A = k.J[m]
-        b = (self._desired(k, self.kp, self.kd) - k.drift)[m]
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
-            raise FloatingPointError(f"task {self.name!r} produced non-finite rows")
-        return TaskRows(self.name, A, b, self.weight, self.is_contact)
+        m = self._mask
+        rhs = self._desired(k, self.kp, self.kd) - k.drift
+        if self._masked:
+            A[:] = k.J[m]
+            b[:] = rhs[m]
+        else:
+            A[:] = k.J
+            b[:] = rhs
 
     def __repr__(self) -> str:
         ramp = "" if self._ramp is None else f" -> {self._ramp.target.name}"

@@ -115,3 +115,18 @@ class FrameTask(Task):
             + self.kd * (self.reference_twist - self.velocity())
             + self.kp * self.error()
         )
+
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+        robot, fid = self.robot, self.frame_index
+        rhs = (
+            self.reference_acceleration
+            + self.kd * (self.reference_twist - robot.frame_velocity(fid))
+            + self.kp * self.error()
+            - robot.frame_drift(fid)
+        )
+        if self._masked:
+            A[:] = robot.frame_jacobian(fid)[self._mask]
+            b[:] = rhs[self._mask]
+        else:
+            A[:] = robot.frame_jacobian(fid)
+            b[:] = rhs

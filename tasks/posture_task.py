@@ -66,3 +66,12 @@ class PostureTask(Task):
             + self.kd * (self.reference_velocity - self.velocity())
             + self.kp * self.error()
         )
+
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+        rhs = self.desired_acceleration()  # the drift is zero
+        if self._masked:
+            A[:] = self._J[self._mask]
+            b[:] = rhs[self._mask]
+        else:
+            A[:] = self._J
+            b[:] = rhs

@@ -8,6 +8,7 @@ module still catch them with the usual clauses.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 
@@ -148,6 +149,14 @@ def check_finite_array(what: str, x, shape: tuple[int, ...]):
     """
     import numpy as np
 
+    if (
+        type(x) is np.ndarray
+        and x.dtype == np.float64
+        and x.shape == shape
+        # a finite sum means finite entries; an overflowing sum takes the entrywise path
+        and math.isfinite(float(x.sum()))
+    ):
+        return x
     try:
         arr = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:

@@ -31,7 +31,8 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
-from wbc.level_solve import LevelSolution, solve_level_qr, solve_level_svd
+from wbc.level_rows import LevelRows, one_level
+from wbc.level_solve import LevelSolution, solve_level_qr, solve_level_svd, solve_level_tall
 from wbc.stack import Stack
 from wbc.task import TaskRows
 
@@ -111,6 +112,8 @@ class GaussResult:
 
 def stack_rows(rows: list[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Stack rows of one level, each scaled by √weight: (A (m×nv), b (m,))."""
+    if isinstance(rows, LevelRows):
+        return rows.weighted()
     m = sum(r.A.shape[0] for r in rows)
     A = np.empty((m, nv))
     b = np.empty(m)
@@ -124,27 +127,31 @@ def stack_rows(rows: list[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
     return A, b
 
 
-def split_contact_forces(robot, u: np.ndarray, contact_rows: list[TaskRows]) -> ContactSplit:
+def split_contact_forces(
+    robot, u: np.ndarray, contact_rows: list[TaskRows], Jc: np.ndarray | None = None
+) -> ContactSplit:
     """Choose contact forces f with (J_cᵀ)_b f = u_b of minimum norm.
 
     Args:
         robot: Robot (for nv).
         u: Generalized force (nv,).
         contact_rows: The rows of the contact tasks (their A is J_c, unweighted).
+        Jc: Their stacked Jacobian when already built (:func:`contact_jacobian`).
 
     Returns:
         The forces and the base-row residual.
     """
     if not contact_rows:
         return ContactSplit(np.zeros(0), {}, float(np.linalg.norm(u[:6])))
-    Jc = np.vstack([r.A for r in contact_rows])
+    if Jc is None:
+        Jc = contact_jacobian(contact_rows, robot.nv)
     JbT = Jc[:, :6].T
     f = None
     if JbT.shape[1] >= 6:
         # Full row rank (two flat feet, three points, ...): f = J_bᵀ... via the 6×6 normal matrix.
         G = JbT @ JbT.T
         c, info = lapack.dpotrf(G, lower=0)
-        if info == 0 and np.min(np.abs(np.diagonal(c))) > 1e-8 * np.sqrt(np.trace(G)):
+        if info == 0 and float(np.abs(c.diagonal()).min()) > 1e-8 * math.sqrt(G.trace()):
             y, _ = lapack.dpotrs(c, u[:6], lower=0)
             f = JbT.T @ y
     if f is None:
@@ -161,7 +168,9 @@ def contact_jacobian(contact_rows: list[TaskRows], nv: int) -> np.ndarray:
     """Stacked contact Jacobian J_c (nc×nv) of the contact rows."""
     if not contact_rows:
         return np.zeros((0, nv))
-    return np.vstack([r.A for r in contact_rows])
+    if len(contact_rows) == 1:
+        return contact_rows[0].A
+    return np.concatenate([r.A for r in contact_rows])
 
 
 def torques_from(robot, qdd: np.ndarray, Jc: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -171,10 +180,9 @@ def torques_from(robot, qdd: np.ndarray, Jc: np.ndarray, f: np.ndarray) -> np.nd
 
 def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
     """‖M q̈ + h − S τ − J_cᵀ f‖."""
-    L = robot.L  # M q̈ = L (Lᵀ q̈): no need to build the symmetric M here
-    r = L @ (L.T @ qdd) + robot.h - Jc.T @ f
+    r = robot.mass_times(qdd) + robot.h - Jc.T @ f  # M q̈ from its upper triangle (symv)
     r[6:] -= tau
-    return float(np.linalg.norm(r))
+    return math.sqrt(float(r @ r))
 
 
 class GaussSolver:
@@ -233,13 +241,93 @@ class GaussSolver:
         """
         if rows is None:
             rows = stack.rows()
-        levels = rows if self.prioritized else [[r for level in rows for r in level]]
+        nv = robot.nv
+        levels = rows if self.prioritized else [one_level(rows, nv)]
+        blocks = [stack_rows(level, nv) for level in levels]
+        fast = self._tall_first_level(robot, blocks) if self.method == "qr" else None
+        if fast is None:
+            qdd, u, gauss_cost, diags = self._recursion(robot, blocks)
+        else:
+            qdd, u, gauss_cost, diags = fast
+        contact_rows = [r for level in rows for r in level if r.is_contact]
+        Jc = contact_jacobian(contact_rows, nv)
+        split = split_contact_forces(robot, u, contact_rows, Jc)
+        tau = u[6:] - Jc[:, 6:].T @ split.f
+        residuals = {}
+        for level in rows:
+            if isinstance(level, LevelRows):  # one product per level, a view per task
+                res, k = level.A @ qdd - level.b, 0
+                for r in level:
+                    d = r.b.shape[0]
+                    residuals[r.name] = res[k : k + d]
+                    k += d
+            else:
+                for r in level:
+                    residuals[r.name] = r.residual(qdd)
+        return GaussResult(
+            qdd=qdd,
+            u=u,
+            tau=tau,
+            f=split.f,
+            forces=split.forces,
+            residuals=residuals,
+            levels=diags,
+            gauss_cost=gauss_cost,
+            split_residual=split.residual,
+            dynamics_residual=dynamics_residual(robot, qdd, tau, Jc, split.f),
+        )
+
+    def _tall_first_level(self, robot, blocks):
+        """A first level with at least nv rows and full column rank fixes q̈ by itself.
+
+        Its least-squares solution is unique, so the Gauss cost decides nothing: q̈ solves
+        min ‖√W (A q̈ − b)‖ directly (pivoted QR of √W A, no Cholesky factor of M), and lower
+        levels have no freedom left. The rank test is the one of the general kernel, on √W A.
+        Returns None when the level is not tall or is column-rank deficient.
+        """
+        A, b = blocks[0]
+        nv = robot.nv
+        if A.shape[0] < nv:
+            return None
+        tol = self.rcond * max(math.sqrt(float(np.einsum("ij,ij->", A, A))), np.finfo(float).tiny)
+        sol = solve_level_tall(A, b, tol, self.exact_sigma)
+        if sol is None:
+            return None
+        qdd = sol.w
+        u = robot.mass_times(qdd) + robot.h  # M (q̈ − a) with a = −M⁻¹h
+        d = qdd - robot.a_free
+        diags = [
+            LevelDiagnostics(
+                index=0,
+                rows=A.shape[0],
+                rank=nv,
+                sigma_min=sol.sigma_min,
+                sigma_min_all=sol.sigma_min_all,
+                truncated=0,
+                damping=self.damping,
+                residual_norm=sol.residual_norm,
+                null_space_dim=0,
+            )
+        ]
+        for k, (Ak, bk) in enumerate(blocks[1:], start=1):
+            e = Ak @ qdd - bk
+            diags.append(
+                LevelDiagnostics(
+                    k, Ak.shape[0], 0, 0.0, 0.0, 0, self.damping, math.sqrt(float(e @ e)), 0
+                )
+            )
+        return qdd, u, float(d @ u), diags
+
+    def _recursion(self, robot, blocks):
+        """The null-space recursion of the module docstring in z = Lᵀ (q̈ − a) coordinates."""
         nv = robot.nv
         L, a = robot.L, robot.a_free
         # All levels at once: Âᵀ = L⁻¹ Aᵀ (one triangular solve), r = b − A a.
-        blocks = [stack_rows(level, nv) for level in levels]
-        A_all = np.vstack([blk[0] for blk in blocks])
-        b_all = np.concatenate([blk[1] for blk in blocks])
+        if len(blocks) == 1:
+            A_all, b_all = blocks[0]
+        else:
+            A_all = np.concatenate([blk[0] for blk in blocks])
+            b_all = np.concatenate([blk[1] for blk in blocks])
         AhT, _ = lapack.dtrtrs(L, np.array(A_all.T, order="F"), lower=1)
         Ahat_all = AhT.T
         r_all = b_all - A_all @ a
@@ -280,22 +368,4 @@ class GaussSolver:
                 )
             )
         dz, _ = lapack.dtrtrs(L, z, lower=1, trans=1)
-        qdd = a + dz
-        u = L @ z
-        contact_rows = [r for level in rows for r in level if r.is_contact]
-        split = split_contact_forces(robot, u, contact_rows)
-        Jc = contact_jacobian(contact_rows, nv)
-        tau = u[6:] - Jc[:, 6:].T @ split.f
-        residuals = {r.name: r.residual(qdd) for level in rows for r in level}
-        return GaussResult(
-            qdd=qdd,
-            u=u,
-            tau=tau,
-            f=split.f,
-            forces=split.forces,
-            residuals=residuals,
-            levels=diags,
-            gauss_cost=float(z @ z),
-            split_residual=split.residual,
-            dynamics_residual=dynamics_residual(robot, qdd, tau, Jc, split.f),
-        )
+        return a + dz, L @ z, float(z @ z), diags

@@ -15,6 +15,7 @@ of the wrappers off the hot path.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,7 @@ class LevelSolution:
         sigma_min: Smallest kept singular value (0 when rank is 0).
         sigma_min_all: Smallest singular value, truncated ones included.
         truncated: Number of directions dropped under the threshold.
+        residual_norm: ‖B w − e‖ when the kernel has it for free (NaN otherwise).
     """
 
     w: np.ndarray
@@ -40,6 +42,7 @@ class LevelSolution:
     sigma_min: float
     sigma_min_all: float
     truncated: int
+    residual_norm: float = float("nan")
 
 
 def solve_level_svd(B: np.ndarray, e: np.ndarray, tol: float, damping: float = 0.0):
@@ -86,7 +89,7 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
     """
     m, p = B.shape
     if m > p:
-        tall = _solve_tall(B, e, tol, exact_sigma)
+        tall = solve_level_tall(B, e, tol, exact_sigma)
         if tall is not None:
             return tall
     qr, jpvt, tau, _, info = lapack.dgeqp3(np.array(B.T, order="F"))
@@ -118,16 +121,24 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
     return LevelSolution(w, Q[:, r:], r, sigma_min, sigma_all, int(k - r))
 
 
-def _solve_tall(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool):
+def solve_level_tall(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool = False):
     """Overdetermined level of full column rank: B P = Q R, w = P R⁻¹ (Qᵀe)[:p], no null space.
 
-    Returns None when B is column-rank deficient (the general kernel then handles it).
+    Args:
+        B: Level rows (m×p, m ≥ p); not modified.
+        e: Right-hand side (m,).
+        tol: The level is rank deficient when the last pivoted-QR diagonal entry is ≤ tol.
+        exact_sigma: Report the exact smallest singular value (one more LAPACK call).
+
+    Returns:
+        The solution (with ``residual_norm`` = ‖(Qᵀe)[p:]‖), or None when B is column-rank
+        deficient (the general kernel then handles it).
     """
     m, p = B.shape
-    qr, jpvt, tau, _, info = lapack.dgeqp3(np.array(B, order="F"))
+    qr, jpvt, tau, _, info = lapack.dgeqp3(B)  # the wrapper works on a Fortran copy
     if info != 0:
         raise FloatingPointError(f"pivoted QR failed (geqp3 info {info})")
-    diag = np.abs(np.diagonal(qr))
+    diag = np.abs(qr.diagonal())
     if diag[-1] <= tol:
         return None
     qte, _, info = lapack.dormqr("L", "T", qr, tau, e.reshape(m, 1), max(1, m))
@@ -140,4 +151,7 @@ def _solve_tall(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool):
         sigma_min = float(lapack.dgesdd(np.triu(qr[:p]), compute_uv=0)[1][-1])
     else:
         sigma_min = float(diag[-1])
-    return LevelSolution(w, np.zeros((p, 0)), p, sigma_min, sigma_min, 0)
+    rest = qte[p:, 0]
+    return LevelSolution(
+        w, np.zeros((p, 0)), p, sigma_min, sigma_min, 0, math.sqrt(float(rest @ rest))
+    )

@@ -93,6 +93,7 @@ from wbc.gauss_solver import (
     stack_rows,
     torques_from,
 )
+from wbc.level_rows import one_level
 from wbc.level_solve import solve_level_qr
 from wbc.limits import (
     ConstraintStatus,
@@ -361,7 +362,7 @@ class QPSolver:
         t_start = time.perf_counter()
         if rows is None:
             rows = stack.rows()
-        levels = rows if self.prioritized else [[r for level in rows for r in level]]
+        levels = rows if self.prioritized else [one_level(rows, robot.nv)]
         contact_rows = [r for level in rows for r in level if r.is_contact]
         nv = robot.nv
         Jc = contact_jacobian(contact_rows, nv)

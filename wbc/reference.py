@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -24,16 +26,21 @@ def as_se3(pose, what: str = "reference pose") -> pin.SE3:
         InputError: Not an SE(3) element (non-orthonormal rotation, det ≠ 1, bad last row, NaN).
     """
     if isinstance(pose, pin.SE3):
-        # Fast path (references are set every tick): one Gram-matrix check covers orthonormality,
-        # the determinant's sign and NaN (a NaN makes every comparison false).
+        # Fast path (references are set every tick), in plain floats: the Gram matrix RᵀR
+        # covers orthonormality, the determinant its sign, and a NaN fails every comparison.
         R, p = pose.rotation, pose.translation
         (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+        tol = ROTATION_TOLERANCE
         det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-        gram = float(np.abs(R.T @ R - _I3).max())
         if (
-            gram <= ROTATION_TOLERANCE
-            and abs(det - 1.0) <= ROTATION_TOLERANCE
-            and (np.isfinite(p).all())
+            abs(a * a + d * d + g * g - 1.0) <= tol
+            and abs(b * b + e * e + h * h - 1.0) <= tol
+            and abs(c * c + f * f + i * i - 1.0) <= tol
+            and abs(a * b + d * e + g * h) <= tol
+            and abs(a * c + d * f + g * i) <= tol
+            and abs(b * c + e * f + h * i) <= tol
+            and abs(det - 1.0) <= tol
+            and math.isfinite(sum(p.tolist()))
         ):
             return pose.copy()
     else:
@@ -59,4 +66,4 @@ def as_vector(x, dim: int, what: str) -> np.ndarray:
         return np.zeros(dim)
     if isinstance(x, pin.Motion):
         x = x.vector
-    return check_finite_array(what, x, (dim,)).copy()
+    return np.array(check_finite_array(what, x, (dim,)))

@@ -13,12 +13,13 @@ velocity, both in world axes) unless named otherwise.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 from wbc.errors import (
     InputError,
@@ -76,6 +77,7 @@ class _TickCache:
     velocities: dict[int, np.ndarray] = field(default_factory=dict)
     a_free: np.ndarray | None = None
     M: np.ndarray | None = None
+    U: np.ndarray | None = None
 
 
 class Robot:
@@ -307,12 +309,24 @@ class Robot:
             InputError: A base quaternion whose norm is off by more than
                 ``QUATERNION_NORM_TOLERANCE``.
         """
-        q = check_finite_array("q", q, (self.nq,))
-        v = check_finite_array("v", v, (self.nv,))
-        norm = float(np.linalg.norm(q[3:7]))
+        if not (
+            type(q) is np.ndarray
+            and type(v) is np.ndarray
+            and q.dtype == np.float64
+            and v.dtype == np.float64
+            and q.shape == (self.nq,)
+            and v.shape == (self.nv,)
+            # a finite sum means finite entries (NaN and inf propagate); an overflowing sum of
+            # finite entries only sends the check down the entrywise path
+            and math.isfinite(float(q.sum()) + float(v.sum()))
+        ):
+            q = check_finite_array("q", q, (self.nq,))
+            v = check_finite_array("v", v, (self.nv,))
+        quat = q[3:7]
+        norm = math.sqrt(float(quat @ quat))
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
             raise InputError(
-                f"base quaternion q[3:7] = {q[3:7].tolist()} has norm {norm:.6g}; "
+                f"base quaternion q[3:7] = {quat.tolist()} has norm {norm:.6g}; "
                 f"it must be 1 within {QUATERNION_NORM_TOLERANCE}"
             )
         if norm != 1.0:
@@ -322,6 +336,10 @@ class Robot:
 
     def update(self, q, v) -> Robot:
         """Compute everything one control tick needs at state (q, v).
+
+        The dense Cholesky factor ``L`` of M and the symmetric ``M`` are built on first use in
+        the tick (a weighted full-rank level needs neither); a = −M⁻¹h uses pinocchio's sparse
+        factorization.
 
         Args:
             q: Configuration (nq,), base quaternion as x, y, z, w.
@@ -336,21 +354,46 @@ class Robot:
         # Second-order kinematics with q̈ = 0: data.a holds the drift accelerations J̇q̇.
         pin.centerOfMass(model, data, q, v, self._zero_v)
         pin.updateFramePlacements(model, data)
-        # data.M holds the upper triangle; potrf reads only that triangle: M = Uᵀ U, L = Uᵀ.
-        U, info = lapack.dpotrf(data.M, lower=0, clean=1)
-        if info != 0:
-            raise FloatingPointError(f"mass matrix is not positive definite (potrf info {info})")
-        self.L = U.T
-        self._U = U
         self.h = data.nle.copy()
         self.com = data.com[0].copy()
         self.Jcom = data.Jcom.copy()
         self.com_velocity = self.Jcom @ v
         self.com_drift = data.acom[0].copy()
         self.q, self.v = q, v
-        self._cache = _TickCache()
+        cache = self._cache
+        cache.jacobians.clear()
+        cache.drifts.clear()
+        cache.velocities.clear()
+        cache.a_free = cache.M = cache.U = None
         self._ticks += 1
         return self
+
+    @property
+    def L(self) -> np.ndarray:
+        """Lower Cholesky factor of M = L Lᵀ (nv×nv), LAPACK ``potrf`` on first use per tick.
+
+        Raises:
+            FloatingPointError: M is not positive definite.
+        """
+        return self.U.T
+
+    @property
+    def U(self) -> np.ndarray:
+        """Upper Cholesky factor of M = Uᵀ U (nv×nv, Fortran order), U = Lᵀ."""
+        U = self._cache.U
+        if U is None:
+            # data.M holds the upper triangle; potrf reads only that triangle: M = Uᵀ U.
+            U, info = lapack.dpotrf(self.data.M, lower=0, clean=1)
+            if info != 0:
+                raise FloatingPointError(
+                    f"mass matrix is not positive definite (potrf info {info})"
+                )
+            self._cache.U = U
+        return U
+
+    def mass_times(self, x: np.ndarray) -> np.ndarray:
+        """M x (nv,) from the upper triangle pinocchio fills (BLAS ``symv``, no symmetric copy)."""
+        return blas.dsymv(1.0, self.data.M, x, lower=0)
 
     # ------------------------------------------------------------------ cached frame terms
     def frame_placement(self, frame: str | int) -> pin.SE3:
@@ -398,7 +441,13 @@ class Robot:
     def a_free(self) -> np.ndarray:
         """Unconstrained acceleration a = −M⁻¹h (nv,) of Gauss's principle."""
         if self._cache.a_free is None:
-            x, _ = lapack.dpotrs(self._U, self.h, lower=0)
+            if self._cache.U is not None:
+                x, _ = lapack.dpotrs(self._cache.U, self.h, lower=0)
+            else:  # pinocchio's sparse M = U D Uᵀ: a few µs where dense potrf costs more
+                pin.cholesky.decompose(self.model, self.data)
+                x = pin.cholesky.solve(self.model, self.data, self.h.copy())
+            if not np.isfinite(x).all():
+                raise FloatingPointError("mass matrix is not positive definite (M⁻¹h not finite)")
             self._cache.a_free = -x
         return self._cache.a_free
 

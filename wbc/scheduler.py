@@ -41,7 +41,6 @@ The ramps are in :attr:`Scheduler.transitions` and each command lists the scale 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -64,6 +63,7 @@ from wbc.gauss_solver import (
     dynamics_residual,
     split_contact_forces,
 )
+from wbc.level_rows import LevelRows, collect_level
 from wbc.limits import ConstraintStatus, ContactForceBounds, LimitConfig
 from wbc.qp_solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack
@@ -530,7 +530,7 @@ class Scheduler:
             warnings.append(f"{label} failed: {exc}")
             return None
 
-    def _collect_rows(self, warnings: list[str]) -> list[list[TaskRows]]:
+    def _collect_rows(self, warnings: list[str]) -> list[LevelRows]:
         """Every task's rows, per level; a task whose rows are not finite is left out this tick.
 
         A left-out task contributes no rows this tick (its level may be left empty, which both
@@ -538,28 +538,19 @@ class Scheduler:
         :class:`~wbc.errors.SolverError`. Contact rows are never replaced: they carry the
         contact forces (their Jacobian is finite for any finite state).
         """
-        out: list[list[TaskRows]] = []
+
+        def failed(task, exc) -> None:
+            if self.strict or task.is_contact:
+                raise SolverError(f"task {task.name!r} failed: {exc}") from exc
+            warnings.append(f"task {task.name!r} left out this tick: {exc}")
+
+        nv = self.robot.nv
+        out = [collect_level(level, nv, failed) for level in self.stack.levels]
         for level in self.stack.levels:
-            rows = []
             for task in level:
-                try:
-                    r = task.rows()
-                    # A finite sum means every entry is finite (NaN and ±inf propagate); only a
-                    # non-finite sum (or an overflow) needs the entrywise check.
-                    if not math.isfinite(float(r.A.sum()) + float(r.b.sum())) and not (
-                        np.isfinite(r.A).all() and np.isfinite(r.b).all()
-                    ):
-                        raise FloatingPointError(f"task {task.name!r} produced non-finite rows")
-                except (FloatingPointError, np.linalg.LinAlgError) as exc:
-                    if self.strict or task.is_contact:
-                        raise SolverError(f"task {task.name!r} failed: {exc}") from exc
-                    warnings.append(f"task {task.name!r} left out this tick: {exc}")
-                    continue
-                rows.append(r)
                 flag = getattr(task, "orientation_fallback", None)
                 if flag is not None:
                     warnings.append(f"task {task.name!r}: absolute orientation fallback {flag!r}")
-            out.append(rows)
         return out
 
     def _hold(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:

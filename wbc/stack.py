@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 
 from wbc.errors import StackError, UnknownNameError
-from wbc.task import Task, TaskRows
+from wbc.level_rows import LevelRows, collect_level
+from wbc.task import Task
 
 
 class Stack:
@@ -120,9 +121,14 @@ class Stack:
         """The same tasks in one weighted level (priorities dropped)."""
         return Stack([[t for t in self]])
 
-    def rows(self) -> list[list[TaskRows]]:
-        """Collect every task's rows once, per level, at the robot's current state."""
-        return [[t.rows() for t in level] for level in self.levels]
+    def rows(self) -> list[LevelRows]:
+        """Collect every task's rows once, per level, at the robot's current state.
+
+        Raises:
+            FloatingPointError: A task's rows are not finite (names the task).
+        """
+        nv = self.levels[0][0].robot.nv
+        return [collect_level(level, nv) for level in self.levels]
 
     def __repr__(self) -> str:
         inner = "; ".join(", ".join(t.name for t in level) for level in self.levels)

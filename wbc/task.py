@@ -15,9 +15,12 @@ import numpy as np
 from wbc.errors import InvalidParameterError, ShapeError, check_gain
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TaskRows:
-    """The rows one task contributes at one tick.
+    """The rows one task contributes at one tick (read-only by convention).
+
+    Collected by a stack, ``A`` and ``b`` are views of the level's stacked rows
+    (:class:`~wbc.level_rows.LevelRows`), freshly allocated every tick.
 
     Attributes:
         name: Task name.
@@ -103,17 +106,27 @@ class Task(ABC):
         self.name = str(name)
         self.weight = check_gain(f"weight of task {name!r}", weight)
         self.mask = mask
+
+    @property
+    def mask(self) -> np.ndarray:
+        """Boolean row mask (full_dim,)."""
+        return self._mask
+
+    @mask.setter
+    def mask(self, mask: np.ndarray) -> None:
+        self._mask = mask
         self._masked = not bool(np.all(mask))
+        self._dim = int(np.count_nonzero(mask))
 
     @property
     def full_dim(self) -> int:
         """Row count before masking."""
-        return self.mask.shape[0]
+        return self._mask.shape[0]
 
     @property
     def dim(self) -> int:
         """Row count after masking (fixed for the task's life)."""
-        return int(self.mask.sum())
+        return self._dim
 
     def set_weight(self, weight: float) -> None:
         """Change the task weight (validated, >= 0)."""
@@ -139,14 +152,30 @@ class Task(ABC):
         """Task velocity J q̇ (full_dim,)."""
         return self.jacobian() @ self.robot.v
 
-    def rows(self) -> TaskRows:
-        """The masked rows A q̈ = b of this task at the current state."""
-        m = self.mask
-        A = self.jacobian()
-        b = self.desired_acceleration() - self.drift()
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+        """Write the masked rows into ``A`` (dim×nv) and ``b`` (dim,) in place.
+
+        A stack calls this with views of its level's stacked rows, so tasks fill them without
+        temporaries. Subclasses override it with a direct computation; this default goes
+        through :meth:`jacobian`, :meth:`desired_acceleration` and :meth:`drift`.
+        """
+        J = self.jacobian()
+        rhs = self.desired_acceleration() - self.drift()
         if self._masked:
-            A, b = A[m], b[m]
-        if not np.isfinite(b).all():
+            J, rhs = J[self._mask], rhs[self._mask]
+        A[:] = J
+        b[:] = rhs
+
+    def rows(self) -> TaskRows:
+        """The masked rows A q̈ = b of this task at the current state (freshly allocated).
+
+        Raises:
+            FloatingPointError: The rows are not finite.
+        """
+        A = np.empty((self._dim, self.robot.nv))
+        b = np.empty(self._dim)
+        self.write_rows(A, b)
+        if not (np.isfinite(A).all() and np.isfinite(b).all()):
             raise FloatingPointError(f"task {self.name!r} produced non-finite rows")
         return TaskRows(self.name, A, b, self.weight, self.is_contact)
 

@@ -1,0 +1,141 @@
+"""One priority level's rows, stacked once per tick: every task writes into its slice.
+
+A :class:`LevelRows` is the list of the level's :class:`~wbc.task.TaskRows` (whose ``A`` and ``b``
+are views of the stacked arrays) together with the stacked arrays themselves, so that solvers
+take the level as one matrix instead of stacking it again. Buffers are fresh every tick (an
+allocation costs less than a copy), so rows kept from an earlier tick are never overwritten.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from wbc.task import Task, TaskRows
+
+
+class LevelRows(list):
+    """The rows of one level: a list of :class:`TaskRows` plus their stacked arrays.
+
+    Attributes:
+        A: Stacked rows (m×nv), unweighted.
+        b: Stacked right-hand sides (m,), unweighted.
+    """
+
+    def __init__(self, rows: Sequence[TaskRows], A: np.ndarray, b: np.ndarray):
+        super().__init__(rows)
+        self.A = A
+        self.b = b
+        self._weighted: tuple[np.ndarray, np.ndarray] | None = None
+
+    def sqrt_weights(self) -> np.ndarray:
+        """√weight per row (m,)."""
+        sw = np.empty(self.b.shape[0])
+        k = 0
+        for r in self:
+            d = r.b.shape[0]
+            sw[k : k + d] = math.sqrt(r.weight)
+            k += d
+        return sw
+
+    def weighted(self) -> tuple[np.ndarray, np.ndarray]:
+        """(√W A (m×nv, Fortran order), √W b (m,)), computed once."""
+        if self._weighted is None:
+            sw = self.sqrt_weights()
+            A = np.empty(self.A.shape, order="F")
+            np.multiply(self.A, sw[:, None], out=A)
+            self._weighted = (A, self.b * sw)
+        return self._weighted
+
+
+def level_rows(rows: Sequence[TaskRows], nv: int) -> LevelRows:
+    """Stack rows given one by one (rows not collected by :func:`collect_level`)."""
+    if isinstance(rows, LevelRows):
+        return rows
+    m = sum(r.b.shape[0] for r in rows)
+    A = np.empty((m, nv))
+    b = np.empty(m)
+    out, k = [], 0
+    for r in rows:
+        d = r.b.shape[0]
+        A[k : k + d] = r.A
+        b[k : k + d] = r.b
+        out.append(TaskRows(r.name, A[k : k + d], b[k : k + d], r.weight, r.is_contact))
+        k += d
+    return LevelRows(out, A, b)
+
+
+def collect_level(
+    tasks: Sequence[Task],
+    nv: int,
+    on_failure: Callable[[Task, Exception], None] | None = None,
+) -> LevelRows:
+    """Every task of a level writes its rows into one stacked pair (A, b).
+
+    Args:
+        tasks: The level's tasks.
+        nv: Number of columns.
+        on_failure: Called with a task whose rows raised ``FloatingPointError`` /
+            ``LinAlgError`` or are not finite; the task is then left out of the level. Without
+            it the error propagates (a ``FloatingPointError`` naming the task).
+
+    Returns:
+        The level's rows.
+    """
+    m = 0
+    for t in tasks:
+        m += t.dim
+    A = np.empty((m, nv))
+    b = np.empty(m)
+    failed: list[int] = []
+    k = 0
+    for i, t in enumerate(tasks):
+        d = t.dim
+        try:
+            t.write_rows(A[k : k + d], b[k : k + d])
+        except (FloatingPointError, np.linalg.LinAlgError) as exc:
+            if on_failure is None:
+                raise
+            on_failure(t, exc)
+            failed.append(i)
+        k += d
+    # A finite sum means every entry is finite (NaN and ±inf propagate); only a non-finite sum
+    # (or an overflow) needs the per-task check.
+    if failed or not math.isfinite(float(A.sum()) + float(b.sum())):
+        return _without_failed(tasks, A, b, failed, on_failure)
+    out, k = [], 0
+    for t in tasks:
+        d = t.dim
+        out.append(TaskRows(t.name, A[k : k + d], b[k : k + d], t.weight, t.is_contact))
+        k += d
+    return LevelRows(out, A, b)
+
+
+def _without_failed(tasks, A, b, failed, on_failure) -> LevelRows:
+    """The level rebuilt from the tasks whose rows are finite (the slow path)."""
+    keep: list[tuple[Task, slice]] = []
+    k = 0
+    for i, t in enumerate(tasks):
+        s = slice(k, k + t.dim)
+        k += t.dim
+        if i in failed:
+            continue
+        if not (np.isfinite(A[s]).all() and np.isfinite(b[s]).all()):
+            exc = FloatingPointError(f"task {t.name!r} produced non-finite rows")
+            if on_failure is None:
+                raise exc
+            on_failure(t, exc)
+            continue
+        keep.append((t, s))
+    nv = A.shape[1]
+    rows = [TaskRows(t.name, A[s], b[s], t.weight, t.is_contact) for t, s in keep]
+    return level_rows(rows, nv)
+
+
+def one_level(rows: Sequence[Sequence[TaskRows]], nv: int) -> LevelRows:
+    """Every level's rows in one weighted level (priorities dropped)."""
+    if len(rows) == 1:
+        return level_rows(rows[0], nv)
+    return level_rows([r for level in rows for r in level], nv)
