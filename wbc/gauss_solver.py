@@ -146,17 +146,20 @@ def split_contact_forces(
     if Jc is None:
         Jc = contact_jacobian(contact_rows, robot.nv)
     JbT = Jc[:, :6].T
+    ub = u[:6]
     f = None
     if JbT.shape[1] >= 6:
-        # Full row rank (two flat feet, three points, ...): f = J_bᵀ... via the 6×6 normal matrix.
+        # Full row rank (two flat feet, three points, ...): f = J_b (J_bᵀ J_b)⁻¹ u_b through the
+        # 6×6 normal matrix, factored and solved in one LAPACK call.
         G = JbT @ JbT.T
-        c, info = lapack.dpotrf(G, lower=0)
-        if info == 0 and float(np.abs(c.diagonal()).min()) > 1e-8 * math.sqrt(G.trace()):
-            y, _ = lapack.dpotrs(c, u[:6], lower=0)
+        c, y, info = lapack.dposv(G, ub)
+        # potrf's diagonal is positive when it succeeds; a tiny one means J_b is rank deficient
+        if info == 0 and min(c.diagonal().tolist()) > 1e-8 * math.sqrt(G.trace()):
             f = JbT.T @ y
     if f is None:
-        f, *_ = sla.lstsq(JbT, u[:6], check_finite=False, lapack_driver="gelsy")
-    res = float(np.linalg.norm(JbT @ f - u[:6]))
+        f, *_ = sla.lstsq(JbT, ub, check_finite=False, lapack_driver="gelsy")
+    r = JbT @ f - ub
+    res = math.sqrt(float(r @ r))
     forces, k = {}, 0
     for r in contact_rows:
         forces[r.name] = f[k : k + r.dim]

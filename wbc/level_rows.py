@@ -41,12 +41,10 @@ class LevelRows(list):
         return sw
 
     def weighted(self) -> tuple[np.ndarray, np.ndarray]:
-        """(√W A (m×nv, Fortran order), √W b (m,)), computed once."""
+        """(√W A (m×nv), √W b (m,)), computed once."""
         if self._weighted is None:
             sw = self.sqrt_weights()
-            A = np.empty(self.A.shape, order="F")
-            np.multiply(self.A, sw[:, None], out=A)
-            self._weighted = (A, self.b * sw)
+            self._weighted = (self.A * sw[:, None], self.b * sw)
         return self._weighted
 
 

@@ -597,7 +597,7 @@ class LimitBuilder:
             offset=offset,
             names=lay.names,
             units=lay.units,
-            row_norm=np.linalg.norm(C, axis=1),
+            row_norm=np.sqrt(np.einsum("ij,ij->i", C, C)),
         )
 
 

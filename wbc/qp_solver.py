@@ -89,11 +89,9 @@ from wbc.errors import InvalidParameterError, check_gain
 from wbc.gauss_solver import (
     GaussSolver,
     contact_jacobian,
-    dynamics_residual,
     stack_rows,
-    torques_from,
 )
-from wbc.level_rows import one_level
+from wbc.level_rows import level_rows, one_level
 from wbc.level_solve import solve_level_qr
 from wbc.limits import (
     ConstraintStatus,
@@ -527,16 +525,20 @@ class QPSolver:
             A, b = stack_rows(level, nv)
             p = nv if N is None else N.shape[1]
             rank, status = 0, "skipped"
+            res = None
             if A.shape[0] and p:
                 B = A if N is None else A @ N
                 tol = self.rcond * max(_norm(A), tiny)
-                sol = solve_level_qr(B, b - A @ qdd, tol)
+                sol = solve_level_qr(B, b if N is None else b - A @ qdd, tol)
                 rank = sol.rank
                 if rank:
                     qdd = qdd + (sol.w if N is None else N @ sol.w)
                     status = "unconstrained"
+                if N is None and not math.isnan(sol.residual_norm):
+                    res = sol.residual_norm  # ‖A q̈ − b‖ from the factorization
                 N = sol.null_basis if N is None else N @ sol.null_basis
-            res = _norm(A @ qdd - b)
+            if res is None:
+                res = _norm(A @ qdd - b)
             dt = time.perf_counter() - t0
             stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, rank, res))
             timings[name] = dt
@@ -555,14 +557,13 @@ class QPSolver:
                 qdd = qdd + N @ c
             status = "unconstrained"
         d = qdd - robot.a_free
+        Md = robot.mass_times(d)  # M (q̈ − a) = M q̈ + h
         dt = time.perf_counter() - t0
-        stages.append(
-            StageInfo("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ robot.M @ d))
-        )
+        stages.append(StageInfo("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ Md)))
         timings["gauss"] = dt
         # the force stage: f = W^-½ g, g the minimum-norm solution of (J_cᵀ)_b W^-½ g = u_b
         t0 = time.perf_counter()
-        u_b = robot.M[:6] @ qdd + robot.h[:6]
+        u_b = Md[:6]
         c, info = lapack.dtrtrs(qr[:6], u_b, lower=0, trans=1)
         if info != 0:
             return None
@@ -1154,24 +1155,33 @@ class QPSolver:
     def _result(self, robot, rows, contact_rows, Jc, ineq, cas, x, t_start, cx=None) -> QPResult:
         nv = robot.nv
         qdd, f = x[:nv].copy(), x[nv:].copy()
-        tau = torques_from(robot, qdd, Jc, f)
         forces, k = {}, 0
         for r in contact_rows:
             forces[r.name] = f[k : k + r.dim]
             k += r.dim
+        u = robot.mass_times(qdd) + robot.h  # M (q̈ − a), a = −M⁻¹h
         d = qdd - robot.a_free
-        u = robot.M @ d
-        base = robot.M[:6] @ qdd + robot.h[:6] - Jc[:, :6].T @ f
+        dyn = u - Jc.T @ f  # M q̈ + h − J_cᵀ f: base rows left over, actuated rows are τ
+        tau = dyn[6:].copy()
+        base = dyn[:6]
+        dyn[6:] -= tau
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
-        task_rows = [r for level in rows for r in level]
-        residuals = [r.residual(qdd) for r in task_rows]
-        by_task = dict(zip(map(id, task_rows), residuals, strict=True))
-        level_res = [
-            _norm(np.concatenate([math.sqrt(r.weight) * by_task[id(r)] for r in level]))
-            if level
-            else 0.0
-            for level in (rows if self.prioritized else [task_rows])
-        ]
+        residuals: dict[str, np.ndarray] = {}
+        level_sq: list[float] = []
+        for level in rows:
+            level = level_rows(level, nv)
+            res = level.A @ qdd - level.b
+            k, sq = 0, 0.0
+            for r in level:
+                dk = r.b.shape[0]
+                rk = res[k : k + dk]
+                residuals[r.name] = rk
+                sq += r.weight * float(rk @ rk)
+                k += dk
+            level_sq.append(sq)
+        level_res = (
+            [math.sqrt(sq) for sq in level_sq] if self.prioritized else [math.sqrt(sum(level_sq))]
+        )
         # margins once: the largest violation, and the active rows only when some row is near
         # a bound (same values as ineq.max_violation / ineq.active)
         max_violation, active = 0.0, []
@@ -1196,11 +1206,11 @@ class QPSolver:
             active=active,
             relaxed=relaxed,
             max_violation=max_violation,
-            residuals={r.name: res for r, res in zip(task_rows, residuals, strict=True)},
+            residuals=residuals,
             level_residuals=level_res,
             gauss_cost=float(d @ u),
             base_residual=_norm(base),
-            dynamics_residual=dynamics_residual(robot, qdd, tau, Jc, f),
+            dynamics_residual=_norm(dyn),
             stages=cas.stages,
             inequalities=ineq,
             backend=self.backend.name,

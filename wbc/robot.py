@@ -446,7 +446,7 @@ class Robot:
             else:  # pinocchio's sparse M = U D Uᵀ: a few µs where dense potrf costs more
                 pin.cholesky.decompose(self.model, self.data)
                 x = pin.cholesky.solve(self.model, self.data, self.h.copy())
-            if not np.isfinite(x).all():
+            if not math.isfinite(float(x.sum())):
                 raise FloatingPointError("mass matrix is not positive definite (M⁻¹h not finite)")
             self._cache.a_free = -x
         return self._cache.a_free

@@ -41,6 +41,7 @@ The ramps are in :attr:`Scheduler.transitions` and each command lists the scale 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -440,7 +441,7 @@ class Scheduler:
             t = float(t)
         except (TypeError, ValueError) as exc:
             raise InvalidParameterError(f"time t must be a number (s), got {t!r}") from exc
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise InvalidParameterError(f"time t must be finite, got {t}")
         self.robot.update(q, v)
         if prepare is not None:
@@ -643,6 +644,15 @@ class Scheduler:
 
 def _finite_result(res) -> bool:
     """Whether a solver result's τ, q̈ and contact forces are all finite."""
+    # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum of
+    # finite entries needs the entrywise check.
+    total = (
+        float(res.tau.sum())
+        + float(res.qdd.sum())
+        + sum(float(f.sum()) for f in res.forces.values())
+    )
+    if math.isfinite(total):
+        return True
     return bool(
         np.all(np.isfinite(res.tau))
         and np.all(np.isfinite(res.qdd))
