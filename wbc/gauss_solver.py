@@ -33,6 +33,7 @@ from scipy.linalg import lapack
 from wbc.errors import InvalidParameterError, check_gain
 from wbc.level_rows import LevelRows, one_level
 from wbc.level_solve import LevelSolution, solve_level_qr, solve_level_svd, solve_level_tall
+from wbc.level_solve import frobenius as _norm
 from wbc.stack import Stack
 from wbc.task import TaskRows
 
@@ -110,6 +111,9 @@ class GaussResult:
     info: dict = field(default_factory=dict)
 
 
+_TINY = float(np.finfo(float).tiny)
+
+
 def stack_rows(rows: list[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Stack rows of one level, each scaled by √weight: (A (m×nv), b (m,))."""
     if isinstance(rows, LevelRows):
@@ -142,7 +146,7 @@ def split_contact_forces(
         The forces and the base-row residual.
     """
     if not contact_rows:
-        return ContactSplit(np.zeros(0), {}, float(np.linalg.norm(u[:6])))
+        return ContactSplit(np.zeros(0), {}, _norm(u[:6]))
     if Jc is None:
         Jc = contact_jacobian(contact_rows, robot.nv)
     JbT = Jc[:, :6].T
@@ -292,7 +296,7 @@ class GaussSolver:
         nv = robot.nv
         if A.shape[0] < nv:
             return None
-        tol = self.rcond * max(math.sqrt(float(np.einsum("ij,ij->", A, A))), np.finfo(float).tiny)
+        tol = self.rcond * max(_norm(A), _TINY)
         sol = solve_level_tall(A, b, tol, self.exact_sigma)
         if sol is None:
             return None
@@ -345,14 +349,10 @@ class GaussSolver:
             start += m
             p = nv if Z is None else Z.shape[1]
             if m == 0 or p == 0:
-                diags.append(
-                    LevelDiagnostics(
-                        k, m, 0, 0.0, 0.0, 0, self.damping, float(np.linalg.norm(e)), p
-                    )
-                )
+                diags.append(LevelDiagnostics(k, m, 0, 0.0, 0.0, 0, self.damping, _norm(e), p))
                 continue
             B = Ahat if Z is None else Ahat @ Z
-            tol = self.rcond * max(float(np.linalg.norm(Ahat)), np.finfo(float).tiny)
+            tol = self.rcond * max(_norm(Ahat), _TINY)
             sol = self._level(B, e, tol)
             if sol.rank:
                 z = z + (sol.w if Z is None else Z @ sol.w)
@@ -366,7 +366,7 @@ class GaussSolver:
                     sigma_min_all=sol.sigma_min_all,
                     truncated=sol.truncated,
                     damping=self.damping,
-                    residual_norm=float(np.linalg.norm(e - B @ sol.w)),
+                    residual_norm=_norm(e - B @ sol.w),
                     null_space_dim=nv if Z is None else Z.shape[1],
                 )
             )

@@ -22,6 +22,12 @@ import numpy as np
 from scipy.linalg import lapack
 
 
+def frobenius(a: np.ndarray) -> float:
+    """Euclidean (Frobenius) norm, as ``np.linalg.norm`` computes it, without its overhead."""
+    v = a.ravel()
+    return math.sqrt(float(v @ v))
+
+
 @dataclass(frozen=True)
 class LevelSolution:
     """Solution of one level.
@@ -92,7 +98,7 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
         tall = solve_level_tall(B, e, tol, exact_sigma)
         if tall is not None:
             return tall
-    qr, jpvt, tau, _, info = lapack.dgeqp3(np.array(B.T, order="F"))
+    qr, jpvt, tau, _, info = lapack.dgeqp3(B.T)  # the wrapper works on a Fortran copy
     if info != 0:
         raise FloatingPointError(f"pivoted QR failed (geqp3 info {info})")
     k = tau.shape[0]  # min(p, m)
@@ -105,15 +111,16 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
         return LevelSolution(np.zeros(p), Q, 0, 0.0, float(diag[-1]) if k else 0.0, k)
     perm = jpvt - 1
     pe = e[perm]
-    R_top = np.triu(qr[:r, :m])
     if r == m:
-        c, _ = lapack.dtrtrs(R_top, pe, lower=0, trans=1)
+        c, _ = lapack.dtrtrs(qr[:r, :m], pe, lower=0, trans=1)  # reads the upper triangle only
+        R_top = None
     else:
+        R_top = np.triu(qr[:r, :m])
         _, x, _ = lapack.dgels(np.array(R_top.T, order="F"), pe)
         c = x[:r]
     w = Q[:, :r] @ c
     if exact_sigma:
-        s = lapack.dgesdd(R_top, compute_uv=0)[1]
+        s = lapack.dgesdd(np.triu(qr[:r, :m]) if R_top is None else R_top, compute_uv=0)[1]
         sigma_min = float(s[r - 1])
     else:
         sigma_min = float(diag[r - 1])

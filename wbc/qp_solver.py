@@ -92,6 +92,7 @@ from wbc.gauss_solver import (
     stack_rows,
 )
 from wbc.level_rows import level_rows, one_level
+from wbc.level_solve import frobenius as _norm
 from wbc.level_solve import solve_level_qr
 from wbc.limits import (
     ConstraintStatus,
@@ -683,13 +684,13 @@ class QPSolver:
                     0,
                     time.perf_counter() - t0,
                     0,
-                    float(np.linalg.norm(r_vec)),
+                    _norm(r_vec),
                 )
             )
             cas.timings[name] = time.perf_counter() - t0
-            return float(np.linalg.norm(r_vec))
+            return _norm(r_vec)
         B = A @ Z[:nv]
-        tol = self.rcond * max(float(np.linalg.norm(A)), np.finfo(float).tiny)
+        tol = self.rcond * max(_norm(A), np.finfo(float).tiny)
         rank, N, lead = _null_space(B, tol)
         strict = None
         if rank == 0:
@@ -1285,12 +1286,6 @@ def _pivoted_q(Bt: np.ndarray, tol: float) -> tuple[int, np.ndarray]:
     if info != 0:
         raise np.linalg.LinAlgError(f"forming Q failed (orgqr info {info})")
     return rank, Q
-
-
-def _norm(a: np.ndarray) -> float:
-    """Euclidean (Frobenius) norm, as ``np.linalg.norm`` computes it, without its overhead."""
-    v = a.ravel()
-    return math.sqrt(float(v @ v))
 
 
 def _lstsq(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:

@@ -65,6 +65,7 @@ from wbc.gauss_solver import (
     split_contact_forces,
 )
 from wbc.level_rows import LevelRows, collect_level
+from wbc.level_solve import frobenius as _norm
 from wbc.limits import ConstraintStatus, ContactForceBounds, LimitConfig
 from wbc.qp_solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack
@@ -581,7 +582,7 @@ class Scheduler:
             k += r.dim
         Jc = contact_jacobian(contact_rows, self.robot.nv)
         tau = res.u[6:] - Jc[:, 6:].T @ f
-        base = float(np.linalg.norm(res.u[:6] - Jc[:, :6].T @ f))
+        base = _norm(res.u[:6] - Jc[:, :6].T @ f)
         return dataclasses.replace(
             res,
             f=f,
@@ -592,13 +593,13 @@ class Scheduler:
         )
 
     def _agreement(self, g: GaussResult, q: QPResult) -> Agreement:
-        d = float(np.linalg.norm(q.qdd - g.qdd))
-        rel = d / max(float(np.linalg.norm(g.qdd)), QDD_FLOOR)
+        d = _norm(q.qdd - g.qdd)
+        rel = d / max(_norm(g.qdd), QDD_FLOOR)
         ineq = q.inequalities
         xg = np.concatenate([g.qdd, g.f]) if g.f.shape == q.f.shape else None
         viol = ineq.violations(xg, self.qp.active_tol) if xg is not None else []
-        tau_abs = float(np.linalg.norm(q.tau - g.tau))
-        f_abs = float(np.linalg.norm(q.f - g.f)) if g.f.shape == q.f.shape else float("nan")
+        tau_abs = _norm(q.tau - g.tau)
+        f_abs = _norm(q.f - g.f) if g.f.shape == q.f.shape else float("nan")
         reasons: list[str] = []
         if q.active:
             reasons.append(

@@ -264,18 +264,35 @@ class MinJerkPose:
         return self._sample_screw(s, sd, sdd)
 
     def _sample_pivot(self, s: float, sd: float, sdd: float) -> PoseSample:
+        # With k = θa (rotation vector) and r = R(s) r₀ (pivot → origin):
+        #   v = ṡ (Δ + k × r),  a = s̈ (Δ + k × r) + ṡ² k × (k × r),  ω = ṡ k,  ω̇ = s̈ k.
+        # The 3-vector algebra is done in floats: a numpy call per 3-vector costs more than
+        # the arithmetic.
         R = pin.exp3(s * self.rotation_vector)
-        r = R @ self._r0  # pivot → origin
-        p = self.pivot + s * self.delta + r
-        w = sd * self.rotation_vector
-        wd = sdd * self.rotation_vector
-        # pin.skew(x) @ y is x × y (numpy's cross costs ~15 µs on 3-vectors, skew ~1 µs).
-        W = pin.skew(w)
-        wr = W @ r
-        v = sd * self.delta + wr
-        a = sdd * self.delta + pin.skew(wd) @ r + W @ wr
-        pose = pin.SE3(R @ self.start.rotation, p)
-        return PoseSample(pose, np.concatenate([v, w]), np.concatenate([a, wd]))
+        rx, ry, rz = (R @ self._r0).tolist()
+        kx, ky, kz = self.rotation_vector.tolist()
+        dx, dy, dz = self.delta.tolist()
+        px, py, pz = self.pivot.tolist()
+        cx, cy, cz = ky * rz - kz * ry, kz * rx - kx * rz, kx * ry - ky * rx  # k × r
+        ccx, ccy, ccz = ky * cz - kz * cy, kz * cx - kx * cz, kx * cy - ky * cx  # k × (k × r)
+        ux, uy, uz = dx + cx, dy + cy, dz + cz
+        sd2 = sd * sd
+        pose = pin.SE3(
+            R @ self.start.rotation,
+            np.array([px + s * dx + rx, py + s * dy + ry, pz + s * dz + rz]),
+        )
+        twist = np.array([sd * ux, sd * uy, sd * uz, sd * kx, sd * ky, sd * kz])
+        acc = np.array(
+            [
+                sdd * ux + sd2 * ccx,
+                sdd * uy + sd2 * ccy,
+                sdd * uz + sd2 * ccz,
+                sdd * kx,
+                sdd * ky,
+                sdd * kz,
+            ]
+        )
+        return PoseSample(pose, twist, acc)
 
     def _sample_screw(self, s: float, sd: float, sdd: float) -> PoseSample:
         xi = self._xi
