@@ -183,3 +183,26 @@ def test_qr_and_svd_kernels_agree(talos):
     assert [d.rank for d in fast.levels] == [d.rank for d in ref.levels]
     for a, b in zip(fast.levels, ref.levels, strict=True):
         assert a.sigma_min == pytest.approx(b.sigma_min, rel=1e-8)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_tall_first_level_fast_path_equals_the_recursion(any_robot, seed):
+    """One weighted level with ≥ nv rows: solved on √W A directly, same result as the
+    null-space recursion in z-coordinates (the SVD kernel takes that path)."""
+    rng = np.random.default_rng(200 + seed)
+    robot = any_robot
+    q, v, _ = random_state(robot, rng)
+    robot.update(q, v)
+    stack = wbc.Stack([_random_tasks(robot, rng, with_posture=True)])
+    rows = stack.rows()
+    assert rows[0].A.shape[0] >= robot.nv
+    fast = wbc.GaussSolver().solve(robot, stack, rows)
+    ref = wbc.GaussSolver(method="svd").solve(robot, stack, rows)
+    assert fast.levels[0].null_space_dim == 0 and fast.levels[0].rank == robot.nv
+    assert rel_err(fast.qdd, ref.qdd) <= 1e-9
+    assert rel_err(fast.tau, ref.tau) <= 1e-8
+    assert fast.gauss_cost == pytest.approx(ref.gauss_cost, rel=1e-7, abs=1e-9)
+    assert fast.levels[0].residual_norm == pytest.approx(ref.levels[0].residual_norm, rel=1e-6)
+    assert fast.dynamics_residual <= 1e-8 * max(1.0, float(np.linalg.norm(robot.h)))
+    for name, r in fast.residuals.items():
+        np.testing.assert_allclose(r, ref.residuals[name], atol=1e-8)

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wbc.level_solve import solve_level_qr, solve_level_svd
+from wbc.level_solve import _tall_normal, solve_level_qr, solve_level_svd, solve_level_tall
 
 
 @settings(max_examples=60, deadline=None)
@@ -54,3 +54,43 @@ def test_damping_shrinks_the_solution():
     plain = solve_level_svd(B, e, 1e-12)
     damped = solve_level_svd(B, e, 1e-12, damping=0.5)
     assert np.linalg.norm(damped.w) < np.linalg.norm(plain.w)
+
+
+@settings(max_examples=40, deadline=None)
+@given(m=st.integers(1, 30), extra=st.integers(0, 30), seed=st.integers(0, 2**31 - 1))
+def test_tall_normal_equations_match_qr(m, extra, seed):
+    """A well-conditioned tall level: Cholesky of BᵀB gives the QR solution and residual."""
+    rng = np.random.default_rng(seed)
+    p = m
+    B = rng.normal(size=(m + extra, p)) + 3.0 * np.eye(m + extra, p)
+    e = rng.normal(size=m + extra)
+    fast = solve_level_tall(B, e, 1e-12)
+    exact = solve_level_tall(B, e, 1e-12, exact_sigma=True)  # the pivoted-QR kernel
+    np.testing.assert_allclose(fast.w, exact.w, rtol=1e-8, atol=1e-10)
+    assert fast.residual_norm == pytest.approx(np.linalg.norm(B @ exact.w - e), abs=1e-9)
+    s = np.linalg.svd(B, compute_uv=False)
+    # the pocon estimate of σ_min is within √p of the true value
+    assert s[-1] / np.sqrt(p) <= fast.sigma_min * (1 + 1e-9)
+    assert fast.sigma_min <= s[-1] * np.sqrt(p) * (1 + 1e-9)
+
+
+def test_ill_conditioned_tall_level_goes_to_qr():
+    """Past κ(BᵀB) = 1e8 the normal equations would lose digits: the QR kernel answers."""
+    rng = np.random.default_rng(3)
+    U, _ = np.linalg.qr(rng.normal(size=(12, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    B = U @ np.diag(np.logspace(0, -6, 6)) @ V.T  # κ(B) = 1e6, κ(BᵀB) = 1e12
+    x = rng.normal(size=6)
+    e = B @ x
+    assert _tall_normal(B, e, 1e-14) is None
+    sol = solve_level_tall(B, e, 1e-14)
+    np.testing.assert_allclose(sol.w, x, rtol=1e-8)
+    assert sol.sigma_min == pytest.approx(1e-6, rel=10.0)
+
+
+def test_rank_deficient_tall_level_is_left_to_the_general_kernel():
+    rng = np.random.default_rng(4)
+    B = rng.normal(size=(10, 3)) @ rng.normal(size=(3, 5))
+    assert solve_level_tall(B, rng.normal(size=10), 1e-9 * np.linalg.norm(B)) is None
+    sol = solve_level_qr(B, rng.normal(size=10), 1e-9 * np.linalg.norm(B))
+    assert sol.rank == 3

@@ -128,20 +128,35 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
     return LevelSolution(w, Q[:, r:], r, sigma_min, sigma_all, int(k - r))
 
 
+#: Largest condition number of BᵀB (LAPACK ``pocon`` estimate) for which a tall level is solved
+#: through the normal equations; the solution's relative error is then about κ(BᵀB)·ε ≤ 1e-8.
+NORMAL_EQUATIONS_MAX_COND = 1e8
+
+
 def solve_level_tall(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool = False):
-    """Overdetermined level of full column rank: B P = Q R, w = P R⁻¹ (Qᵀe)[:p], no null space.
+    """Overdetermined level of full column rank: the unique least-squares solution, no null space.
+
+    Well-conditioned levels (κ(BᵀB) ≤ :data:`NORMAL_EQUATIONS_MAX_COND`, estimated by LAPACK
+    ``pocon``) are solved through the normal equations BᵀB w = Bᵀe (Cholesky; half the cost of
+    a QR at the sizes of a control tick); the others, and every call with ``exact_sigma``, by
+    pivoted QR: B P = Q R, w = P R⁻¹ (Qᵀe)[:p].
 
     Args:
         B: Level rows (m×p, m ≥ p); not modified.
         e: Right-hand side (m,).
-        tol: The level is rank deficient when the last pivoted-QR diagonal entry is ≤ tol.
-        exact_sigma: Report the exact smallest singular value (one more LAPACK call).
+        tol: The level is rank deficient when its smallest singular value (the last pivoted-QR
+            diagonal entry, or √λ_min(BᵀB) estimated) is ≤ tol.
+        exact_sigma: Report the exact smallest singular value (QR, one more LAPACK call).
 
     Returns:
-        The solution (with ``residual_norm`` = ‖(Qᵀe)[p:]‖), or None when B is column-rank
+        The solution (with ``residual_norm`` = ‖B w − e‖), or None when B is column-rank
         deficient (the general kernel then handles it).
     """
     m, p = B.shape
+    if not exact_sigma:
+        sol = _tall_normal(B, e, tol)
+        if sol is not None:
+            return sol
     qr, jpvt, tau, _, info = lapack.dgeqp3(B)  # the wrapper works on a Fortran copy
     if info != 0:
         raise FloatingPointError(f"pivoted QR failed (geqp3 info {info})")
@@ -161,4 +176,30 @@ def solve_level_tall(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool
     rest = qte[p:, 0]
     return LevelSolution(
         w, np.zeros((p, 0)), p, sigma_min, sigma_min, 0, math.sqrt(float(rest @ rest))
+    )
+
+
+def _tall_normal(B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution | None:
+    """Normal-equation solve of a tall level; None when BᵀB is not safely positive definite.
+
+    σ_min(B) is reported as √(rcond · ‖BᵀB‖₁), the ``pocon`` estimate of √λ_min (within a
+    factor √p of the true value).
+    """
+    G = B.T @ B
+    anorm = float(np.abs(G).sum(axis=0).max())
+    c, info = lapack.dpotrf(G, lower=0, clean=0)
+    if info != 0 or not anorm > 0.0:
+        return None
+    rcond, info = lapack.dpocon(c, anorm)  # upper factor (the default)
+    if info != 0 or not rcond * NORMAL_EQUATIONS_MAX_COND >= 1.0:
+        return None
+    sigma_min = math.sqrt(rcond * anorm)
+    if sigma_min <= tol:
+        return None
+    w, info = lapack.dpotrs(c, B.T @ e, lower=0)
+    if info != 0:
+        return None
+    r = B @ w - e
+    return LevelSolution(
+        w, np.zeros((B.shape[1], 0)), B.shape[1], sigma_min, sigma_min, 0, math.sqrt(float(r @ r))
     )
