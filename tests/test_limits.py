@@ -336,3 +336,28 @@ def test_joint_limit_rows_named(talos):
     assert ineq.names[-1] == f"joint_limit[{talos.joint_names[-1]}]"
     assert ineq.units[-1] == "rad/s²"
     assert np.all(ineq.lower <= ineq.upper)
+
+
+@pytest.mark.parametrize("kind", ["6d", "point"])
+def test_row_blocks_match_the_dense_rows(talos, kind):
+    """C x block by block, the dense C and the row norms agree; one tick's rows keep their
+    values after the robot moves on."""
+    from fdcheck import random_state
+
+    rng = np.random.default_rng(7)
+    q, v, _ = random_state(talos, rng)
+    talos.update(q, v)
+    stack, rows = _contacts(talos, kind)
+    Jc = contact_jacobian(rows, talos.nv)
+    config = LimitConfig(torque=True, friction=True, joint_limits=True)
+    ineq = LimitBuilder(config).build(talos, contact_infos(stack, rows), Jc)
+    x = rng.normal(size=talos.nv + Jc.shape[0])
+    lazy = ineq.times(x)
+    norms = ineq.row_norm.copy()
+    q2, v2, _ = random_state(talos, rng)
+    talos.update(q2, v2)
+    C = ineq.C  # formed only now, from the rows of the first state
+    np.testing.assert_allclose(lazy, C @ x, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(norms, np.linalg.norm(C, axis=1), rtol=1e-12)
+    np.testing.assert_allclose(ineq.times(x), lazy, rtol=1e-12, atol=1e-9)
+    assert any(n.startswith("joint_limit") for n in ineq.names)

@@ -24,6 +24,7 @@ Cases:
 
 from __future__ import annotations
 
+import math
 import platform
 import time
 from collections.abc import Callable
@@ -81,27 +82,34 @@ def _standing_hands(robot_name: str, ects: bool = False, extra_tasks: int = 0) -
             )
         ]
         a0 = hands[0].absolute_reference.pose.copy()
+        R_a, p_a = a0.rotation.copy(), a0.translation.copy()
 
         def move(t: float) -> None:
-            w = 2.0 * np.pi * 0.5
-            pose = a0.copy()
-            pose.translation = a0.translation + [0.0, 0.0, 0.03 * np.sin(w * t)]
-            twist = np.array([0.0, 0.0, 0.03 * w * np.cos(w * t), 0.0, 0.0, 0.0])
-            acc = np.array([0.0, 0.0, -0.03 * w * w * np.sin(w * t), 0.0, 0.0, 0.0])
-            hands[0].set_absolute_reference(pose, twist, acc)
+            w = 2.0 * math.pi * 0.5
+            s, c = math.sin(w * t), math.cos(w * t)
+            p = p_a.copy()
+            p[2] += 0.03 * s
+            twist, acc = np.zeros(6), np.zeros(6)
+            twist[2] = 0.03 * w * c
+            acc[2] = -0.03 * w * w * s
+            hands[0].set_absolute_reference(pin.SE3(R_a, p), twist, acc)
     else:
         hands = [FrameTask(robot, s, kp=100.0) for s in ("l_hand", "r_hand")]
+        held = [
+            (task, starts[task.frame].rotation.copy(), starts[task.frame].translation.copy(), sign)
+            for task, sign in zip(hands, (1.0, -1.0), strict=True)
+        ]
 
         def move(t: float) -> None:
-            w = 2.0 * np.pi * 0.5
-            for task, sign in zip(hands, (1.0, -1.0), strict=True):
-                M0 = starts[task.frame]
-                pose = pin.SE3(
-                    M0.rotation, M0.translation + [0.0, 0.0, sign * 0.03 * np.sin(w * t)]
-                )
-                twist = np.array([0.0, 0.0, sign * 0.03 * w * np.cos(w * t), 0.0, 0.0, 0.0])
-                acc = np.array([0.0, 0.0, -sign * 0.03 * w * w * np.sin(w * t), 0.0, 0.0, 0.0])
-                task.set_reference(pose, twist, acc)
+            w = 2.0 * math.pi * 0.5
+            s, c = math.sin(w * t), math.cos(w * t)
+            for task, R0, p0, sign in held:
+                p = p0.copy()
+                p[2] += sign * 0.03 * s
+                twist, acc = np.zeros(6), np.zeros(6)
+                twist[2] = sign * 0.03 * w * c
+                acc[2] = -sign * 0.03 * w * w * s
+                task.set_reference(pin.SE3(R0, p), twist, acc)
 
     for f in feet:
         f.set_weight(1e3)

@@ -38,8 +38,9 @@ Formulation choices:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -371,35 +372,155 @@ class ConstraintStatus:
 
 
 @dataclass(frozen=True)
+class RowBlocks:
+    """The structure of the rows of one tick, kept instead of the dense matrix C.
+
+    Attributes:
+        n: Number of variables nv + nc.
+        nv: Number of joint-space velocities.
+        n_rows: Number of rows m.
+        torque: (M_a (na×nv), (J_cᵀ)_a (na×nc)) of the torque rows 0..na−1, or None.
+        normals: (row, first force column, unit normal (3,)) per normal-force row.
+        cones: (first row, first force column, G_f Rᵀ (r×3), G_τ Rᵀ (r×3) or None) per cone.
+        joints: (first row, q̈ indices) of the joint-limit rows, or None.
+    """
+
+    n: int
+    nv: int
+    n_rows: int
+    torque: tuple[np.ndarray, np.ndarray] | None
+    normals: tuple[tuple[int, int, np.ndarray], ...]
+    cones: tuple[tuple[int, int, np.ndarray, np.ndarray | None], ...]
+    joints: tuple[int, np.ndarray] | None
+
+    def times(self, x: np.ndarray) -> np.ndarray:
+        """C x (m,) block by block, without forming C."""
+        nv = self.nv
+        qdd, f = x[:nv], x[nv:]
+        cx = np.empty(self.n_rows)
+        if self.torque is not None:
+            Ma, JaT = self.torque
+            cx[: Ma.shape[0]] = Ma @ qdd - JaT @ f
+        for row, col, normal in self.normals:
+            cx[row] = float(normal @ f[col : col + 3])
+        for row, col, Gf, Gt in self.cones:
+            r = Gf.shape[0]
+            v = Gf @ f[col : col + 3]
+            if Gt is not None:
+                v += Gt @ f[col + 3 : col + 6]
+            cx[row : row + r] = v
+        if self.joints is not None:
+            row, idx = self.joints
+            cx[row:] = qdd[idx]
+        return cx
+
+    def dense(self) -> np.ndarray:
+        """C (m×n)."""
+        nv = self.nv
+        C = np.zeros((self.n_rows, self.n))
+        if self.torque is not None:
+            Ma, JaT = self.torque
+            k = Ma.shape[0]
+            C[:k, :nv] = Ma
+            C[:k, nv:] = -JaT
+        for row, col, normal in self.normals:
+            C[row, nv + col : nv + col + 3] = normal
+        for row, col, Gf, Gt in self.cones:
+            r = Gf.shape[0]
+            C[row : row + r, nv + col : nv + col + 3] = Gf
+            if Gt is not None:
+                C[row : row + r, nv + col + 3 : nv + col + 6] = Gt
+        if self.joints is not None:
+            row, idx = self.joints
+            C[np.arange(row, self.n_rows), idx] = 1.0
+        return C
+
+    def row_norms(self) -> np.ndarray:
+        """‖C[i]‖ (m,) from the blocks (a rotation keeps a cone row's norm)."""
+        out = np.ones(self.n_rows)
+        if self.torque is not None:
+            Ma, JaT = self.torque
+            out[: Ma.shape[0]] = np.sqrt(
+                np.einsum("ij,ij->i", Ma, Ma) + np.einsum("ij,ij->i", JaT, JaT)
+            )
+        for row, _, normal in self.normals:
+            out[row] = math.sqrt(float(normal @ normal))
+        for row, _, Gf, Gt in self.cones:
+            sq = np.einsum("ij,ij->i", Gf, Gf)
+            if Gt is not None:
+                sq = sq + np.einsum("ij,ij->i", Gt, Gt)
+            out[row : row + Gf.shape[0]] = np.sqrt(sq)
+        return out
+
+
 class Inequalities:
     """All inequality rows of one tick: ``lower ≤ C x ≤ upper`` on x = (q̈, f).
 
+    Built from :class:`RowBlocks` (what :class:`LimitBuilder` gives: C x is then evaluated block
+    by block and C is formed only when asked for) or from a dense C.
+
     Attributes:
-        C: Rows (m×n), n = nv + nc.
+        C: Rows (m×n), n = nv + nc (formed on first use).
         lower: Lower bounds (m,), −∞ where none.
         upper: Upper bounds (m,), +∞ where none.
         offset: Physical value of row i is ``C[i] @ x + offset[i]``.
         names: Row names (m).
         units: Row units (m).
-        row_norm: ‖C[i]‖ (m,), the scale of the activity tolerance.
+        row_norm: ‖C[i]‖ (m,), the scale of the activity tolerance (formed on first use).
     """
 
-    C: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    offset: np.ndarray
-    names: tuple[str, ...]
-    units: tuple[str, ...]
-    row_norm: np.ndarray = field(repr=False)
+    def __init__(
+        self,
+        C: np.ndarray | None = None,
+        lower: np.ndarray | None = None,
+        upper: np.ndarray | None = None,
+        offset: np.ndarray | None = None,
+        names: tuple[str, ...] = (),
+        units: tuple[str, ...] = (),
+        row_norm: np.ndarray | None = None,
+        *,
+        blocks: RowBlocks | None = None,
+    ):
+        if C is None and blocks is None:
+            raise InvalidParameterError("Inequalities needs C or its row blocks")
+        self._C = C
+        self._blocks = blocks
+        self._row_norm = row_norm
+        self.lower, self.upper, self.offset = lower, upper, offset
+        self.names, self.units = tuple(names), tuple(units)
+
+    def __repr__(self) -> str:
+        return f"Inequalities({self.n_rows} rows)"
+
+    @property
+    def C(self) -> np.ndarray:
+        if self._C is None:
+            self._C = self._blocks.dense()
+        return self._C
+
+    @property
+    def row_norm(self) -> np.ndarray:
+        if self._row_norm is None:
+            if self._blocks is not None:
+                self._row_norm = self._blocks.row_norms()
+            else:
+                self._row_norm = np.sqrt(np.einsum("ij,ij->i", self.C, self.C))
+        return self._row_norm
 
     @property
     def n_rows(self) -> int:
         """Number of rows m."""
-        return self.C.shape[0]
+        return self.lower.shape[0]
+
+    def times(self, x: np.ndarray) -> np.ndarray:
+        """C x (m,), block by block when C has not been formed."""
+        if self._C is None and self._blocks is not None:
+            return self._blocks.times(x)
+        return self._C @ x
 
     def margins(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(C x − lower, upper − C x), positive inside."""
-        cx = self.C @ x
+        cx = self.times(x)
         return cx - self.lower, self.upper - cx
 
     def max_violation(self, x: np.ndarray) -> float:
@@ -412,8 +533,9 @@ class Inequalities:
     def _statuses(self, x: np.ndarray, thresholds: np.ndarray) -> list[ConstraintStatus]:
         if not self.n_rows:
             return []
-        lo, hi = self.margins(x)
-        value = self.C @ x + self.offset
+        cx = self.times(x)
+        lo, hi = cx - self.lower, self.upper - cx
+        value = cx + self.offset
         out = []
         for side, marg, bound in (("lower", lo, self.lower), ("upper", hi, self.upper)):
             for i in np.flatnonzero(marg <= thresholds):
@@ -554,22 +676,23 @@ class LimitBuilder:
             self._key = key
         lay = self._layout
         m = lay.n_rows
-        C = np.zeros((m, n))
         lower = np.full(m, -np.inf)
         upper = np.full(m, np.inf)
         offset = np.zeros(m)
         k = lay.n_torque
+        torque = None
         if k:
-            C[:k, :nv] = robot.M[6:]
-            C[:k, nv:] = -Jc[:, 6:].T
-            offset[:k] = robot.h[6:]
-            lower[:k] = robot.tau_min - robot.h[6:]
-            upper[:k] = robot.tau_max - robot.h[6:]
+            h_a = robot.h[6:]
+            torque = (robot.M[6:], Jc[:, 6:].T)
+            offset[:k] = h_a
+            lower[:k] = robot.tau_min - h_a
+            upper[:k] = robot.tau_max - h_a
         rotations = {}
+        normals = []
         for c, row in lay.normals:
             R = robot.frame_placement(c.frame_index).rotation
             rotations[c.name] = R
-            C[row, nv + c.offset : nv + c.offset + 3] = R[:, 2]
+            normals.append((row, c.offset, R[:, 2].copy()))
             b = bounds.get(c.name)
             if b is not None and b.f_min is not None:
                 lower[row] = b.f_min
@@ -577,27 +700,27 @@ class LimitBuilder:
                 lower[row] = cfg.f_min
             if b is not None:
                 upper[row] = b.f_max
+        cones = []
         for c, G, row in lay.cones:
             R = rotations[c.name]
-            j = nv + c.offset
             r = G.shape[0]
-            C[row : row + r, j : j + 3] = G[:, :3] @ R.T
-            if c.kind == "6d":
-                C[row : row + r, j + 3 : j + 6] = G[:, 3:] @ R.T
+            Gt = G[:, 3:] @ R.T if c.kind == "6d" else None
+            cones.append((row, c.offset, G[:, :3] @ R.T, Gt))
             upper[row : row + r] = 0.0
+        joints = None
         if cfg.joint_limits and jidx:
             s = m - len(jidx)
-            C[np.arange(s, m), 6 + np.asarray(jidx)] = 1.0
+            joints = (s, 6 + np.asarray(jidx))
             lower[s:] = jlo
             upper[s:] = jhi
+        blocks = RowBlocks(n, nv, m, torque, tuple(normals), tuple(cones), joints)
         return Inequalities(
-            C=C,
             lower=lower,
             upper=upper,
             offset=offset,
             names=lay.names,
             units=lay.units,
-            row_norm=np.sqrt(np.einsum("ij,ij->i", C, C)),
+            blocks=blocks,
         )
 
 

@@ -237,7 +237,7 @@ class _Cascade:
 
     x: np.ndarray
     Z: np.ndarray
-    Cn: np.ndarray
+    Cn: np.ndarray | None  # None when the unconstrained cascade answered
     ln: np.ndarray
     un: np.ndarray
     feasible: bool
@@ -392,7 +392,7 @@ class QPSolver:
             if fast is not None:
                 x, stages, timings, cx = fast
                 cas = _Cascade(
-                    x=x, Z=np.zeros((n, 0)), Cn=ineq.C, ln=ineq.lower, un=ineq.upper, feasible=True
+                    x=x, Z=np.zeros((n, 0)), Cn=None, ln=ineq.lower, un=ineq.upper, feasible=True
                 )
                 cas.stages = stages
                 cas.timings["build"] = t_fast - t_start
@@ -477,7 +477,7 @@ class QPSolver:
         x = fast[0]
         if not np.all(np.isfinite(x)):
             return None
-        cx = ineq.C @ x
+        cx = ineq.times(x)
         if n_in and bool((cx < ineq.lower).any() or (cx > ineq.upper).any()):
             return None
         return x, fast[1], fast[2], cx
@@ -1188,7 +1188,7 @@ class QPSolver:
         max_violation, active = 0.0, []
         if ineq.n_rows:
             if cx is None:
-                cx = ineq.C @ x
+                cx = ineq.times(x)
             m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
             max_violation = float(max(0.0, -m_lo.min(), -m_hi.min()))
             thr = self.active_tol * ineq.row_norm
