@@ -381,7 +381,8 @@ class RowBlocks:
         n_rows: Number of rows m.
         torque: (M_a (na×nv), (J_cᵀ)_a (na×nc)) of the torque rows 0..na−1, or None.
         normals: (row, first force column, unit normal (3,)) per normal-force row.
-        cones: (first row, first force column, G_f Rᵀ (r×3), G_τ Rᵀ (r×3) or None) per cone.
+        cones: (first row, first force column, G_f Rᵀ (r×3), G_τ Rᵀ (r×3) or None, row norms
+            (r,)) per cone.
         joints: (first row, q̈ indices) of the joint-limit rows, or None.
     """
 
@@ -390,7 +391,7 @@ class RowBlocks:
     n_rows: int
     torque: tuple[np.ndarray, np.ndarray] | None
     normals: tuple[tuple[int, int, np.ndarray], ...]
-    cones: tuple[tuple[int, int, np.ndarray, np.ndarray | None], ...]
+    cones: tuple[tuple[int, int, np.ndarray, np.ndarray | None, np.ndarray], ...]
     joints: tuple[int, np.ndarray] | None
 
     def times(self, x: np.ndarray) -> np.ndarray:
@@ -403,7 +404,7 @@ class RowBlocks:
             cx[: Ma.shape[0]] = Ma @ qdd - JaT @ f
         for row, col, normal in self.normals:
             cx[row] = float(normal @ f[col : col + 3])
-        for row, col, Gf, Gt in self.cones:
+        for row, col, Gf, Gt, _ in self.cones:
             r = Gf.shape[0]
             v = Gf @ f[col : col + 3]
             if Gt is not None:
@@ -425,7 +426,7 @@ class RowBlocks:
             C[:k, nv:] = -JaT
         for row, col, normal in self.normals:
             C[row, nv + col : nv + col + 3] = normal
-        for row, col, Gf, Gt in self.cones:
+        for row, col, Gf, Gt, _ in self.cones:
             r = Gf.shape[0]
             C[row : row + r, nv + col : nv + col + 3] = Gf
             if Gt is not None:
@@ -440,16 +441,11 @@ class RowBlocks:
         out = np.ones(self.n_rows)
         if self.torque is not None:
             Ma, JaT = self.torque
-            out[: Ma.shape[0]] = np.sqrt(
-                np.einsum("ij,ij->i", Ma, Ma) + np.einsum("ij,ij->i", JaT, JaT)
-            )
+            out[: Ma.shape[0]] = np.sqrt((Ma * Ma).sum(axis=1) + (JaT * JaT).sum(axis=1))
         for row, _, normal in self.normals:
             out[row] = math.sqrt(float(normal @ normal))
-        for row, _, Gf, Gt in self.cones:
-            sq = np.einsum("ij,ij->i", Gf, Gf)
-            if Gt is not None:
-                sq = sq + np.einsum("ij,ij->i", Gt, Gt)
-            out[row : row + Gf.shape[0]] = np.sqrt(sq)
+        for row, _, _, _, norms in self.cones:
+            out[row : row + norms.shape[0]] = norms
         return out
 
 
@@ -575,6 +571,7 @@ class _Layout:
     n_torque: int
     joint_idx: list[int]
     n_rows: int
+    cone_norms: dict[str, np.ndarray]
 
 
 class LimitBuilder:
@@ -631,8 +628,16 @@ class LimitBuilder:
         if cfg.joint_limits:
             names += [f"joint_limit[{robot.joint_names[i]}]" for i in joint_idx]
             units += ["rad/s²"] * len(joint_idx)
+        cone_norms = {c.name: np.sqrt(np.einsum("ij,ij->i", G, G)) for c, G, _ in cones}
         return _Layout(
-            tuple(names), tuple(units), normals, cones, n_torque, list(joint_idx), len(names)
+            tuple(names),
+            tuple(units),
+            normals,
+            cones,
+            n_torque,
+            list(joint_idx),
+            len(names),
+            cone_norms,
         )
 
     def build(
@@ -705,7 +710,8 @@ class LimitBuilder:
             R = rotations[c.name]
             r = G.shape[0]
             Gt = G[:, 3:] @ R.T if c.kind == "6d" else None
-            cones.append((row, c.offset, G[:, :3] @ R.T, Gt))
+            # a rotation of the force keeps each row's norm: the local rows' norms serve
+            cones.append((row, c.offset, G[:, :3] @ R.T, Gt, lay.cone_norms[c.name]))
             upper[row : row + r] = 0.0
         joints = None
         if cfg.joint_limits and jidx:

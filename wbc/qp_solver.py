@@ -135,6 +135,8 @@ CONSTANT_ROW = 1e-12
 #: An elastic violation above this (unit-norm rows) means the limits are truly infeasible.
 ELASTIC_TOL = 1e-6
 
+_TINY = float(np.finfo(float).tiny)
+
 #: Room given to every (unit-norm) row in each stage (see ``_stage_bounds``).
 BOUND_SLACK = 2e-9
 
@@ -328,6 +330,24 @@ class QPSolver:
         self._x_prev: np.ndarray | None = None
         self._x_key: tuple | None = None
         self._duals: dict[str, np.ndarray] = {}
+        self._contacts_key: tuple | None = None
+        self._contacts: list[ContactInfo] = []
+
+    def _contacts_of(self, infos, stack: Stack, contact_rows) -> list[ContactInfo]:
+        """``infos(stack, contact_rows)``, reused while the contacts and specs are unchanged."""
+        # the specs themselves (not their ids) are kept in the key: an unchanged spec compares
+        # by identity, a replaced one by value
+        key = (
+            infos,
+            id(stack),
+            stack.version,
+            tuple((r.name, r.dim) for r in contact_rows),
+            tuple(getattr(t, "spec", None) for t in stack.contacts),
+        )
+        if key != self._contacts_key:
+            self._contacts = infos(stack, contact_rows)
+            self._contacts_key = key
+        return self._contacts
 
     def reset(self) -> None:
         """Forget the warm start (previous solution, duals, cached backend problems)."""
@@ -370,7 +390,7 @@ class QPSolver:
         bounds = dict(contact_bounds or {})
         needs_infos = self.limits.friction_on or bool(bounds)
         infos = contact_infos if needs_infos else _plain_infos_of
-        contacts = infos(stack, contact_rows)
+        contacts = self._contacts_of(infos, stack, contact_rows)
         unknown = set(bounds) - {c.name for c in contacts}
         if unknown:
             raise InvalidParameterError(
@@ -475,7 +495,7 @@ class QPSolver:
         except (FloatingPointError, np.linalg.LinAlgError, ValueError):
             return None
         x = fast[0]
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(float(x.sum())) and not np.all(np.isfinite(x)):
             return None
         cx = ineq.times(x)
         if n_in and bool((cx < ineq.lower).any() or (cx > ineq.upper).any()):
@@ -517,7 +537,7 @@ class QPSolver:
         extra = nc - 6
         stages: list[StageInfo] = []
         timings: dict[str, float] = {}
-        tiny = np.finfo(float).tiny
+        tiny = _TINY
         qdd = np.zeros(nv)
         N = None  # orthonormal basis of the remaining q̈ space (None: all of it)
         for k, level in enumerate(levels):

@@ -151,7 +151,7 @@ class Robot:
         self.q = self.q_standing.copy()
         self.v = np.zeros(self.nv)
         self._zero_v = np.zeros(self.nv)
-        self._lower = np.tril_indices(self.nv, -1)
+        self._lower = np.tri(self.nv, k=-1, dtype=bool)  # strict lower triangle
         self._cache = _TickCache()
         self._ticks = 0
         self.update(self.q_standing, self._zero_v)
@@ -433,7 +433,7 @@ class Robot:
         """Joint-space inertia matrix M(q) (nv×nv), symmetric (built on first use per tick)."""
         if self._cache.M is None:
             M = self.data.M.copy()
-            M[self._lower] = M.T[self._lower]  # pinocchio fills the upper triangle only
+            np.copyto(M, M.T, where=self._lower)  # pinocchio fills the upper triangle only
             self._cache.M = M
         return self._cache.M
 

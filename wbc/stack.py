@@ -26,6 +26,8 @@ class Stack:
             levels = [levels]
         self.levels: list[list[Task]] = [list(level) for level in levels]
         self._validate()
+        #: Incremented by every edit (:meth:`add`, :meth:`remove`), for caches keyed on layout.
+        self.version = 0
 
     def _validate(self) -> None:
         if not self.levels or not any(self.levels):
@@ -69,7 +71,7 @@ class Stack:
     @property
     def contacts(self) -> list[Task]:
         """The contact tasks of the stack, in order."""
-        return [t for t in self if t.is_contact]
+        return [t for level in self.levels for t in level if t.is_contact]
 
     def task(self, name: str) -> Task:
         """A task by name.
@@ -105,6 +107,7 @@ class Stack:
             if not self.levels[level]:
                 self.levels.pop(level)
             raise
+        self.version += 1
 
     def remove(self, task: Task | str) -> Task:
         """Remove a task (or task name); an emptied level is dropped. Returns the task."""
@@ -115,6 +118,7 @@ class Stack:
         self.levels[k] = [x for x in self.levels[k] if x is not t]
         if not self.levels[k]:
             self.levels.pop(k)
+        self.version += 1
         return t
 
     def flattened(self) -> Stack:
