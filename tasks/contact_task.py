@@ -94,10 +94,16 @@ class ContactTask(Task):
         return self.kp * self.error() - self.kd * self.velocity()
 
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
-        robot, fid, n = self.robot, self.frame_index, self.full_dim
-        A[:] = robot.frame_jacobian(fid)[:n]
-        b[:] = (
-            self.kp * self.error()
-            - self.kd * robot.frame_velocity(fid)[:n]
-            - robot.frame_drift(fid)[:n]
-        )
+        J, twist, drift = self.robot.frame_terms(self.frame_index)
+        M = self.robot.data.oMf[self.frame_index]
+        ref = self.reference_pose
+        n = self.full_dim
+        e = np.empty(n)
+        e[:3] = ref.translation - M.translation
+        if n == 6:
+            e[3:] = pin.log3(ref.rotation @ M.rotation.T)
+        rhs = self.kp * e
+        rhs -= self.kd * twist[:n]
+        rhs -= drift[:n]
+        A[:] = J[:n]
+        b[:] = rhs

@@ -635,9 +635,8 @@ class ECTSTask(Task):
         a, b, s = mode.alpha, mode.beta, 1.0 - mode.alpha
         M1, M2 = robot.frame_placement(i1), robot.frame_placement(i2)
         R1, R2 = M1.rotation, M2.rotation
-        J1, J2 = robot.frame_jacobian(i1), robot.frame_jacobian(i2)
-        v1, v2 = robot.frame_velocity(i1), robot.frame_velocity(i2)
-        d1, d2 = robot.frame_drift(i1), robot.frame_drift(i2)
+        J1, v1, d1 = robot.frame_terms(i1)
+        J2, v2, d2 = robot.frame_terms(i2)
 
         J = np.empty((12, J1.shape[1]))
         J[:6] = a * J1 + s * J2

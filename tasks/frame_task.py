@@ -117,16 +117,20 @@ class FrameTask(Task):
         )
 
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
-        robot, fid = self.robot, self.frame_index
-        rhs = (
-            self.reference_acceleration
-            + self.kd * (self.reference_twist - robot.frame_velocity(fid))
-            + self.kp * self.error()
-            - robot.frame_drift(fid)
-        )
+        J, twist, drift = self.robot.frame_terms(self.frame_index)
+        M = self.robot.data.oMf[self.frame_index]
+        ref = self.reference_pose
+        e = np.empty(6)
+        e[:3] = ref.translation - M.translation
+        e[3:] = pin.log3(ref.rotation @ M.rotation.T)
+        rhs = self.reference_twist - twist
+        rhs *= self.kd
+        rhs += self.reference_acceleration
+        rhs += self.kp * e
+        rhs -= drift
         if self._masked:
-            A[:] = robot.frame_jacobian(fid)[self._mask]
+            A[:] = J[self._mask]
             b[:] = rhs[self._mask]
         else:
-            A[:] = robot.frame_jacobian(fid)
+            A[:] = J
             b[:] = rhs

@@ -281,7 +281,12 @@ class GaussSolver:
             levels=diags,
             gauss_cost=gauss_cost,
             split_residual=split.residual,
-            dynamics_residual=dynamics_residual(robot, qdd, tau, Jc, split.f),
+            # On the tall path u is M q̈ + h itself (symv), so with τ = u_a − (J_cᵀ)_a f the
+            # dynamics residual is the split's, [u_b − (J_cᵀ)_b f; 0]; the recursion builds u as
+            # L z, and the identity is checked independently.
+            dynamics_residual=split.residual
+            if fast is not None
+            else dynamics_residual(robot, qdd, tau, Jc, split.f),
         )
 
     def _tall_first_level(self, robot, blocks):

@@ -182,11 +182,14 @@ def solve_level_tall(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool
 def _tall_normal(B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution | None:
     """Normal-equation solve of a tall level; None when BᵀB is not safely positive definite.
 
-    σ_min(B) is reported as √(rcond · ‖BᵀB‖₁), the ``pocon`` estimate of √λ_min (within a
+    σ_min(B) is reported as √(1/‖G⁻¹‖₁) with ‖G⁻¹‖₁ the ``pocon`` estimate, G = BᵀB (within a
     factor √p of the true value).
     """
     G = B.T @ B
-    anorm = float(np.abs(G).sum(axis=0).max())
+    # trace(G) ≥ ‖G‖₂ ≥ ‖G‖₁/√p: a cheap upper bound of the norm pocon wants, which only makes
+    # the condition estimate more conservative; σ_min² ≈ rcond·anorm = 1/‖G⁻¹‖₁ does not depend
+    # on it.
+    anorm = float(G.trace())
     c, info = lapack.dpotrf(G, lower=0, clean=0)
     if info != 0 or not anorm > 0.0:
         return None

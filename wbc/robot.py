@@ -72,9 +72,7 @@ class ContactSpec:
 
 @dataclass
 class _TickCache:
-    jacobians: dict[int, np.ndarray] = field(default_factory=dict)
-    drifts: dict[int, np.ndarray] = field(default_factory=dict)
-    velocities: dict[int, np.ndarray] = field(default_factory=dict)
+    frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
     a_free: np.ndarray | None = None
     M: np.ndarray | None = None
     U: np.ndarray | None = None
@@ -361,9 +359,7 @@ class Robot:
         self.com_drift = data.acom[0].copy()
         self.q, self.v = q, v
         cache = self._cache
-        cache.jacobians.clear()
-        cache.drifts.clear()
-        cache.velocities.clear()
+        cache.frames.clear()
         cache.a_free = cache.M = cache.U = None
         self._ticks += 1
         return self
@@ -401,32 +397,35 @@ class Robot:
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
         return self.data.oMf[fid]
 
+    def frame_terms(self, frame: str | int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(J, twist, drift) of a frame, computed together once per tick.
+
+        J is ``J_local_world_aligned`` (6×nv), the twist [ṗ_world; ω_world] (6,) and the drift
+        J̇q̇ (6,) the classical acceleration [p̈_world; ω̇_world] at q̈ = 0.
+        """
+        fid = frame if type(frame) is int else self.frame_id(frame)
+        terms = self._cache.frames.get(fid)
+        if terms is None:
+            model, data = self.model, self.data
+            terms = (
+                pin.getFrameJacobian(model, data, fid, LWA),
+                pin.getFrameVelocity(model, data, fid, LWA).vector.copy(),
+                pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.copy(),
+            )
+            self._cache.frames[fid] = terms
+        return terms
+
     def frame_jacobian(self, frame: str | int) -> np.ndarray:
         """``J_local_world_aligned`` (6×nv): [origin velocity; angular velocity], world axes."""
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        J = self._cache.jacobians.get(fid)
-        if J is None:
-            J = pin.getFrameJacobian(self.model, self.data, fid, LWA)
-            self._cache.jacobians[fid] = J
-        return J
+        return self.frame_terms(frame)[0]
 
     def frame_velocity(self, frame: str | int) -> np.ndarray:
         """Frame twist (6,) [ṗ_world; ω_world] at the current state."""
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        x = self._cache.velocities.get(fid)
-        if x is None:
-            x = pin.getFrameVelocity(self.model, self.data, fid, LWA).vector.copy()
-            self._cache.velocities[fid] = x
-        return x
+        return self.frame_terms(frame)[1]
 
     def frame_drift(self, frame: str | int) -> np.ndarray:
         """Drift J̇q̇ (6,) of a frame: [p̈_world; ω̇_world] when q̈ = 0 (classical acceleration)."""
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        a = self._cache.drifts.get(fid)
-        if a is None:
-            a = pin.getFrameClassicalAcceleration(self.model, self.data, fid, LWA).vector.copy()
-            self._cache.drifts[fid] = a
-        return a
+        return self.frame_terms(frame)[2]
 
     @property
     def M(self) -> np.ndarray:

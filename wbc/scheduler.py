@@ -646,16 +646,12 @@ class Scheduler:
 def _finite_result(res) -> bool:
     """Whether a solver result's τ, q̈ and contact forces are all finite."""
     # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum of
-    # finite entries needs the entrywise check.
-    total = (
-        float(res.tau.sum())
-        + float(res.qdd.sum())
-        + sum(float(f.sum()) for f in res.forces.values())
-    )
-    if math.isfinite(total):
+    # finite entries needs the entrywise check. The forces are views of the stacked f.
+    if math.isfinite(float(res.tau.sum()) + float(res.qdd.sum()) + float(res.f.sum())):
         return True
     return bool(
         np.all(np.isfinite(res.tau))
         and np.all(np.isfinite(res.qdd))
+        and np.all(np.isfinite(res.f))
         and all(np.all(np.isfinite(f)) for f in res.forces.values())
     )
