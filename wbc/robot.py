@@ -1,10 +1,11 @@
 """Robot model and the per-tick state every task and solver reads.
 
-One :meth:`Robot.update` per control tick runs pinocchio once (``computeAllTerms`` for M, h, the
-joint Jacobians, the CoM and its Jacobian; one second-order forward-kinematics pass with q̈ = 0 for
-the drift accelerations J̇q̇; frame placements) and factors M = L Lᵀ. Frame Jacobians, velocities
-and drifts are extracted lazily and cached until the next update. Tasks never call pinocchio's
-dynamics algorithms themselves.
+One :meth:`Robot.update` per control tick runs pinocchio once: ``computeAllTerms`` for M, h, the
+joint Jacobians, the CoM and its Jacobian, whose forward pass also leaves the joint accelerations
+at q̈ = 0 (the drifts J̇q̇) from which the CoM drift is read; then the frame placements. The
+factorizations of M (pinocchio's sparse one for a = −M⁻¹h, LAPACK's dense L Lᵀ where a solver
+needs it), frame Jacobians, velocities and drifts are computed on first use and cached until the
+next update. Tasks never call pinocchio's dynamics algorithms themselves.
 
 Conventions (pinocchio's): q = [p_world (3), quaternion x, y, z, w (4), joints], v = [v_local (3),
 ω_local (3), joint rates]; frame quantities are ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
@@ -327,7 +328,7 @@ class Robot:
                 f"base quaternion q[3:7] = {quat.tolist()} has norm {norm:.6g}; "
                 f"it must be 1 within {QUATERNION_NORM_TOLERANCE}"
             )
-        if norm != 1.0:
+        if abs(norm - 1.0) > 1e-12:  # round-off of an integration is left as it is
             q = q.copy()
             q[3:7] /= norm
         return q, v
@@ -349,13 +350,14 @@ class Robot:
         q, v = self.check_state(q, v)
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
-        # Second-order kinematics with q̈ = 0: data.a holds the drift accelerations J̇q̇.
-        pin.centerOfMass(model, data, q, v, self._zero_v)
+        # computeAllTerms's forward pass leaves the joint accelerations at q̈ = 0 in data.a (the
+        # drifts J̇q̇ its RNEA needs): the CoM drift is read from them without another pass.
+        pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
         pin.updateFramePlacements(model, data)
         self.h = data.nle.copy()
         self.com = data.com[0].copy()
         self.Jcom = data.Jcom.copy()
-        self.com_velocity = self.Jcom @ v
+        self.com_velocity = data.vcom[0].copy()
         self.com_drift = data.acom[0].copy()
         self.q, self.v = q, v
         cache = self._cache
