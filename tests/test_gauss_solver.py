@@ -206,3 +206,43 @@ def test_tall_first_level_fast_path_equals_the_recursion(any_robot, seed):
     assert fast.dynamics_residual <= 1e-8 * max(1.0, float(np.linalg.norm(robot.h)))
     for name, r in fast.residuals.items():
         np.testing.assert_allclose(r, ref.residuals[name], atol=1e-8)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_stacked_leading_levels_equal_the_level_by_level_recursion(any_robot, seed):
+    """[contacts] > [CoM, hands] > [posture]: the first two levels fit in nv rows and are
+    solved as one block; same q̈, τ, ranks and residuals as level by level (exact_sigma=True
+    keeps every level separate)."""
+    rng = np.random.default_rng(300 + seed)
+    robot = any_robot
+    q, v, _ = random_state(robot, rng)
+    robot.update(q, v)
+    tasks = _random_tasks(robot, rng, with_posture=True)
+    stack = wbc.Stack([tasks[:2], tasks[2:5], tasks[5:]])
+    rows = stack.rows()
+    stacked = wbc.GaussSolver().solve(robot, stack, rows)
+    separate = wbc.GaussSolver(exact_sigma=True).solve(robot, stack, rows)
+    assert rel_err(stacked.qdd, separate.qdd) <= 1e-10
+    assert rel_err(stacked.tau, separate.tau) <= 1e-9
+    for a, b in zip(stacked.levels, separate.levels, strict=True):
+        assert (a.rows, a.rank, a.null_space_dim) == (b.rows, b.rank, b.null_space_dim)
+        assert a.residual_norm == pytest.approx(b.residual_norm, abs=1e-9)
+    assert stacked.levels[0].sigma_min == stacked.levels[1].sigma_min  # the block's
+
+
+def test_row_rank_deficient_leading_levels_go_one_by_one(talos):
+    """A second level that repeats the first: the stacked block is refused, the recursion
+    truncates the repeated rows as before, and stacking pauses for a while."""
+    q, v, _ = random_state(talos, np.random.default_rng(9))
+    talos.update(q, v)
+    lc = ContactTask(talos, "l_sole")
+    twin = FrameTask(talos, "l_sole", name="l_sole_again")
+    com = CoMTask(talos)
+    com.set_reference(talos.com + [0.02, -0.01, 0.0])
+    stack = wbc.Stack([[lc], [twin, com], [PostureTask(talos)]])
+    solver = wbc.GaussSolver()
+    res = solver.solve(talos, stack)
+    assert res.levels[1].truncated == 6 and res.levels[1].rank == 3
+    assert solver._stack_skip == wbc.gauss_solver.STACK_RETRY_TICKS
+    ref = wbc.GaussSolver(method="svd").solve(talos, stack)
+    assert rel_err(res.qdd, ref.qdd) <= 1e-9

@@ -7,7 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wbc.level_solve import _tall_normal, solve_level_qr, solve_level_svd, solve_level_tall
+from wbc.level_solve import (
+    _tall_normal,
+    solve_level_qr,
+    solve_level_svd,
+    solve_level_tall,
+    solve_levels_stacked,
+    stacked_prefix,
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -94,3 +101,37 @@ def test_rank_deficient_tall_level_is_left_to_the_general_kernel():
     assert solve_level_tall(B, rng.normal(size=10), 1e-9 * np.linalg.norm(B)) is None
     sol = solve_level_qr(B, rng.normal(size=10), 1e-9 * np.linalg.norm(B))
     assert sol.rank == 3
+
+
+def test_stacked_prefix_counts_levels_that_fit():
+    assert stacked_prefix([12, 15, 32], 38) == 2
+    assert stacked_prefix([12, 18, 25], 31) == 2
+    assert stacked_prefix([6, 6, 6], 38) == 3
+    assert stacked_prefix([40, 2], 38) == 0  # the first level alone is already too tall
+    assert stacked_prefix([12], 38) == 0  # one level: nothing to stack
+    assert stacked_prefix([12, 0, 3], 38) == 0  # an empty level stops the block
+
+
+@settings(max_examples=40, deadline=None)
+@given(m1=st.integers(1, 8), m2=st.integers(1, 8), p=st.integers(17, 24), seed=st.integers(0, 99))
+def test_stacked_levels_equal_the_cascade(m1, m2, p, seed):
+    """Two levels of full row rank together: the cascade's point and null space."""
+    rng = np.random.default_rng(seed)
+    B1, B2 = rng.normal(size=(m1, p)), rng.normal(size=(m2, p))
+    e1, e2 = rng.normal(size=m1), rng.normal(size=m2)
+    one = solve_level_qr(B1, e1, 1e-12)
+    two = solve_level_qr(B2 @ one.null_basis, e2 - B2 @ one.w, 1e-12)
+    w = one.w + one.null_basis @ two.w
+    N = one.null_basis @ two.null_basis
+    both = solve_levels_stacked(np.vstack([B1, B2]), np.concatenate([e1, e2]), 1e-12)
+    np.testing.assert_allclose(both.w, w, rtol=1e-9, atol=1e-10)
+    P = both.null_basis @ both.null_basis.T  # same null space: same projector
+    np.testing.assert_allclose(P, N @ N.T, atol=1e-10)
+
+
+def test_row_rank_deficient_stack_is_refused():
+    rng = np.random.default_rng(5)
+    B1 = rng.normal(size=(4, 10))
+    B2 = np.vstack([B1[:2], rng.normal(size=(1, 10))])  # repeats two rows of the level above
+    B = np.vstack([B1, B2])
+    assert solve_levels_stacked(B, rng.normal(size=7), 1e-9 * np.linalg.norm(B)) is None

@@ -509,3 +509,26 @@ def test_result_is_typed_and_named(talos):
         assert a.side in ("lower", "upper") and a.margin <= 1e-6 * 10
     d = dataclasses.asdict(res.stages[0])
     assert {"status", "iterations", "retries", "seconds", "fixed"} <= set(d)
+
+
+def test_hqp_stacks_leading_levels_when_nothing_binds(talos):
+    """[contacts] > [CoM, hands] > [posture] at rest: the unconstrained cascade solves the two
+    upper levels as one block; each stage still reports its own dimension, rank and residual,
+    and q̈ is the prioritized closed form's."""
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+    feet = [ContactTask(talos, s) for s in ("l_sole", "r_sole")]
+    com = CoMTask(talos)
+    com.set_reference(talos.com + [0.01, 0.0, -0.01])
+    hands = [FrameTask(talos, s) for s in ("l_hand", "r_hand")]
+    stack = Stack([feet, [com, *hands], [PostureTask(talos)]])
+    rows = stack.rows()
+    res = HQPSolver(LimitConfig(torque=True)).solve(talos, stack, rows)
+    closed = GaussSolver(prioritized=True).solve(talos, stack, rows)
+    assert [s.status for s in res.stages[:3]] == ["unconstrained"] * 3
+    extra = 12 - 6
+    assert [(s.name, s.n, s.rank) for s in res.stages[:2]] == [
+        ("level 0", talos.nv + extra, 12),
+        ("level 1", talos.nv - 12 + extra, 15),
+    ]
+    assert res.stages[0].objective <= 1e-9 and res.stages[1].objective <= 1e-9
+    np.testing.assert_allclose(res.qdd, closed.qdd, rtol=1e-9, atol=1e-9)

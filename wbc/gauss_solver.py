@@ -32,7 +32,14 @@ from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
 from wbc.level_rows import LevelRows, one_level
-from wbc.level_solve import LevelSolution, solve_level_qr, solve_level_svd, solve_level_tall
+from wbc.level_solve import (
+    LevelSolution,
+    solve_level_qr,
+    solve_level_svd,
+    solve_level_tall,
+    solve_levels_stacked,
+    stacked_prefix,
+)
 from wbc.level_solve import frobenius as _norm
 from wbc.stack import Stack
 from wbc.task import TaskRows
@@ -112,6 +119,9 @@ class GaussResult:
 
 
 _TINY = float(np.finfo(float).tiny)
+
+#: Solves without trying to stack leading levels after a stack was row-rank deficient.
+STACK_RETRY_TICKS = 50
 
 
 def stack_rows(rows: list[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
@@ -229,6 +239,7 @@ class GaussSolver:
             raise InvalidParameterError(f"method must be 'qr' or 'svd', got {method!r}")
         self.method = "svd" if self.damping > 0.0 else method
         self.exact_sigma = bool(exact_sigma)
+        self._stack_skip = 0
 
     def _level(self, B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution:
         if self.method == "svd":
@@ -347,7 +358,12 @@ class GaussSolver:
         Z: np.ndarray | None = None  # None stands for the identity
         diags: list[LevelDiagnostics] = []
         start = 0
+        first = self._stacked_levels(blocks, Ahat_all, r_all, nv)
+        if first is not None:
+            z, Z, diags, start = first
         for k, (A, _) in enumerate(blocks):
+            if k < len(diags):
+                continue
             m = A.shape[0]
             Ahat = Ahat_all[start : start + m]
             e = r_all[start : start + m] - Ahat @ z
@@ -377,3 +393,46 @@ class GaussSolver:
             )
         dz, _ = lapack.dtrtrs(L, z, lower=1, trans=1)
         return a + dz, L @ z, float(z @ z), diags
+
+    def _stacked_levels(self, blocks, Ahat_all, r_all, nv):
+        """Leading levels of full row rank together solved as one block (:func:`stacked_prefix`).
+
+        Only with the pivoted-QR kernel, no damping and estimated σ (``exact_sigma`` wants each
+        level's own). Each merged level reports its own rows, rank and residual; σ_min is the
+        block's. After a block turned out row-rank deficient, stacking is not tried for the next
+        ``STACK_RETRY_TICKS`` solves. Returns (z, Z, diagnostics, rows used) or None.
+        """
+        if self.method != "qr" or self.exact_sigma or self.damping > 0.0 or len(blocks) < 2:
+            return None
+        if self._stack_skip > 0:
+            self._stack_skip -= 1
+            return None
+        ms = [blk[0].shape[0] for blk in blocks]
+        K = stacked_prefix(ms, nv)
+        if not K:
+            return None
+        mK = sum(ms[:K])
+        B, e = Ahat_all[:mK], r_all[:mK]
+        sol = solve_levels_stacked(B, e, self.rcond * max(_norm(B), _TINY))
+        if sol is None:
+            self._stack_skip = STACK_RETRY_TICKS
+            return None
+        res = B @ sol.w - e
+        diags, start = [], 0
+        for k in range(K):
+            m = ms[k]
+            start += m
+            diags.append(
+                LevelDiagnostics(
+                    index=k,
+                    rows=m,
+                    rank=m,
+                    sigma_min=sol.sigma_min,
+                    sigma_min_all=sol.sigma_min_all,
+                    truncated=0,
+                    damping=0.0,
+                    residual_norm=_norm(res[start - m : start]),
+                    null_space_dim=nv - start,
+                )
+            )
+        return sol.w, sol.null_basis, diags, mK

@@ -206,3 +206,32 @@ def _tall_normal(B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution | No
     return LevelSolution(
         w, np.zeros((B.shape[1], 0)), B.shape[1], sigma_min, sigma_min, 0, math.sqrt(float(r @ r))
     )
+
+
+def stacked_prefix(rows_per_level: list[int], p: int) -> int:
+    """How many leading levels to try as one stacked block: the most, at least two, whose rows
+    together number at most p (0 when fewer than two fit).
+
+    Levels whose stacked rows have full row rank are each met exactly, so solving them as one
+    block gives the cascade's point and null space with one factorization instead of one per
+    level (the minimum-norm solution of the stack is the cascade's: each level's correction is
+    orthogonal to the null space of the levels below it, so the sum is orthogonal to the null
+    space of the whole stack).
+    """
+    total, k = 0, 0
+    for m in rows_per_level:
+        if m == 0 or total + m > p:
+            break
+        total += m
+        k += 1
+    return k if k >= 2 else 0
+
+
+def solve_levels_stacked(B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution | None:
+    """Leading levels stacked in B (m×p, m ≤ p) solved as one when B has full row rank.
+
+    Returns the minimum-norm solution and the orthonormal null-space basis (``solve_level_qr``),
+    or None when B is row-rank deficient under ``tol`` (the levels then go one by one).
+    """
+    sol = solve_level_qr(B, e, tol)
+    return sol if sol.rank == B.shape[0] else None

@@ -87,13 +87,14 @@ from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
 from wbc.gauss_solver import (
+    STACK_RETRY_TICKS,
     GaussSolver,
     contact_jacobian,
     stack_rows,
 )
 from wbc.level_rows import level_rows, one_level
 from wbc.level_solve import frobenius as _norm
-from wbc.level_solve import solve_level_qr
+from wbc.level_solve import solve_level_qr, solve_levels_stacked, stacked_prefix
 from wbc.limits import (
     ConstraintStatus,
     ContactForceBounds,
@@ -331,6 +332,7 @@ class QPSolver:
         self._x_key: tuple | None = None
         self._duals: dict[str, np.ndarray] = {}
         self._contacts_key: tuple | None = None
+        self._stack_skip = 0
         self._contacts: list[ContactInfo] = []
 
     def _contacts_of(self, infos, stack: Stack, contact_rows) -> list[ContactInfo]:
@@ -540,10 +542,19 @@ class QPSolver:
         tiny = _TINY
         qdd = np.zeros(nv)
         N = None  # orthonormal basis of the remaining q̈ space (None: all of it)
-        for k, level in enumerate(levels):
+        blocks = [stack_rows(level, nv) for level in levels]
+        done = 0
+        if self.prioritized and len(blocks) > 1:
+            first = self._stacked_levels(blocks, nv, n_in, extra)
+            if first is not None:
+                qdd, N, merged, merged_t = first
+                stages += merged
+                timings.update(merged_t)
+                done = len(merged)
+        for k in range(done, len(blocks)):
             t0 = time.perf_counter()
             name = "tasks" if not self.prioritized else f"level {k}"
-            A, b = stack_rows(level, nv)
+            A, b = blocks[k]
             p = nv if N is None else N.shape[1]
             rank, status = 0, "skipped"
             res = None
@@ -611,6 +622,51 @@ class QPSolver:
         )
         timings["forces"] = dt
         return x, stages, timings
+
+    def _stacked_levels(self, blocks, nv: int, n_in: int, extra: int):
+        """Leading levels of full row rank solved as one block (``level_solve.stacked_prefix``):
+        the cascade's point and null space with one factorization. Each level's stage reports
+        its own rows, rank, residual and remaining dimension. After a row-rank deficient block,
+        stacking is not tried for the next ``STACK_RETRY_TICKS`` solves. Returns
+        (q̈, null basis, stages, timings) or None.
+        """
+        if self._stack_skip > 0:
+            self._stack_skip -= 1
+            return None
+        t0 = time.perf_counter()
+        ms = [blk[0].shape[0] for blk in blocks]
+        K = stacked_prefix(ms, nv)
+        if not K:
+            return None
+        B = np.concatenate([blk[0] for blk in blocks[:K]])
+        e = np.concatenate([blk[1] for blk in blocks[:K]])
+        sol = solve_levels_stacked(B, e, self.rcond * max(_norm(B), _TINY))
+        if sol is None:
+            self._stack_skip = STACK_RETRY_TICKS
+            return None
+        qdd = sol.w
+        res = B @ qdd - e
+        dt = (time.perf_counter() - t0) / K
+        stages, timings, start = [], {}, 0
+        for k in range(K):
+            m = ms[k]
+            name = f"level {k}"
+            stages.append(
+                StageInfo(
+                    name,
+                    nv - start + extra,
+                    n_in,
+                    "unconstrained",
+                    0,
+                    0,
+                    dt,
+                    m,
+                    _norm(res[start : start + m]),
+                )
+            )
+            timings[name] = dt
+            start += m
+        return qdd, sol.null_basis, stages, timings
 
     def _unconstrained_full(
         self,
