@@ -328,7 +328,7 @@ class Robot:
                 f"base quaternion q[3:7] = {quat.tolist()} has norm {norm:.6g}; "
                 f"it must be 1 within {QUATERNION_NORM_TOLERANCE}"
             )
-        if abs(norm - 1.0) > 1e-12:  # round-off of an integration is left as it is
+        if norm != 1.0:
             q = q.copy()
             q[3:7] /= norm
         return q, v

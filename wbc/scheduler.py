@@ -597,7 +597,14 @@ class Scheduler:
         rel = d / max(_norm(g.qdd), QDD_FLOOR)
         ineq = q.inequalities
         xg = np.concatenate([g.qdd, g.f]) if g.f.shape == q.f.shape else None
-        viol = ineq.violations(xg, self.qp.active_tol) if xg is not None else []
+        viol = []
+        if xg is not None:
+            # With no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form
+            # point within tol of it keeps every margin ≥ 0 (|C_i Δx| ≤ ‖C_i‖‖Δx‖): it breaks
+            # no row, and the rows need not be evaluated again.
+            tol = self.qp.active_tol
+            if q.active or q.fallback or _norm(xg - q.x) > tol:
+                viol = ineq.violations(xg, tol)
         tau_abs = _norm(q.tau - g.tau)
         f_abs = _norm(q.f - g.f) if g.f.shape == q.f.shape else float("nan")
         reasons: list[str] = []
