@@ -75,6 +75,10 @@ def test_closed_loop_agreement_and_timings(talos):
     rels = [c.agreement.qdd_rel for c in cmds]
     assert max(rels) <= 1e-6
     assert {c.agreement.verdict for c in cmds} == {"agree"}
+    for c in cmds[::50]:  # the skipped limit check of the closed form says what the full one says
+        g, q = c.results["gauss"], c.results["qp"]
+        xg = np.concatenate([g.qdd, g.f])
+        assert c.agreement.gauss_violations == q.inequalities.violations(xg, sched.qp.active_tol)
     med = {k: float(np.median([c.timings[k] for c in cmds])) for k in cmds[0].timings}
     assert all(v > 0.0 for v in med.values())
     assert med["total"] < 0.05  # generous: a shared machine; the report quotes the medians
