@@ -73,9 +73,4 @@ class CoMTask(Task):
             + self.kp * (self.reference_position - robot.com)
             - robot.com_drift
         )
-        if self._masked:
-            A[:] = robot.Jcom[self._mask]
-            b[:] = rhs[self._mask]
-        else:
-            A[:] = robot.Jcom
-            b[:] = rhs
+        self._put_rows(A, b, robot.Jcom, rhs)

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
+from tasks.frame_task import pose_error
 from wbc.errors import check_positive
 from wbc.reference import as_se3
 from wbc.robot import ContactSpec
@@ -85,24 +85,15 @@ class ContactTask(Task):
 
     def error(self) -> np.ndarray:
         M = self.robot.frame_placement(self.frame_index)
-        e = np.empty(6)
-        e[:3] = self.reference_pose.translation - M.translation
-        e[3:] = pin.log3(self.reference_pose.rotation @ M.rotation.T)
-        return e[: self.full_dim]
+        return pose_error(M, self.reference_pose, self.full_dim)
 
     def desired_acceleration(self) -> np.ndarray:
         return self.kp * self.error() - self.kd * self.velocity()
 
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         J, twist, drift = self.robot.frame_terms(self.frame_index)
-        M = self.robot.data.oMf[self.frame_index]
-        ref = self.reference_pose
         n = self.full_dim
-        e = np.empty(n)
-        e[:3] = ref.translation - M.translation
-        if n == 6:
-            e[3:] = pin.log3(ref.rotation @ M.rotation.T)
-        rhs = self.kp * e
+        rhs = self.kp * pose_error(self.robot.data.oMf[self.frame_index], self.reference_pose, n)
         rhs -= self.kd * twist[:n]
         rhs -= drift[:n]
         A[:] = J[:n]

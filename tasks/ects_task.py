@@ -738,14 +738,7 @@ class ECTSTask(Task):
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         """The masked rows, computed from one evaluation of the state."""
         k = self._evaluate()
-        m = self._mask
-        rhs = self._desired(k, self.kp, self.kd) - k.drift
-        if self._masked:
-            A[:] = k.J[m]
-            b[:] = rhs[m]
-        else:
-            A[:] = k.J
-            b[:] = rhs
+        self._put_rows(A, b, k.J, self._desired(k, self.kp, self.kd) - k.drift)
 
     def __repr__(self) -> str:
         ramp = "" if self._ramp is None else f" -> {self._ramp.target.name}"

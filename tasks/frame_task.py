@@ -17,6 +17,16 @@ FRAME_MASKS = {
 }
 
 
+def pose_error(M: pin.SE3, ref: pin.SE3, dim: int = 6) -> np.ndarray:
+    """[p_ref − p; Log(R_ref Rᵀ)] of a frame at pose M (world axes; m, rad), the first ``dim``
+    rows (3: the position error only, no logarithm)."""
+    e = np.empty(dim)
+    e[:3] = ref.translation - M.translation
+    if dim == 6:
+        e[3:] = pin.log3(ref.rotation @ M.rotation.T)
+    return e
+
+
 class FrameTask(Task):
     """Track a reference pose, twist and acceleration of one frame.
 
@@ -102,12 +112,7 @@ class FrameTask(Task):
 
     def error(self) -> np.ndarray:
         """[p_d − p; Log(R_d Rᵀ)] (6,), world axes (m, rad)."""
-        M = self.robot.frame_placement(self.frame_index)
-        ref = self.reference_pose
-        e = np.empty(6)
-        e[:3] = ref.translation - M.translation
-        e[3:] = pin.log3(ref.rotation @ M.rotation.T)
-        return e
+        return pose_error(self.robot.frame_placement(self.frame_index), self.reference_pose)
 
     def desired_acceleration(self) -> np.ndarray:
         return (
@@ -118,19 +123,10 @@ class FrameTask(Task):
 
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         J, twist, drift = self.robot.frame_terms(self.frame_index)
-        M = self.robot.data.oMf[self.frame_index]
-        ref = self.reference_pose
-        e = np.empty(6)
-        e[:3] = ref.translation - M.translation
-        e[3:] = pin.log3(ref.rotation @ M.rotation.T)
+        e = pose_error(self.robot.data.oMf[self.frame_index], self.reference_pose)
         rhs = self.reference_twist - twist
         rhs *= self.kd
         rhs += self.reference_acceleration
         rhs += self.kp * e
         rhs -= drift
-        if self._masked:
-            A[:] = J[self._mask]
-            b[:] = rhs[self._mask]
-        else:
-            A[:] = J
-            b[:] = rhs
+        self._put_rows(A, b, J, rhs)

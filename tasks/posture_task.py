@@ -69,9 +69,4 @@ class PostureTask(Task):
 
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         rhs = self.desired_acceleration()  # the drift is zero
-        if self._masked:
-            A[:] = self._J[self._mask]
-            b[:] = rhs[self._mask]
-        else:
-            A[:] = self._J
-            b[:] = rhs
+        self._put_rows(A, b, self._J, rhs)

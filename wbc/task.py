@@ -159,12 +159,16 @@ class Task(ABC):
         temporaries. Subclasses override it with a direct computation; this default goes
         through :meth:`jacobian`, :meth:`desired_acceleration` and :meth:`drift`.
         """
-        J = self.jacobian()
-        rhs = self.desired_acceleration() - self.drift()
+        self._put_rows(A, b, self.jacobian(), self.desired_acceleration() - self.drift())
+
+    def _put_rows(self, A: np.ndarray, b: np.ndarray, J: np.ndarray, rhs: np.ndarray) -> None:
+        """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only."""
         if self._masked:
-            J, rhs = J[self._mask], rhs[self._mask]
-        A[:] = J
-        b[:] = rhs
+            A[:] = J[self._mask]
+            b[:] = rhs[self._mask]
+        else:
+            A[:] = J
+            b[:] = rhs
 
     def rows(self) -> TaskRows:
         """The masked rows A q̈ = b of this task at the current state (freshly allocated).
