@@ -353,7 +353,9 @@ def test_row_blocks_match_the_dense_rows(talos, kind):
     ineq = LimitBuilder(config).build(talos, contact_infos(stack, rows), Jc)
     x = rng.normal(size=talos.nv + Jc.shape[0])
     lazy = ineq.times(x)
+    bound = ineq.row_norm_bound()  # from the blocks, before any row norm exists
     norms = ineq.row_norm.copy()
+    assert norms.max() <= bound <= 10.0 * norms.max()
     q2, v2, _ = random_state(talos, rng)
     talos.update(q2, v2)
     C = ineq.C  # formed only now, from the rows of the first state

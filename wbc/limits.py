@@ -449,6 +449,22 @@ class RowBlocks:
         return out
 
 
+def _blocks_norm_bound(blocks: RowBlocks) -> float:
+    """A number ≥ every row norm ‖C[i]‖: Frobenius norms of the torque blocks, the cones' own."""
+    bound = 1.0  # normal and joint-limit rows have unit norm
+    if blocks.torque is not None:
+        Ma, JaT = blocks.torque
+        bound = max(bound, _frobenius(Ma) + _frobenius(JaT))
+    for *_, norms in blocks.cones:
+        bound = max(bound, max(norms.tolist()))
+    return bound
+
+
+def _frobenius(a: np.ndarray) -> float:
+    v = a.ravel()
+    return math.sqrt(float(v @ v))
+
+
 class Inequalities:
     """All inequality rows of one tick: ``lower ≤ C x ≤ upper`` on x = (q̈, f).
 
@@ -507,6 +523,12 @@ class Inequalities:
     def n_rows(self) -> int:
         """Number of rows m."""
         return self.lower.shape[0]
+
+    def row_norm_bound(self) -> float:
+        """A number ≥ every ‖C[i]‖, cheaper than the row norms (for a first activity test)."""
+        if self._row_norm is None and self._C is None and self._blocks is not None:
+            return _blocks_norm_bound(self._blocks)
+        return float(self.row_norm.max()) if self.n_rows else 0.0
 
     def times(self, x: np.ndarray) -> np.ndarray:
         """C x (m,), block by block when C has not been formed."""

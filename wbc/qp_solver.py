@@ -527,13 +527,13 @@ class QPSolver:
             return None
         t_split = time.perf_counter()
         # the force split's factorization first: it also decides whether this path applies
-        sw = np.sqrt(weights)
-        Gt = np.asfortranarray(Jc[:, :6] / sw[:, None])  # ((J_cᵀ)_b W^-½)ᵀ, nc×6
-        qr, tau, _, info = lapack.dgeqrf(Gt)
+        unit = bool((weights == 1.0).all())  # no contact ramp: W = I
+        sw = None if unit else np.sqrt(weights)
+        Gt = Jc[:, :6] if unit else Jc[:, :6] / sw[:, None]  # ((J_cᵀ)_b W^-½)ᵀ, nc×6
+        qr, tau, _, info = lapack.dgeqrf(Gt)  # the wrapper works on a Fortran copy
         if info != 0:
             return None
-        diag = np.abs(np.diagonal(qr)[:6])
-        if float(diag.min()) <= self.rcond * max(_norm(Gt), 1e-300):
+        if min(map(abs, qr.diagonal().tolist())) <= self.rcond * max(_norm(Gt), 1e-300):
             return None
         t_split = time.perf_counter() - t_split
         extra = nc - 6
@@ -599,12 +599,10 @@ class QPSolver:
         c, info = lapack.dtrtrs(qr[:6], u_b, lower=0, trans=1)
         if info != 0:
             return None
-        full = np.zeros((nc, 6), order="F")
-        full[:, :6] = qr
-        Q1, _, info = lapack.dorgqr(full, tau)
+        Q1, _, info = lapack.dorgqr(qr, tau)  # nc×6: the thin Q of the reflectors
         if info != 0:
             return None
-        f = (Q1 @ c) / sw
+        f = Q1 @ c if unit else (Q1 @ c) / sw
         x = np.concatenate([qdd, f])
         dt = time.perf_counter() - t0 + t_split
         stages.append(
@@ -1266,10 +1264,13 @@ class QPSolver:
             if cx is None:
                 cx = ineq.times(x)
             m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
-            max_violation = float(max(0.0, -m_lo.min(), -m_hi.min()))
-            thr = self.active_tol * ineq.row_norm
-            if bool((m_lo <= thr).any() or (m_hi <= thr).any()):
-                active = ineq.active(x, self.active_tol)
+            smallest = min(float(m_lo.min()), float(m_hi.min()))
+            max_violation = max(0.0, -smallest)
+            # the exact per-row test only when some margin is under tol × (a bound of ‖C[i]‖)
+            if smallest <= self.active_tol * ineq.row_norm_bound():
+                thr = self.active_tol * ineq.row_norm
+                if bool((m_lo <= thr).any() or (m_hi <= thr).any()):
+                    active = ineq.active(x, self.active_tol)
         cas.timings["total"] = time.perf_counter() - t_start
         return QPResult(
             qdd=qdd,
