@@ -9,7 +9,7 @@ from scipy.optimize import linprog
 import robots
 from tasks import ContactTask
 from wbc.errors import InvalidParameterError, StackError
-from wbc.gauss_solver import contact_jacobian, torques_from
+from wbc.gauss_solver import contact_jacobian
 from wbc.limits import (
     WRENCH_CONE_ROWS,
     ContactForceBounds,
@@ -207,7 +207,8 @@ def test_torque_rows_are_the_torques(talos):
     assert ineq.names[0] == f"torque[{talos.joint_names[0]}]"
     rng = np.random.default_rng(0)
     x = rng.normal(size=talos.nv + Jc.shape[0])
-    tau = torques_from(talos, x[: talos.nv], Jc, x[talos.nv :])
+    qdd, f = x[: talos.nv], x[talos.nv :]
+    tau = talos.M[6:] @ qdd + talos.h[6:] - Jc[:, 6:].T @ f
     assert np.allclose(ineq.C @ x + ineq.offset, tau, atol=1e-10)
     assert np.allclose(ineq.lower + ineq.offset, talos.tau_min)
     assert np.allclose(ineq.upper + ineq.offset, talos.tau_max)

@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
-from wbc.level_rows import LevelRows, one_level
+from wbc.level_rows import LevelRows, level_rows, one_level
 from wbc.level_solve import (
     LevelSolution,
     solve_level_qr,
@@ -126,19 +126,7 @@ STACK_RETRY_TICKS = 50
 
 def stack_rows(rows: list[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Stack rows of one level, each scaled by √weight: (A (m×nv), b (m,))."""
-    if isinstance(rows, LevelRows):
-        return rows.weighted()
-    m = sum(r.A.shape[0] for r in rows)
-    A = np.empty((m, nv))
-    b = np.empty(m)
-    k = 0
-    for r in rows:  # filled in place: no temporaries per task
-        d = r.A.shape[0]
-        w = math.sqrt(r.weight)
-        np.multiply(r.A, w, out=A[k : k + d])
-        np.multiply(r.b, w, out=b[k : k + d])
-        k += d
-    return A, b
+    return level_rows(rows, nv).weighted()
 
 
 def split_contact_forces(
@@ -188,11 +176,6 @@ def contact_jacobian(contact_rows: list[TaskRows], nv: int) -> np.ndarray:
     if len(contact_rows) == 1:
         return contact_rows[0].A
     return np.concatenate([r.A for r in contact_rows])
-
-
-def torques_from(robot, qdd: np.ndarray, Jc: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Actuated torques τ = (M q̈ + h − J_cᵀ f)_a (nv − 6,)."""
-    return (robot.M[6:] @ qdd + robot.h[6:]) - Jc[:, 6:].T @ f
 
 
 def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
