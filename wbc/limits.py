@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.errors import InvalidParameterError, StackError, check_gain, check_positive
+from wbc.level_solve import frobenius
 
 #: Smallest ramp scale used in the force-choice weight 1/scale² (keeps the weight finite).
 SCALE_FLOOR = 1e-3
@@ -454,15 +455,10 @@ def _blocks_norm_bound(blocks: RowBlocks) -> float:
     bound = 1.0  # normal and joint-limit rows have unit norm
     if blocks.torque is not None:
         Ma, JaT = blocks.torque
-        bound = max(bound, _frobenius(Ma) + _frobenius(JaT))
+        bound = max(bound, frobenius(Ma) + frobenius(JaT))
     for *_, norms in blocks.cones:
         bound = max(bound, max(norms.tolist()))
     return bound
-
-
-def _frobenius(a: np.ndarray) -> float:
-    v = a.ravel()
-    return math.sqrt(float(v @ v))
 
 
 class Inequalities:

@@ -764,7 +764,7 @@ class QPSolver:
             cas.timings[name] = time.perf_counter() - t0
             return _norm(r_vec)
         B = A @ Z[:nv]
-        tol = self.rcond * max(_norm(A), np.finfo(float).tiny)
+        tol = self.rcond * max(_norm(A), _TINY)
         rank, N, lead = _null_space(B, tol)
         strict = None
         if rank == 0:
@@ -1236,10 +1236,10 @@ class QPSolver:
             k += r.dim
         u = robot.mass_times(qdd) + robot.h  # M (q̈ − a), a = −M⁻¹h
         d = qdd - robot.a_free
-        dyn = u - Jc.T @ f  # M q̈ + h − J_cᵀ f: base rows left over, actuated rows are τ
-        tau = dyn[6:].copy()
-        base = dyn[:6]
-        dyn[6:] -= tau
+        # M q̈ + h − J_cᵀ f: its actuated rows are τ, its base rows what the contacts leave over
+        # (so the dynamics residual ‖M q̈ + h − S τ − J_cᵀ f‖ is the base residual)
+        dyn = u - Jc.T @ f
+        tau, base_norm = dyn[6:], _norm(dyn[:6])
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
         residuals: dict[str, np.ndarray] = {}
         level_sq: list[float] = []
@@ -1287,8 +1287,8 @@ class QPSolver:
             residuals=residuals,
             level_residuals=level_res,
             gauss_cost=float(d @ u),
-            base_residual=_norm(base),
-            dynamics_residual=_norm(dyn),
+            base_residual=base_norm,
+            dynamics_residual=base_norm,
             stages=cas.stages,
             inequalities=ineq,
             backend=self.backend.name,
