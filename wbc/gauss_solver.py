@@ -287,9 +287,9 @@ class GaussSolver:
         """A first level with at least nv rows and full column rank fixes q̈ by itself.
 
         Its least-squares solution is unique, so the Gauss cost decides nothing: q̈ solves
-        min ‖√W (A q̈ − b)‖ directly (pivoted QR of √W A, no Cholesky factor of M), and lower
-        levels have no freedom left. The rank test is the one of the general kernel, on √W A.
-        Returns None when the level is not tall or is column-rank deficient.
+        min ‖√W (A q̈ − b)‖ directly (``solve_level_tall`` on √W A: the normal equations when
+        well conditioned, else pivoted QR; no Cholesky factor of M), and lower levels have no
+        freedom left. Returns None when the level is not tall or is column-rank deficient.
         """
         A, b = blocks[0]
         nv = robot.nv
