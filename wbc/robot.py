@@ -308,19 +308,8 @@ class Robot:
             InputError: A base quaternion whose norm is off by more than
                 ``QUATERNION_NORM_TOLERANCE``.
         """
-        if not (
-            type(q) is np.ndarray
-            and type(v) is np.ndarray
-            and q.dtype == np.float64
-            and v.dtype == np.float64
-            and q.shape == (self.nq,)
-            and v.shape == (self.nv,)
-            # a finite sum means finite entries (NaN and inf propagate); an overflowing sum of
-            # finite entries only sends the check down the entrywise path
-            and math.isfinite(float(q.sum()) + float(v.sum()))
-        ):
-            q = check_finite_array("q", q, (self.nq,))
-            v = check_finite_array("v", v, (self.nv,))
+        q = check_finite_array("q", q, (self.nq,))  # a float64 array costs one sum (fast path)
+        v = check_finite_array("v", v, (self.nv,))
         quat = q[3:7]
         norm = math.sqrt(float(quat @ quat))
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
