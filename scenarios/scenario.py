@@ -3,7 +3,7 @@
 A scenario factory builds a :class:`ScenarioSetup` for a robot: the task stack, the initial
 configuration, the phases (each with the label shown in the mode timeline and callbacks that set
 modes and references), the tasks whose tracking errors are reported, and the contacts that must
-not drift. :mod:`wbc.runner` runs it.
+not drift. :mod:`wbc.app.runner` runs it.
 """
 
 from __future__ import annotations

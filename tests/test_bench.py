@@ -7,7 +7,7 @@ import json
 import pytest
 
 from wbc import bench
-from wbc.cli import main
+from wbc.app.cli import main
 from wbc.errors import UnknownNameError
 
 

@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from wbc.cli import main
+from wbc.app.cli import main
 
 
 def test_list_json(capsys):
@@ -23,7 +23,7 @@ def test_list_table(capsys):
 
 def test_console_script_usage_error_is_one_line():
     proc = subprocess.run(
-        [sys.executable, "-m", "wbc.cli", "list", "--bogus"],
+        [sys.executable, "-m", "wbc.app.cli", "list", "--bogus"],
         capture_output=True,
         text=True,
         check=False,

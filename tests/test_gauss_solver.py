@@ -243,6 +243,6 @@ def test_row_rank_deficient_leading_levels_go_one_by_one(talos):
     solver = wbc.GaussSolver()
     res = solver.solve(talos, stack)
     assert res.levels[1].truncated == 6 and res.levels[1].rank == 3
-    assert solver._stack_skip == wbc.gauss_solver.STACK_RETRY_TICKS
+    assert solver._stack_skip == wbc.solvers.gauss.STACK_RETRY_TICKS
     ref = wbc.GaussSolver(method="svd").solve(talos, stack)
     assert rel_err(res.qdd, ref.qdd) <= 1e-9

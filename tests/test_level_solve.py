@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wbc.level_solve import (
+from wbc.solvers.linalg import (
     _tall_normal,
     solve_level_qr,
     solve_level_svd,

@@ -9,8 +9,8 @@ from scipy.optimize import linprog
 import robots
 from tasks import ContactTask
 from wbc.errors import InvalidParameterError, StackError
-from wbc.gauss_solver import contact_jacobian
-from wbc.limits import (
+from wbc.solvers.gauss import contact_jacobian
+from wbc.solvers.limits import (
     WRENCH_CONE_ROWS,
     ContactForceBounds,
     LimitBuilder,

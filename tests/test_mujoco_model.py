@@ -8,7 +8,7 @@ import pytest
 
 import robots
 from wbc.errors import InvalidParameterError
-from wbc.mujoco_model import (
+from wbc.sim.mujoco_model import (
     FOOT_HALF_THICKNESS,
     JointMap,
     MjcfOptions,

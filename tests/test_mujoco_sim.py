@@ -12,10 +12,10 @@ import pytest
 
 import robots
 import scenarios
+from wbc.app.runner import run_setup
 from wbc.errors import InvalidParameterError
-from wbc.mujoco_sim import PUSH_DURATION, MujocoSimulator, Push, parse_push
-from wbc.runner import run_setup
-from wbc.simulation import make_simulator
+from wbc.sim import make_simulator
+from wbc.sim.mujoco_loop import PUSH_DURATION, MujocoSimulator, Push, parse_push
 
 pytest.importorskip("mujoco")
 
@@ -189,7 +189,7 @@ def test_low_friction_closed_form_slips_qp_does_not():
 
 
 def test_cli_rejects_a_malformed_push(capsys):
-    from wbc.cli import main
+    from wbc.app.cli import main
 
     assert main(["run", "scissors", "--sim", "mujoco", "--push", "40", "--no-files"]) == 2
     assert "N@t" in capsys.readouterr().err

@@ -15,8 +15,8 @@ import pinocchio as pin
 import pytest
 
 from robots.erd_data import robot_file
+from wbc.app.peers import case_common, placo_case, tsid_case, venv
 from wbc.errors import PeerRunError, PeerUnavailableError, UnknownNameError, WBCError
-from wbc.peers import case_common, placo_case, tsid_case, venv
 
 TALOS_URDF = "talos_data/robots/talos_reduced.urdf"
 G1_URDF = "g1_description/urdf/g1_29dof_rev_1_0.urdf"

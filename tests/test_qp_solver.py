@@ -17,8 +17,8 @@ import robots
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Stack
 from wbc.errors import InvalidParameterError
-from wbc.limits import ContactForceBounds
-from wbc.qp_backends import Attempt
+from wbc.solvers.limits import ContactForceBounds
+from wbc.solvers.qp.backends import Attempt
 
 TOL = 1e-6
 PROPERTY = settings(

@@ -11,8 +11,8 @@ import pytest
 
 import robots
 from scenarios.scissors import build, phase2_mode
+from wbc.app.runner import run_setup
 from wbc.errors import InvalidModeError
-from wbc.runner import run_setup
 
 PAPER_POSITION_M = 1.89e-3
 PAPER_ORIENTATION_RAD = 1e-3

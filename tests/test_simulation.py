@@ -10,7 +10,7 @@ import robots
 import wbc
 from tasks import CoMTask, ContactTask, PostureTask
 from wbc.errors import InvalidParameterError, ShapeError, UnknownFrameError, UnknownNameError
-from wbc.simulation import (
+from wbc.sim import (
     DEFAULT_BAUMGARTE,
     KinematicSimulator,
     RigidContactSimulator,

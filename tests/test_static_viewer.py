@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import robots
+from wbc.app.viewer import StaticWindow, write_animation
 from wbc.errors import InputError
-from wbc.static_viewer import StaticWindow, write_animation
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

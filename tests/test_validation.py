@@ -16,7 +16,7 @@ import scenarios
 import wbc
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
 from wbc import errors
-from wbc.cli import main
+from wbc.app.cli import main
 from wbc.robot import ContactSpec, Robot
 
 

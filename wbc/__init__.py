@@ -4,12 +4,22 @@ Extended Cooperative Task Space (Park & Lee, ICRA 2015), Gauss's principle of le
 closed form, and an equivalent QP, computed side by side every control tick.
 """
 
-from wbc import errors
-from wbc.gauss_solver import GaussResult, GaussSolver, LevelDiagnostics
-from wbc.limits import ConstraintStatus, ContactForceBounds, Inequalities, LimitConfig
-from wbc.qp_solver import HQPSolver, QPResult, QPSolver, StageInfo
+from wbc import _legacy_paths, errors
 from wbc.robot import ContactSpec, Robot
 from wbc.scheduler import Agreement, Command, Scheduler
+from wbc.solvers import (
+    ConstraintStatus,
+    ContactForceBounds,
+    GaussResult,
+    GaussSolver,
+    HQPSolver,
+    Inequalities,
+    LevelDiagnostics,
+    LimitConfig,
+    QPResult,
+    QPSolver,
+    StageInfo,
+)
 from wbc.stack import Stack
 from wbc.task import Task, TaskRows
 
@@ -36,3 +46,5 @@ __all__ = [
     "errors",
 ]
 __version__ = "0.1.0"
+
+_legacy_paths.install()

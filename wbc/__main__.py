@@ -2,6 +2,6 @@
 
 import sys
 
-from wbc.cli import main
+from wbc.app.cli import main
 
 sys.exit(main())

@@ -120,6 +120,10 @@ class DisagreementError(SolverError):
     """With ``strict=True``: closed form and QP disagree while no inequality is active."""
 
 
+class SimulationError(WBCError, RuntimeError):
+    """The simulated state became unusable (non-finite acceleration, failed contact solve)."""
+
+
 class PeerUnavailableError(WBCError, RuntimeError):
     """Another library (PlaCo, TSID) cannot be run for a side-by-side benchmark.
 

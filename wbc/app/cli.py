@@ -41,7 +41,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _print_run(summary: dict, peak_by_limb: dict[str, float], console) -> None:
     from rich.table import Table
 
-    from wbc.run_record import PAPER_ORIENTATION_ERROR_RAD, PAPER_POSITION_ERROR_M
+    from wbc.app.recorder import PAPER_ORIENTATION_ERROR_RAD, PAPER_POSITION_ERROR_M
 
     def mm(x):
         return "—" if x is None else f"{x * 1e3:.4f}"
@@ -119,7 +119,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     import scenarios
-    from wbc.runner import run_setup
+    from wbc.app.runner import run_setup
 
     console = Console(stderr=bool(args.json == "-"))
     _check_run_arguments(args)
@@ -228,7 +228,7 @@ def _write_files(result, setup, summary: dict, out, console) -> dict[str, str]:
     files: dict[str, str] = {}
     name = summary["scenario"]
     try:
-        from wbc.run_plots import write_figure
+        from wbc.app.plots import write_figure
 
         title = f"{name} on {summary['robot']}: {summary['sim']} sim, solver {summary['solver']}"
         files["figure"] = str(
@@ -239,7 +239,7 @@ def _write_files(result, setup, summary: dict, out, console) -> dict[str, str]:
     try:
         import meshcat  # noqa: F401
 
-        from wbc.static_viewer import write_animation
+        from wbc.app.viewer import write_animation
 
         if setup.robot.visual_model is not None:
             dt = summary["dt"] * result.keep_every
@@ -260,7 +260,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     console = Console(stderr=bool(args.json == "-"))
     if args.setup:
-        from wbc.peers import venv as peers
+        from wbc.app.peers import venv as peers
 
         console.print(f"setting up {args.setup} in {peers.peer_dir(args.setup)} ...")
         peers.setup_peer(args.setup)

@@ -43,8 +43,7 @@ import pinocchio as pin
 
 from wbc.errors import (
     InvalidParameterError,
-    UnknownNameError,
-    WBCError,
+    SimulationError,
     check_finite_array,
     check_positive,
 )
@@ -60,10 +59,6 @@ INTEGRATORS = ("semi_implicit", "trapezoid")
 #: defaults (30, 2√30), so the rigid q̈ matches the controller's to second order in the feet's drift.
 #: Pass the contact tasks' gains when a scenario changes them.
 DEFAULT_BAUMGARTE = (30.0, 2.0 * float(np.sqrt(30.0)))
-
-
-class SimulationError(WBCError, RuntimeError):
-    """The simulated state became unusable (non-finite acceleration, failed contact solve)."""
 
 
 @dataclass(frozen=True)
@@ -372,29 +367,3 @@ class RigidContactSimulator(Simulator):
         self.ticks += 1
         self.last = StepInfo(qdd, forces, diff, fmin)
         return self.q.copy(), self.v.copy()
-
-
-def make_simulator(
-    kind: str, robot, contacts: Sequence[str] | None = None, dt: float = 1e-3, **options
-) -> Simulator:
-    """Build a simulator by name.
-
-    Args:
-        kind: ``"kinematic"``, ``"rigid"`` or ``"mujoco"`` (:mod:`wbc.mujoco_sim`).
-        robot: The robot.
-        contacts: Contact frames (rigid, mujoco; defaults to all of ``robot.contacts``).
-        dt: Time step (s).
-        **options: Passed to the simulator (``q``, ``v``, ``integrator``, ``baumgarte``, ...).
-
-    Raises:
-        UnknownNameError: Unknown kind; the message lists the valid ones.
-    """
-    if kind == "kinematic":
-        return KinematicSimulator(robot, dt, **options)
-    if kind == "rigid":
-        return RigidContactSimulator(robot, dt, contacts, **options)
-    if kind == "mujoco":
-        from wbc.mujoco_sim import MujocoSimulator  # needs the optional ``mujoco`` package
-
-        return MujocoSimulator(robot, dt, contacts, **options)
-    raise UnknownNameError("simulator", kind, SIMULATORS)

@@ -32,7 +32,7 @@ from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
 from wbc.level_rows import LevelRows, level_rows, one_level
-from wbc.level_solve import (
+from wbc.solvers.linalg import (
     LevelSolution,
     solve_level_qr,
     solve_level_svd,
@@ -40,7 +40,7 @@ from wbc.level_solve import (
     solve_levels_stacked,
     stacked_prefix,
 )
-from wbc.level_solve import frobenius as _norm
+from wbc.solvers.linalg import frobenius as _norm
 from wbc.stack import Stack
 from wbc.task import TaskRows
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wbc.run_record import PAPER_ORIENTATION_ERROR_RAD, PAPER_POSITION_ERROR_M, Recorder
+from wbc.app.recorder import PAPER_ORIENTATION_ERROR_RAD, PAPER_POSITION_ERROR_M, Recorder
 
 
 def phase_spans(recorder: Recorder) -> list[tuple[str, float, float]]:

@@ -2,8 +2,8 @@
 
 A standalone script: it runs under the Python of the PlaCo virtual environment (PlaCo 0.10.2 needs
 pinocchio 3.8, ours is 4.1), so it imports only the standard library and numpy at module level,
-and placo + pinocchio inside :func:`main`. It never imports the ``wbc`` package; ``wbc.peers.venv``
-runs it as a subprocess and reads the one JSON line it prints.
+and placo + pinocchio inside :func:`main`. It never imports the ``wbc`` package;
+``wbc.app.peers.venv`` runs it as a subprocess and reads the one JSON line it prints.
 
 Usage::
 
@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-if __package__:  # imported as wbc.peers.placo_case (our tests)
+if __package__:  # imported as wbc.app.peers.placo_case (our tests)
     from .case_common import (
         CASES,
         COMMON,

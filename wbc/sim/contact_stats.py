@@ -38,7 +38,7 @@ class ContactStats:
         Args:
             slip: Largest horizontal foot displacement this tick (m).
             lift: Largest upward foot displacement this tick (m).
-            step_info: The simulator's last :class:`~wbc.simulation.StepInfo` (``None`` before
+            step_info: The simulator's last :class:`~wbc.sim.simulators.StepInfo` (``None`` before
                 the first step).
         """
         self.max_slip = max(self.max_slip, float(slip))

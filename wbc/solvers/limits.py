@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.errors import InvalidParameterError, StackError, check_gain, check_positive
-from wbc.level_solve import frobenius
+from wbc.solvers.linalg import frobenius
 
 #: Smallest ramp scale used in the force-choice weight 1/scale² (keeps the weight finite).
 SCALE_FLOOR = 1e-3

@@ -57,17 +57,17 @@ from wbc.errors import (
     WBCError,
     check_gain,
 )
-from wbc.gauss_solver import (
+from wbc.level_rows import LevelRows, collect_level
+from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
     contact_jacobian,
     dynamics_residual,
     split_contact_forces,
 )
-from wbc.level_rows import LevelRows, collect_level
-from wbc.level_solve import frobenius as _norm
-from wbc.limits import ConstraintStatus, ContactForceBounds, LimitConfig
-from wbc.qp_solver import HQPSolver, QPResult, QPSolver
+from wbc.solvers.limits import ConstraintStatus, ContactForceBounds, LimitConfig
+from wbc.solvers.linalg import frobenius as _norm
+from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack
 from wbc.task import Task, TaskRows
 

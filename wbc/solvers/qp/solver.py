@@ -1,9 +1,10 @@
 """The QP twin of the closed form: weighted (:class:`QPSolver`), prioritized (:class:`HQPSolver`).
 
 Variables x = (q̈ (nv), f (nc)); τ is eliminated, τ = (M q̈ + h − J_cᵀ f)_a (design §3). The base
-rows of the dynamics, M_b q̈ + h_b = (J_cᵀ)_b f, are equalities; the limits of :mod:`wbc.limits`
-are inequalities l ≤ C x ≤ u. Contact forces are per contact [force; torque] at the frame origin,
-world axes (the contact rows' convention), the same variable as the closed form's.
+rows of the dynamics, M_b q̈ + h_b = (J_cᵀ)_b f, are equalities; the limits of
+:mod:`wbc.solvers.limits` are inequalities l ≤ C x ≤ u. Contact forces are per contact
+[force; torque] at the frame origin, world axes (the contact rows' convention), the same variable
+as the closed form's.
 
 **A lexicographic cascade.** The closed form solves "task rows in the least-squares sense first,
 then the Gauss cost (q̈ − a)ᵀ M (q̈ − a) among the least-squares solutions", and picks the
@@ -86,16 +87,14 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
-from wbc.gauss_solver import (
+from wbc.level_rows import level_rows, one_level
+from wbc.solvers.gauss import (
     STACK_RETRY_TICKS,
     GaussSolver,
     contact_jacobian,
     stack_rows,
 )
-from wbc.level_rows import level_rows, one_level
-from wbc.level_solve import frobenius as _norm
-from wbc.level_solve import solve_level_qr, solve_levels_stacked, stacked_prefix
-from wbc.limits import (
+from wbc.solvers.limits import (
     ConstraintStatus,
     ContactForceBounds,
     ContactInfo,
@@ -104,7 +103,9 @@ from wbc.limits import (
     LimitConfig,
     contact_infos,
 )
-from wbc.qp_backends import Attempt, ChainBackend, make_backend
+from wbc.solvers.linalg import frobenius as _norm
+from wbc.solvers.linalg import solve_level_qr, solve_levels_stacked, stacked_prefix
+from wbc.solvers.qp.backends import Attempt, ChainBackend, make_backend
 from wbc.stack import Stack
 from wbc.task import TaskRows
 
@@ -255,7 +256,7 @@ class QPSolver:
     """Weighted QP twin of ``GaussSolver(prioritized=False)`` (module docstring).
 
     Args:
-        limits: Which inequality constraints to enforce (:class:`wbc.limits.LimitConfig`);
+        limits: Which inequality constraints to enforce (:class:`wbc.solvers.limits.LimitConfig`);
             default: torque limits only.
         solver: ``"proxsuite"`` (dense, default) or any ``qpsolvers`` name (``"osqp"``,
             ``"daqp"``, ``"quadprog"``, ``"proxqp"``, ...).

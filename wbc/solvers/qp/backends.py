@@ -1,6 +1,6 @@
 """QP backends of the QP twin: proxsuite dense (default) and anything ``qpsolvers`` offers.
 
-Every stage of the cascade in :mod:`wbc.qp_solver` is a QP with inequality rows only,
+Every stage of the cascade in :mod:`wbc.solvers.qp.solver` is a QP with inequality rows only,
 
     minimize ½ yᵀ H y + gᵀ y   subject to   l ≤ C y ≤ u        (H symmetric positive semi-definite),
 

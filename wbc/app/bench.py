@@ -341,8 +341,8 @@ def compare_with(
         where the ``*_us`` are medians of the whole tick (with the reference update) per solver
         configuration and ``ratio`` = ours / theirs.
     """
+    from wbc.app.peers import venv as peers
     from wbc.errors import PeerUnavailableError
-    from wbc.peers import venv as peers
 
     out: dict = {"peer": peer, "available": True, "reason": "", "cases": {}}
     for name in names:

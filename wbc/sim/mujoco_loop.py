@@ -1,7 +1,7 @@
 """Level 3 of ``wbc run --sim``: the controller's torques drive the robot inside MuJoCo.
 
-:class:`MujocoSimulator` implements the :class:`~wbc.simulation.Simulator` interface on the MJCF
-export of :mod:`wbc.mujoco_model`: τ (N·m) is written to the torque motors once per control tick
+:class:`MujocoSimulator` implements the :class:`~wbc.sim.simulators.Simulator` interface on the MJCF
+export of :mod:`wbc.sim.mujoco_model`: τ (N·m) is written to the torque motors once per control tick
 and held (zero-order hold) over ``substeps`` MuJoCo steps of dt / substeps each; the state is then
 read back from MuJoCo and converted to pinocchio's conventions (base quaternion x, y, z, w; base
 linear velocity in the base frame). Contacts are MuJoCo's own: unilateral, soft, with Coulomb
@@ -20,15 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import InvalidParameterError, check_finite_array
-from wbc.mujoco_model import (
+from wbc.errors import InvalidParameterError, SimulationError, check_finite_array
+from wbc.sim.mujoco_model import (
     DEFAULT_SOLIMP,
     DEFAULT_SOLREF,
     JointMap,
     MjcfOptions,
     load_mujoco_model,
 )
-from wbc.simulation import SimulationError, Simulator, StepInfo
+from wbc.sim.simulators import Simulator, StepInfo
 
 #: Duration of a ``--push`` (s).
 PUSH_DURATION = 0.1
@@ -121,7 +121,7 @@ class MujocoSimulator(Simulator):
         substeps: MuJoCo steps per control tick (physics timestep dt / substeps).
         friction: Floor/foot friction μ (default: the contacts' μ).
         solref, solimp, cone, impratio, noslip_iterations, joint_limits: See
-            :class:`~wbc.mujoco_model.MjcfOptions`.
+            :class:`~wbc.sim.mujoco_model.MjcfOptions`.
         push: A push on the torso, or ``None``.
         noise: Standard deviation of the Gaussian noise on the measured q (per tangent
             coordinate: m, rad) and v (m/s, rad/s) returned by :meth:`step`; 0 = exact.

@@ -2,7 +2,7 @@
 
 A standalone script for the TSID virtual environment (TSID 1.10.0 built against pinocchio 4.0.0
 exactly; ours is 4.1): it imports the standard library, numpy and ``case_common`` (next to it) at
-module level, and tsid + pinocchio inside :func:`run_case`. ``wbc.peers.venv`` runs it as a
+module level, and tsid + pinocchio inside :func:`run_case`. ``wbc.app.peers.venv`` runs it as a
 subprocess and reads the one JSON line it prints.
 
 Usage::
@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-if __package__:  # imported as wbc.peers.tsid_case (our tests)
+if __package__:  # imported as wbc.app.peers.tsid_case (our tests)
     from .case_common import (
         CASES,
         COMMON,

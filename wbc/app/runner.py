@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbc.contact_stats import ContactStats
+from wbc.app.recorder import Recorder, TickSample
 from wbc.errors import InvalidParameterError
-from wbc.run_record import Recorder, TickSample
 from wbc.scheduler import Scheduler
-from wbc.simulation import make_simulator
+from wbc.sim import make_simulator
+from wbc.sim.contact_stats import ContactStats
 
 #: Solver choices of ``wbc run --solver``: which solvers the scheduler runs.
 SOLVER_CHOICES = {
@@ -100,7 +100,7 @@ def run_setup(
         keep_every: Keep every n-th configuration for the animation.
         scheduler_options: Extra keyword arguments of the Scheduler.
         sim_options: Extra keyword arguments of the simulator (``substeps``, ``friction``, ...).
-        push: ``mujoco`` only: a :class:`~wbc.mujoco_sim.Push` or its CLI form ``"N@t"``.
+        push: ``mujoco`` only: a :class:`~wbc.sim.mujoco_loop.Push` or its CLI form ``"N@t"``.
         mass_error: ``mujoco`` only: relative error of the controller's masses and inertias
             (0.1 = the controller's model is 10 % heavier than MuJoCo's); the robot's model is
             scaled for the run and restored afterwards.
@@ -180,7 +180,7 @@ def _disturbances(sim: str, push, mass_error: float, noise: float) -> dict:
         raise InvalidParameterError(f"noise sigma must be finite and >= 0, got {noise!r}")
     push_obj = None
     if push is not None:
-        from wbc.mujoco_sim import Push, parse_push
+        from wbc.sim.mujoco_loop import Push, parse_push
 
         push_obj = push if isinstance(push, Push) else parse_push(push)
     if sim != "mujoco" and (push_obj is not None or mass_error or noise):

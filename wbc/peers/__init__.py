@@ -1,6 +1,0 @@
-"""Other whole-body control libraries (PlaCo, TSID) for ``wbc bench --vs``.
-
-``wbc.peers.venv`` sets each one up in its own virtual environment and runs its case script there
-as a subprocess (``run_peer``); ``wbc.peers.placo_case`` is that script for PlaCo (it does not
-import this package).
-"""
