@@ -13,7 +13,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
+from scenarios.objects import SceneObject
 from wbc.errors import InvalidParameterError
 from wbc.robot import Robot
 from wbc.stack import Stack
@@ -60,6 +62,9 @@ class ScenarioSetup:
         loop_from: Index of the first phase of a loop: after the timeline's end the phases
             ``loop_from:`` repeat (phase times shifted by whole loop periods) for as long as
             the run lasts; ``None`` holds the last phase (the default).
+        objects: What the scene holds besides the robot, for drawing (tools, objects, targets).
+        object_poses: Called after a tick: each object's pose in the world frame (a
+            ``pin.SE3`` by object name); ``None`` when the scene has no moving object.
     """
 
     name: str
@@ -72,6 +77,8 @@ class ScenarioSetup:
     parameters: dict = field(default_factory=dict)
     friction: float = 0.6
     loop_from: int | None = None
+    objects: list[SceneObject] = field(default_factory=list)
+    object_poses: Callable[[], dict[str, pin.SE3]] | None = None
 
     def __post_init__(self):
         if not self.phases:
