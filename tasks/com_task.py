@@ -35,7 +35,7 @@ class CoMTask(Task):
         reference=None,
     ):
         super().__init__(robot, name, weight, parse_mask(mask, 3, COM_MASKS))
-        self.kp, self.kd = pd_gains(kp, kd, 3, f"task {name!r}")
+        self.set_gains(pd_gains(kp, kd, 3, f"task {name!r}"))
         self.set_reference(robot.com if reference is None else reference)
 
     def set_reference(self, position, velocity=None, acceleration=None) -> None:
@@ -58,19 +58,6 @@ class CoMTask(Task):
     def error(self) -> np.ndarray:
         return self.reference_position - self.robot.com
 
-    def desired_acceleration(self) -> np.ndarray:
-        return (
-            self.reference_acceleration
-            + self.kd * (self.reference_velocity - self.velocity())
-            + self.kp * self.error()
-        )
-
-    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
-        robot = self.robot
-        rhs = (
-            self.reference_acceleration
-            + self.kd * (self.reference_velocity - robot.com_velocity)
-            + self.kp * (self.reference_position - robot.com)
-            - robot.com_drift
-        )
-        self._put_rows(A, b, robot.Jcom, rhs)
+    def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """Reference CoM velocity (m/s) and acceleration (m/s²), world frame."""
+        return self.reference_velocity, self.reference_acceleration

@@ -8,7 +8,7 @@ from tasks.frame_task import pose_error
 from wbc.errors import check_positive
 from wbc.reference import as_se3
 from wbc.robot import ContactSpec
-from wbc.task import Task, pd_gains
+from wbc.task import Task, TaskTerms, pd_gains
 
 
 class ContactTask(Task):
@@ -61,7 +61,7 @@ class ContactTask(Task):
         self.frame_index = robot.frame_id(spec.frame)
         full = 6 if spec.kind == "6d" else 3
         super().__init__(robot, name or contact, weight, np.ones(full, dtype=bool))
-        self.kp, self.kd = pd_gains(kp, kd, full, f"contact {self.name!r}")
+        self.set_gains(pd_gains(kp, kd, full, f"contact {self.name!r}"))
         self.reset_reference()
 
     @property
@@ -87,14 +87,10 @@ class ContactTask(Task):
         M = self.robot.frame_placement(self.frame_index)
         return pose_error(M, self.reference_pose, self.full_dim)
 
-    def desired_acceleration(self) -> np.ndarray:
-        return self.kp * self.error() - self.kd * self.velocity()
-
-    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+    def terms(self) -> TaskTerms:
+        """J, drift, velocity and pose error of the held frame from one evaluation (no reference
+        motion: a contact is held still)."""
         J, twist, drift = self.robot.frame_terms(self.frame_index)
         n = self.full_dim
-        rhs = self.kp * pose_error(self.robot.data.oMf[self.frame_index], self.reference_pose, n)
-        rhs -= self.kd * twist[:n]
-        rhs -= drift[:n]
-        A[:] = J[:n]
-        b[:] = rhs
+        e = pose_error(self.robot.data.oMf[self.frame_index], self.reference_pose, n)
+        return TaskTerms(J[:n], drift[:n], twist[:n], e)

@@ -35,9 +35,11 @@ from wbc.errors import (
     InvalidModeError,
     InvalidParameterError,
     check_finite_array,
+    check_nonnegative_duration,
+    check_time,
 )
 from wbc.reference import as_se3, as_vector
-from wbc.task import Task, parse_mask, pd_gains
+from wbc.task import PDGains, Task, TaskTerms, parse_mask, pose_gains
 
 #: The four 3-row parts of the task, in row order.
 PARTS = ("absolute_position", "absolute_orientation", "relative_position", "relative_orientation")
@@ -107,16 +109,6 @@ def _tool_placement(tool, what: str) -> pin.SE3:
         return as_se3(tool, what)
     p = check_finite_array(what, tool, (3,))
     return pin.SE3(np.eye(3), p.copy())
-
-
-def _time(t, what: str = "time t") -> float:
-    try:
-        x = float(t)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{what} must be a number of seconds, got {t!r}") from None
-    if not math.isfinite(x):
-        raise InvalidParameterError(f"{what} must be finite, got {t!r}")
-    return x
 
 
 # ---------------------------------------------------------------------- small value types
@@ -331,14 +323,27 @@ class ECTSTask(Task):
                 f"ECTS task {name!r} needs two different end-effector frames, got {frame_1!r} twice"
             )
         super().__init__(robot, name, weight, parse_ects_mask(mask))
-        kp_a, kd_a = self._part_gains(
-            kp_absolute, kd_absolute, kp_absolute_orientation, kd_absolute_orientation, "absolute"
+        what = f"task {self.name!r}"
+        absolute = pose_gains(
+            kp_absolute,
+            kd_absolute,
+            kp_absolute_orientation,
+            kd_absolute_orientation,
+            f"{what} absolute",
         )
-        kp_r, kd_r = self._part_gains(
-            kp_relative, kd_relative, kp_relative_orientation, kd_relative_orientation, "relative"
+        relative = pose_gains(
+            kp_relative,
+            kd_relative,
+            kp_relative_orientation,
+            kd_relative_orientation,
+            f"{what} relative",
         )
-        self.kp = np.concatenate([kp_a, kp_r])
-        self.kd = np.concatenate([kd_a, kd_r])
+        self.set_gains(
+            PDGains(
+                np.concatenate([absolute.kp, relative.kp]),
+                np.concatenate([absolute.kd, relative.kd]),
+            )
+        )
         placements = [
             None if tool is None else _tool_placement(tool, f"tool_{i} of task {self.name!r}")
             for i, tool in ((1, tool_1), (2, tool_2))
@@ -363,18 +368,6 @@ class ECTSTask(Task):
         self.reset_references()
 
     # ------------------------------------------------------------------ construction helpers
-    def _part_gains(self, kp, kd, kp_o, kd_o, part: str) -> tuple[np.ndarray, np.ndarray]:
-        kp_v, kd_v = pd_gains(kp, kd, 6, f"task {self.name!r} {part}")
-        if kp_o is not None or kd_o is not None:
-            kpo, kdo = pd_gains(
-                kp_v[3:] if kp_o is None else kp_o,
-                kd_o,
-                3,
-                f"task {self.name!r} {part} orientation",
-            )
-            kp_v[3:], kd_v[3:] = kpo, kdo
-        return kp_v, kd_v
-
     def _existing_tool(self, hand: str, placement: pin.SE3 | None, which: str) -> str | None:
         """The end-effector frame name if no frame needs adding, else None.
 
@@ -434,7 +427,7 @@ class ECTSTask(Task):
         Raises:
             InvalidParameterError: A non-finite time.
         """
-        self._time = _time(t)
+        self._time = check_time("time t", t)
         if self._ramp is not None and self._time >= self._ramp.t_end:
             self._mode = self._ramp.target
             self._ramp = None
@@ -482,9 +475,7 @@ class ECTSTask(Task):
                 unknown reseed choice, or ``reseed="none"`` with a ramp.
         """
         mode = as_mode(mode)
-        duration = _time(duration, "ramp duration")
-        if duration < 0.0:
-            raise InvalidParameterError(f"ramp duration must be >= 0 s, got {duration}")
+        duration = check_nonnegative_duration("ramp duration", duration)
         if reseed not in RESEED_CHOICES:
             raise InvalidParameterError(
                 f"unknown reseed {reseed!r}; choose one of {', '.join(RESEED_CHOICES)}"
@@ -496,7 +487,7 @@ class ECTSTask(Task):
                 )
             if reseed == "none":
                 raise InvalidParameterError("reseed='none' cannot be combined with a ramp")
-        now = None if t is None else _time(t)
+        now = None if t is None else check_time("time t", t)
         start = self.mode
         old = self.target_mode
         if reseed != "none":
@@ -710,10 +701,6 @@ class ECTSTask(Task):
         self._phi_prev = phi
         return phi, flag
 
-    @staticmethod
-    def _desired(k: _Tick, kp: np.ndarray, kd: np.ndarray) -> np.ndarray:
-        return k.reference_acceleration + kd * (k.reference_twist - k.velocity) + kp * k.error
-
     # ------------------------------------------------------------------ Task protocol
     def jacobian(self) -> np.ndarray:
         """A = C [J₁; J₂] (12×nv), exact absolute angular rows with ``exact_orientation``."""
@@ -731,14 +718,12 @@ class ECTSTask(Task):
         """The 12 errors, reference minus current (m, rad), world axes."""
         return self._evaluate().error
 
-    def desired_acceleration(self) -> np.ndarray:
-        """ÿ_des = ÿ_d + K_d (ẏ_d − ẏ) + K_p e (12,)."""
-        return self._desired(self._evaluate(), self.kp, self.kd)
-
-    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
-        """The masked rows, computed from one evaluation of the state."""
+    def terms(self) -> TaskTerms:
+        """A, drift, ẏ, e and the references (12 rows) from one evaluation of the state."""
         k = self._evaluate()
-        self._put_rows(A, b, k.J, self._desired(k, self.kp, self.kd) - k.drift)
+        return TaskTerms(
+            k.J, k.drift, k.velocity, k.error, k.reference_twist, k.reference_acceleration
+        )
 
     def __repr__(self) -> str:
         ramp = "" if self._ramp is None else f" -> {self._ramp.target.name}"

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.reference import as_se3, as_vector
-from wbc.task import Task, parse_mask, pd_gains
+from wbc.task import Task, TaskTerms, parse_mask, pose_gains
 
 FRAME_MASKS = {
     "full": [True] * 6,
@@ -66,16 +66,7 @@ class FrameTask(Task):
         self.frame = frame
         self.frame_index = robot.frame_id(frame)
         super().__init__(robot, name or frame, weight, parse_mask(mask, 6, FRAME_MASKS))
-        kp_v, kd_v = pd_gains(kp, kd, 6, f"task {self.name!r}")
-        if kp_orientation is not None or kd_orientation is not None:
-            kpo, kdo = pd_gains(
-                kp_v[3:] if kp_orientation is None else kp_orientation,
-                kd_orientation,
-                3,
-                f"task {self.name!r} orientation",
-            )
-            kp_v[3:], kd_v[3:] = kpo, kdo
-        self.kp, self.kd = kp_v, kd_v
+        self.set_gains(pose_gains(kp, kd, kp_orientation, kd_orientation, f"task {self.name!r}"))
         self.set_reference(
             robot.frame_placement(self.frame_index) if reference is None else reference
         )
@@ -114,19 +105,12 @@ class FrameTask(Task):
         """[p_d − p; Log(R_d Rᵀ)] (6,), world axes (m, rad)."""
         return pose_error(self.robot.frame_placement(self.frame_index), self.reference_pose)
 
-    def desired_acceleration(self) -> np.ndarray:
-        return (
-            self.reference_acceleration
-            + self.kd * (self.reference_twist - self.velocity())
-            + self.kp * self.error()
-        )
+    def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """Reference twist and acceleration (6,), world axes."""
+        return self.reference_twist, self.reference_acceleration
 
-    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+    def terms(self) -> TaskTerms:
+        """J, drift, twist and pose error from one evaluation of the frame."""
         J, twist, drift = self.robot.frame_terms(self.frame_index)
         e = pose_error(self.robot.data.oMf[self.frame_index], self.reference_pose)
-        rhs = self.reference_twist - twist
-        rhs *= self.kd
-        rhs += self.reference_acceleration
-        rhs += self.kp * e
-        rhs -= drift
-        self._put_rows(A, b, J, rhs)
+        return TaskTerms(J, drift, twist, e, self.reference_twist, self.reference_acceleration)

@@ -22,12 +22,11 @@ Arm 1 is the task's ``frame_1`` (by convention the left hand), arm 2 its ``frame
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from wbc.errors import InvalidModeError
+from wbc.errors import InvalidModeError, check_scalar
 
 #: What every invalid-mode message says.
 VALID_MODES = (
@@ -41,19 +40,12 @@ SERIAL_LEADERS = {"left": 1.0, "right": 0.0}
 _I6 = np.eye(6)
 
 
-def _as_float(what: str, value) -> float:
+def _as_float(what: str, value: object) -> float:
     if isinstance(value, bool | np.bool_):
         raise InvalidModeError(
             f"ECTS {what} must be a number, got the boolean {value!r}; {VALID_MODES}"
         )
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        msg = f"ECTS {what} must be a number, got {value!r}; {VALID_MODES}"
-        raise InvalidModeError(msg) from None
-    if not math.isfinite(x):
-        raise InvalidModeError(f"ECTS {what} must be finite, got {value!r}; {VALID_MODES}")
-    return x
+    return check_scalar(f"ECTS {what}", value, error=InvalidModeError, hint=VALID_MODES)
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ class PostureTask(Task):
         reference=None,
     ):
         super().__init__(robot, name, weight, parse_mask(mask, robot.na))
-        self.kp, self.kd = pd_gains(kp, kd, robot.na, f"task {name!r}")
+        self.set_gains(pd_gains(kp, kd, robot.na, f"task {name!r}"))
         self._J = np.hstack([np.zeros((robot.na, 6)), np.eye(robot.na)])
         self._zero = np.zeros(robot.na)
         self.set_reference(robot.q_standing if reference is None else reference)
@@ -60,13 +60,6 @@ class PostureTask(Task):
     def error(self) -> np.ndarray:
         return pin.difference(self.robot.model, self.robot.q, self.reference_q)[6:]
 
-    def desired_acceleration(self) -> np.ndarray:
-        return (
-            self.reference_acceleration
-            + self.kd * (self.reference_velocity - self.velocity())
-            + self.kp * self.error()
-        )
-
-    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
-        rhs = self.desired_acceleration()  # the drift is zero
-        self._put_rows(A, b, self._J, rhs)
+    def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """Reference actuated velocity (na,) and acceleration (na,)."""
+        return self.reference_velocity, self.reference_acceleration

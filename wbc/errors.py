@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class WBCError(Exception):
@@ -136,7 +140,7 @@ class PeerRunError(PeerUnavailableError):
     """A peer's benchmark subprocess ran but failed or printed no result line."""
 
 
-def check_finite_array(what: str, x, shape: tuple[int, ...]):
+def check_finite_array(what: str, x: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Return ``x`` as a float array after checking its shape and finiteness.
 
     Args:
@@ -173,20 +177,84 @@ def check_finite_array(what: str, x, shape: tuple[int, ...]):
     return arr
 
 
-def check_gain(what: str, value) -> float:
-    """Return a non-negative finite scalar gain or weight, else raise ``InvalidParameterError``."""
-    import numpy as np
+# ---------------------------------------------------------------------- scalar validators
+#: The bound a scalar must respect: ``None`` (any finite number), ``">= 0"`` or ``"> 0"``.
+ScalarBound = Literal[">= 0", "> 0"] | None
 
+
+def check_scalar(
+    what: str,
+    value: Any,
+    bound: ScalarBound = None,
+    *,
+    unit: str = "",
+    error: type[InputError] = InvalidParameterError,
+    hint: str = "",
+) -> float:
+    """Return ``value`` as a finite float that respects ``bound``; the one scalar validator.
+
+    Every scalar check of the project (gains, weights, times, durations, friction coefficients,
+    ECTS mode numbers) goes through this function, so all of them accept the same inputs and
+    word their messages the same way.
+
+    Args:
+        what: Name used in the message, e.g. ``"ramp duration"``.
+        value: The value given by the user (anything ``float()`` accepts).
+        bound: ``None`` (any finite number), ``">= 0"`` or ``"> 0"``.
+        unit: Unit appended to the bound in the message, e.g. ``"s"``.
+        error: Exception class raised (a subclass of :class:`InputError`).
+        hint: Text appended to the message, e.g. the list of valid values.
+
+    Returns:
+        The value as a Python float.
+
+    Raises:
+        InputError: ``error``, when the value is not a number, not finite or outside the bound;
+            the message names the value and what would be valid.
+    """
+    requirement = "" if bound is None else f" {bound}" + (f" {unit}" if unit else "")
+    tail = f"; {hint}" if hint else ""
     try:
-        g = float(value)
+        x = float(value)
     except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{what} must be a number, got {value!r}") from exc
-    if not np.isfinite(g) or g < 0.0:
-        raise InvalidParameterError(f"{what} must be finite and >= 0, got {value!r}")
-    return g
+        raise error(f"{what} must be a number{requirement}, got {value!r}{tail}") from exc
+    ok = math.isfinite(x) and (bound is None or (x > 0.0 if bound == "> 0" else x >= 0.0))
+    if not ok:
+        rule = "finite" if bound is None else f"finite and{requirement}"
+        raise error(f"{what} must be {rule}, got {value!r}{tail}")
+    return x
 
 
-def check_gains(what: str, value, dim: int):
+def check_gain(what: str, value: Any) -> float:
+    """Return a non-negative finite scalar gain or weight, else raise ``InvalidParameterError``."""
+    return check_scalar(what, value, ">= 0")
+
+
+def check_positive(what: str, value: Any, unit: str = "") -> float:
+    """Return a finite scalar > 0 (a friction coefficient, a time step), else raise.
+
+    Raises:
+        InvalidParameterError: Not a number, not finite, or <= 0; the message names the value.
+    """
+    return check_scalar(what, value, "> 0", unit=unit)
+
+
+def check_time(what: str, value: Any, error: type[InputError] = InvalidParameterError) -> float:
+    """Return a finite time or angle (any sign), else raise ``error``."""
+    return check_scalar(what, value, error=error)
+
+
+def check_duration(what: str, value: Any) -> float:
+    """Return a finite duration > 0 s, else raise ``InvalidParameterError``."""
+    return check_scalar(what, value, "> 0", unit="s")
+
+
+def check_nonnegative_duration(what: str, value: Any) -> float:
+    """Return a finite duration >= 0 s (0 meaning "at once"), else raise."""
+    return check_scalar(what, value, ">= 0", unit="s")
+
+
+def check_gains(what: str, value: Any, dim: int) -> np.ndarray:
     """Return a non-negative finite gain vector of length ``dim`` (a scalar is broadcast)."""
     import numpy as np
 
@@ -201,20 +269,3 @@ def check_gains(what: str, value, dim: int):
     if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
         raise InvalidParameterError(f"{what} must be finite and >= 0, got {arr.tolist()}")
     return arr
-
-
-def check_positive(what: str, value) -> float:
-    """Return a finite scalar > 0 (a friction coefficient, a time step), else raise.
-
-    Raises:
-        InvalidParameterError: Not a number, not finite, or <= 0; the message names the value.
-    """
-    import numpy as np
-
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{what} must be a number > 0, got {value!r}") from exc
-    if not (np.isfinite(x) and x > 0.0):
-        raise InvalidParameterError(f"{what} must be finite and > 0, got {value!r}")
-    return x

@@ -1,18 +1,21 @@
 """The task protocol: every task and contact is a row block A q̈ = b.
 
-A task computes, from the robot's per-tick state, its Jacobian J (m×nv), its drift J̇q̇ (m,) and a
-desired task acceleration ẍ_des (m,) from its attractor; its rows are A = J and b = ẍ_des − J̇q̇,
-restricted to the task's mask. The row count of a task is fixed at construction.
+A task supplies, from the robot's per-tick state, its Jacobian J (m×nv), its drift J̇q̇ (m,), its
+error e (m,) and its gains; the base class :class:`Task` forms the desired task acceleration
+ẍ_des = ẍ_d + K_d (ẋ_d − ẋ) + K_p e and writes the rows A = J and b = ẍ_des − J̇q̇, restricted to
+the task's mask. The row count of a task is fixed at construction.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from wbc.errors import InvalidParameterError, ShapeError, check_gain
+from wbc.errors import InvalidParameterError, ShapeError, check_gain, check_gains
 
 
 @dataclass(slots=True)
@@ -46,7 +49,9 @@ class TaskRows:
         return self.A @ qdd - self.b
 
 
-def parse_mask(mask, dim: int, named: dict[str, np.ndarray] | None = None) -> np.ndarray:
+def parse_mask(
+    mask: Any, dim: int, named: Mapping[str, Sequence[bool]] | None = None
+) -> np.ndarray:
     """Turn a mask spec into a boolean array of length ``dim``.
 
     Args:
@@ -75,33 +80,120 @@ def parse_mask(mask, dim: int, named: dict[str, np.ndarray] | None = None) -> np
     return out.copy()
 
 
-def pd_gains(kp, kd, dim: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+class PDGains(NamedTuple):
+    """Stiffness and damping of a task's attractor, one value per full-dimension row.
+
+    Attributes:
+        kp: Stiffness K_p (full_dim,), 1/s².
+        kd: Damping K_d (full_dim,), 1/s.
+    """
+
+    kp: np.ndarray
+    kd: np.ndarray
+
+
+class TaskTerms(NamedTuple):
+    """What a task computes from one robot state, in its full dimension.
+
+    Attributes:
+        jacobian: J (full_dim×nv).
+        drift: J̇q̇ (full_dim,).
+        velocity: ẋ = J q̇ (full_dim,).
+        error: e, reference minus current (full_dim,).
+        reference_velocity: ẋ_d (full_dim,), or ``None`` for zero.
+        reference_acceleration: ẍ_d (full_dim,), or ``None`` for zero.
+    """
+
+    jacobian: np.ndarray
+    drift: np.ndarray
+    velocity: np.ndarray
+    error: np.ndarray
+    reference_velocity: np.ndarray | None = None
+    reference_acceleration: np.ndarray | None = None
+
+
+def pd_gains(kp: Any, kd: Any, dim: int, what: str) -> PDGains:
     """Validated (kp, kd) vectors; kd defaults to critical damping 2√kp.
+
+    Args:
+        kp: Stiffness (1/s²), a scalar or ``dim`` values.
+        kd: Damping (1/s), a scalar, ``dim`` values or ``None`` for 2√kp.
+        dim: Row count of the gains.
+        what: Name used in messages, e.g. ``"task 'hand'"``.
 
     Raises:
         InvalidParameterError: Negative or non-finite gains.
+        ShapeError: A gain vector of the wrong length.
     """
-    from wbc.errors import check_gains
-
     kp_v = check_gains(f"{what} kp", kp, dim)
     kd_v = 2.0 * np.sqrt(kp_v) if kd is None else check_gains(f"{what} kd", kd, dim)
-    return kp_v, kd_v
+    return PDGains(kp_v, kd_v)
+
+
+def pose_gains(kp: Any, kd: Any, kp_orientation: Any, kd_orientation: Any, what: str) -> PDGains:
+    """Gains of a 6-row pose block [position (3); orientation (3)] with optional orientation gains.
+
+    ``kp_orientation`` / ``kd_orientation`` override rows 3:6 of ``kp`` / ``kd``; when only
+    ``kp_orientation`` is given the orientation damping becomes its critical value 2√kp_o, and
+    when only ``kd_orientation`` is given the orientation stiffness stays ``kp[3:]``.
+
+    Args:
+        kp: Stiffness (1/s²), scalar or 6 values.
+        kd: Damping (1/s), scalar, 6 values or ``None`` (2√kp).
+        kp_orientation: Stiffness of the orientation rows (1/s²), scalar, 3 values or ``None``.
+        kd_orientation: Damping of the orientation rows (1/s), scalar, 3 values or ``None``.
+        what: Name used in messages.
+
+    Raises:
+        InvalidParameterError: Negative or non-finite gains.
+        ShapeError: A gain vector of the wrong length.
+    """
+    gains = pd_gains(kp, kd, 6, what)
+    if kp_orientation is not None or kd_orientation is not None:
+        kpo, kdo = pd_gains(
+            gains.kp[3:] if kp_orientation is None else kp_orientation,
+            kd_orientation,
+            3,
+            f"{what} orientation",
+        )
+        gains.kp[3:], gains.kd[3:] = kpo, kdo
+    return gains
 
 
 class Task(ABC):
-    """Base class of all tasks.
+    """Base class of all tasks: the PD attractor and the masked rows are written here once.
 
-    Subclasses set ``self.robot``, ``self.name``, ``self.weight`` and ``self.mask`` (boolean,
-    length ``full_dim``) and implement :meth:`jacobian`, :meth:`drift` and
-    :meth:`desired_acceleration` in their full dimension; masking is done here.
+    A task supplies, in its full dimension, its Jacobian J, drift J̇q̇, error e (reference minus
+    current) and gains K_p, K_d (attributes ``kp``, ``kd``; see :func:`pd_gains`), and optionally
+    a reference velocity ẋ_d and acceleration ẍ_d. The base class forms the attractor
+
+        ẍ_des = ẍ_d + K_d (ẋ_d − ẋ) + K_p e,        ẋ = J q̇
+
+    and writes the rows A = J, b = ẍ_des − J̇q̇ restricted to the mask.
+
+    A subclass implements :meth:`jacobian`, :meth:`drift` and :meth:`error`, sets ``kp`` and
+    ``kd``, and may override :meth:`velocity` (default J q̇) and :meth:`reference_motion`
+    (default: zero ẋ_d and ẍ_d). A task that can compute all its terms from one evaluation of the
+    state overrides :meth:`terms`. A subclass that overrides :meth:`desired_acceleration` with
+    its own law (with or without gains) keeps it: its rows are J and
+    ``desired_acceleration() − drift()``.
 
     Attributes:
         is_contact: True for tasks that hold a contact (``ContactTask``).
+        kp: Stiffness K_p (full_dim,), 1/s².
+        kd: Damping K_d (full_dim,), 1/s.
     """
 
     is_contact: bool = False
+    kp: np.ndarray
+    kd: np.ndarray
+    _own_attractor: bool = False
 
-    def __init__(self, robot, name: str, weight: float, mask: np.ndarray):
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._own_attractor = cls.desired_acceleration is not Task.desired_acceleration
+
+    def __init__(self, robot: Any, name: str, weight: float, mask: np.ndarray):
         self.robot = robot
         self.name = str(name)
         self.weight = check_gain(f"weight of task {name!r}", weight)
@@ -121,7 +213,7 @@ class Task(ABC):
     @property
     def full_dim(self) -> int:
         """Row count before masking."""
-        return self._mask.shape[0]
+        return int(self._mask.shape[0])
 
     @property
     def dim(self) -> int:
@@ -132,6 +224,11 @@ class Task(ABC):
         """Change the task weight (validated, >= 0)."""
         self.weight = check_gain(f"weight of task {self.name!r}", weight)
 
+    def set_gains(self, gains: PDGains) -> None:
+        """Set ``kp`` and ``kd`` from validated gains (see :func:`pd_gains`)."""
+        self.kp, self.kd = gains
+
+    # ------------------------------------------------------------------ what a task supplies
     @abstractmethod
     def jacobian(self) -> np.ndarray:
         """Task Jacobian (full_dim×nv) at the robot's current state."""
@@ -141,10 +238,6 @@ class Task(ABC):
         """Task drift J̇q̇ (full_dim,) at the robot's current state."""
 
     @abstractmethod
-    def desired_acceleration(self) -> np.ndarray:
-        """Desired task acceleration (full_dim,) from the attractor."""
-
-    @abstractmethod
     def error(self) -> np.ndarray:
         """Position-level task error, reference minus current (full_dim,)."""
 
@@ -152,14 +245,46 @@ class Task(ABC):
         """Task velocity J q̇ (full_dim,)."""
         return self.jacobian() @ self.robot.v
 
+    def reference_motion(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Reference velocity ẋ_d and acceleration ẍ_d (full_dim,), ``None`` meaning zero."""
+        return None, None
+
+    def terms(self) -> TaskTerms:
+        """All terms at the current state; override to compute them from one evaluation."""
+        v_d, a_d = self.reference_motion()
+        return TaskTerms(self.jacobian(), self.drift(), self.velocity(), self.error(), v_d, a_d)
+
+    # ------------------------------------------------------------------ what the base forms
+    def attractor(self, terms: TaskTerms) -> np.ndarray:
+        """ẍ_des = ẍ_d + K_d (ẋ_d − ẋ) + K_p e (full_dim,) from ``terms``."""
+        if terms.reference_velocity is None:
+            out = self.kd * (-terms.velocity)
+        else:
+            out = terms.reference_velocity - terms.velocity
+            out *= self.kd
+        if terms.reference_acceleration is not None:
+            out += terms.reference_acceleration
+        out += self.kp * terms.error
+        return out
+
+    def desired_acceleration(self) -> np.ndarray:
+        """Desired task acceleration ẍ_des (full_dim,) from the attractor."""
+        return self.attractor(self.terms())
+
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         """Write the masked rows into ``A`` (dim×nv) and ``b`` (dim,) in place.
 
         A stack calls this with views of its level's stacked rows, so tasks fill them without
-        temporaries. Subclasses override it with a direct computation; this default goes
-        through :meth:`jacobian`, :meth:`desired_acceleration` and :meth:`drift`.
+        temporaries: A = J, b = ẍ_des − J̇q̇, from one call of :meth:`terms`.
         """
-        self._put_rows(A, b, self.jacobian(), self.desired_acceleration() - self.drift())
+        if self._own_attractor:
+            rhs = self.desired_acceleration() - self.drift()
+            self._put_rows(A, b, self.jacobian(), rhs)
+            return
+        terms = self.terms()
+        rhs = self.attractor(terms)
+        rhs -= terms.drift
+        self._put_rows(A, b, terms.jacobian, rhs)
 
     def _put_rows(self, A: np.ndarray, b: np.ndarray, J: np.ndarray, rhs: np.ndarray) -> None:
         """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only."""

@@ -33,7 +33,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import InputError, InvalidParameterError, check_finite_array
+from wbc.errors import (
+    InputError,
+    InvalidParameterError,
+    check_duration,
+    check_finite_array,
+    check_time,
+)
 from wbc.reference import as_se3
 
 #: Paths a pose trajectory can follow.
@@ -64,28 +70,6 @@ def min_jerk(t: float, duration: float, t0: float = 0.0) -> tuple[float, float, 
     sd = t2 * (30.0 + tau * (-60.0 + 30.0 * tau)) / duration
     sdd = tau * (60.0 + tau * (-180.0 + 120.0 * tau)) / (duration * duration)
     return s, sd, sdd
-
-
-def _check_time(what: str, value, positive: bool = False) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{what} must be a number, got {value!r}") from exc
-    if not np.isfinite(x):
-        raise InvalidParameterError(f"{what} must be finite, got {value!r}")
-    if positive and x <= 0.0:
-        raise InvalidParameterError(f"{what} must be > 0 s, got {value!r}")
-    return x
-
-
-def _check_sample_time(t) -> float:
-    try:
-        x = float(t)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"sample time must be a number, got {t!r}") from exc
-    if not np.isfinite(x):
-        raise InputError(f"sample time must be finite, got {t!r}")
-    return x
 
 
 @dataclass(frozen=True)
@@ -152,8 +136,8 @@ class MinJerkPoint:
             d = check_finite_array("displacement", np.atleast_1d(displacement), n)
             self.goal = self.start + d
         self.delta = self.goal - self.start
-        self.duration = _check_time("duration", duration, positive=True)
-        self.t0 = _check_time("t0", t0)
+        self.duration = check_duration("duration", duration)
+        self.t0 = check_time("t0", t0)
 
     @property
     def t_end(self) -> float:
@@ -162,7 +146,7 @@ class MinJerkPoint:
 
     def sample(self, t: float) -> PointSample:
         """Position, velocity and acceleration at time t (s)."""
-        s, sd, sdd = min_jerk(_check_sample_time(t), self.duration, self.t0)
+        s, sd, sdd = min_jerk(check_time("sample time", t, InputError), self.duration, self.t0)
         return PointSample(self.start + s * self.delta, sd * self.delta, sdd * self.delta)
 
 
@@ -199,7 +183,7 @@ class MinJerkPose:
     ):
         self.start = as_se3(start, "start pose")
         self.delta = check_finite_array("displacement", displacement, (3,)).copy()
-        theta = _check_time("rotation angle", angle)
+        theta = check_time("rotation angle", angle)
         ax = check_finite_array("rotation axis", axis, (3,))
         norm = float(np.linalg.norm(ax))
         if theta != 0.0 and norm < _AXIS_TOLERANCE:
@@ -213,8 +197,8 @@ class MinJerkPose:
         self.pivot = (
             p0.copy() if pivot is None else check_finite_array("pivot point", pivot, (3,)).copy()
         )
-        self.duration = _check_time("duration", duration, positive=True)
-        self.t0 = _check_time("t0", t0)
+        self.duration = check_duration("duration", duration)
+        self.t0 = check_time("t0", t0)
         if path not in PATHS:
             raise InvalidParameterError(f"unknown path {path!r}; valid paths: {list(PATHS)}")
         self.path = path
@@ -258,7 +242,7 @@ class MinJerkPose:
 
     def sample(self, t: float) -> PoseSample:
         """Pose, twist and acceleration at time t (s), ``LOCAL_WORLD_ALIGNED``."""
-        s, sd, sdd = min_jerk(_check_sample_time(t), self.duration, self.t0)
+        s, sd, sdd = min_jerk(check_time("sample time", t, InputError), self.duration, self.t0)
         if self.path == "pivot":
             return self._sample_pivot(s, sd, sdd)
         return self._sample_screw(s, sd, sdd)

@@ -257,3 +257,24 @@ def test_tsid_runs_the_g1_case():
     assert out["peer"] == "tsid" and out["nv"] == 35 and out["failed_solves"] == 0
     assert out["sole_drift_m"] < 1e-3 and out["max_hand_error_m"] < 0.02
     assert out["versions"]["pinocchio"].startswith("4.0")
+
+
+def test_bench_and_the_peer_scripts_describe_the_machine_with_one_function(tmp_path):
+    """The peer scripts (run outside this package) and ``wbc bench`` report the same machine."""
+    import subprocess
+    import sys
+
+    from wbc.app import bench
+
+    ours = case_common.machine_info()
+    assert set(ours) == {"cpu", "cores", "system", "python"} and ours["cores"] >= 1
+    assert {k: bench.machine_info()[k] for k in ours} == ours
+    peers_dir = Path(case_common.__file__).parent
+    code = (
+        f"import sys, json; sys.path.insert(0, {str(peers_dir)!r}); import case_common; "
+        "print(json.dumps(case_common.machine_info()))"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    assert json.loads(run.stdout) == ours

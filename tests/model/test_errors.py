@@ -30,3 +30,31 @@ def test_checks():
     with pytest.raises(errors.InvalidParameterError, match="number"):
         errors.check_gain("kp", "fast")
     np.testing.assert_array_equal(errors.check_gains("kd", 2.0, 3), [2.0, 2.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("check", "good", "bad", "message"),
+    [
+        (errors.check_gain, 0.0, -1e-9, r"kp must be finite and >= 0, got -1e-09"),
+        (errors.check_positive, 1e-9, 0.0, r"kp must be finite and > 0, got 0.0"),
+        (errors.check_duration, 1e-3, 0, r"kp must be finite and > 0 s, got 0"),
+        (errors.check_nonnegative_duration, 0.0, -0.5, r"kp must be finite and >= 0 s"),
+        (errors.check_time, -3.0, float("nan"), r"kp must be finite, got nan"),
+    ],
+)
+def test_the_scalar_validators_share_one_rule(check, good, bad, message):
+    assert check("kp", good) == good and type(check("kp", good)) is float
+    with pytest.raises(errors.InvalidParameterError, match=message):
+        check("kp", bad)
+    with pytest.raises(errors.InvalidParameterError, match=r"kp must be a number.*got 'x'"):
+        check("kp", "x")
+    with pytest.raises(errors.InvalidParameterError, match="finite"):
+        check("kp", float("inf"))
+
+
+def test_check_scalar_raises_the_given_class_with_the_hint():
+    with pytest.raises(errors.InvalidModeError, match=r"alpha must be finite, got inf; use 0..1"):
+        errors.check_scalar("alpha", np.inf, error=errors.InvalidModeError, hint="use 0..1")
+    with pytest.raises(errors.InputError, match="sample time") as info:
+        errors.check_time("sample time", None, errors.InputError)
+    assert type(info.value) is errors.InputError

@@ -25,7 +25,6 @@ Cases:
 from __future__ import annotations
 
 import math
-import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ from importlib import metadata
 import numpy as np
 import pinocchio as pin
 
+from wbc.app.peers.machine import machine_info as peer_machine_info
 from wbc.errors import InvalidParameterError, UnknownNameError
 from wbc.scheduler import Scheduler
 from wbc.stack import Stack
@@ -287,24 +287,9 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
     }
 
 
-def machine_info() -> dict:
-    """The machine and thread settings the numbers were taken on."""
-    import os
-
-    info = {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-    }
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    info["cpu_model"] = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+def machine_info() -> dict[str, object]:
+    """The machine (:func:`wbc.app.peers.machine.machine_info`) and its BLAS thread settings."""
+    info = peer_machine_info()
     try:
         from threadpoolctl import threadpool_info
 

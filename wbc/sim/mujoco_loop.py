@@ -20,7 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import InvalidParameterError, SimulationError, check_finite_array
+from wbc.errors import (
+    InvalidParameterError,
+    SimulationError,
+    check_duration,
+    check_finite_array,
+    check_scalar,
+)
 from wbc.sim.mujoco_model import (
     DEFAULT_SOLIMP,
     DEFAULT_SOLREF,
@@ -63,8 +69,7 @@ class Push:
             raise InvalidParameterError(
                 f"push needs a finite force and a start time >= 0 s, got {self.force_N}@{self.t_s}"
             )
-        if not (np.isfinite(self.duration_s) and self.duration_s > 0.0):
-            raise InvalidParameterError(f"push duration must be > 0 s, got {self.duration_s}")
+        check_duration("push duration", self.duration_s)
         d = np.asarray(self.direction, dtype=float)
         if d.shape != (3,) or abs(d[2]) > 1e-12 or not np.isclose(np.linalg.norm(d), 1.0):
             raise InvalidParameterError(
@@ -161,8 +166,7 @@ class MujocoSimulator(Simulator):
         super().__init__(robot, dt, q=q, v=v, integrator=integrator)
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if not (np.isfinite(noise) and noise >= 0.0):
-            raise InvalidParameterError(f"noise sigma must be finite and >= 0, got {noise!r}")
+        check_scalar("noise sigma", noise, ">= 0")
         if push is not None and not isinstance(push, Push):
             raise InvalidParameterError(f"push must be a Push, got {type(push).__name__}")
         self.substeps = int(substeps)

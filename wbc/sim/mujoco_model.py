@@ -33,7 +33,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
-from wbc.errors import InvalidParameterError, ModelError
+from wbc.errors import InvalidParameterError, ModelError, check_duration, check_positive
 from wbc.robot import ContactSpec
 
 #: Half thickness of the foot collision boxes (m).
@@ -86,10 +86,9 @@ class MjcfOptions:
     joint_limits: bool = False
 
     def __post_init__(self):
-        if not (np.isfinite(self.timestep) and self.timestep > 0.0):
-            raise InvalidParameterError(f"physics timestep must be > 0 s, got {self.timestep!r}")
-        if self.friction is not None and not (np.isfinite(self.friction) and self.friction > 0.0):
-            raise InvalidParameterError(f"friction must be > 0, got {self.friction!r}")
+        check_duration("physics timestep", self.timestep)
+        if self.friction is not None:
+            check_positive("friction", self.friction)
         if self.cone not in ("elliptic", "pyramidal"):
             raise InvalidParameterError(
                 f"cone must be 'elliptic' or 'pyramidal', got {self.cone!r}"

@@ -1,19 +1,24 @@
 """What the peers' case scripts share: case parameters, URDF rewriting, timing summaries.
 
-Imported by ``placo_case.py`` (and any further peer script) both when it runs as a script in a
-peer's virtual environment and when our tests import it, so it uses only the standard library and
-numpy.
+Imported by ``placo_case.py`` and ``tsid_case.py`` both when they run as scripts in a peer's
+virtual environment and when our tests import them, so it uses only the standard library and
+numpy. :func:`machine_info` comes from ``machine.py`` beside it (shared with ``wbc bench``).
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
-import platform
 import re
 from typing import Any, Protocol
 
 import numpy as np
+
+if __package__:  # imported as wbc.app.peers.case_common
+    from .machine import machine_info
+else:  # loaded next to a case script run in a peer's virtual environment (on its sys.path)
+    machine_info = importlib.import_module("machine").machine_info
 
 # Case parameters. Frame names are those of the example-robot-data URDFs; the ``extra_frames``
 # are added to the URDF text as fixed links (PlaCo reads frames from the URDF only).
@@ -136,25 +141,6 @@ def summarize_us(samples_ns: list[int] | np.ndarray) -> dict[str, float]:
         "p99": float(np.percentile(a, 99)),
         "mean": float(a.mean()),
         "n": int(a.size),
-    }
-
-
-def machine_info() -> dict[str, Any]:
-    """The machine the case ran on: processor, core count, OS, Python."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "system": f"{platform.system()} {platform.release()}",
-        "python": platform.python_version(),
     }
 
 
