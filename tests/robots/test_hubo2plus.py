@@ -1,4 +1,6 @@
-"""Hubo II+ build (B-sym) against the derived values of shared/robots/huboplus-parameters.md §5."""
+"""Hubo II+ (B-sym build of the parameter table): the model built from the table and the one read
+from the shipped URDF, against values derived from the table by hand (forward kinematics at q = 0,
+total mass, CoM), printed to 6 decimals."""
 
 from __future__ import annotations
 
@@ -8,8 +10,9 @@ import pytest
 
 import robots
 from robots import hubo2plus as hubo
+from robots import hubo2plus_table as table
 
-# B-sym column of §5 (pinocchio 4.1.0, q = 0, base at the identity; torso frame, m / kg).
+# Derived values (q = 0, base at the identity; torso frame, m / kg), 6 printed decimals.
 MASS = 38.088328
 TORSO_HEIGHT = 0.974422
 L_SOLE = [0.012258, 0.090115, -0.974422]
@@ -26,9 +29,9 @@ HAND_SEPARATION = 0.407000
 PRINTED = 5e-7 + 1e-12
 
 
-@pytest.fixture(scope="module")
-def zero_pose():
-    model = hubo.build_model()
+@pytest.fixture(scope="module", params=["table", "urdf"])
+def zero_pose(request):
+    model = table.build_model() if request.param == "table" else hubo.load_model()
     data = model.createData()
     q = pin.neutral(model)
     pin.framesForwardKinematics(model, data, q)
@@ -50,7 +53,7 @@ def test_dimensions_and_joint_order(zero_pose):
     assert (model.nq, model.nv) == (32, 31)
     assert model.joints[1].shortname() == "JointModelFreeFlyer"
     codes = [model.names[j] for j in range(2, model.njoints)]
-    assert codes == [c for c, *_ in hubo._JOINTS]
+    assert codes == [c for c, *_ in table.JOINTS]
     assert len(model.inertias) == 27  # universe + 26 bodies
 
 
@@ -99,19 +102,19 @@ def test_frames_and_waist(zero_pose):
 
 def test_left_side_is_the_mirror_of_the_right():
     """Every left joint offset and body mirrors the right (y negated), the shoulders aside."""
-    t = {code: np.array(tr) for code, _, _, tr in hubo._JOINTS}
+    t = {code: np.array(tr) for code, _, _, tr in table.JOINTS}
     mirror = np.array([1.0, -1.0, 1.0])
     for code in t:
         if code[0] != "L" or code == "LSP":  # LSP/RSP: genuine torso-CoM offset (§2a)
             continue
         np.testing.assert_array_equal(t[code], mirror * t["R" + code[1:]], err_msg=code)
-        m_l, c_l, i_l = hubo._BODIES[code]
-        m_r, c_r, i_r = hubo._BODIES["R" + code[1:]]
+        m_l, c_l, i_l = table.BODIES[code]
+        m_r, c_r, i_r = table.BODIES["R" + code[1:]]
         assert m_l == m_r
         np.testing.assert_array_equal(c_l, mirror * np.array(c_r))
         # Ixx Iyy Izz Ixy Ixz Iyz: Ixy and Iyz change sign under y-mirroring.
         np.testing.assert_array_equal(i_l, np.array(i_r) * [1, 1, 1, -1, 1, -1])
-    for code, source_y in hubo.SOURCE_LEFT_Y.items():
+    for code, source_y in table.SOURCE_LEFT_Y.items():
         assert t[code][1] != source_y
 
 
@@ -144,7 +147,7 @@ def test_inertias_physical(zero_pose):
 
 def test_limits(hubo_robot):
     model = hubo_robot.model
-    for code, (lo, hi, tau, vel) in hubo._LIMITS.items():
+    for code, (lo, hi, tau, vel) in table.LIMITS.items():
         j = model.getJointId(code)
         iq, iv = model.joints[j].idx_q, model.joints[j].idx_v
         assert (model.lowerPositionLimit[iq], model.upperPositionLimit[iq]) == (lo, hi)
