@@ -32,11 +32,6 @@ def screenshot(html, png, tmp_path):
     return matplotlib.image.imread(str(png))[..., :3]
 
 
-@pytest.fixture(scope="module")
-def hubo():
-    return robots.load("hubo2plus")
-
-
 def test_animation_is_self_contained(hubo, tmp_path):
     qs = [hubo.q_standing.copy() for _ in range(5)]
     for k, q in enumerate(qs):

@@ -20,9 +20,10 @@ from wbc.app.cli import main
 from wbc.robot import ContactSpec, Robot
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return robots.load("talos", geometry=False)
+@pytest.fixture
+def robot(talos):
+    """Talos (a fresh copy per test)."""
+    return talos
 
 
 def _q(robot, index=None, value=None, scale_quaternion=1.0):

@@ -43,7 +43,7 @@ def zero_pose(request):
     return model, data, com, pos
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def hubo_robot():
     return robots.load("hubo2plus")
 

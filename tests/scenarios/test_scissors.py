@@ -18,11 +18,6 @@ PAPER_POSITION_M = 1.89e-3
 PAPER_ORIENTATION_RAD = 1e-3
 
 
-@pytest.fixture(scope="module")
-def hubo():
-    return robots.load("hubo2plus", geometry=False)
-
-
 def check_run(summary: dict) -> None:
     tasks = summary["tasks"].values()
     worst_pos = max(

@@ -14,7 +14,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import robots
 import wbc
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
 from tasks import ects_task as ects_module
@@ -30,9 +29,10 @@ ARM_JOINTS = {
 }
 
 
-@pytest.fixture(scope="module", params=["talos", "hubo2plus"])
+@pytest.fixture(params=["talos", "hubo"])
 def robot(request):
-    return robots.load(request.param, geometry=False)
+    """Talos and Hubo II+ in turn (fresh copies)."""
+    return request.getfixturevalue(request.param)
 
 
 def _set(robot, q: np.ndarray, joint: str, value: float) -> None:

@@ -8,17 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import robots
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Scheduler, Stack
 from wbc.errors import DisagreementError, InvalidParameterError, UnknownNameError
 
 DT = 2e-3
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return robots.load("talos", geometry=False)
 
 
 def gentle_stack(robot, com_offset=(0.0, 0.01, -0.01)):

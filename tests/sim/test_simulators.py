@@ -6,7 +6,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import robots
 import wbc
 from tasks import CoMTask, ContactTask, PostureTask
 from wbc.errors import InvalidParameterError, ShapeError, UnknownFrameError, UnknownNameError
@@ -21,9 +20,10 @@ from wbc.trajectory import MinJerkPoint
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@pytest.fixture(scope="module", params=["talos", "hubo2plus"])
+@pytest.fixture(params=["talos", "hubo"])
 def robot(request):
-    return robots.load(request.param, geometry=False)
+    """Talos and Hubo II+ in turn (fresh copies)."""
+    return request.getfixturevalue(request.param)
 
 
 def controller(robot, com_offset=(0.01, 0.02, -0.03)):

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-import robots
 from tasks import ContactTask
 from wbc.errors import InvalidParameterError, StackError
 from wbc.solvers.gauss import contact_jacobian
@@ -21,11 +20,6 @@ from wbc.solvers.limits import (
     joint_acceleration_bounds,
 )
 from wbc.stack import Stack
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return robots.load("talos", geometry=False)
 
 
 def _rot(rng) -> np.ndarray:

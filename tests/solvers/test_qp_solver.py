@@ -13,7 +13,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import robots
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Stack
 from wbc.errors import InvalidParameterError
@@ -26,16 +25,6 @@ PROPERTY = settings(
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return robots.load("talos", geometry=False)
-
-
-@pytest.fixture(scope="module")
-def g1():
-    return robots.load("g1", geometry=False)
 
 
 def rel(a: np.ndarray, b: np.ndarray) -> float:

@@ -15,7 +15,6 @@ import pytest
 from fdcheck import ECTS_MODE_IDS as IDS
 from fdcheck import ECTS_MODES as MODES
 
-import robots
 import wbc
 from tasks import CoMTask, ContactTask, ECTSTask, Mode, PostureTask
 from tasks import ects_variables as ev
@@ -31,12 +30,13 @@ from wbc.errors import (
 DT = 1e-3
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return robots.load("talos", geometry=False)
+@pytest.fixture
+def robot(talos):
+    """Talos (a fresh copy per test)."""
+    return talos
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def tools(robot):
     robot.update(robot.q_standing, np.zeros(robot.nv))
     R1 = robot.frame_placement("l_hand").rotation
