@@ -105,7 +105,7 @@ def test_left_side_is_the_mirror_of_the_right():
     t = {code: np.array(tr) for code, _, _, tr in table.JOINTS}
     mirror = np.array([1.0, -1.0, 1.0])
     for code in t:
-        if code[0] != "L" or code == "LSP":  # LSP/RSP: genuine torso-CoM offset (§2a)
+        if code[0] != "L" or code == "LSP":  # LSP/RSP: a genuine torso-CoM offset
             continue
         np.testing.assert_array_equal(t[code], mirror * t["R" + code[1:]], err_msg=code)
         m_l, c_l, i_l = table.BODIES[code]

@@ -2,7 +2,7 @@
 
 Every scenario run takes 5–10 s on a free core; the runs are shared between the assertions
 through module fixtures. The nominal runs cover the three robots; the disturbed ones run Hubo II+
-by default and Talos and G1 under ``-m slow``. The figures are in docs/mujoco.md.
+by default and Talos and G1 under ``-m slow``.
 """
 
 from __future__ import annotations
@@ -23,10 +23,13 @@ ROBOTS = ("hubo2plus", "talos", "g1")
 POSITION_BOUND_M = 5e-3
 ORIENTATION_BOUND_RAD = 0.01
 SLIP_BOUND_M = 1e-3
-#: The largest push (N, along world x on the torso for 0.1 s) each robot survives reliably: both
-#: signs, at 0.5 s and 1.5 s, no fall and no slip over 1 mm (the sweep of docs/mujoco.md; the next
-#: step, +10 N on Hubo and G1, +25 N on Talos, slips > 1 mm or falls in one of them).
-PUSH_N = {"hubo2plus": 40.0, "talos": 150.0, "g1": 60.0}
+#: Largest push (N, along world x on the torso for 0.1 s) that each robot survived in a sweep of
+#: 10 N steps (25 N on Talos): both signs, at 0.5 s and 1.5 s, no fall, no slip over 1 mm.
+PUSH_SURVIVED_N = {"hubo2plus": 40.0, "talos": 150.0, "g1": 60.0}
+#: The pushes tested: three quarters of the survived ones, so that a small change of the contact
+#: solve does not flip the outcome; :func:`test_pushes_are_inside_the_no_step_bound` checks them
+#: against the capture-point bound of a linear inverted pendulum.
+PUSH_N = {name: 0.75 * force for name, force in PUSH_SURVIVED_N.items()}
 PUSH_T = 0.5
 MASS_ERROR = 0.1
 #: Phase-2 end of the run: after the push the errors must be back within the bounds.
@@ -78,6 +81,23 @@ def test_parse_push():
     for bad in ("40", "40@", "@0.5", "forty@1", "40@-1", "40@0.5@1"):
         with pytest.raises(InvalidParameterError, match="N@t"):
             parse_push(bad)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_pushes_are_inside_the_no_step_bound(name):
+    """A push F over Δt moves the capture point of a linear inverted pendulum (CoM height z,
+    ω = √(g/z)) by F Δt / (m ω); without a step it must stay on the sole, so
+    F ≤ m ω d / Δt with d the CoM's distance to the sole's front and back edges."""
+    robot = robots.load(name, geometry=False)
+    robot.update(robot.q_standing, np.zeros(robot.nv))
+    mass = float(sum(inertia.mass for inertia in robot.model.inertias))
+    omega = np.sqrt(9.81 / robot.com[2])
+    sole = robot.frame_placement("l_sole").translation
+    offset = robot.com[0] - sole[0]
+    d = robot.contacts["l_sole"].half_length - abs(offset)
+    bound = mass * omega * d / PUSH_DURATION
+    assert PUSH_SURVIVED_N[name] < bound  # the controller does not beat the pendulum bound
+    assert PUSH_N[name] < PUSH_SURVIVED_N[name]
 
 
 def test_disturbances_need_mujoco():

@@ -131,6 +131,29 @@ def test_diagnostics_report_rank_and_truncation(talos):
     assert np.all(np.isfinite(damped.tau))
 
 
+@pytest.mark.parametrize("damping", [1e-2, 0.3])
+def test_damping_gives_the_tikhonov_solution_in_the_gauss_metric(talos, damping):
+    """One damped level: q̈ = argmin ‖A q̈ − b‖² + λ² (q̈ − a)ᵀ M (q̈ − a), a = −M⁻¹h, i.e.
+    q̈ = a + (AᵀA + λ²M)⁻¹ Aᵀ (b − A a), with M and h straight from pinocchio."""
+    q, v, _ = random_state(talos, np.random.default_rng(12))
+    talos.update(q, v)
+    hand = FrameTask(talos, "l_hand", kp=50.0)
+    hand.set_reference(pin.SE3(np.eye(3), talos.frame_placement("l_hand").translation + 0.05))
+    twin = FrameTask(talos, "l_hand", name="twin")  # a second, conflicting copy of the rows
+    stack = wbc.Stack([[hand, twin]])
+    model = talos.model
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    a = np.linalg.solve(M, -pin.nonLinearEffects(model, data, q, v))
+    A, b = _weighted([t.rows() for t in (hand, twin)])
+    expected = a + np.linalg.solve(A.T @ A + damping**2 * M, A.T @ (b - A @ a))
+    damped = wbc.GaussSolver(damping=damping).solve(talos, stack)
+    assert rel_err(damped.qdd, expected) <= 1e-9
+    plain = wbc.GaussSolver().solve(talos, stack)
+    assert rel_err(damped.qdd, plain.qdd) > 1e-6  # the damping is felt
+
+
 def test_standing_talos_two_seconds(talos):
     robot = talos
     q, v = robot.q_standing.copy(), np.zeros(robot.nv)
@@ -243,6 +266,13 @@ def test_row_rank_deficient_leading_levels_go_one_by_one(talos):
     solver = wbc.GaussSolver()
     res = solver.solve(talos, stack)
     assert res.levels[1].truncated == 6 and res.levels[1].rank == 3
-    assert solver._stack_skip == wbc.solvers.gauss.STACK_RETRY_TICKS
     ref = wbc.GaussSolver(method="svd").solve(talos, stack)
     assert rel_err(res.qdd, ref.qdd) <= 1e-9
+    # A stackable stack now goes level by level (each level its own σ_min) for the retry
+    # period, then as one block again (one σ_min for the block).
+    stackable = wbc.Stack([[lc], [com], [PostureTask(talos)]])
+    shared_sigma = []
+    for _ in range(wbc.solvers.gauss.STACK_RETRY_TICKS + 1):
+        levels = solver.solve(talos, stackable).levels
+        shared_sigma.append(levels[0].sigma_min == levels[1].sigma_min)
+    assert not any(shared_sigma[:-1]) and shared_sigma[-1]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,6 +16,27 @@ from wbc.solvers.linalg import (
     solve_levels_stacked,
     stacked_prefix,
 )
+
+#: Largest |r_rr| / σ_r of the pivoted-QR estimate accepted on the random low-rank products below.
+#: Pivoted QR only guarantees an exponential bound (|r_rr| ≤ σ_r √(4ʳ + 6r − 1) / 3), reached by
+#: adversarial (Kahan) matrices; on Gaussian products it is rank-revealing in practice: 8,000
+#: draws of this test's distribution gave at most 4.6, so 10 keeps a margin of two.
+QR_ESTIMATE_MAX_RATIO = 10.0
+
+
+def _check_sigma_estimate(B: np.ndarray, rank: int, estimate: float, tall: bool) -> None:
+    """The reported σ_min against the rank-th singular value of B (``tall``: the normal-equations
+    kernel answered, else pivoted QR)."""
+    m, _ = B.shape
+    s = np.linalg.svd(B, compute_uv=False)[rank - 1]
+    if tall:  # pocon estimate of ‖(BᵀB)⁻¹‖₁, within √p of the 2-norm
+        p = B.shape[1]
+        assert s / np.sqrt(p) <= estimate * (1 + 1e-9) and estimate <= s * np.sqrt(p) * (1 + 1e-9)
+        return
+    # Pivoted QR of Bᵀ (m columns): σ_r ≤ √(m − r + 1) |r_rr| always, since |r_rr| is the
+    # largest column norm of the trailing block; the other side is the practical bound above.
+    assert s <= np.sqrt(m - rank + 1) * estimate * (1 + 1e-9)
+    assert estimate <= QR_ESTIMATE_MAX_RATIO * s
 
 
 @settings(max_examples=60, deadline=None)
@@ -32,11 +54,9 @@ def test_kernels_match_pseudo_inverse(m, p, rank_drop, seed):
     expected = np.linalg.pinv(B, rcond=1e-10) @ e
     tol = 1e-9 * np.linalg.norm(B)
     estimate = solve_level_qr(B, e, tol)
-    s_all = np.linalg.svd(B, compute_uv=False)
-    # The pivoted-QR estimate |R_rr| is within the rank-revealing factor of σ_min (loose bound).
-    factor = np.sqrt(min(m, p)) * 2.0 ** min(m, p)
-    assert s_all[rank - 1] / factor <= estimate.sigma_min <= s_all[rank - 1] * factor
     assert estimate.rank == rank
+    tall = m > p and rank == p and _tall_normal(B, e, tol) is not None
+    _check_sigma_estimate(B, rank, estimate.sigma_min, tall)
     for sol in (solve_level_qr(B, e, tol, exact_sigma=True), solve_level_svd(B, e, tol)):
         assert sol.rank == rank
         np.testing.assert_allclose(sol.w, expected, rtol=1e-7, atol=1e-9 * np.linalg.norm(expected))
@@ -55,12 +75,17 @@ def test_zero_matrix_has_rank_zero():
         np.testing.assert_array_equal(sol.w, 0.0)
 
 
-def test_damping_shrinks_the_solution():
-    rng = np.random.default_rng(1)
-    B, e = rng.normal(size=(4, 6)), rng.normal(size=4)
+@pytest.mark.parametrize(("m", "p", "damping"), [(4, 6, 0.5), (6, 4, 0.1), (5, 5, 2.0)])
+def test_damping_gives_the_tikhonov_solution(m, p, damping):
+    """w = argmin ‖B w − e‖² + λ² ‖w‖² = (BᵀB + λ² I)⁻¹ Bᵀ e, here from a stacked least squares."""
+    rng = np.random.default_rng(m * 10 + p)
+    B, e = rng.normal(size=(m, p)), rng.normal(size=m)
+    stacked = np.vstack([B, damping * np.eye(p)])
+    expected = scipy.linalg.lstsq(stacked, np.concatenate([e, np.zeros(p)]))[0]
+    damped = solve_level_svd(B, e, 1e-12, damping=damping)
+    np.testing.assert_allclose(damped.w, expected, rtol=1e-12, atol=1e-14)
     plain = solve_level_svd(B, e, 1e-12)
-    damped = solve_level_svd(B, e, 1e-12, damping=0.5)
-    assert np.linalg.norm(damped.w) < np.linalg.norm(plain.w)
+    assert np.linalg.norm(damped.w - plain.w) > 1e-3  # the damping changes the answer
 
 
 @settings(max_examples=40, deadline=None)
@@ -92,7 +117,10 @@ def test_ill_conditioned_tall_level_goes_to_qr():
     assert _tall_normal(B, e, 1e-14) is None
     sol = solve_level_tall(B, e, 1e-14)
     np.testing.assert_allclose(sol.w, x, rtol=1e-8)
-    assert sol.sigma_min == pytest.approx(1e-6, rel=10.0)
+    assert sol.rank == 6
+    _check_sigma_estimate(B, 6, sol.sigma_min, tall=False)  # B's σ₆ is 1e-6 by construction
+    exact = solve_level_tall(B, e, 1e-14, exact_sigma=True)
+    assert exact.sigma_min == pytest.approx(1e-6, rel=1e-8)
 
 
 def test_rank_deficient_tall_level_is_left_to_the_general_kernel():

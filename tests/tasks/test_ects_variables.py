@@ -97,7 +97,7 @@ def _rel_err(a: np.ndarray, b: np.ndarray) -> float:
 
 # ---------------------------------------------------------------------- position level
 @pytest.mark.parametrize("mode", MODES, ids=IDS)
-def test_position_level_variables_follow_design(mode):
+def test_position_level_variables_follow_their_definitions(mode):
     rng = np.random.default_rng(1)
     m = Motion(rng)
     M1, M2 = m.M1(0.0), m.M2(0.0)
@@ -249,7 +249,7 @@ def test_relative_rates_in_frame_one_map_to_world_axes():
 
 @pytest.mark.parametrize("degrees", [10, 30, 60, 90, 120, 150])
 def test_paper_form_error_for_perpendicular_relative_motion(degrees):
-    """The numbers of docs/ects.md: for α = ½ and ω₂ − ω₁ ⟂ the relative axis, the exact ω_a is
+    """Worked numbers: for α = ½ and ω₂ − ω₁ ⟂ the relative axis, the exact ω_a is
     the paper's turned by θ/4 and longer by 1/cos(θ/4), a relative error of sin(θ/4)."""
     theta = np.deg2rad(degrees)
     mode = Mode.parallel()

@@ -35,7 +35,7 @@ def test_masks_select_rows(talos):
     np.testing.assert_array_equal(axes.A, full.A[[0, 2, 5]])
 
 
-def test_attractor_matches_design_eq_12(talos):
+def test_attractor_matches_the_pd_formula(talos):
     rng = np.random.default_rng(3)
     q = talos.q_standing.copy()
     q[7:] += rng.uniform(-0.1, 0.1, talos.na)

@@ -1,4 +1,4 @@
-"""tasks.Mode: the valid (α, β) set, T and C, names, and the table of design §2."""
+"""tasks.Mode: the valid (α, β) set, T and C, names, and the table of the named modes."""
 
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ def test_T_C_is_identity_for_200_random_blended_alphas():
     assert worst <= 1e-15
 
 
-def test_T_and_C_blocks_follow_design():
+def test_T_and_C_blocks_follow_their_definitions():
     a, I6 = 0.3, np.eye(6)
     mode = Mode.blended(a)
     np.testing.assert_array_equal(mode.C[:6, :6], a * I6)
@@ -135,7 +135,7 @@ def test_from_name_forms_and_errors():
 
 
 def _table_row(name: str, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Design §2's table, written out row by row."""
+    """The table of named modes, written out row by row."""
     if name == "orthogonal":
         return x1, x2
     if name == "parallel":

@@ -1,6 +1,6 @@
 """Simulation loops behind ``wbc run --sim``: what moves the robot after the controller's tick.
 
-Two levels of honesty (design §5):
+Two levels of honesty:
 
 - ``kinematic``: integrate the controller's own q̈ (what the paper did). The torques are ignored.
 - ``rigid``: apply τ to pinocchio's constrained forward dynamics (``pin.constraintDynamics``) with

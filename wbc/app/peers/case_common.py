@@ -52,7 +52,7 @@ COMMON: dict[str, Any] = {
     "weight_com": 1.0,
     "weight_hands": 1.0,
     "weight_posture": 1e-2,
-    "torque_cost": 1e-6,  # PlaCo's default 1e-3 made Talos diverge (anchors.md)
+    "torque_cost": 1e-6,  # PlaCo's default 1e-3 made Talos diverge
     "hand_amplitude_m": (0.0, 0.0, 0.03),  # per world axis; the right hand's is negated
     "hand_frequency_hz": 0.5,
     "torque_limits": True,
