@@ -150,7 +150,7 @@ def load_g1(geometry: bool = True) -> Robot:
             "waist": ("pelvis", ident),
         },
     )
-    posture = {}
+    posture: dict[str, float] = {}
     for side, roll in (("left", 0.25), ("right", -0.25)):
         posture |= {
             f"{side}_hip_pitch_joint": -0.30,

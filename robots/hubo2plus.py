@@ -76,89 +76,99 @@ def _segment_placement(a: np.ndarray, b: np.ndarray) -> tuple[pin.SE3, float]:
     return pin.SE3(R, 0.5 * (a + b)), length
 
 
+class _Primitives:
+    """Adds coloured primitives to a geometry model, each attached to a body of the model."""
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self.geom = pin.GeometryModel()
+        self.t = {code: source_b(tr) for code, _, _, tr in JOINTS}
+        # Joint origins at the zero pose (all frames parallel to the torso): pitch-axis segments
+        # are drawn in the vertical plane of the ankle (legs) or of the shoulder yaw axis (arms),
+        # where the origins themselves sit at different points along the pitch axes.
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        self.y0 = {code: data.oMi[model.getJointId(code)].translation[1] for code in self.t}
+
+    def add(self, name: str, code: str | None, shape, placement: pin.SE3, color) -> None:
+        """Attach ``shape`` at ``placement`` in the body of joint ``code`` (``None``: torso)."""
+        jid = self.model.getJointId(code) if code else 1
+        fid = self.model.getFrameId(BODY_NAMES[code])
+        obj = pin.GeometryObject(name, jid, fid, placement, shape)
+        obj.meshColor = np.array(color, dtype=float)
+        self.geom.addGeometryObject(obj)
+
+    def capsule(self, name: str, code: str | None, a, b, radius: float, color=_GREY) -> None:
+        """A capsule of ``radius`` (m) from point a to point b of the body's frame."""
+        placement, length = _segment_placement(np.asarray(a, float), np.asarray(b, float))
+        self.add(name, code, _fcl.Capsule(radius, length), placement, color)
+
+    def box(self, name: str, code: str | None, centre, size, color=_GREY) -> None:
+        """A box of full ``size`` (m) centred at ``centre`` in the body's frame."""
+        placement = pin.SE3(np.eye(3), np.asarray(centre, float))
+        self.add(name, code, _fcl.Box(*size), placement, color)
+
+    def on_line(self, code: str, point, line: str) -> np.ndarray:
+        """A point of joint ``code``'s frame moved along y into the plane of joint ``line``."""
+        out = np.array(point, dtype=float)
+        out[1] = self.y0[line] - self.y0[code]
+        return out
+
+
+def _leg(p: _Primitives, s: str) -> None:
+    """Hip, thigh, shin, ankle and foot of side ``s`` (``"L"`` or ``"R"``)."""
+    t, ar = p.t, f"{s}AR"
+    p.capsule(f"{s}_hip", f"{s}HR", [0.0, 0.0, 0.0], t[f"{s}HP"], 0.04, _DARK)
+    for segment, top, bottom, radius in (("thigh", "HP", "KP", 0.05), ("shin", "KP", "AP", 0.045)):
+        code = f"{s}{top}"
+        a = p.on_line(code, [0.0, 0.0, 0.0], ar)
+        b = p.on_line(code, t[f"{s}{bottom}"] * [1, 0, 1], ar)
+        p.capsule(f"{s}_{segment}", code, a, b, radius)
+    sole = SOLE_OFFSET
+    p.capsule(f"{s}_ankle", f"{s}AR", [sole[0], 0.0, 0.0], sole + [0.0, 0.0, 0.03], 0.035, _DARK)
+    p.box(
+        f"{s}_foot",
+        f"{s}AR",
+        sole + [0.0, 0.0, 0.015],
+        [2 * SOLE_HALF_LENGTH, 2 * SOLE_HALF_WIDTH, 0.03],
+        _DARK,
+    )
+
+
+def _arm(p: _Primitives, s: str) -> None:
+    """Shoulder, upper arm, forearm, wrist and hand of side ``s`` (``"L"`` or ``"R"``)."""
+    t, sy = p.t, f"{s}SY"
+    p.add(f"{s}_shoulder", f"{s}SP", _fcl.Sphere(0.045), pin.SE3(np.eye(3), t[f"{s}SR"]), _DARK)
+    p.capsule(f"{s}_upper_arm", sy, [0.0, 0.0, 0.0], t[f"{s}EP"] * [1, 0, 1], 0.04)
+    p.capsule(
+        f"{s}_forearm",
+        f"{s}EP",
+        p.on_line(f"{s}EP", [0.0, 0.0, 0.0], sy),
+        p.on_line(f"{s}EP", t[f"{s}WY"], sy),
+        0.035,
+    )
+    p.capsule(f"{s}_wrist", f"{s}WY", [0.0, 0.0, 0.0], t[f"{s}WP"], 0.03, _DARK)
+    p.box(f"{s}_hand", f"{s}WP", 0.6 * HAND_OFFSET, [0.04, 0.07, 0.11], _ORANGE)
+
+
 def build_geometry(model: pin.Model) -> pin.GeometryModel:
     """Simple primitive geometry (capsules along the links, boxes for torso, pelvis, feet, hands).
 
     Args:
-        model: A model from :func:`build_model`.
+        model: A Hubo II+ model (:func:`load_model` or :func:`build_model`).
 
     Returns:
         A geometry model usable as visual or collision model (colours in ``meshColor``).
     """
-    geom = pin.GeometryModel()
-
-    def add(name: str, code: str | None, shape, placement: pin.SE3, color) -> None:
-        jid = model.getJointId(code) if code else 1
-        fid = model.getFrameId(BODY_NAMES[code])
-        obj = pin.GeometryObject(name, jid, fid, placement, shape)
-        obj.meshColor = np.array(color, dtype=float)
-        geom.addGeometryObject(obj)
-
-    def capsule(name: str, code: str | None, a, b, radius: float, color=_GREY) -> None:
-        placement, length = _segment_placement(np.asarray(a, float), np.asarray(b, float))
-        add(name, code, _fcl.Capsule(radius, length), placement, color)
-
-    def box(name: str, code: str | None, centre, size, color=_GREY) -> None:
-        add(name, code, _fcl.Box(*size), pin.SE3(np.eye(3), np.asarray(centre, float)), color)
-
-    t = {code: source_b(tr) for code, _, _, tr in JOINTS}
-    # Joint origins at the zero pose (all frames parallel to the torso): pitch-axis segments are
-    # drawn in the vertical plane of the ankle (legs) or of the shoulder yaw axis (arms), where
-    # the origins themselves sit at different points along the pitch axes.
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    y0 = {code: data.oMi[model.getJointId(code)].translation[1] for code in t}
-
-    def on_line(code: str, point, line: str) -> np.ndarray:
-        """A point of joint ``code``'s frame moved along y into the plane of joint ``line``."""
-        out = np.array(point, dtype=float)
-        out[1] = y0[line] - y0[code]
-        return out
-
-    box("torso", None, [0.005, 0.0025, -0.045], [0.17, 0.24, 0.23])
-    add(
-        "head", None, _fcl.Sphere(0.085), pin.SE3(np.eye(3), np.array([0.012, 0.0025, 0.19])), _DARK
-    )
-    box("pelvis", "HPY", [0.0, 0.0, -0.07], [0.13, 0.22, 0.09], _DARK)
-    for s in ("L", "R"):
-        capsule(f"{s}_hip", f"{s}HR", [0.0, 0.0, 0.0], t[f"{s}HP"], 0.04, _DARK)
-        ar = f"{s}AR"
-        capsule(
-            f"{s}_thigh",
-            f"{s}HP",
-            on_line(f"{s}HP", [0.0, 0.0, 0.0], ar),
-            on_line(f"{s}HP", t[f"{s}KP"] * [1, 0, 1], ar),
-            0.05,
-        )
-        capsule(
-            f"{s}_shin",
-            f"{s}KP",
-            on_line(f"{s}KP", [0.0, 0.0, 0.0], ar),
-            on_line(f"{s}KP", t[f"{s}AP"] * [1, 0, 1], ar),
-            0.045,
-        )
-        sole = SOLE_OFFSET
-        capsule(f"{s}_ankle", f"{s}AR", [sole[0], 0.0, 0.0], sole + [0.0, 0.0, 0.03], 0.035, _DARK)
-        box(
-            f"{s}_foot",
-            f"{s}AR",
-            sole + [0.0, 0.0, 0.015],
-            [2 * SOLE_HALF_LENGTH, 2 * SOLE_HALF_WIDTH, 0.03],
-            _DARK,
-        )
-        add(f"{s}_shoulder", f"{s}SP", _fcl.Sphere(0.045), pin.SE3(np.eye(3), t[f"{s}SR"]), _DARK)
-        sy = f"{s}SY"
-        capsule(f"{s}_upper_arm", sy, [0.0, 0.0, 0.0], t[f"{s}EP"] * [1, 0, 1], 0.04)
-        capsule(
-            f"{s}_forearm",
-            f"{s}EP",
-            on_line(f"{s}EP", [0.0, 0.0, 0.0], sy),
-            on_line(f"{s}EP", t[f"{s}WY"], sy),
-            0.035,
-        )
-        capsule(f"{s}_wrist", f"{s}WY", [0.0, 0.0, 0.0], t[f"{s}WP"], 0.03, _DARK)
-        box(f"{s}_hand", f"{s}WP", 0.6 * HAND_OFFSET, [0.04, 0.07, 0.11], _ORANGE)
-    return geom
+    p = _Primitives(model)
+    p.box("torso", None, [0.005, 0.0025, -0.045], [0.17, 0.24, 0.23])
+    head = pin.SE3(np.eye(3), np.array([0.012, 0.0025, 0.19]))
+    p.add("head", None, _fcl.Sphere(0.085), head, _DARK)
+    p.box("pelvis", "HPY", [0.0, 0.0, -0.07], [0.13, 0.22, 0.09], _DARK)
+    for s in ("L", "R"):  # the order of the objects: per side, the leg then the arm
+        _leg(p, s)
+        _arm(p, s)
+    return p.geom
 
 
 # ---------------------------------------------------------------------------- loader

@@ -336,10 +336,10 @@ def build_model() -> pin.Model:
         model.appendBodyToJoint(jid, body_inertia(code), ident)
         joint_frame = model.addJointFrame(jid, frame_ids[parent])
         frame_ids[code] = model.addBodyFrame(BODY_NAMES[code], jid, ident, joint_frame)
-    for name, (code, offset) in END_FRAMES.items():
+    for name, (owner, offset) in END_FRAMES.items():
         placement = pin.SE3(np.eye(3), offset)
         model.addFrame(
-            pin.Frame(name, joint_ids[code], frame_ids[code], placement, pin.FrameType.OP_FRAME),
+            pin.Frame(name, joint_ids[owner], frame_ids[owner], placement, pin.FrameType.OP_FRAME),
             False,
         )
     return model

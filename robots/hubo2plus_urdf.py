@@ -128,8 +128,8 @@ def urdf_text(link_elements: LinkElements | None = None) -> str:
         name = BODY_NAMES[code]
         lines += _link(name, body_inertia(code), extra.get(name, ()))
         lines += _revolute(model, code, BODY_NAMES[parent], axis)
-    for name, (code, offset) in END_FRAMES.items():
-        lines += _fixed_frame(name, BODY_NAMES[code], offset)
+    for name, (owner, offset) in END_FRAMES.items():
+        lines += _fixed_frame(name, BODY_NAMES[owner], offset)
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 from tasks.frame_task import pose_error
@@ -9,6 +11,9 @@ from wbc.errors import check_positive
 from wbc.reference import as_se3
 from wbc.robot import ContactSpec
 from wbc.task import Task, TaskTerms, pd_gains
+
+#: Contact kinds: a flat 6D contact (force and torque) or a point contact (force only).
+ContactKind = Literal["6d", "point"]
 
 
 class ContactTask(Task):
@@ -43,7 +48,7 @@ class ContactTask(Task):
         kp=30.0,
         kd=None,
         mu: float | None = None,
-        kind: str | None = None,
+        kind: ContactKind | None = None,
         weight: float = 1.0,
         name: str | None = None,
     ):

@@ -21,232 +21,37 @@ optional ramp moves α smoothly over a duration (the task then needs the time, s
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 import pinocchio as pin
 
 from tasks import ects_variables as ev
-from tasks.mode import Mode
-from wbc.errors import (
-    InputError,
-    InvalidModeError,
-    InvalidParameterError,
-    check_finite_array,
-    check_nonnegative_duration,
-    check_time,
+from tasks.ects_parts import (
+    ECTS_MASKS,
+    PARTS,
+    ECTSErrors,
+    Reference,
+    ects_gains,
+    parse_ects_mask,
+    reexpress,
 )
-from wbc.reference import as_se3, as_vector
-from wbc.task import PDGains, Task, TaskTerms, parse_mask, pose_gains
-
-#: The four 3-row parts of the task, in row order.
-PARTS = ("absolute_position", "absolute_orientation", "relative_position", "relative_orientation")
-
-_PART_ROWS = {name: slice(3 * i, 3 * i + 3) for i, name in enumerate(PARTS)}
-
-#: Within this angle (rad) of a relative rotation of π, where R_a = R₁ Exp((1−α) Log(R₁ᵀR₂)) is
-#: undefined (two slerps of equal length), ``exact_orientation`` falls back to the paper's form
-#: α ω₁ + (1−α) ω₂ for that tick (see :attr:`ECTSTask.orientation_fallback`).
-PI_MARGIN = 0.05
-
-
-def _rows_of(*parts: str) -> list[bool]:
-    keep = np.zeros(12, dtype=bool)
-    for p in parts:
-        keep[_PART_ROWS[p]] = True
-    return keep.tolist()
-
-
-#: Named masks; a sequence of names keeps the union of their rows.
-ECTS_MASKS = {
-    "full": [True] * 12,
-    "absolute": _rows_of("absolute_position", "absolute_orientation"),
-    "relative": _rows_of("relative_position", "relative_orientation"),
-    "position": _rows_of("absolute_position", "relative_position"),
-    "orientation": _rows_of("absolute_orientation", "relative_orientation"),
-    **{p: _rows_of(p) for p in PARTS},
-}
+from tasks.ects_rows import (
+    PI_MARGIN,
+    ECTSTick,
+    OrientationFallback,
+    RelativeLogBranch,
+    evaluate,
+)
+from tasks.ects_tools import tool_frames
+from tasks.mode import Mode
+from tasks.mode_ramp import ModeClock, ModeRamp, as_mode, smoothstep
+from wbc.errors import InputError, InvalidParameterError, check_nonnegative_duration, check_time
+from wbc.task import Task, TaskTerms
 
 #: The ways :meth:`ECTSTask.set_mode` can re-seed the references.
-RESEED_CHOICES = ("state", "goal", "none")
-
-
-def parse_ects_mask(mask) -> np.ndarray:
-    """A 12-row boolean mask from ``None``, a name of ``ECTS_MASKS``, a list of names, or 12 bools.
-
-    Raises:
-        InvalidParameterError: Unknown name (lists the valid ones) or a mask keeping no row.
-        ShapeError: A boolean mask that is not of length 12.
-    """
-    if (
-        isinstance(mask, Sequence)
-        and not isinstance(mask, str)
-        and len(mask) > 0
-        and all(isinstance(m, str) for m in mask)
-    ):
-        out = np.zeros(12, dtype=bool)
-        for m in mask:
-            out |= parse_mask(m, 12, ECTS_MASKS)
-        return out
-    return parse_mask(mask, 12, ECTS_MASKS)
-
-
-def as_mode(mode) -> Mode:
-    """A :class:`Mode` from a Mode or a mode name (see :meth:`Mode.from_name`)."""
-    if isinstance(mode, Mode):
-        return mode
-    if isinstance(mode, str):
-        return Mode.from_name(mode)
-    raise InvalidModeError(
-        f"mode must be a tasks.Mode or a mode name such as 'parallel', got {mode!r}"
-    )
-
-
-def _tool_placement(tool, what: str) -> pin.SE3:
-    if isinstance(tool, pin.SE3):
-        return as_se3(tool, what)
-    p = check_finite_array(what, tool, (3,))
-    return pin.SE3(np.eye(3), p.copy())
-
-
-# ---------------------------------------------------------------------- small value types
-@dataclass(frozen=True, eq=False)
-class Reference:
-    """A reference of one ECTS part (absolute or relative).
-
-    Attributes:
-        pose: Reference pose: translation in world axes (m); rotation as the variable's
-            (world frame for the absolute part, R₁ᵀR₂ or R₂ for the relative part).
-        twist: Reference rate [linear (m/s); angular (rad/s)] (6,), world axes.
-        acceleration: Reference acceleration [m/s²; rad/s²] (6,), world axes.
-    """
-
-    pose: pin.SE3
-    twist: np.ndarray
-    acceleration: np.ndarray
-
-    def copy(self) -> Reference:
-        """A deep copy."""
-        return Reference(self.pose.copy(), self.twist.copy(), self.acceleration.copy())
-
-
-@dataclass(frozen=True, eq=False)
-class ECTSErrors:
-    """Errors of the four parts, reference minus current, world axes.
-
-    Attributes:
-        absolute_position: p_ad − p_a (3,), m.
-        absolute_orientation: Log(R_ad R_aᵀ) (3,), rad.
-        relative_position: p_rd − p_r (3,), m.
-        relative_orientation: E Log(R_rd R_rᵀ) (3,), rad (E = R₁ for β = 1, I for β = 0).
-        mask: The task's 12-row mask; the norms count only the kept rows.
-    """
-
-    absolute_position: np.ndarray
-    absolute_orientation: np.ndarray
-    relative_position: np.ndarray
-    relative_orientation: np.ndarray
-    mask: np.ndarray
-
-    def vector(self) -> np.ndarray:
-        """All four parts stacked (12,), in row order."""
-        return np.concatenate([getattr(self, p) for p in PARTS])
-
-    def norm(self, part: str) -> float:
-        """Euclidean norm of one part over its masked rows (0 when the part is masked out)."""
-        if part not in _PART_ROWS:
-            raise InvalidParameterError(f"unknown ECTS part {part!r}; parts: {', '.join(PARTS)}")
-        keep = self.mask[_PART_ROWS[part]]
-        return float(np.linalg.norm(getattr(self, part)[keep]))
-
-    @property
-    def absolute_position_norm(self) -> float:
-        """‖p_ad − p_a‖ over kept rows (m)."""
-        return self.norm("absolute_position")
-
-    @property
-    def absolute_orientation_norm(self) -> float:
-        """‖Log(R_ad R_aᵀ)‖ over kept rows (rad)."""
-        return self.norm("absolute_orientation")
-
-    @property
-    def relative_position_norm(self) -> float:
-        """‖p_rd − p_r‖ over kept rows (m)."""
-        return self.norm("relative_position")
-
-    @property
-    def relative_orientation_norm(self) -> float:
-        """‖E Log(R_rd R_rᵀ)‖ over kept rows (rad)."""
-        return self.norm("relative_orientation")
-
-    @property
-    def position_norm(self) -> float:
-        """The larger of the absolute and relative position error norms (m)."""
-        return max(self.absolute_position_norm, self.relative_position_norm)
-
-    @property
-    def orientation_norm(self) -> float:
-        """The larger of the absolute and relative orientation error norms (rad)."""
-        return max(self.absolute_orientation_norm, self.relative_orientation_norm)
-
-
-def smoothstep(tau: float) -> float:
-    """Quintic 10τ³ − 15τ⁴ + 6τ⁵ on [0, 1] (zero rate and curvature at both ends), clipped."""
-    tau = min(max(tau, 0.0), 1.0)
-    return tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
-
-
-@dataclass(frozen=True)
-class ModeRamp:
-    """A smooth change of α from ``start`` to ``target`` over ``[t0, t0 + duration]``.
-
-    α follows :func:`smoothstep`. When β changes (to or from orthogonal, whose α is 1) β is 1
-    for the whole ramp and takes the target's value at its end, so every instant is a valid
-    mode: β switches at the start of a ramp from orthogonal and at the end of one to it.
-
-    Attributes:
-        start: Mode at ``t0``.
-        target: Mode at ``t0 + duration``.
-        t0: Start time (s).
-        duration: Length (s), > 0.
-    """
-
-    start: Mode
-    target: Mode
-    t0: float
-    duration: float
-
-    @property
-    def t_end(self) -> float:
-        """End time (s)."""
-        return self.t0 + self.duration
-
-    def mode_at(self, t: float) -> Mode:
-        """The instantaneous mode at time t (s); the target from ``t_end`` on."""
-        tau = (t - self.t0) / self.duration
-        if tau >= 1.0:
-            return self.target
-        a0, a1 = self.start.alpha, self.target.alpha
-        alpha = a0 + (a1 - a0) * smoothstep(tau)
-        beta = self.target.beta if self.start.beta == self.target.beta else 1.0
-        return Mode(alpha, beta)
-
-
-@dataclass(frozen=True, eq=False)
-class _Tick:
-    """Everything the task computes from one robot state."""
-
-    mode: Mode
-    M1: pin.SE3
-    M2: pin.SE3
-    J: np.ndarray
-    drift: np.ndarray
-    velocity: np.ndarray
-    error: np.ndarray
-    reference_twist: np.ndarray
-    reference_acceleration: np.ndarray
+Reseed = Literal["state", "goal", "none"]
+RESEED_CHOICES: tuple[Reseed, ...] = get_args(Reseed)
 
 
 # ---------------------------------------------------------------------- the task
@@ -294,6 +99,9 @@ class ECTSTask(Task):
             used with another placement.
     """
 
+    _abs_ref: Reference
+    _rel_ref: Reference
+
     def __init__(
         self,
         robot,
@@ -323,101 +131,46 @@ class ECTSTask(Task):
                 f"ECTS task {name!r} needs two different end-effector frames, got {frame_1!r} twice"
             )
         super().__init__(robot, name, weight, parse_ects_mask(mask))
-        what = f"task {self.name!r}"
-        absolute = pose_gains(
-            kp_absolute,
-            kd_absolute,
-            kp_absolute_orientation,
-            kd_absolute_orientation,
-            f"{what} absolute",
-        )
-        relative = pose_gains(
-            kp_relative,
-            kd_relative,
-            kp_relative_orientation,
-            kd_relative_orientation,
-            f"{what} relative",
-        )
         self.set_gains(
-            PDGains(
-                np.concatenate([absolute.kp, relative.kp]),
-                np.concatenate([absolute.kd, relative.kd]),
+            ects_gains(
+                (kp_absolute, kd_absolute, kp_absolute_orientation, kd_absolute_orientation),
+                (kp_relative, kd_relative, kp_relative_orientation, kd_relative_orientation),
+                f"task {self.name!r}",
             )
         )
-        placements = [
-            None if tool is None else _tool_placement(tool, f"tool_{i} of task {self.name!r}")
-            for i, tool in ((1, tool_1), (2, tool_2))
-        ]
         self.hand_frames = (frame_1, frame_2)
         self.exact_orientation = bool(exact_orientation)
-        hands = ((frame_1, placements[0], "tool_1"), (frame_2, placements[1], "tool_2"))
-        existing = [self._existing_tool(*h) for h in hands]  # raises before adding any frame
-        self.frames = tuple(
-            self._add_tool(*h) if e is None else e for h, e in zip(hands, existing, strict=True)
-        )
+        self.frames = tool_frames(robot, self.name, (frame_1, frame_2), (tool_1, tool_2))
         f1, f2 = self.frames
         self.frame_indices = (robot.frame_id(f1), robot.frame_id(f2))
-        self._mode = mode
-        self._ramp: ModeRamp | None = None
-        self._time: float | None = None
-        self._phi_prev: np.ndarray | None = None
+        self._clock = ModeClock(mode)
+        self._branch = RelativeLogBranch()
         #: Why the last evaluation did not use the principal slerp / the exact map: ``None``,
         #: ``"near_pi"`` (relative rotation within ``PI_MARGIN`` of π), ``"branch"`` (R_a
         #: continued on the other side of π) or ``"non_finite"`` (the exact map was not finite).
-        self.orientation_fallback: str | None = None
+        self.orientation_fallback: OrientationFallback = None
         self.reset_references()
-
-    # ------------------------------------------------------------------ construction helpers
-    def _existing_tool(self, hand: str, placement: pin.SE3 | None, which: str) -> str | None:
-        """The end-effector frame name if no frame needs adding, else None.
-
-        Raises:
-            InputError: A frame ``"<name>.<which>"`` exists with another parent or placement.
-        """
-        if placement is None:
-            return hand
-        robot = self.robot
-        fname = f"{self.name}.{which}"
-        if not robot.has_frame(fname):
-            return None
-        hand_id = robot.frame_id(hand)
-        frame = robot.model.frames[robot.frame_id(fname)]
-        wanted = robot.model.frames[hand_id].placement * placement
-        if frame.parentFrame != hand_id or not frame.placement.isApprox(wanted, 1e-12):
-            raise InputError(
-                f"frame {fname!r} already exists on robot {robot.name!r} with another parent "
-                f"or placement; give task {self.name!r} another name"
-            )
-        return fname
-
-    def _add_tool(self, hand: str, placement: pin.SE3, which: str) -> str:
-        """Add the tool frame ``"<name>.<which>"`` on ``hand`` (rebuilds ``robot.data``)."""
-        fname = f"{self.name}.{which}"
-        self.robot.add_frame(fname, hand, placement)
-        return fname
 
     # ------------------------------------------------------------------ modes and time
     @property
     def mode(self) -> Mode:
         """The instantaneous mode (during a ramp, the mode at the last :meth:`update_time`)."""
-        if self._ramp is not None:
-            return self._ramp.mode_at(self._time)
-        return self._mode
+        return self._clock.mode
 
     @property
     def target_mode(self) -> Mode:
         """The mode the references are expressed in: the ramp's target, else :attr:`mode`."""
-        return self._ramp.target if self._ramp is not None else self._mode
+        return self._clock.target
 
     @property
     def ramp(self) -> ModeRamp | None:
         """The α ramp in progress, if any."""
-        return self._ramp
+        return self._clock.ramp
 
     @property
     def time(self) -> float | None:
         """The task's clock (s), as last given to :meth:`set_mode` or :meth:`update_time`."""
-        return self._time
+        return self._clock.time
 
     def update_time(self, t: float) -> None:
         """Advance the task's clock to t (s); call once per tick, before collecting rows.
@@ -427,10 +180,7 @@ class ECTSTask(Task):
         Raises:
             InvalidParameterError: A non-finite time.
         """
-        self._time = check_time("time t", t)
-        if self._ramp is not None and self._time >= self._ramp.t_end:
-            self._mode = self._ramp.target
-            self._ramp = None
+        self._clock.advance(t)
 
     def set_mode(
         self,
@@ -438,7 +188,7 @@ class ECTSTask(Task):
         *,
         duration: float = 0.0,
         t: float | None = None,
-        reseed: str = "state",
+        reseed: Reseed = "state",
     ) -> None:
         """Switch to another ECTS mode while running, without a jump of the errors.
 
@@ -488,53 +238,18 @@ class ECTSTask(Task):
             if reseed == "none":
                 raise InvalidParameterError("reseed='none' cannot be combined with a ramp")
         now = None if t is None else check_time("time t", t)
-        start = self.mode
-        old = self.target_mode
         if reseed != "none":
-            self._abs_ref, self._rel_ref = self._reexpress(
-                self._abs_ref, self._rel_ref, old, mode, from_state=(reseed == "state")
+            hands_now = self._hand_poses() if reseed == "state" else None
+            self._abs_ref, self._rel_ref = reexpress(
+                (self._abs_ref, self._rel_ref),
+                self.target_mode,
+                mode,
+                self.exact_orientation,
+                hands_now,
             )
-        if now is not None:
-            self._time = now
-        if duration > 0.0:
-            self._ramp = ModeRamp(start, mode, now, duration)
-        else:
-            self._ramp = None
-            self._mode = mode
-
-    def _reexpress(
-        self, ref_a: Reference, ref_r: Reference, old: Mode, new: Mode, *, from_state: bool
-    ) -> tuple[Reference, Reference]:
-        """References in ``old``'s variables mapped into ``new``'s through the end effectors."""
-        M1d, M2d = ev.hand_poses(ref_a.pose, ref_r.pose, old)
-        if from_state:
-            robot = self.robot
-            Ma, Mr = ev.ects_poses(
-                robot.frame_placement(self.frame_indices[0]),
-                robot.frame_placement(self.frame_indices[1]),
-                new,
-            )
-        else:
-            Ma, Mr = ev.ects_poses(M1d, M2d, new)
-        G_old = G_new = None
-        if self.exact_orientation:
-            G_old = ev.exact_absolute_angular_map(M1d.rotation, M2d.rotation, old).G
-            G_new = ev.exact_absolute_angular_map(M1d.rotation, M2d.rotation, new).G
-        twist = ev.ects_twists(*ev.hand_twists(ref_a.twist, ref_r.twist, old, G_old), new, G_new)
-        acc = ev.ects_twists(
-            *ev.hand_twists(ref_a.acceleration, ref_r.acceleration, old, G_old), new, G_new
-        )
-        return Reference(Ma, twist[0], acc[0]), Reference(Mr, twist[1], acc[1])
+        self._clock.switch(mode, duration, now)
 
     # ------------------------------------------------------------------ references
-    def _reference(self, pose, twist, acceleration, part: str) -> Reference:
-        what = f"{part} reference of task {self.name!r}"
-        return Reference(
-            as_se3(pose, f"{what} pose"),
-            as_vector(twist, 6, f"{what} twist"),
-            as_vector(acceleration, 6, f"{what} acceleration"),
-        )
-
     def set_absolute_reference(self, pose, twist=None, acceleration=None) -> None:
         """Set the absolute reference (in the target mode's variables during a ramp).
 
@@ -546,7 +261,7 @@ class ECTSTask(Task):
         Raises:
             InputError: A pose that is not in SE(3), non-finite or wrongly sized vectors.
         """
-        self._abs_ref = self._reference(pose, twist, acceleration, "absolute")
+        self._abs_ref = Reference.checked(pose, twist, acceleration, self._what("absolute"))
 
     def set_relative_reference(self, pose, twist=None, acceleration=None) -> None:
         """Set the relative reference (in the target mode's variables during a ramp).
@@ -561,12 +276,15 @@ class ECTSTask(Task):
         Raises:
             InputError: A pose that is not in SE(3), non-finite or wrongly sized vectors.
         """
-        self._rel_ref = self._reference(pose, twist, acceleration, "relative")
+        self._rel_ref = Reference.checked(pose, twist, acceleration, self._what("relative"))
+
+    def _what(self, part: str) -> str:
+        return f"{part} reference of task {self.name!r}"
 
     def reset_references(self) -> None:
         """Hold the current state: references = current variables, zero twist and acceleration."""
         Ma, Mr = ev.ects_poses(*self._hand_poses(), self.target_mode)
-        self._phi_prev = None  # the references use the principal slerp
+        self._branch.reset()  # the references use the principal slerp
         self._abs_ref = Reference(Ma, np.zeros(6), np.zeros(6))
         self._rel_ref = Reference(Mr, np.zeros(6), np.zeros(6))
 
@@ -581,11 +299,11 @@ class ECTSTask(Task):
         return self._rel_ref.copy()
 
     def _instantaneous_references(self, mode: Mode) -> tuple[Reference, Reference]:
-        if self._ramp is None or mode == self._ramp.target:
+        """The references mapped into ``mode``'s variables (during a ramp; else as set)."""
+        ramp = self._clock.ramp
+        if ramp is None or mode == ramp.target:
             return self._abs_ref, self._rel_ref
-        return self._reexpress(
-            self._abs_ref, self._rel_ref, self._ramp.target, mode, from_state=False
-        )
+        return reexpress((self._abs_ref, self._rel_ref), ramp.target, mode, self.exact_orientation)
 
     # ------------------------------------------------------------------ current state
     def _hand_poses(self) -> tuple[pin.SE3, pin.SE3]:
@@ -614,92 +332,20 @@ class ECTSTask(Task):
         return ECTSErrors(e[0:3], e[3:6], e[6:9], e[9:12], self.mask.copy())
 
     # ------------------------------------------------------------------ per-tick evaluation
-    def _evaluate(self) -> _Tick:
-        """Rows, drift, velocity and errors from the robot's current state.
-
-        The position-level variables are those of :func:`ev.ects_poses`, written out here so
-        that Log(R₁ᵀR₂) is computed once per call.
-        """
-        robot = self.robot
-        i1, i2 = self.frame_indices
+    def _evaluate(self) -> ECTSTick:
+        """Rows, drift, velocity and errors from the robot's current state (see
+        :func:`tasks.ects_rows.evaluate`); records :attr:`orientation_fallback`."""
         mode = self.mode
-        a, b, s = mode.alpha, mode.beta, 1.0 - mode.alpha
-        M1, M2 = robot.frame_placement(i1), robot.frame_placement(i2)
-        R1, R2 = M1.rotation, M2.rotation
-        J1, v1, d1 = robot.frame_terms(i1)
-        J2, v2, d2 = robot.frame_terms(i2)
-
-        J = np.empty((12, J1.shape[1]))
-        J[:6] = a * J1 + s * J2
-        J[6:] = J2 - b * J1
-        drift = np.empty(12)
-        drift[:6] = a * d1 + s * d2
-        drift[6:] = d2 - b * d1
-        velocity = np.empty(12)
-        velocity[:6] = a * v1 + s * v2
-        velocity[6:] = v2 - b * v1
-        R12 = R1.T @ R2
-        fallback = None
-        if 0.0 < s < 1.0:
-            phi, fallback = self._relative_log(R12)
-            Ra = R1 @ pin.exp3(s * phi)
-            if self.exact_orientation and fallback is None:
-                with np.errstate(all="ignore"):
-                    amap = ev.absolute_angular_map_from(R1, R12, phi, s, v1[3:], v2[3:])
-                if np.all(np.isfinite(amap.G)) and np.all(np.isfinite(amap.G_dot_dw)):
-                    G = amap.G
-                    J[3:6] = J1[3:] + G @ (J2[3:] - J1[3:])
-                    drift[3:6] = d1[3:] + G @ (d2[3:] - d1[3:]) + amap.G_dot_dw
-                    velocity[3:6] = v1[3:] + G @ (v2[3:] - v1[3:])
-                else:  # keep the paper form's rows computed above
-                    fallback = "non_finite"
-        else:
-            Ra = R1 if s == 0.0 else R2
-
-        ref_a, ref_r = self._instantaneous_references(mode)
-        p1, p2 = M1.translation, M2.translation
-        e = np.empty(12)
-        e[0:3] = ref_a.pose.translation - (a * p1 + s * p2)
-        e[3:6] = pin.log3(ref_a.pose.rotation @ Ra.T)
-        e[6:9] = ref_r.pose.translation - (p2 - b * p1)
-        if b == 1.0:
-            e[9:12] = R1 @ pin.log3(ref_r.pose.rotation @ R12.T)
-        else:
-            e[9:12] = pin.log3(ref_r.pose.rotation @ R2.T)
-        self.orientation_fallback = fallback
-        return _Tick(
-            mode=mode,
-            M1=M1,
-            M2=M2,
-            J=J,
-            drift=drift,
-            velocity=velocity,
-            error=e,
-            reference_twist=np.concatenate([ref_a.twist, ref_r.twist]),
-            reference_acceleration=np.concatenate([ref_a.acceleration, ref_r.acceleration]),
+        tick = evaluate(
+            self.robot,
+            self.frame_indices,
+            mode,
+            self._instantaneous_references(mode),
+            self.exact_orientation,
+            self._branch,
         )
-
-    def _relative_log(self, R12: np.ndarray) -> tuple[np.ndarray, str | None]:
-        """φ = Log(R₁ᵀR₂) (3,), rad, frame-1 axes, continued through π; and the fallback flag.
-
-        Near a relative angle of π the principal logarithm flips its axis and the slerp R_a
-        jumps by a half turn. Between ticks the branch closest to the last φ is kept instead:
-        the same rotation written as φ (1 − 2π/θ) (angle 2π − θ about −axis), so R_a moves
-        continuously while the hands rotate through π. The memory is cleared when the
-        references are reset (they use the principal branch). Returns the flag ``"near_pi"``
-        within ``PI_MARGIN`` of π, ``"branch"`` on the continued branch, else None.
-        """
-        phi = pin.log3(R12)
-        theta = float(np.linalg.norm(phi))
-        flag = "near_pi" if theta > math.pi - PI_MARGIN else None
-        prev = self._phi_prev
-        if prev is not None and theta > 1e-9:
-            other = phi * (1.0 - 2.0 * math.pi / theta)
-            if np.linalg.norm(other - prev) < np.linalg.norm(phi - prev):
-                phi = other
-                flag = flag or "branch"
-        self._phi_prev = phi
-        return phi, flag
+        self.orientation_fallback = tick.fallback
+        return tick
 
     # ------------------------------------------------------------------ Task protocol
     def jacobian(self) -> np.ndarray:
@@ -726,8 +372,23 @@ class ECTSTask(Task):
         )
 
     def __repr__(self) -> str:
-        ramp = "" if self._ramp is None else f" -> {self._ramp.target.name}"
+        ramp = "" if self.ramp is None else f" -> {self.ramp.target.name}"
         return (
             f"ECTSTask({self.name!r}, {self.frames[0]!r}, {self.frames[1]!r}, "
             f"mode={self.mode.name}{ramp}, dim={self.dim}, weight={self.weight})"
         )
+
+
+__all__ = [
+    "ECTS_MASKS",
+    "PARTS",
+    "PI_MARGIN",
+    "RESEED_CHOICES",
+    "ECTSErrors",
+    "ECTSTask",
+    "ModeRamp",
+    "Reference",
+    "as_mode",
+    "parse_ects_mask",
+    "smoothstep",
+]

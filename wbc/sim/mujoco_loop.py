@@ -30,11 +30,12 @@ from wbc.errors import (
 from wbc.sim.mujoco_model import (
     DEFAULT_SOLIMP,
     DEFAULT_SOLREF,
+    Cone,
     JointMap,
     MjcfOptions,
     load_mujoco_model,
 )
-from wbc.sim.simulators import Simulator, StepInfo
+from wbc.sim.simulators import Integrator, Simulator, StepInfo
 
 #: Duration of a ``--push`` (s).
 PUSH_DURATION = 0.1
@@ -147,12 +148,12 @@ class MujocoSimulator(Simulator):
         *,
         q=None,
         v=None,
-        integrator: str = "semi_implicit",
+        integrator: Integrator = "semi_implicit",
         substeps: int = DEFAULT_SUBSTEPS,
         friction: float | None = None,
         solref: tuple[float, float] = DEFAULT_SOLREF,
         solimp: tuple[float, float, float, float, float] = DEFAULT_SOLIMP,
-        cone: str = "elliptic",
+        cone: Cone = "elliptic",
         impratio: float = 10.0,
         noslip_iterations: int = 0,
         joint_limits: bool = False,

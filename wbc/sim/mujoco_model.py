@@ -28,6 +28,7 @@ Conventions mapped by :class:`JointMap`:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -60,6 +61,11 @@ def _name(text: str) -> str:
     return quoteattr(text)
 
 
+#: MuJoCo friction cone shapes.
+Cone = Literal["elliptic", "pyramidal"]
+CONES: tuple[Cone, ...] = get_args(Cone)
+
+
 @dataclass(frozen=True)
 class MjcfOptions:
     """Physics options of the exported model.
@@ -78,9 +84,9 @@ class MjcfOptions:
 
     timestep: float = 5e-4
     friction: float | None = None
-    solref: tuple[float, float] = DEFAULT_SOLREF
-    solimp: tuple[float, float, float, float, float] = DEFAULT_SOLIMP
-    cone: str = "elliptic"
+    solref: tuple[float, ...] = DEFAULT_SOLREF  # 2 numbers, checked in __post_init__
+    solimp: tuple[float, ...] = DEFAULT_SOLIMP  # 5 numbers, checked in __post_init__
+    cone: Cone = "elliptic"
     impratio: float = 10.0
     noslip_iterations: int = 0
     joint_limits: bool = False
@@ -89,7 +95,7 @@ class MjcfOptions:
         check_duration("physics timestep", self.timestep)
         if self.friction is not None:
             check_positive("friction", self.friction)
-        if self.cone not in ("elliptic", "pyramidal"):
+        if self.cone not in CONES:
             raise InvalidParameterError(
                 f"cone must be 'elliptic' or 'pyramidal', got {self.cone!r}"
             )
@@ -113,23 +119,32 @@ def build_mjcf(robot, options: MjcfOptions | None = None) -> str:
     Raises:
         ModelError: A joint type other than free-flyer/revolute.
     """
-    opt = options or MjcfOptions()
-    model = robot.model
-    mu = opt.friction
-    if mu is None:
-        mu = max((c.mu for c in robot.contacts.values()), default=0.6)
-    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
-    for j in range(2, model.njoints):
-        children[model.parents[j]].append(j)
-    feet: dict[int, list[tuple[str, ContactSpec, pin.SE3]]] = {}
-    for name, spec in robot.contacts.items():
-        if spec.kind != "6d":
-            continue
-        frame = model.frames[robot.frame_id(spec.frame)]
-        feet.setdefault(frame.parentJoint, []).append((name, spec, frame.placement))
-    solref, solimp = _vec(opt.solref), _vec(opt.solimp)
+    return _MjcfWriter(robot, options or MjcfOptions()).document()
 
-    def inertial(j: int) -> str:
+
+class _MjcfWriter:
+    """Writes one robot's MJCF: the body tree, its inertias, link and foot geoms, the motors."""
+
+    def __init__(self, robot, opt: MjcfOptions):
+        self.robot = robot
+        self.opt = opt
+        model = self.model = robot.model
+        mu = opt.friction
+        self.mu = max((c.mu for c in robot.contacts.values()), default=0.6) if mu is None else mu
+        self.children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+        for j in range(2, model.njoints):
+            self.children[model.parents[j]].append(j)
+        self.feet: dict[int, list[tuple[str, ContactSpec, pin.SE3]]] = {}
+        for name, spec in robot.contacts.items():
+            if spec.kind != "6d":
+                continue
+            frame = model.frames[robot.frame_id(spec.frame)]
+            self.feet.setdefault(frame.parentJoint, []).append((name, spec, frame.placement))
+        self.solref, self.solimp = _vec(opt.solref), _vec(opt.solimp)
+
+    def inertial(self, j: int) -> str:
+        """The ``<inertial>`` of joint j's body (MuJoCo needs a positive mass)."""
+        model = self.model
         inertia = model.inertias[j]
         mass = float(inertia.mass)
         if mass <= 0.0:
@@ -140,35 +155,30 @@ def build_mjcf(robot, options: MjcfOptions | None = None) -> str:
             f'<inertial pos="{_vec(inertia.lever)}" mass="{mass:.17g}" fullinertia="{_vec(full)}"/>'
         )
 
-    def geoms(j: int) -> list[str]:
+    def geoms(self, j: int) -> list[str]:
+        """Visual link capsules towards each child joint and the colliding foot boxes."""
         out = []
-        for c in children[j]:
-            p = model.jointPlacements[c].translation
+        for c in self.children[j]:
+            p = self.model.jointPlacements[c].translation
             if np.linalg.norm(p) > 1e-6:
                 out.append(
                     f'<geom type="capsule" fromto="0 0 0 {_vec(p)}" size="0.015" '
                     'contype="0" conaffinity="0" group="1" rgba="0.6 0.6 0.65 1"/>'
                 )
-        for name, spec, placement in feet.get(j, []):
+        for name, spec, placement in self.feet.get(j, []):
             centre = placement.act(np.array([0.0, 0.0, FOOT_HALF_THICKNESS]))
             size = (spec.half_length, spec.half_width, FOOT_HALF_THICKNESS)
             out.append(
                 f'<geom name={_name("foot:" + name)} type="box" pos="{_vec(centre)}" '
                 f'quat="{_vec(_quat_wxyz(placement.rotation))}" size="{_vec(size)}" '
-                f'friction="{mu:.17g} 0.005 0.0001" condim="3" contype="1" conaffinity="1" '
-                f'solref="{solref}" solimp="{solimp}" rgba="0.2 0.4 0.8 1"/>'
+                f'friction="{self.mu:.17g} 0.005 0.0001" condim="3" contype="1" conaffinity="1" '
+                f'solref="{self.solref}" solimp="{self.solimp}" rgba="0.2 0.4 0.8 1"/>'
             )
         return out
 
-    def body(j: int, depth: int) -> list[str]:
-        pad = "  " * depth
-        M = model.jointPlacements[j]
-        name = model.names[j]
-        jm = model.joints[j]
-        lines = [
-            f'{pad}<body name={_name(name)} pos="{_vec(M.translation)}" '
-            f'quat="{_vec(_quat_wxyz(M.rotation))}">'
-        ]
+    def hinge(self, j: int) -> str:
+        """The ``<joint>`` of revolute joint j (with its range if joint limits are on)."""
+        model, name, jm = self.model, self.model.names[j], self.model.joints[j]
         short = jm.shortname()
         if short in _AXES:
             axis = _AXES[short]
@@ -177,58 +187,80 @@ def build_mjcf(robot, options: MjcfOptions | None = None) -> str:
         else:
             raise ModelError(f"joint {name!r} is a {short}; the MJCF export supports revolute only")
         limit = ""
-        if opt.joint_limits:
+        if self.opt.joint_limits:
             lo = model.lowerPositionLimit[jm.idx_q]
             hi = model.upperPositionLimit[jm.idx_q]
             if np.isfinite(lo) and np.isfinite(hi) and lo < hi:
                 limit = f' limited="true" range="{lo:.17g} {hi:.17g}"'
-        lines.append(f'{pad}  <joint name={_name(name)} type="hinge" axis="{_vec(axis)}"{limit}/>')
-        lines.append(f"{pad}  {inertial(j)}")
-        lines += [f"{pad}  {g}" for g in geoms(j)]
-        for c in children[j]:
-            lines += body(c, depth + 1)
+        return f'<joint name={_name(name)} type="hinge" axis="{_vec(axis)}"{limit}/>'
+
+    def body(self, j: int, depth: int) -> list[str]:
+        """Joint j's ``<body>`` and, nested, its subtree."""
+        pad = "  " * depth
+        M = self.model.jointPlacements[j]
+        lines = [
+            f'{pad}<body name={_name(self.model.names[j])} pos="{_vec(M.translation)}" '
+            f'quat="{_vec(_quat_wxyz(M.rotation))}">'
+        ]
+        lines.append(f"{pad}  {self.hinge(j)}")
+        lines.append(f"{pad}  {self.inertial(j)}")
+        lines += [f"{pad}  {g}" for g in self.geoms(j)]
+        for c in self.children[j]:
+            lines += self.body(c, depth + 1)
         lines.append(f"{pad}</body>")
         return lines
 
-    if model.joints[1].shortname() != "JointModelFreeFlyer":
-        raise ModelError("the MJCF export needs a free-flyer root joint")
-    world = [
-        '    <geom name="floor" type="plane" size="0 0 1" '
-        f'friction="{mu:.17g} 0.005 0.0001" condim="3" contype="1" conaffinity="1" '
-        f'solref="{solref}" solimp="{solimp}" rgba="0.8 0.8 0.8 1"/>',
-        '    <body name="base" pos="0 0 0">',
-        '      <freejoint name="root"/>',
-        f"      {inertial(1)}",
-        *[f"      {g}" for g in geoms(1)],
-    ]
-    for c in children[1]:
-        world += body(c, 3)
-    world.append("    </body>")
-    motors = []
-    for i, jname in enumerate(robot.joint_names):
-        lo, hi = float(robot.tau_min[i]), float(robot.tau_max[i])
-        motors.append(
-            f'    <motor name={_name(jname)} joint={_name(jname)} gear="1" ctrllimited="true" '
-            f'ctrlrange="{lo:.17g} {hi:.17g}"/>'
-        )
-    g = model.gravity.linear
-    return "\n".join(
-        [
-            f"<mujoco model={_name(robot.name)}>",
-            '  <compiler angle="radian" inertiafromgeom="false" balanceinertia="false" '
-            'boundmass="0" boundinertia="0" autolimits="true"/>',
-            f'  <option timestep="{opt.timestep:.17g}" gravity="{_vec(g)}" integrator="Euler" '
-            f'cone="{opt.cone}" impratio="{opt.impratio:.17g}" '
-            f'noslip_iterations="{int(opt.noslip_iterations)}"/>',
-            "  <worldbody>",
-            *world,
-            "  </worldbody>",
-            "  <actuator>",
-            *motors,
-            "  </actuator>",
-            "</mujoco>",
+    def world(self) -> list[str]:
+        """The floor and the free-floating base with the whole tree."""
+        if self.model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise ModelError("the MJCF export needs a free-flyer root joint")
+        world = [
+            '    <geom name="floor" type="plane" size="0 0 1" '
+            f'friction="{self.mu:.17g} 0.005 0.0001" condim="3" contype="1" conaffinity="1" '
+            f'solref="{self.solref}" solimp="{self.solimp}" rgba="0.8 0.8 0.8 1"/>',
+            '    <body name="base" pos="0 0 0">',
+            '      <freejoint name="root"/>',
+            f"      {self.inertial(1)}",
+            *[f"      {g}" for g in self.geoms(1)],
         ]
-    )
+        for c in self.children[1]:
+            world += self.body(c, 3)
+        world.append("    </body>")
+        return world
+
+    def motors(self) -> list[str]:
+        """One torque motor per actuated joint, limited to the robot's torque limits (N·m)."""
+        robot = self.robot
+        motors = []
+        for i, jname in enumerate(robot.joint_names):
+            lo, hi = float(robot.tau_min[i]), float(robot.tau_max[i])
+            motors.append(
+                f'    <motor name={_name(jname)} joint={_name(jname)} gear="1" ctrllimited="true" '
+                f'ctrlrange="{lo:.17g} {hi:.17g}"/>'
+            )
+        return motors
+
+    def document(self) -> str:
+        """The whole MJCF document."""
+        opt, g = self.opt, self.model.gravity.linear
+        world = self.world()
+        return "\n".join(
+            [
+                f"<mujoco model={_name(self.robot.name)}>",
+                '  <compiler angle="radian" inertiafromgeom="false" balanceinertia="false" '
+                'boundmass="0" boundinertia="0" autolimits="true"/>',
+                f'  <option timestep="{opt.timestep:.17g}" gravity="{_vec(g)}" integrator="Euler" '
+                f'cone="{opt.cone}" impratio="{opt.impratio:.17g}" '
+                f'noslip_iterations="{int(opt.noslip_iterations)}"/>',
+                "  <worldbody>",
+                *world,
+                "  </worldbody>",
+                "  <actuator>",
+                *self.motors(),
+                "  </actuator>",
+                "</mujoco>",
+            ]
+        )
 
 
 class JointMap:

@@ -36,7 +36,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Literal, get_args
 
 import numpy as np
 import pinocchio as pin
@@ -54,7 +54,9 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Simulator kinds ``make_simulator`` knows.
 SIMULATORS = ("kinematic", "rigid", "mujoco")
 #: Integration schemes.
-INTEGRATORS = ("semi_implicit", "trapezoid")
+#: How a simulator integrates q̈ over one step (see the module docstring).
+Integrator = Literal["semi_implicit", "trapezoid"]
+INTEGRATORS: tuple[Integrator, ...] = get_args(Integrator)
 #: Default Baumgarte gains (K_p 1/s², K_d 1/s) of the rigid contacts: those of ``ContactTask``'s
 #: defaults (30, 2√30), so the rigid q̈ matches the controller's to second order in the feet's drift.
 #: Pass the contact tasks' gains when a scenario changes them.
@@ -102,7 +104,9 @@ class Simulator(ABC):
 
     kind: ClassVar[str] = ""
 
-    def __init__(self, robot, dt: float, *, q=None, v=None, integrator: str = "semi_implicit"):
+    def __init__(
+        self, robot, dt: float, *, q=None, v=None, integrator: Integrator = "semi_implicit"
+    ):
         if integrator not in INTEGRATORS:
             raise InvalidParameterError(
                 f"unknown integrator {integrator!r}; valid integrators: {list(INTEGRATORS)}"
@@ -211,7 +215,7 @@ class RigidContactSimulator(Simulator):
         baumgarte: tuple[float, float] = DEFAULT_BAUMGARTE,
         q=None,
         v=None,
-        integrator: str = "semi_implicit",
+        integrator: Integrator = "semi_implicit",
         prox_accuracy: float = 1e-12,
         prox_mu: float = 0.0,
         prox_max_iter: int = 1,

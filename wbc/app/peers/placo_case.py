@@ -41,38 +41,18 @@ update), the machine, the library versions and the case parameters.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-if __package__:  # imported as wbc.app.peers.placo_case (our tests)
-    from .case_common import (
-        CASES,
-        COMMON,
-        CONTACT_KINDS,
-        corner_frames,
-        hand_target,
-        machine_info,
-        rewrite_urdf,
-        script_main,
-        summarize_us,
-    )
-else:  # run as a script in the peer's venv, where our package is not importable
+if not __package__:  # run as a script in a peer's venv: case_common.py sits beside this file
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from case_common import (
-        CASES,
-        COMMON,
-        CONTACT_KINDS,
-        corner_frames,
-        hand_target,
-        machine_info,
-        rewrite_urdf,
-        script_main,
-        summarize_us,
-    )
+common = importlib.import_module(f"{__package__}.case_common" if __package__ else "case_common")
+CASES, COMMON, CONTACT_KINDS = common.CASES, common.COMMON, common.CONTACT_KINDS
 
 
 def _versions() -> dict[str, str]:
@@ -87,19 +67,12 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _build(
-    case: dict[str, Any], urdf_path: str, state: dict[str, Any] | None, contacts: str = "planar"
-):
-    """The PlaCo robot, solver and tasks of a case (imports placo here)."""
+def _load_robot(case: dict[str, Any], urdf_path: str, state: dict[str, Any] | None, extra):
+    """The PlaCo robot of a case's URDF (with ``extra`` frames), at rest in ``state``."""
     import placo
 
-    if contacts not in CONTACT_KINDS:
-        raise ValueError(f"contacts must be one of {CONTACT_KINDS}, got {contacts!r}")
-    extra = dict(case["extra_frames"])
-    if contacts == "points":
-        extra |= corner_frames(case)
     with open(urdf_path, encoding="utf-8") as fh:
-        text = rewrite_urdf(fh.read(), extra_frames=extra)
+        text = common.rewrite_urdf(fh.read(), extra_frames=extra)
     robot = placo.RobotWrapper(urdf_path, placo.Flags.ignore_collisions, text)
     if state is not None:
         q = robot.state.q.copy()
@@ -109,12 +82,11 @@ def _build(
         robot.state.q = q
     robot.state.qd = np.zeros_like(robot.state.qd)
     robot.update_kinematics()
+    return robot
 
-    solver = placo.DynamicsSolver(robot)
-    solver.dt = COMMON["dt"]
-    solver.torque_cost = COMMON["torque_cost"]
-    solver.enable_torque_limits(COMMON["torque_limits"])
 
+def _add_soles(solver, robot, case: dict[str, Any], contacts: str) -> None:
+    """Hard sole tasks with planar contacts, or with four unilateral corner-point contacts."""
     length, width = case["sole_size"]
     for sole in case["soles"]:
         foot = solver.add_frame_task(sole, robot.get_T_world_frame(sole))
@@ -131,6 +103,17 @@ def _build(
             point.configure(corner, "soft", 1e-6)
             solver.add_unilateral_point_contact(point).mu = COMMON["mu"]
 
+
+class _Hand(NamedTuple):
+    """A hand task, the hand's start position (world, m) and its frame name."""
+
+    task: Any
+    start: np.ndarray
+    frame: str
+
+
+def _add_tasks(solver, robot, case: dict[str, Any]) -> list[_Hand]:
+    """CoM, hand and posture tasks; returns the hand tasks."""
     com = solver.add_com_task(robot.com_world())
     com.configure("com", "soft", COMMON["weight_com"])
     com.kp = COMMON["kp_com"]
@@ -142,13 +125,67 @@ def _build(
         task.configure(hand, "soft", COMMON["weight_hands"], COMMON["weight_hands"])
         task.position().kp = COMMON["kp_hands"]
         task.orientation().kp = COMMON["kp_hands"]
-        hands.append((task, T0[:3, 3].copy(), hand))
+        hands.append(_Hand(task, T0[:3, 3].copy(), hand))
 
     posture = solver.add_joints_task()
     posture.set_joints({j: robot.get_joint(j) for j in robot.joint_names()})
     posture.configure("posture", "soft", COMMON["weight_posture"])
     posture.kp = COMMON["kp_posture"]
+    return hands
+
+
+def _build(
+    case: dict[str, Any], urdf_path: str, state: dict[str, Any] | None, contacts: str = "planar"
+):
+    """The PlaCo robot, solver and tasks of a case (imports placo here)."""
+    import placo
+
+    if contacts not in CONTACT_KINDS:
+        raise ValueError(f"contacts must be one of {CONTACT_KINDS}, got {contacts!r}")
+    extra = dict(case["extra_frames"])
+    if contacts == "points":
+        extra |= common.corner_frames(case)
+    robot = _load_robot(case, urdf_path, state, extra)
+    solver = placo.DynamicsSolver(robot)
+    solver.dt = COMMON["dt"]
+    solver.torque_cost = COMMON["torque_cost"]
+    solver.enable_torque_limits(COMMON["torque_limits"])
+    _add_soles(solver, robot, case, contacts)
+    hands = _add_tasks(solver, robot, case)
     return robot, solver, hands
+
+
+def _timed_loop(robot, solver, hands, ticks: int, warmup: int):
+    """Run ``warmup + ticks`` ticks, time the last ``ticks``: (with reference update ns,
+    without ns, failed solves, largest hand position error m)."""
+    dt = COMMON["dt"]
+    with_ref = np.empty(ticks, dtype=np.int64)
+    without_ref = np.empty(ticks, dtype=np.int64)
+    failures = 0
+    max_hand_error = 0.0
+    clock = time.perf_counter_ns
+    for k in range(warmup + ticks):
+        t = k * dt
+        t0 = clock()
+        for side, (task, p0, _) in enumerate(hands):
+            offset, vel, acc = common.hand_target(t, side)
+            pos = task.position()
+            pos.target_world = p0 + offset
+            pos.dtarget_world = vel
+            pos.ddtarget_world = acc
+        t1 = clock()
+        robot.update_kinematics()
+        result = solver.solve(True)
+        t2 = clock()
+        if k >= warmup:
+            with_ref[k - warmup] = t2 - t0
+            without_ref[k - warmup] = t2 - t1
+            failures += not result.success
+            for task, _, frame in hands:
+                target = task.position().target_world
+                err = np.linalg.norm(target - robot.get_T_world_frame(frame)[:3, 3])
+                max_hand_error = max(max_hand_error, float(err))
+    return with_ref, without_ref, int(failures), max_hand_error
 
 
 def run_case(
@@ -176,34 +213,10 @@ def run_case(
 
     case = CASES[name]
     robot, solver, hands = _build(case, urdf_path, state, contacts)
-    dt = COMMON["dt"]
-    with_ref = np.empty(ticks, dtype=np.int64)
-    without_ref = np.empty(ticks, dtype=np.int64)
-    failures = 0
-    max_hand_error = 0.0
     soles0 = [robot.get_T_world_frame(f)[:3, 3].copy() for f in case["soles"]]
-    clock = time.perf_counter_ns
-    for k in range(warmup + ticks):
-        t = k * dt
-        t0 = clock()
-        for side, (task, p0, _) in enumerate(hands):
-            offset, vel, acc = hand_target(t, side)
-            pos = task.position()
-            pos.target_world = p0 + offset
-            pos.dtarget_world = vel
-            pos.ddtarget_world = acc
-        t1 = clock()
-        robot.update_kinematics()
-        result = solver.solve(True)
-        t2 = clock()
-        if k >= warmup:
-            with_ref[k - warmup] = t2 - t0
-            without_ref[k - warmup] = t2 - t1
-            failures += not result.success
-            for task, _, frame in hands:
-                target = task.position().target_world
-                err = np.linalg.norm(target - robot.get_T_world_frame(frame)[:3, 3])
-                max_hand_error = max(max_hand_error, float(err))
+    with_ref, without_ref, failures, max_hand_error = _timed_loop(
+        robot, solver, hands, ticks, warmup
+    )
     return {
         "peer": "placo",
         "case": name,
@@ -211,15 +224,15 @@ def run_case(
         "nv": int(robot.model.nv),
         "ticks": int(ticks),
         "warmup": int(warmup),
-        "tick_us": summarize_us(with_ref),
-        "tick_no_reference_us": summarize_us(without_ref),
-        "failed_solves": int(failures),
+        "tick_us": common.summarize_us(with_ref),
+        "tick_no_reference_us": common.summarize_us(without_ref),
+        "failed_solves": failures,
         "sole_drift_m": max(
             float(np.linalg.norm(robot.get_T_world_frame(f)[:3, 3] - p0))
             for f, p0 in zip(case["soles"], soles0, strict=True)
         ),
         "max_hand_error_m": max_hand_error,
-        "machine": machine_info(),
+        "machine": common.machine_info(),
         "versions": _versions() | {"pinocchio": pinocchio.__version__},
         "params": COMMON
         | {"contacts": contacts}
@@ -229,7 +242,7 @@ def run_case(
 
 def main(argv: list[str] | None = None) -> int:
     """Parse the command line, run the case, print one JSON line; return the exit status."""
-    return script_main("placo", __doc__.split("\n", 1)[0], run_case, CONTACT_KINDS, argv)
+    return common.script_main("placo", __doc__.split("\n", 1)[0], run_case, CONTACT_KINDS, argv)
 
 
 if __name__ == "__main__":

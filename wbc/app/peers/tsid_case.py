@@ -23,35 +23,19 @@ timed). The JSON has ``tick_us`` = (1) + (2) and ``tick_no_reference_us`` = (2),
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import sys
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-if __package__:  # imported as wbc.app.peers.tsid_case (our tests)
-    from .case_common import (
-        CASES,
-        COMMON,
-        hand_target,
-        machine_info,
-        rewrite_urdf,
-        script_main,
-        summarize_us,
-    )
-else:  # run as a script in the peer's venv, where our package is not importable
+if not __package__:  # run as a script in a peer's venv: case_common.py sits beside this file
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from case_common import (
-        CASES,
-        COMMON,
-        hand_target,
-        machine_info,
-        rewrite_urdf,
-        script_main,
-        summarize_us,
-    )
+common = importlib.import_module(f"{__package__}.case_common" if __package__ else "case_common")
+CASES, COMMON = common.CASES, common.COMMON
 
 KP_CONTACT = 10.0
 """Stiffness of the contact motion constraint (a small drift correction)."""
@@ -75,27 +59,31 @@ def _gains(kp: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     return kp * np.ones(n), 2.0 * math.sqrt(kp) * np.ones(n)
 
 
-def run_case(
-    name: str, ticks: int, urdf_path: str, state: dict[str, Any] | None, warmup: int = 100
-) -> dict[str, Any]:
-    """Build a case in TSID and time ``ticks`` control ticks after ``warmup`` untimed ones.
+class _Hand(NamedTuple):
+    """A hand task and what its moving target is built from."""
 
-    Args:
-        name: A key of ``case_common.CASES``.
-        ticks: Number of timed ticks (>= 1).
-        urdf_path: The example-robot-data URDF of the case's robot.
-        state: Standing configuration (``{"base": [7], "joints": {name: value}}``) or None.
-        warmup: Untimed ticks run first.
+    task: Any
+    start: Any  # pin.SE3 of the hand at the start
+    sample: Any  # tsid.TrajectorySample reused every tick
+    frame: int
 
-    Returns:
-        The result dictionary that :func:`main` prints as JSON.
-    """
+
+class _Timings(NamedTuple):
+    """What the timed loop measured."""
+
+    with_reference_ns: np.ndarray
+    without_reference_ns: np.ndarray
+    failures: int
+    max_hand_error_m: float
+
+
+def _robot_and_state(case: dict[str, Any], urdf_path: str, state: dict[str, Any] | None):
+    """The TSID robot wrapper of the case's URDF (with its extra frames) and the start q."""
     import pinocchio as pin
     import tsid
 
-    case = CASES[name]
     with open(urdf_path, encoding="utf-8") as fh:
-        text = rewrite_urdf(fh.read(), extra_frames=case["extra_frames"])
+        text = common.rewrite_urdf(fh.read(), extra_frames=case["extra_frames"])
     built = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
     robot = tsid.RobotWrapper(built, tsid.RootJointType.FLOATING_BASE_SYSTEM, False)
     model = robot.model()
@@ -104,12 +92,12 @@ def run_case(
         q[:7] = state["base"]
         for joint, value in state["joints"].items():
             q[model.joints[model.getJointId(joint)].idx_q] = value
-    v = np.zeros(model.nv)
-    dt = COMMON["dt"]
+    return robot, q
 
-    formulation = tsid.InverseDynamicsFormulationAccForce("tsid", robot, False)
-    formulation.computeProblemData(0.0, q, v)
-    data = formulation.data()
+
+def _add_contacts(formulation, robot, data, case: dict[str, Any]) -> list[int]:
+    """Both soles as 6D contacts on their four corner points; returns the sole frame ids."""
+    import tsid
 
     length, width = case["sole_size"]
     corners = np.array(
@@ -129,11 +117,18 @@ def run_case(
         )
         contact.setKp(_gains(KP_CONTACT, 6)[0])
         contact.setKd(_gains(KP_CONTACT, 6)[1])
-        fid = model.getFrameId(sole)
+        fid = robot.model().getFrameId(sole)
         sole_ids.append(fid)
         contact.setReference(robot.framePosition(data, fid))
         formulation.addRigidContact(contact, W_FORCE_REG, 1.0, 0)
+    return sole_ids
 
+
+def _add_tasks(formulation, robot, data, case: dict[str, Any], q: np.ndarray) -> list[_Hand]:
+    """CoM, posture and hand tasks (and the torque bounds); returns the hand tasks."""
+    import tsid
+
+    model = robot.model()
     com = tsid.TaskComEquality("task-com", robot)
     com.setKp(_gains(COMMON["kp_com"], 3)[0])
     com.setKd(_gains(COMMON["kp_com"], 3)[1])
@@ -156,29 +151,38 @@ def run_case(
         H0 = robot.framePosition(data, fid).copy()
         sample = tsid.TrajectorySample(12, 6)
         formulation.addMotionTask(task, COMMON["weight_hands"], 1, 0.0)
-        hands.append((task, H0, sample, fid))
+        hands.append(_Hand(task, H0, sample, fid))
 
     if COMMON["torque_limits"]:
         bounds = tsid.TaskActuationBounds("task-actuation-bounds", robot)
         tau_max = model.effortLimit[-na:]
         bounds.setBounds(-tau_max, tau_max)
         formulation.addActuationTask(bounds, 1.0, 0, 0.0)
+    return hands
 
+
+def _timed_loop(formulation, robot, data, hands, q, ticks: int, warmup: int):
+    """Run ``warmup + ticks`` ticks (semi-implicit integration of the solution); time the last
+    ``ticks``. Returns the timings and the final (q, v)."""
+    import pinocchio as pin
+    import tsid
+
+    model = robot.model()
     solver = tsid.SolverHQuadProgFast("qp solver")
     solver.resize(formulation.nVar, formulation.nEq, formulation.nIn)
-
+    dt = COMMON["dt"]
+    v = np.zeros(model.nv)
     with_ref = np.empty(ticks, dtype=np.int64)
     without_ref = np.empty(ticks, dtype=np.int64)
     failures = 0
     max_hand_error = 0.0
-    soles0 = [robot.framePosition(data, f).translation.copy() for f in sole_ids]
     zeros3 = np.zeros(3)
     clock = time.perf_counter_ns
     for k in range(warmup + ticks):
         t = k * dt
         t0 = clock()
         for side, (task, H0, sample, _) in enumerate(hands):
-            offset, vel, acc = hand_target(t, side)
+            offset, vel, acc = common.hand_target(t, side)
             sample.value(pin.SE3(H0.rotation, H0.translation + offset))
             sample.derivative(np.concatenate((vel, zeros3)))
             sample.second_derivative(np.concatenate((acc, zeros3)))
@@ -193,12 +197,43 @@ def run_case(
             without_ref[k - warmup] = t2 - t1
             failures += sol.status != 0
             for side, (_, H0, _, fid) in enumerate(hands):
-                target = H0.translation + hand_target(t, side)[0]
+                target = H0.translation + common.hand_target(t, side)[0]
                 err = np.linalg.norm(target - robot.framePosition(data, fid).translation)
                 max_hand_error = max(max_hand_error, float(err))
         v_next = v + dt * dv
         q = pin.integrate(model, q, 0.5 * dt * (v + v_next))
         v = v_next
+    return _Timings(with_ref, without_ref, int(failures), max_hand_error), q, v
+
+
+def run_case(
+    name: str, ticks: int, urdf_path: str, state: dict[str, Any] | None, warmup: int = 100
+) -> dict[str, Any]:
+    """Build a case in TSID and time ``ticks`` control ticks after ``warmup`` untimed ones.
+
+    Args:
+        name: A key of ``case_CASES``.
+        ticks: Number of timed ticks (>= 1).
+        urdf_path: The example-robot-data URDF of the case's robot.
+        state: Standing configuration (``{"base": [7], "joints": {name: value}}``) or None.
+        warmup: Untimed ticks run first.
+
+    Returns:
+        The result dictionary that :func:`main` prints as JSON.
+    """
+    import pinocchio as pin
+    import tsid
+
+    case = CASES[name]
+    robot, q = _robot_and_state(case, urdf_path, state)
+    model = robot.model()
+    formulation = tsid.InverseDynamicsFormulationAccForce("tsid", robot, False)
+    formulation.computeProblemData(0.0, q, np.zeros(model.nv))
+    data = formulation.data()
+    sole_ids = _add_contacts(formulation, robot, data, case)
+    hands = _add_tasks(formulation, robot, data, case, q)
+    soles0 = [robot.framePosition(data, f).translation.copy() for f in sole_ids]
+    timings, q, v = _timed_loop(formulation, robot, data, hands, q, ticks, warmup)
     formulation.computeProblemData(warmup + ticks, q, v)
     return {
         "peer": "tsid",
@@ -207,15 +242,15 @@ def run_case(
         "nv": int(model.nv),
         "ticks": int(ticks),
         "warmup": int(warmup),
-        "tick_us": summarize_us(with_ref),
-        "tick_no_reference_us": summarize_us(without_ref),
-        "failed_solves": int(failures),
+        "tick_us": common.summarize_us(timings.with_reference_ns),
+        "tick_no_reference_us": common.summarize_us(timings.without_reference_ns),
+        "failed_solves": timings.failures,
         "sole_drift_m": max(
             float(np.linalg.norm(robot.framePosition(data, f).translation - p0))
             for f, p0 in zip(sole_ids, soles0, strict=True)
         ),
-        "max_hand_error_m": max_hand_error,
-        "machine": machine_info(),
+        "max_hand_error_m": timings.max_hand_error_m,
+        "machine": common.machine_info(),
         "versions": _versions() | {"pinocchio": pin.__version__},
         "params": COMMON
         | {"contacts": "points", "kp_contact": KP_CONTACT, "w_force_reg": W_FORCE_REG}
@@ -229,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     def run(case, ticks, urdf, state, warmup, contacts):  # TSID has corner points only
         return run_case(case, ticks, urdf, state, warmup)
 
-    return script_main("tsid", __doc__.split("\n", 1)[0], run, ("points",), argv)
+    return common.script_main("tsid", __doc__.split("\n", 1)[0], run, ("points",), argv)
 
 
 if __name__ == "__main__":
