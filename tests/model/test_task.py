@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 import pytest
+from fdcheck import random_state
 
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
 from wbc.errors import InvalidParameterError, ShapeError
@@ -12,9 +12,8 @@ from wbc.task import PDGains, Task, TaskTerms, pd_gains, pose_gains
 
 
 def _moving_state(robot, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    q = pin.integrate(robot.model, robot.q_standing, 0.05 * rng.standard_normal(robot.nv))
-    robot.update(q, 0.3 * rng.standard_normal(robot.nv))
+    q, v, _ = random_state(robot, np.random.default_rng(seed), spread=0.05)
+    robot.update(q, 0.3 * v)
 
 
 def _tasks(robot):
@@ -157,3 +156,16 @@ def test_frame_and_ects_tasks_parse_orientation_gains_the_same_way(talos):
     )
     np.testing.assert_array_equal(ects.kp, np.tile(frame.kp, 2))
     np.testing.assert_array_equal(ects.kd, np.tile(frame.kd, 2))
+
+
+def test_the_custom_task_page_runs_and_prints_what_it_says(capsys):
+    """docs/custom-tasks.md: its Python example runs and prints the output shown below it."""
+    import re
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "custom-tasks.md"
+    text = page.read_text(encoding="utf-8")
+    (code,) = re.findall(r"```python\n(.*?)```", text, re.S)
+    (shown,) = re.findall(r"```text\n(.*?)```", text, re.S)
+    exec(compile(code, str(page), "exec"), {"__name__": "custom_tasks_example"})
+    assert capsys.readouterr().out == shown

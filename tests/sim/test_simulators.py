@@ -49,24 +49,15 @@ def feet_at_rest_velocity(robot, rng, scale=0.5):
     return N @ rng.normal(0.0, scale, N.shape[1])
 
 
-def test_rigid_qdd_matches_closed_form_at_rest(robot):
-    stack, solver, _ = controller(robot)
-    res = solver.solve(robot, stack)
-    assert np.linalg.norm(res.qdd) > 0.1  # a real motion is asked for
-    sim = RigidContactSimulator(robot, 1e-3)
-    qdd, forces = sim.acceleration(res.tau)
-    assert rel(qdd, res.qdd) < 1e-8
-    f = np.concatenate([forces["l_sole"], forces["r_sole"]])
-    np.testing.assert_allclose(f, res.f, rtol=0, atol=1e-8 * np.linalg.norm(res.f))
-
-
-def test_rigid_qdd_matches_closed_form_while_moving(robot):
-    """Same with joints moving (soles at rest): the drift terms agree too."""
-    rng = np.random.default_rng(3)
-    v = feet_at_rest_velocity(robot, rng)
+@pytest.mark.parametrize("moving", [False, True])
+def test_rigid_qdd_matches_closed_form(robot, moving):
+    """The rigid simulator's q̈ and contact forces under the closed form's τ are the closed
+    form's, at rest and with joints moving (soles at rest: the drift terms agree too)."""
+    v = feet_at_rest_velocity(robot, np.random.default_rng(3)) if moving else np.zeros(robot.nv)
     stack, solver, _ = controller(robot)
     robot.update(robot.q_standing, v)
     res = solver.solve(robot, stack)
+    assert np.linalg.norm(res.qdd) > 0.1  # a real motion is asked for
     sim = RigidContactSimulator(robot, 1e-3, v=v)
     qdd, forces = sim.acceleration(res.tau)
     assert rel(qdd, res.qdd) < 1e-8

@@ -59,15 +59,10 @@ def lexicographic_reference(robot, levels) -> tuple[np.ndarray, list[float]]:
 
 
 def _hand_task(robot, frame, rng, name=None):
+    """A frame task toward a random nearby pose, with random reference rates and gains."""
     task = FrameTask(robot, frame, kp=rng.uniform(10, 100), weight=rng.uniform(0.1, 10), name=name)
-    M = robot.frame_placement(frame)
-    task.set_reference(
-        pin.SE3(
-            pin.exp3(rng.normal(0, 0.2, 3)) @ M.rotation, M.translation + rng.normal(0, 0.05, 3)
-        ),
-        rng.normal(size=6),
-        rng.normal(size=6),
-    )
+    goal = robot.frame_placement(frame) * pin.exp6(rng.normal(0, 0.1, 6))
+    task.set_reference(goal, rng.normal(size=6), rng.normal(size=6))
     return task
 
 

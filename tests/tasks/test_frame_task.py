@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from fdcheck import check_task_derivatives
+from fdcheck import check_task_derivatives, random_state
 
 from tasks import FrameTask
 from wbc.errors import InputError, InvalidParameterError, UnknownFrameError
@@ -37,9 +37,7 @@ def test_masks_select_rows(talos):
 
 def test_attractor_matches_the_pd_formula(talos):
     rng = np.random.default_rng(3)
-    q = talos.q_standing.copy()
-    q[7:] += rng.uniform(-0.1, 0.1, talos.na)
-    v = rng.normal(size=talos.nv)
+    q, v, _ = random_state(talos, rng, spread=0.1)
     talos.update(q, v)
     task = FrameTask(talos, "r_hand", kp=[10, 20, 30, 40, 50, 60], kd=3.0)
     M = talos.frame_placement("r_hand")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from fdcheck import check_task_derivatives
+from fdcheck import check_task_derivatives, random_state
 
 from tasks import PostureTask
 
@@ -14,10 +14,7 @@ def test_jacobian_and_drift_match_finite_differences(any_robot):
 
 
 def test_attractor(talos):
-    rng = np.random.default_rng(5)
-    q = talos.q_standing.copy()
-    q[7:] += rng.uniform(-0.1, 0.1, talos.na)
-    v = rng.normal(size=talos.nv)
+    q, v, _ = random_state(talos, np.random.default_rng(5), spread=0.1)
     talos.update(q, v)
     task = PostureTask(talos, kp=4.0, kd=1.0)
     rows = task.rows()
