@@ -220,10 +220,12 @@ def test_input_errors(talos):
         make_simulator("rigid", talos, integrator="rk4")
     with pytest.raises(UnknownFrameError):
         make_simulator("rigid", talos, contacts=["left_foot_of_nobody"])
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"Baumgarte K_p must be finite and >= 0"):
         make_simulator("rigid", talos, baumgarte=(-1.0, 0.0))
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"baumgarte must be a pair \(K_p, K_d\)"):
         make_simulator("rigid", talos, baumgarte=30.0)
+    with pytest.raises(InvalidParameterError, match="proximal accuracy must be finite and > 0"):
+        make_simulator("rigid", talos, prox_accuracy=0.0)
     with pytest.raises(InvalidParameterError, match="substeps"):
         make_simulator("rigid", talos, substeps=0)
     with pytest.raises(InvalidParameterError, match="anchors"):

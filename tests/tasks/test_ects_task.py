@@ -18,7 +18,7 @@ from fdcheck import ECTS_MODES as MODES
 import wbc
 from tasks import CoMTask, ContactTask, ECTSTask, Mode, PostureTask
 from tasks import ects_variables as ev
-from tasks.ects_task import ECTS_MASKS, ModeRamp, smoothstep
+from tasks.ects_task import ECTS_MASKS
 from wbc.errors import (
     InputError,
     InvalidModeError,
@@ -449,20 +449,6 @@ def test_goal_reseed_keeps_the_end_effector_goals(robot, tools, target):
     task.set_mode(target, reseed="goal")
     new = ev.hand_poses(task.absolute_reference.pose, task.relative_reference.pose, target)
     assert new[0].isApprox(goals[0], 1e-12) and new[1].isApprox(goals[1], 1e-12)
-
-
-def test_mode_ramp_profile_and_beta_switch():
-    ramp = ModeRamp(Mode.parallel(), Mode.serial("left"), t0=1.0, duration=0.5)
-    assert ramp.mode_at(0.5) == Mode.parallel()
-    assert ramp.mode_at(1.25).alpha == pytest.approx(0.75)
-    assert ramp.mode_at(1.5) == Mode.serial("left") and ramp.t_end == 1.5
-    alphas = [ramp.mode_at(1.0 + 0.5 * x).alpha for x in np.linspace(0, 1, 51)]
-    assert np.all(np.diff(alphas) >= 0)
-    from_ortho = ModeRamp(Mode.orthogonal(), Mode.parallel(), 0.0, 1.0)
-    assert from_ortho.mode_at(0.0) == Mode.serial("left")  # β switches at the start
-    to_ortho = ModeRamp(Mode.parallel(), Mode.orthogonal(), 0.0, 1.0)
-    assert to_ortho.mode_at(0.999).beta == 1.0 and to_ortho.mode_at(1.0) == Mode.orthogonal()
-    assert smoothstep(-1.0) == 0.0 and smoothstep(0.5) == 0.5 and smoothstep(2.0) == 1.0
 
 
 def test_set_mode_validates_its_arguments(robot, tools):

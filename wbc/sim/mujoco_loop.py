@@ -188,7 +188,22 @@ class MujocoSimulator(Simulator):
         self.noise = float(noise)
         self._rng = np.random.default_rng(seed)
         self.contact_frames = list(robot.contacts) if contacts is None else list(contacts)
-        self._foot_geoms: dict[int, str] = {}
+        self._foot_geoms = self._find_foot_geoms()
+        self._sole_ids = {
+            n: robot.frame_id(robot.contacts[n].frame if n in robot.contacts else n)
+            for n in self.contact_frames
+        }
+        self._push_body = self._find_push_body()
+        self._write_state()
+
+    def _find_foot_geoms(self) -> dict[int, str]:
+        """MuJoCo geom id → contact name of each reported contact's foot box.
+
+        Raises:
+            InvalidParameterError: A contact without a foot box (not a 6D sole contact).
+        """
+        mujoco, robot = self._mj, self.robot
+        geoms: dict[int, str] = {}
         for name in self.contact_frames:
             gid = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_GEOM, f"foot:{name}")
             if gid < 0:
@@ -196,17 +211,16 @@ class MujocoSimulator(Simulator):
                     f"contact {name!r} has no foot box in the MuJoCo model (only 6D sole "
                     f"contacts of robot.contacts get one: {list(robot.contacts)})"
                 )
-            self._foot_geoms[gid] = name
-        self._sole_ids = {
-            n: robot.frame_id(robot.contacts[n].frame if n in robot.contacts else n)
-            for n in self.contact_frames
-        }
-        fid = robot.frame_id(push.frame if push is not None else "torso")
-        body_name = robot.model.names[robot.model.frames[fid].parentJoint]
-        if robot.model.frames[fid].parentJoint == 1:
-            body_name = "base"
-        self._push_body = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, body_name)
-        self._write_state()
+            geoms[gid] = name
+        return geoms
+
+    def _find_push_body(self) -> int:
+        """MuJoCo body id of the body the push acts on (the torso's by default)."""
+        mujoco, model = self._mj, self.robot.model
+        fid = self.robot.frame_id(self.push.frame if self.push is not None else "torso")
+        parent = model.frames[fid].parentJoint
+        body_name = "base" if parent == 1 else model.names[parent]
+        return mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, body_name)
 
     # ------------------------------------------------------------------ state
     def _write_state(self) -> None:

@@ -45,6 +45,7 @@ from wbc.errors import (
     InvalidParameterError,
     SimulationError,
     check_finite_array,
+    check_gain,
     check_positive,
 )
 from wbc.reference import as_se3
@@ -226,20 +227,17 @@ class RigidContactSimulator(Simulator):
             raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         try:
-            kp, kd = (float(g) for g in baumgarte)
+            kp, kd = baumgarte
         except (TypeError, ValueError) as exc:
             raise InvalidParameterError(
                 f"baumgarte must be a pair (K_p, K_d) of numbers, got {baumgarte!r}"
             ) from exc
-        if not (np.isfinite(kp) and np.isfinite(kd) and kp >= 0.0 and kd >= 0.0):
-            raise InvalidParameterError(f"Baumgarte gains must be finite and >= 0, got {baumgarte}")
-        if not (prox_accuracy > 0.0 and prox_mu >= 0.0 and int(prox_max_iter) >= 1):
-            raise InvalidParameterError(
-                "proximal settings need accuracy > 0, mu >= 0 and max_iter >= 1, got "
-                f"{prox_accuracy}, {prox_mu}, {prox_max_iter}"
-            )
-        self.baumgarte = (kp, kd)
-        self._prox = pin.ProximalSettings(float(prox_accuracy), float(prox_mu), int(prox_max_iter))
+        self.baumgarte = (check_gain("Baumgarte K_p", kp), check_gain("Baumgarte K_d", kd))
+        accuracy = check_positive("proximal accuracy", prox_accuracy)
+        mu = check_gain("proximal mu", prox_mu)
+        if int(prox_max_iter) < 1:
+            raise InvalidParameterError(f"proximal max_iter must be >= 1, got {prox_max_iter!r}")
+        self._prox = pin.ProximalSettings(accuracy, mu, int(prox_max_iter))
         self.set_contacts(list(robot.contacts) if contacts is None else list(contacts))
 
     # ------------------------------------------------------------------ contacts
