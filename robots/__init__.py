@@ -1,7 +1,7 @@
 """Robot models: ``robots.load(name)``.
 
-Known robots: ``talos`` and ``g1`` from the example-robot-data wheel, and ``hubo2plus``, built in
-code from the Hubo II+ parameter table.
+Known robots: ``talos`` and ``g1`` from the example-robot-data wheel, and ``hubo2plus``, read from
+``robots/data/hubo2plus.urdf`` (generated from the Hubo II+ parameter table).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ _REGISTRY: dict[str, tuple[Callable[..., Robot], str]] = {
         lambda **kw: load_talos(full=True, **kw),
         "PAL Robotics Talos with hands, 44 actuated joints (example-robot-data talos_full_v2)",
     ),
-    "hubo2plus": (load_hubo2plus, "KAIST Hubo II+, 25 actuated joints (built in code)"),
+    "hubo2plus": (load_hubo2plus, "KAIST Hubo II+, 25 actuated joints (URDF in the package)"),
 }
 
 

@@ -255,11 +255,14 @@ def check_nonnegative_duration(what: str, value: Any) -> float:
 
 
 def check_gains(what: str, value: Any, dim: int) -> np.ndarray:
-    """Return a non-negative finite gain vector of length ``dim`` (a scalar is broadcast)."""
+    """Return a non-negative finite gain vector of length ``dim`` (a scalar is broadcast).
+
+    The result is a new array: a task that keeps it does not change when the caller's does.
+    """
     import numpy as np
 
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InvalidParameterError(f"{what} must be numeric, got {value!r}") from exc
     if arr.ndim == 0:

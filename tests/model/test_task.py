@@ -169,3 +169,10 @@ def test_the_custom_task_page_runs_and_prints_what_it_says(capsys):
     (shown,) = re.findall(r"```text\n(.*?)```", text, re.S)
     exec(compile(code, str(page), "exec"), {"__name__": "custom_tasks_example"})
     assert capsys.readouterr().out == shown
+
+
+def test_a_task_keeps_its_own_copy_of_the_gains(talos):
+    kp = np.array([10.0, 20.0, 30.0, 40.0, 50.0, 60.0])
+    task = FrameTask(talos, "l_hand", kp=kp, kp_orientation=5.0)
+    kp[:] = -1.0  # the caller reuses its array
+    np.testing.assert_array_equal(task.kp, [10.0, 20.0, 30.0, 5.0, 5.0, 5.0])
