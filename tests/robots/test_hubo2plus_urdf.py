@@ -97,3 +97,17 @@ def test_collision_elements_can_be_added_per_link(tmp_path):
     assert model.names[geom.geometryObjects[0].parentJoint] == "LKP"
     with pytest.raises(InvalidParameterError, match=r"\['Body_Nose'\]"):
         hubo2plus_urdf.urdf_text({"Body_Nose": [sphere]})
+
+
+def test_mujoco_compiles_the_urdf(models):
+    """Other tools read the file: MuJoCo's compiler gives the 25 hinges with the table's ranges
+    and, the torso being fixed to the world without a free joint, the mass of the rest."""
+    mujoco = pytest.importorskip("mujoco")
+    built, _ = models
+    mj = mujoco.MjModel.from_xml_path(str(hubo2plus_urdf.URDF_PATH))
+    names = [mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(mj.njnt)]
+    assert names == [row.code for row in hubo2plus_table.JOINTS]
+    np.testing.assert_allclose(mj.jnt_range[:, 0], built.lowerPositionLimit[7:], atol=TOL)
+    np.testing.assert_allclose(mj.jnt_range[:, 1], built.upperPositionLimit[7:], atol=TOL)
+    moving = sum(built.inertias[j].mass for j in range(2, built.njoints))
+    assert mj.body_mass.sum() == pytest.approx(moving, abs=1e-9)

@@ -212,7 +212,7 @@ def run_case(
     """Build a case in TSID and time ``ticks`` control ticks after ``warmup`` untimed ones.
 
     Args:
-        name: A key of ``case_CASES``.
+        name: A key of ``case_common.CASES``.
         ticks: Number of timed ticks (>= 1).
         urdf_path: The example-robot-data URDF of the case's robot.
         state: Standing configuration (``{"base": [7], "joints": {name: value}}``) or None.
