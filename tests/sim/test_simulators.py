@@ -212,13 +212,13 @@ def test_kinematic_integration_on_the_manifold(talos):
 def test_input_errors(talos):
     with pytest.raises(UnknownNameError, match="kinematic"):
         make_simulator("mujoco-ish", talos)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"dt \(s\) must be finite and > 0, got 0.0"):
         make_simulator("kinematic", talos, dt=0.0)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"dt \(s\) must be finite and > 0, got nan"):
         make_simulator("kinematic", talos, dt=float("nan"))
     with pytest.raises(InvalidParameterError, match="integrator"):
         make_simulator("rigid", talos, integrator="rk4")
-    with pytest.raises(UnknownFrameError):
+    with pytest.raises(UnknownFrameError, match="unknown frame 'left_foot_of_nobody'"):
         make_simulator("rigid", talos, contacts=["left_foot_of_nobody"])
     with pytest.raises(InvalidParameterError, match=r"Baumgarte K_p must be finite and >= 0"):
         make_simulator("rigid", talos, baumgarte=(-1.0, 0.0))
@@ -232,14 +232,14 @@ def test_input_errors(talos):
         rigid_sim = make_simulator("rigid", talos)
         rigid_sim.set_contacts(["l_sole"], {"r_sole": pin.SE3.Identity()})
     kin = make_simulator("kinematic", talos)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="kinematic simulator needs the controller's q̈"):
         kin.step(np.zeros(talos.na))
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"qdd has shape \(3,\)"):
         kin.step(None, np.zeros(3))
     rigid = make_simulator("rigid", talos)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="rigid simulator needs the joint torques"):
         rigid.step()
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"tau has shape \(33,\), expected \(32,\)"):
         rigid.step(np.zeros(talos.na + 1))
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"q has shape \(3,\), expected \(39,\)"):
         make_simulator("rigid", talos, q=np.zeros(3))

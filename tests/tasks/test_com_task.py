@@ -27,5 +27,5 @@ def test_xy_mask_and_attractor(talos):
 
 
 def test_bad_gain(talos):
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"task 'com' kd must be finite and >= 0"):
         CoMTask(talos, kd=[1.0, np.inf, 1.0])

@@ -108,15 +108,15 @@ def test_construction_validates_input(robot, tools):
         ECTSTask(robot, "l_hand", "r_hand", "blended:1.4")
     with pytest.raises(InvalidModeError, match=r"tasks\.Mode"):
         ECTSTask(robot, "l_hand", "r_hand", (0.4, 0.0))
-    with pytest.raises(InvalidModeError):
+    with pytest.raises(InvalidModeError, match="unknown ECTS mode 'diagonal'"):
         ECTSTask(robot, "l_hand", "r_hand", "diagonal")
     with pytest.raises(InvalidParameterError, match="kp"):
         ECTSTask(robot, "l_hand", "r_hand", Mode.parallel(), kp_relative=-1.0)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="absolute orientation kd must be finite"):
         ECTSTask(robot, "l_hand", "r_hand", Mode.parallel(), kd_absolute_orientation=np.nan)
     with pytest.raises(InvalidParameterError, match="weight"):
         ECTSTask(robot, "l_hand", "r_hand", Mode.parallel(), weight=-2.0)
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"tool_1 of task 'bad' has shape \(2,\)"):
         ECTSTask(robot, "l_hand", "r_hand", Mode.parallel(), tool_1=[0.0, 0.1], name="bad")
     with pytest.raises(InputError, match="SE\\(3\\)"):
         ECTSTask(robot, "l_hand", "r_hand", "parallel", tool_2=pin.SE3(2 * np.eye(3), np.zeros(3)))
@@ -190,7 +190,7 @@ def test_masks_by_name_list_and_booleans(robot, tools):
     assert set(ECTS_MASKS) >= {"absolute", "relative", "relative_orientation", "position"}
     with pytest.raises(InvalidParameterError, match="valid masks"):
         make_task(robot, tools, Mode.parallel(), mask="elbows")
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"mask has shape \(6,\), expected \(12,\)"):
         make_task(robot, tools, Mode.parallel(), mask=[True] * 6)
     with pytest.raises(InvalidParameterError, match="keeps no row"):
         make_task(robot, tools, Mode.parallel(), mask=[False] * 12)
@@ -462,7 +462,7 @@ def test_set_mode_validates_its_arguments(robot, tools):
         task.set_mode(Mode.orthogonal(), reseed="keep")
     with pytest.raises(InvalidParameterError, match="ramp"):
         task.set_mode(Mode.orthogonal(), duration=0.2, t=0.0, reseed="none")
-    with pytest.raises(InvalidModeError):
+    with pytest.raises(InvalidModeError, match=r"mode must be a tasks\.Mode or a mode name"):
         task.set_mode((0.5, 0.0))
     with pytest.raises(InvalidParameterError, match="finite"):
         task.update_time(float("nan"))
@@ -470,7 +470,7 @@ def test_set_mode_validates_its_arguments(robot, tools):
     scaled[:3, :3] *= 2.0
     with pytest.raises(InputError, match="SE\\(3\\)"):
         task.set_absolute_reference(scaled)
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"relative reference of task .* twist has shape \(3,\)"):
         task.set_relative_reference(task.relative_pose(), twist=np.zeros(3))
     assert task.mode == Mode.parallel()
 

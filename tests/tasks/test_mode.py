@@ -92,7 +92,7 @@ def test_invalid_pairs_raise_and_name_the_valid_set(alpha, beta):
 
 def test_invalid_mode_error_is_a_parameter_and_value_error():
     assert issubclass(InvalidModeError, InvalidParameterError)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"beta = 0 needs alpha = 1"):
         Mode(0.5, 0)
 
 
@@ -128,7 +128,7 @@ def test_from_name_forms_and_errors():
     assert Mode.from_name("blended:0.25") == Mode.blended(0.25)
     assert Mode.from_name(" Parallel ") == Mode.parallel()
     for bad in ["diagonal", "blended", "blended:x", "orthogonal:1", 3]:
-        with pytest.raises(InvalidModeError):
+        with pytest.raises(InvalidModeError, match=r"valid ECTS modes|forms: orthogonal, parallel"):
             Mode.from_name(bad)
     with pytest.raises(InvalidModeError, match="valid leaders"):
         Mode.from_name("serial:middle")
