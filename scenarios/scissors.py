@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 import robots
+from scenarios.objects import SceneObject
 from scenarios.scenario import Phase, ScenarioSetup, frame_errors, point_errors
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
 from wbc.errors import InvalidModeError
@@ -232,6 +233,7 @@ def build(
         "phase2": mode2.name,
         "gains": dict(GAINS),
     }
+    objects, object_poses = scissors_objects(robot, ects.frames, pivot, handles, s)
     return ScenarioSetup(
         name="scissors-loop" if loop else "scissors",
         robot=robot,
@@ -242,7 +244,71 @@ def build(
         contact_frames=["l_sole", "r_sole"],
         parameters=parameters,
         loop_from=1 if loop else None,
+        objects=objects,
+        object_poses=object_poses,
     )
+
+
+#: Tool points this close to the pivot (m, times the scale) count as holding the scissors.
+GRASP_TOLERANCE = 0.01
+
+
+def scissors_objects(robot, tool_frames, pivot, handles, scale: float):
+    """What the scissors scene draws: the two blades and the pivot pin, and the targets.
+
+    The blades and the pin rest closed at the goal (pivot, world-aligned) until both tool points
+    are within :data:`GRASP_TOLERANCE` of the pivot; from then on they are held: each blade
+    moves with its tool frame (tool 1 the left, tool 2 the right), so the scissors open as the
+    relative rotation turns. The targets (pivot, handles) stay where they are.
+
+    Args:
+        robot: The robot (its frame placements give the tools' poses).
+        tool_frames: Names of the two tool frames (left, right).
+        pivot: The pivot (world, m).
+        handles: ``{"l": left handle, "r": right handle}`` (world, m).
+        scale: The scenario's geometry scale.
+
+    Returns:
+        The objects, and the function giving their world poses after a tick.
+    """
+    width, thick = 0.012 * scale, 0.003 * scale
+    local, length = {}, {}  # each blade in its tool frame: from its handle through the pivot
+    for name, side, dz in (("blade_left", "l", 1.0), ("blade_right", "r", -1.0)):
+        d = handles[side] - pivot
+        length[name] = 2.3 * float(np.linalg.norm(d))
+        R = pin.utils.rotate("z", float(np.arctan2(-d[1], -d[0])))
+        local[name] = pin.SE3(R, -0.15 * d + [0.0, 0.0, dz * thick])
+    target = (0.015 * scale,)
+    objects = [
+        SceneObject("blade_left", "box", (length["blade_left"], width, thick), 0xB8C4CC),
+        SceneObject("blade_right", "box", (length["blade_right"], width, thick), 0x9AA8B2),
+        SceneObject("pivot", "cylinder", (0.004 * scale, 0.012 * scale), 0x303030),
+        SceneObject("pivot_target", "sphere", target, 0xD03030, opacity=0.35),
+        SceneObject("handle_target_left", "sphere", target, 0x30A050, opacity=0.35),
+        SceneObject("handle_target_right", "sphere", target, 0x30A050, opacity=0.35),
+    ]
+    rest = pin.SE3(np.eye(3), np.asarray(pivot, dtype=float))
+    fixed = {
+        "pivot_target": rest,
+        "handle_target_left": pin.SE3(np.eye(3), np.asarray(handles["l"], dtype=float)),
+        "handle_target_right": pin.SE3(np.eye(3), np.asarray(handles["r"], dtype=float)),
+    }
+    held = {"yes": False}
+
+    def poses() -> dict[str, pin.SE3]:
+        tools = [robot.frame_placement(f) for f in tool_frames]
+        if not held["yes"]:
+            gap = max(float(np.linalg.norm(M.translation - pivot)) for M in tools)
+            held["yes"] = gap < GRASP_TOLERANCE * scale
+        left, right = tools if held["yes"] else (rest, rest)
+        return {
+            "blade_left": left * local["blade_left"],
+            "blade_right": right * local["blade_right"],
+            "pivot": left,
+            **fixed,
+        }
+
+    return objects, poses
 
 
 def build_loop(

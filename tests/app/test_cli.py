@@ -1,19 +1,45 @@
-"""The wbc command line."""
+"""The wbc command line: messages and exit codes, output names and the overwrite rule, the
+checks that run before any work, the run's files."""
 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
-from wbc.app.cli import main
+import pytest
+
+from wbc.app import bench, cli_run, runner
+from wbc.app.cli import EXIT_BROKEN_PIPE, build_parser, main, subcommands
+from wbc.app.extras import extra_for
+
+
+def one_line(text: str) -> str:
+    """The single line of ``text`` (fails if there are more, or none)."""
+    lines = text.strip().splitlines()
+    assert len(lines) == 1, f"expected one line, got: {text!r}"
+    return lines[0]
+
+
+def run_calls(monkeypatch) -> list:
+    """Record calls of the scenario runner (to show that a failure came before the run)."""
+    calls: list = []
+    real = runner.run_setup
+
+    def counting(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_setup", counting)
+    return calls
 
 
 def test_list_json(capsys):
     assert main(["list", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"talos", "g1"} <= set(out["robots"])
-    assert isinstance(out["scenarios"], dict)
+    assert "scissors" in out["scenarios"]
 
 
 def test_list_table(capsys):
@@ -21,53 +47,220 @@ def test_list_table(capsys):
     assert "talos" in capsys.readouterr().out
 
 
-def test_console_script_usage_error_is_one_line():
+def test_console_script_usage_error_is_one_line_naming_the_option():
     proc = subprocess.run(
-        [sys.executable, "-m", "wbc.app.cli", "list", "--bogus"],
+        [sys.executable, "-m", "wbc", "list", "--bogus"],
         capture_output=True,
         text=True,
         check=False,
     )
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and proc.stdout == ""
+    line = one_line(proc.stderr)
+    assert line == "wbc list: error: unknown argument '--bogus' (see 'wbc list --help')"
 
 
-JSON_KEYS = {
-    "scenario", "robot", "sim", "solver", "dt", "ticks", "fell", "tasks", "feet_max_drift_m",
-    "agreement", "torque", "timing_ms",
-}  # fmt: skip
+def test_no_or_unknown_command_lists_the_commands(capsys):
+    assert main(["--frobnicate"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert line.startswith("wbc: error: unknown argument '--frobnicate'")
+    assert "the commands are list, run, bench" in line
+    assert main([]) == 2
+    assert "give a command: list, run, bench" in one_line(capsys.readouterr().err)
 
 
-def test_run_scissors_writes_json_figure_and_animation(tmp_path):
-    out = tmp_path / "out"
-    path = tmp_path / "run.json"
-    assert main(["run", "scissors", "--json", str(path), "--out", str(out), "--quiet"]) == 0
+def test_misspelt_option_gets_a_suggestion(capsys):
+    assert main(["run", "scissors", "--durations", "2"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert line.startswith("wbc run: error: unknown argument '--durations'")
+    assert "did you mean '--duration'?" in line
+
+
+def test_closed_standard_output_exits_quietly():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wbc", "list", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # the reader is gone before anything is written: as `| head -c 0`
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == EXIT_BROKEN_PIPE
+    assert err == ""
+
+
+@pytest.mark.parametrize(
+    ("argv", "stem"),
+    [
+        ([], "scissors-hubo2plus"),
+        (["--robot", "talos"], "scissors-talos"),
+        (["--phase2", "serial:left"], "scissors-hubo2plus-serial_left"),
+        (
+            ["--sim", "mujoco", "--push", "50@1", "--mass-error", "0.1", "--dt", "0.002"],
+            "scissors-hubo2plus-sim_mujoco-dt_0.002-push_50@1-mass-error_0.1",
+        ),
+        (
+            ["--json", "x.json", "--out", "elsewhere", "--quiet", "--overwrite"],
+            "scissors-hubo2plus",
+        ),
+    ],
+)
+def test_output_names_follow_scenario_robot_and_variant(argv, stem):
+    args = build_parser().parse_args(["run", "scissors", *argv])
+    assert cli_run.output_stem(args) == stem
+
+
+def test_run_writes_named_files_with_the_scene_and_refuses_to_overwrite(tmp_path, capsys):
+    out, path = tmp_path / "out", tmp_path / "run.json"
+    argv = ["run", "scissors", "--json", str(path), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
     s = json.loads(path.read_text())
-    assert set(s) >= JSON_KEYS
-    assert (s["scenario"], s["robot"], s["sim"], s["solver"]) == (
-        "scissors", "hubo2plus", "kinematic", "both",
+    assert (s["scenario"], s["robot"], s["sim"], s["solver"], s["ticks"]) == (
+        "scissors", "hubo2plus", "kinematic", "both", 2000,
     )  # fmt: skip
-    for task in s["tasks"].values():
-        assert set(task) == {
-            "max_position_error_m", "mean_position_error_m",
-            "max_orientation_error_rad", "mean_orientation_error_rad",
-        }  # fmt: skip
-    assert set(s["agreement"]) == {
-        "ticks_compared", "ticks_limits_active", "max_rel_qdd_diff_inactive",
-    }  # fmt: skip
-    assert {"max_abs_Nm", "max_jump_at_switch_Nm", "max_jump_elsewhere_Nm"} <= set(s["torque"])
-    assert set(s["timing_ms"]) == {"median_tick", "p99_tick"}
-    assert (out / "scissors.png").stat().st_size > 10_000
-    assert (out / "scissors.html").read_text().startswith("<!DOCTYPE html>")
+    png, html = out / "scissors-hubo2plus.png", out / "scissors-hubo2plus.html"
+    assert s["files"] == {"figure": str(png), "animation": str(html)}
+    assert png.read_bytes().startswith(b"\x89PNG") and png.stat().st_size > 50_000
+    text = html.read_text()
+    for name in ("blade_left", "blade_right", "pivot", "pivot_target", "handle_target_left"):
+        assert f'"path":"/meshcat/objects/{name}"' in text
+    before = {p: p.stat().st_mtime_ns for p in (png, html, path)}
+    assert main(argv) == 2  # the same run again: nothing is replaced
+    line = one_line(capsys.readouterr().err)
+    assert re.fullmatch(r"wbc: error: the figure '.*' exists; pass --overwrite .*", line)
+    assert {p: p.stat().st_mtime_ns for p in before} == before
+    assert sorted(p.name for p in out.iterdir()) == [html.name, png.name]
+
+
+def test_overwrite_replaces_and_other_robots_get_their_own_names(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    png = out / "scissors-hubo2plus-duration_0.01.png"
+    png.write_text("old")
+    calls = run_calls(monkeypatch)
+    assert main(["run", "scissors", "--out", str(out), "--quiet", "--duration", "0.01"]) == 2
+    assert calls == []  # refused before the run
+    argv = ["run", "scissors", "--out", str(out), "--quiet", "--duration", "0.01", "--overwrite"]
+    assert main(argv) == 0
+    assert png.read_bytes().startswith(b"\x89PNG")
+    assert main(["run", "scissors", "--out", str(out), "--quiet", "--duration", "0.01",
+                 "--robot", "g1", "--no-files", "--json", str(out / "g1.json")]) == 0  # fmt: skip
+    assert len(calls) == 2
+
+
+def test_unwritable_output_fails_before_the_run(tmp_path, monkeypatch, capsys):
+    calls = run_calls(monkeypatch)
+    ok = tmp_path / "ok.json"
+    assert main(["run", "scissors", "--out", "/proc/forbidden", "--json", str(ok)]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert "cannot write in the folder '/proc/forbidden'" in line
+    assert calls == [] and not ok.exists()
+
+
+def test_full_disk_during_the_run_files_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from wbc.app import files
+
+    def disk_full(handle):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    out = tmp_path / "out"
+    monkeypatch.setattr(files, "flush_to_disk", disk_full)  # the JSON and the HTML fill the disk
+    argv = ["run", "scissors", "--out", str(out), "--quiet", "--duration", "0.01"]
+    assert main([*argv, "--json", str(tmp_path / "run.json")]) == 2
+    assert "No space left on device" in one_line(capsys.readouterr().err)
+    png = "scissors-hubo2plus-duration_0.01.png"  # written before the HTML filled the disk
+    assert sorted(p.name for p in out.iterdir()) == [png]
+    assert not (tmp_path / "run.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--dt", "1e9"], "has no control tick"),
+        (["--duration", "1e-5"], "a run of 1e-05 s at dt = 0.001 s has no control tick"),
+        (["--dt", "0.5"], "dt = 0.5 s is too large for task 'waist': dt·√K_p = 10"),
+        (["--dt", "-1"], "--dt must be a finite time > 0 s, got -1.0"),
+        (["--substeps", "3"], "--substeps needs --sim mujoco"),
+    ],
+)
+def test_run_values_that_cannot_work_are_one_line_errors(argv, message, monkeypatch, capsys):
+    calls = run_calls(monkeypatch)
+    assert main(["run", "scissors", "--no-files", "--quiet", *argv]) == 2
+    assert message in one_line(capsys.readouterr().err)
+    assert calls == []
+
+
+def test_force_runs_a_coarse_dt(tmp_path):
+    path = tmp_path / "coarse.json"
+    argv = ["run", "scissors", "--dt", "0.5", "--force", "--no-files", "--quiet"]
+    assert main([*argv, "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["ticks"] == 4
 
 
 def test_run_user_mistakes_are_one_line_errors(capsys):
     assert main(["run", "scisors"]) == 2
-    err = capsys.readouterr().err
-    assert "did you mean 'scissors'" in err and "Traceback" not in err
+    assert "did you mean 'scissors'" in one_line(capsys.readouterr().err)
     assert main(["run", "scissors", "--robot", "hubo"]) == 2
-    assert "known robots" in capsys.readouterr().err
+    assert "known robots" in one_line(capsys.readouterr().err)
     assert main(["run", "scissors", "--phase2", "orthogonal"]) == 2
-    assert "phase 2" in capsys.readouterr().err
-    assert main(["run", "scissors", "--dt", "-1", "--no-files", "--quiet"]) == 2
-    assert "dt" in capsys.readouterr().err
+    assert "phase 2" in one_line(capsys.readouterr().err)
+
+
+def test_missing_extra_names_it(monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    missing = {"mujoco", "matplotlib"}
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name in missing else real(name, *a)
+    )
+    assert extra_for("mujoco") == "sim" and extra_for("matplotlib") == "viz"
+    assert main(["run", "scissors", "--sim", "mujoco", "--no-files"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert line == (
+        "wbc: error: --sim mujoco needs the Python package 'mujoco': pip install 'ects-wbc[sim]'"
+    )
+    assert main(["run", "scissors"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert "needs the Python package 'matplotlib': pip install 'ects-wbc[viz]'" in line
+
+
+def test_missing_module_raised_inside_a_command_is_one_line(monkeypatch, capsys):
+    def needs_mujoco(args):
+        raise ModuleNotFoundError("No module named 'mujoco'", name="mujoco")
+
+    monkeypatch.setattr(cli_run, "run_command", needs_mujoco)
+    assert main(["run", "scissors"]) == 2
+    assert "pip install 'ects-wbc[sim]'" in one_line(capsys.readouterr().err)
+
+
+def test_help_lists_cases_defaults_and_units(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["bench", "--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    for name in bench.CASES:
+        assert re.search(rf"^\s+{re.escape(name)}$", text, re.M), name
+    parser = build_parser()
+    for command in ("run", "bench"):
+        sub = subcommands(parser)[command]
+        help_text = " ".join(sub.format_help().split())
+        for action in sub._actions:
+            if action.default not in (None, False) and action.option_strings != ["-h", "--help"]:
+                assert f"default: {action.default}" in help_text, action.dest
+    run_help = " ".join(subcommands(parser)["run"].format_help().split())
+    assert "run time (s)" in run_help and "control period (s)" in run_help
+
+
+def test_bench_zero_ticks_and_peer_without_set_up(tmp_path, monkeypatch, capsys):
+    ran: list = []
+    monkeypatch.setattr(bench, "run_case", lambda *a, **k: ran.append(a))
+    monkeypatch.setattr(bench, "scale", lambda *a, **k: ran.append(a))
+    assert main(["bench", "--scale", "--ticks", "0", "--plot", str(tmp_path / "s.png")]) == 2
+    assert "--ticks and --repeats must be >= 1" in one_line(capsys.readouterr().err)
+    monkeypatch.setenv("ECTS_WBC_PEERS_DIR", str(tmp_path / "no-peers"))
+    assert main(["bench", "--vs", "placo", "--quiet"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert "PlaCo" in line and "wbc bench --setup placo" in line
+    assert ran == []  # both refused before any case ran

@@ -413,6 +413,8 @@ def scale(ticks: int = 500) -> dict:
     Returns:
         ``{"nv": {robot: {"nv", "rows", "tick_us": {config: median}}}, "tasks": {n: {...}}}``.
     """
+    if ticks < 1:
+        raise InvalidParameterError(f"the scale sweep needs ticks >= 1, got {ticks}")
     from threadpoolctl import threadpool_limits
 
     def measure(case: BenchCase) -> dict:

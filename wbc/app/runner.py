@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -38,6 +38,10 @@ MAX_FRAMES = 2_000
 FALL_DROP_M = 0.2
 FALL_DRIFT_M = 0.01
 
+#: Largest accepted dt·√K_p (and dt·K_d / 2) of the stiffest task: a PD loop sampled every dt
+#: seconds is stable only for dt·√K_p below about 1 (explicit integration of ë = −K_p e − K_d ė).
+MAX_DT_SQRT_KP = 1.0
+
 
 def solvers_for(choice: str, n_levels: int) -> tuple[str, ...]:
     """The scheduler's solvers for a ``--solver`` choice.
@@ -64,12 +68,15 @@ class RunResult:
         qs: Configurations every ``keep_every`` ticks (for the animation).
         keep_every: Ticks between two kept configurations (doubled as often as needed to keep
             at most ``MAX_FRAMES`` on a long run).
+        object_poses: The scene objects' world poses at each kept configuration (empty when the
+            scenario has no ``object_poses``).
     """
 
     summary: dict
     recorder: Recorder
     qs: list[np.ndarray]
     keep_every: int = 20
+    object_poses: list[dict[str, pin.SE3]] = field(default_factory=list)
 
 
 def run_setup(
@@ -86,6 +93,7 @@ def run_setup(
     push=None,
     mass_error: float = 0.0,
     noise: float = 0.0,
+    force: bool = False,
 ) -> RunResult:
     """Run a :class:`~scenarios.scenario.ScenarioSetup` in closed loop.
 
@@ -105,18 +113,17 @@ def run_setup(
             (0.1 = the controller's model is 10 % heavier than MuJoCo's); the robot's model is
             scaled for the run and restored afterwards.
         noise: ``mujoco`` only: σ of the Gaussian noise on the measured q and v.
+        force: Run even if dt is too large for the stiffest gain (see :func:`check_timing`).
 
     Returns:
-        The summary, the recorder and the kept configurations.
+        The summary, the recorder, the kept configurations and object poses.
+
+    Raises:
+        InvalidParameterError: See :func:`check_timing`; bad disturbances.
     """
-    if not (np.isfinite(dt) and dt > 0.0):
-        raise InvalidParameterError(f"dt must be > 0 s, got {dt!r}")
-    duration = setup.duration if duration is None else float(duration)
-    if not (np.isfinite(duration) and duration > 0.0):
-        raise InvalidParameterError(f"duration must be > 0 s, got {duration!r}")
+    n_ticks = check_timing(setup, dt, duration, force=force)
     robot = setup.robot
     disturbances = _disturbances(sim, push, mass_error, noise)
-    n_ticks = round(duration / dt)
     options = {"torque_limits": True, "friction": setup.friction}
     options.update(scheduler_options or {})
     sched = Scheduler(
@@ -148,6 +155,59 @@ def run_setup(
         if saved is not None:
             for j, inertia in enumerate(saved):
                 robot.model.inertias[j] = inertia
+
+
+def check_timing(setup, dt: float, duration: float | None, *, force: bool = False) -> int:
+    """The number of control ticks of a run, after checking dt against the task gains.
+
+    Args:
+        setup: The scenario setup (its stack's gains and its default duration).
+        dt: Control period (s).
+        duration: Run time (s); ``None``: the scenario's timeline.
+        force: Accept a dt too large for the stiffest gain.
+
+    Returns:
+        ``round(duration / dt)``, at least 1.
+
+    Raises:
+        InvalidParameterError: dt or duration not finite and > 0; no tick at all (duration
+            shorter than half a dt); dt·√K_p ≥ :data:`MAX_DT_SQRT_KP` for the stiffest task
+            (or dt·K_d/2 for its damping) unless ``force``.
+    """
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise InvalidParameterError(f"dt must be a finite time > 0 s, got {dt!r}")
+    duration = setup.duration if duration is None else float(duration)
+    if not (np.isfinite(duration) and duration > 0.0):
+        raise InvalidParameterError(f"duration must be a finite time > 0 s, got {duration!r}")
+    n_ticks = round(duration / dt)
+    if n_ticks < 1:
+        raise InvalidParameterError(
+            f"a run of {duration:g} s at dt = {dt:g} s has no control tick; "
+            f"give a duration of at least dt (or a smaller dt)"
+        )
+    name, rate = stiffest_rate(setup.stack)
+    if dt * rate >= MAX_DT_SQRT_KP and not force:
+        raise InvalidParameterError(
+            f"dt = {dt:g} s is too large for task {name!r}: dt·√K_p = {dt * rate:.3g} "
+            f"(stable below {MAX_DT_SQRT_KP:g}, i.e. dt < {MAX_DT_SQRT_KP / rate:.3g} s); "
+            f"pass --force to run anyway"
+        )
+    return n_ticks
+
+
+def stiffest_rate(stack) -> tuple[str, float]:
+    """The task with the largest PD rate max(√K_p, K_d/2) (1/s) in a stack, and that rate.
+
+    Tasks without ``kp`` (custom ones) do not count; an empty result is ``("", 0.0)``.
+    """
+    best = ("", 0.0)
+    for task in stack:
+        kp = np.asarray(getattr(task, "kp", 0.0), dtype=float)
+        kd = np.asarray(getattr(task, "kd", 0.0), dtype=float)
+        rate = max(float(np.sqrt(np.max(kp, initial=0.0))), 0.5 * float(np.max(kd, initial=0.0)))
+        if rate > best[1]:
+            best = (str(getattr(task, "name", type(task).__name__)), rate)
+    return best
 
 
 def scale_masses(model, factor: float) -> list:
@@ -203,7 +263,7 @@ def _loop(
     feet0 = {f: robot.frame_placement(f).translation.copy() for f in setup.contact_frames}
     torso0 = float(robot.frame_placement("torso").translation[2])
     recorder = Recorder(max_samples=RECORD_SAMPLES)
-    qs: list[np.ndarray] = []
+    frames = _Frames(setup, keep_every)
     current = -1
     fell = False
     noisy = bool(getattr(simulator, "noise", 0.0))
@@ -252,10 +312,8 @@ def _loop(
                 base_height=base_z,
             )
         )
-        if k % keep_every == 0:
-            qs.append(q.copy())
-            if len(qs) >= MAX_FRAMES:  # a long run: halve the animation's frame rate
-                qs, keep_every = qs[::2], 2 * keep_every
+        if k % frames.keep_every == 0:
+            frames.keep(q)
         if drift > FALL_DRIFT_M or base_z < torso0 - FALL_DROP_M:
             fell = True
         if fell and sim == "mujoco":
@@ -263,7 +321,8 @@ def _loop(
         q, v = simulator.step(cmd.tau, cmd.qdd)
         if progress is not None and (k % 50 == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
-    qs.append(q.copy())
+    robot.update(q, v)  # the state after the last step, for the last frame's object poses
+    frames.keep(q)
     summary = recorder.summary(
         scenario=setup.name,
         robot=robot.name,
@@ -288,4 +347,27 @@ def _loop(
             "cone": opt.cone,
             "impratio": opt.impratio,
         }
-    return RunResult(summary, recorder, qs, keep_every)
+    return RunResult(summary, recorder, frames.qs, frames.keep_every, frames.poses)
+
+
+class _Frames:
+    """The animation's frames: configurations and object poses every ``keep_every`` ticks.
+
+    At most :data:`MAX_FRAMES` are kept: on a long run every other frame is dropped and
+    ``keep_every`` doubled, as often as needed.
+    """
+
+    def __init__(self, setup, keep_every: int):
+        self.sample_poses = setup.object_poses
+        self.keep_every = keep_every
+        self.qs: list[np.ndarray] = []
+        self.poses: list[dict[str, pin.SE3]] = []
+
+    def keep(self, q: np.ndarray) -> None:
+        """Keep configuration ``q`` and the objects' poses for the robot's current state."""
+        self.qs.append(q.copy())
+        if self.sample_poses is not None:
+            self.poses.append({k: M.copy() for k, M in self.sample_poses().items()})
+        if len(self.qs) >= MAX_FRAMES:  # a long run: halve the animation's frame rate
+            self.qs, self.poses = self.qs[::2], self.poses[::2]
+            self.keep_every *= 2
