@@ -271,18 +271,18 @@ def scissors_objects(robot, tool_frames, pivot, handles, scale: float):
     Returns:
         The objects, and the function giving their world poses after a tick.
     """
-    width, thick = 0.012 * scale, 0.003 * scale
+    width, thick = 0.02 * scale, 0.004 * scale
     local, length = {}, {}  # each blade in its tool frame: from its handle through the pivot
     for name, side, dz in (("blade_left", "l", 1.0), ("blade_right", "r", -1.0)):
         d = handles[side] - pivot
         length[name] = 2.3 * float(np.linalg.norm(d))
         R = pin.utils.rotate("z", float(np.arctan2(-d[1], -d[0])))
         local[name] = pin.SE3(R, -0.15 * d + [0.0, 0.0, dz * thick])
-    target = (0.015 * scale,)
+    target = (0.02 * scale,)
     objects = [
         SceneObject("blade_left", "box", (length["blade_left"], width, thick), 0xB8C4CC),
         SceneObject("blade_right", "box", (length["blade_right"], width, thick), 0x9AA8B2),
-        SceneObject("pivot", "cylinder", (0.004 * scale, 0.012 * scale), 0x303030),
+        SceneObject("pivot", "cylinder", (0.006 * scale, 0.016 * scale), 0x303030),
         SceneObject("pivot_target", "sphere", target, 0xD03030, opacity=0.35),
         SceneObject("handle_target_left", "sphere", target, 0x30A050, opacity=0.35),
         SceneObject("handle_target_right", "sphere", target, 0x30A050, opacity=0.35),

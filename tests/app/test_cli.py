@@ -152,7 +152,7 @@ def test_unwritable_output_fails_before_the_run(tmp_path, monkeypatch, capsys):
     ok = tmp_path / "ok.json"
     assert main(["run", "scissors", "--out", "/proc/forbidden", "--json", str(ok)]) == 2
     line = one_line(capsys.readouterr().err)
-    assert "cannot write in the folder '/proc/forbidden'" in line
+    assert "'/proc/forbidden' is not a writable folder" in line
     assert calls == [] and not ok.exists()
 
 
@@ -264,3 +264,30 @@ def test_bench_zero_ticks_and_peer_without_set_up(tmp_path, monkeypatch, capsys)
     line = one_line(capsys.readouterr().err)
     assert "PlaCo" in line and "wbc bench --setup placo" in line
     assert ran == []  # both refused before any case ran
+
+
+def test_run_uses_one_blas_thread(monkeypatch):
+    from threadpoolctl import threadpool_info
+
+    seen: list[list[int]] = []
+    real = runner.run_setup
+
+    def recording(*args, **kwargs):
+        seen.append([lib["num_threads"] for lib in threadpool_info()])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_setup", recording)
+    assert main(["run", "scissors", "--duration", "0.005", "--no-files", "--quiet"]) == 0
+    (threads,) = seen
+    assert threads and set(threads) == {1}  # numpy's BLAS found, limited to one thread
+
+
+def test_bench_refuses_an_existing_json_before_timing(tmp_path, monkeypatch, capsys):
+    ran: list = []
+    monkeypatch.setattr(bench, "run_case", lambda *a, **k: ran.append(a))
+    path = tmp_path / "bench.json"
+    path.write_text("{}")
+    argv = ["bench", "--cases", "talos-standing-hands", "--ticks", "5", "--json", str(path)]
+    assert main([*argv, "--quiet"]) == 2
+    assert "exists; pass --overwrite" in one_line(capsys.readouterr().err)
+    assert ran == [] and path.read_text() == "{}"

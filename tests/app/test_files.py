@@ -71,7 +71,9 @@ def test_existing_output_is_refused_unless_overwrite(tmp_path):
 def test_unwritable_folders_are_caught_by_a_real_probe(tmp_path):
     a_file = tmp_path / "plain.txt"
     a_file.write_text("")
-    with pytest.raises(InvalidParameterError, match="cannot write in the folder"):
+    with pytest.raises(
+        InvalidParameterError, match=r"is not a writable folder \(.*plain\.txt' is a file\)"
+    ):
         check_folder(a_file / "sub")
     with pytest.raises(InvalidParameterError, match=r"'/proc/forbidden'"):
         check_output("/proc/forbidden/run.json", overwrite=False, what="--json")

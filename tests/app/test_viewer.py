@@ -208,3 +208,6 @@ def test_browser_loops_and_pauses(hubo, tmp_path):
     assert status["playing"] == "false" and status["passes"] == "1", status
     status = player_status(looping.as_uri() + "#paused", tmp_path, budget_ms=3000)
     assert status == {"time": "0.0000", "passes": "1", "playing": "false"}
+    longer = write_animation(hubo, bent(hubo, 11), 0.1, tmp_path / "long.html")  # 1 s
+    status = player_status(longer.as_uri() + "#t=0.6", tmp_path, budget_ms=3000)
+    assert status == {"time": "0.6000", "passes": "1", "playing": "false"}

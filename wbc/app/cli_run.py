@@ -21,7 +21,7 @@ from typing import Any
 
 from wbc.app.extras import require
 from wbc.app.files import check_output, write_text
-from wbc.errors import InvalidParameterError
+from wbc.errors import InvalidParameterError, UnknownRobotError
 
 #: ``wbc run`` options that do not change what is computed, hence not part of the file names.
 NOT_IN_NAME = frozenset(
@@ -103,13 +103,17 @@ def run_command(args: argparse.Namespace) -> int:
     from rich.console import Console
     from threadpoolctl import threadpool_limits
 
+    import robots
     import scenarios
     from wbc.app.cli_tables import print_run
     from wbc.app.runner import check_timing
 
+    factory = scenarios.get(args.scenario)  # unknown names first: before any folder is made
+    if args.robot not in robots.names():
+        raise UnknownRobotError(args.robot, robots.names())
     outputs = check_run_arguments(args)
     console = Console(stderr=bool(args.json == "-"))
-    setup = scenarios.get(args.scenario)(args.robot, phase2=args.phase2)
+    setup = factory(args.robot, phase2=args.phase2)
     check_timing(setup, args.dt, args.duration, force=args.force)
     with threadpool_limits(limits=1):  # small matrices: threads only cost (see the docs)
         result = _run_with_progress(args, setup, console)

@@ -58,6 +58,13 @@ def check_folder(folder: str | Path, *, what: str = "output") -> Path:
             in it (read-only, virtual or full file system, missing permission).
     """
     where = Path(folder)
+    existing = where
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InvalidParameterError(
+            f"{what}: {str(where)!r} is not a writable folder ({str(existing)!r} is a file)"
+        )
     try:
         where.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".wbc-probe-", dir=where)
@@ -66,7 +73,7 @@ def check_folder(folder: str | Path, *, what: str = "output") -> Path:
     except OSError as exc:
         reason = exc.strerror or str(exc)
         raise InvalidParameterError(
-            f"{what}: cannot write in the folder {str(where)!r} ({reason})"
+            f"{what}: {str(where)!r} is not a writable folder ({reason})"
         ) from exc
     return where
 

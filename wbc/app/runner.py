@@ -100,7 +100,7 @@ def run_setup(
     Args:
         setup: The scenario setup.
         solver: ``gauss``, ``qp``, ``hqp`` or ``both``.
-        sim: ``kinematic`` or ``rigid``.
+        sim: ``kinematic``, ``rigid`` or ``mujoco``.
         dt: Control period (s).
         duration: Run time (s); the scenario's timeline by default. Past its end the last
             phase's references hold.
@@ -274,15 +274,7 @@ def _loop(
         index = setup.phase_at(t)
         switch = index != current and current >= 0
         phase = setup.phases[index]
-
-        def prepare(t=t, phase=phase, enter=index != current):
-            for task in ects_tasks:
-                task.update_time(t)
-            if enter and phase.enter is not None:
-                phase.enter(t)
-            if phase.update is not None:
-                phase.update(t)
-
+        prepare = _prepare(ects_tasks, phase, t, enter=index != current)
         current = index
         start = time.perf_counter()
         cmd = sched.step(q, v, t, prepare=prepare)
@@ -290,28 +282,10 @@ def _loop(
         if noisy:  # errors, drift and falls are judged on the true state, not the measured
             robot.update(simulator.q, simulator.v)
         errors = {name: f() for name, f in setup.tracked.items()}
-        offsets = [robot.frame_placement(f).translation - p0 for f, p0 in feet0.items()]
-        drift = max(float(np.linalg.norm(d)) for d in offsets)
-        slip = max(float(np.linalg.norm(d[:2])) for d in offsets)
-        lift = max(float(d[2]) for d in offsets)
+        drift, slip, lift = _feet_offsets(robot, feet0)
         contact_stats.add(slip, lift, simulator.last)
         base_z = float(robot.frame_placement("torso").translation[2])
-        ag = cmd.agreement
-        recorder.add(
-            TickSample(
-                t=t,
-                tau=cmd.tau.copy(),
-                errors=errors,
-                feet_drift=drift,
-                compared=ag is not None,
-                limits_active=bool(ag is not None and (ag.any_active or ag.gauss_violations)),
-                rel_qdd_diff=float(ag.qdd_rel) if ag is not None else float("nan"),
-                tick_s=tick,
-                switch=switch,
-                label=phase.label,
-                base_height=base_z,
-            )
-        )
+        recorder.add(_sample(t, cmd, errors, drift, tick, switch, phase.label, base_z))
         if k % frames.keep_every == 0:
             frames.keep(q)
         if drift > FALL_DRIFT_M or base_z < torso0 - FALL_DROP_M:
@@ -323,31 +297,72 @@ def _loop(
             progress(k + 1, n_ticks)
     robot.update(q, v)  # the state after the last step, for the last frame's object poses
     frames.keep(q)
+    extra = {
+        "parameters": setup.parameters,
+        "contact": contact_stats.summary(),
+        "disturbances": {k: v for k, v in disturbances.items() if k != "push_obj"},
+    }
     summary = recorder.summary(
-        scenario=setup.name,
-        robot=robot.name,
-        sim=sim,
-        solver=solver,
-        dt=dt,
-        fell=fell,
-        extra={
-            "parameters": setup.parameters,
-            "contact": contact_stats.summary(),
-            "disturbances": {k: v for k, v in disturbances.items() if k != "push_obj"},
-        },
+        scenario=setup.name, robot=robot.name, sim=sim, solver=solver, dt=dt, fell=fell, extra=extra
     )
     if sim == "mujoco":
-        opt = simulator.options
-        summary["mujoco"] = {
-            "physics_dt": opt.timestep,
-            "substeps": simulator.substeps,
-            "friction": simulator.mj_model.geom_friction[0, 0].item(),
-            "solref": list(opt.solref),
-            "solimp": list(opt.solimp),
-            "cone": opt.cone,
-            "impratio": opt.impratio,
-        }
+        summary["mujoco"] = _mujoco_settings(simulator)
     return RunResult(summary, recorder, frames.qs, frames.keep_every, frames.poses)
+
+
+def _prepare(ects_tasks, phase, t: float, *, enter: bool) -> Callable[[], None]:
+    """The scheduler's ``prepare`` hook for one tick: time, phase entry, references."""
+
+    def prepare() -> None:
+        for task in ects_tasks:
+            task.update_time(t)
+        if enter and phase.enter is not None:
+            phase.enter(t)
+        if phase.update is not None:
+            phase.update(t)
+
+    return prepare
+
+
+def _feet_offsets(robot, feet0: dict[str, np.ndarray]) -> tuple[float, float, float]:
+    """Largest displacement (m) of a held foot from where it was put down, its horizontal
+    part (slip) and its rise (lift)."""
+    offsets = [robot.frame_placement(f).translation - p0 for f, p0 in feet0.items()]
+    drift = max(float(np.linalg.norm(d)) for d in offsets)
+    slip = max(float(np.linalg.norm(d[:2])) for d in offsets)
+    lift = max(float(d[2]) for d in offsets)
+    return drift, slip, lift
+
+
+def _sample(t, cmd, errors, drift, tick, switch, label, base_z) -> TickSample:
+    ag = cmd.agreement
+    return TickSample(
+        t=t,
+        tau=cmd.tau.copy(),
+        errors=errors,
+        feet_drift=drift,
+        compared=ag is not None,
+        limits_active=bool(ag is not None and (ag.any_active or ag.gauss_violations)),
+        rel_qdd_diff=float(ag.qdd_rel) if ag is not None else float("nan"),
+        tick_s=tick,
+        switch=switch,
+        label=label,
+        base_height=base_z,
+    )
+
+
+def _mujoco_settings(simulator) -> dict:
+    """The MuJoCo settings of a run, for its summary."""
+    opt = simulator.options
+    return {
+        "physics_dt": opt.timestep,
+        "substeps": simulator.substeps,
+        "friction": simulator.mj_model.geom_friction[0, 0].item(),
+        "solref": list(opt.solref),
+        "solimp": list(opt.solimp),
+        "cone": opt.cone,
+        "impratio": opt.impratio,
+    }
 
 
 class _Frames:

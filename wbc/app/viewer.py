@@ -13,9 +13,9 @@ HTML animation therefore needs no optional dependency at all.
 
 The page adds, around the viewer: the camera placed to frame the robot and the objects over the
 whole run (world z up), the animation looping for ever, a play/pause button (also the space
-bar) and a status line with the time and the number of passes. Opening the page with ``#paused``
-starts it paused. The status line's element carries ``data-time``, ``data-passes`` and
-``data-playing`` for tools that inspect the page.
+bar) and a status line with the time and the number of passes. Opening the page with
+``#paused`` starts it paused, with ``#t=SECONDS`` paused at that time. The status line's element
+carries ``data-time``, ``data-passes`` and ``data-playing`` for tools that inspect the page.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from wbc.errors import InputError
 FOV_DEG = 75.0
 
 #: Direction from the scene's centre to the camera (world frame; the robots face +x).
-VIEW_DIRECTION = np.array([1.0, 0.6, 0.35])
+VIEW_DIRECTION = np.array([1.0, 0.5, 0.7])
 
 #: Margin (m) added around the drawn geometry's origins when framing, for the shapes' extent.
 FRAME_MARGIN_M = 0.15
@@ -259,7 +259,9 @@ _PLAYER = """
   document.addEventListener('keydown', function (e) {
     if (e.code === 'Space') { e.preventDefault(); toggle(); }
   });
-  if (window.location.hash === '#paused') animator.pause();
+  var at = /^#t=([0-9.]+)$/.exec(window.location.hash);
+  if (window.location.hash === '#paused' || at) animator.pause();
+  if (at) animator.seek(parseFloat(at[1]));
   (function tick() { show(); requestAnimationFrame(tick); })();
 })();
 """
