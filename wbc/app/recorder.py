@@ -211,13 +211,3 @@ class Recorder:
         if extra:
             out.update(extra)
         return out
-
-
-def _nanmax(x: np.ndarray) -> float | None:
-    x = x[np.isfinite(x)]
-    return float(x.max()) if x.size else None
-
-
-def _nanmean(x: np.ndarray) -> float | None:
-    x = x[np.isfinite(x)]
-    return float(x.mean()) if x.size else None
