@@ -232,7 +232,10 @@ def test_missing_module_raised_inside_a_command_is_one_line(monkeypatch, capsys)
 
     monkeypatch.setattr(cli_run, "run_command", needs_mujoco)
     assert main(["run", "scissors"]) == 2
-    assert "pip install 'ects-wbc[sim]'" in one_line(capsys.readouterr().err)
+    line = one_line(capsys.readouterr().err)
+    assert (
+        line == "wbc: error: wbc run needs the Python package 'mujoco': pip install 'ects-wbc[sim]'"
+    )
 
 
 def test_help_lists_cases_defaults_and_units(capsys):

@@ -271,12 +271,12 @@ def _unknown_arguments(parser, args: argparse.Namespace, extras: list[str]) -> s
     return message + f" (see '{target.prog} --help')"
 
 
-def _missing_module(exc: ModuleNotFoundError) -> str | None:
+def _missing_module(exc: ModuleNotFoundError, command: str) -> str | None:
     """One line for a missing optional dependency, or ``None`` if ``exc`` is something else."""
     name = exc.name or ""
     if not name or extra_for(name) is None:
         return None
-    return missing_message(name, "this command")
+    return missing_message(name, f"wbc {command}")
 
 
 def _quiet_stdout() -> None:
@@ -312,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (WBCError, MissingExtraError, OSError) as exc:  # OSError: a file that cannot be written
         return _report(args, str(exc))
     except ModuleNotFoundError as exc:
-        message = _missing_module(exc)
+        message = _missing_module(exc, args.command)
         if message is None:
             raise
         return _report(args, message)

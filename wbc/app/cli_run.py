@@ -190,7 +190,7 @@ def _write_files(result, setup, summary: dict, outputs: dict[str, Path]) -> dict
                 result.qs,
                 dt,
                 outputs["animation"],
-                title=name,
+                title=f"{name} on {summary['robot']}",
                 objects=setup.objects,
                 object_poses=result.object_poses,
             )
