@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 
@@ -13,6 +14,7 @@ from wbc.app.viewer import StaticWindow, write_animation
 from wbc.errors import InputError
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+IN_CI = os.environ.get("CI", "").lower() == "true"  # CI installs Chromium: never skip there
 
 
 def screenshot(html, png, tmp_path):
@@ -54,8 +56,11 @@ def test_no_geometry_or_frames_is_an_error(tmp_path):
         write_animation(bare, [bare.q_standing], 0.02, tmp_path / "x.html")
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (.ci/run installs it)")
+@pytest.mark.skipif(
+    CHROMIUM is None and not IN_CI, reason="chromium is not installed (.ci/run installs it)"
+)
 def test_html_shows_the_robot_in_chromium(hubo, tmp_path):
+    assert CHROMIUM is not None, "chromium is not installed, and CI=true requires it"
     robot_png = screenshot(
         write_animation(hubo, [hubo.q_standing] * 3, 0.02, tmp_path / "robot.html"),
         tmp_path / "robot.png",
