@@ -1,6 +1,6 @@
 """KAIST Hubo II+ (25 DoF) built in code: ``robots.load("hubo2plus")``.
 
-The model is the "B-sym" build of ``shared/robots/huboplus-parameters.md`` §5: a free-flyer root
+The model is the "B-sym" build (source (b)'s numbers, a mirrored left side): a free-flyer root
 at the torso, 25 revolute joints (waist HPY; per leg HY, HR, HP, KP, AP, AR; per arm SP, SR, SY,
 EP, WY, WP), one body per joint, and the end frames ``l_sole``, ``r_sole``, ``l_hand``,
 ``r_hand`` plus the aliases ``torso`` (the base body) and ``waist`` (Body_Hip, moved by HPY). Neck
@@ -19,12 +19,12 @@ Sources (only numbers are taken from them, no code):
   OpenRAVE model both descend from, used for the reference torque (``maxtorque``) and velocity
   (``maxvel``) limits.
 
-Build choices (all from the parameter file):
+Build choices (the parameter table and its sources are in the documentation's Robots page):
 
 - Numbers are (b)'s: the table's full-precision values rounded to 6 significant digits (which is
   how (b) prints them), with (b)'s torso CoM [0 0 0], LAR/RAR x offset 0.0711787 and RWP Ixz.
 - **Mirror-consistent left side.** Four left-side offsets in the sources carry a sign slip of the
-  parent CoM y (parameter file §2a); the build uses the mirror of the right side instead:
+  parent CoM y; the build uses the mirror of the right side instead:
   LHY y = 0.0884999, LHR y = -7.3455e-05, LSY y = 0 and LWP y = -0.010. The source values are kept
   in :data:`SOURCE_LEFT_Y` for reference.
 - Sole frames sit at the physical point directly below the ankle axes, [-0.0711787 0 -0.09448]
@@ -32,7 +32,7 @@ Build choices (all from the parameter file):
 - Position limits from (b); torque and velocity limits from (c) ((b)'s effort 10 / velocity 1 are
   placeholders).
 - **Sole rectangle: a choice, not source data.** No source states the foot-plate size; the contact
-  rectangle is 0.20 m × 0.12 m centred on the sole frame (under the ankle), per §6.
+  rectangle is 0.20 m × 0.12 m centred on the sole frame (under the ankle).
 - Geometry is simple primitives (boxes, capsules, spheres) for drawing; the head sphere is visual
   only (the neck's mass is not in the model).
 """
@@ -170,7 +170,7 @@ _BODIES: dict[str | None, tuple[float, tuple[float, ...], tuple[float, ...]]] = 
              4.62486e-07, 6.206816e-06, -3.5404433e-05)),
     "RWP": (0.164392998329, (-0.000258199377, -0.011441986656, -0.046147242821),
             (9.7432742e-05, 0.000144494281, 0.000122681345,
-             5.22155e-07, -1.17317e-06, -9.492703e-06)),  # Ixz from (b), see the table's ‡
+             5.22155e-07, -1.17317e-06, -9.492703e-06)),  # Ixz from (b), the mirror of LWP
 }
 # fmt: on
 

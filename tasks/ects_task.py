@@ -1,4 +1,4 @@
-"""ECTSTask: the dual-arm task of the Extended Cooperative Task Space (design §2).
+"""ECTSTask: the dual-arm task of the Extended Cooperative Task Space.
 
 Two end-effector frames (optionally rigid tool points on them) are driven through their absolute
 and relative variables y = [x_a; x_r] for an ECTS :class:`~tasks.mode.Mode`. The task's 12 rows
@@ -8,7 +8,7 @@ are, in this order (world axes, [linear; angular] per part):
     6:9  relative position      9:12 relative orientation
 
     A = C [J₁; J₂],   b = ÿ_des − C [J̇₁q̇; J̇₂q̇],
-    ÿ_des = ÿ_d + K_d (ẏ_d − ẏ) + K_p e                         (design eq. (12), per part)
+    ÿ_des = ÿ_d + K_d (ẏ_d − ẏ) + K_p e                         (the paper's eq. (12), per part)
 
 with e = [p_ad − p_a; Log(R_ad R_aᵀ); p_rd − p_r; E Log(R_rd R_rᵀ)], E = R₁ when β = 1 (R_r = R₁ᵀR₂
 lives in frame-1 axes) and I when β = 0. With ``exact_orientation=True`` rows 3:6 are the true

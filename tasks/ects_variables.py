@@ -1,4 +1,4 @@
-"""ECTS variables from two end-effector poses and twists (design §2), as pure functions.
+"""ECTS variables from two end-effector poses and twists , as pure functions.
 
 Everything is in world axes unless named otherwise; twists are 6-vectors [linear; angular] with
 the linear part the velocity of the frame origin (``LOCAL_WORLD_ALIGNED``).
@@ -119,7 +119,7 @@ def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
 def ects_twists(
     v1: np.ndarray, v2: np.ndarray, mode: Mode, G: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(ẋ_a, ẋ_r) of two end-effector twists: ẏ = C ẋ (design §2).
+    """(ẋ_a, ẋ_r) of two end-effector twists: ẏ = C ẋ.
 
     Args:
         v1: Twist of end effector 1 (6,), [ṗ₁; ω₁], world axes.

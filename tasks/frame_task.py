@@ -1,4 +1,4 @@
-"""FrameTask: drive a frame's pose (6D or masked) with the attractor of design eq. (12)."""
+"""FrameTask: drive a frame's pose (6D or masked) with the PD attractor of the paper's eq. (12)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class FrameTask(Task):
 
     Rows: J_local_world_aligned (6×nv) and, with e = [p_d − p; Log(R_d Rᵀ)] (world axes),
 
-        ẍ_des = a_d + K_d (v_d − v) + K_p e        (design eq. (12))
+        ẍ_des = a_d + K_d (v_d − v) + K_p e        (the paper's eq. (12))
 
     where v = [ṗ; ω] is the frame twist in world axes.
 

@@ -1,4 +1,4 @@
-"""ECTS modes: the (α, β) pair that defines the absolute and relative variables (design §2).
+"""ECTS modes: the (α, β) pair that defines the absolute and relative variables.
 
 With end-effector twists ẋ = [ẋ₁; ẋ₂] and ECTS twists ẏ = [ẋ_a; ẋ_r] (each 6D, [linear; angular],
 world axes) the two maps are

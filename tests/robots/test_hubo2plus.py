@@ -1,4 +1,4 @@
-"""Hubo II+ build (B-sym) against the derived values of shared/robots/huboplus-parameters.md §5."""
+"""Hubo II+ build (B-sym) against the derived values of its parameter table (docs/robots.md)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import pytest
 import robots
 from robots import hubo2plus as hubo
 
-# B-sym column of §5 (pinocchio 4.1.0, q = 0, base at the identity; torso frame, m / kg).
+# Derived B-sym values of the parameter table (pinocchio 4.1.0, q = 0, base at the identity;
+# torso frame, m / kg).
 MASS = 38.088328
 TORSO_HEIGHT = 0.974422
 L_SOLE = [0.012258, 0.090115, -0.974422]
@@ -102,7 +103,7 @@ def test_left_side_is_the_mirror_of_the_right():
     t = {code: np.array(tr) for code, _, _, tr in hubo._JOINTS}
     mirror = np.array([1.0, -1.0, 1.0])
     for code in t:
-        if code[0] != "L" or code == "LSP":  # LSP/RSP: genuine torso-CoM offset (§2a)
+        if code[0] != "L" or code == "LSP":  # LSP/RSP: genuine torso-CoM offset
             continue
         np.testing.assert_array_equal(t[code], mirror * t["R" + code[1:]], err_msg=code)
         m_l, c_l, i_l = hubo._BODIES[code]

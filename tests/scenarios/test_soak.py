@@ -1,4 +1,4 @@
-"""Soak (issue 7): 100,000 ticks of the looping scissors, no drift, no memory growth, no NaN.
+"""Soak: 100,000 ticks of the looping scissors, no drift, no memory growth, no NaN.
 
 Slow (9–17 min on a loaded shared core with tracemalloc on); run with ``pytest -m slow
 tests/test_soak.py``. Measures, over 100 s at 1 kHz of ``scissors-loop`` on Hubo II+ (closed form,

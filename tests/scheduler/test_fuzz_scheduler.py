@@ -1,4 +1,4 @@
-"""Hypothesis fuzzing of ``Scheduler.step`` on Talos and Hubo II+ (issue 7).
+"""Hypothesis fuzzing of ``Scheduler.step`` on Talos and Hubo II+.
 
 Random states within the joint limits (base tilted, random velocities), random references,
 random stacks (1–3 levels, with and without contacts, frame / ECTS / CoM / posture tasks, random

@@ -1,4 +1,4 @@
-"""tasks.Mode: the valid (α, β) set, T and C, names, and the table of design §2."""
+"""tasks.Mode: the valid (α, β) set, T and C, names, and the table of modes of the docs."""
 
 from __future__ import annotations
 
@@ -135,7 +135,7 @@ def test_from_name_forms_and_errors():
 
 
 def _table_row(name: str, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Design §2's table, written out row by row."""
+    """The table of modes (docs/concepts/ects.md), written out row by row."""
     if name == "orthogonal":
         return x1, x2
     if name == "parallel":

@@ -116,12 +116,18 @@ class MujocoSimulator(Simulator):
         dt: Control period (s); τ is held over it.
         contacts: Contact names whose forces are reported (defaults to all of
             ``robot.contacts``); MuJoCo itself collides every foot box with the floor.
-        q, v: Initial state (pinocchio conventions).
+        q: Initial configuration (pinocchio conventions).
+        v: Initial velocity (pinocchio conventions).
         integrator: Accepted for interface compatibility; MuJoCo integrates (semi-implicit Euler).
         substeps: MuJoCo steps per control tick (physics timestep dt / substeps).
         friction: Floor/foot friction μ (default: the contacts' μ).
-        solref, solimp, cone, impratio, noslip_iterations, joint_limits: See
+        solref: Contact time constant and damping ratio; see
             :class:`~wbc.sim.mujoco_model.MjcfOptions`.
+        solimp: Contact impedance; see :class:`~wbc.sim.mujoco_model.MjcfOptions`.
+        cone: ``"elliptic"`` or ``"pyramidal"`` friction cones.
+        impratio: Ratio of frictional to normal constraint impedance.
+        noslip_iterations: MuJoCo's no-slip solver iterations (0: off).
+        joint_limits: Enforce the joint position limits in MuJoCo.
         push: A push on the torso, or ``None``.
         noise: Standard deviation of the Gaussian noise on the measured q (per tangent
             coordinate: m, rad) and v (m/s, rad/s) returned by :meth:`step`; 0 = exact.

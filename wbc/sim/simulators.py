@@ -1,6 +1,6 @@
 """Simulation loops behind ``wbc run --sim``: what moves the robot after the controller's tick.
 
-Two levels of honesty (design §5):
+Two levels of honesty (MuJoCo, with unilateral contacts, is the third):
 
 - ``kinematic``: integrate the controller's own q̈ (what the paper did). The torques are ignored.
 - ``rigid``: apply τ to pinocchio's constrained forward dynamics (``pin.constraintDynamics``) with
@@ -188,7 +188,9 @@ class RigidContactSimulator(Simulator):
             (6D for other frames). Forces are reported under these names.
         baumgarte: Baumgarte gains (K_p 1/s², K_d 1/s) of the contact drift correction; see
             :data:`DEFAULT_BAUMGARTE`.
-        q, v, integrator: As for :class:`Simulator`.
+        q: Initial configuration, as for :class:`Simulator`.
+        v: Initial velocity, as for :class:`Simulator`.
+        integrator: Integration scheme, as for :class:`Simulator`.
         prox_accuracy: Absolute accuracy of pinocchio's proximal contact solve.
         prox_mu: Proximal regularization; 0 gives the exact KKT solution (contacts of full rank).
         prox_max_iter: Proximal iterations (1 is exact with ``prox_mu = 0``).

@@ -1,7 +1,7 @@
 """Closed-form whole-body control by Gauss's principle of least constraint (Udwadia–Kalaba).
 
 Among all accelerations satisfying the task rows A q̈ = b, take the one closest to the
-unconstrained acceleration a = −M⁻¹h in the metric M (design §1):
+unconstrained acceleration a = −M⁻¹h in the metric M:
 
     q̈* = argmin (q̈ − a)ᵀ M (q̈ − a)  s.t.  A q̈ = b.
 
@@ -186,7 +186,7 @@ def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
 
 
 class GaussSolver:
-    """Closed-form solver of design §1.
+    """Closed form of Gauss's principle: q̈ = a + L⁻ᵀ (A L⁻ᵀ)⁺ (b − A a), level by level.
 
     Args:
         prioritized: Strict priorities between the stack's levels (null-space recursion). With

@@ -1,4 +1,4 @@
-"""Inequality constraints of the QP twin, as named rows on x = (q̈, f) (design §3).
+"""Inequality constraints of the QP twin, as named rows on x = (q̈, f).
 
 Every limit is a block of rows ``lower ≤ C x ≤ upper`` over the QP's variables
 x = (q̈ (nv), f (nc)), with one name and one unit per row, so that a report can say which limit is

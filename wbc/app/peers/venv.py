@@ -1,7 +1,7 @@
 """Other whole-body control libraries in their own virtual environments, run as subprocesses.
 
 PlaCo 0.10.2 needs pinocchio 3.8 and TSID 1.10.0 needs exactly pinocchio 4.0.0, while we run on
-4.1, so each peer lives in a virtual environment under ``~/.cache/ects-wbc/app/peers/NAME`` (or
+4.1, so each peer lives in a virtual environment under ``~/.cache/ects-wbc/peers/NAME`` (or
 ``$ECTS_WBC_PEERS_DIR/NAME``). :func:`setup` creates it once (``wbc bench --setup placo``);
 :func:`run_peer` runs the peer's case script there (``placo_case.py``) and returns the JSON it
 prints. Anything missing or failing raises :class:`~wbc.errors.PeerUnavailableError` with the

@@ -13,7 +13,7 @@ whether the status is a success, and the solver decides what to do (retry, fallb
   stage's dimensions do not change; warm start with the previous tick's primal and dual values
   (``InitialGuess.WARM_START``). Every stage is bounded below by construction, so a
   dual-infeasibility report is always false: proxsuite's test fires on semi-definite stages with
-  its default threshold (seen on Talos, design §3), so ``eps_dual_inf`` = 1e-14 from the start.
+  its default threshold (seen on Talos), so ``eps_dual_inf`` = 1e-14 from the start.
   A retry builds a fresh problem, starts cold (``NO_INITIAL_GUESS``), tightens ``eps_primal_inf``
   to 1e-14 (from the second stage on, the start point is feasible by construction), loosens
   ``eps_abs`` 10× (degenerate stages, e.g. a force stage squeezed by friction limits, converge

@@ -1,6 +1,6 @@
 """The QP twin of the closed form: weighted (:class:`QPSolver`), prioritized (:class:`HQPSolver`).
 
-Variables x = (q̈ (nv), f (nc)); τ is eliminated, τ = (M q̈ + h − J_cᵀ f)_a (design §3). The base
+Variables x = (q̈ (nv), f (nc)); τ is eliminated, τ = (M q̈ + h − J_cᵀ f)_a. The base
 rows of the dynamics, M_b q̈ + h_b = (J_cᵀ)_b f, are equalities; the limits of
 :mod:`wbc.solvers.limits` are inequalities l ≤ C x ≤ u. Contact forces are per contact
 [force; torque] at the frame origin, world axes (the contact rows' convention), the same variable
@@ -27,7 +27,7 @@ on the whole optimal set of that stage, so it is fixed too (removed from Z): exa
 thin faces away from the later stages. With no inequality active every stage is the unconstrained
 one and q̈ is the closed form's (GaussSolver(prioritized=False) for the weighted QP,
 prioritized=True for the hierarchical one); the force choice never touches the q̈ stages, which is
-why a regularization on f cannot shift q̈ (design §3).
+why a regularization on f cannot shift q̈.
 
 **Numerics.** Inequality rows reach the backend with unit norm, stage costs normalized. Each stage
 gets BOUND_SLACK (2e-9, unit-norm rows) of room around its start point, and rows that cannot
