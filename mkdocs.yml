@@ -69,19 +69,34 @@ validation:
     not_found: warn
     anchors: warn
 
+# Pages written on other branches are not in this nav yet, so that `mkdocs build --strict`
+# passes without them. Each line marked "# lands with its page:" goes in as written (uncommented,
+# same indentation) when that page is merged.
 nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts:
       - ECTS variables and modes: concepts/ects.md
       - "Gauss's principle and the closed form": concepts/gauss.md
+      # lands with its page:      - The QP twin: concepts/qp-twin.md
       - Priorities: concepts/priorities.md
   - Robots: robots.md
+  # lands with its pages:  - Features:
+  # lands with its page:      - Self-collision: features/self-collision.md
+  # lands with its page:      - Momentum: features/momentum.md
+  # lands with its page:      - Joint limits: features/joint-limits.md
   - Scenarios:
+      # lands with its page:      - scenarios/index.md
       - The scissors task: scenarios/scissors.md
+      # lands with its page:      - Box carry: scenarios/box-carry.md
+      # lands with its page:      - Bottle open: scenarios/bottle-open.md
+      # lands with its page:      - Wheel turn: scenarios/wheel-turn.md
+      # lands with its page:      - Pour: scenarios/pour.md
+      # lands with its page:      - Cutter: scenarios/cutter.md
   - Command line: cli.md
   - JSON output: json.md
   - Performance: performance.md
+  # lands with its page:  - Reliability: reliability.md
   - API reference:
       - api/index.md
       - Model: api/model.md

@@ -16,7 +16,12 @@ import numpy as np
 import pinocchio as pin
 
 from tasks import Mode
-from tasks.ects_variables import absolute_position, absolute_rotation, relative_position
+from tasks.ects_variables import (
+    absolute_position,
+    absolute_rotation,
+    exact_absolute_angular_map,
+    relative_position,
+)
 
 IMG = Path(__file__).resolve().parent / "img"
 
@@ -73,28 +78,47 @@ def ects_modes(path: Path) -> None:
 
 
 def absolute_orientation(path: Path) -> None:
-    """The absolute frame's yaw between the two hands' yaws, for α from 0 to 1."""
+    """Left: the absolute frame between the hands for α from 0 to 1 (top view). Right: how far the
+    paper's absolute angular velocity is from the exact rate of R_a, against the relative angle."""
     R1 = pin.utils.rpyToMatrix(0.0, 0.0, 0.6)
-    R2 = pin.utils.rpyToMatrix(0.0, 0.0, -0.4)
-    alphas = np.linspace(0.0, 1.0, 41)
-    yaw = [pin.rpy.matrixToRpy(absolute_rotation(R1, R2, Mode.blended(a)))[2] for a in alphas]
-    pos = [absolute_position(P1, P2, Mode.blended(a))[1] for a in alphas]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.2))
-    ax1.plot(alphas, pos, color="tab:green")
-    ax1.axhline(P1[1], color="tab:blue", ls="--", label="hand 1")
-    ax1.axhline(P2[1], color="tab:orange", ls="--", label="hand 2")
-    ax1.set_xlabel("$\\alpha$")
-    ax1.set_ylabel("$p_a$, world y (m)")
-    ax1.legend(fontsize=8)
-    ax2.plot(alphas, yaw, color="tab:green")
-    ax2.axhline(0.6, color="tab:blue", ls="--", label="hand 1")
-    ax2.axhline(-0.4, color="tab:orange", ls="--", label="hand 2")
-    ax2.set_xlabel("$\\alpha$")
-    ax2.set_ylabel("yaw of $R_a$ (rad)")
-    ax2.legend(fontsize=8)
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
-    fig.suptitle("The absolute variable goes from hand 2 ($\\alpha$ = 0) to hand 1 ($\\alpha$ = 1)")
+    R2 = pin.utils.rpyToMatrix(0.0, 0.0, -0.5)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for alpha in np.linspace(0.0, 1.0, 5):
+        mode = Mode.blended(float(alpha))
+        p, R = absolute_position(P1, P2, mode), absolute_rotation(R1, R2, mode)
+        x_axis = 0.06 * R[:, 0]
+        colour = plt.cm.viridis(alpha)
+        ax1.annotate(
+            "",
+            xy=(p[1] + x_axis[1], p[0] + x_axis[0]),
+            xytext=(p[1], p[0]),
+            arrowprops={"arrowstyle": "->", "color": colour, "lw": 2},
+        )
+        ax1.text(p[1] + 0.02, p[0] - 0.025, f"$\\alpha$={alpha:g}", fontsize=8, color=colour)
+    for p, colour, name in ((P1, "tab:blue", "hand 1"), (P2, "tab:orange", "hand 2")):
+        ax1.plot(p[1], p[0], "o", color=colour, ms=9, label=name)
+    ax1.set_xlim(0.3, -0.3)
+    ax1.set_ylim(0.25, 0.45)
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("world y (m)")
+    ax1.set_ylabel("world x (m)")
+    ax1.set_title("$p_a$ and the x axis of $R_a$ (top view)", fontsize=10)
+    ax1.legend(fontsize=8, loc="lower left")
+    # Paper form α ω₁ + (1−α) ω₂ against the exact map, α = ½, relative rotation about z and a
+    # relative angular velocity about x (perpendicular to it).
+    angles = np.linspace(0.0, np.radians(170.0), 60)
+    parallel, dw = Mode.parallel(), np.array([1.0, 0.0, 0.0])
+    errors = []
+    for theta in angles:
+        G = exact_absolute_angular_map(np.eye(3), pin.utils.rotate("z", theta), parallel).G
+        exact, paper = G @ dw, 0.5 * dw
+        errors.append(np.linalg.norm(exact - paper) / np.linalg.norm(exact))
+    ax2.plot(np.degrees(angles), 100.0 * np.array(errors), color="tab:red")
+    ax2.set_xlabel("relative angle between the hands (deg)")
+    ax2.set_ylabel("error of the paper's $\\omega_a$ (%)")
+    ax2.set_title("paper form against the exact rate ($\\alpha$ = ½)", fontsize=10)
+    ax2.grid(alpha=0.3)
+    ax2.set_ylim(bottom=0)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

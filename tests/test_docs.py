@@ -278,3 +278,52 @@ def test_local_links_and_images_of_the_readme_exist():
     assert local
     missing = [t for t in local if not (ROOT / t).exists()]
     assert not missing, f"README links to missing files: {missing}"
+
+
+# --- the Hubo II+ tables of the robots page ----------------------------------------------------
+
+ROBOTS_TEXT = (DOCS / "robots.md").read_text(encoding="utf-8")
+
+
+def bracketed(cell: str) -> list[float]:
+    return [float(x) for x in cell.strip("[] ").split()]
+
+
+@pytest.fixture(scope="module")
+def hubo_model():
+    import robots
+
+    return robots.load("hubo2plus", geometry=False).model
+
+
+def close(a, b) -> bool:
+    return all(math.isclose(x, y, rel_tol=1e-6, abs_tol=1e-12) for x, y in zip(a, b, strict=True))
+
+
+def test_the_joint_table_is_the_model(hubo_model):
+    rows = re.findall(r"^\| `([LR]?[A-Z]{2,3})`(?: ¹)? \| (\w+) \| \+([xyz]) \| (\[[^]]*\]) \| "
+                      r"(\S+) … (\S+) \| (\S+) \| (\S+) \|$", ROBOTS_TEXT, re.M)  # fmt: skip
+    assert len(rows) == 25
+    m = hubo_model
+    for code, parent, _axis, translation, lo, hi, torque, velocity in rows:
+        j = m.getJointId(code)
+        iq, iv = m.idx_qs[j], m.idx_vs[j]
+        assert (m.names[m.parents[j]] if m.parents[j] > 1 else "torso") == parent
+        assert close(bracketed(translation), m.jointPlacements[j].translation), code
+        assert close([float(lo), float(hi)], [m.lowerPositionLimit[iq], m.upperPositionLimit[iq]])
+        assert close([float(torque), float(velocity)], [m.effortLimit[iv], m.velocityLimit[iv]])
+
+
+def test_the_body_table_is_the_model(hubo_model):
+    pattern = r"^\| Body_\w+ \| (\(base\)|`\w+`) \| (\S+) \| (\[[^]]*\]) \| (\[[^]]*\]) \|$"
+    rows = re.findall(pattern, ROBOTS_TEXT, re.M)
+    assert len(rows) == 26
+    m = hubo_model
+    for moved_by, mass, com, inertia in rows:
+        j = 1 if moved_by == "(base)" else m.getJointId(moved_by.strip("`"))
+        body = m.inertias[j]
+        I = body.inertia
+        assert close([float(mass)], [body.mass]), moved_by
+        assert close(bracketed(com), body.lever), moved_by
+        terms = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        assert close(bracketed(inertia), terms), moved_by
