@@ -5,6 +5,9 @@ site_description: >-
 docs_dir: docs
 exclude_docs: |
   gen_figures.py
+  hooks/
+hooks:
+  - docs/hooks/sphinx_roles.py
 
 theme:
   name: material
