@@ -84,6 +84,7 @@ nav:
       # lands with its page:      - The QP twin: concepts/qp-twin.md
       - Priorities: concepts/priorities.md
   - Robots: robots.md
+  - Simulation: simulation.md
   # lands with its pages:  - Features:
   # lands with its page:      - Self-collision: features/self-collision.md
   # lands with its page:      - Momentum: features/momentum.md
