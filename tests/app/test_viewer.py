@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -22,13 +23,15 @@ from wbc.app.viewer import ROBOT_ROOT, camera_fit, write_animation
 from wbc.errors import InputError
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+IN_CI = os.environ.get("CI", "").lower() == "true"  # CI installs Chromium: never skip there
 needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None, reason="chromium is not installed (.ci/run installs it)"
+    CHROMIUM is None and not IN_CI, reason="chromium is not installed (.ci/run installs it)"
 )
 
 
 def chromium(url: str, tmp_path, *extra: str, budget_ms: int = 4000) -> subprocess.CompletedProcess:
     """Run headless Chromium (software GL) on ``url`` with a virtual-time budget."""
+    assert CHROMIUM is not None, "chromium is not installed, and CI=true requires it"
     profile = tmp_path / f"profile-{abs(hash((url, extra)))}"
     cmd = [
         CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
