@@ -112,8 +112,33 @@ class StackError(InputError):
     """A task stack that cannot be solved as declared (empty, a task in two levels)."""
 
 
+class RobotMismatchError(StackError):
+    """A task built on another ``Robot`` instance (or another robot model) than its stack or
+    scheduler: it would read another robot's state."""
+
+
+class StateBoundError(InputError):
+    """A finite state beyond the physical bounds the controller accepts (``Robot.check_state``)."""
+
+
 class SolverError(WBCError, RuntimeError):
     """A solver failed in a way that no fallback could cover."""
+
+
+class TaskError(SolverError):
+    """A task failed to produce its rows (it raised, or its rows were not finite).
+
+    Raised by ``Scheduler.step`` with ``strict=True`` (otherwise the task is left out for the tick
+    with a warning) and by ``Stack.rows`` for a task that raised.
+
+    Args:
+        task: Name of the task.
+        reason: What went wrong (the task's own exception, as text).
+    """
+
+    def __init__(self, task: str, reason: str):
+        self.task = task
+        super().__init__(f"task {task!r} failed: {reason}")
 
 
 class DisagreementError(SolverError):

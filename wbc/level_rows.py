@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from wbc.errors import TaskError, WBCError
 from wbc.task import Task, TaskRows
 
 
@@ -75,12 +76,19 @@ def collect_level(
     Args:
         tasks: The level's tasks.
         nv: Number of columns.
-        on_failure: Called with a task whose rows raised ``FloatingPointError`` /
-            ``LinAlgError`` or are not finite; the task is then left out of the level. Without
-            it the error propagates (a ``FloatingPointError`` naming the task).
+        on_failure: Called with a task that raised while writing its rows (any exception but
+            the typed errors of :mod:`wbc.errors`: a user task's ``ZeroDivisionError`` counts)
+            or whose rows are not finite; the task is then left out of the level. Without it a
+            raising task gives a :class:`~wbc.errors.TaskError` and non-finite rows a
+            ``FloatingPointError``, both naming the task.
 
     Returns:
         The level's rows.
+
+    Raises:
+        ShapeError: A task's Jacobian or right-hand side has the wrong shape (names the task):
+            a programming error, never left out silently.
+        WBCError: Any other typed error a task raised.
     """
     m = 0
     for t in tasks:
@@ -93,9 +101,11 @@ def collect_level(
         d = t.dim
         try:
             t.write_rows(A[k : k + d], b[k : k + d])
-        except (FloatingPointError, np.linalg.LinAlgError) as exc:
+        except WBCError:
+            raise
+        except Exception as exc:  # a user task may raise anything: it is left out, named
             if on_failure is None:
-                raise
+                raise TaskError(t.name, f"{type(exc).__name__}: {exc}") from exc
             on_failure(t, exc)
             failed.append(i)
         k += d

@@ -27,6 +27,7 @@ from wbc.errors import (
     InvalidParameterError,
     ModelError,
     ShapeError,
+    StateBoundError,
     UnknownFrameError,
     check_finite_array,
 )
@@ -35,6 +36,14 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 #: Largest deviation of the base quaternion norm from 1 that ``update`` silently normalizes.
 QUATERNION_NORM_TOLERANCE = 1e-3
+
+#: Largest |v_i| a state may have (m/s for the base's linear velocity, rad/s otherwise): ten
+#: times beyond any joint or body of a humanoid, and far enough below overflow that M, h and
+#: every product of the solvers stay finite (h grows as |v|²).
+MAX_SPEED = 1e3
+
+#: Largest |q_i| outside the base quaternion (m for the base position, rad for joints).
+MAX_COORDINATE = 1e4
 
 
 @dataclass(frozen=True)
@@ -305,11 +314,17 @@ class Robot:
         Raises:
             ShapeError: q or v of the wrong length.
             NonFiniteError: NaN or inf in q or v.
+            StateBoundError: |v_i| > ``MAX_SPEED`` or |q_i| > ``MAX_COORDINATE`` (names the
+                entry and the bound).
             InputError: A base quaternion whose norm is off by more than
                 ``QUATERNION_NORM_TOLERANCE``.
         """
         q = check_finite_array("q", q, (self.nq,))  # a float64 array costs one sum (fast path)
         v = check_finite_array("v", v, (self.nv,))
+        if max(v.max(), -v.min()) > MAX_SPEED:
+            self._out_of_bounds("v", v, MAX_SPEED, "m/s or rad/s")
+        if max(q.max(), -q.min()) > MAX_COORDINATE:
+            self._out_of_bounds("q", q, MAX_COORDINATE, "m or rad")
         quat = q[3:7]
         norm = math.sqrt(float(quat @ quat))
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
@@ -321,6 +336,14 @@ class Robot:
             q = q.copy()
             q[3:7] /= norm
         return q, v
+
+    def _out_of_bounds(self, what: str, x: np.ndarray, bound: float, unit: str) -> None:
+        """Raise the ``StateBoundError`` of the first entry of ``x`` beyond ``bound``."""
+        i = int(np.flatnonzero(np.abs(x) > bound)[0])
+        raise StateBoundError(
+            f"{what}[{i}] = {x[i]:.6g} is beyond the bound |{what}_i| <= {bound:g} ({unit}) of "
+            "a physical state; the state is refused"
+        )
 
     def update(self, q, v) -> Robot:
         """Compute everything one control tick needs at state (q, v).
@@ -394,7 +417,7 @@ class Robot:
         J is ``J_local_world_aligned`` (6×nv), the twist [ṗ_world; ω_world] (6,) and the drift
         J̇q̇ (6,) the classical acceleration [p̈_world; ω̇_world] at q̈ = 0.
         """
-        fid = frame if type(frame) is int else self.frame_id(frame)
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
         terms = self._cache.frames.get(fid)
         if terms is None:
             model, data = self.model, self.data

@@ -55,7 +55,9 @@ def parse_mask(mask, dim: int, named: dict[str, np.ndarray] | None = None) -> np
         named: Named masks, e.g. ``{"position": ..., "orientation": ...}``.
 
     Raises:
-        InvalidParameterError: Unknown name, wrong length, or a mask keeping no row.
+        InvalidParameterError: Unknown name, an entry that is neither a boolean nor 0 / 1 (a
+            string, NaN, 0.5), or a mask keeping no row.
+        ShapeError: Wrong length.
     """
     named = named or {}
     if mask is None:
@@ -67,12 +69,34 @@ def parse_mask(mask, dim: int, named: dict[str, np.ndarray] | None = None) -> np
             )
         out = np.asarray(named[mask], dtype=bool)
     else:
-        out = np.asarray(mask, dtype=bool)
-        if out.shape != (dim,):
-            raise ShapeError("mask", (dim,), out.shape)
+        out = _boolean_mask(mask, dim)
     if not out.any():
         raise InvalidParameterError("mask keeps no row; keep at least one")
     return out.copy()
+
+
+def _boolean_mask(mask, dim: int) -> np.ndarray:
+    """A sequence of booleans or 0 / 1 numbers as a boolean array (the strict part of
+    :func:`parse_mask`)."""
+    try:
+        arr = np.asarray(mask)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"mask must be {dim} booleans or 0/1, got {mask!r}") from exc
+    if arr.shape != (dim,):
+        raise ShapeError("mask", (dim,), arr.shape)
+    if arr.dtype == bool:
+        return arr
+    if arr.dtype.kind in "iuf":
+        bad = np.flatnonzero(~((arr == 0) | (arr == 1)))  # NaN compares false to both
+        if not bad.size:
+            return arr == 1
+        i = int(bad[0])
+        raise InvalidParameterError(
+            f"mask entry {i} is {arr[i]!r}; a mask entry must be a boolean or 0 / 1"
+        )
+    raise InvalidParameterError(
+        f"mask must be {dim} booleans or 0/1, got entries of type {arr.dtype} ({mask!r})"
+    )
 
 
 def pd_gains(kp, kd, dim: int, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -158,11 +182,31 @@ class Task(ABC):
         A stack calls this with views of its level's stacked rows, so tasks fill them without
         temporaries. Subclasses override it with a direct computation; this default goes
         through :meth:`jacobian`, :meth:`desired_acceleration` and :meth:`drift`.
+
+        Raises:
+            ShapeError: One of them has the wrong shape (names the task and the quantity).
         """
-        self._put_rows(A, b, self.jacobian(), self.desired_acceleration() - self.drift())
+        J = np.asarray(self.jacobian(), dtype=float)
+        desired = np.asarray(self.desired_acceleration(), dtype=float)
+        drift = np.asarray(self.drift(), dtype=float)
+        full = (self._mask.shape[0],)
+        for what, x in (("desired acceleration", desired), ("drift", drift)):
+            if x.shape != full:
+                raise ShapeError(f"{what} of task {self.name!r}", full, x.shape)
+        self._put_rows(A, b, J, desired - drift)
 
     def _put_rows(self, A: np.ndarray, b: np.ndarray, J: np.ndarray, rhs: np.ndarray) -> None:
-        """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only."""
+        """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only.
+
+        Raises:
+            ShapeError: J is not (full_dim×nv) or rhs not (full_dim,); names the task.
+        """
+        shape = (self._mask.shape[0], A.shape[1])
+        if getattr(J, "shape", None) != shape:
+            raise ShapeError(f"Jacobian of task {self.name!r}", shape, np.shape(J))
+        if getattr(rhs, "shape", None) != shape[:1]:
+            what = f"desired acceleration minus drift of task {self.name!r}"
+            raise ShapeError(what, shape[:1], np.shape(rhs))
         if self._masked:
             A[:] = J[self._mask]
             b[:] = rhs[self._mask]

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from forward_check import aba_error
 
 import robots
 import wbc
@@ -279,8 +280,11 @@ def test_no_finite_solver_holds_the_last_command(talos, monkeypatch):
 
     monkeypatch.setattr(sched.gauss, "solve", fail)
     held = sched.step(q, v, 1e-3)
-    assert held.source == "hold" and np.all(held.qdd == 0.0)
+    assert held.source == "hold"
     np.testing.assert_allclose(held.tau, np.clip(first.tau, talos.tau_min, talos.tau_max))
+    # q̈ and forces are what the held τ produces with the feet held (here: standing still)
+    assert aba_error(talos, q, v, held, stack) <= 1e-9
+    assert np.linalg.norm(held.qdd) <= 1e-6
     assert any("holding" in w for w in held.warnings)
     sched.strict = True
     with pytest.raises(SolverError, match="closed form failed"):

@@ -144,15 +144,18 @@ def test_strict_raises_on_unexplained_disagreement(talos):
         strict.step(q, v, 0.0)
 
 
-def test_no_contact_difference_is_explained(talos):
-    """Without contacts the closed form's base force cannot be split; the QP enforces the base
-    rows. The report says so instead of calling it a disagreement (strict does not raise)."""
+def test_no_contact_both_solvers_keep_the_base_rows(talos):
+    """Without contacts both solvers put the base rows of the dynamics above the tasks: the
+    closed form's base force is zero (nothing left to split) and the two agree (strict does not
+    raise)."""
     talos.update(talos.q_standing, np.zeros(talos.nv))
     stack = Stack([[CoMTask(talos)], [PostureTask(talos)]])
     sched = Scheduler(talos, stack, solvers=("gauss", "hqp"), strict=True)
     cmd = sched.step(talos.q_standing, np.zeros(talos.nv), 0.0)
-    assert cmd.agreement.verdict == "explained"
-    assert any("not splittable" in r for r in cmd.agreement.reasons)
+    assert cmd.agreement.verdict == "agree", str(cmd.agreement)
+    assert cmd.agreement.qdd_rel <= 1e-10
+    assert cmd.results["gauss"].split_residual <= 1e-9
+    assert not any("not splittable" in r for r in cmd.agreement.reasons)
 
 
 def test_fallback_command_is_finite_and_flagged(talos):
@@ -191,8 +194,18 @@ def test_solver_choices(talos):
 
 @pytest.mark.parametrize("solvers", [(), ("foo",), ("qp", "hqp"), ("gauss", "gauss"), ("gauss", 3)])
 def test_bad_solver_lists(talos, solvers):
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="solver"):
         Scheduler(talos, gentle_stack(talos), solvers=solvers)
+
+
+#: What the error message of each bad limit setting names.
+_LIMIT_MESSAGE = {
+    "friction": "friction",
+    "facets": "facets",
+    "f_min": "f_min|normal force",
+    "backend": "nope",
+    "tol": "tolerance",
+}
 
 
 @pytest.mark.parametrize(
@@ -200,7 +213,8 @@ def test_bad_solver_lists(talos, solvers):
     [{"friction": -0.5}, {"facets": 2}, {"f_min": -1.0}, {"backend": "nope"}, {"tol": -1.0}],
 )
 def test_bad_limit_settings(talos, kwargs):
-    with pytest.raises(InvalidParameterError):
+    key = next(iter(kwargs))
+    with pytest.raises(InvalidParameterError, match=_LIMIT_MESSAGE[key]):
         Scheduler(talos, gentle_stack(talos), solvers=("gauss", "hqp"), **kwargs)
 
 

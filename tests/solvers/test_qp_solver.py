@@ -467,15 +467,16 @@ def test_contact_bounds_ramp(talos):
 
 
 def test_no_contact_enforces_base_rows(talos):
-    """Without contacts the QP enforces M_b q̈ + h_b = 0 (free fall of the base), the closed form
-    does not; the closed form's split residual says why they differ."""
+    """Without contacts both solvers enforce M_b q̈ + h_b = 0 (free fall of the base) above the
+    tasks, so they solve the same problem and agree to round-off."""
     talos.update(talos.q_standing, np.zeros(talos.nv))
     stack = Stack([[CoMTask(talos)], [PostureTask(talos)]])
     rows = stack.rows()
     g = GaussSolver().solve(talos, stack, rows)
     res = HQPSolver(LimitConfig(torque=False)).solve(talos, stack, rows)
     assert res.base_residual <= 1e-6
-    assert g.split_residual > 1.0
+    assert g.split_residual <= 1e-9
+    assert np.linalg.norm(res.qdd - g.qdd) <= 1e-10 * max(np.linalg.norm(g.qdd), 1.0)
     assert res.f.size == 0
 
 

@@ -43,6 +43,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,11 +54,14 @@ from wbc.errors import (
     InvalidParameterError,
     SolverError,
     StackError,
-    UnknownNameError,
+    TaskError,
     WBCError,
     check_gain,
 )
 from wbc.level_rows import LevelRows, collect_level
+from wbc.robot import Robot
+from wbc.scheduler.contacts import ContactChanges, Transition
+from wbc.scheduler.guard import forward_dynamics, within_torque_limits
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
@@ -68,8 +72,10 @@ from wbc.solvers.gauss import (
 from wbc.solvers.limits import ConstraintStatus, ContactForceBounds, LimitConfig
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
-from wbc.stack import Stack
+from wbc.stack import Stack, check_same_robot
 from wbc.task import Task, TaskRows
+
+__all__ = ["QDD_FLOOR", "SPLIT_TOL", "Agreement", "Command", "Scheduler", "Transition"]
 
 #: Floor of the q̈ norm in the relative difference (rad/s²): near rest the difference is absolute.
 QDD_FLOOR = 1.0
@@ -161,33 +167,6 @@ class Command:
     warnings: list[str] = field(default_factory=list)
 
 
-@dataclass
-class Transition:
-    """A contact ramp in progress.
-
-    Attributes:
-        name: Contact task name.
-        kind: ``"add"`` or ``"remove"``.
-        duration: Ramp time T (s).
-        t0: Time of the first tick of the ramp (None until that tick).
-        f0: Normal force at the start of a removal (N).
-        task: The contact task (add) or its replacement (remove; may be None).
-        level: Level the task goes into.
-        other: Task name replaced by an added contact.
-        scale: Ramp scale of the last tick.
-    """
-
-    name: str
-    kind: str
-    duration: float
-    t0: float | None = None
-    f0: float = 0.0
-    task: Task | None = None
-    level: int = 0
-    other: str | None = None
-    scale: float = 1.0
-
-
 class Scheduler:
     """Run the closed form and/or a QP twin on the same rows each tick (module docstring).
 
@@ -210,7 +189,10 @@ class Scheduler:
         qp_options: Extra keyword arguments of the QP solver built from a name.
 
     Raises:
-        InvalidParameterError: Unknown solver names, two closed forms or two QPs, bad limits.
+        InvalidParameterError: Unknown solver names, two closed forms or two QPs, bad limits,
+            ``robot`` not a ``wbc.Robot``.
+        StackError: ``stack`` not a ``wbc.Stack``.
+        RobotMismatchError: A task of the stack built on another robot (names the task).
 
     A solver instance keeps its own settings (a QP instance its own ``LimitConfig``).
     """
@@ -232,8 +214,12 @@ class Scheduler:
         tol: float = 1e-6,
         qp_options: dict | None = None,
     ):
+        if not isinstance(robot, Robot):
+            raise InvalidParameterError(f"robot must be a wbc.Robot, got {robot!r}")
         if not isinstance(stack, Stack):
             raise StackError(f"stack must be a wbc.Stack, got {stack!r}")
+        for task in stack:
+            check_same_robot(task, robot, "the scheduler")
         self.robot = robot
         self.stack = stack
         self.strict = bool(strict)
@@ -276,18 +262,15 @@ class Scheduler:
                 else:
                     cls = HQPSolver if s == "hqp" else QPSolver
                     self.qp = cls(limits, solver=backend, **dict(qp_options or {}))
-        self._transitions: dict[str, Transition] = {}
-        self._pending: list[Transition] = []
-        self._mg = float(pin.computeTotalMass(robot.model)) * 9.81
+        mg = float(pin.computeTotalMass(robot.model)) * 9.81
+        self._contacts = ContactChanges(robot, stack, mg)
         self.last_command: Command | None = None
 
     # ------------------------------------------------------------------ contacts
     @property
     def transitions(self) -> dict[str, Transition]:
         """Contact ramps in progress (and changes waiting for the next tick), by contact name."""
-        out = dict(self._transitions)
-        out.update({tr.name: tr for tr in self._pending})
-        return out
+        return self._contacts.transitions
 
     def remove_contact(
         self, name: str, transition: float = 0.0, replace_with: Task | None = None
@@ -304,16 +287,11 @@ class Scheduler:
             UnknownNameError: No task of that name.
             InvalidParameterError: Not a contact task, a negative or non-finite transition, a
                 contact already in transition, or a replacement already in the stack.
+            RobotMismatchError: The replacement is built on another robot.
+            StackError: The change would leave the stack without a task (with the changes
+                already asked for); nothing is queued.
         """
-        task = self.stack.task(name)
-        if not task.is_contact:
-            raise InvalidParameterError(f"task {name!r} is not a contact task")
-        T = check_gain("transition time", transition)
-        if name in self.transitions:
-            raise InvalidParameterError(f"contact {name!r} is already in transition")
-        if replace_with is not None:
-            self._check_new_task(replace_with)
-        self._pending.append(Transition(name, "remove", T, task=replace_with))
+        self._contacts.remove(name, transition, replace_with)
 
     def add_contact(
         self, task: Task, level: int = 0, transition: float = 0.0, replaces: str | None = None
@@ -329,94 +307,29 @@ class Scheduler:
         Raises:
             InvalidParameterError: Not a contact task, already in the stack, bad level or time.
             UnknownNameError: ``replaces`` names no task of the stack.
+            RobotMismatchError: The task is built on another robot.
         """
-        if not isinstance(task, Task) or not task.is_contact:
-            raise InvalidParameterError(f"add_contact needs a contact task, got {task!r}")
-        self._check_new_task(task)
-        T = check_gain("transition time", transition)
-        if (
-            isinstance(level, bool)
-            or not isinstance(level, int)
-            or not (0 <= level <= self.stack.n_levels)
-        ):
-            raise InvalidParameterError(f"level must be in 0..{self.stack.n_levels}, got {level}")
-        if replaces is not None:
-            self.stack.task(replaces)
-        if task.name in self.transitions:
-            raise InvalidParameterError(f"contact {task.name!r} is already in transition")
-        self._pending.append(
-            Transition(task.name, "add", T, task=task, level=level, other=replaces)
-        )
+        self._contacts.add(task, level, transition, replaces)
 
-    def _check_new_task(self, task: Task) -> None:
-        if not isinstance(task, Task):
-            raise InvalidParameterError(f"{task!r} is not a task")
-        try:
-            self.stack.task(task.name)
-        except UnknownNameError:
-            return
-        raise InvalidParameterError(f"a task named {task.name!r} is already in the stack")
+    def reset(self) -> None:
+        """Forget the last command, so that the next :meth:`step` may start the clock anew.
 
-    def _apply_transitions(self, t: float) -> dict[str, ContactForceBounds]:
-        """Start pending changes, advance ramps, finish the ones done; return the QP bounds."""
-        last = self.last_command
-        for tr in self._pending:
-            tr.t0 = t
-            if tr.kind == "remove":
-                tr.f0 = self._normal_force(tr.name, last)
-                if tr.duration == 0.0:
-                    self._swap_out(tr)
-                    continue
-            else:
-                self._swap_in(tr)
-                if tr.duration == 0.0:
-                    continue
-            self._transitions[tr.name] = tr
-        self._pending = []
-        bounds: dict[str, ContactForceBounds] = {}
-        for name, tr in list(self._transitions.items()):
-            frac = min(max((t - tr.t0) / tr.duration, 0.0), 1.0)
-            if tr.kind == "remove":
-                if tr.scale == 0.0:  # it carried no force on the last tick: take it out now
-                    self._swap_out(tr)
-                    del self._transitions[name]
-                    continue
-                tr.scale = 1.0 - frac
-                bounds[name] = ContactForceBounds(f_min=0.0, f_max=tr.f0 * tr.scale, scale=tr.scale)
-            else:
-                tr.scale = frac
-                if frac >= 1.0:
-                    del self._transitions[name]
-                    continue
-                bounds[name] = ContactForceBounds(f_min=0.0, f_max=self._mg * frac, scale=frac)
-        return bounds
+        The QP's warm start is dropped too. Time must not go backwards between two steps
+        otherwise (contact ramps would run backwards).
 
-    def _swap_out(self, tr: Transition) -> None:
-        level = self.stack.level_of(tr.name)
-        if tr.task is not None:
-            self.stack.add(tr.task, level)
-        self.stack.remove(tr.name)
-
-    def _swap_in(self, tr: Transition) -> None:
-        reset = getattr(tr.task, "reset_reference", None)
-        if callable(reset):
-            reset()
-        self.stack.add(tr.task, min(tr.level, self.stack.n_levels))
-        if tr.other is not None:
-            self.stack.remove(tr.other)
-        tr.scale = 0.0
-
-    def _normal_force(self, name: str, last: Command | None) -> float:
-        """Normal force (N) of a contact in the last command (half the weight when unknown)."""
-        fid = getattr(self.stack.task(name), "frame_index", None)
-        if last is not None and name in last.forces and fid is not None:
-            R = self.robot.frame_placement(fid).rotation
-            return max(float(R[:, 2] @ last.forces[name][:3]), 0.0)
-        n = max(len(self.stack.contacts), 1)
-        return self._mg / n
+        Raises:
+            InvalidParameterError: Contact changes are waiting or ramping (they are timed).
+        """
+        if self.transitions:
+            raise InvalidParameterError(
+                f"cannot reset while contact changes are in progress: {sorted(self.transitions)}"
+            )
+        self.last_command = None
+        if self.qp is not None:
+            self.qp.reset()
 
     # ------------------------------------------------------------------ the tick
-    def step(self, q, v, t: float, prepare=None) -> Command:
+    def step(self, q, v, t: float, prepare: Callable[[], object] | None = None) -> Command:
         """Run one control tick at state (q, v) and time t (s).
 
         ``prepare``, if given, is called with no argument right after the robot state is
@@ -424,78 +337,50 @@ class Scheduler:
         from the current state (a scenario's phase callbacks) without a second update.
 
         Returns:
-            The command, with per-solver results, timings and the agreement report.
+            The command, with per-solver results, timings and the agreement report. Its τ is
+            always within the robot's torque limits (clipped otherwise, with a warning and q̈,
+            forces recomputed from the clipped τ by forward dynamics).
 
         Raises:
+            InvalidParameterError: ``t`` not a finite number, or before the last tick's time
+                (see :meth:`reset`).
+            InputError: A state that ``Robot.check_state`` refuses (wrong length, non-finite,
+                beyond ``MAX_SPEED`` / ``MAX_COORDINATE``).
+            ShapeError: A task's rows have the wrong shape (names the task).
             DisagreementError: With ``strict=True``, closed form and QP disagree while nothing
                 explains it.
-            SolverError: With ``strict=True`` only: a task's rows or a solver were not finite,
-                or no solver produced finite torques. Otherwise a state that passed
-                ``Robot.check_state`` never raises here: a failing task is left out for the
-                tick, a failing solver is skipped, and with no finite result the last command is
-                held (``Command.source == "hold"``, q̈ = 0, τ clipped to the limits); every such
-                event is listed in ``Command.warnings``.
+            SolverError: With ``strict=True`` only (``TaskError`` for a failing task): a task's
+                rows or a solver were not finite, or no solver produced finite torques.
+                Otherwise a state that passed ``Robot.check_state`` never raises here: a failing
+                task is left out for the tick, a failing solver is skipped, and with no finite
+                result the last command's τ is held (``Command.source == "hold"``, clipped to
+                the limits, q̈ and forces from forward dynamics); every such event is listed in
+                ``Command.warnings``.
         """
         t_start = time.perf_counter()
-        timings: dict[str, float] = {}
-        try:
-            t = float(t)
-        except (TypeError, ValueError) as exc:
-            raise InvalidParameterError(f"time t must be a number (s), got {t!r}") from exc
-        if not math.isfinite(t):
-            raise InvalidParameterError(f"time t must be finite, got {t}")
+        t = self._check_time(t)
         self.robot.update(q, v)
         if prepare is not None:
             prepare()
         t1 = time.perf_counter()
-        timings["update"] = t1 - t_start
-        bounds = self._apply_transitions(t)
+        timings: dict[str, float] = {"update": t1 - t_start}
         warnings: list[str] = []
+        last_forces = {} if self.last_command is None else self.last_command.forces
+        bounds = self._contacts.apply(t, last_forces, warnings)
         rows = self._collect_rows(warnings)
-        t2 = time.perf_counter()
-        timings["rows"] = t2 - t1
+        timings["rows"] = time.perf_counter() - t1
+        gauss_res, qp_res = self._solve(rows, bounds, t, warnings, timings)
         results: dict[str, GaussResult | QPResult] = {}
-        gauss_res = qp_res = None
-        if self.gauss is not None:
-
-            def closed_form() -> GaussResult:
-                res = self.gauss.solve(self.robot, self.stack, rows)
-                scales = {k: b.scale for k, b in bounds.items() if b.scale < 1.0}
-                return self._ramped_split(res, rows, scales) if scales else res
-
-            gauss_res = self._run_solver("closed form", closed_form, t, warnings)
-            if gauss_res is not None:
-                results[self.gauss.name] = gauss_res
-            t3 = time.perf_counter()
-            timings[self.gauss.name] = t3 - t2
-            t2 = t3
-        if self.qp is not None:
-            qp_res = self._run_solver(
-                self.qp.name,
-                lambda: self.qp.solve(self.robot, self.stack, rows, contact_bounds=bounds),
-                t,
-                warnings,
-            )
-            if qp_res is not None:
-                results[self.qp.name] = qp_res
-            t3 = time.perf_counter()
-            timings[self.qp.name] = t3 - t2
-            t2 = t3
+        if gauss_res is not None and self.gauss is not None:
+            results[self.gauss.name] = gauss_res
+        if qp_res is not None and self.qp is not None:
+            results[self.qp.name] = qp_res
         agreement = None
         if gauss_res is not None and qp_res is not None:
+            t2 = time.perf_counter()
             agreement = self._agreement(gauss_res, qp_res)
             timings["agreement"] = time.perf_counter() - t2
-        chosen = qp_res if qp_res is not None and _finite_result(qp_res) else gauss_res
-        if chosen is None or not _finite_result(chosen):
-            if self.strict:
-                raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
-            tau, qdd, forces = self._hold()
-            source = "hold"
-            warnings.append("no solver produced finite torques: holding the last command")
-        else:
-            tau, qdd = chosen.tau.copy(), chosen.qdd.copy()
-            forces = {k: f.copy() for k, f in chosen.forces.items()}
-            source = self.qp.name if chosen is qp_res else self.gauss.name
+        source, tau, qdd, forces = self._chosen(gauss_res, qp_res, rows, t, warnings)
         timings["total"] = time.perf_counter() - t_start
         cmd = Command(
             t=t,
@@ -512,10 +397,91 @@ class Scheduler:
         self.last_command = cmd
         if self.strict and agreement is not None and agreement.verdict == "disagree":
             raise DisagreementError(
-                f"closed form and {self.qp.name} disagree at t = {t:.4f} s with no active "
+                f"closed form and {source} disagree at t = {t:.4f} s with no active "
                 f"inequality: {agreement}"
             )
         return cmd
+
+    def _check_time(self, t) -> float:
+        """The tick's time as a float; not before the last tick's."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError) as exc:
+            raise InvalidParameterError(f"time t must be a number (s), got {t!r}") from exc
+        if not math.isfinite(t):
+            raise InvalidParameterError(f"time t must be finite, got {t}")
+        last = self.last_command
+        if last is not None and t < last.t:
+            raise InvalidParameterError(
+                f"time t = {t:.9g} s is before the last tick's t = {last.t:.9g} s; time must not "
+                "go backwards (call Scheduler.reset() to start the clock anew)"
+            )
+        return t
+
+    def _solve(
+        self,
+        rows: list[LevelRows],
+        bounds: dict[str, ContactForceBounds],
+        t: float,
+        warnings: list[str],
+        timings: dict[str, float],
+    ) -> tuple[GaussResult | None, QPResult | None]:
+        """Run the closed form and the QP on the tick's rows (a failed one gives None)."""
+        gauss_res = qp_res = None
+        gauss, qp = self.gauss, self.qp
+        if gauss is not None:
+            t0 = time.perf_counter()
+
+            def closed_form() -> GaussResult:
+                res = gauss.solve(self.robot, self.stack, rows)
+                scales = {k: b.scale for k, b in bounds.items() if b.scale < 1.0}
+                return self._ramped_split(res, rows, scales) if scales else res
+
+            gauss_res = self._run_solver("closed form", closed_form, t, warnings)
+            timings[gauss.name] = time.perf_counter() - t0
+        if qp is not None:
+            t0 = time.perf_counter()
+            qp_rows: list[list[TaskRows]] = list(rows)
+            qp_res = self._run_solver(
+                qp.name,
+                lambda: qp.solve(self.robot, self.stack, qp_rows, contact_bounds=bounds),
+                t,
+                warnings,
+            )
+            timings[qp.name] = time.perf_counter() - t0
+        return gauss_res, qp_res
+
+    def _chosen(
+        self,
+        gauss_res: GaussResult | None,
+        qp_res: QPResult | None,
+        rows: list[LevelRows],
+        t: float,
+        warnings: list[str],
+    ) -> tuple[str, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """The command that goes out: (source, τ, q̈, forces), τ within the torque limits."""
+        chosen: GaussResult | QPResult | None = gauss_res
+        if qp_res is not None and _finite_result(qp_res):
+            chosen = qp_res
+        contact_rows = [r for level in rows for r in level if r.is_contact]
+        if chosen is None or not _finite_result(chosen):
+            if self.strict:
+                raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
+            warnings.append("no solver produced finite torques: holding the last command")
+            tau = self._held_torques()
+            qdd, forces = forward_dynamics(self.robot, tau, contact_rows)
+            source = "hold"
+        else:
+            tau, qdd = chosen.tau.copy(), chosen.qdd.copy()
+            forces = {k: f.copy() for k, f in chosen.forces.items()}
+            if chosen is qp_res and self.qp is not None:
+                source = self.qp.name
+            else:
+                source = self.gauss.name if self.gauss is not None else "gauss"
+        guarded = within_torque_limits(self.robot, tau, qdd, forces, contact_rows)
+        if guarded.warning is not None:
+            warnings.append(guarded.warning)
+        return source, guarded.tau, guarded.qdd, guarded.forces
 
     def _run_solver(self, label: str, solve, t: float, warnings: list[str]):
         """Run one solver; a numerical failure is a warning (``SolverError`` when strict).
@@ -533,18 +499,21 @@ class Scheduler:
             return None
 
     def _collect_rows(self, warnings: list[str]) -> list[LevelRows]:
-        """Every task's rows, per level; a task whose rows are not finite is left out this tick.
+        """Every task's rows, per level; a task that fails is left out this tick.
 
-        A left-out task contributes no rows this tick (its level may be left empty, which both
-        solvers skip), and a warning names it. With ``strict=True`` its error propagates as a
-        :class:`~wbc.errors.SolverError`. Contact rows are never replaced: they carry the
-        contact forces (their Jacobian is finite for any finite state).
+        A task fails when it raises (any exception but a typed :mod:`wbc.errors` one, which
+        propagates: a wrong-shape Jacobian gives a ``ShapeError``) or its rows are not finite.
+        It then contributes no rows this tick (its level may be left empty, which both solvers
+        skip), and a warning names it. With ``strict=True`` a :class:`~wbc.errors.TaskError`
+        is raised instead. Contact rows are never left out (they carry the contact forces): a
+        failing contact task raises ``TaskError``.
         """
 
-        def failed(task, exc) -> None:
+        def failed(task: Task, exc: Exception) -> None:
+            reason = f"{type(exc).__name__}: {exc}"
             if self.strict or task.is_contact:
-                raise SolverError(f"task {task.name!r} failed: {exc}") from exc
-            warnings.append(f"task {task.name!r} left out this tick: {exc}")
+                raise TaskError(task.name, reason) from exc
+            warnings.append(f"task {task.name!r} left out this tick: {reason}")
 
         nv = self.robot.nv
         out = [collect_level(level, nv, failed) for level in self.stack.levels]
@@ -555,16 +524,15 @@ class Scheduler:
                     warnings.append(f"task {task.name!r}: absolute orientation fallback {flag!r}")
         return out
 
-    def _hold(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The last finite command's τ and forces with q̈ = 0, or zeros before any command."""
+    def _held_torques(self) -> np.ndarray:
+        """The last finite command's τ within the limits, or zeros before any command."""
         last = self.last_command
         if last is not None and np.all(np.isfinite(last.tau)):
-            tau = np.clip(last.tau, self.robot.tau_min, self.robot.tau_max)
-            return tau, np.zeros(self.robot.nv), {k: f.copy() for k, f in last.forces.items()}
-        return np.zeros(self.robot.na), np.zeros(self.robot.nv), {}
+            return np.clip(last.tau, self.robot.tau_min, self.robot.tau_max)
+        return np.zeros(self.robot.na)
 
     def _ramped_split(
-        self, res: GaussResult, rows: list[list[TaskRows]], scales: dict[str, float]
+        self, res: GaussResult, rows: Sequence[Sequence[TaskRows]], scales: dict[str, float]
     ) -> GaussResult:
         """Re-split the closed form's generalized force with weight 1/s² on ramping contacts."""
         contact_rows = [r for level in rows for r in level if r.is_contact]

@@ -17,13 +17,25 @@ Singular values under ``rcond`` × ‖Â_k‖_F are truncated (and optional damp
 reported per level, never hidden.
 
 The generalized force u is then split into what the robot can apply: the base rows u_b = (J_cᵀ)_b f
-give the contact forces (minimum norm) and the actuated rows τ = u_a − (J_cᵀ)_a f. When the contacts
-cannot produce u_b (no contact, point contacts) the split residual is reported.
+give the contact forces (minimum norm) and the actuated rows τ = u_a − (J_cᵀ)_a f.
+
+**Under-actuation.** The floating base has no motor: u_b must lie in the range of (J_cᵀ)_b. When
+the contacts span every base direction ((J_cᵀ)_b of rank 6: one flat foot, two feet, three points)
+any u_b is possible and nothing changes. With fewer (free fall, one or two point contacts) the
+base rows of the dynamics, (M q̈ + h)_b = (J_cᵀ)_b f, come first, above every level: with N an
+orthonormal basis of the base directions no contact can push (range((J_cᵀ)_b)⊥, 6 − rank rows),
+Nᵀ u_b = 0. In z-coordinates u_b = (L z)_b = L_bb z_b (L is lower triangular), and the right-hand
+side is Nᵀ (M a + h)_b = 0, so the constraint is z ∈ range(Z₀) with
+Z₀ = diag(basis of N(Nᵀ L_bb), I): the recursion starts from z = 0 and Z = Z₀ instead of the
+identity, and the tasks get what remains. In free fall that gives u_b = 0: the centre of mass falls
+with g and the angular momentum about it is conserved. This is the problem the QP twin solves (it
+keeps the base rows as equalities), so the two still agree to round-off when no limit is active.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,7 +136,7 @@ _TINY = float(np.finfo(float).tiny)
 STACK_RETRY_TICKS = 50
 
 
-def stack_rows(rows: list[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
+def stack_rows(rows: Sequence[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Stack rows of one level, each scaled by √weight: (A (m×nv), b (m,))."""
     return level_rows(rows, nv).weighted()
 
@@ -178,6 +190,44 @@ def contact_jacobian(contact_rows: list[TaskRows], nv: int) -> np.ndarray:
     return np.concatenate([r.A for r in contact_rows])
 
 
+def unreachable_base_directions(Jc: np.ndarray, rcond: float) -> np.ndarray | None:
+    """Base directions no contact force can produce: a basis N of range((J_cᵀ)_b)⊥.
+
+    Args:
+        Jc: Stacked contact Jacobian (nc×nv); its first six columns are (J_cᵀ)_bᵀ.
+        rcond: Singular values of (J_cᵀ)_b under ``rcond`` × its largest are taken as zero.
+
+    Returns:
+        N (6×(6 − rank)), orthonormal columns, or None when the contacts span all six base
+        directions (rank 6: the base rows do not restrict q̈).
+    """
+    if Jc.shape[0] >= 6:
+        s = np.linalg.svd(Jc[:, :6], compute_uv=False)
+        if s[-1] > rcond * max(float(s[0]), _TINY):
+            return None
+    if Jc.shape[0] == 0:
+        return np.eye(6)
+    _, s, Vt = np.linalg.svd(Jc[:, :6], full_matrices=True)
+    rank = int(np.count_nonzero(s > rcond * max(float(s[0]), _TINY)))
+    return np.ascontiguousarray(Vt[rank:].T)
+
+
+def base_feasible_basis(L: np.ndarray, N: np.ndarray) -> np.ndarray:
+    """Orthonormal basis Z₀ of {z : Nᵀ (L z)_b = 0}, the z the contacts can balance (nv×p).
+
+    (L z)_b = L_bb z_b since L is lower triangular, so Z₀ = diag(B, I) with B an orthonormal basis
+    of the null space of Nᵀ L_bb (6×6, full row rank 6 − rank).
+    """
+    nv = L.shape[0]
+    C = N.T @ L[:6, :6]
+    _, _, Vt = np.linalg.svd(C, full_matrices=True)
+    B = Vt[C.shape[0] :].T
+    Z0 = np.zeros((nv, B.shape[1] + nv - 6))
+    Z0[:6, : B.shape[1]] = B
+    Z0[6:, B.shape[1] :] = np.eye(nv - 6)
+    return Z0
+
+
 def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
     """‖M q̈ + h − S τ − J_cᵀ f‖."""
     r = robot.mass_times(qdd) + robot.h - Jc.T @ f  # M q̈ from its upper triangle (symv)
@@ -229,7 +279,9 @@ class GaussSolver:
             return solve_level_svd(B, e, tol, self.damping)
         return solve_level_qr(B, e, tol, self.exact_sigma)
 
-    def solve(self, robot, stack: Stack, rows: list[list[TaskRows]] | None = None) -> GaussResult:
+    def solve(
+        self, robot, stack: Stack, rows: Sequence[Sequence[TaskRows]] | None = None
+    ) -> GaussResult:
         """Solve one tick.
 
         Args:
@@ -238,24 +290,29 @@ class GaussSolver:
             rows: Rows already collected by ``stack.rows()`` this tick (collected here if None).
 
         Returns:
-            The typed result (q̈, u, τ, contact forces, diagnostics).
+            The typed result (q̈, u, τ, contact forces, diagnostics); ``info`` holds
+            ``base_constraint_rows``, the number of base directions the contacts cannot push
+            (0 when they span all six; module docstring, under-actuation).
         """
-        if rows is None:
-            rows = stack.rows()
+        all_rows: Sequence[Sequence[TaskRows]] = stack.rows() if rows is None else rows
         nv = robot.nv
-        levels = rows if self.prioritized else [one_level(rows, nv)]
+        levels = all_rows if self.prioritized else [one_level(all_rows, nv)]
         blocks = [stack_rows(level, nv) for level in levels]
-        fast = self._tall_first_level(robot, blocks) if self.method == "qr" else None
+        contact_rows = [r for level in all_rows for r in level if r.is_contact]
+        Jc = contact_jacobian(contact_rows, nv)
+        N = unreachable_base_directions(Jc, self.rcond)
+        fast = None
+        if N is None and self.method == "qr":
+            fast = self._tall_first_level(robot, blocks)
         if fast is None:
-            qdd, u, gauss_cost, diags = self._recursion(robot, blocks)
+            Z0 = None if N is None else base_feasible_basis(robot.L, N)
+            qdd, u, gauss_cost, diags = self._recursion(robot, blocks, Z0)
         else:
             qdd, u, gauss_cost, diags = fast
-        contact_rows = [r for level in rows for r in level if r.is_contact]
-        Jc = contact_jacobian(contact_rows, nv)
         split = split_contact_forces(robot, u, contact_rows, Jc)
         tau = u[6:] - Jc[:, 6:].T @ split.f
         residuals = {}
-        for level in rows:
+        for level in all_rows:
             if isinstance(level, LevelRows):  # one product per level, a view per task
                 res, k = level.A @ qdd - level.b, 0
                 for r in level:
@@ -281,6 +338,7 @@ class GaussSolver:
             dynamics_residual=split.residual
             if fast is not None
             else dynamics_residual(robot, qdd, tau, Jc, split.f),
+            info={"base_constraint_rows": 0 if N is None else N.shape[1]},
         )
 
     def _tall_first_level(self, robot, blocks):
@@ -324,8 +382,12 @@ class GaussSolver:
             )
         return qdd, u, float(d @ u), diags
 
-    def _recursion(self, robot, blocks):
-        """The null-space recursion of the module docstring in z = Lᵀ (q̈ − a) coordinates."""
+    def _recursion(self, robot, blocks, Z0: np.ndarray | None = None):
+        """The null-space recursion of the module docstring in z = Lᵀ (q̈ − a) coordinates.
+
+        ``Z0`` (nv×p, orthonormal) restricts z to its range from the start (the base rows of an
+        under-actuated tick); None for all of z.
+        """
         nv = robot.nv
         L, a = robot.L, robot.a_free
         # All levels at once: Âᵀ = L⁻¹ Aᵀ (one triangular solve), r = b − A a.
@@ -338,10 +400,10 @@ class GaussSolver:
         Ahat_all = AhT.T
         r_all = b_all - A_all @ a
         z = np.zeros(nv)
-        Z: np.ndarray | None = None  # None stands for the identity
+        Z: np.ndarray | None = Z0  # None stands for the identity
         diags: list[LevelDiagnostics] = []
         start = 0
-        first = self._stacked_levels(blocks, Ahat_all, r_all, nv)
+        first = None if Z0 is not None else self._stacked_levels(blocks, Ahat_all, r_all, nv)
         if first is not None:
             z, Z, diags, start = first
         for k, (A, _) in enumerate(blocks):

@@ -1,0 +1,124 @@
+"""The last check before a command goes out: torques within the robot's limits, and a q̈ and
+contact forces that the torques sent really produce.
+
+A solver's τ can exceed the torque limits: the closed form does not know them, a QP told
+``torque_limits=False`` ignores them, and a QP that fell back (``"relaxed"``, ``"closed_form"``)
+may not meet them. :func:`within_torque_limits` clips τ to [τ_min, τ_max]. When a joint was over
+by more than :data:`CLIP_REPORT_TOL`, the command's q̈ and contact forces are recomputed from the
+clipped τ by pinocchio's constrained forward dynamics (the contacts held, J_c q̈ = b_c),
+
+    M q̈ + h = Sᵀ τ + J_cᵀ f,   J_c q̈ = b_c,
+
+so that the command stays self-consistent (``pin.aba`` with τ and f gives back q̈), and a warning
+says which joints were clipped. An excess under the tolerance is the round-off of a QP's
+feasibility test: τ is clipped and q̈, f are kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.task import TaskRows
+
+#: Torque excess (N·m) above which a clip is reported and q̈, f are recomputed.
+CLIP_REPORT_TOL = 1e-6
+
+#: Damping of pinocchio's contact forward dynamics (J_c M⁻¹ J_cᵀ + ε I): keeps redundant
+#: contact rows (several points on one foot) solvable; the dynamics M q̈ + h = Sᵀτ + J_cᵀ f hold
+#: exactly whatever ε.
+CONTACT_DAMPING = 1e-12
+
+
+@dataclass(frozen=True)
+class GuardedCommand:
+    """τ, q̈ and contact forces after the torque check.
+
+    Attributes:
+        tau: Torques within [τ_min, τ_max] (na,), N·m.
+        qdd: Acceleration (nv,).
+        forces: Contact force per contact name (the stacked f sliced).
+        warning: What was clipped, or None.
+    """
+
+    tau: np.ndarray
+    qdd: np.ndarray
+    forces: dict[str, np.ndarray]
+    warning: str | None
+
+
+def within_torque_limits(
+    robot,
+    tau: np.ndarray,
+    qdd: np.ndarray,
+    forces: dict[str, np.ndarray],
+    contact_rows: Sequence[TaskRows],
+) -> GuardedCommand:
+    """Clip τ to the robot's limits; recompute q̈ and f when the clip is more than round-off.
+
+    Args:
+        robot: Robot at the tick's state.
+        tau: Torques of the chosen solver (na,), N·m.
+        qdd: Its acceleration (nv,).
+        forces: Its contact forces by contact name.
+        contact_rows: The tick's contact rows (A = J_c, b = the contact acceleration).
+
+    Returns:
+        The guarded command.
+    """
+    lo, hi = robot.tau_min, robot.tau_max
+    excess = np.maximum(tau - hi, lo - tau)
+    worst = float(excess.max()) if excess.size else 0.0
+    if worst <= 0.0:
+        return GuardedCommand(tau, qdd, forces, None)
+    clipped = np.clip(tau, lo, hi)
+    if worst <= CLIP_REPORT_TOL:
+        return GuardedCommand(clipped, qdd, forces, None)
+    qdd_new, forces_new = forward_dynamics(robot, clipped, contact_rows)
+    over = np.flatnonzero(excess > CLIP_REPORT_TOL)
+    j = int(np.argmax(excess))
+    warning = (
+        f"torques clipped to the limits at {over.size} joints (largest excess {worst:.3g} N·m "
+        f"at {robot.joint_names[j]!r}); q̈ and contact forces recomputed by forward dynamics "
+        "from the clipped torques"
+    )
+    return GuardedCommand(clipped, qdd_new, forces_new, warning)
+
+
+def forward_dynamics(
+    robot, tau: np.ndarray, contact_rows: Sequence[TaskRows]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """q̈ and contact forces produced by τ with the contacts held (pinocchio forward dynamics).
+
+    Uses the terms ``Robot.update`` already computed this tick (``computeAllTerms``). Without
+    contacts this is ``pin.aba``. Should the contact solve not be finite (a degenerate contact
+    Jacobian), the contacts are dropped: f = 0 and q̈ = ``pin.aba`` of τ.
+
+    Args:
+        robot: Robot at the tick's state.
+        tau: Actuated torques (na,), N·m.
+        contact_rows: Contact rows (A = J_c (nc×nv), b (nc,)).
+
+    Returns:
+        (q̈ (nv,), contact force per contact name).
+    """
+    tau_full = np.concatenate([np.zeros(6), tau])
+    if contact_rows:
+        Jc = np.concatenate([r.A for r in contact_rows])
+        gamma = -np.concatenate([r.b for r in contact_rows])
+        qdd = pin.forwardDynamics(
+            robot.model, robot.data, tau_full, Jc, gamma, CONTACT_DAMPING
+        ).copy()
+        f = robot.data.lambda_c.copy()
+        if np.all(np.isfinite(qdd)) and np.all(np.isfinite(f)):
+            forces, k = {}, 0
+            for r in contact_rows:
+                forces[r.name] = f[k : k + r.dim]
+                k += r.dim
+            return qdd, forces
+    data = robot.model.createData()
+    qdd = pin.aba(robot.model, data, robot.q, robot.v, tau_full).copy()
+    return qdd, {r.name: np.zeros(r.dim) for r in contact_rows}
