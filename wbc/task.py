@@ -92,7 +92,7 @@ def _boolean_mask(mask, dim: int) -> np.ndarray:
             return arr == 1
         i = int(bad[0])
         raise InvalidParameterError(
-            f"mask entry {i} is {arr[i]!r}; a mask entry must be a boolean or 0 / 1"
+            f"mask entry {i} is {arr[i].item()!r}; a mask entry must be a boolean or 0 / 1"
         )
     raise InvalidParameterError(
         f"mask must be {dim} booleans or 0/1, got entries of type {arr.dtype} ({mask!r})"

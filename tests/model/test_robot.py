@@ -97,3 +97,23 @@ def test_urdf_errors(tmp_path):
     )
     with pytest.raises(ModelError, match="does not parse"):
         wbc.Robot.from_urdf(bad)
+
+
+def test_state_bounds_are_refused_naming_the_entry(talos):
+    from wbc.errors import StateBoundError
+    from wbc.robot import MAX_COORDINATE, MAX_SPEED
+
+    q, v = talos.q_standing.copy(), np.zeros(talos.nv)
+    fast = v.copy()
+    fast[9] = -1.5 * MAX_SPEED
+    with pytest.raises(StateBoundError, match=r"v\[9\] = -1500 .*\|v_i\| <= 1000"):
+        talos.check_state(q, fast)
+    far = q.copy()
+    far[0] = 2 * MAX_COORDINATE
+    with pytest.raises(StateBoundError, match=r"q\[0\] = 20000"):
+        talos.update(far, v)
+    edge = v.copy()
+    edge[:] = MAX_SPEED  # the bound itself is a valid state
+    talos.update(q, edge)
+    assert np.all(np.isfinite(talos.h))
+    talos.update(q, v)

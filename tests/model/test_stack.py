@@ -6,7 +6,7 @@ import pytest
 
 import wbc
 from tasks import CoMTask, ContactTask, PostureTask
-from wbc.errors import StackError, UnknownNameError
+from wbc.errors import RobotMismatchError, StackError, UnknownNameError
 
 
 def test_levels_and_queries(talos):
@@ -44,3 +44,26 @@ def test_invalid_stacks(talos):
         stack.remove(com)
     with pytest.raises(UnknownNameError, match="com"):
         stack.task("cmo")
+
+
+@pytest.mark.parametrize("levels", [None, 5, [[1.5]], [5], "com"])
+def test_bad_stacks_are_stack_errors(levels):
+    with pytest.raises(StackError, match=r"not a (list of tasks|task)|a stack takes"):
+        wbc.Stack(levels)
+
+
+@pytest.mark.parametrize("level", [1.5, "0", True, None])
+def test_bad_levels_of_add_are_stack_errors(talos, level):
+    stack = wbc.Stack([[CoMTask(talos)]])
+    with pytest.raises(StackError, match="level must be an integer"):
+        stack.add(PostureTask(talos), level)
+    assert len(stack) == 1
+
+
+def test_a_task_without_a_robot_is_named(talos):
+    class Bare(CoMTask):
+        def __init__(self):
+            self.name = "bare"
+
+    with pytest.raises(RobotMismatchError, match="task 'bare' has no robot"):
+        wbc.Stack([[CoMTask(talos)], [Bare()]])

@@ -231,3 +231,24 @@ def test_cli_debug_shows_the_traceback(capsys):
     assert main(["--debug", "run", "scisors"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" in err and err.strip().splitlines()[-1].startswith("wbc: error:")
+
+
+@pytest.mark.parametrize(
+    ("mask", "match"),
+    [
+        (["0"] * 6, "booleans or 0/1"),
+        ([float("nan")] * 6, "entry 0 is nan"),
+        ([1, 0, 0.5, 1, 1, 1], "entry 2 is 0.5"),
+        ([None] * 6, "booleans or 0/1"),
+    ],
+)
+def test_masks_that_are_not_booleans_are_rejected(talos, mask, match):
+    with pytest.raises(errors.InvalidParameterError, match=match):
+        FrameTask(talos, "l_hand", mask=mask)
+
+
+def test_masks_of_booleans_and_zeros_and_ones_are_kept(talos):
+    a = FrameTask(talos, "l_hand", mask=[1, 1, 1, 0, 0, 0])
+    b = FrameTask(talos, "r_hand", mask=np.array([True, True, True, False, False, False]))
+    np.testing.assert_array_equal(a.mask, b.mask)
+    assert a.dim == 3

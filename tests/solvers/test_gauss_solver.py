@@ -246,3 +246,139 @@ def test_row_rank_deficient_leading_levels_go_one_by_one(talos):
     assert solver._stack_skip == wbc.solvers.gauss.STACK_RETRY_TICKS
     ref = wbc.GaussSolver(method="svd").solve(talos, stack)
     assert rel_err(res.qdd, ref.qdd) <= 1e-9
+
+
+# ---------------------------------------------------------------------- under-actuation
+G = np.array([0.0, 0.0, -9.81])
+
+
+def _aba(robot, q, v, tau, Jc=None, f=None):
+    """Forward dynamics from a fresh pinocchio Data: ABA of [0; τ] + J_cᵀ f."""
+    gen = np.concatenate([np.zeros(6), tau])
+    if Jc is not None and f is not None and f.size:
+        gen += Jc.T @ f
+    return pin.aba(robot.model, robot.model.createData(), q, v, gen)
+
+
+def _reference_cascade(robot, q, v, A, b, Jc):
+    """Independent reference (scipy + pinocchio's CRBA / NLE): x = (q̈, f) on the base rows
+    M_b q̈ + h_b = (J_cᵀ)_b f, then min ‖A q̈ − b‖, then the Gauss cost, then min ‖f‖."""
+    import scipy.linalg as sla
+
+    model = robot.model
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    h = pin.nle(model, model.createData(), q, v)
+    nv, nc = robot.nv, Jc.shape[0]
+    E = np.hstack([M[:6], -Jc[:, :6].T])
+    x = sla.lstsq(E, -h[:6])[0]
+    Z = sla.null_space(E)
+    Ax = np.hstack([A, np.zeros((A.shape[0], nc))])
+    B = Ax @ Z
+    x = x + Z @ sla.lstsq(B, b - Ax @ x, cond=1e-10)[0]
+    Z = Z @ sla.null_space(B, rcond=1e-10)
+    a = -np.linalg.solve(M, h)
+    Lt = np.linalg.cholesky(M).T
+    P = np.hstack([np.eye(nv), np.zeros((nv, nc))])
+    C = Lt @ P @ Z
+    # the directions of f left free do not change q̈: drop them against the scale of Lᵀ
+    U, s, Vt = np.linalg.svd(C, full_matrices=False)
+    keep = s > 1e-10 * np.linalg.norm(Lt, 2)
+    y = Vt[keep].T @ ((U[:, keep].T @ (Lt @ (a - P @ x))) / s[keep])
+    x = x + Z @ y
+    return x[:nv]
+
+
+def _falling_hubo(hubo, seed):
+    rng = np.random.default_rng(seed)
+    q = hubo.q_standing.copy()
+    q[3:7] = pin.Quaternion(pin.exp3(rng.uniform(-0.3, 0.3, 3))).coeffs()
+    v = rng.uniform(-0.5, 0.5, hubo.nv)
+    return q, v
+
+
+@pytest.fixture(scope="module")
+def hubo():
+    import robots
+
+    return robots.load("hubo2plus", geometry=False)
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("prioritized", [True, False])
+def test_free_fall_centre_of_mass_falls_with_gravity(hubo, seed, prioritized):
+    """No contact: the base rows come first, u_b = 0. The CoM accelerates with g, ABA of τ gives
+    back q̈, and the QP twin (which keeps the base rows as equalities) agrees to round-off."""
+    from tasks import ECTSTask, Mode
+    from wbc.solvers.limits import LimitConfig
+    from wbc.solvers.qp.solver import HQPSolver, QPSolver
+
+    q, v = _falling_hubo(hubo, seed)
+    hubo.update(q, v)
+    com = CoMTask(hubo, mask="xy")
+    com.set_reference(hubo.com + [0.05, -0.03, 0.0])
+    ects = ECTSTask(hubo, "l_hand", "r_hand", Mode.blended(0.5), kp_absolute=50.0)
+    stack = wbc.Stack([[com, ects], [PostureTask(hubo, kp=10.0)]])
+    rows = stack.rows()
+    g = wbc.GaussSolver(prioritized=prioritized).solve(hubo, stack, rows)
+    assert g.info["base_constraint_rows"] == 6
+    assert g.split_residual <= 1e-9 and g.f.size == 0
+    com_acc = hubo.Jcom @ g.qdd + hubo.com_drift
+    np.testing.assert_allclose(com_acc, G, atol=1e-9)
+    qdd = _aba(hubo, q, v, g.tau)
+    assert np.linalg.norm(qdd - g.qdd) <= 1e-9 * max(np.linalg.norm(g.qdd), 1.0)
+    qp = (HQPSolver if prioritized else QPSolver)(LimitConfig(torque=False))
+    res = qp.solve(hubo, stack, rows)
+    assert res.status == "solved" and not res.active
+    assert np.linalg.norm(res.qdd - g.qdd) <= 1e-12 * max(np.linalg.norm(g.qdd), 1.0)
+
+
+def test_free_fall_with_joints_held_gives_base_acceleration_gravity(hubo):
+    """At rest with the posture task holding every joint (q̈_j = 0), the base is a falling rigid
+    body: its q̈ is g in the base frame, no rotation."""
+    q = hubo.q_standing.copy()
+    q[3:7] = pin.Quaternion(pin.exp3(np.array([0.2, -0.1, 0.3]))).coeffs()
+    v = np.zeros(hubo.nv)
+    hubo.update(q, v)
+    stack = wbc.Stack([[PostureTask(hubo, kp=10.0)]])
+    g = wbc.GaussSolver().solve(hubo, stack)
+    R = pin.Quaternion(q[3:7]).matrix()
+    np.testing.assert_allclose(g.qdd[:3], R.T @ G, atol=1e-9)
+    np.testing.assert_allclose(g.qdd[3:6], 0.0, atol=1e-9)
+    np.testing.assert_allclose(g.qdd[6:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(_aba(hubo, q, v, g.tau), g.qdd, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_point_contacts_balance_only_what_they_can(talos, seed):
+    """One or two point contacts span 3 or 5 base directions: the rest of u_b is zero, the
+    forces reproduce q̈ through ABA, and q̈ equals an independent cascade over (q̈, f)."""
+    rng = np.random.default_rng(seed)
+    q, v, _ = random_state(talos, rng)
+    talos.update(q, v)
+    contacts = [ContactTask(talos, "l_sole", kind="point")]
+    if seed % 2:
+        contacts.append(ContactTask(talos, "r_sole", kind="point"))
+    hand = FrameTask(talos, "l_hand", kp=50.0)
+    hand.set_reference(talos.frame_placement("l_hand"))
+    stack = wbc.Stack([contacts + [CoMTask(talos), hand, PostureTask(talos, weight=0.1)]])
+    rows = stack.rows()
+    g = wbc.GaussSolver(prioritized=False).solve(talos, stack, rows)
+    Jc = np.vstack([r.A for level in rows for r in level if r.is_contact])
+    # one point: 3 base directions (forces only); two points: 5 (no moment about their line)
+    assert g.info["base_constraint_rows"] == (3 if len(contacts) == 1 else 1)
+    assert g.split_residual <= 1e-8 and g.dynamics_residual <= 1e-8
+    qdd = _aba(talos, q, v, g.tau, Jc, g.f)
+    assert np.linalg.norm(qdd - g.qdd) <= 1e-9 * max(np.linalg.norm(g.qdd), 1.0)
+    A, b = _weighted([r for level in rows for r in level])
+    ref = _reference_cascade(talos, q, v, A, b, Jc)
+    assert rel_err(g.qdd, ref) <= 1e-7
+
+
+def test_contacts_spanning_the_base_leave_the_closed_form_unchanged(talos):
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+    stack = wbc.Stack([[ContactTask(talos, "l_sole")], [CoMTask(talos)], [PostureTask(talos)]])
+    g = wbc.GaussSolver().solve(talos, stack)
+    assert g.info["base_constraint_rows"] == 0
+    assert g.split_residual <= 1e-9

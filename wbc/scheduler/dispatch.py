@@ -61,7 +61,7 @@ from wbc.errors import (
 from wbc.level_rows import LevelRows, collect_level
 from wbc.robot import Robot
 from wbc.scheduler.contacts import ContactChanges, Transition
-from wbc.scheduler.guard import forward_dynamics, within_torque_limits
+from wbc.scheduler.guard import forward_dynamics, guard_command
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
@@ -380,7 +380,8 @@ class Scheduler:
             t2 = time.perf_counter()
             agreement = self._agreement(gauss_res, qp_res)
             timings["agreement"] = time.perf_counter() - t2
-        source, tau, qdd, forces = self._chosen(gauss_res, qp_res, rows, t, warnings)
+        ramps = {k: b.scale for k, b in bounds.items()}
+        source, tau, qdd, forces = self._chosen(gauss_res, qp_res, rows, ramps, t, warnings)
         timings["total"] = time.perf_counter() - t_start
         cmd = Command(
             t=t,
@@ -391,7 +392,7 @@ class Scheduler:
             results=results,
             timings=timings,
             agreement=agreement,
-            ramps={k: b.scale for k, b in bounds.items()},
+            ramps=ramps,
             warnings=warnings,
         )
         self.last_command = cmd
@@ -456,29 +457,36 @@ class Scheduler:
         gauss_res: GaussResult | None,
         qp_res: QPResult | None,
         rows: list[LevelRows],
+        ramps: dict[str, float],
         t: float,
         warnings: list[str],
     ) -> tuple[str, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The command that goes out: (source, τ, q̈, forces), τ within the torque limits."""
+        """The command that goes out: (source, τ, q̈, forces), τ within the torque limits and
+        (q̈, f, τ) satisfying the dynamics (:func:`~wbc.scheduler.guard.guard_command`).
+
+        Contacts ramped out to scale 0 are not held when q̈ and f are recomputed.
+        """
         chosen: GaussResult | QPResult | None = gauss_res
         if qp_res is not None and _finite_result(qp_res):
             chosen = qp_res
         contact_rows = [r for level in rows for r in level if r.is_contact]
+        held = [r for r in contact_rows if ramps.get(r.name, 1.0) > 0.0]
         if chosen is None or not _finite_result(chosen):
             if self.strict:
                 raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
             warnings.append("no solver produced finite torques: holding the last command")
             tau = self._held_torques()
-            qdd, forces = forward_dynamics(self.robot, tau, contact_rows)
-            source = "hold"
+            qdd, forces = forward_dynamics(self.robot, tau, held)
+            source, base_residual = "hold", 0.0
         else:
             tau, qdd = chosen.tau.copy(), chosen.qdd.copy()
             forces = {k: f.copy() for k, f in chosen.forces.items()}
+            base_residual = _base_residual(chosen)
             if chosen is qp_res and self.qp is not None:
                 source = self.qp.name
             else:
                 source = self.gauss.name if self.gauss is not None else "gauss"
-        guarded = within_torque_limits(self.robot, tau, qdd, forces, contact_rows)
+        guarded = guard_command(self.robot, tau, qdd, forces, held, base_residual)
         if guarded.warning is not None:
             warnings.append(guarded.warning)
         return source, guarded.tau, guarded.qdd, guarded.forces
@@ -616,6 +624,13 @@ class Scheduler:
             reasons=reasons,
             tol=self.tol,
         )
+
+
+def _base_residual(res: GaussResult | QPResult) -> float:
+    """‖(M q̈ + h − J_cᵀ f)_b‖ of a solver's result (N, N·m)."""
+    if isinstance(res, GaussResult):
+        return res.split_residual
+    return res.base_residual
 
 
 def _finite_result(res) -> bool:

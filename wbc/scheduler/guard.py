@@ -3,19 +3,22 @@ contact forces that the torques sent really produce.
 
 A solver's τ can exceed the torque limits: the closed form does not know them, a QP told
 ``torque_limits=False`` ignores them, and a QP that fell back (``"relaxed"``, ``"closed_form"``)
-may not meet them. :func:`within_torque_limits` clips τ to [τ_min, τ_max]. When a joint was over
-by more than :data:`CLIP_REPORT_TOL`, the command's q̈ and contact forces are recomputed from the
-clipped τ by pinocchio's constrained forward dynamics (the contacts held, J_c q̈ = b_c),
+may not meet them. :func:`guard_command` clips τ to [τ_min, τ_max]. When a joint was over by more
+than :data:`CLIP_REPORT_TOL`, the command's q̈ and contact forces are recomputed from the clipped
+τ by pinocchio's constrained forward dynamics (the contacts held, J_c q̈ = b_c),
 
     M q̈ + h = Sᵀ τ + J_cᵀ f,   J_c q̈ = b_c,
 
 so that the command stays self-consistent (``pin.aba`` with τ and f gives back q̈), and a warning
 says which joints were clipped. An excess under the tolerance is the round-off of a QP's
-feasibility test: τ is clipped and q̈, f are kept.
+feasibility test: τ is clipped and q̈, f are kept. The same recomputation (with a warning) covers
+the one case where a solver's (q̈, f, τ) does not satisfy the base rows of the dynamics: a
+contact ramping out with scale 0 that was the only one able to carry the base force.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -27,6 +30,10 @@ from wbc.task import TaskRows
 #: Torque excess (N·m) above which a clip is reported and q̈, f are recomputed.
 CLIP_REPORT_TOL = 1e-6
 
+#: Base-row residual ‖(M q̈ + h − J_cᵀ f)_b‖ (N, N·m) above which q̈, f are recomputed, relative
+#: to max(1, ‖h‖) (round-off grows with the size of the terms).
+BASE_RESIDUAL_TOL = 1e-9
+
 #: Damping of pinocchio's contact forward dynamics (J_c M⁻¹ J_cᵀ + ε I): keeps redundant
 #: contact rows (several points on one foot) solvable; the dynamics M q̈ + h = Sᵀτ + J_cᵀ f hold
 #: exactly whatever ε.
@@ -35,13 +42,13 @@ CONTACT_DAMPING = 1e-12
 
 @dataclass(frozen=True)
 class GuardedCommand:
-    """τ, q̈ and contact forces after the torque check.
+    """τ, q̈ and contact forces after the check.
 
     Attributes:
         tau: Torques within [τ_min, τ_max] (na,), N·m.
         qdd: Acceleration (nv,).
-        forces: Contact force per contact name (the stacked f sliced).
-        warning: What was clipped, or None.
+        forces: Contact force per contact name.
+        warning: What was changed, or None.
     """
 
     tau: np.ndarray
@@ -50,21 +57,24 @@ class GuardedCommand:
     warning: str | None
 
 
-def within_torque_limits(
+def guard_command(
     robot,
     tau: np.ndarray,
     qdd: np.ndarray,
     forces: dict[str, np.ndarray],
     contact_rows: Sequence[TaskRows],
+    base_residual: float = 0.0,
 ) -> GuardedCommand:
-    """Clip τ to the robot's limits; recompute q̈ and f when the clip is more than round-off.
+    """Clip τ to the robot's limits; recompute q̈ and f when the clip is more than round-off or
+    the solver's base rows do not hold.
 
     Args:
         robot: Robot at the tick's state.
         tau: Torques of the chosen solver (na,), N·m.
         qdd: Its acceleration (nv,).
         forces: Its contact forces by contact name.
-        contact_rows: The tick's contact rows (A = J_c, b = the contact acceleration).
+        contact_rows: The contacts held by a recomputation (A = J_c, b = their acceleration).
+        base_residual: ‖(M q̈ + h − J_cᵀ f)_b‖ of the solver's result (N, N·m).
 
     Returns:
         The guarded command.
@@ -72,18 +82,28 @@ def within_torque_limits(
     lo, hi = robot.tau_min, robot.tau_max
     excess = np.maximum(tau - hi, lo - tau)
     worst = float(excess.max()) if excess.size else 0.0
-    if worst <= 0.0:
+    scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
+    unbalanced = not base_residual <= BASE_RESIDUAL_TOL * scale
+    if worst <= 0.0 and not unbalanced:
         return GuardedCommand(tau, qdd, forces, None)
     clipped = np.clip(tau, lo, hi)
-    if worst <= CLIP_REPORT_TOL:
+    if worst <= CLIP_REPORT_TOL and not unbalanced:
         return GuardedCommand(clipped, qdd, forces, None)
     qdd_new, forces_new = forward_dynamics(robot, clipped, contact_rows)
-    over = np.flatnonzero(excess > CLIP_REPORT_TOL)
-    j = int(np.argmax(excess))
-    warning = (
-        f"torques clipped to the limits at {over.size} joints (largest excess {worst:.3g} N·m "
-        f"at {robot.joint_names[j]!r}); q̈ and contact forces recomputed by forward dynamics "
-        "from the clipped torques"
+    for name, f in forces.items():  # contacts not held (ramped out) carry nothing
+        forces_new.setdefault(name, np.zeros_like(f))
+    parts = []
+    if worst > CLIP_REPORT_TOL:
+        over = np.flatnonzero(excess > CLIP_REPORT_TOL)
+        j = int(np.argmax(excess))
+        parts.append(
+            f"torques clipped to the limits at {over.size} joints (largest excess {worst:.3g} "
+            f"N·m at {robot.joint_names[j]!r})"
+        )
+    if unbalanced:
+        parts.append(f"the contacts could not carry the base force (residual {base_residual:.3g})")
+    warning = "; ".join(parts) + (
+        "; q̈ and contact forces recomputed by forward dynamics from the torques sent"
     )
     return GuardedCommand(clipped, qdd_new, forces_new, warning)
 
