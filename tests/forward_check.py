@@ -13,6 +13,18 @@ import pinocchio as pin
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
+_DATA: dict[int, tuple[pin.Model, pin.Data, pin.Data]] = {}
+
+
+def _data(model: pin.Model) -> tuple[pin.Data, pin.Data]:
+    """Two pinocchio ``Data`` of the model's own (not the robot's), made once per model."""
+    entry = _DATA.get(id(model))
+    if entry is None or entry[0] is not model:
+        entry = (model, model.createData(), model.createData())
+        _DATA[id(model)] = entry
+    return entry[1], entry[2]
+
+
 def aba_with_contacts(robot, q, v, tau, forces: dict, stack) -> np.ndarray:
     """q̈ that τ and the contact forces produce at (q, v), by ``pin.aba``.
 
@@ -26,7 +38,7 @@ def aba_with_contacts(robot, q, v, tau, forces: dict, stack) -> np.ndarray:
         stack: The stack the contact tasks are in (for their frames), at the command's tick.
     """
     model = robot.model
-    data = model.createData()
+    data, aba_data = _data(model)
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
     gen = np.concatenate([np.zeros(6), tau])
@@ -35,7 +47,7 @@ def aba_with_contacts(robot, q, v, tau, forces: dict, stack) -> np.ndarray:
         fid = model.getFrameId(frames[name])
         J = pin.getFrameJacobian(model, data, fid, LWA)
         gen += J[: f.shape[0]].T @ f
-    return pin.aba(model, model.createData(), q, v, gen)
+    return pin.aba(model, aba_data, q, v, gen)
 
 
 def aba_error(robot, q, v, cmd, stack) -> float:

@@ -77,19 +77,19 @@ def test_point_trajectory():
 
 
 def test_point_trajectory_errors():
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="exactly one of displacement and goal"):
         MinJerkPoint([0, 0, 0], duration=1.0)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="exactly one of displacement and goal"):
         MinJerkPoint([0, 0, 0], [1, 0, 0], goal=[1, 0, 0], duration=1.0)
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match=r"displacement has shape \(2,\)"):
         MinJerkPoint([0, 0, 0], [1, 0], duration=1.0)
     for bad in (0.0, -1.0, float("nan"), "soon"):
-        with pytest.raises(InvalidParameterError):
+        with pytest.raises(InvalidParameterError, match="duration must be"):
             MinJerkPoint([0, 0, 0], [1, 0, 0], duration=bad)
-    with pytest.raises(InputError):
+    with pytest.raises(InputError, match=r"start position is not finite at indices \[1\]"):
         MinJerkPoint([0, float("inf"), 0], [1, 0, 0], duration=1.0)
     tr = MinJerkPoint([0, 0, 0], [1, 0, 0], duration=1.0)
-    with pytest.raises(InputError):
+    with pytest.raises(InputError, match="sample time must be finite"):
         tr.sample(float("nan"))
 
 
@@ -217,15 +217,15 @@ def test_pose_errors():
     MinJerkPose(M0, angle=0.0, axis=[0, 0, 0], duration=1.0)  # no rotation: the axis is moot
     with pytest.raises(InvalidParameterError, match="path"):
         MinJerkPose(M0, duration=1.0, path="spline")
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="duration must be > 0 s"):
         MinJerkPose(M0, duration=0.0)
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match="displacement has shape"):
         MinJerkPose(M0, [0.1, 0.0], duration=1.0)
-    with pytest.raises(ShapeError):
+    with pytest.raises(ShapeError, match="pivot point has shape"):
         MinJerkPose(M0, pivot=[0.1, 0.0], duration=1.0)
     with pytest.raises(InputError, match="SE\\(3\\)"):
         MinJerkPose(np.diag([1.0, 2.0, 1.0, 1.0]), duration=1.0)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="rotation angle must be finite"):
         MinJerkPose(M0, angle=float("nan"), duration=1.0)
 
 

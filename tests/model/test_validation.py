@@ -184,7 +184,7 @@ def test_quaternion_within_tolerance_is_normalized(robot):
 
 def test_torque_limits_are_unchanged_after_a_rejected_update(robot):
     lo, hi = robot.tau_min.copy(), robot.tau_max.copy()
-    with pytest.raises(errors.InvalidParameterError):
+    with pytest.raises(errors.InvalidParameterError, match=r"has lower .* > upper"):
         _torque_lower_above_upper(robot)
     np.testing.assert_array_equal(robot.tau_min, lo)
     np.testing.assert_array_equal(robot.tau_max, hi)

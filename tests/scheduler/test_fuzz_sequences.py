@@ -274,8 +274,11 @@ def test_soak_of_fuzzed_sequences():
     def soak(name, solvers, ects, friction, actions):
         if total["ticks"] >= SOAK_TICKS:
             return
+        before = total["ticks"]
         total["ticks"] += run_sequence(name, solvers, ects, friction, actions, SOAK_PER_EXAMPLE)
         total["examples"] += 1
+        if total["ticks"] // 10_000 > before // 10_000:
+            print(f"soak: {total['ticks']} ticks in {total['examples']} sequences", flush=True)
 
     soak()
     print(f"soak: {total['ticks']} ticks in {total['examples']} sequences")

@@ -310,20 +310,20 @@ def test_add_contact_with_ramp(talos):
 def test_contact_change_validation(talos):
     stack = gentle_stack(talos)
     sched = Scheduler(talos, stack, solvers=("gauss", "hqp"))
-    with pytest.raises(UnknownNameError):
+    with pytest.raises(UnknownNameError, match="unknown task 'nope'"):
         sched.remove_contact("nope")
     with pytest.raises(InvalidParameterError, match="not a contact"):
         sched.remove_contact("com")
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="transition time must be finite and >= 0"):
         sched.remove_contact("l_sole", transition=-0.1)
     sched.remove_contact("l_sole", transition=0.1)
     with pytest.raises(InvalidParameterError, match="already in transition"):
         sched.remove_contact("l_sole", transition=0.1)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="needs a contact task"):
         sched.add_contact(CoMTask(talos, name="com2"))
     with pytest.raises(InvalidParameterError, match="already in the stack"):
         sched.add_contact(ContactTask(talos, "r_sole"))
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"level must be in 0\.\.3, got 7"):
         sched.add_contact(ContactTask(talos, "l_sole", name="l2"), level=7)
-    with pytest.raises(UnknownNameError):
+    with pytest.raises(UnknownNameError, match="unknown task 'nope'"):
         sched.add_contact(ContactTask(talos, "l_sole", name="l2"), replaces="nope")

@@ -10,17 +10,27 @@ warning, so nothing stays pending to fail every later tick.
 Ramps (like TSID's transition time): a removal bounds the contact's normal force by
 f_n ≤ f_n0 (1 − (t − t0)/T) and weighs its force 1/s², s = 1 − (t − t0)/T, until s = 0; the tick
 after, the task leaves the stack and its replacement takes its place in the same level. An
-addition ramps in with f_n ≤ (t − t0)/T · m g and weight 1/s², s = (t − t0)/T.
+addition ramps in with f_n ≤ (t − t0)/T · m g and weight 1/s², s = (t − t0)/T. The closed form's
+generalized force is re-split with those weights by :func:`ramped_split`.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from wbc.errors import InvalidParameterError, StackError, UnknownNameError, WBCError, check_gain
+from wbc.solvers.gauss import (
+    GaussResult,
+    contact_jacobian,
+    dynamics_residual,
+    split_contact_forces,
+)
 from wbc.solvers.limits import ContactForceBounds
+from wbc.solvers.linalg import frobenius
 from wbc.stack import Stack, check_same_robot
-from wbc.task import Task
+from wbc.task import Task, TaskRows
 
 
 @dataclass
@@ -234,3 +244,43 @@ class ContactChanges:
             R = self.robot.frame_placement(fid).rotation
             return max(float(R[:, 2] @ forces[name][:3]), 0.0)
         return self.weight / max(len(self.stack.contacts), 1)
+
+
+def ramped_split(
+    robot, res: GaussResult, rows: Sequence[Sequence[TaskRows]], scales: dict[str, float]
+) -> GaussResult:
+    """The closed form's generalized force re-split with weight 1/s² on ramping contacts.
+
+    Args:
+        robot: Robot at the tick's state.
+        res: The closed form's result.
+        rows: The tick's rows per level.
+        scales: Ramp scale s per contact in a ramp (s < 1).
+
+    Returns:
+        ``res`` with the forces, τ and residuals of the weighted split.
+    """
+    contact_rows = [r for level in rows for r in level if r.is_contact]
+    scaled = [
+        dataclasses.replace(r, A=scales[r.name] * r.A) if r.name in scales else r
+        for r in contact_rows
+    ]
+    split = split_contact_forces(robot, res.u, scaled)
+    f = split.f.copy()
+    forces, k = {}, 0
+    for r in contact_rows:
+        if r.name in scales:
+            f[k : k + r.dim] *= scales[r.name]
+        forces[r.name] = f[k : k + r.dim]
+        k += r.dim
+    Jc = contact_jacobian(contact_rows, robot.nv)
+    tau = res.u[6:] - Jc[:, 6:].T @ f
+    base = frobenius(res.u[:6] - Jc[:, :6].T @ f)
+    return dataclasses.replace(
+        res,
+        f=f,
+        forces=forces,
+        tau=tau,
+        split_residual=base,
+        dynamics_residual=dynamics_residual(robot, res.qdd, tau, Jc, f),
+    )

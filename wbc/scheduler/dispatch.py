@@ -10,6 +10,10 @@ task rows once, runs the chosen solvers on those same rows and returns a :class:
 it is the solution that respects the limits. When the QP had to fall back (``QPResult.fallback``)
 the command still carries its answer (never NaN: the relaxed, partial or closed-form solution) and
 ``Command.agreement.verdict`` is ``"fallback"``. Without a QP the closed form's command goes out.
+Whatever the source, the torques sent are within the robot's limits: beyond them they are clipped,
+and q̈ and the forces recomputed from the clipped torques by forward dynamics, with a warning
+(:mod:`wbc.scheduler.guard`). Time must not go backwards between ticks (:meth:`Scheduler.reset`
+starts the clock anew).
 
 **Agreement.** With a closed form and a QP, :class:`Agreement` gives the relative q̈ difference
 ‖q̈_qp − q̈_gauss‖ / max(‖q̈_gauss‖, 1), the τ and force differences, the QP's active inequality rows
@@ -36,14 +40,15 @@ nothing to explain it). ``strict=True`` raises :class:`wbc.errors.DisagreementEr
   s = (t − t0)/T, until s = 1.
 
 The ramps are in :attr:`Scheduler.transitions` and each command lists the scale used per contact.
+A change that would leave the stack without a task is refused when it is asked for
+(:mod:`wbc.scheduler.contacts`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,14 +65,11 @@ from wbc.errors import (
 )
 from wbc.level_rows import LevelRows, collect_level
 from wbc.robot import Robot
-from wbc.scheduler.contacts import ContactChanges, Transition
+from wbc.scheduler.contacts import ContactChanges, Transition, ramped_split
 from wbc.scheduler.guard import forward_dynamics, guard_command
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
-    contact_jacobian,
-    dynamics_residual,
-    split_contact_forces,
 )
 from wbc.solvers.limits import ConstraintStatus, ContactForceBounds, LimitConfig
 from wbc.solvers.linalg import frobenius as _norm
@@ -232,36 +234,7 @@ class Scheduler:
             joint_limits=bool(joint_limits),
             horizon=horizon,
         )
-        if isinstance(solvers, str | GaussSolver | QPSolver):
-            solvers = (solvers,)
-        solvers = tuple(solvers)
-        if not solvers:
-            raise InvalidParameterError("give at least one solver: 'gauss', 'qp' or 'hqp'")
-        names = [s for s in solvers if isinstance(s, str)]
-        bad = [s for s in solvers if not isinstance(s, str | GaussSolver | QPSolver)]
-        unknown = [s for s in names if s not in ("gauss", "qp", "hqp")]
-        if bad or unknown:
-            raise InvalidParameterError(
-                f"unknown solvers {bad + unknown}; use 'gauss', 'qp', 'hqp' or solver instances"
-            )
-        prioritized = not any(
-            s == "qp" or (isinstance(s, QPSolver) and not s.prioritized) for s in solvers
-        )
-        self.gauss: GaussSolver | None = None
-        self.qp: QPSolver | None = None
-        for s in solvers:
-            if s == "gauss" or isinstance(s, GaussSolver):
-                if self.gauss is not None:
-                    raise InvalidParameterError("give at most one closed-form solver")
-                self.gauss = GaussSolver(prioritized=prioritized) if s == "gauss" else s
-            else:
-                if self.qp is not None:
-                    raise InvalidParameterError("give at most one QP solver ('qp' or 'hqp')")
-                if isinstance(s, QPSolver):
-                    self.qp = s
-                else:
-                    cls = HQPSolver if s == "hqp" else QPSolver
-                    self.qp = cls(limits, solver=backend, **dict(qp_options or {}))
+        self.gauss, self.qp = _build_solvers(solvers, limits, backend, qp_options)
         mg = float(pin.computeTotalMass(robot.model)) * 9.81
         self._contacts = ContactChanges(robot, stack, mg)
         self.last_command: Command | None = None
@@ -436,7 +409,7 @@ class Scheduler:
             def closed_form() -> GaussResult:
                 res = gauss.solve(self.robot, self.stack, rows)
                 scales = {k: b.scale for k, b in bounds.items() if b.scale < 1.0}
-                return self._ramped_split(res, rows, scales) if scales else res
+                return ramped_split(self.robot, res, rows, scales) if scales else res
 
             gauss_res = self._run_solver("closed form", closed_form, t, warnings)
             timings[gauss.name] = time.perf_counter() - t0
@@ -539,35 +512,6 @@ class Scheduler:
             return np.clip(last.tau, self.robot.tau_min, self.robot.tau_max)
         return np.zeros(self.robot.na)
 
-    def _ramped_split(
-        self, res: GaussResult, rows: Sequence[Sequence[TaskRows]], scales: dict[str, float]
-    ) -> GaussResult:
-        """Re-split the closed form's generalized force with weight 1/s² on ramping contacts."""
-        contact_rows = [r for level in rows for r in level if r.is_contact]
-        scaled = [
-            dataclasses.replace(r, A=scales[r.name] * r.A) if r.name in scales else r
-            for r in contact_rows
-        ]
-        split = split_contact_forces(self.robot, res.u, scaled)
-        f = split.f.copy()
-        forces, k = {}, 0
-        for r in contact_rows:
-            if r.name in scales:
-                f[k : k + r.dim] *= scales[r.name]
-            forces[r.name] = f[k : k + r.dim]
-            k += r.dim
-        Jc = contact_jacobian(contact_rows, self.robot.nv)
-        tau = res.u[6:] - Jc[:, 6:].T @ f
-        base = _norm(res.u[:6] - Jc[:, :6].T @ f)
-        return dataclasses.replace(
-            res,
-            f=f,
-            forces=forces,
-            tau=tau,
-            split_residual=base,
-            dynamics_residual=dynamics_residual(self.robot, res.qdd, tau, Jc, f),
-        )
-
     def _agreement(self, g: GaussResult, q: QPResult) -> Agreement:
         d = _norm(q.qdd - g.qdd)
         rel = d / max(_norm(g.qdd), QDD_FLOOR)
@@ -624,6 +568,43 @@ class Scheduler:
             reasons=reasons,
             tol=self.tol,
         )
+
+
+def _build_solvers(
+    solvers, limits: LimitConfig, backend: str, qp_options: dict | None
+) -> tuple[GaussSolver | None, QPSolver | None]:
+    """The closed form and the QP of a ``solvers`` argument (``Scheduler``'s docstring)."""
+    if isinstance(solvers, str | GaussSolver | QPSolver):
+        solvers = (solvers,)
+    solvers = tuple(solvers)
+    if not solvers:
+        raise InvalidParameterError("give at least one solver: 'gauss', 'qp' or 'hqp'")
+    names = [s for s in solvers if isinstance(s, str)]
+    bad = [s for s in solvers if not isinstance(s, str | GaussSolver | QPSolver)]
+    unknown = [s for s in names if s not in ("gauss", "qp", "hqp")]
+    if bad or unknown:
+        raise InvalidParameterError(
+            f"unknown solvers {bad + unknown}; use 'gauss', 'qp', 'hqp' or solver instances"
+        )
+    prioritized = not any(
+        s == "qp" or (isinstance(s, QPSolver) and not s.prioritized) for s in solvers
+    )
+    gauss: GaussSolver | None = None
+    qp: QPSolver | None = None
+    for s in solvers:
+        if s == "gauss" or isinstance(s, GaussSolver):
+            if gauss is not None:
+                raise InvalidParameterError("give at most one closed-form solver")
+            gauss = GaussSolver(prioritized=prioritized) if s == "gauss" else s
+        else:
+            if qp is not None:
+                raise InvalidParameterError("give at most one QP solver ('qp' or 'hqp')")
+            if isinstance(s, QPSolver):
+                qp = s
+            else:
+                cls = HQPSolver if s == "hqp" else QPSolver
+                qp = cls(limits, solver=backend, **dict(qp_options or {}))
+    return gauss, qp
 
 
 def _base_residual(res: GaussResult | QPResult) -> float:

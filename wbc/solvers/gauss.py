@@ -202,8 +202,8 @@ def unreachable_base_directions(Jc: np.ndarray, rcond: float) -> np.ndarray | No
         directions (rank 6: the base rows do not restrict q̈).
     """
     if Jc.shape[0] >= 6:
-        s = np.linalg.svd(Jc[:, :6], compute_uv=False)
-        if s[-1] > rcond * max(float(s[0]), _TINY):
+        s, info = lapack.dgesdd(Jc[:, :6], compute_uv=0)[1::2]  # singular values only
+        if info == 0 and s[-1] > rcond * max(float(s[0]), _TINY):
             return None
     if Jc.shape[0] == 0:
         return np.eye(6)
