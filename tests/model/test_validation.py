@@ -1,4 +1,4 @@
-"""Validation at the boundary (issue 7): every bad input raises a ``wbc.errors`` exception whose
+"""Validation at the boundary: every bad input raises a ``wbc.errors`` exception whose
 message names the bad value and what would be valid; every CLI mistake is one line, exit code 2.
 
 One parametrized table per layer: library calls (exception class + message fragments) and the

@@ -1,4 +1,4 @@
-"""Graceful degradation inside the loop (issue 7): singular states, infeasible limits, NaN rows.
+"""Graceful degradation inside the loop: singular states, infeasible limits, NaN rows.
 
 Measured quantities: the Scheduler's τ (finite, within the torque limits when the QP reports a
 solve), the closed form's rank / σ diagnostics, the QP's fallback flags, the ECTS absolute

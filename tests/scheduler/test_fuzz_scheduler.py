@@ -1,4 +1,4 @@
-"""Hypothesis fuzzing of ``Scheduler.step`` on Talos and Hubo II+ (issue 7).
+"""Hypothesis fuzzing of ``Scheduler.step`` on Talos and Hubo II+.
 
 Random states within the joint limits (base tilted, random velocities), random references,
 random stacks (1–3 levels, with and without contacts, frame / ECTS / CoM / posture tasks, random
@@ -17,6 +17,7 @@ import os
 import numpy as np
 import pinocchio as pin
 import pytest
+from forward_check import aba_error
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -156,6 +157,9 @@ def test_scheduler_step_is_finite_and_consistent(
         robot.set_torque_limits(lo0, hi0)
     assert np.all(np.isfinite(cmd.tau)) and np.all(np.isfinite(cmd.qdd))
     assert all(np.all(np.isfinite(f)) for f in cmd.forces.values())
+    # whatever the QP's status, what goes out is within the limits and what τ, f produce
+    assert np.all(cmd.tau <= hi) and np.all(cmd.tau >= lo)
+    assert aba_error(robot, q, v, cmd, stack) <= 1e-6
     ag = cmd.agreement
     qp = cmd.results[sched.qp.name]
     event(f"verdict {ag.verdict}, QP {qp.status}")

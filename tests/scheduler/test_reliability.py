@@ -264,3 +264,27 @@ def test_reset_is_refused_while_a_contact_ramps(talos):
     sched.remove_contact("l_sole", transition=0.1)
     with pytest.raises(InvalidParameterError, match="contact changes are in progress"):
         sched.reset()
+
+
+def test_ramping_out_the_last_contact_keeps_the_command_consistent(hubo):
+    """Gauss alone, one foot left and ramped out: at scale 0 that foot may carry no force, so
+    the closed form's base force cannot be put on it; q̈ and the forces then come from forward
+    dynamics with the torques sent (the ramped-out foot not held), and a warning says so."""
+    q, v = _rest(hubo)
+    stack = _issue_stack(hubo)
+    sched = wbc.Scheduler(hubo, stack, solvers=("gauss",))
+    sched.step(q, v, 0.0)
+    sched.remove_contact("l_sole")
+    sched.step(q, v, 0.01)
+    sched.remove_contact("r_sole", transition=0.02)
+    seen = []
+    for k in range(2, 8):
+        cmd = sched.step(q, v, 0.01 * k)
+        assert aba_error(hubo, q, v, cmd, stack) <= 1e-9
+        assert np.all(cmd.tau <= hubo.tau_max) and np.all(cmd.tau >= hubo.tau_min)
+        seen.append(cmd.ramps.get("r_sole"))
+        if cmd.ramps.get("r_sole") == 0.0:
+            assert any("could not carry the base force" in w for w in cmd.warnings)
+            np.testing.assert_array_equal(cmd.forces["r_sole"], 0.0)
+    assert 0.0 in seen and not stack.contacts
+    np.testing.assert_allclose(hubo.Jcom @ cmd.qdd + hubo.com_drift, G, atol=1e-9)

@@ -1,7 +1,7 @@
 """Closed-form whole-body control by Gauss's principle of least constraint (Udwadia–Kalaba).
 
 Among all accelerations satisfying the task rows A q̈ = b, take the one closest to the
-unconstrained acceleration a = −M⁻¹h in the metric M (design §1):
+unconstrained acceleration a = −M⁻¹h in the metric M:
 
     q̈* = argmin (q̈ − a)ᵀ M (q̈ − a)  s.t.  A q̈ = b.
 
@@ -236,7 +236,7 @@ def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
 
 
 class GaussSolver:
-    """Closed-form solver of design §1.
+    """Closed-form solver: Gauss's principle with strict priorities (module docstring).
 
     Args:
         prioritized: Strict priorities between the stack's levels (null-space recursion). With
