@@ -138,7 +138,11 @@ class TaskError(SolverError):
 
     def __init__(self, task: str, reason: str):
         self.task = task
+        self.reason = reason
         super().__init__(f"task {task!r} failed: {reason}")
+
+    def __reduce__(self):
+        return (type(self), (self.task, self.reason))
 
 
 class DisagreementError(SolverError):

@@ -30,3 +30,15 @@ def test_checks():
     with pytest.raises(errors.InvalidParameterError, match="number"):
         errors.check_gain("kp", "fast")
     np.testing.assert_array_equal(errors.check_gains("kd", 2.0, 3), [2.0, 2.0, 2.0])
+
+
+def test_task_error_names_the_task_and_survives_pickling():
+    import pickle
+
+    e = errors.TaskError("hand", "ZeroDivisionError: division by zero")
+    assert isinstance(e, errors.SolverError) and e.task == "hand"
+    assert str(e) == "task 'hand' failed: ZeroDivisionError: division by zero"
+    back = pickle.loads(pickle.dumps(e))
+    assert str(back) == str(e) and back.task == "hand"
+    assert issubclass(errors.RobotMismatchError, errors.StackError)
+    assert issubclass(errors.StateBoundError, ValueError)
