@@ -19,6 +19,7 @@ thousand ticks; the slow soak more than 10⁵.
 from __future__ import annotations
 
 import os
+from collections import Counter
 
 import numpy as np
 import pinocchio as pin
@@ -112,6 +113,7 @@ class Run:
         self.sched = wbc.Scheduler(robot, self.stack, solvers, friction=friction)
         self.t = 0.0
         self.ticks = 0
+        self.counts: Counter[str] = Counter()
         self.rng = np.random.default_rng(0)
 
     # ------------------------------------------------------------------ actions
@@ -152,6 +154,7 @@ class Run:
                     self.stack.add(UserTask(self.robot, action[1]), 1)
         except InputError as exc:
             event(f"refused: {type(exc).__name__}")
+            self.counts[f"request refused ({type(exc).__name__})"] += 1
 
     def new_references(self, rng) -> None:
         robot = self.robot
@@ -169,16 +172,20 @@ class Run:
             cmd = self.sched.step(self.q, self.v, self.t)
         except StateBoundError:
             event("state beyond the bound: refused")
+            self.counts["state refused (StateBoundError)"] += 1
             self.q, self.v = robot.q_standing.copy(), np.zeros(robot.nv)
             return
         except ShapeError as exc:
             assert "user_shape" in str(exc), str(exc)
             event("wrong-shape user task: ShapeError")
+            self.counts["tick refused (ShapeError)"] += 1
             return
         self.ticks += 1
         check_command(robot, self.q, self.v, cmd, self.stack)
-        for w in cmd.warnings:
-            event("warning: " + _warning_kind(w))
+        self.counts[f"{len(self.stack.contacts)} contacts"] += 1
+        for kind in {_warning_kind(w) for w in cmd.warnings}:
+            event("warning: " + kind)
+            self.counts["warning: " + kind] += 1
         self.v = self.v + DT * cmd.qdd
         self.q = pin.integrate(robot.model, self.q, self.v * DT)
         self.t += DT
@@ -216,8 +223,14 @@ def _moved(pose: pin.SE3, rng, dp: float = 0.1, dr: float = 0.3) -> pin.SE3:
     )
 
 
-def run_sequence(name, solvers, ects, friction, actions, min_ticks: int) -> int:
-    """Run the actions (cycled until ``min_ticks`` ticks returned a command); the tick count."""
+def run_sequence(
+    name, solvers, ects, friction, actions, min_ticks: int, counts: Counter | None = None
+) -> int:
+    """Run the actions (cycled until ``min_ticks`` ticks returned a command); the tick count.
+
+    ``counts``, if given, is updated with what happened (ticks per contact count, warnings and
+    refusals by kind).
+    """
     with Run(name, solvers, ects, friction) as run:
         actions = [*actions, ("step", 10)]
         rounds = 0
@@ -225,6 +238,8 @@ def run_sequence(name, solvers, ects, friction, actions, min_ticks: int) -> int:
             for action in actions:
                 run.do(action)
             rounds += 1
+        if counts is not None:
+            counts.update(run.counts)
         return run.ticks
 
 
@@ -256,6 +271,7 @@ SOAK_PER_EXAMPLE = 400
 @pytest.mark.slow
 def test_soak_of_fuzzed_sequences():
     total = {"ticks": 0, "examples": 0}
+    counts: Counter[str] = Counter()
 
     @settings(
         max_examples=2 * SOAK_TICKS // SOAK_PER_EXAMPLE + 10,
@@ -275,11 +291,15 @@ def test_soak_of_fuzzed_sequences():
         if total["ticks"] >= SOAK_TICKS:
             return
         before = total["ticks"]
-        total["ticks"] += run_sequence(name, solvers, ects, friction, actions, SOAK_PER_EXAMPLE)
+        total["ticks"] += run_sequence(
+            name, solvers, ects, friction, actions, SOAK_PER_EXAMPLE, counts
+        )
         total["examples"] += 1
         if total["ticks"] // 10_000 > before // 10_000:
             print(f"soak: {total['ticks']} ticks in {total['examples']} sequences", flush=True)
 
     soak()
     print(f"soak: {total['ticks']} ticks in {total['examples']} sequences")
+    for kind, n in sorted(counts.items()):
+        print(f"  {kind}: {n}")
     assert total["ticks"] >= SOAK_TICKS

@@ -143,8 +143,10 @@ class Command:
 
     Attributes:
         t: Time of the tick (s).
-        tau: Actuated joint torques (nv − 6,), N·m; never NaN.
-        qdd: Joint-space acceleration (nv,).
+        tau: Actuated joint torques (nv − 6,), N·m; never NaN, always within the robot's
+            torque limits.
+        qdd: Joint-space acceleration (nv,); with ``tau`` and ``forces`` it satisfies the
+            dynamics M q̈ + h = Sᵀτ + J_cᵀ f.
         forces: Contact force per contact task name, [force (N); torque (N·m)] at the frame
             origin, world axes.
         source: Name of the solver the command comes from (``"qp"``, ``"hqp"`` or ``"gauss"``).
@@ -153,8 +155,9 @@ class Command:
             ``total``.
         agreement: The comparison, when both a closed form and a QP ran.
         ramps: Ramp scale per contact in transition this tick (1 = fully in, 0 = out).
-        warnings: What degraded this tick (a task whose rows were not finite and was left out,
-            an ECTS orientation fallback near π, a held command); empty on a normal tick.
+        warnings: What degraded this tick (a task that raised or whose rows were not finite
+            and was left out, torques clipped to the limits, a contact change dropped, an ECTS
+            orientation fallback near π, a held command); empty on a normal tick.
     """
 
     t: float
