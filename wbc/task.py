@@ -60,7 +60,9 @@ def parse_mask(
         named: Named masks, e.g. ``{"position": ..., "orientation": ...}``.
 
     Raises:
-        InvalidParameterError: Unknown name, wrong length, or a mask keeping no row.
+        InvalidParameterError: Unknown name, an entry that is neither a boolean nor 0 / 1 (a
+            string, NaN, 0.5), or a mask keeping no row.
+        ShapeError: Wrong length.
     """
     named = named or {}
     if mask is None:
@@ -72,9 +74,7 @@ def parse_mask(
             )
         out = np.asarray(named[mask], dtype=bool)
     else:
-        out = np.asarray(mask, dtype=bool)
-        if out.shape != (dim,):
-            raise ShapeError("mask", (dim,), out.shape)
+        out = _boolean_mask(mask, dim)
     if not out.any():
         raise InvalidParameterError("mask keeps no row; keep at least one")
     return out.copy()
@@ -110,6 +110,30 @@ class TaskTerms(NamedTuple):
     error: np.ndarray
     reference_velocity: np.ndarray | None = None
     reference_acceleration: np.ndarray | None = None
+
+
+def _boolean_mask(mask, dim: int) -> np.ndarray:
+    """A sequence of booleans or 0 / 1 numbers as a boolean array (the strict part of
+    :func:`parse_mask`)."""
+    try:
+        arr = np.asarray(mask)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"mask must be {dim} booleans or 0/1, got {mask!r}") from exc
+    if arr.shape != (dim,):
+        raise ShapeError("mask", (dim,), arr.shape)
+    if arr.dtype == bool:
+        return arr
+    if arr.dtype.kind in "iuf":
+        bad = np.flatnonzero(~((arr == 0) | (arr == 1)))  # NaN compares false to both
+        if not bad.size:
+            return arr == 1
+        i = int(bad[0])
+        raise InvalidParameterError(
+            f"mask entry {i} is {arr[i].item()!r}; a mask entry must be a boolean or 0 / 1"
+        )
+    raise InvalidParameterError(
+        f"mask must be {dim} booleans or 0/1, got entries of type {arr.dtype} ({mask!r})"
+    )
 
 
 def pd_gains(kp: Any, kd: Any, dim: int, what: str) -> PDGains:
@@ -275,19 +299,43 @@ class Task(ABC):
         """Write the masked rows into ``A`` (dim×nv) and ``b`` (dim,) in place.
 
         A stack calls this with views of its level's stacked rows, so tasks fill them without
-        temporaries: A = J, b = ẍ_des − J̇q̇, from one call of :meth:`terms`.
+        temporaries: A = J, b = ẍ_des − J̇q̇, from one call of :meth:`terms` (or, for a task that
+        overrides :meth:`desired_acceleration`, from :meth:`jacobian`,
+        :meth:`desired_acceleration` and :meth:`drift`).
+
+        Raises:
+            ShapeError: One of them has the wrong shape (names the task and the quantity).
         """
+        full = (self._mask.shape[0],)
         if self._own_attractor:
-            rhs = self.desired_acceleration() - self.drift()
-            self._put_rows(A, b, self.jacobian(), rhs)
+            J = np.asarray(self.jacobian(), dtype=float)
+            desired = np.asarray(self.desired_acceleration(), dtype=float)
+            drift = np.asarray(self.drift(), dtype=float)
+            for what, x in (("desired acceleration", desired), ("drift", drift)):
+                if x.shape != full:
+                    raise ShapeError(f"{what} of task {self.name!r}", full, x.shape)
+            self._put_rows(A, b, J, desired - drift)
             return
         terms = self.terms()
+        for what, x in (("error", terms.error), ("drift", terms.drift)):
+            if np.shape(x) != full:
+                raise ShapeError(f"{what} of task {self.name!r}", full, np.shape(x))
         rhs = self.attractor(terms)
         rhs -= terms.drift
         self._put_rows(A, b, terms.jacobian, rhs)
 
     def _put_rows(self, A: np.ndarray, b: np.ndarray, J: np.ndarray, rhs: np.ndarray) -> None:
-        """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only."""
+        """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only.
+
+        Raises:
+            ShapeError: J is not (full_dim×nv) or rhs not (full_dim,); names the task.
+        """
+        shape = (self._mask.shape[0], A.shape[1])
+        if getattr(J, "shape", None) != shape:
+            raise ShapeError(f"Jacobian of task {self.name!r}", shape, np.shape(J))
+        if getattr(rhs, "shape", None) != shape[:1]:
+            what = f"desired acceleration minus drift of task {self.name!r}"
+            raise ShapeError(what, shape[:1], np.shape(rhs))
         if self._masked:
             A[:] = J[self._mask]
             b[:] = rhs[self._mask]

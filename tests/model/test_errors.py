@@ -58,3 +58,15 @@ def test_check_scalar_raises_the_given_class_with_the_hint():
     with pytest.raises(errors.InputError, match="sample time") as info:
         errors.check_time("sample time", None, errors.InputError)
     assert type(info.value) is errors.InputError
+
+
+def test_task_error_names_the_task_and_survives_pickling():
+    import pickle
+
+    e = errors.TaskError("hand", "ZeroDivisionError: division by zero")
+    assert isinstance(e, errors.SolverError) and e.task == "hand"
+    assert str(e) == "task 'hand' failed: ZeroDivisionError: division by zero"
+    back = pickle.loads(pickle.dumps(e))
+    assert str(back) == str(e) and back.task == "hand"
+    assert issubclass(errors.RobotMismatchError, errors.StackError)
+    assert issubclass(errors.StateBoundError, ValueError)

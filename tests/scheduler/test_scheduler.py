@@ -138,15 +138,18 @@ def test_strict_raises_on_unexplained_disagreement(talos):
         strict.step(q, v, 0.0)
 
 
-def test_no_contact_difference_is_explained(talos):
-    """Without contacts the closed form's base force cannot be split; the QP enforces the base
-    rows. The report says so instead of calling it a disagreement (strict does not raise)."""
+def test_no_contact_both_solvers_keep_the_base_rows(talos):
+    """Without contacts both solvers put the base rows of the dynamics above the tasks: the
+    closed form's base force is zero (nothing left to split) and the two agree (strict does not
+    raise)."""
     talos.update(talos.q_standing, np.zeros(talos.nv))
     stack = Stack([[CoMTask(talos)], [PostureTask(talos)]])
     sched = Scheduler(talos, stack, solvers=("gauss", "hqp"), strict=True)
     cmd = sched.step(talos.q_standing, np.zeros(talos.nv), 0.0)
-    assert cmd.agreement.verdict == "explained"
-    assert any("not splittable" in r for r in cmd.agreement.reasons)
+    assert cmd.agreement.verdict == "agree", str(cmd.agreement)
+    assert cmd.agreement.qdd_rel <= 1e-10
+    assert cmd.results["gauss"].split_residual <= 1e-9
+    assert not any("not splittable" in r for r in cmd.agreement.reasons)
 
 
 def test_fallback_command_is_finite_and_flagged(talos):
@@ -185,8 +188,18 @@ def test_solver_choices(talos):
 
 @pytest.mark.parametrize("solvers", [(), ("foo",), ("qp", "hqp"), ("gauss", "gauss"), ("gauss", 3)])
 def test_bad_solver_lists(talos, solvers):
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="solver"):
         Scheduler(talos, gentle_stack(talos), solvers=solvers)
+
+
+#: What the error message of each bad limit setting names.
+_LIMIT_MESSAGE = {
+    "friction": "friction",
+    "facets": "facets",
+    "f_min": "f_min|normal force",
+    "backend": "nope",
+    "tol": "tolerance",
+}
 
 
 @pytest.mark.parametrize(
@@ -194,7 +207,8 @@ def test_bad_solver_lists(talos, solvers):
     [{"friction": -0.5}, {"facets": 2}, {"f_min": -1.0}, {"backend": "nope"}, {"tol": -1.0}],
 )
 def test_bad_limit_settings(talos, kwargs):
-    with pytest.raises(InvalidParameterError):
+    key = next(iter(kwargs))
+    with pytest.raises(InvalidParameterError, match=_LIMIT_MESSAGE[key]):
         Scheduler(talos, gentle_stack(talos), solvers=("gauss", "hqp"), **kwargs)
 
 
@@ -290,20 +304,20 @@ def test_add_contact_with_ramp(talos):
 def test_contact_change_validation(talos):
     stack = gentle_stack(talos)
     sched = Scheduler(talos, stack, solvers=("gauss", "hqp"))
-    with pytest.raises(UnknownNameError):
+    with pytest.raises(UnknownNameError, match="unknown task 'nope'"):
         sched.remove_contact("nope")
     with pytest.raises(InvalidParameterError, match="not a contact"):
         sched.remove_contact("com")
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="transition time must be finite and >= 0"):
         sched.remove_contact("l_sole", transition=-0.1)
     sched.remove_contact("l_sole", transition=0.1)
     with pytest.raises(InvalidParameterError, match="already in transition"):
         sched.remove_contact("l_sole", transition=0.1)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="needs a contact task"):
         sched.add_contact(CoMTask(talos, name="com2"))
     with pytest.raises(InvalidParameterError, match="already in the stack"):
         sched.add_contact(ContactTask(talos, "r_sole"))
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"level must be in 0\.\.3, got 7"):
         sched.add_contact(ContactTask(talos, "l_sole", name="l2"), level=7)
-    with pytest.raises(UnknownNameError):
+    with pytest.raises(UnknownNameError, match="unknown task 'nope'"):
         sched.add_contact(ContactTask(talos, "l_sole", name="l2"), replaces="nope")
