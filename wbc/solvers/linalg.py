@@ -98,15 +98,9 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
         tall = solve_level_tall(B, e, tol, exact_sigma)
         if tall is not None:
             return tall
-    qr, jpvt, tau, _, info = lapack.dgeqp3(B.T)  # the wrapper works on a Fortran copy
-    if info != 0:
-        raise FloatingPointError(f"pivoted QR failed (geqp3 info {info})")
+    qr, jpvt, tau, diag, Q = _pivoted_qr_transposed(B)
     k = tau.shape[0]  # min(p, m)
-    diag = np.abs(np.diagonal(qr)[:k])
     r = int(np.count_nonzero(diag > tol))
-    full = np.zeros((p, p), order="F")
-    full[:, :k] = qr[:, :k]
-    Q, _, _ = lapack.dorgqr(full, tau)
     if r == 0:
         return LevelSolution(np.zeros(p), Q, 0, 0.0, float(diag[-1]) if k else 0.0, k)
     perm = jpvt - 1
@@ -126,6 +120,92 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
         sigma_min = float(diag[r - 1])
     sigma_all = float(diag[k - 1]) if r < k else sigma_min
     return LevelSolution(w, Q[:, r:], r, sigma_min, sigma_all, int(k - r))
+
+
+def _pivoted_qr_transposed(B: np.ndarray):
+    """Pivoted QR of Bᵀ (p×m): Bᵀ P = Q R through LAPACK ``geqp3``/``orgqr``.
+
+    The one rank-revealing factorization of the package: the level kernel, the null-space
+    bases of the QP cascade and its active-set solves all use it.
+
+    Returns:
+        (packed factor, pivots (1-based), reflectors, |diag R| (min(p, m),), full Q (p×p)).
+
+    Raises:
+        FloatingPointError: LAPACK reports an error (non-finite input).
+    """
+    p = B.shape[1]
+    qr, jpvt, tau, _, info = lapack.dgeqp3(B.T)  # the wrapper works on a Fortran copy
+    if info != 0:
+        raise FloatingPointError(f"pivoted QR failed (geqp3 info {info})")
+    k = tau.shape[0]
+    diag = np.abs(np.diagonal(qr)[:k])
+    full = np.zeros((p, p), order="F")
+    full[:, :k] = qr[:, :k]
+    Q, _, info = lapack.dorgqr(full, tau)
+    if info != 0:
+        raise FloatingPointError(f"forming Q failed (orgqr info {info})")
+    return qr, jpvt, tau, diag, Q
+
+
+def null_space(B: np.ndarray, tol: float) -> tuple[int, np.ndarray, float]:
+    """Rank, orthonormal null-space basis and leading pivot of B (m×p).
+
+    Pivoted QR of Bᵀ (:func:`_pivoted_qr_transposed`): the diagonal entries |R_ii| > ``tol``
+    count as rank and the remaining columns of Q span null(B).
+
+    Args:
+        B: The rows (m×p).
+        tol: Absolute threshold on |R_ii| (same units as B).
+
+    Returns:
+        (rank, N (p×(p − rank)), |R_00| (0 for an empty B)).
+    """
+    p = B.shape[1]
+    if B.shape[0] == 0 or p == 0:
+        return 0, np.eye(p), 0.0
+    _, _, _, diag, Q = _pivoted_qr_transposed(B)
+    rank = int(np.count_nonzero(diag > tol))
+    return rank, Q[:, rank:], float(diag[0]) if diag.size else 0.0
+
+
+def orthogonal_complement(Bt: np.ndarray, tol: float) -> tuple[int, np.ndarray]:
+    """Rank of Bt (p×m) and the full orthogonal Q (p×p) of its pivoted QR: Q[:, :rank] spans
+    range(Bt) and Q[:, rank:] its orthogonal complement."""
+    if Bt.shape[0] == 0 or Bt.shape[1] == 0:
+        return 0, np.eye(Bt.shape[0])
+    _, _, _, diag, Q = _pivoted_qr_transposed(Bt.T)
+    return int(np.count_nonzero(diag > tol)), Q
+
+
+def least_squares(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:
+    """Minimum-norm least-squares solution of A x = b (LAPACK ``gelsy``, rank from ``cond``).
+
+    Args:
+        A: Matrix (m×n).
+        b: Right-hand side (m,).
+        cond: Relative rank threshold (pivots ≤ cond × the largest are dropped).
+
+    Returns:
+        x (n,); zeros for an empty A.
+
+    Raises:
+        ValueError: LAPACK rejects an argument.
+    """
+    m, n = A.shape
+    if m == 0 or n == 0:
+        return np.zeros(n)
+    b1 = np.zeros(n) if m < n else np.empty(m)
+    b1[:m] = b
+    work, info = lapack.dgelsy_lwork(m, n, 1, cond)
+    if info != 0:
+        raise ValueError(f"gelsy workspace query failed (info {info})")
+    _, x, _, _, info = lapack.dgelsy(
+        np.array(A, order="F"), b1, np.zeros((n, 1), dtype=np.int32), cond, int(work)
+    )
+    if info < 0:
+        raise ValueError(f"illegal value in argument {-info} of gelsy")
+    return x[:n]
 
 
 #: Largest condition number of BᵀB (LAPACK ``pocon`` estimate) for which a tall level is solved

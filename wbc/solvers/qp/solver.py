@@ -104,7 +104,14 @@ from wbc.solvers.limits import (
     contact_infos,
 )
 from wbc.solvers.linalg import frobenius as _norm
-from wbc.solvers.linalg import solve_level_qr, solve_levels_stacked, stacked_prefix
+from wbc.solvers.linalg import (
+    least_squares,
+    null_space,
+    orthogonal_complement,
+    solve_level_qr,
+    solve_levels_stacked,
+    stacked_prefix,
+)
 from wbc.solvers.qp.backends import Attempt, ChainBackend, make_backend
 from wbc.stack import Stack
 from wbc.task import TaskRows
@@ -706,8 +713,8 @@ class QPSolver:
         Zq = Z[:nv]
         rank, status = 0, "skipped"
         if p and float(np.einsum("ij,ij->i", Zq, Zq).max()) > self.rcond**2:
-            # rank of Z_q as _null_space decides it: pivoted QR of Z_qᵀ, |R_ii| > rcond
-            rank, Q = _pivoted_q(Zq.T, self.rcond)
+            # rank of Z_q as null_space decides it: pivoted QR of Z_qᵀ, |R_ii| > rcond
+            rank, Q = orthogonal_complement(Zq.T, self.rcond)
             if rank:
                 Y = Zq @ Q[:, :rank]
                 MY = robot.M @ Y
@@ -766,7 +773,7 @@ class QPSolver:
             return _norm(r_vec)
         B = A @ Z[:nv]
         tol = self.rcond * max(_norm(A), _TINY)
-        rank, N, lead = _null_space(B, tol)
+        rank, N, lead = null_space(B, tol)
         strict = None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
@@ -803,7 +810,7 @@ class QPSolver:
         Zq = Z[:nv]
         rank, N = 0, None
         if p:
-            rank, N, _ = _null_space(Zq, self.rcond)
+            rank, N, _ = null_space(Zq, self.rcond)
         d = cas.x[:nv] - robot.a_free
         fixed = 0
         if rank == 0:
@@ -927,16 +934,16 @@ class QPSolver:
             # least-norm correction and the multipliers are not traded against it
             CA = CZ[act]
             r1 = np.where(up, hi, lo)[act] - CA @ y
-            dp = _lstsq(CA, r1, 1e-10)
-            _, N, _ = _null_space(CA, 1e-10 * max(float(np.abs(CA).max()), 1e-300))
+            dp = least_squares(CA, r1, 1e-10)
+            _, N, _ = null_space(CA, 1e-10 * max(float(np.abs(CA).max()), 1e-300))
             if N.shape[1]:
-                w = _lstsq(N.T @ H @ N, N.T @ (r0 - H @ dp), 1e-10)
+                w = least_squares(N.T @ H @ N, N.T @ (r0 - H @ dp), 1e-10)
                 delta = dp + N @ w
             else:
                 delta = dp
-            lam = _lstsq(CA.T, r0 - H @ delta, 1e-10)
+            lam = least_squares(CA.T, r0 - H @ delta, 1e-10)
         else:
-            delta = _lstsq(H, r0, 1e-10)
+            delta = least_squares(H, r0, 1e-10)
             lam = np.zeros(0)
         yp = y + delta
         scale = max(1.0, float(np.abs(g).max(initial=0.0)))
@@ -1052,7 +1059,7 @@ class QPSolver:
             return 0
         rows = np.zeros(cas.Cn.shape[0], dtype=bool)
         rows[idx[pair]] = True
-        rank, N, _ = _null_space(CZ[rows], self.rcond)
+        rank, N, _ = null_space(CZ[rows], self.rcond)
         cas.Z = cas.Z @ N
         cas.frozen = rows if cas.frozen is None else (cas.frozen | rows)
         return rank
@@ -1068,7 +1075,7 @@ class QPSolver:
         if strict is None or not strict.any() or Z.shape[1] == 0:
             cas.Z = Z
             return 0
-        rank, N, _ = _null_space(cas.Cn[strict] @ Z, self.rcond)
+        rank, N, _ = null_space(cas.Cn[strict] @ Z, self.rcond)
         cas.Z = Z @ N
         cas.frozen = strict if cas.frozen is None else (cas.frozen | strict)
         return rank
@@ -1114,7 +1121,7 @@ class QPSolver:
             eq = _pinned_rows(CZ, lo, hi)
             if eq is not None:
                 retries += 1
-                _, N, _ = _null_space(CZ[eq], self.rcond)
+                _, N, _ = null_space(CZ[eq], self.rcond)
                 Hr, gr = N.T @ H @ N, N.T @ g
                 CZr = CZ @ N
                 ar = self._attempt(key + " (face)", Hr, gr, CZr, lo, hi, None, retry=True)
@@ -1327,65 +1334,6 @@ _ORDER = {SOLVED: 0, SOLVED_AFTER_RETRY: 1, PARTIAL: 2, RELAXED: 3, CLOSED_FORM:
 
 def _worse(a: str, b: str) -> str:
     return a if _ORDER[a] >= _ORDER[b] else b
-
-
-def _null_space(B: np.ndarray, tol: float) -> tuple[int, np.ndarray, float]:
-    """Rank, orthonormal null-space basis N (p×(p−rank)) and leading |R_00| of B (m×p).
-
-    Rank-revealing QR with column pivoting of Bᵀ (cheaper than an SVD at these sizes): the
-    diagonal |R_ii| above ``tol`` count as rank, the remaining columns of Q span the null space.
-    (``scipy.linalg.qr`` on purpose: the constrained cascade keeps its exact factorizations, so
-    its answers on degenerate stages are the ones it always gave.)
-    """
-    p = B.shape[1]
-    if B.shape[0] == 0:
-        return 0, np.eye(p), 0.0
-    Q, R, _ = sla.qr(B.T, mode="full", pivoting=True, check_finite=False)
-    d = np.abs(np.diag(R))
-    rank = int(np.count_nonzero(d > tol))
-    return rank, Q[:, rank:], float(d[0]) if d.size else 0.0
-
-
-def _pivoted_q(Bt: np.ndarray, tol: float) -> tuple[int, np.ndarray]:
-    """Pivoted QR of Bt (p×m) via LAPACK: rank (#|R_ii| > tol) and the full orthogonal Q (p×p)."""
-    p, m = Bt.shape
-    qr, _, tau, _, info = lapack.dgeqp3(np.array(Bt, order="F"))
-    if info != 0:
-        raise np.linalg.LinAlgError(f"pivoted QR failed (geqp3 info {info})")
-    k = tau.shape[0]
-    d = np.abs(np.diagonal(qr)[:k])
-    rank = int(np.count_nonzero(d > tol))
-    if m >= p:
-        full = np.asfortranarray(qr[:, :p])
-    else:
-        full = np.zeros((p, p), order="F")
-        full[:, :m] = qr
-    Q, _, info = lapack.dorgqr(full, tau)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"forming Q failed (orgqr info {info})")
-    return rank, Q
-
-
-def _lstsq(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:
-    """``scipy.linalg.lstsq(A, b, cond, lapack_driver="gelsy")[0]`` through LAPACK directly.
-
-    The same ``gelsy`` call (complete orthogonal factorization, rank from ``cond``) without
-    the wrapper's checks and look-ups, which cost more than the solve at these sizes.
-    """
-    m, n = A.shape
-    if m == 0 or n == 0:
-        return np.zeros(n)
-    b1 = np.zeros(n) if m < n else np.empty(m)
-    b1[:m] = b
-    work, info = lapack.dgelsy_lwork(m, n, 1, cond)
-    if info != 0:
-        raise ValueError(f"gelsy workspace query failed (info {info})")
-    _, x, _, _, info = lapack.dgelsy(
-        np.array(A, order="F"), b1, np.zeros((n, 1), dtype=np.int32), cond, int(work)
-    )
-    if info < 0:
-        raise ValueError(f"illegal value in argument {-info} of gelsy")
-    return x[:n]
 
 
 def _base_rows(Mb: np.ndarray, Jc: np.ndarray, hb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
