@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# the suite checks exactness on a shared machine: no wall-clock budget unless a test sets one
+os.environ.setdefault("WBC_QP_TIME_BUDGET", "none")
 
 import pytest
 

@@ -324,7 +324,7 @@ def test_false_infeasibility_is_retried(talos, rescue):
     rescue backend) and the answer is the undisturbed solver's; the status says so."""
     stack = standing_stack(talos)
     rows = stack.rows()
-    solver = HQPSolver(LimitConfig(torque=True), rescue=rescue, polish=False)
+    solver = HQPSolver(LimitConfig(torque=True), rescue=rescue)
     solver.backend = _FlakyBackend(solver.backend, fail=1)
     res = solver.solve(talos, stack, rows)
     assert res.status == "solved_after_retry" and not res.fallback
@@ -333,28 +333,83 @@ def test_false_infeasibility_is_retried(talos, rescue):
     assert rel(res.qdd, ref.qdd) <= TOL
 
 
-def test_failed_stage_keeps_the_levels_above(talos):
-    """A stage that fails every attempt keeps the solution of the stages above, flagged."""
+class _FailLevel2:
+    """Wraps a backend; every solve of the stage ``level 2`` fails (max iterations)."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.calls = inner, inner.name, 0
+
+    def reset(self):
+        self.inner.reset()
+
+    def solve(self, key, *args):
+        self.calls += 1
+        if key == "level 2":
+            return Attempt(None, None, "PROXQP_MAX_ITER_REACHED", 10, False)
+        return self.inner.solve(key, *args)
+
+
+def _binding_standing(talos):
+    """The standing stack with the most loaded joint's torque bound at half its closed-form τ."""
     stack = standing_stack(talos)
     rows = stack.rows()
-    solver = HQPSolver(LimitConfig(torque=False), rescue=None, polish=False)
-    ok = solver.solve(talos, stack, rows)
-    solver.reset()
-    inner = solver.backend
+    g = GaussSolver(prioritized=True).solve(talos, stack, rows)
+    k = int(np.argmax(np.abs(g.tau) / talos.tau_max))
+    lo, hi = talos.tau_min.copy(), talos.tau_max.copy()
+    lo[k], hi[k] = -0.5 * abs(g.tau[k]), 0.5 * abs(g.tau[k])
+    return stack, rows, lo, hi
 
-    class FailLevel2:
-        name = inner.name
 
-        def reset(self):
-            inner.reset()
+def test_a_failing_backend_stage_is_solved_from_its_start_point(talos):
+    """A stage whose backend fails every attempt is solved by the active-set correction from its
+    feasible start point (no backend involved), certified, flagged as a retry."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    stack, rows, lo, hi = _binding_standing(talos)
+    try:
+        talos.set_torque_limits(lo, hi)
+        ok = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack, rows)
+        solver = HQPSolver(LimitConfig(torque=True), rescue=None, time_budget=None)
+        solver.backend = _FailLevel2(solver.backend)
+        res = solver.solve(talos, stack, rows)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    assert ok.status == "solved" and ok.counters["backend_calls"] >= 1
+    assert solver.backend.calls >= 1
+    st = next(s for s in res.stages if s.name == "level 2")
+    assert st.path in ("start", "face") and st.certificate is not None and st.certificate.passed
+    assert res.status == "solved_after_retry" and not res.fallback
+    assert rel(res.qdd, ok.qdd) <= 1e-9
 
-        def solve(self, key, *args):
-            if key == "level 2":
-                return Attempt(None, None, "PROXQP_MAX_ITER_REACHED", 10, False)
-            return inner.solve(key, *args)
 
-    solver.backend = FailLevel2()
-    res = solver.solve(talos, stack, rows)
+def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
+    """A stage where no path certifies (backend failing and the correction patched out for that
+    stage) keeps the solution of the stages above, flagged ``partial``."""
+    import wbc.solvers.qp.solver as qp_solver
+
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    stack, rows, lo, hi = _binding_standing(talos)
+    real = qp_solver.correct_active_set
+    try:
+        talos.set_torque_limits(lo, hi)
+        ok = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack, rows)
+        solver = HQPSolver(LimitConfig(torque=True), rescue=None, time_budget=None)
+        solver.backend = _FailLevel2(solver.backend)
+        state = {"stage": None}
+
+        def no_correction_on_level2(H, g, C, lo, hi, y, z, max_corrections=40):
+            return None if state["stage"] == "level 2" else real(H, g, C, lo, hi, y, z)
+
+        real_path = qp_solver.QPSolver._path
+
+        def path(self, name, cas, key, *args):
+            state["stage"] = key
+            return real_path(self, name, cas, key, *args)
+
+        monkeypatch.setattr(qp_solver, "correct_active_set", no_correction_on_level2)
+        monkeypatch.setattr(qp_solver.QPSolver, "_path", path)
+        res = solver.solve(talos, stack, rows)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
     assert res.status == "partial" and res.fallback
     assert np.all(np.isfinite(res.tau))
     # levels 0 and 1 are as good as in the full solve, level 2 is not optimal
@@ -363,9 +418,11 @@ def test_failed_stage_keeps_the_levels_above(talos):
     assert res.level_residuals[2] >= ok.level_residuals[2] - 1e-9
 
 
-def test_everything_failing_falls_back_to_the_closed_form(talos):
-    """A backend that never succeeds (not even the elastic stage): the result is the closed
-    form's, flagged, never NaN."""
+def test_everything_failing_falls_back_to_the_closed_form(talos, monkeypatch):
+    """No path certifies anything (a backend that never succeeds, no active-set correction):
+    the result is the closed form's, flagged, never NaN."""
+    import wbc.solvers.qp.solver as qp_solver
+
     stack = standing_stack(talos)
     rows = stack.rows()
 
@@ -378,12 +435,17 @@ def test_everything_failing_falls_back_to_the_closed_form(talos):
         def solve(self, key, H, *args):
             return Attempt(None, None, "broken", 0, False)
 
-    solver = HQPSolver(LimitConfig(torque=True, friction=True), rescue=None)
+    monkeypatch.setattr(qp_solver, "correct_active_set", lambda *a, **k: None)
+    solver = HQPSolver(
+        LimitConfig(torque=True, friction=True), rescue=None, unconstrained_first=False
+    )
     solver.backend = Broken()
     res = solver.solve(talos, stack, rows)
     g = GaussSolver(prioritized=True).solve(talos, stack, rows)
     assert res.status == "closed_form" and res.fallback
-    assert np.allclose(res.qdd, g.qdd) and np.allclose(res.tau, g.tau)
+    # the closed form's q̈, its τ clipped to the limits it was given
+    assert np.allclose(res.qdd, g.qdd)
+    assert np.allclose(res.tau, np.clip(g.tau, talos.tau_min, talos.tau_max))
     assert np.all(np.isfinite(res.tau))
 
 

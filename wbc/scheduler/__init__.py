@@ -6,6 +6,7 @@ to send.
 Contact changes are applied between ticks, with force ramps (:class:`Transition`).
 """
 
-from wbc.scheduler.dispatch import SPLIT_TOL, Agreement, Command, Scheduler, Transition
+from wbc.scheduler.agreement import SPLIT_TOL, Agreement
+from wbc.scheduler.dispatch import Command, Scheduler, Transition
 
 __all__ = ["SPLIT_TOL", "Agreement", "Command", "Scheduler", "Transition"]

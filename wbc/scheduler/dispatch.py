@@ -58,6 +58,7 @@ from wbc.errors import (
     check_gain,
 )
 from wbc.level_rows import LevelRows, collect_level
+from wbc.scheduler.agreement import Agreement, assess, qp_fallback_warning
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
@@ -65,68 +66,11 @@ from wbc.solvers.gauss import (
     dynamics_residual,
     split_contact_forces,
 )
-from wbc.solvers.limits import ConstraintStatus, ContactForceBounds, LimitConfig
+from wbc.solvers.limits import ContactForceBounds, LimitConfig
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack
 from wbc.task import Task, TaskRows
-
-#: Floor of the q̈ norm in the relative difference (rad/s²): near rest the difference is absolute.
-QDD_FLOOR = 1.0
-
-#: Closed-form split residuals above this (N, N·m) explain a difference (the QP has no such slack).
-SPLIT_TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class Agreement:
-    """How the closed form and the QP compare on one tick.
-
-    Attributes:
-        qdd_abs: ‖q̈_qp − q̈_gauss‖ (rad/s², m/s² mixed as in q̈).
-        qdd_rel: qdd_abs / max(‖q̈_gauss‖, ``QDD_FLOOR``).
-        tau_abs: ‖τ_qp − τ_gauss‖ (N·m).
-        force_abs: ‖f_qp − f_gauss‖ (N, N·m).
-        active: QP inequality rows at a bound (names, sides, margins), tightest first.
-        gauss_violations: Inequality rows the closed form's (q̈, f) violates, worst first.
-        gauss_split_residual: Base generalized force the closed form cannot put on the contacts.
-        qp_status: The QP's status.
-        qp_fallback: Whether the QP fell back.
-        verdict: ``"agree"``, ``"explained"``, ``"fallback"`` or ``"disagree"``.
-        reasons: What the QP's limits did (active rows, closed-form violations, an unsplittable
-            base force, a fallback); empty when nothing happened. With ``"agree"`` they name
-            limits that changed only the contact forces (and so τ), not q̈.
-        tol: Relative q̈ tolerance of the verdict.
-    """
-
-    qdd_abs: float
-    qdd_rel: float
-    tau_abs: float
-    force_abs: float
-    active: list[ConstraintStatus]
-    gauss_violations: list[ConstraintStatus]
-    gauss_split_residual: float
-    qp_status: str
-    qp_fallback: bool
-    verdict: str
-    reasons: list[str]
-    tol: float
-
-    @property
-    def any_active(self) -> bool:
-        """Whether any QP inequality row is at a bound."""
-        return bool(self.active)
-
-    def active_names(self) -> list[str]:
-        """Names of the active rows."""
-        return [a.name for a in self.active]
-
-    def __str__(self) -> str:
-        head = (
-            f"{self.verdict}: q̈ rel diff {self.qdd_rel:.2e} (tol {self.tol:.0e}), "
-            f"τ diff {self.tau_abs:.3g} N·m, QP {self.qp_status}"
-        )
-        return head + ("".join(f"\n  - {r}" for r in self.reasons))
 
 
 @dataclass(frozen=True)
@@ -478,12 +422,14 @@ class Scheduler:
             )
             if qp_res is not None:
                 results[self.qp.name] = qp_res
+                if qp_res.fallback:
+                    warnings.append(qp_fallback_warning(self.qp.name, qp_res))
             t3 = time.perf_counter()
             timings[self.qp.name] = t3 - t2
             t2 = t3
         agreement = None
         if gauss_res is not None and qp_res is not None:
-            agreement = self._agreement(gauss_res, qp_res)
+            agreement = self._agreement(gauss_res, qp_res, rows)
             timings["agreement"] = time.perf_counter() - t2
         chosen = qp_res if qp_res is not None and _finite_result(qp_res) else gauss_res
         if chosen is None or not _finite_result(chosen):
@@ -512,8 +458,7 @@ class Scheduler:
         self.last_command = cmd
         if self.strict and agreement is not None and agreement.verdict == "disagree":
             raise DisagreementError(
-                f"closed form and {self.qp.name} disagree at t = {t:.4f} s with no active "
-                f"inequality: {agreement}"
+                f"closed form and {self.qp.name} disagree at t = {t:.4f} s: {agreement}"
             )
         return cmd
 
@@ -592,61 +537,17 @@ class Scheduler:
             dynamics_residual=dynamics_residual(self.robot, res.qdd, tau, Jc, f),
         )
 
-    def _agreement(self, g: GaussResult, q: QPResult) -> Agreement:
-        d = _norm(q.qdd - g.qdd)
-        rel = d / max(_norm(g.qdd), QDD_FLOOR)
-        ineq = q.inequalities
-        xg = np.concatenate([g.qdd, g.f]) if g.f.shape == q.f.shape else None
-        viol = []
-        if xg is not None:
-            # With no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form
-            # point within tol of it keeps every margin ≥ 0 (|C_i Δx| ≤ ‖C_i‖‖Δx‖): it breaks
-            # no row, and the rows need not be evaluated again.
-            tol = self.qp.active_tol
-            if q.active or q.fallback or _norm(xg - q.x) > tol:
-                viol = ineq.violations(xg, tol)
-        tau_abs = _norm(q.tau - g.tau)
-        f_abs = _norm(q.f - g.f) if g.f.shape == q.f.shape else float("nan")
-        reasons: list[str] = []
-        if q.active:
-            reasons.append(
-                f"{len(q.active)} inequality rows active: "
-                + ", ".join(f"{a.name} ({a.side})" for a in q.active[:8])
-                + (" ..." if len(q.active) > 8 else "")
-            )
-        if viol:
-            reasons.append(
-                "closed form violates: "
-                + ", ".join(str(s) for s in viol[:5])
-                + (" ..." if len(viol) > 5 else "")
-            )
-        if g.split_residual > SPLIT_TOL:
-            reasons.append(
-                f"closed-form base force not splittable onto the contacts "
-                f"(residual {g.split_residual:.3g}); the QP enforces the base rows"
-            )
-        if q.fallback:
-            verdict = "fallback"
-            reasons.insert(0, f"QP status {q.status!r}")
-            if q.relaxed:
-                reasons.insert(1, "limits relaxed: " + ", ".join(str(s) for s in q.relaxed[:5]))
-        elif rel <= self.tol:
-            verdict = "agree"
-        else:
-            verdict = "explained" if reasons else "disagree"
-        return Agreement(
-            qdd_abs=d,
-            qdd_rel=rel,
-            tau_abs=tau_abs,
-            force_abs=f_abs,
-            active=q.active,
-            gauss_violations=viol,
-            gauss_split_residual=g.split_residual,
-            qp_status=q.status,
-            qp_fallback=q.fallback,
-            verdict=verdict,
-            reasons=reasons,
+    def _agreement(self, g: GaussResult, q: QPResult, rows) -> Agreement:
+        return assess(
+            g,
+            q,
+            robot=self.robot,
+            rows=rows,
+            prioritized=self.gauss.prioritized,
+            rcond=self.gauss.rcond,
+            damping=self.gauss.damping,
             tol=self.tol,
+            active_tol=self.qp.active_tol,
         )
 
 

@@ -28,6 +28,8 @@ whether the status is a success, and the solver decides what to do (retry, fallb
 
 from __future__ import annotations
 
+import math
+import time
 import warnings
 from dataclasses import dataclass
 from typing import Protocol
@@ -72,6 +74,10 @@ class Backend(Protocol):
     """What the QP solver needs from a backend."""
 
     name: str
+    deadline: float
+
+    def reset(self) -> None:
+        """Forget cached problems."""
 
     def solve(
         self,
@@ -98,6 +104,8 @@ class ProxsuiteBackend:
     """
 
     name = "proxsuite"
+    #: ``time.perf_counter()`` deadline set by the solver (one proxsuite call is not split).
+    deadline: float = math.inf
 
     def __init__(self, eps: float, max_iter: int, options: dict | None = None):
         import proxsuite
@@ -179,6 +187,9 @@ class QpsolversBackend:
     Raises:
         InvalidParameterError: A solver name qpsolvers does not offer here.
     """
+
+    #: ``time.perf_counter()`` deadline set by the solver: the proximal-point loop stops there.
+    deadline: float = math.inf
 
     def __init__(self, solver: str, eps: float, max_iter: int, options: dict | None = None):
         import qpsolvers
@@ -283,6 +294,8 @@ class QpsolversBackend:
         sol = None
         budget = 400 if retry else 100
         for k in range(1, budget + 1):
+            if k > 1 and time.perf_counter() > self.deadline:
+                return Attempt(y, self._dual(sol, lower, upper), "time budget", k - 1, False)
             sol, status = self._solve_once(Hp, g - rho * y, G, h, None, retry)
             if sol is None:
                 return Attempt(None, None, status, k, False)
@@ -308,6 +321,7 @@ class ChainBackend:
     def __init__(self, backends: list):
         self.backends = list(backends)
         self.name = "+".join(b.name for b in self.backends)
+        self.deadline = math.inf
 
     def reset(self) -> None:
         """Reset every backend."""
@@ -318,6 +332,9 @@ class ChainBackend:
         a = Attempt(None, None, "no backend", 0, False)
         iters = 0
         for b in self.backends:
+            if iters and time.perf_counter() > self.deadline:
+                break
+            b.deadline = self.deadline
             a = b.solve(key, H, g, C, lower, upper, y0, z0, retry)
             iters += a.iterations
             if a.ok:

@@ -80,11 +80,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
 from scipy.linalg import lapack
+from scipy.optimize import linprog
 
 from wbc.errors import InvalidParameterError, check_gain
 from wbc.level_rows import level_rows, one_level
@@ -105,7 +106,6 @@ from wbc.solvers.limits import (
 )
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import (
-    least_squares,
     null_space,
     orthogonal_complement,
     solve_level_qr,
@@ -113,6 +113,13 @@ from wbc.solvers.linalg import (
     stacked_prefix,
 )
 from wbc.solvers.qp.backends import Attempt, ChainBackend, make_backend
+from wbc.solvers.qp.budget import Clock, check_budget
+from wbc.solvers.qp.certificate import (
+    KKTCertificate,
+    certify,
+    correct_active_set,
+    solve_on_active_set,
+)
 from wbc.stack import Stack
 from wbc.task import TaskRows
 
@@ -122,11 +129,13 @@ SOLVED_AFTER_RETRY = "solved_after_retry"
 RELAXED = "relaxed"
 PARTIAL = "partial"
 CLOSED_FORM = "closed_form"
+BUDGET = "budget"
 
-#: Rows within this margin (unit-norm rows) of a bound are taken as active when polishing;
-#: the wider margin is the second guess (and bounds the multiplier-based guess).
-POLISH_ACTIVE = 1e-6
-POLISH_WIDE = 1e-4
+#: The retry paths of one stage, in order (see ``QPSolver._run``).
+_PATHS = ("kkt_first", "backend", "rescue", "start", "face", "cold", "elastic")
+
+#: Rows within this margin (unit-norm rows) of a bound are tight at a stage's start point.
+TIGHT_MARGIN = 1e-6
 
 #: A row is taken as strictly active when the stage's objective gradient at its solution is
 #: above STRICT_GRAD × max(1, ‖g‖∞) (the limits do push back) and the row's multiplier is
@@ -134,9 +143,6 @@ POLISH_WIDE = 1e-4
 #: strictly active would restrict the later stages, not fixing one only costs numerics.
 STRICT_GRAD = 1e-8
 STRICT_DUAL = 1e-3
-
-#: Stationarity tolerance (× max(1, ‖g‖∞)) of a backend's own KKT pair (see ``_kkt_pair``).
-PAIR_STAT = 1e-7
 
 #: Rows with ‖C_i Z‖ below this (unit-norm rows) are constant in a stage.
 CONSTANT_ROW = 1e-12
@@ -168,6 +174,12 @@ class StageInfo:
         rank: Rank of the stage's rows in the remaining null space.
         objective: Level residual ‖A_k q̈ − b_k‖ (weighted), Gauss cost, or ‖f‖² weighted.
         fixed: Strictly active inequality rows kept as equalities from this stage on.
+        path: Which path produced the accepted point: ``"kkt_first"``, ``"backend"``,
+            ``"rescue"``, ``"start"``, ``"face"``, ``"cold"``, ``"elastic"``; ``"budget"`` when
+            the time budget ran out first, ``"failed"`` when none certified, ``""`` when no
+            backend stage ran.
+        certificate: The KKT certificate of the accepted point (None when no backend stage
+            ran: skipped or unconstrained).
     """
 
     name: str
@@ -180,6 +192,8 @@ class StageInfo:
     rank: int
     objective: float
     fixed: int = 0
+    path: str = ""
+    certificate: KKTCertificate | None = None
 
 
 @dataclass(frozen=True)
@@ -211,6 +225,11 @@ class QPResult:
         timings: ``{"build": s, "<stage name>": s, ..., "total": s}``; on a tick where the
             unconstrained cascade broke a limit, ``"unconstrained"`` is the time it took.
         x: The QP variable (q̈, f).
+        info: Free-form extras.
+        counters: ``backend_calls`` (backend calls and linear programs of the tick),
+            ``late_calls`` (calls started after the time budget ran out: 0 when kept),
+            ``corrections`` (active-set corrections of the certificates) and
+            ``budget_ran_out`` (0/1).
     """
 
     qdd: np.ndarray
@@ -235,6 +254,7 @@ class QPResult:
     timings: dict[str, float]
     x: np.ndarray
     info: dict = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=dict)
 
     @property
     def any_active(self) -> bool:
@@ -259,6 +279,34 @@ class _Cascade:
     timings: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class _Accepted:
+    """A certified stage point: y, strictly active rows, (upper, lower) masks, certificate."""
+
+    y: np.ndarray
+    strict: np.ndarray
+    masks: tuple[np.ndarray, np.ndarray]
+    cert: KKTCertificate
+
+
+@dataclass
+class _Trace:
+    """What the paths of one stage did: iterations, retries, the last backend status."""
+
+    iterations: int = 0
+    retries: int = 0
+    status: str = ""
+    path: str = ""
+    z: np.ndarray | None = None
+    first: Attempt | None = None
+
+    def note(self, a: Attempt) -> None:
+        """Count an attempt and keep its status (and its multipliers when it succeeded)."""
+        self.iterations += a.iterations
+        self.status = a.status
+        self.z = a.z if (a.ok and a.z is not None) else self.z
+
+
 class QPSolver:
     """Weighted QP twin of ``GaussSolver(prioritized=False)`` (module docstring).
 
@@ -274,8 +322,6 @@ class QPSolver:
         warm_start: Warm-start every stage from the previous tick's solution and duals.
         feas_tol: Largest accepted row violation of a stage's point (unit-norm rows).
         active_tol: A row is reported active when its margin ≤ active_tol × ‖C_i‖.
-        polish: Refine each stage's point by solving the KKT system of its active set exactly
-            and keep it when it verifies the KKT conditions (module docstring).
         kkt_first: Before calling the backend, try the KKT point of the previous tick's active
             set (then of no active row); when it verifies, the backend is not called. Exact
             (a verified KKT point is the optimum) and much faster, but then the backend only
@@ -284,13 +330,16 @@ class QPSolver:
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
             feasible is that optimum, so this is exact (module docstring). The backend then runs
-            only on ticks where a limit binds. Needs ``polish`` (it is a KKT verification too).
+            only on ticks where a limit binds.
         rescue: Backend(s) of the retry: a qpsolvers name or a sequence of names tried in turn
             (active-set solvers suit: they land on degenerate vertices); ``"auto"`` takes
             ``"daqp"`` then ``"quadprog"`` where installed (never ``solver`` itself); None
             retries with the main backend.
         solver_options: Extra backend settings (proxsuite ``Settings`` attributes or
             ``qpsolvers`` keyword arguments).
+        time_budget: Time allowed to the constrained cascade of one tick (s; None for no
+            budget; ``"default"``: 2 ms, or ``$WBC_QP_TIME_BUDGET`` when set). When it runs out
+            the best certified point so far goes out with status ``"budget"``.
 
     Raises:
         InvalidParameterError: Unknown solver or option, non-positive tolerances.
@@ -310,13 +359,15 @@ class QPSolver:
         warm_start: bool = True,
         feas_tol: float = 1e-8,
         active_tol: float = 1e-6,
-        polish: bool = True,
         kkt_first: bool = False,
         unconstrained_first: bool = True,
         rescue: str | tuple[str, ...] | None = "auto",
         solver_options: dict | None = None,
+        time_budget: float | str | None = "default",
     ):
         self.limits = limits if limits is not None else LimitConfig()
+        self.time_budget = check_budget(time_budget)
+        self._clock = Clock(self.time_budget)
         if not isinstance(self.limits, LimitConfig):
             raise InvalidParameterError(f"limits must be a LimitConfig, got {limits!r}")
         self.eps = _positive("eps", eps)
@@ -328,9 +379,8 @@ class QPSolver:
         if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
             raise InvalidParameterError(f"max_iter must be a positive integer, got {max_iter!r}")
         self.warm_start = bool(warm_start)
-        self.polish = bool(polish)
-        self.kkt_first = bool(kkt_first) and self.polish
-        self.unconstrained_first = bool(unconstrained_first) and self.polish
+        self.kkt_first = bool(kkt_first)
+        self.unconstrained_first = bool(unconstrained_first)
         self._masks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.solver = solver
         self.backend = make_backend(solver, self.eps, max_iter, solver_options)
@@ -408,6 +458,8 @@ class QPSolver:
                 f"(contacts: {[c.name for c in contacts]})"
             )
         ineq = self._builder.build(robot, contacts, Jc, bounds)
+        # the budget covers the cascade (the rows above are built once per tick either way)
+        self._clock = Clock(self.time_budget)
         weights = np.ones(nc)
         for c in contacts:
             b = bounds.get(c.name)
@@ -453,6 +505,10 @@ class QPSolver:
                 # not even the first level could be solved: nothing of the stack would be
                 # honoured, so the closed form goes out instead (flagged)
                 return self._closed_form(robot, stack, rows, ineq, cas, t_start)
+            if cas.status == BUDGET and not any(st.certificate for st in cas.stages):
+                # out of time before the first level was certified: the closed form, clipped to
+                # the limits
+                return self._closed_form(robot, stack, rows, ineq, cas, t_start, BUDGET)
         self._gauss_stage(cas, robot, nv, x_warm)
         self._force_stage(cas, nv, weights, x_warm)
         if not cas.feasible and ineq.n_rows and self._elastic(cas) is None:
@@ -713,7 +769,7 @@ class QPSolver:
         Zq = Z[:nv]
         rank, status = 0, "skipped"
         if p and float(np.einsum("ij,ij->i", Zq, Zq).max()) > self.rcond**2:
-            # rank of Z_q as null_space decides it: pivoted QR of Z_qᵀ, |R_ii| > rcond
+            # rank of Z_q as _null_space decides it: pivoted QR of Z_qᵀ, |R_ii| > rcond
             rank, Q = orthogonal_complement(Zq.T, self.rcond)
             if rank:
                 Y = Zq @ Q[:, :rank]
@@ -774,14 +830,14 @@ class QPSolver:
         B = A @ Z[:nv]
         tol = self.rcond * max(_norm(A), _TINY)
         rank, N, lead = null_space(B, tol)
-        strict = None
+        strict, path, cert = None, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
         else:
             scale = 1.0 / (lead * lead)
             H = (B.T @ B) * scale
             g = -(B.T @ r_vec) * scale
-            y, status, iters, retries, strict = self._run(cas, name, H, g, x_warm)
+            y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm)
             cas.x = cas.x + Z @ y
         fixed = self._restrict(cas, Z @ N, strict)
         res = float(np.linalg.norm(A @ cas.x[:nv] - b))
@@ -797,6 +853,8 @@ class QPSolver:
                 rank,
                 res,
                 fixed,
+                path,
+                cert,
             )
         )
         cas.timings[name] = time.perf_counter() - t0
@@ -812,7 +870,7 @@ class QPSolver:
         if p:
             rank, N, _ = null_space(Zq, self.rcond)
         d = cas.x[:nv] - robot.a_free
-        fixed = 0
+        fixed, path, cert = 0, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
         else:
@@ -821,7 +879,7 @@ class QPSolver:
             scale = 1.0 / max(float(np.max(np.diag(H))), np.finfo(float).tiny)
             H = (H + H.T) * (0.5 * scale)
             g = (MZ.T @ d) * scale
-            y, status, iters, retries, strict = self._run(cas, "gauss", H, g, x_warm)
+            y, status, iters, retries, strict, path, cert = self._run(cas, "gauss", H, g, x_warm)
             cas.x = cas.x + Z @ y
             fixed = self._restrict(cas, Z @ N, strict)
         d = cas.x[:nv] - robot.a_free
@@ -838,6 +896,8 @@ class QPSolver:
                 rank,
                 cost,
                 fixed,
+                path,
+                cert,
             )
         )
         cas.timings["gauss"] = time.perf_counter() - t0
@@ -848,6 +908,7 @@ class QPSolver:
         Z = cas.Z
         p = Z.shape[1]
         f = cas.x[nv:]
+        path, cert = "", None
         if p == 0 or f.size == 0:
             status, iters, retries = "skipped", 0, 0
         else:
@@ -857,7 +918,7 @@ class QPSolver:
             H = Zf.T @ WZ
             H = (H + H.T) * (0.5 * scale)
             g = (WZ.T @ f) * scale
-            y, status, iters, retries, _ = self._run(cas, "forces", H, g, x_warm)
+            y, status, iters, retries, _, path, cert = self._run(cas, "forces", H, g, x_warm)
             cas.x = cas.x + Z @ y
         f = cas.x[nv:]
         cas.stages.append(
@@ -871,158 +932,62 @@ class QPSolver:
                 time.perf_counter() - t0,
                 p,
                 float(f @ (weights * f)),
+                0,
+                path,
+                cert,
             )
         )
         cas.timings["forces"] = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ one stage, with retry
+    def _call(self, backend, key, H, g, C, lo, hi, y0, z0, retry) -> Attempt:
+        """One backend call, counted (and counted as late when it starts past the deadline)."""
+        self._clock.calls += 1
+        if self._clock.expired():
+            self._clock.late_calls += 1
+        backend.deadline = self._clock.deadline
+        return backend.solve(key, H, g, C, lo, hi, y0, z0, retry)
+
     def _attempt(self, key, H, g, CZ, lo, hi, y0, retry) -> Attempt:
         z0 = self._duals.get(key) if (self.warm_start and not retry) else None
-        return self.backend.solve(key, H, g, CZ, lo, hi, y0, z0, retry)
+        return self._call(self.backend, key, H, g, CZ, lo, hi, y0, z0, retry)
 
-    def _feasible(self, y, CZ, lo, hi) -> bool:
-        return bool(np.all(np.isfinite(y))) and _violation(CZ @ y, lo, hi) <= self.feas_tol
-
-    def _polish(self, H, g, CZ, lo, hi, y, z=None) -> tuple | None:
-        """Exact KKT point on the active set of ``y``: (point, strictly active rows, (upper,
-        lower) active masks), or None.
-
-        The active set is guessed from the backend's multipliers ``z`` (rows within
-        ``POLISH_WIDE`` of a bound whose multiplier has the sign of that bound), then, if that
-        does not verify, from the margins alone (rows within ``POLISH_ACTIVE``, then
-        ``POLISH_WIDE``, of a bound). The rows taken as active are equalities of the KKT system
-        [[H, C_Aᵀ], [C_A, 0]] [y; λ] = [−g; b_A], solved for the least-norm correction of ``y``
-        in the least-squares sense (a singular H or redundant rows are fine). The point is
-        accepted only if it verifies the KKT conditions of the stage: stationarity, every row
-        within the bounds, multipliers of the right sign. A verified KKT point of a convex QP is
-        optimal whatever the backend's status said.
-        """
-        if not np.all(np.isfinite(y)):
+    def _certified(self, H, g, CZ, lo, hi, y, z) -> _Accepted | None:
+        """The certified KKT point reached from (y, z) by active-set corrections, or None."""
+        if y is None:
             return None
-        cy = CZ @ y
-        m_lo, m_hi = cy - lo, hi - cy
-        hi_side = m_hi <= m_lo
-
-        def near(tol):
-            return (m_hi <= tol) & hi_side, (m_lo <= tol) & ~hi_side
-
-        guesses = []
-        if z is not None and z.shape == lo.shape and np.all(np.isfinite(z)):
-            zt = 1e-9 * max(1.0, float(np.abs(z).max(initial=0.0)))
-            up, low = near(POLISH_WIDE)
-            guesses.append((up & (z > zt), low & (z < -zt)))
-        guesses.append(near(POLISH_ACTIVE))
-        guesses.append(near(POLISH_WIDE))
-        for up, low in guesses:
-            out = self._kkt(H, g, CZ, lo, hi, up, low, y)
-            if out is not None:
-                return out
-        return None
-
-    def _kkt(self, H, g, CZ, lo, hi, up, low, y):
-        """KKT point nearest ``y`` with the rows ``up``/``low`` at their bounds (see _polish).
-
-        Solved for the correction Δ = yp − y of least norm, so that directions the stage's
-        objective does not see (a semi-definite H) stay where the backend put them.
-        """
-        act = up | low
-        k = int(act.sum())
-        r0 = -(H @ y + g)
-        if k:
-            # null-space method: Δ = Δ_p + N w with C_A Δ_p = r1 (least norm), N spanning
-            # null(C_A), w the least-norm solution of the projected stationarity; so Δ is the
-            # least-norm correction and the multipliers are not traded against it
-            CA = CZ[act]
-            r1 = np.where(up, hi, lo)[act] - CA @ y
-            dp = least_squares(CA, r1, 1e-10)
-            _, N, _ = null_space(CA, 1e-10 * max(float(np.abs(CA).max()), 1e-300))
-            if N.shape[1]:
-                w = least_squares(N.T @ H @ N, N.T @ (r0 - H @ dp), 1e-10)
-                delta = dp + N @ w
-            else:
-                delta = dp
-            lam = least_squares(CA.T, r0 - H @ delta, 1e-10)
-        else:
-            delta = least_squares(H, r0, 1e-10)
-            lam = np.zeros(0)
-        yp = y + delta
-        scale = max(1.0, float(np.abs(g).max(initial=0.0)))
-        grad = H @ yp + g
-        stat = grad + (CZ[act].T @ lam if k else 0.0)
-        if not np.all(np.isfinite(yp)) or float(np.abs(stat).max(initial=0.0)) > 1e-9 * scale:
+        pt = correct_active_set(H, g, CZ, lo, hi, y, z)
+        if pt is None:
             return None
-        if _violation(CZ @ yp, lo, hi) > self.feas_tol:
-            return None
+        self._clock.corrections += pt.certificate.corrections
+        act = pt.upper | pt.lower
         strict = np.zeros(CZ.shape[0], dtype=bool)
-        if k:
-            tol_d = 1e-7 * max(1.0, float(np.abs(lam).max()))
-            lam_up, lam_lo = lam[up[act]], lam[low[act]]
-            if (lam_up < -tol_d).any() or (lam_lo > tol_d).any():
-                return None
-            strict[np.flatnonzero(act)] = _strict(lam, grad, scale)
-        return yp, strict, (up, low)
-
-    def _verified(self, a: Attempt, H, g, CZ, lo, hi):
-        """(point, strictly active rows, active masks) of an attempt, polished when possible
-        (rows and masks None when not); None when the point cannot be trusted.
-
-        Only a polished (KKT-verified) point reports strictly active rows: a backend's raw
-        multipliers are not trusted for that.
-        """
-        if a.y is None:
-            return None
-        if self.polish:
-            for check in (self._polish, self._kkt_pair):
-                out = check(H, g, CZ, lo, hi, a.y, a.z)
-                if out is not None:
-                    return out
-        if a.ok and self._feasible(a.y, CZ, lo, hi):
-            return a.y, None, None
-        return None
-
-    def _kkt_pair(self, H, g, CZ, lo, hi, y, z):
-        """The backend's own (y, z) when it verifies the KKT conditions to PAIR_STAT.
-
-        Second check after the polish: at a degenerate vertex (more rows at their bounds than
-        variables to move, tiny curvatures) the least-norm correction can wander, while an
-        active-set backend's own pair is an ε-optimal KKT point.
-        """
-        if (
-            z is None
-            or z.shape != lo.shape
-            or not (np.all(np.isfinite(y)) and np.all(np.isfinite(z)))
-        ):
-            return None
-        scale = max(1.0, float(np.abs(g).max(initial=0.0)))
-        grad = H @ y + g
-        if float(np.abs(grad + CZ.T @ z).max(initial=0.0)) > PAIR_STAT * scale:
-            return None
-        cy = CZ @ y
-        if _violation(cy, lo, hi) > self.feas_tol:
-            return None
-        zt = 1e-9 * max(1.0, float(np.abs(z).max(initial=0.0)))
-        up, low = z > zt, z < -zt
-        if ((hi - cy)[up] > POLISH_ACTIVE).any() or ((cy - lo)[low] > POLISH_ACTIVE).any():
-            return None  # a multiplier on a row away from its bound: not complementary
-        act = up | low
-        strict = np.zeros(lo.shape[0], dtype=bool)
         if act.any():
-            strict[act] = _strict(z[act], grad, scale)
-        return y, strict, (up, low)
+            scale = max(1.0, float(np.abs(g).max(initial=0.0)))
+            strict[act] = _strict(pt.z[act], H @ pt.y + g, scale)
+        return _Accepted(pt.y, strict, (pt.upper, pt.lower), pt.certificate)
 
-    def _kkt_first(self, key, H, g, CZ, lo, hi, y0):
-        """Try the previous tick's active set (then none) before calling the backend."""
+    def _verified(self, a: Attempt, H, g, CZ, lo, hi) -> _Accepted | None:
+        """The certified point of a backend attempt (whatever its status said), or None.
+
+        A backend's point is never accepted on its status alone: the active-set correction
+        must reach a point whose KKT certificate passes.
+        """
+        return self._certified(H, g, CZ, lo, hi, a.y, a.z)
+
+    def _kkt_first(self, key, H, g, CZ, lo, hi, y0) -> _Accepted | None:
+        """The previous tick's active set (then none), certified, before any backend call."""
         y = np.zeros(H.shape[0]) if y0 is None else y0
-        tries = []
         prev = self._masks.get(key)
+        tries = []
         if prev is not None and prev[0].shape == lo.shape:
             tries.append(prev)
         none = np.zeros(lo.shape[0], dtype=bool)
         tries.append((none, none))
         for up, low in tries:
-            out = self._kkt(H, g, CZ, lo, hi, up, low, y)
-            if out is not None:
-                return out
+            yp, zp = solve_on_active_set(H, g, CZ, lo, hi, up, low, y)
+            if certify(H, g, CZ, lo, hi, yp, zp).passed:
+                return self._certified(H, g, CZ, lo, hi, yp, zp)
         return None
 
     def _implicit_equalities(self, cas: _Cascade) -> int:
@@ -1038,8 +1003,8 @@ class QPSolver:
             return 0
         CZ = cas.Cn @ cas.Z
         cx = cas.Cn @ cas.x
-        up = (cas.un - cx) <= POLISH_ACTIVE
-        low = (cx - cas.ln) <= POLISH_ACTIVE
+        up = (cas.un - cx) <= TIGHT_MARGIN
+        low = (cx - cas.ln) <= TIGHT_MARGIN
         if cas.frozen is not None:
             up &= ~cas.frozen
             low &= ~cas.frozen
@@ -1081,98 +1046,136 @@ class QPSolver:
         return rank
 
     def _run(self, cas: _Cascade, key: str, H, g, x_warm):
-        """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows)
-        and updates cas."""
+        """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,
+        path, certificate) and updates cas.
+
+        The paths, in order, each certified (:mod:`wbc.solvers.qp.certificate`) before it is
+        accepted: the previous tick's active set (``kkt_first``), the main backend warm-started
+        (``backend``), the rescue backend from that point (``rescue``), the active-set
+        correction from the feasible start y = 0 (``start``), the face of the rows the feasible
+        set pins (``face``), a cold solve (``cold``) and, with no feasible point known, the
+        elastic stage (``elastic``). The first two give ``solved``, the others
+        ``solved_after_retry``. Before every path the time budget is checked; once it is spent
+        the stage keeps its start point and the result says ``budget``.
+        """
         Z = cas.Z
         CZ = cas.Cn @ Z
         cx = cas.Cn @ cas.x
         lo, hi = _stage_bounds(cas, cx)
         CZ, lo, hi = _drop_constant_rows(cas, CZ, lo, hi)
-        y0 = None
-        if x_warm is not None:
-            y0 = Z.T @ (x_warm - cas.x)
-        iters, retries = 0, 0
-        y = self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
-        if y is not None:
-            a = Attempt(y[0], None, "kkt_first", 0, True)
-        else:
-            a = self._attempt(key, H, g, CZ, lo, hi, y0, retry=False)
-            iters += a.iterations
-            y = self._verified(a, H, g, CZ, lo, hi)
-            if y is not None and y[2] is None and self.polish and self.rescue is not None:
-                # accepted but not KKT-verified (an inexact point near a degenerate face): an
-                # active-set backend lands on the vertex, and that one polishes
-                b = self.rescue.solve(key, H, g, CZ, lo, hi, a.y, None, False)
-                yb = self._verified(b, H, g, CZ, lo, hi)
-                if yb is not None and yb[2] is not None:
-                    y, a = yb, b
-                    iters += b.iterations
-        if y is None and cas.feasible and self.polish:
-            # y = 0 is feasible: when the stages above left (almost) no room, it is the answer,
-            # and the KKT conditions on its active set say so
-            retries += 1
-            y = self._polish(H, g, CZ, lo, hi, np.zeros(Z.shape[1]))
-            if y is not None:
-                a = Attempt(y[0], None, "kkt_at_start", 0, True)
+        y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
+        trace = _Trace()
+        acc: _Accepted | None = None
+        for path in _PATHS:
+            if self._clock.expired():
+                cas.status = _worse(cas.status, BUDGET)
+                trace.path = "budget"
+                break
+            acc = self._path(path, cas, key, H, g, CZ, lo, hi, y0, trace)
+            if acc is not None:
+                trace.path = path
+                break
+            if path not in ("kkt_first", "backend"):
+                trace.retries += 1
+        cas.iterations += trace.iterations
+        if acc is not None:
+            if trace.path not in ("kkt_first", "backend"):
                 cas.status = _worse(cas.status, SOLVED_AFTER_RETRY)
-        if y is None and cas.feasible:
-            # rows the feasible set pins at their bound (found by a linear program) make a
-            # sliver that defeats the backends: solve again within their face
-            eq = _pinned_rows(CZ, lo, hi)
-            if eq is not None:
-                retries += 1
-                _, N, _ = null_space(CZ[eq], self.rcond)
-                Hr, gr = N.T @ H @ N, N.T @ g
-                CZr = CZ @ N
-                ar = self._attempt(key + " (face)", Hr, gr, CZr, lo, hi, None, retry=True)
-                iters += ar.iterations
-                yr = self._verified(ar, Hr, gr, CZr, lo, hi)
-                if yr is None and self.rescue is not None:
-                    ar = self.rescue.solve(key, Hr, gr, CZr, lo, hi, None, None, False)
-                    iters += ar.iterations
-                    yr = self._verified(ar, Hr, gr, CZr, lo, hi)
-                if yr is not None:
-                    strict = eq if yr[1] is None else (eq | yr[1])
-                    y = (N @ yr[0], strict, None)
-                    a = Attempt(y[0], None, "solved_on_face", ar.iterations, True)
-                    cas.status = _worse(cas.status, SOLVED_AFTER_RETRY)
-        if y is None:
-            retries += 1
+            cas.feasible = True
+            self._masks[key] = acc.masks
+            if trace.z is not None:
+                self._duals[key] = trace.z
+            status = trace.status or trace.path
+            return acc.y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
+        if trace.path != "budget":
+            # keep the best solution of the stages above (feasible, or the elastic point);
+            # an infeasible first stage is detected here (the place for a diagnosis)
+            cas.status = _worse(cas.status, PARTIAL)
+            trace.path = "failed"
+        return np.zeros(Z.shape[1]), trace.path, trace.iterations, trace.retries, None, "", None
+
+    def _path(self, path, cas, key, H, g, CZ, lo, hi, y0, trace) -> _Accepted | None:
+        """One retry path of :meth:`_run` (None when it does not apply or does not certify)."""
+        if path == "kkt_first":
+            return self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
+        if path == "backend":
+            a = self._attempt(key, H, g, CZ, lo, hi, y0, retry=False)
+            trace.note(a)
+            trace.first = a
+            return self._verified(a, H, g, CZ, lo, hi)
+        if path == "rescue":
+            first = trace.first
+            if self.rescue is None or first is None or first.y is None:
+                return None
+            if not np.all(np.isfinite(first.y)):
+                return None
+            b = self._call(self.rescue, key, H, g, CZ, lo, hi, first.y, None, False)
+            trace.note(b)
+            return self._verified(b, H, g, CZ, lo, hi)
+        if path == "start":
+            if not cas.feasible:
+                return None
+            trace.status = "kkt_at_start"
+            return self._certified(H, g, CZ, lo, hi, np.zeros(CZ.shape[1]), None)
+        if path == "face":
+            return self._face(cas, key, H, g, CZ, lo, hi, trace)
+        if path == "cold":
             if self.rescue is not None:
-                a = self.rescue.solve(key, H, g, CZ, lo, hi, None, None, False)
+                a = self._call(self.rescue, key, H, g, CZ, lo, hi, None, None, False)
             else:
                 a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
-            iters += a.iterations
-            y = self._verified(a, H, g, CZ, lo, hi)
-            if y is not None:
-                cas.status = _worse(cas.status, SOLVED_AFTER_RETRY)
-        if y is None and not cas.feasible:
-            # no feasible point known: are the limits feasible at all?
-            y_e = self._elastic(cas)
-            if y_e is not None:
-                # same basis Z, origin moved by Z y_e: shift the linear term accordingly
-                g = g + H @ y_e
-                cx = cas.Cn @ cas.x
-                lo, hi = _stage_bounds(cas, cx)
-                retries += 1
-                a = self._attempt(key, H, g, CZ, lo, hi, np.zeros(Z.shape[1]), retry=True)
-                iters += a.iterations
-                y = self._verified(a, H, g, CZ, lo, hi)
-                if y is None and self.rescue is not None:
-                    a = self.rescue.solve(key, H, g, CZ, lo, hi, None, None, False)
-                    iters += a.iterations
-                    y = self._verified(a, H, g, CZ, lo, hi)
-        cas.iterations += iters
-        if y is not None:
-            cas.feasible = True
-            if y[2] is not None:
-                self._masks[key] = y[2]
-            if a.z is not None and a.ok:
-                self._duals[key] = a.z
-            return y[0], a.status, iters, retries, y[1]
-        # keep the best solution of the stages above (feasible, or the elastic point)
-        cas.status = _worse(cas.status, PARTIAL)
-        return np.zeros(Z.shape[1]), "failed", iters, retries, None
+            trace.note(a)
+            return self._verified(a, H, g, CZ, lo, hi)
+        if path == "elastic":
+            return self._after_elastic(cas, key, H, g, CZ, trace)
+        raise ValueError(f"unknown stage path {path!r}")
+
+    def _face(self, cas, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
+        """Rows the feasible set pins at their bound (a linear program finds them) make a sliver
+        that defeats the backends: solve again within their face."""
+        if not cas.feasible:
+            return None
+        self._clock.calls += 1  # the linear program
+        eq = _pinned_rows(CZ, lo, hi)
+        if eq is None:
+            return None
+        _, N, _ = null_space(CZ[eq], self.rcond)
+        Hr, gr, CZr = N.T @ H @ N, N.T @ g, CZ @ N
+        ar = self._attempt(key + " (face)", Hr, gr, CZr, lo, hi, None, retry=True)
+        trace.note(ar)
+        yr = self._verified(ar, Hr, gr, CZr, lo, hi)
+        if yr is None and self.rescue is not None and not self._clock.expired():
+            ar = self._call(self.rescue, key, Hr, gr, CZr, lo, hi, None, None, False)
+            trace.note(ar)
+            yr = self._verified(ar, Hr, gr, CZr, lo, hi)
+        if yr is None:
+            return None
+        # certify the lifted point on the full stage (the face's rows are at their bounds)
+        trace.status = "solved_on_face"
+        return self._certified(H, g, CZ, lo, hi, N @ yr.y, None)
+
+    def _after_elastic(self, cas, key, H, g, CZ, trace) -> _Accepted | None:
+        """No feasible point known: the elastic stage decides whether the limits can be met,
+        moves the start point there (relaxing truly infeasible bounds) and the stage is solved
+        again from it."""
+        if cas.feasible:
+            return None
+        y_e = self._elastic(cas)
+        if y_e is None:
+            return None
+        # same basis Z, origin moved by Z y_e: shift the linear term accordingly
+        g = g + H @ y_e
+        lo, hi = _stage_bounds(cas, cas.Cn @ cas.x)
+        for backend in (self.backend, self.rescue):
+            if backend is None or self._clock.expired():
+                continue
+            z0 = np.zeros(CZ.shape[1])
+            a = self._call(backend, key, H, g, CZ, lo, hi, z0, None, backend is self.backend)
+            trace.note(a)
+            acc = self._verified(a, H, g, CZ, lo, hi)
+            if acc is not None:
+                return acc
+        return None
 
     def _elastic(self, cas: _Cascade) -> np.ndarray | None:
         """Least violation of the limits in the current null space; relax the bounds if needed.
@@ -1191,13 +1194,13 @@ class QPSolver:
         H[p:, p:] = np.eye(m)
         g = np.zeros(p + m)
         CE = np.hstack([cas.Cn @ Z, np.eye(m)])
-        a = self.backend.solve("elastic", H, g, CE, lo, hi, None, None, retry=True)
+        a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
         cas.iterations += a.iterations
         ok = a.ok and a.y is not None and bool(np.all(np.isfinite(a.y)))
         if self.rescue is not None and (not ok or np.abs(a.y[p:]).max(initial=0.0) > self.feas_tol):
             # a small violation may be the main backend's accuracy, not an infeasibility: an
             # active-set backend settles it exactly
-            b = self.rescue.solve("elastic", H, g, CE, lo, hi, None, None, False)
+            b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
             cas.iterations += b.iterations
             good = b.ok and b.y is not None and bool(np.all(np.isfinite(b.y)))
             if good and (not ok or b.y[p:] @ b.y[p:] <= a.y[p:] @ a.y[p:]):
@@ -1287,7 +1290,7 @@ class QPSolver:
             forces=forces,
             u=u,
             status=cas.status,
-            fallback=cas.status in (RELAXED, PARTIAL, CLOSED_FORM),
+            fallback=cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET),
             iterations=cas.iterations,
             active=active,
             relaxed=relaxed,
@@ -1302,17 +1305,26 @@ class QPSolver:
             backend=self.backend.name,
             timings=dict(cas.timings),
             x=x.copy(),
+            counters=self._clock.counters(),
         )
 
-    def _closed_form(self, robot, stack, rows, ineq, cas, t_start) -> QPResult:
+    def _closed_form(self, robot, stack, rows, ineq, cas, t_start, status=CLOSED_FORM) -> QPResult:
+        """The closed form, flagged (``status`` ``"closed_form"`` or ``"budget"``).
+
+        Its τ is clipped to the torque limits when they are enforced (the limits it was given
+        are never exceeded by the command), which then leaves a base residual the result
+        reports.
+        """
         g = GaussSolver(prioritized=self.prioritized, rcond=self.rcond).solve(robot, stack, rows)
         x = np.concatenate([g.qdd, g.f])
         nv = robot.nv
         contact_rows = [r for level in rows for r in level if r.is_contact]
         Jc = contact_jacobian(contact_rows, nv)
-        cas.status = CLOSED_FORM
+        cas.status = status
         self.reset()
         res = self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start)
+        if self.limits.torque:
+            res = replace(res, tau=np.clip(res.tau, robot.tau_min, robot.tau_max))
         return res
 
 
@@ -1329,7 +1341,7 @@ class HQPSolver(QPSolver):
     prioritized = True
 
 
-_ORDER = {SOLVED: 0, SOLVED_AFTER_RETRY: 1, PARTIAL: 2, RELAXED: 3, CLOSED_FORM: 4}
+_ORDER = {SOLVED: 0, SOLVED_AFTER_RETRY: 1, BUDGET: 2, PARTIAL: 3, RELAXED: 4, CLOSED_FORM: 5}
 
 
 def _worse(a: str, b: str) -> str:
@@ -1393,10 +1405,8 @@ def _pinned_rows(CZ: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray |
     0 ≤ t ≤ 1, d free (s_i = +1 for a row at its upper bound, −1 at its lower one). A row that
     some direction relaxes reaches t_i = 1 (scale d up); the pinned ones stay at 0.
     """
-    from scipy.optimize import linprog
-
-    up = hi <= POLISH_ACTIVE
-    low = (-lo <= POLISH_ACTIVE) & ~up
+    up = hi <= TIGHT_MARGIN
+    low = (-lo <= TIGHT_MARGIN) & ~up
     idx = np.concatenate([np.flatnonzero(up), np.flatnonzero(low)])
     if idx.size < 2:
         return None

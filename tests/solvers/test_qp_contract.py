@@ -1,0 +1,323 @@
+"""What the QP twin promises on binding ticks: certified stages, exact agreement with the closed
+form re-solved on the active rows, a bounded tick, determinism across processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
+from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Scheduler, Stack
+from wbc.errors import DisagreementError, InvalidParameterError
+from wbc.scheduler.agreement import EXACT_TOL, exact_difference
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return robots.load("talos", geometry=False)
+
+
+@pytest.fixture(scope="module")
+def hubo():
+    return robots.load("hubo2plus")
+
+
+def reaching_stack(robot, seed: int, prioritized: bool) -> Stack:
+    """Feet, CoM, both hands offset from their poses, posture."""
+    rng = np.random.default_rng(seed)
+    feet = [ContactTask(robot, s) for s in ("l_sole", "r_sole")]
+    com = CoMTask(robot, kp=100.0)
+    com.set_reference(robot.com + rng.uniform(-0.02, 0.02, 3))
+    hands = []
+    for h in ("l_hand", "r_hand"):
+        t = FrameTask(robot, h, kp=100.0)
+        off = pin.SE3(pin.exp3(rng.uniform(-0.3, 0.3, 3)), rng.uniform(-0.08, 0.08, 3))
+        t.set_reference(robot.frame_placement(h) * off)
+        hands.append(t)
+    post = PostureTask(robot, weight=1e-2)
+    if prioritized:
+        return Stack([feet, [com, *hands], [post]])
+    return Stack([[*feet, com, *hands, post]])
+
+
+def bind_torques(robot, stack, prioritized):
+    """Bound the three most loaded joints at half the closed form's torque; returns (lo, hi)."""
+    tg = GaussSolver(prioritized=prioritized).solve(robot, stack).tau
+    lo, hi = robot.tau_min.copy(), robot.tau_max.copy()
+    for i in np.argsort(-np.abs(tg) / hi)[:3]:
+        lo[i], hi[i] = -0.5 * abs(tg[i]), 0.5 * abs(tg[i])
+    return lo, hi
+
+
+@pytest.mark.parametrize(
+    ("seed", "prioritized"),
+    [
+        (0, False),
+        (2, False),
+        (3, False),
+        (0, True),
+        (2, True),
+        pytest.param(3, True, marks=pytest.mark.xfail(strict=True, reason="known gap")),
+    ],
+)
+def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
+    """With torque limits binding, the closed form re-solved with the QP's active rows held as
+    equalities on top is the QP's q̈ to 1e-8: the Scheduler's verdict is exact."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    q = talos.q_standing.copy()
+    v = np.zeros(talos.nv)
+    talos.update(q, v)
+    stack = reaching_stack(talos, seed, prioritized)
+    try:
+        talos.set_torque_limits(*bind_torques(talos, stack, prioritized))
+        name = "hqp" if prioritized else "qp"
+        sched = Scheduler(talos, stack, solvers=("gauss", name), strict=True)
+        cmd = sched.step(q, v, 0.0)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    a = cmd.agreement
+    assert cmd.results[name].active
+    assert a.verdict in ("agree", "explained")
+    assert a.exact_rel <= EXACT_TOL
+
+
+def test_a_damped_closed_form_disagrees(talos):
+    """A closed form that is wrong for another reason than the limits (damping) is not
+    ``explained`` by an active limit: ``disagree``, and ``strict=True`` raises."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    q = talos.q_standing.copy()
+    v = np.zeros(talos.nv)
+    talos.update(q, v)
+    stack = reaching_stack(talos, 0, True)
+    try:
+        talos.set_torque_limits(*bind_torques(talos, stack, True))
+        damped = GaussSolver(prioritized=True, damping=0.05)
+        sched = Scheduler(talos, stack, solvers=(damped, "hqp"))
+        cmd = sched.step(q, v, 0.0)
+        assert cmd.results["hqp"].active
+        assert cmd.agreement.verdict == "disagree"
+        assert cmd.agreement.exact_rel > EXACT_TOL
+        strict = Scheduler(talos, stack, solvers=(damped, "hqp"), strict=True)
+        with pytest.raises(DisagreementError, match="disagree"):
+            strict.step(q, v, 0.0)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+
+
+def test_perturbed_rows_give_a_large_exact_difference(talos):
+    """The exact comparison sees a task whose rows were perturbed (a wrong closed form)."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    q = talos.q_standing.copy()
+    talos.update(q, np.zeros(talos.nv))
+    stack = reaching_stack(talos, 2, True)
+    try:
+        talos.set_torque_limits(*bind_torques(talos, stack, True))
+        rows = stack.rows()
+        res = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack, rows)
+        assert res.active
+        assert exact_difference(res, talos, rows, True, 1e-9) <= EXACT_TOL
+        bent = [list(level) for level in rows]
+        r = bent[1][1]
+        bent[1][1] = type(r)(r.name, r.A, r.b + 0.1, r.weight, r.is_contact)
+        assert exact_difference(res, talos, bent, True, 1e-9) > 1e3 * EXACT_TOL
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+
+
+def test_nothing_active_agreement_with_the_fast_path_off(talos):
+    """Limits present but not binding, the unconstrained shortcut off: the backend's answer (a
+    backend did run) equals the closed form to 1e-8."""
+    rng = np.random.default_rng(4)
+    for seed in range(4):
+        q = talos.q_standing.copy()
+        q[7:] += rng.uniform(-0.05, 0.05, talos.na)
+        talos.update(q, np.zeros(talos.nv))
+        stack = reaching_stack(talos, seed, True)
+        rows = stack.rows()
+        g = GaussSolver(prioritized=True).solve(talos, stack, rows)
+        solver = HQPSolver(LimitConfig(torque=True), unconstrained_first=False, time_budget=None)
+        lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+        try:
+            talos.set_torque_limits(10.0 * lo0, 10.0 * hi0)
+            res = solver.solve(talos, stack, rows)
+        finally:
+            talos.set_torque_limits(lo0, hi0)
+        assert not res.active and res.status == "solved"
+        assert res.counters["backend_calls"] >= 3
+        assert all(s.certificate is not None and s.certificate.passed for s in res.stages if s.path)
+        rel = np.linalg.norm(res.qdd - g.qdd) / max(np.linalg.norm(g.qdd), 1.0)
+        assert rel <= 1e-8
+
+
+def test_unconstrained_shortcut_calls_no_backend(talos):
+    """The counters say when no backend ran (limits on, nothing binds)."""
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+    stack = reaching_stack(talos, 5, True)
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    try:
+        talos.set_torque_limits(10.0 * lo0, 10.0 * hi0)
+        res = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    assert not res.active and res.counters["backend_calls"] == 0
+    assert all(s.status in ("unconstrained", "skipped") for s in res.stages)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1e-3, "2ms", True])
+def test_bad_time_budget_is_rejected(bad):
+    with pytest.raises(InvalidParameterError, match="time_budget"):
+        QPSolver(time_budget=bad)
+
+
+def test_budget_status_and_warning(talos):
+    """A budget too small for any backend call: status ``budget`` (a fallback), no call started
+    after the deadline, the command within the torque limits, a warning in the command."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    q = talos.q_standing.copy()
+    v = np.zeros(talos.nv)
+    talos.update(q, v)
+    stack = reaching_stack(talos, 0, True)
+    try:
+        lo, hi = bind_torques(talos, stack, True)
+        talos.set_torque_limits(lo, hi)
+        qp = HQPSolver(LimitConfig(torque=True), time_budget=1e-9)
+        cmd = Scheduler(talos, stack, solvers=("gauss", qp)).step(q, v, 0.0)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    res = cmd.results["hqp"]
+    assert res.status == "budget" and res.fallback
+    assert res.counters["budget_ran_out"] == 1 and res.counters["late_calls"] == 0
+    assert np.all(cmd.tau <= hi + 1e-9) and np.all(cmd.tau >= lo - 1e-9)
+    assert any("time budget" in w for w in cmd.warnings)
+    assert cmd.agreement.verdict == "fallback"
+
+
+def waist_tilt_stack(robot):
+    """Hubo II+, HQP: soles; CoM (xy), the waist tilted by 0.3 rad and moved, both hands held
+    parallel (ECTS); posture. Friction μ = 1 and joint limits make it bind."""
+    waist = FrameTask(robot, "waist", kp=400.0, mask=[0, 0, 1, 1, 1, 1])
+    hands = ECTSTask(
+        robot,
+        "l_hand",
+        "r_hand",
+        "parallel",
+        kp_absolute=400.0,
+        kp_relative=400.0,
+        exact_orientation=True,
+    )
+    stack = Stack(
+        [
+            [ContactTask(robot, "l_sole"), ContactTask(robot, "r_sole")],
+            [CoMTask(robot, kp=100.0, mask="xy"), waist, hands],
+            [PostureTask(robot)],
+        ]
+    )
+    p = waist.reference_pose
+    axis = np.array([-0.45, 0.95, 0.05])
+    waist.set_reference(
+        pin.SE3(
+            p.rotation @ pin.exp3(0.3 * axis / np.linalg.norm(axis)),
+            p.translation + [0.035, 0.005, -0.01],
+        )
+    )
+    return stack
+
+
+def test_waist_tilt_ticks_keep_the_budget(hubo):
+    """200 ticks of the waist-tilt stack with the default 2 ms budget: no backend call starts
+    after the deadline on any tick (so no tick lasts longer than the budget plus one call), each
+    tick that ran out says so (status and warning), and none is NaN."""
+    robot = hubo
+    q, v = robot.q_standing.copy(), np.zeros(robot.nv)
+    robot.update(q, v)
+    stack = waist_tilt_stack(robot)
+    qp = HQPSolver(LimitConfig(torque=True, friction=1.0, joint_limits=True), time_budget=2e-3)
+    sched = Scheduler(robot, stack, solvers=(qp,))
+    dt = 1e-3
+    for k in range(200):
+        cmd = sched.step(q, v, k * dt)
+        res = cmd.results["hqp"]
+        assert res.counters["late_calls"] == 0
+        assert np.all(np.isfinite(cmd.tau)) and np.all(np.isfinite(cmd.qdd))
+        if res.counters["budget_ran_out"]:
+            assert res.status == "budget" and any("time budget" in w for w in cmd.warnings)
+        v_next = v + cmd.qdd * dt
+        q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
+        v = v_next
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: 3 of 45 binding ticks end partial")
+def test_waist_tilt_ticks_certify_without_budget(hubo):
+    """Without a budget, the same ticks all certify (no fallback): the fallback rate on these
+    binding ticks is below 0.1 %."""
+    robot = hubo
+    q, v = robot.q_standing.copy(), np.zeros(robot.nv)
+    robot.update(q, v)
+    stack = waist_tilt_stack(robot)
+    qp = HQPSolver(LimitConfig(torque=True, friction=1.0, joint_limits=True), time_budget=None)
+    sched = Scheduler(robot, stack, solvers=(qp,))
+    dt, binding, fallbacks = 1e-3, 0, 0
+    for k in range(60):
+        cmd = sched.step(q, v, k * dt)
+        res = cmd.results["hqp"]
+        binding += bool(res.active)
+        fallbacks += res.fallback
+        if res.fallback:
+            assert cmd.warnings
+        v_next = v + cmd.qdd * dt
+        q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
+        v = v_next
+    assert binding >= 30
+    assert fallbacks <= 0.001 * binding
+
+
+_CHILD = textwrap.dedent(
+    """
+    import json, sys
+    import numpy as np
+    sys.path.insert(0, {tests!r})
+    import robots
+    from test_qp_contract import bind_torques, reaching_stack
+    from wbc import HQPSolver, LimitConfig
+    robot = robots.load("talos", geometry=False)
+    robot.update(robot.q_standing, np.zeros(robot.nv))
+    stack = reaching_stack(robot, 3, True)
+    robot.set_torque_limits(*bind_torques(robot, stack, True))
+    junk = [object() for _ in range({junk})]
+    res = HQPSolver(LimitConfig(torque=True, friction=0.4), time_budget=None).solve(robot, stack)
+    print(json.dumps({{"status": res.status, "qdd": res.qdd.tolist()}}))
+    """
+)
+
+
+def test_same_answer_in_fresh_processes():
+    """The same binding case in three processes (different PYTHONHASHSEED and allocations):
+    identical status and q̈ to 1e-12."""
+    outs = []
+    for seed, junk in (("0", 0), ("12345", 1000), ("random", 77)):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        code = _CHILD.format(tests=str(ROOT / "tests" / "solvers"), junk=junk)
+        run = subprocess.run(
+            [sys.executable, "-c", code],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        outs.append(json.loads(run.stdout.strip().splitlines()[-1]))
+    ref = np.array(outs[0]["qdd"])
+    for out in outs[1:]:
+        assert out["status"] == outs[0]["status"]
+        assert np.linalg.norm(np.array(out["qdd"]) - ref) <= 1e-12 * max(1.0, np.linalg.norm(ref))

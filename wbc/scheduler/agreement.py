@@ -1,0 +1,235 @@
+"""How the closed form and the QP twin compare on one tick: the :class:`Agreement` record.
+
+The verdict (:func:`assess`):
+
+* ``"fallback"``: the QP did not certify an optimum (``relaxed``, ``partial``, ``budget``,
+  ``closed_form``); nothing exact can be said.
+* No inequality row active at the QP's point: the two solve the same problem, so q̈ must agree to
+  ``tol`` (relative) → ``"agree"``; otherwise ``"explained"`` when the closed form breaks a limit
+  or cannot split its base force onto the contacts, else ``"disagree"``.
+* Rows active: the QP point is the closed form of the same stack with those rows held as
+  equalities above every level. That closed form is re-solved
+  (:func:`wbc.solvers.constrained_form.closed_form_with_rows`, with the closed-form solver's
+  prioritization, rank threshold and damping) and compared: a relative q̈ difference
+  ≤ ``EXACT_TOL`` gives ``"explained"`` (the difference with the plain closed form is exactly
+  what the active rows do; ``"agree"`` when q̈ is the plain closed form's anyway, the limit
+  having changed only the forces), anything else ``"disagree"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.level_rows import one_level
+from wbc.solvers.constrained_form import closed_form_with_rows
+from wbc.solvers.gauss import GaussResult, contact_jacobian, stack_rows
+from wbc.solvers.limits import ConstraintStatus
+from wbc.solvers.linalg import frobenius as _norm
+from wbc.solvers.qp.solver import QPResult
+from wbc.task import TaskRows
+
+#: Floor of the q̈ norm in the relative difference (rad/s²): near rest the difference is absolute.
+QDD_FLOOR = 1.0
+
+#: Closed-form split residuals above this (N, N·m) explain a difference (the QP has no such slack).
+SPLIT_TOL = 1e-6
+
+#: Relative q̈ tolerance of the exact active-set comparison.
+EXACT_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """How the closed form and the QP compare on one tick.
+
+    Attributes:
+        qdd_abs: ‖q̈_qp − q̈_gauss‖ (rad/s², m/s² mixed as in q̈).
+        qdd_rel: qdd_abs / max(‖q̈_gauss‖, ``QDD_FLOOR``).
+        tau_abs: ‖τ_qp − τ_gauss‖ (N·m).
+        force_abs: ‖f_qp − f_gauss‖ (N, N·m).
+        active: QP inequality rows at a bound (names, sides, margins), tightest first.
+        gauss_violations: Inequality rows the closed form's (q̈, f) violates, worst first.
+        gauss_split_residual: Base generalized force the closed form cannot put on the contacts.
+        qp_status: The QP's status.
+        qp_fallback: Whether the QP fell back.
+        verdict: ``"agree"``, ``"explained"``, ``"fallback"`` or ``"disagree"`` (module
+            docstring).
+        reasons: What the QP's limits did (active rows, closed-form violations, an unsplittable
+            base force, a fallback); empty when nothing happened. With ``"agree"`` they name
+            limits that changed only the contact forces (and so τ), not q̈.
+        tol: Relative q̈ tolerance of the verdict.
+        exact_rel: With rows active: relative q̈ difference between the QP and the closed form
+            re-solved with those rows held as equalities (NaN when nothing is active).
+    """
+
+    qdd_abs: float
+    qdd_rel: float
+    tau_abs: float
+    force_abs: float
+    active: list[ConstraintStatus]
+    gauss_violations: list[ConstraintStatus]
+    gauss_split_residual: float
+    qp_status: str
+    qp_fallback: bool
+    verdict: str
+    reasons: list[str]
+    tol: float
+    exact_rel: float = float("nan")
+
+    @property
+    def any_active(self) -> bool:
+        """Whether any QP inequality row is at a bound."""
+        return bool(self.active)
+
+    def active_names(self) -> list[str]:
+        """Names of the active rows."""
+        return [a.name for a in self.active]
+
+    def __str__(self) -> str:
+        head = (
+            f"{self.verdict}: q̈ rel diff {self.qdd_rel:.2e} (tol {self.tol:.0e}), "
+            f"τ diff {self.tau_abs:.3g} N·m, QP {self.qp_status}"
+        )
+        return head + ("".join(f"\n  - {r}" for r in self.reasons))
+
+
+def assess(
+    g: GaussResult,
+    q: QPResult,
+    *,
+    robot,
+    rows: list[list[TaskRows]],
+    prioritized: bool,
+    rcond: float,
+    damping: float,
+    tol: float,
+    active_tol: float,
+) -> Agreement:
+    """The agreement record of one tick (module docstring).
+
+    Args:
+        g: The closed form's result.
+        q: The QP's result.
+        robot: The robot at the tick's state.
+        rows: The rows both solvers received, per level.
+        prioritized: Whether the closed form is prioritized (one level per stack level).
+        rcond: The closed form's rank threshold.
+        damping: The closed form's damping λ.
+        tol: Relative q̈ tolerance with nothing active.
+        active_tol: The QP's activity tolerance (× ‖C_i‖).
+
+    Returns:
+        The record.
+    """
+    d = _norm(q.qdd - g.qdd)
+    rel = d / max(_norm(g.qdd), QDD_FLOOR)
+    ineq = q.inequalities
+    same_f = g.f.shape == q.f.shape
+    viol: list[ConstraintStatus] = []
+    if same_f:
+        xg = np.concatenate([g.qdd, g.f])
+        # with no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form
+        # point within tol of it breaks no row and the rows need not be evaluated again
+        if q.active or q.fallback or _norm(xg - q.x) > active_tol:
+            viol = ineq.violations(xg, active_tol)
+    reasons = _reasons(g, q, viol)
+    exact = float("nan")
+    if q.fallback:
+        verdict = "fallback"
+    elif q.active:
+        exact = exact_difference(q, robot, rows, prioritized, rcond, damping, active_tol)
+        verdict = "agree" if rel <= tol else "explained"
+        if exact > EXACT_TOL:
+            verdict = "disagree"
+        reasons.append(f"closed form with the active rows held: q̈ rel diff {exact:.2e}")
+    elif rel <= tol:
+        verdict = "agree"
+    else:
+        verdict = "explained" if reasons else "disagree"
+    return Agreement(
+        qdd_abs=d,
+        qdd_rel=rel,
+        tau_abs=_norm(q.tau - g.tau),
+        force_abs=_norm(q.f - g.f) if same_f else float("nan"),
+        active=q.active,
+        gauss_violations=viol,
+        gauss_split_residual=g.split_residual,
+        qp_status=q.status,
+        qp_fallback=q.fallback,
+        verdict=verdict,
+        reasons=reasons,
+        tol=tol,
+        exact_rel=exact,
+    )
+
+
+def exact_difference(
+    q: QPResult,
+    robot,
+    rows: list[list[TaskRows]],
+    prioritized: bool,
+    rcond: float,
+    damping: float = 0.0,
+    active_tol: float = 1e-6,
+) -> float:
+    """Relative q̈ difference between the QP and the closed form with its active rows held.
+
+    The rows within ``active_tol`` × ‖C_i‖ of a bound at the QP's point (the QP's active rows)
+    are held at the value they have there; the closed form of the same levels is re-solved with
+    them on top and compared with the QP's q̈ (relative to max(‖q̈‖, ``QDD_FLOOR``)).
+    """
+    ineq = q.inequalities
+    cx = ineq.times(q.x)
+    thr = active_tol * ineq.row_norm
+    held = ((ineq.upper - cx) <= thr) | ((cx - ineq.lower) <= thr)
+    nrm = ineq.row_norm[held]
+    C = ineq.C[held] / nrm[:, None]
+    # each held row at the value the QP gives it (its bound, or within the activity tolerance of
+    # it for a row whose multiplier is zero)
+    b = np.clip(cx, ineq.lower, ineq.upper)[held] / nrm
+    nv = robot.nv
+    levels = rows if prioritized else [one_level(rows, nv)]
+    blocks = [stack_rows(level, nv) for level in levels]
+    contact_rows = [r for level in rows for r in level if r.is_contact]
+    Jc = contact_jacobian(contact_rows, nv)
+    cf = closed_form_with_rows(robot.M, robot.h, Jc, blocks, (C, b), rcond=rcond, damping=damping)
+    return _norm(cf.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
+
+
+def _reasons(g: GaussResult, q: QPResult, viol: list[ConstraintStatus]) -> list[str]:
+    """What the QP's limits did, in words."""
+    reasons: list[str] = []
+    if q.fallback:
+        reasons.append(f"QP status {q.status!r}")
+        if q.relaxed:
+            reasons.append("limits relaxed: " + ", ".join(str(s) for s in q.relaxed[:5]))
+    if q.active:
+        reasons.append(
+            f"{len(q.active)} inequality rows active: "
+            + ", ".join(f"{a.name} ({a.side})" for a in q.active[:8])
+            + (" ..." if len(q.active) > 8 else "")
+        )
+    if viol:
+        reasons.append(
+            "closed form violates: "
+            + ", ".join(str(s) for s in viol[:5])
+            + (" ..." if len(viol) > 5 else "")
+        )
+    if g.split_residual > SPLIT_TOL:
+        reasons.append(
+            f"closed-form base force not splittable onto the contacts "
+            f"(residual {g.split_residual:.3g}); the QP enforces the base rows"
+        )
+    return reasons
+
+
+def qp_fallback_warning(name: str, q: QPResult) -> str:
+    """The ``Command.warnings`` line of a QP that did not certify its optimum."""
+    if q.status == "budget":
+        return (
+            f"{name}: time budget ran out ({q.counters.get('backend_calls', 0)} backend calls); "
+            "the best certified point so far went out (status 'budget')"
+        )
+    return f"{name}: status {q.status!r}, not a certified optimum"

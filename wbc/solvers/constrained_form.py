@@ -1,0 +1,97 @@
+"""The closed form of a stack with extra equality rows on top, in (q̈, f).
+
+When inequality rows are active at the QP twin's optimum, that optimum is the closed form of the
+same stack with the active rows added as equalities above every level: the cascade's optimal set
+is, stage by stage, the one of the problem whose active rows are held at their bounds. This
+module computes that closed form directly, with no QP and no backend: the base rows of the
+dynamics and the extra rows as one exact top level, then each task level in the least-squares
+sense in the remaining null space, then the Gauss cost (q̈ − a)ᵀ M (q̈ − a). The variable is
+x = (q̈ (nv), f (nc)), f per contact [force; torque] at the frame origin, world axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.solvers.linalg import (
+    frobenius,
+    least_squares,
+    orthogonal_complement,
+    solve_level_qr,
+    solve_level_svd,
+)
+
+#: Relative rank threshold of the exact top level (base rows and held rows).
+TOP_RCOND = 1e-10
+
+
+@dataclass(frozen=True)
+class ConstrainedForm:
+    """The closed form with held rows.
+
+    Attributes:
+        qdd: q̈ (nv,).
+        f: Contact forces (nc,), the least-norm choice among the optimal ones.
+        top_residual: ‖[E; C_A] x − [e; b_A]‖ (0 when the held rows are consistent).
+    """
+
+    qdd: np.ndarray
+    f: np.ndarray
+    top_residual: float
+
+
+def closed_form_with_rows(
+    M: np.ndarray,
+    h: np.ndarray,
+    Jc: np.ndarray,
+    levels: list[tuple[np.ndarray, np.ndarray]],
+    held: tuple[np.ndarray, np.ndarray],
+    *,
+    rcond: float = 1e-9,
+    damping: float = 0.0,
+) -> ConstrainedForm:
+    """Closed form of ``levels`` with the rows ``held`` = (C_A, b_A) kept as equalities on top.
+
+    Args:
+        M: Joint-space inertia (nv×nv).
+        h: Nonlinear effects (nv,).
+        Jc: Stacked contact Jacobian (nc×nv).
+        levels: (A_k (m_k×nv), b_k) per priority level, rows already scaled by √weight (one
+            entry for a weighted stack).
+        held: (C_A (k×(nv + nc)), b_A (k,)) rows held at their bounds.
+        rcond: Relative rank threshold of the level solves (``GaussSolver.rcond``).
+        damping: Damping λ of the level solves (σ / (σ² + λ²)), as a damped closed form uses.
+
+    Returns:
+        The solution.
+    """
+    nv, nc = M.shape[0], Jc.shape[0]
+    E = np.hstack([M[:6], -Jc[:, :6].T])
+    CA, bA = held
+    top = np.vstack([E, CA])
+    rhs = np.concatenate([-h[:6], bA])
+    sol = solve_level_qr(top, rhs, TOP_RCOND * max(frobenius(top), 1e-300))
+    x, Z = sol.w, sol.null_basis
+    top_res = frobenius(top @ x - rhs)
+    for A, b in levels:
+        if A.shape[0] == 0 or Z.shape[1] == 0:
+            continue
+        B = A @ Z[:nv]
+        e = b - A @ x[:nv]
+        tol = rcond * max(frobenius(A), 1e-300)
+        lev = solve_level_svd(B, e, tol, damping) if damping else solve_level_qr(B, e, tol)
+        x = x + Z @ lev.w
+        Z = Z @ lev.null_basis
+    a = -np.linalg.solve(M, h)
+    if Z.shape[1]:
+        # the q̈ part of the remaining directions: its rank decides (directions that move f
+        # alone do not see the Gauss cost)
+        rank, Q = orthogonal_complement(Z[:nv].T, rcond)
+        if rank:
+            Y = Z[:nv] @ Q[:, :rank]
+            MY = M @ Y
+            c = least_squares(Y.T @ MY, -(MY.T @ (x[:nv] - a)), 1e-14)
+            x = x + Z @ (Q[:, :rank] @ c)
+    return ConstrainedForm(x[:nv].copy(), x[nv : nv + nc].copy(), top_res)

@@ -1,0 +1,109 @@
+"""The per-tick time budget of the QP twin and the counters that show it was kept.
+
+A :class:`Clock` is started at the beginning of every constrained solve. The cascade asks
+:meth:`Clock.expired` before every retry path and every backend call, so a tick lasts at most the
+budget plus the one backend call already running when it ran out (backends that iterate in Python,
+such as the proximal-point loop of the qpsolvers backends, also stop at the deadline). The
+counters (backend calls, calls started after the deadline, active-set corrections) are reported
+in ``QPResult.counters``: a test can check "at most one call past the budget" without measuring
+time itself.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+from wbc.errors import InvalidParameterError
+
+#: Default per-tick time budget of the constrained cascade (s).
+TIME_BUDGET = 2e-3
+
+#: Environment variable that overrides the default budget (seconds, or ``none``), for offline
+#: analysis and shared machines where wall-clock time says little.
+BUDGET_ENV = "WBC_QP_TIME_BUDGET"
+
+
+def default_budget() -> float | None:
+    """The default budget: ``$WBC_QP_TIME_BUDGET`` when set (``none`` for none), else 2 ms.
+
+    Raises:
+        InvalidParameterError: The variable is set to something else than a number or none.
+    """
+    raw = os.environ.get(BUDGET_ENV)
+    if raw is None or raw.strip() == "":
+        return TIME_BUDGET
+    if raw.strip().lower() == "none":
+        return None
+    try:
+        return float(raw)
+    except ValueError as exc:
+        raise InvalidParameterError(
+            f"{BUDGET_ENV} must be a number of seconds or 'none', got {raw!r}"
+        ) from exc
+
+
+def check_budget(value: float | str | None) -> float:
+    """A time budget in seconds (> 0), ``math.inf`` for None (no budget); ``"default"`` takes
+    :func:`default_budget`.
+
+    Raises:
+        InvalidParameterError: Not a positive number, None or ``"default"``.
+    """
+    if isinstance(value, str) and value == "default":
+        value = default_budget()
+    if value is None:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InvalidParameterError(
+            f"time_budget must be a number of seconds or None, got {value!r}"
+        )
+    v = float(value)
+    if not v > 0.0:
+        raise InvalidParameterError(f"time_budget must be > 0 s (or None for none), got {value!r}")
+    return v
+
+
+@dataclass
+class Clock:
+    """Deadline and counters of one solve.
+
+    Attributes:
+        budget: Time budget (s); ``math.inf`` for none.
+        start: ``time.perf_counter()`` at the start of the solve.
+        calls: Backend calls (and linear programs) made.
+        late_calls: Calls started after the deadline (0 when the budget is kept).
+        corrections: Active-set corrections of the certificate step.
+        ran_out: Whether the budget ran out during the solve.
+    """
+
+    budget: float = math.inf
+    start: float = field(default_factory=time.perf_counter)
+    calls: int = 0
+    late_calls: int = 0
+    corrections: int = 0
+    ran_out: bool = False
+
+    @property
+    def deadline(self) -> float:
+        """``time.perf_counter()`` value at which the budget runs out (inf without one)."""
+        return self.start + self.budget
+
+    def expired(self) -> bool:
+        """Whether the budget is spent (remembered in ``ran_out``)."""
+        if self.ran_out:
+            return True
+        if self.budget != math.inf and time.perf_counter() > self.deadline:
+            self.ran_out = True
+        return self.ran_out
+
+    def counters(self) -> dict[str, int]:
+        """The counters as a plain dict (``QPResult.counters``)."""
+        return {
+            "backend_calls": self.calls,
+            "late_calls": self.late_calls,
+            "corrections": self.corrections,
+            "budget_ran_out": int(self.ran_out),
+        }
