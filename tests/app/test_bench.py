@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from wbc import bench
@@ -37,3 +38,35 @@ def test_unknown_case():
     with pytest.raises(UnknownNameError, match="talos-standing-hands"):
         bench.run_case("talos-sitting")
     assert main(["bench", "--cases", "nope", "--quiet"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("name", "config"),
+    [("talos-torque-bound", "qp"), ("hubo2plus-friction-bound", "qp")],
+)
+def test_bound_cases_bind_on_most_ticks(name, config):
+    """The two binding cases make a limit bind on most ticks (the QP's active rows), so their
+    timings measure the certified path, not the unconstrained shortcut."""
+    import pinocchio as pin
+
+    from wbc.scheduler import Scheduler
+
+    case = bench.CASES[name]()
+    robot = case.robot
+    solvers, which = case.configs[config]
+    stack = case.weighted if which == "weighted" else case.leveled
+    sched = Scheduler(robot, stack, solvers=solvers, torque_limits=True, friction=True)
+    q, v = case.q0.copy(), np.zeros(robot.nv)
+    robot.update(q, v)
+    binding, calls = 0, 0
+    ticks = 30
+    for k in range(ticks):
+        cmd = sched.step(q, v, k * 1e-3, prepare=lambda t=k * 1e-3: case.reference(t))
+        res = cmd.results[config]
+        binding += bool(res.active)
+        calls += res.counters["backend_calls"]
+        v_next = v + cmd.qdd * 1e-3
+        q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * 1e-3)
+        v = v_next
+    assert binding >= 0.8 * ticks
+    assert calls >= binding

@@ -20,6 +20,11 @@ Cases:
 - ``talos-ects``: the two hand tasks replaced by one ECTSTask (parallel mode).
 - ``hubo2plus-scissors``: the scissors scenario's own stack and timeline (``tick_both`` is the
   default scheduler of ``wbc run scissors``: closed form + HQP).
+- ``talos-torque-bound``: ``talos-standing-hands`` with the three most loaded joints bounded at
+  half their standing torque, so that a torque limit binds on most ticks (the QP twin's
+  certified path runs, not its unconstrained shortcut).
+- ``hubo2plus-friction-bound``: Hubo II+ standing with moving hands, a 2 cm lateral CoM sway at
+  1 Hz and μ = 0.02 on the soles, so that the friction cone binds on most ticks.
 """
 
 from __future__ import annotations
@@ -64,14 +69,16 @@ class BenchCase:
     configs: dict[str, tuple[tuple[str, ...], str]] = field(default_factory=dict)
 
 
-def _standing_hands(robot_name: str, ects: bool = False, extra_tasks: int = 0) -> BenchCase:
+def _standing_hands(
+    robot_name: str, ects: bool = False, extra_tasks: int = 0, mu: float = FRICTION
+) -> BenchCase:
     import robots
     from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
 
     robot = robots.load(robot_name, geometry=False)
     q0 = robot.q_standing.copy()
     robot.update(q0, np.zeros(robot.nv))
-    feet = [ContactTask(robot, s, mu=FRICTION) for s in ("l_sole", "r_sole")]
+    feet = [ContactTask(robot, s, mu=mu) for s in ("l_sole", "r_sole")]
     com = CoMTask(robot, kp=100.0)
     posture = PostureTask(robot, kp=10.0, weight=1e-2)
     starts = {s: robot.frame_placement(s).copy() for s in ("l_hand", "r_hand")}
@@ -169,6 +176,56 @@ def _scissors() -> BenchCase:
     )
 
 
+#: Fraction of the standing closed-form torque the bound joints of ``talos-torque-bound`` get.
+TORQUE_BOUND_FRACTION = 0.5
+
+#: Friction coefficient of ``hubo2plus-friction-bound`` (small: the cone binds on most ticks).
+FRICTION_BOUND_MU = 0.02
+
+
+def _torque_bound() -> BenchCase:
+    """``talos-standing-hands`` with the three most loaded joints (|τ| / τ_max of the standing
+    closed form) bounded at ``TORQUE_BOUND_FRACTION`` of that torque: a torque limit binds on
+    (nearly) every tick, since the load of standing changes little with the hands' motion."""
+    from wbc.solvers.gauss import GaussSolver
+
+    case = _standing_hands("talos")
+    robot = case.robot
+    robot.update(case.q0, np.zeros(robot.nv))
+    tau = GaussSolver(prioritized=False).solve(robot, case.weighted).tau
+    for i in np.argsort(-np.abs(tau) / robot.tau_max)[:3]:
+        bound = TORQUE_BOUND_FRACTION * abs(float(tau[i]))
+        robot.set_joint_torque_limit(robot.joint_names[i], -bound, bound)
+    case.name = "talos-torque-bound"
+    return case
+
+
+def _friction_bound() -> BenchCase:
+    """Hubo II+ standing with moving hands, a lateral CoM sway and μ = ``FRICTION_BOUND_MU`` on
+    both soles: the tangential forces the sway needs exceed the cone on most ticks."""
+    from tasks import CoMTask
+
+    case = _standing_hands("hubo2plus", mu=FRICTION_BOUND_MU)
+    robot = case.robot
+    robot.update(case.q0, np.zeros(robot.nv))
+    com = next(t for t in case.weighted if isinstance(t, CoMTask))
+    c0 = robot.com.copy()
+    hands = case.reference
+
+    def move(t: float) -> None:
+        # the hands' sinusoids and a lateral CoM sway of 2 cm at 1 Hz (0.8 m/s² peak)
+        hands(t)
+        w = 2.0 * math.pi
+        s, c = math.sin(w * t), math.cos(w * t)
+        com.set_reference(
+            c0 + [0.0, 0.02 * s, 0.0], [0.0, 0.02 * w * c, 0.0], [0.0, -0.02 * w * w * s, 0.0]
+        )
+
+    case.reference = move
+    case.name = "hubo2plus-friction-bound"
+    return case
+
+
 def _extra_frames(robot, n: int) -> list[str]:
     """n distinct body frames spread over the robot (for the task-count sweep)."""
     import pinocchio as pin
@@ -185,6 +242,8 @@ CASES: dict[str, Callable[[], BenchCase]] = {
     "g1-standing-hands": lambda: _standing_hands("g1"),
     "talos-ects": lambda: _standing_hands("talos", ects=True),
     "hubo2plus-scissors": _scissors,
+    "talos-torque-bound": _torque_bound,
+    "hubo2plus-friction-bound": _friction_bound,
 }
 
 

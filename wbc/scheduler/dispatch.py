@@ -538,6 +538,7 @@ class Scheduler:
         )
 
     def _agreement(self, g: GaussResult, q: QPResult, rows) -> Agreement:
+        assert self.gauss is not None and self.qp is not None  # both ran this tick
         return assess(
             g,
             q,

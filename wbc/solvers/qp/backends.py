@@ -32,7 +32,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -114,7 +114,7 @@ class ProxsuiteBackend:
         self.eps = eps
         self.max_iter = max_iter
         self.options = dict(options or {})
-        self._qps: dict[str, tuple[object, int, int]] = {}
+        self._qps: dict[str, tuple[Any, int, int]] = {}
         # check option names now, not at the first solve
         probe = self._px.dense.QP(1, 0, 0)
         for k in self.options:

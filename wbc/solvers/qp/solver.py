@@ -32,11 +32,17 @@ why a regularization on f cannot shift q̈ (design §3).
 **Numerics.** Inequality rows reach the backend with unit norm, stage costs normalized. Each stage
 gets BOUND_SLACK (2e-9, unit-norm rows) of room around its start point, and rows that cannot
 change in a stage are dropped from it (both keep round-off from producing feasible sets without
-interior, which trip the backends' infeasibility tests). Each accepted point is *polished*: the
-KKT system of its active set is solved exactly and kept when it verifies the KKT conditions
-(stationarity, bounds, multiplier signs); a verified KKT point is the stage's optimum whatever the
-backend's status said. That is what makes the QP agree with the closed form to round-off (1e-13)
-rather than to the backend's tolerance (eps = 1e-9 on an ill-conditioned level can leave 1e-6).
+interior, which trip the backends' infeasibility tests).
+
+**Certified stages.** A backend's status is never taken on trust. Its point and multipliers go to
+:func:`wbc.solvers.qp.certificate.correct_active_set`: the active set is guessed from the margins
+and multipliers, the stage is solved exactly on it (an equality-constrained QP), and the set is
+corrected until the KKT certificate passes (primal feasibility, stationarity, dual feasibility,
+complementarity, and no objective decrease left on the active face). A backend that stops early on
+an ill-conditioned stage — a flat valley where its own residuals look small — returns a point with
+a few rows missing from or extra in its active set; accepting such a point was what made the
+twin report "solved" at costs up to 22 % above the optimum. The certified point is exact to
+round-off, so the QP agrees with the closed form to 1e-13 rather than to the backend's tolerance.
 
 **Unconstrained first** (``unconstrained_first=True``, default). Before any backend call the
 cascade is solved without its inequality rows, in closed form. If that point x* meets every row,
@@ -50,37 +56,40 @@ directly (``scipy.linalg.lapack``), with the same rank thresholds as the constra
 ticks where some limit binds run the backend; on the others the stage statuses read
 ``"unconstrained"``.
 
-**Statuses, retry and fallback** (never NaN, never silent):
+**Statuses, retry and fallback** (never NaN, never silent). Each stage tries its paths in order
+(``StageInfo.path`` says which one produced the answer) and accepts the first certified point:
 
-* A stage whose backend point verifies (polished, or reported solved and within ``feas_tol``) is
-  accepted; an accepted point that does not polish is handed to the rescue backend (an
-  active-set solver, which lands on the vertex) and its answer kept if that one polishes.
-* Otherwise (max iterations, a dual-infeasibility report — false by construction, every stage is
-  bounded below —, a primal-infeasibility report from a stage that starts feasible, a non-finite
-  point) the stage is **retried**, in this order: the KKT conditions at the feasible start point
-  y = 0 (the stages above often leave no room: then it is the answer); the rescue backend
-  (``rescue``, default ``daqp`` or ``quadprog`` when installed) or, without one, a fresh cold
-  solve of the main backend with tightened infeasibility tests. The result is then flagged
-  ``"solved_after_retry"``.
-* If the stage still fails while no feasible point is known yet (the first stage), an **elastic
-  stage** decides whether the limits can be met at all: minimize ‖s‖² subject to
-  l ≤ C x + s ≤ u (unit-norm rows). If s* = 0 the report was false and the stage is solved again
-  from that feasible point. Otherwise the limits are truly infeasible: each violated row is
-  relaxed to exactly the least-squares violation s*, the cascade goes on with the relaxed bounds,
-  and the result is flagged ``status="relaxed"``, ``fallback=True`` with the relaxed rows listed.
-* If a later stage still fails, its improvement is skipped: the best solution of the stages above
-  (feasible) is kept, ``status="partial"``, ``fallback=True``.
-* Should the first level (or the elastic stage) fail anyway, the closed-form solution is returned
-  with ``status="closed_form"``, ``fallback=True`` (its limits are not enforced; the Scheduler's
-  report says so).
+* ``kkt_first`` (with ``kkt_first=True``): the previous tick's active set, no backend call;
+* ``backend``: the main backend, warm-started;
+* ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
+  from the main backend's point;
+* ``start``: the active-set correction from the stage's feasible start point y = 0 (the stages
+  above often leave little room);
+* ``face``: the stage restricted to the face of the rows the feasible set pins at their bound
+  (found by a linear program);
+* ``cold``: a cold solve (rescue backend, or the main one with tightened infeasibility tests);
+* ``elastic``: with no feasible point known yet (the first stage), minimize ‖s‖² subject to
+  l ≤ C x + s ≤ u. If s* = 0 the stage is solved again from that point; otherwise the limits are
+  truly infeasible, each violated row is relaxed to the least-squares violation and the result
+  is flagged ``status="relaxed"`` with the relaxed rows listed. This is where an infeasible stage
+  is detected.
+
+The first two paths give ``"solved"``, the others ``"solved_after_retry"``. A later stage where no
+path certifies keeps the stages above (``"partial"``); a first level that cannot be solved gives
+the closed form with its τ clipped to the torque limits (``"closed_form"``). The time budget
+(``time_budget``, default 2 ms, :mod:`wbc.solvers.qp.budget`) is checked before every path and
+backend call: once spent, the stages done so far stand (or, before the first level is certified,
+the clipped closed form goes out) with ``status="budget"``. ``relaxed``, ``partial``, ``budget``
+and ``closed_form`` are fallbacks (``QPResult.fallback``).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 import scipy.linalg as sla
@@ -268,7 +277,7 @@ class _Cascade:
 
     x: np.ndarray
     Z: np.ndarray
-    Cn: np.ndarray | None  # None when the unconstrained cascade answered
+    Cn: np.ndarray  # (0 × n) when the unconstrained cascade answered
     ln: np.ndarray
     un: np.ndarray
     feasible: bool
@@ -422,7 +431,7 @@ class QPSolver:
         self,
         robot,
         stack: Stack,
-        rows: list[list[TaskRows]] | None = None,
+        rows: Sequence[Sequence[TaskRows]] | None = None,
         *,
         contact_bounds: Mapping[str, ContactForceBounds] | None = None,
     ) -> QPResult:
@@ -474,7 +483,12 @@ class QPSolver:
             if fast is not None:
                 x, stages, timings, cx = fast
                 cas = _Cascade(
-                    x=x, Z=np.zeros((n, 0)), Cn=None, ln=ineq.lower, un=ineq.upper, feasible=True
+                    x=x,
+                    Z=np.zeros((n, 0)),
+                    Cn=np.zeros((0, n)),
+                    ln=np.asarray(ineq.lower),
+                    un=np.asarray(ineq.upper),
+                    feasible=True,
                 )
                 cas.stages = stages
                 cas.timings["build"] = t_fast - t_start
@@ -525,7 +539,7 @@ class QPSolver:
     def _unconstrained(
         self,
         robot,
-        levels: list[list[TaskRows]],
+        levels: Sequence[Sequence[TaskRows]],
         nv: int,
         weights: np.ndarray,
         Jc: np.ndarray,
@@ -571,7 +585,7 @@ class QPSolver:
     def _unconstrained_joint_space(
         self,
         robot,
-        levels: list[list[TaskRows]],
+        levels: Sequence[Sequence[TaskRows]],
         nv: int,
         weights: np.ndarray,
         Jc: np.ndarray,
@@ -592,7 +606,7 @@ class QPSolver:
         t_split = time.perf_counter()
         # the force split's factorization first: it also decides whether this path applies
         unit = bool((weights == 1.0).all())  # no contact ramp: W = I
-        sw = None if unit else np.sqrt(weights)
+        sw = np.sqrt(weights)
         Gt = Jc[:, :6] if unit else Jc[:, :6] / sw[:, None]  # ((J_cᵀ)_b W^-½)ᵀ, nc×6
         qr, tau, _, info = lapack.dgeqrf(Gt)  # the wrapper works on a Fortran copy
         if info != 0:
@@ -606,7 +620,7 @@ class QPSolver:
         tiny = _TINY
         qdd = np.zeros(nv)
         N = None  # orthonormal basis of the remaining q̈ space (None: all of it)
-        blocks = [stack_rows(level, nv) for level in levels]
+        blocks = [stack_rows(cast(list, level), nv) for level in levels]
         done = 0
         if self.prioritized and len(blocks) > 1:
             first = self._stacked_levels(blocks, nv, n_in, extra)
@@ -733,7 +747,7 @@ class QPSolver:
     def _unconstrained_full(
         self,
         robot,
-        levels: list[list[TaskRows]],
+        levels: Sequence[Sequence[TaskRows]],
         nv: int,
         weights: np.ndarray,
         x: np.ndarray,
@@ -747,7 +761,7 @@ class QPSolver:
         for k, level in enumerate(levels):
             t0 = time.perf_counter()
             name = "tasks" if not self.prioritized else f"level {k}"
-            A, b = stack_rows(level, nv)
+            A, b = stack_rows(cast(list, level), nv)
             p = Z.shape[1]
             rank, status = 0, "skipped"
             if A.shape[0] and p:
@@ -1196,16 +1210,19 @@ class QPSolver:
         CE = np.hstack([cas.Cn @ Z, np.eye(m)])
         a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
         cas.iterations += a.iterations
-        ok = a.ok and a.y is not None and bool(np.all(np.isfinite(a.y)))
-        if self.rescue is not None and (not ok or np.abs(a.y[p:]).max(initial=0.0) > self.feas_tol):
+        ya = a.y if (a.ok and a.y is not None and bool(np.all(np.isfinite(a.y)))) else None
+        if self.rescue is not None and (
+            ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol
+        ):
             # a small violation may be the main backend's accuracy, not an infeasibility: an
             # active-set backend settles it exactly
             b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
             cas.iterations += b.iterations
-            good = b.ok and b.y is not None and bool(np.all(np.isfinite(b.y)))
-            if good and (not ok or b.y[p:] @ b.y[p:] <= a.y[p:] @ a.y[p:]):
-                a, ok = b, True
-        cost = float(a.y[p:] @ a.y[p:]) if ok else float("nan")
+            yb = b.y if (b.ok and b.y is not None and bool(np.all(np.isfinite(b.y)))) else None
+            if yb is not None and (ya is None or yb[p:] @ yb[p:] <= ya[p:] @ ya[p:]):
+                a, ya = b, yb
+        ok = ya is not None
+        cost = float(ya[p:] @ ya[p:]) if ya is not None else float("nan")
         cas.stages.append(
             StageInfo(
                 "elastic",
@@ -1220,9 +1237,9 @@ class QPSolver:
             )
         )
         cas.timings["elastic"] = cas.timings.get("elastic", 0.0) + time.perf_counter() - t0
-        if not ok:
+        if ya is None:
             return None
-        y, s = a.y[:p], a.y[p:]
+        y, s = ya[:p], ya[p:]
         cas.x = cas.x + Z @ y
         worst = float(np.max(np.abs(s), initial=0.0))
         if worst > self.feas_tol:
