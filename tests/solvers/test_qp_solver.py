@@ -384,11 +384,12 @@ def test_a_failing_backend_stage_is_solved_from_its_start_point(talos):
 def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
     """A stage where no path certifies (backend failing and the correction patched out for that
     stage) keeps the solution of the stages above, flagged ``partial``."""
+    import wbc.solvers.qp.paths as qp_paths  # the retry paths call the correction from there
     import wbc.solvers.qp.solver as qp_solver
 
     lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
     stack, rows, lo, hi = _binding_standing(talos)
-    real = qp_solver.correct_active_set
+    real = qp_paths.correct_active_set
     try:
         talos.set_torque_limits(lo, hi)
         ok = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack, rows)
@@ -405,7 +406,7 @@ def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
             state["stage"] = key
             return real_path(self, name, cas, key, *args)
 
-        monkeypatch.setattr(qp_solver, "correct_active_set", no_correction_on_level2)
+        monkeypatch.setattr(qp_paths, "correct_active_set", no_correction_on_level2)
         monkeypatch.setattr(qp_solver.QPSolver, "_path", path)
         res = solver.solve(talos, stack, rows)
     finally:
@@ -421,7 +422,7 @@ def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
 def test_everything_failing_falls_back_to_the_closed_form(talos, monkeypatch):
     """No path certifies anything (a backend that never succeeds, no active-set correction):
     the result is the closed form's, flagged, never NaN."""
-    import wbc.solvers.qp.solver as qp_solver
+    import wbc.solvers.qp.paths as qp_paths  # the retry paths call the correction from there
 
     stack = standing_stack(talos)
     rows = stack.rows()
@@ -435,7 +436,7 @@ def test_everything_failing_falls_back_to_the_closed_form(talos, monkeypatch):
         def solve(self, key, H, *args):
             return Attempt(None, None, "broken", 0, False)
 
-    monkeypatch.setattr(qp_solver, "correct_active_set", lambda *a, **k: None)
+    monkeypatch.setattr(qp_paths, "correct_active_set", lambda *a, **k: None)
     solver = HQPSolver(
         LimitConfig(torque=True, friction=True), rescue=None, unconstrained_first=False
     )

@@ -1,0 +1,327 @@
+"""One stage of the QP twin, solved and certified: the retry paths in order, the time budget
+checked before each, the elastic stage where no feasible point is known."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.solvers.linalg import null_space
+from wbc.solvers.qp.active_set import correct_active_set, solve_on_active_set
+from wbc.solvers.qp.backends import Attempt, Backend
+from wbc.solvers.qp.budget import Clock
+from wbc.solvers.qp.certificate import KKTCertificate, certify
+from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
+from wbc.solvers.qp.rows import Cascade, drop_constant_rows, pinned_rows, stage_bounds
+
+#: The retry paths of one stage, in order (see ``QPSolver._run``).
+_PATHS = ("kkt_first", "backend", "rescue", "start", "face", "cold", "elastic")
+
+#: A row is taken as strictly active when the stage's objective gradient at its solution is
+#: above STRICT_GRAD × max(1, ‖g‖∞) (the limits do push back) and the row's multiplier is
+#: above STRICT_DUAL × the largest multiplier. Conservative on purpose: fixing a row that is not
+#: strictly active would restrict the later stages, not fixing one only costs numerics.
+STRICT_GRAD = 1e-8
+STRICT_DUAL = 1e-3
+
+#: An elastic violation above this (unit-norm rows) means the limits are truly infeasible.
+ELASTIC_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class _Accepted:
+    """A certified stage point: y, strictly active rows, (upper, lower) masks, certificate."""
+
+    y: np.ndarray
+    strict: np.ndarray
+    masks: tuple[np.ndarray, np.ndarray]
+    cert: KKTCertificate
+
+
+@dataclass
+class _Trace:
+    """What the paths of one stage did: iterations, retries, the last backend status."""
+
+    iterations: int = 0
+    retries: int = 0
+    status: str = ""
+    path: str = ""
+    z: np.ndarray | None = None
+    first: Attempt | None = None
+
+    def note(self, a: Attempt) -> None:
+        """Count an attempt and keep its status (and its multipliers when it succeeded)."""
+        self.iterations += a.iterations
+        self.status = a.status
+        self.z = a.z if (a.ok and a.z is not None) else self.z
+
+
+def _strict(lam: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
+    """Which multipliers mark strictly active rows (see STRICT_GRAD, STRICT_DUAL)."""
+    big = float(np.abs(lam).max(initial=0.0))
+    if float(np.abs(grad).max(initial=0.0)) <= STRICT_GRAD * scale or big == 0.0:
+        return np.zeros(lam.shape[0], dtype=bool)
+    return np.abs(lam) > STRICT_DUAL * big
+
+
+class StagePaths:
+    """Part of :class:`wbc.solvers.qp.solver.QPSolver`: one stage's paths and certificate."""
+
+    rcond: float
+    feas_tol: float
+    warm_start: bool
+    kkt_first: bool
+    prioritized: bool
+    backend: Backend
+    rescue: Backend | None
+    _clock: Clock
+    _duals: dict[str, np.ndarray]
+    _masks: dict[str, tuple[np.ndarray, np.ndarray]]
+    _stack_skip: int
+
+    def _call(self, backend, key, H, g, C, lo, hi, y0, z0, retry) -> Attempt:
+        """One backend call, counted (and counted as late when it starts past the deadline)."""
+        self._clock.calls += 1
+        if self._clock.expired():
+            self._clock.late_calls += 1
+        backend.deadline = self._clock.deadline
+        return backend.solve(key, H, g, C, lo, hi, y0, z0, retry)
+
+    def _attempt(self, key, H, g, CZ, lo, hi, y0, retry) -> Attempt:
+        z0 = self._duals.get(key) if (self.warm_start and not retry) else None
+        return self._call(self.backend, key, H, g, CZ, lo, hi, y0, z0, retry)
+
+    def _certified(self, H, g, CZ, lo, hi, y, z) -> _Accepted | None:
+        """The certified KKT point reached from (y, z) by active-set corrections, or None."""
+        if y is None:
+            return None
+        pt = correct_active_set(H, g, CZ, lo, hi, y, z)
+        if pt is None:
+            return None
+        self._clock.corrections += pt.certificate.corrections
+        act = pt.upper | pt.lower
+        strict = np.zeros(CZ.shape[0], dtype=bool)
+        if act.any():
+            scale = max(1.0, float(np.abs(g).max(initial=0.0)))
+            strict[act] = _strict(pt.z[act], H @ pt.y + g, scale)
+        return _Accepted(pt.y, strict, (pt.upper, pt.lower), pt.certificate)
+
+    def _verified(self, a: Attempt, H, g, CZ, lo, hi) -> _Accepted | None:
+        """The certified point of a backend attempt (whatever its status said), or None.
+
+        A backend's point is never accepted on its status alone: the active-set correction
+        must reach a point whose KKT certificate passes.
+        """
+        return self._certified(H, g, CZ, lo, hi, a.y, a.z)
+
+    def _kkt_first(self, key, H, g, CZ, lo, hi, y0) -> _Accepted | None:
+        """The previous tick's active set (then none), certified, before any backend call."""
+        y = np.zeros(H.shape[0]) if y0 is None else y0
+        prev = self._masks.get(key)
+        tries = []
+        if prev is not None and prev[0].shape == lo.shape:
+            tries.append(prev)
+        none = np.zeros(lo.shape[0], dtype=bool)
+        tries.append((none, none))
+        for up, low in tries:
+            yp, zp = solve_on_active_set(H, g, CZ, lo, hi, up, low, y)
+            if certify(H, g, CZ, lo, hi, yp, zp).passed:
+                return self._certified(H, g, CZ, lo, hi, yp, zp)
+        return None
+
+    def _run(self, cas: Cascade, key: str, H, g, x_warm):
+        """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,
+        path, certificate) and updates cas.
+
+        The paths, in order, each certified (:mod:`wbc.solvers.qp.certificate`) before it is
+        accepted: the previous tick's active set (``kkt_first``), the main backend warm-started
+        (``backend``), the rescue backend from that point (``rescue``), the active-set
+        correction from the feasible start y = 0 (``start``), the face of the rows the feasible
+        set pins (``face``), a cold solve (``cold``) and, with no feasible point known, the
+        elastic stage (``elastic``). The first two give ``solved``, the others
+        ``solved_after_retry``. Before every path the time budget is checked; once it is spent
+        the stage keeps its start point and the result says ``budget``.
+        """
+        Z = cas.Z
+        CZ = cas.Cn @ Z
+        cx = cas.Cn @ cas.x
+        lo, hi = stage_bounds(cas, cx)
+        CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
+        y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
+        trace = _Trace()
+        acc: _Accepted | None = None
+        for path in _PATHS:
+            if self._clock.expired():
+                cas.status = worse(cas.status, BUDGET)
+                trace.path = "budget"
+                break
+            acc = self._path(path, cas, key, H, g, CZ, lo, hi, y0, trace)
+            if acc is not None:
+                trace.path = path
+                break
+            if path not in ("kkt_first", "backend"):
+                trace.retries += 1
+        cas.iterations += trace.iterations
+        if acc is not None:
+            if trace.path not in ("kkt_first", "backend"):
+                cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
+            cas.feasible = True
+            self._masks[key] = acc.masks
+            if trace.z is not None:
+                self._duals[key] = trace.z
+            status = trace.status or trace.path
+            return acc.y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
+        if trace.path != "budget":
+            # keep the best solution of the stages above (feasible, or the elastic point);
+            # an infeasible first stage is detected here (the place for a diagnosis)
+            cas.status = worse(cas.status, PARTIAL)
+            trace.path = "failed"
+        return np.zeros(Z.shape[1]), trace.path, trace.iterations, trace.retries, None, "", None
+
+    def _path(self, path, cas, key, H, g, CZ, lo, hi, y0, trace) -> _Accepted | None:
+        """One retry path of :meth:`_run` (None when it does not apply or does not certify)."""
+        if path == "kkt_first":
+            return self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
+        if path == "backend":
+            a = self._attempt(key, H, g, CZ, lo, hi, y0, retry=False)
+            trace.note(a)
+            trace.first = a
+            return self._verified(a, H, g, CZ, lo, hi)
+        if path == "rescue":
+            first = trace.first
+            if self.rescue is None or first is None or first.y is None:
+                return None
+            if not np.all(np.isfinite(first.y)):
+                return None
+            b = self._call(self.rescue, key, H, g, CZ, lo, hi, first.y, None, False)
+            trace.note(b)
+            return self._verified(b, H, g, CZ, lo, hi)
+        if path == "start":
+            if not cas.feasible:
+                return None
+            trace.status = "kkt_at_start"
+            return self._certified(H, g, CZ, lo, hi, np.zeros(CZ.shape[1]), None)
+        if path == "face":
+            return self._face(cas, key, H, g, CZ, lo, hi, trace)
+        if path == "cold":
+            if self.rescue is not None:
+                a = self._call(self.rescue, key, H, g, CZ, lo, hi, None, None, False)
+            else:
+                a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
+            trace.note(a)
+            return self._verified(a, H, g, CZ, lo, hi)
+        if path == "elastic":
+            return self._after_elastic(cas, key, H, g, CZ, trace)
+        raise ValueError(f"unknown stage path {path!r}")
+
+    def _face(self, cas, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
+        """Rows the feasible set pins at their bound (a linear program finds them) make a sliver
+        that defeats the backends: solve again within their face."""
+        if not cas.feasible:
+            return None
+        self._clock.calls += 1  # the linear program
+        eq = pinned_rows(CZ, lo, hi)
+        if eq is None:
+            return None
+        _, N, _ = null_space(CZ[eq], self.rcond)
+        Hr, gr, CZr = N.T @ H @ N, N.T @ g, CZ @ N
+        ar = self._attempt(key + " (face)", Hr, gr, CZr, lo, hi, None, retry=True)
+        trace.note(ar)
+        yr = self._verified(ar, Hr, gr, CZr, lo, hi)
+        if yr is None and self.rescue is not None and not self._clock.expired():
+            ar = self._call(self.rescue, key, Hr, gr, CZr, lo, hi, None, None, False)
+            trace.note(ar)
+            yr = self._verified(ar, Hr, gr, CZr, lo, hi)
+        if yr is None:
+            return None
+        # certify the lifted point on the full stage (the face's rows are at their bounds)
+        trace.status = "solved_on_face"
+        return self._certified(H, g, CZ, lo, hi, N @ yr.y, None)
+
+    def _after_elastic(self, cas, key, H, g, CZ, trace) -> _Accepted | None:
+        """No feasible point known: the elastic stage decides whether the limits can be met,
+        moves the start point there (relaxing truly infeasible bounds) and the stage is solved
+        again from it."""
+        if cas.feasible:
+            return None
+        y_e = self._elastic(cas)
+        if y_e is None:
+            return None
+        # same basis Z, origin moved by Z y_e: shift the linear term accordingly
+        g = g + H @ y_e
+        lo, hi = stage_bounds(cas, cas.Cn @ cas.x)
+        for backend in (self.backend, self.rescue):
+            if backend is None or self._clock.expired():
+                continue
+            z0 = np.zeros(CZ.shape[1])
+            a = self._call(backend, key, H, g, CZ, lo, hi, z0, None, backend is self.backend)
+            trace.note(a)
+            acc = self._verified(a, H, g, CZ, lo, hi)
+            if acc is not None:
+                return acc
+        return None
+
+    def _elastic(self, cas: Cascade) -> np.ndarray | None:
+        """Least violation of the limits in the current null space; relax the bounds if needed.
+
+        Minimizes ‖s‖² subject to l ≤ C (x + Z y) + s ≤ u (unit-norm rows), moves ``cas.x`` to
+        x + Z y*, and when s* ≠ 0 widens each violated bound to the value reached (the limits are
+        truly infeasible). Returns y*, or None when even this QP fails.
+        """
+        t0 = time.perf_counter()
+        Z = cas.Z
+        p = Z.shape[1]
+        m = cas.Cn.shape[0]
+        cx = cas.Cn @ cas.x
+        lo, hi = cas.ln - cx, cas.un - cx
+        H = np.zeros((p + m, p + m))
+        H[p:, p:] = np.eye(m)
+        g = np.zeros(p + m)
+        CE = np.hstack([cas.Cn @ Z, np.eye(m)])
+        a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
+        cas.iterations += a.iterations
+        ya = a.y if (a.ok and a.y is not None and bool(np.all(np.isfinite(a.y)))) else None
+        if self.rescue is not None and (
+            ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol
+        ):
+            # a small violation may be the main backend's accuracy, not an infeasibility: an
+            # active-set backend settles it exactly
+            b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
+            cas.iterations += b.iterations
+            yb = b.y if (b.ok and b.y is not None and bool(np.all(np.isfinite(b.y)))) else None
+            if yb is not None and (ya is None or yb[p:] @ yb[p:] <= ya[p:] @ ya[p:]):
+                a, ya = b, yb
+        ok = ya is not None
+        cost = float(ya[p:] @ ya[p:]) if ya is not None else float("nan")
+        cas.stages.append(
+            StageInfo(
+                "elastic",
+                p + m,
+                m,
+                a.status if ok else "failed",
+                a.iterations,
+                0,
+                time.perf_counter() - t0,
+                0,
+                cost,
+            )
+        )
+        cas.timings["elastic"] = cas.timings.get("elastic", 0.0) + time.perf_counter() - t0
+        if ya is None:
+            return None
+        y, s = ya[:p], ya[p:]
+        cas.x = cas.x + Z @ y
+        worst = float(np.max(np.abs(s), initial=0.0))
+        if worst > self.feas_tol:
+            # widen the violated bounds to the elastic point, so the cascade stays consistent;
+            # only a violation above ELASTIC_TOL counts as infeasible limits (smaller ones are
+            # the backend's accuracy)
+            cn = cas.Cn @ cas.x
+            cas.ln = np.minimum(cas.ln, cn)
+            cas.un = np.maximum(cas.un, cn)
+            if worst > ELASTIC_TOL:
+                cas.status = worse(cas.status, RELAXED)
+        cas.feasible = True
+        return y

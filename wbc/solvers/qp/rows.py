@@ -1,0 +1,149 @@
+"""Problem and limit rows of the QP twin's stages: base rows, stage bounds, rows a stage cannot
+move, rows the feasible set pins, the cascade's mutable state."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg import lapack
+from scipy.optimize import linprog
+
+from wbc.solvers.limits import ContactInfo
+from wbc.solvers.qp.result import SOLVED, StageInfo
+
+#: Rows within this margin (unit-norm rows) of a bound are tight at a stage's start point.
+TIGHT_MARGIN = 1e-6
+
+#: Rows with ‖C_i Z‖ below this (unit-norm rows) are constant in a stage.
+CONSTANT_ROW = 1e-12
+
+#: Room given to every (unit-norm) row in each stage (see ``_stage_bounds``).
+BOUND_SLACK = 2e-9
+
+
+@dataclass
+class Cascade:
+    """Mutable state of one solve: current point, null-space basis, normalized rows."""
+
+    x: np.ndarray
+    Z: np.ndarray
+    Cn: np.ndarray  # (0 × n) when the unconstrained cascade answered
+    ln: np.ndarray
+    un: np.ndarray
+    feasible: bool
+    frozen: np.ndarray | None = None
+    status: str = SOLVED
+    iterations: int = 0
+    stages: list[StageInfo] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def base_rows(Mb: np.ndarray, Jc: np.ndarray, hb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-norm solution x0 of the base rows E x = −h_b, E = [M_b, −(J_cᵀ)_b] (6×n, full row
+    rank), and an orthonormal basis Z of their null space: Eᵀ = Q R, x0 = Q₁ R⁻ᵀ (−h_b), Z = Q₂.
+    """
+    nv = Mb.shape[1]
+    n = nv + Jc.shape[0]
+    E = np.empty((6, n))
+    E[:, :nv] = Mb
+    E[:, nv:] = -Jc[:, :6].T
+    Q, R = sla.qr(E.T, mode="full", check_finite=False)
+    x0 = Q[:, :6] @ sla.solve_triangular(R[:6], -hb, trans="T", check_finite=False)
+    return x0, Q[:, 6:]
+
+
+def spd_solve(H: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+    """H⁻¹ rhs for a symmetric positive-definite H (Cholesky), None if H is not."""
+    L, info = lapack.dpotrf(H, lower=1)
+    if info != 0:
+        return None
+    c, info = lapack.dpotrs(L, rhs, lower=1)
+    return c if info == 0 else None
+
+
+def stage_bounds(cas: Cascade, cx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of a stage on C Z y, with room BOUND_SLACK around the start point y = 0.
+
+    Every row is relaxed by BOUND_SLACK against its own bound; once a feasible point is known
+    (every stage after the first that succeeded), y = 0 also keeps at least BOUND_SLACK of margin
+    on every row. The stages above often leave a face tight, and round-off puts the start point
+    on either side of it: without the room the backend gets a feasible set without interior,
+    which trips its infeasibility tests (proxsuite and daqp both, seen on Talos with the feet's
+    centres of pressure at the sole edge). The price is at most BOUND_SLACK of extra violation
+    per stage (unit-norm rows), reported in ``QPResult.max_violation``.
+    """
+    lo = cas.ln - BOUND_SLACK - cx
+    hi = cas.un + BOUND_SLACK - cx
+    if cas.feasible:
+        lo = np.minimum(lo, -BOUND_SLACK)
+        hi = np.maximum(hi, BOUND_SLACK)
+    return lo, hi
+
+
+def pinned_rows(CZ: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Rows tight at y = 0 that no direction can relax (implicit equalities), or None.
+
+    One linear program: maximize Σ t_i over the tight rows subject to s_i C_i d + t_i ≤ 0,
+    0 ≤ t ≤ 1, d free (s_i = +1 for a row at its upper bound, −1 at its lower one). A row that
+    some direction relaxes reaches t_i = 1 (scale d up); the pinned ones stay at 0.
+    """
+    up = hi <= TIGHT_MARGIN
+    low = (-lo <= TIGHT_MARGIN) & ~up
+    idx = np.concatenate([np.flatnonzero(up), np.flatnonzero(low)])
+    if idx.size < 2:
+        return None
+    S = np.vstack([CZ[up], -CZ[low]])
+    k, p = S.shape
+    A = np.hstack([S, np.eye(k)])
+    c = np.concatenate([np.zeros(p), -np.ones(k)])
+    bounds = [(None, None)] * p + [(0.0, 1.0)] * k
+    r = linprog(c, A_ub=A, b_ub=np.zeros(k), bounds=bounds, method="highs")
+    if r.status != 0:
+        return None
+    pinned = r.x[p:] < 0.5
+    if not pinned.any():
+        return None
+    out = np.zeros(CZ.shape[0], dtype=bool)
+    out[idx[pinned]] = True
+    return out
+
+
+def drop_constant_rows(cas: Cascade, CZ, lo, hi):
+    """Remove from a stage the rows that cannot change in it (once a feasible point is known).
+
+    Rows frozen by an earlier stage (strictly active, kept by the basis) and rows whose
+    dependence on y is at round-off level (‖C_i Z‖ ≤ CONSTANT_ROW) keep their value whatever y
+    is; left in, their round-off coefficients become spurious constraints. Their coefficients are
+    zeroed and their bounds opened, so the dimensions (and the warm start) do not change.
+    """
+    if not cas.feasible or CZ.shape[0] == 0:
+        return CZ, lo, hi
+    const = np.einsum("ij,ij->i", CZ, CZ) <= CONSTANT_ROW**2
+    if cas.frozen is not None:
+        const |= cas.frozen
+    if not const.any():
+        return CZ, lo, hi
+    CZ = CZ.copy()
+    CZ[const] = 0.0
+    lo = np.where(const, -np.inf, lo)
+    hi = np.where(const, np.inf, hi)
+    return CZ, lo, hi
+
+
+def violation(cx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    if cx.size == 0:
+        return 0.0
+    return float(max(0.0, np.max(lo - cx), np.max(cx - hi)))
+
+
+def plain_infos_of(stack, contact_rows) -> list[ContactInfo]:
+    """Contact offsets only (no spec needed: no friction row will be built)."""
+    out, k = [], 0
+    for r in contact_rows:
+        out.append(
+            ContactInfo(r.name, -1, "6d" if r.dim == 6 else "point", k, r.dim, 1.0, 0.0, 0.0)
+        )
+        k += r.dim
+    return out

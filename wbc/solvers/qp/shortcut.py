@@ -1,0 +1,316 @@
+"""The unconstrained shortcut of the QP twin: the cascade without its inequality rows, in closed
+form (LAPACK), kept when it meets every row (exact: see :mod:`wbc.solvers.qp.solver`)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import cast
+
+import numpy as np
+from scipy.linalg import lapack
+
+from wbc.solvers.gauss import STACK_RETRY_TICKS, stack_rows
+from wbc.solvers.limits import Inequalities
+from wbc.solvers.linalg import frobenius as _norm
+from wbc.solvers.linalg import (
+    orthogonal_complement,
+    solve_level_qr,
+    solve_levels_stacked,
+    stacked_prefix,
+)
+from wbc.solvers.qp.result import StageInfo
+from wbc.solvers.qp.rows import base_rows, spd_solve
+from wbc.task import TaskRows
+
+_TINY = float(np.finfo(float).tiny)
+
+
+class UnconstrainedShortcut:
+    """Part of :class:`wbc.solvers.qp.solver.QPSolver`: the cascade without inequality rows."""
+
+    rcond: float
+    prioritized: bool
+    _stack_skip: int
+
+    def _unconstrained(
+        self,
+        robot,
+        levels: Sequence[Sequence[TaskRows]],
+        nv: int,
+        weights: np.ndarray,
+        Jc: np.ndarray,
+        ineq: Inequalities,
+    ) -> tuple[np.ndarray, list[StageInfo], dict[str, float], np.ndarray] | None:
+        """The cascade without inequality rows; its point when that meets every row, else None.
+
+        Each stage is the unconstrained one of :meth:`_task_stage`, :meth:`_gauss_stage` and
+        :meth:`_force_stage`, solved in closed form (minimum-norm least squares by pivoted QR
+        through LAPACK, the same rank thresholds). If the final point x* satisfies
+        l ≤ C x* ≤ u, it is the constrained cascade's answer too: each stage's constrained
+        optimal set is its unconstrained one intersected with the limits, and x* lies in all
+        of them; no row is at a bound, so none would be fixed.
+
+        Args:
+            robot: Robot at the current state.
+            levels: Rows per stage (one level for the weighted QP).
+            nv: Number of joint-space velocities.
+            weights: Force-choice weights (nc,).
+            Jc: Stacked contact Jacobian (nc×nv).
+            ineq: The inequality rows of the tick.
+
+        Returns:
+            (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row, is not
+            finite, or a factorization failed (the constrained cascade then runs).
+        """
+        n_in = ineq.n_rows
+        try:
+            fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
+            if fast is None:
+                x0, Z0 = base_rows(robot.M[:6], Jc, robot.h[:6])
+                fast = self._unconstrained_full(robot, levels, nv, weights, x0, Z0, n_in)
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+            return None
+        x = fast[0]
+        if not math.isfinite(float(x.sum())) and not np.all(np.isfinite(x)):
+            return None
+        cx = ineq.times(x)
+        if n_in and bool((cx < ineq.lower).any() or (cx > ineq.upper).any()):
+            return None
+        return x, fast[1], fast[2], cx
+
+    def _unconstrained_joint_space(
+        self,
+        robot,
+        levels: Sequence[Sequence[TaskRows]],
+        nv: int,
+        weights: np.ndarray,
+        Jc: np.ndarray,
+        n_in: int,
+    ) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
+        """The unconstrained cascade in q̈ alone, when the contacts can balance any base force.
+
+        When (J_cᵀ)_b (6×nc) has full row rank, every q̈ satisfies the base rows with some f,
+        so the q̈-part of each stage's optimal set is the optimal set of the same stage over q̈
+        alone, and f is then the weighted minimum-norm solution of (J_cᵀ)_b f = M_b q̈ + h_b (the
+        force stage). Same optimum as :meth:`_unconstrained_full` on smaller matrices (nv
+        columns instead of nv + nc − 6); the directions of f the base rows leave free
+        (nc − 6 of them) are counted in the stages' ``n``. None when (J_cᵀ)_b is rank deficient.
+        """
+        nc = Jc.shape[0]
+        if nc < 6:
+            return None
+        t_split = time.perf_counter()
+        # the force split's factorization first: it also decides whether this path applies
+        unit = bool((weights == 1.0).all())  # no contact ramp: W = I
+        sw = np.sqrt(weights)
+        Gt = Jc[:, :6] if unit else Jc[:, :6] / sw[:, None]  # ((J_cᵀ)_b W^-½)ᵀ, nc×6
+        qr, tau, _, info = lapack.dgeqrf(Gt)  # the wrapper works on a Fortran copy
+        if info != 0:
+            return None
+        if min(map(abs, qr.diagonal().tolist())) <= self.rcond * max(_norm(Gt), 1e-300):
+            return None
+        t_split = time.perf_counter() - t_split
+        extra = nc - 6
+        stages: list[StageInfo] = []
+        timings: dict[str, float] = {}
+        tiny = _TINY
+        qdd = np.zeros(nv)
+        N = None  # orthonormal basis of the remaining q̈ space (None: all of it)
+        blocks = [stack_rows(cast(list, level), nv) for level in levels]
+        done = 0
+        if self.prioritized and len(blocks) > 1:
+            first = self._stacked_levels(blocks, nv, n_in, extra)
+            if first is not None:
+                qdd, N, merged, merged_t = first
+                stages += merged
+                timings.update(merged_t)
+                done = len(merged)
+        for k in range(done, len(blocks)):
+            t0 = time.perf_counter()
+            name = "tasks" if not self.prioritized else f"level {k}"
+            A, b = blocks[k]
+            p = nv if N is None else N.shape[1]
+            rank, status = 0, "skipped"
+            res = None
+            if A.shape[0] and p:
+                B = A if N is None else A @ N
+                tol = self.rcond * max(_norm(A), tiny)
+                sol = solve_level_qr(B, b if N is None else b - A @ qdd, tol)
+                rank = sol.rank
+                if rank:
+                    qdd = qdd + (sol.w if N is None else N @ sol.w)
+                    status = "unconstrained"
+                if N is None and not math.isnan(sol.residual_norm):
+                    res = sol.residual_norm  # ‖A q̈ − b‖ from the factorization
+                N = sol.null_basis if N is None else N @ sol.null_basis
+            if res is None:
+                res = _norm(A @ qdd - b)
+            dt = time.perf_counter() - t0
+            stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, rank, res))
+            timings[name] = dt
+        # the Gauss stage: minimize (q̈ − a)ᵀ M (q̈ − a) over q̈ + range(N)
+        t0 = time.perf_counter()
+        p = nv if N is None else N.shape[1]
+        status = "skipped"
+        if p:
+            if N is None:
+                qdd = robot.a_free.copy()
+            else:
+                MN = robot.M @ N
+                c = spd_solve(N.T @ MN, MN.T @ (robot.a_free - qdd))
+                if c is None:
+                    return None
+                qdd = qdd + N @ c
+            status = "unconstrained"
+        d = qdd - robot.a_free
+        Md = robot.mass_times(d)  # M (q̈ − a) = M q̈ + h
+        dt = time.perf_counter() - t0
+        stages.append(StageInfo("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ Md)))
+        timings["gauss"] = dt
+        # the force stage: f = W^-½ g, g the minimum-norm solution of (J_cᵀ)_b W^-½ g = u_b
+        t0 = time.perf_counter()
+        u_b = Md[:6]
+        c, info = lapack.dtrtrs(qr[:6], u_b, lower=0, trans=1)
+        if info != 0:
+            return None
+        Q1, _, info = lapack.dorgqr(qr, tau)  # nc×6: the thin Q of the reflectors
+        if info != 0:
+            return None
+        f = Q1 @ c if unit else (Q1 @ c) / sw
+        x = np.concatenate([qdd, f])
+        dt = time.perf_counter() - t0 + t_split
+        stages.append(
+            StageInfo(
+                "forces",
+                extra,
+                n_in,
+                "unconstrained" if extra else "skipped",
+                0,
+                0,
+                dt,
+                extra,
+                float(f @ (weights * f)),
+            )
+        )
+        timings["forces"] = dt
+        return x, stages, timings
+
+    def _stacked_levels(self, blocks, nv: int, n_in: int, extra: int):
+        """Leading levels of full row rank solved as one block (``level_solve.stacked_prefix``):
+        the cascade's point and null space with one factorization. Each level's stage reports
+        its own rows, rank, residual and remaining dimension. After a row-rank deficient block,
+        stacking is not tried for the next ``STACK_RETRY_TICKS`` solves. Returns
+        (q̈, null basis, stages, timings) or None.
+        """
+        if self._stack_skip > 0:
+            self._stack_skip -= 1
+            return None
+        t0 = time.perf_counter()
+        ms = [blk[0].shape[0] for blk in blocks]
+        K = stacked_prefix(ms, nv)
+        if not K:
+            return None
+        B = np.concatenate([blk[0] for blk in blocks[:K]])
+        e = np.concatenate([blk[1] for blk in blocks[:K]])
+        sol = solve_levels_stacked(B, e, self.rcond * max(_norm(B), _TINY))
+        if sol is None:
+            self._stack_skip = STACK_RETRY_TICKS
+            return None
+        qdd = sol.w
+        res = B @ qdd - e
+        dt = (time.perf_counter() - t0) / K
+        stages, timings, start = [], {}, 0
+        for k in range(K):
+            m = ms[k]
+            name = f"level {k}"
+            stages.append(
+                StageInfo(
+                    name,
+                    nv - start + extra,
+                    n_in,
+                    "unconstrained",
+                    0,
+                    0,
+                    dt,
+                    m,
+                    _norm(res[start : start + m]),
+                )
+            )
+            timings[name] = dt
+            start += m
+        return qdd, sol.null_basis, stages, timings
+
+    def _unconstrained_full(
+        self,
+        robot,
+        levels: Sequence[Sequence[TaskRows]],
+        nv: int,
+        weights: np.ndarray,
+        x: np.ndarray,
+        Z: np.ndarray,
+        n_in: int,
+    ) -> tuple[np.ndarray, list[StageInfo], dict[str, float]]:
+        """The unconstrained cascade on the null-space parametrization of the base rows."""
+        stages: list[StageInfo] = []
+        timings: dict[str, float] = {}
+        tiny = np.finfo(float).tiny
+        for k, level in enumerate(levels):
+            t0 = time.perf_counter()
+            name = "tasks" if not self.prioritized else f"level {k}"
+            A, b = stack_rows(cast(list, level), nv)
+            p = Z.shape[1]
+            rank, status = 0, "skipped"
+            if A.shape[0] and p:
+                B = A @ Z[:nv]
+                tol = self.rcond * max(_norm(A), tiny)
+                sol = solve_level_qr(B, b - A @ x[:nv], tol)
+                rank = sol.rank
+                if rank:
+                    x = x + Z @ sol.w
+                    status = "unconstrained"
+                Z = Z @ sol.null_basis
+            res = _norm(A @ x[:nv] - b)
+            dt = time.perf_counter() - t0
+            stages.append(StageInfo(name, p, n_in, status, 0, 0, dt, rank, res))
+            timings[name] = dt
+        # the Gauss stage: minimize (q̈ − a)ᵀ M (q̈ − a) over q̈ = x_q + Z_q y
+        t0 = time.perf_counter()
+        p = Z.shape[1]
+        Zq = Z[:nv]
+        rank, status = 0, "skipped"
+        if p and float(np.einsum("ij,ij->i", Zq, Zq).max()) > self.rcond**2:
+            # rank of Z_q as _null_space decides it: pivoted QR of Z_qᵀ, |R_ii| > rcond
+            rank, Q = orthogonal_complement(Zq.T, self.rcond)
+            if rank:
+                Y = Zq @ Q[:, :rank]
+                MY = robot.M @ Y
+                H = Y.T @ MY
+                c = spd_solve(H, MY.T @ (robot.a_free - x[:nv]))
+                if c is None:
+                    raise np.linalg.LinAlgError("Gauss stage: M not positive definite")
+                x = x + Z @ (Q[:, :rank] @ c)
+                Z = Z @ Q[:, rank:]
+                status = "unconstrained"
+        d = x[:nv] - robot.a_free
+        dt = time.perf_counter() - t0
+        stages.append(StageInfo("gauss", p, n_in, status, 0, 0, dt, rank, float(d @ robot.M @ d)))
+        timings["gauss"] = dt
+        # the force choice: minimize Σ w_i ‖f_i‖² over f = x_f + Z_f y
+        t0 = time.perf_counter()
+        p = Z.shape[1]
+        status = "skipped"
+        if p and weights.size:
+            sw = np.sqrt(weights)
+            Bf = sw[:, None] * Z[nv:]
+            tol = self.rcond * max(_norm(Bf), tiny)
+            sol = solve_level_qr(Bf, -sw * x[nv:], tol)
+            if sol.rank:
+                x = x + Z @ sol.w
+            status = "unconstrained"
+        f = x[nv:]
+        dt = time.perf_counter() - t0
+        stages.append(StageInfo("forces", p, n_in, status, 0, 0, dt, p, float(f @ (weights * f))))
+        timings["forces"] = dt
+        return x, stages, timings

@@ -1,0 +1,215 @@
+"""The stages of the QP twin's cascade: one per priority level, the Gauss stage, the force stage,
+and how each restricts the basis of the ones after it."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from wbc.solvers.gauss import stack_rows
+from wbc.solvers.linalg import frobenius as _norm
+from wbc.solvers.linalg import null_space
+from wbc.solvers.qp.result import StageInfo
+from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade
+
+_TINY = float(np.finfo(float).tiny)
+
+
+class CascadeStages:
+    """Part of :class:`wbc.solvers.qp.solver.QPSolver`: the stages (each solved by ``_run``)."""
+
+    rcond: float
+    #: One stage solved and certified (``StagePaths._run``).
+    _run: Callable[..., tuple]
+
+    def _task_stage(self, cas: Cascade, name: str, level, nv: int, x_warm) -> float:
+        t0 = time.perf_counter()
+        self._implicit_equalities(cas)
+        A, b = stack_rows(level, nv)
+        Z = cas.Z
+        p = Z.shape[1]
+        r_vec = b - A @ cas.x[:nv]
+        if A.shape[0] == 0 or p == 0:
+            cas.stages.append(
+                StageInfo(
+                    name,
+                    p,
+                    cas.Cn.shape[0],
+                    "skipped",
+                    0,
+                    0,
+                    time.perf_counter() - t0,
+                    0,
+                    _norm(r_vec),
+                )
+            )
+            cas.timings[name] = time.perf_counter() - t0
+            return _norm(r_vec)
+        B = A @ Z[:nv]
+        tol = self.rcond * max(_norm(A), _TINY)
+        rank, N, lead = null_space(B, tol)
+        strict, path, cert = None, "", None
+        if rank == 0:
+            status, iters, retries = "skipped", 0, 0
+        else:
+            scale = 1.0 / (lead * lead)
+            H = (B.T @ B) * scale
+            g = -(B.T @ r_vec) * scale
+            y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm)
+            cas.x = cas.x + Z @ y
+        fixed = self._restrict(cas, Z @ N, strict)
+        res = float(np.linalg.norm(A @ cas.x[:nv] - b))
+        cas.stages.append(
+            StageInfo(
+                name,
+                p,
+                cas.Cn.shape[0],
+                status,
+                iters,
+                retries,
+                time.perf_counter() - t0,
+                rank,
+                res,
+                fixed,
+                path,
+                cert,
+            )
+        )
+        cas.timings[name] = time.perf_counter() - t0
+        return res
+
+    def _gauss_stage(self, cas: Cascade, robot, nv: int, x_warm) -> None:
+        t0 = time.perf_counter()
+        self._implicit_equalities(cas)
+        Z = cas.Z
+        p = Z.shape[1]
+        Zq = Z[:nv]
+        rank, N = 0, None
+        if p:
+            rank, N, _ = null_space(Zq, self.rcond)
+        d = cas.x[:nv] - robot.a_free
+        fixed, path, cert = 0, "", None
+        if rank == 0:
+            status, iters, retries = "skipped", 0, 0
+        else:
+            MZ = robot.M @ Zq
+            H = Zq.T @ MZ
+            scale = 1.0 / max(float(np.max(np.diag(H))), np.finfo(float).tiny)
+            H = (H + H.T) * (0.5 * scale)
+            g = (MZ.T @ d) * scale
+            y, status, iters, retries, strict, path, cert = self._run(cas, "gauss", H, g, x_warm)
+            cas.x = cas.x + Z @ y
+            fixed = self._restrict(cas, Z @ N, strict)
+        d = cas.x[:nv] - robot.a_free
+        cost = float(d @ robot.M @ d)
+        cas.stages.append(
+            StageInfo(
+                "gauss",
+                p,
+                cas.Cn.shape[0],
+                status,
+                iters,
+                retries,
+                time.perf_counter() - t0,
+                rank,
+                cost,
+                fixed,
+                path,
+                cert,
+            )
+        )
+        cas.timings["gauss"] = time.perf_counter() - t0
+
+    def _force_stage(self, cas: Cascade, nv: int, weights: np.ndarray, x_warm) -> None:
+        t0 = time.perf_counter()
+        self._implicit_equalities(cas)
+        Z = cas.Z
+        p = Z.shape[1]
+        f = cas.x[nv:]
+        path, cert = "", None
+        if p == 0 or f.size == 0:
+            status, iters, retries = "skipped", 0, 0
+        else:
+            Zf = Z[nv:]
+            WZ = weights[:, None] * Zf
+            scale = 1.0 / float(weights.max())
+            H = Zf.T @ WZ
+            H = (H + H.T) * (0.5 * scale)
+            g = (WZ.T @ f) * scale
+            y, status, iters, retries, _, path, cert = self._run(cas, "forces", H, g, x_warm)
+            cas.x = cas.x + Z @ y
+        f = cas.x[nv:]
+        cas.stages.append(
+            StageInfo(
+                "forces",
+                p,
+                cas.Cn.shape[0],
+                status,
+                iters,
+                retries,
+                time.perf_counter() - t0,
+                p,
+                float(f @ (weights * f)),
+                0,
+                path,
+                cert,
+            )
+        )
+        cas.timings["forces"] = time.perf_counter() - t0
+
+    def _implicit_equalities(self, cas: Cascade) -> int:
+        """Fix rows that the feasible set itself keeps at their bound, before a stage starts.
+
+        Rows tight at the (feasible) start point whose signed normals in the remaining space
+        are opposite (cos < −1 + 1e-9; e.g. every cone row of a contact whose force the stages
+        above pinned to zero, at the apex of its cone) can only stay where they are: in exact
+        arithmetic they bound a face, in floating point a sliver of width 1e-9 that defeats the
+        backends. They are removed from the basis (exact) and frozen for the later stages.
+        """
+        if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
+            return 0
+        CZ = cas.Cn @ cas.Z
+        cx = cas.Cn @ cas.x
+        up = (cas.un - cx) <= TIGHT_MARGIN
+        low = (cx - cas.ln) <= TIGHT_MARGIN
+        if cas.frozen is not None:
+            up &= ~cas.frozen
+            low &= ~cas.frozen
+        idx = np.concatenate([np.flatnonzero(up), np.flatnonzero(low)])
+        if idx.size < 2:
+            return 0
+        S = np.vstack([CZ[up], -CZ[low]])
+        nrm = np.linalg.norm(S, axis=1)
+        keep = nrm > CONSTANT_ROW
+        if keep.sum() < 2:
+            return 0
+        S, idx = S[keep] / nrm[keep, None], idx[keep]
+        G = S @ S.T
+        np.fill_diagonal(G, 0.0)
+        pair = (G < -1.0 + 1e-9).any(axis=1)
+        if not pair.any():
+            return 0
+        rows = np.zeros(cas.Cn.shape[0], dtype=bool)
+        rows[idx[pair]] = True
+        rank, N, _ = null_space(CZ[rows], self.rcond)
+        cas.Z = cas.Z @ N
+        cas.frozen = rows if cas.frozen is None else (cas.frozen | rows)
+        return rank
+
+    def _restrict(self, cas: Cascade, Z: np.ndarray, strict: np.ndarray | None) -> int:
+        """Set the basis for the next stages: Z, minus the directions that would move a row
+        that was strictly active (positive multiplier) in this stage.
+
+        A strictly active row keeps its value on the whole optimal set of the stage (the
+        multiplier argument of lexicographic optimality), so fixing it is exact; it also keeps
+        the later stages away from the thin faces that such rows leave behind.
+        """
+        if strict is None or not strict.any() or Z.shape[1] == 0:
+            cas.Z = Z
+            return 0
+        rank, N, _ = null_space(cas.Cn[strict] @ Z, self.rcond)
+        cas.Z = Z @ N
+        cas.frozen = strict if cas.frozen is None else (cas.frozen | strict)
+        return rank
