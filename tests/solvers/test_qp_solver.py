@@ -397,7 +397,7 @@ def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
         solver.backend = _FailLevel2(solver.backend)
         state = {"stage": None}
 
-        def no_correction_on_level2(H, g, C, lo, hi, y, z, max_corrections=40):
+        def no_correction_on_level2(H, g, C, lo, hi, y, z, **kwargs):
             return None if state["stage"] == "level 2" else real(H, g, C, lo, hi, y, z)
 
         real_path = qp_solver.QPSolver._path

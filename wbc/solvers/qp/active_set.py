@@ -7,6 +7,8 @@ primal active-set steps (with a ratio test) are taken from the backend's feasibl
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -150,6 +152,7 @@ def correct_active_set(
     y: np.ndarray,
     z: np.ndarray | None,
     max_corrections: int = 40,
+    deadline: float = math.inf,
 ) -> CertifiedPoint | None:
     """The exact KKT point reached from a backend's (y, z) by active-set corrections.
 
@@ -166,23 +169,29 @@ def correct_active_set(
         y: The backend's point (n,).
         z: The backend's multipliers (m,), or None.
         max_corrections: Bound on the set changes.
+        deadline: ``time.perf_counter()`` value after which no further correction starts (the
+            time budget of the tick).
 
     Returns:
         The certified point, or None (non-finite input, or no certificate within the bound).
     """
     if not np.all(np.isfinite(y)):
         return None
-    out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections)
+    out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline)
     if out is None and _violation(C @ y, lo, hi) <= PRIMAL_TOL:
-        out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
+        out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
     return out
 
 
-def _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections) -> CertifiedPoint | None:
+def _guessed_set_corrections(
+    H, g, C, lo, hi, y, z, max_corrections, deadline=math.inf
+) -> CertifiedPoint | None:
     """Corrections of the guessed set without step lengths (fast when the guess is close)."""
     upper, lower = guess_active_set(C, lo, hi, y, z)
     seen: set[bytes] = set()
     for k in range(max_corrections + 1):
+        if k and time.perf_counter() > deadline:
+            return None
         key = np.packbits(np.concatenate([upper, lower])).tobytes()
         if key in seen:
             return None  # cycling: the set came back
@@ -226,6 +235,7 @@ def primal_active_set(
     hi: np.ndarray,
     y: np.ndarray,
     max_steps: int,
+    deadline: float = math.inf,
 ) -> CertifiedPoint | None:
     """Primal active-set iterations from a feasible point y, until the certificate passes.
 
@@ -244,6 +254,8 @@ def primal_active_set(
     upper = (hi - cy) <= GUESS_NEAR
     lower = ((cy - lo) <= GUESS_NEAR) & ~upper
     for k in range(max_steps):
+        if time.perf_counter() > deadline:
+            return None
         yp, zp = solve_on_active_set(H, g, C, lo, hi, upper, lower, y)
         if not np.all(np.isfinite(yp)):
             return None

@@ -97,7 +97,7 @@ class StagePaths:
         """The certified KKT point reached from (y, z) by active-set corrections, or None."""
         if y is None:
             return None
-        pt = correct_active_set(H, g, CZ, lo, hi, y, z)
+        pt = correct_active_set(H, g, CZ, lo, hi, y, z, deadline=self._clock.deadline)
         if pt is None:
             return None
         self._clock.corrections += pt.certificate.corrections
