@@ -3,7 +3,8 @@
 A :class:`Clock` is started at the beginning of every constrained solve. The cascade asks
 :meth:`Clock.expired` before every retry path and every backend call, so a tick lasts at most the
 budget plus the one backend call already running when it ran out (backends that iterate in Python,
-such as the proximal-point loop of the qpsolvers backends, also stop at the deadline). The
+such as the proximal-point loop of the qpsolvers backends, and the active-set corrections also
+stop at the deadline). The
 counters (backend calls, calls started after the deadline, active-set corrections) are reported
 in ``QPResult.counters``: a test can check "at most one call past the budget" without measuring
 time itself.
