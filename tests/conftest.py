@@ -12,6 +12,8 @@ import copy
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# the suite checks exactness on a shared machine: no wall-clock budget unless a test sets one
+os.environ.setdefault("WBC_QP_TIME_BUDGET", "none")
 
 import pytest
 from hypothesis import settings

@@ -6,7 +6,8 @@ to send.
 Contact changes are applied between ticks, with force ramps (:class:`Transition`).
 """
 
+from wbc.scheduler.agreement import SPLIT_TOL, Agreement
 from wbc.scheduler.contacts import Transition
-from wbc.scheduler.dispatch import SPLIT_TOL, Agreement, Command, Scheduler
+from wbc.scheduler.dispatch import Command, Scheduler
 
 __all__ = ["SPLIT_TOL", "Agreement", "Command", "Scheduler", "Transition"]
