@@ -1,20 +1,25 @@
-"""Inequality constraints of the QP twin, as named rows on x = (q̈, f)."""
+"""Inequality constraints of the QP twin, as named rows on x = (q̈, f).
 
-from wbc.solvers.limits.builder import (
-    SCALE_FLOOR,
+One module per limit kind, each giving named rows; :class:`LimitBuilder` assembles them per tick:
+
+- :mod:`~wbc.solvers.limits.config`: :class:`LimitConfig` (which limits) and contact-ramp bounds.
+- :mod:`~wbc.solvers.limits.contact_cones`: friction pyramids, contact wrench cones.
+- :mod:`~wbc.solvers.limits.joint_limits`: joint position/velocity limits as q̈ bounds.
+- :mod:`~wbc.solvers.limits.inequalities`: the rows of a tick and their status at a solution.
+- :mod:`~wbc.solvers.limits.builder`: the assembly, with the torque rows.
+"""
+
+from wbc.solvers.limits.builder import LimitBuilder
+from wbc.solvers.limits.config import SCALE_FLOOR, ContactForceBounds, LimitConfig
+from wbc.solvers.limits.contact_cones import (
     WRENCH_CONE_ROWS,
-    ConstraintStatus,
-    ContactForceBounds,
     ContactInfo,
-    Inequalities,
-    LimitBuilder,
-    LimitConfig,
-    RowBlocks,
     contact_infos,
     contact_wrench_cone,
     friction_pyramid,
-    joint_acceleration_bounds,
 )
+from wbc.solvers.limits.inequalities import ConstraintStatus, Inequalities, RowBlocks
+from wbc.solvers.limits.joint_limits import joint_acceleration_bounds
 
 __all__ = [
     "SCALE_FLOOR",

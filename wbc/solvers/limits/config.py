@@ -1,0 +1,100 @@
+"""Which limits the QP twin enforces (:class:`LimitConfig`) and contact-ramp force bounds."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.errors import InvalidParameterError, check_gain, check_positive
+
+#: Smallest ramp scale used in the force-choice weight 1/scale² (keeps the weight finite).
+SCALE_FLOOR = 1e-3
+
+
+@dataclass(frozen=True)
+class LimitConfig:
+    """Which inequality constraints the QP twin enforces.
+
+    Attributes:
+        torque: Enforce the robot's torque bounds ``robot.tau_min``/``robot.tau_max`` (N·m).
+        friction: ``False``/``None``: no contact-force constraint; ``True``: friction and unilateral
+            constraints with each contact task's own μ; a number: that μ for every contact.
+        facets: Number of facets N ≥ 3 of the linearized cone of point contacts.
+        f_min: Lower bound on every normal force (N), ≥ 0; used with ``friction`` on.
+        joint_limits: Turn joint position and velocity limits into q̈ bounds.
+        horizon: Horizon T of the joint-limit bounds (s), > 0.
+
+    Raises:
+        InvalidParameterError: μ ≤ 0, facets < 3, f_min < 0, horizon ≤ 0 or non-finite values.
+    """
+
+    torque: bool = True
+    friction: bool | float | None = False
+    facets: int = 4
+    f_min: float = 0.0
+    joint_limits: bool = False
+    horizon: float = 0.05
+
+    def __post_init__(self):
+        fr = self.friction
+        if fr is None or isinstance(fr, bool):
+            pass
+        else:
+            check_positive("friction coefficient", fr)
+        if isinstance(self.facets, bool) or not isinstance(self.facets, int | np.integer):
+            raise InvalidParameterError(f"facets must be an integer >= 3, got {self.facets!r}")
+        if self.facets < 3:
+            raise InvalidParameterError(f"facets must be >= 3, got {self.facets}")
+        check_gain("f_min", self.f_min)
+        h = check_gain("joint-limit horizon", self.horizon)
+        if h <= 0.0:
+            raise InvalidParameterError(f"joint-limit horizon must be > 0 s, got {self.horizon}")
+
+    @property
+    def friction_on(self) -> bool:
+        """Whether friction and unilateral constraints are enforced."""
+        return self.friction is not None and self.friction is not False
+
+    def mu_for(self, contact_mu: float) -> float:
+        """The friction coefficient used for a contact whose own coefficient is ``contact_mu``."""
+        if self.friction is True:
+            return float(contact_mu)
+        return float(self.friction)
+
+
+@dataclass(frozen=True)
+class ContactForceBounds:
+    """Per-contact overrides of the normal-force bounds, used by contact ramps.
+
+    Attributes:
+        f_min: Lower bound on the normal force (N); ``None`` keeps ``LimitConfig.f_min``.
+        f_max: Upper bound on the normal force (N); +∞ for none.
+        scale: Ramp factor s in [0, 1]; the force choice weighs this contact's force by 1/s²
+            (floored at ``SCALE_FLOOR``), so a contact ramping out carries less and less.
+
+    Raises:
+        InvalidParameterError: Negative or non-finite bounds, f_min > f_max, scale outside [0, 1].
+    """
+
+    f_min: float | None = None
+    f_max: float = float("inf")
+    scale: float = 1.0
+
+    def __post_init__(self):
+        if self.f_min is not None:
+            check_gain("normal force lower bound", self.f_min)
+        if np.isnan(self.f_max) or self.f_max < 0.0:
+            raise InvalidParameterError(f"normal force upper bound must be >= 0, got {self.f_max}")
+        if self.f_min is not None and self.f_min > self.f_max:
+            raise InvalidParameterError(
+                f"normal force bounds have lower {self.f_min} > upper {self.f_max}"
+            )
+        if not (0.0 <= self.scale <= 1.0):
+            raise InvalidParameterError(f"ramp scale must be in [0, 1], got {self.scale}")
+
+    @property
+    def weight(self) -> float:
+        """Weight 1/s² of this contact's force in the force choice."""
+        s = max(self.scale, SCALE_FLOOR)
+        return 1.0 / (s * s)

@@ -1,0 +1,252 @@
+"""The inequality rows of one tick, ``lower ≤ C x ≤ upper`` on x = (q̈, f), and their status.
+
+Every limit is a block of rows over the QP's variables x = (q̈ (nv), f (nc)), with one name and
+one unit per row, so that a report can say which limit is active and by how much.
+``value = C x + offset`` is the physical quantity of a row (the joint torque for a torque row) and
+``lower + offset``, ``upper + offset`` its bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.errors import InvalidParameterError
+from wbc.solvers.linalg import frobenius
+
+
+@dataclass(frozen=True)
+class ConstraintStatus:
+    """One side of one inequality row at a solution.
+
+    Attributes:
+        name: Row name, e.g. ``"torque[leg_left_4_joint]"`` or ``"cop[l_sole][cop+x]"``.
+        side: ``"lower"`` or ``"upper"``.
+        value: Physical value of the row (N·m for a torque row).
+        bound: The bound on that side, same unit.
+        margin: Distance to the bound, positive inside (negative = violation), same unit.
+        unit: Unit of value, bound and margin.
+    """
+
+    name: str
+    side: str
+    value: float
+    bound: float
+    margin: float
+    unit: str
+
+    def __str__(self) -> str:
+        return (
+            f"{self.name} ({self.side}): value {self.value:.6g} {self.unit}, bound "
+            f"{self.bound:.6g}, margin {self.margin:.3g}"
+        )
+
+
+@dataclass(frozen=True)
+class RowBlocks:
+    """The structure of the rows of one tick, kept instead of the dense matrix C.
+
+    Attributes:
+        n: Number of variables nv + nc.
+        nv: Number of joint-space velocities.
+        n_rows: Number of rows m.
+        torque: (M_a (na×nv), (J_cᵀ)_a (na×nc)) of the torque rows 0..na−1, or None.
+        normals: (row, first force column, unit normal (3,)) per normal-force row.
+        cones: (first row, first force column, G_f Rᵀ (r×3), G_τ Rᵀ (r×3) or None, row norms
+            (r,)) per cone.
+        joints: (first row, q̈ indices) of the joint-limit rows, or None.
+    """
+
+    n: int
+    nv: int
+    n_rows: int
+    torque: tuple[np.ndarray, np.ndarray] | None
+    normals: tuple[tuple[int, int, np.ndarray], ...]
+    cones: tuple[tuple[int, int, np.ndarray, np.ndarray | None, np.ndarray], ...]
+    joints: tuple[int, np.ndarray] | None
+
+    def times(self, x: np.ndarray) -> np.ndarray:
+        """C x (m,) block by block, without forming C."""
+        nv = self.nv
+        qdd, f = x[:nv], x[nv:]
+        cx = np.empty(self.n_rows)
+        if self.torque is not None:
+            Ma, JaT = self.torque
+            cx[: Ma.shape[0]] = Ma @ qdd - JaT @ f
+        for row, col, normal in self.normals:
+            cx[row] = float(normal @ f[col : col + 3])
+        for row, col, Gf, Gt, _ in self.cones:
+            r = Gf.shape[0]
+            v = Gf @ f[col : col + 3]
+            if Gt is not None:
+                v += Gt @ f[col + 3 : col + 6]
+            cx[row : row + r] = v
+        if self.joints is not None:
+            row, idx = self.joints
+            cx[row:] = qdd[idx]
+        return cx
+
+    def dense(self) -> np.ndarray:
+        """C (m×n)."""
+        nv = self.nv
+        C = np.zeros((self.n_rows, self.n))
+        if self.torque is not None:
+            Ma, JaT = self.torque
+            k = Ma.shape[0]
+            C[:k, :nv] = Ma
+            C[:k, nv:] = -JaT
+        for row, col, normal in self.normals:
+            C[row, nv + col : nv + col + 3] = normal
+        for row, col, Gf, Gt, _ in self.cones:
+            r = Gf.shape[0]
+            C[row : row + r, nv + col : nv + col + 3] = Gf
+            if Gt is not None:
+                C[row : row + r, nv + col + 3 : nv + col + 6] = Gt
+        if self.joints is not None:
+            row, idx = self.joints
+            C[np.arange(row, self.n_rows), idx] = 1.0
+        return C
+
+    def row_norms(self) -> np.ndarray:
+        """‖C[i]‖ (m,) from the blocks (a rotation keeps a cone row's norm)."""
+        out = np.ones(self.n_rows)
+        if self.torque is not None:
+            Ma, JaT = self.torque
+            out[: Ma.shape[0]] = np.sqrt((Ma * Ma).sum(axis=1) + (JaT * JaT).sum(axis=1))
+        for row, _, normal in self.normals:
+            out[row] = math.sqrt(float(normal @ normal))
+        for row, _, _, _, norms in self.cones:
+            out[row : row + norms.shape[0]] = norms
+        return out
+
+
+def _blocks_norm_bound(blocks: RowBlocks) -> float:
+    """A number ≥ every row norm ‖C[i]‖: Frobenius norms of the torque blocks, the cones' own."""
+    bound = 1.0  # normal and joint-limit rows have unit norm
+    if blocks.torque is not None:
+        Ma, JaT = blocks.torque
+        bound = max(bound, frobenius(Ma) + frobenius(JaT))
+    for *_, norms in blocks.cones:
+        bound = max(bound, max(norms.tolist()))
+    return bound
+
+
+class Inequalities:
+    """All inequality rows of one tick: ``lower ≤ C x ≤ upper`` on x = (q̈, f).
+
+    Built from :class:`RowBlocks` (what :class:`LimitBuilder` gives: C x is then evaluated block
+    by block and C is formed only when asked for) or from a dense C.
+
+    Attributes:
+        C: Rows (m×n), n = nv + nc (formed on first use).
+        lower: Lower bounds (m,), −∞ where none.
+        upper: Upper bounds (m,), +∞ where none.
+        offset: Physical value of row i is ``C[i] @ x + offset[i]``.
+        names: Row names (m).
+        units: Row units (m).
+        row_norm: ‖C[i]‖ (m,), the scale of the activity tolerance (formed on first use).
+    """
+
+    def __init__(
+        self,
+        C: np.ndarray | None = None,
+        lower: np.ndarray | None = None,
+        upper: np.ndarray | None = None,
+        offset: np.ndarray | None = None,
+        names: tuple[str, ...] = (),
+        units: tuple[str, ...] = (),
+        row_norm: np.ndarray | None = None,
+        *,
+        blocks: RowBlocks | None = None,
+    ):
+        if C is None and blocks is None:
+            raise InvalidParameterError("Inequalities needs C or its row blocks")
+        self._C = C
+        self._blocks = blocks
+        self._row_norm = row_norm
+        self.lower, self.upper, self.offset = lower, upper, offset
+        self.names, self.units = tuple(names), tuple(units)
+
+    def __repr__(self) -> str:
+        return f"Inequalities({self.n_rows} rows)"
+
+    @property
+    def C(self) -> np.ndarray:
+        if self._C is None:
+            self._C = self._blocks.dense()
+        return self._C
+
+    @property
+    def row_norm(self) -> np.ndarray:
+        if self._row_norm is None:
+            if self._blocks is not None:
+                self._row_norm = self._blocks.row_norms()
+            else:
+                self._row_norm = np.sqrt(np.einsum("ij,ij->i", self.C, self.C))
+        return self._row_norm
+
+    @property
+    def n_rows(self) -> int:
+        """Number of rows m."""
+        return self.lower.shape[0]
+
+    def row_norm_bound(self) -> float:
+        """A number ≥ every ‖C[i]‖, cheaper than the row norms (for a first activity test)."""
+        if self._row_norm is None and self._C is None and self._blocks is not None:
+            return _blocks_norm_bound(self._blocks)
+        return float(self.row_norm.max()) if self.n_rows else 0.0
+
+    def times(self, x: np.ndarray) -> np.ndarray:
+        """C x (m,), block by block when C has not been formed."""
+        if self._C is None and self._blocks is not None:
+            return self._blocks.times(x)
+        return self._C @ x
+
+    def margins(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(C x − lower, upper − C x), positive inside."""
+        cx = self.times(x)
+        return cx - self.lower, self.upper - cx
+
+    def max_violation(self, x: np.ndarray) -> float:
+        """Largest bound violation (row units, 0 when x satisfies every row)."""
+        if not self.n_rows:
+            return 0.0
+        lo, hi = self.margins(x)
+        return float(max(0.0, -lo.min(), -hi.min()))
+
+    def _statuses(self, x: np.ndarray, thresholds: np.ndarray) -> list[ConstraintStatus]:
+        if not self.n_rows:
+            return []
+        cx = self.times(x)
+        lo, hi = cx - self.lower, self.upper - cx
+        value = cx + self.offset
+        out = []
+        for side, marg, bound in (("lower", lo, self.lower), ("upper", hi, self.upper)):
+            for i in np.flatnonzero(marg <= thresholds):
+                out.append(
+                    ConstraintStatus(
+                        name=self.names[i],
+                        side=side,
+                        value=float(value[i]),
+                        bound=float(bound[i] + self.offset[i]),
+                        margin=float(marg[i]),
+                        unit=self.units[i],
+                    )
+                )
+        out.sort(key=lambda s: s.margin)
+        return out
+
+    def active(self, x: np.ndarray, tol: float = 1e-6) -> list[ConstraintStatus]:
+        """Rows at (or beyond) a bound: margin ≤ tol × ‖C[i]‖, sorted by margin."""
+        return self._statuses(x, tol * self.row_norm)
+
+    def violations(self, x: np.ndarray, tol: float = 1e-6) -> list[ConstraintStatus]:
+        """Rows violated by more than tol × ‖C[i]‖, sorted by margin (worst first)."""
+        return self._statuses(x, -tol * self.row_norm)
+
+    def normalized(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, lower, upper) with every row scaled to unit norm (zero rows left as they are)."""
+        s = 1.0 / np.where(self.row_norm > 0.0, self.row_norm, 1.0)
+        return self.C * s[:, None], self.lower * s, self.upper * s
