@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from robots.collision_capsules import attach_self_collision
 from robots.example_robots import load_g1, load_talos
 from robots.hubo2plus import load_hubo2plus
 from wbc.errors import UnknownRobotError
@@ -54,4 +55,4 @@ def load(name: str, **kwargs) -> Robot:
     return _REGISTRY[name][0](**kwargs)
 
 
-__all__ = ["Robot", "describe", "load", "names", "register"]
+__all__ = ["Robot", "attach_self_collision", "describe", "load", "names", "register"]

@@ -204,6 +204,10 @@ class Scheduler:
         f_min: Lower bound on normal forces (N).
         joint_limits: Joint position/velocity limits as q̈ bounds (horizon ``horizon`` s).
         horizon: Joint-limit horizon (s).
+        joint_acceleration: Joint acceleration limit (rad/s²): viability joint-limit bounds.
+        self_collision: Keep the collision bodies of ``robot.self_collision`` apart
+            (``robots.attach_self_collision``), margin ``collision_margin`` (m).
+        collision_margin: Smallest distance kept between two collision bodies (m).
         backend: QP backend (``"proxsuite"`` or a qpsolvers name).
         strict: Raise ``DisagreementError`` on a ``"disagree"`` verdict.
         tol: Relative q̈ tolerance of the agreement verdict.
@@ -227,6 +231,9 @@ class Scheduler:
         f_min: float = 0.0,
         joint_limits: bool = False,
         horizon: float = 0.05,
+        joint_acceleration: float | None = None,
+        self_collision: bool = False,
+        collision_margin: float = 0.02,
         backend: str = "proxsuite",
         strict: bool = False,
         tol: float = 1e-6,
@@ -245,6 +252,9 @@ class Scheduler:
             f_min=f_min,
             joint_limits=bool(joint_limits),
             horizon=horizon,
+            joint_acceleration=joint_acceleration,
+            self_collision=bool(self_collision),
+            collision_margin=collision_margin,
         )
         if isinstance(solvers, str | GaussSolver | QPSolver):
             solvers = (solvers,)

@@ -4,7 +4,8 @@ One module per limit kind, each giving named rows; :class:`LimitBuilder` assembl
 
 - :mod:`~wbc.solvers.limits.config`: :class:`LimitConfig` (which limits) and contact-ramp bounds.
 - :mod:`~wbc.solvers.limits.contact_cones`: friction pyramids, contact wrench cones.
-- :mod:`~wbc.solvers.limits.joint_limits`: joint position/velocity limits as q̈ bounds.
+- :mod:`~wbc.solvers.limits.joint_limits`: joint position/velocity/acceleration limits as q̈ bounds.
+- :mod:`~wbc.solvers.limits.self_collision`: distance dampers between collision bodies.
 - :mod:`~wbc.solvers.limits.inequalities`: the rows of a tick and their status at a solution.
 - :mod:`~wbc.solvers.limits.builder`: the assembly, with the torque rows.
 """
@@ -19,11 +20,18 @@ from wbc.solvers.limits.contact_cones import (
     friction_pyramid,
 )
 from wbc.solvers.limits.inequalities import ConstraintStatus, Inequalities, RowBlocks
-from wbc.solvers.limits.joint_limits import joint_acceleration_bounds
+from wbc.solvers.limits.joint_limits import joint_acceleration_bounds, viable_acceleration_bounds
+from wbc.solvers.limits.self_collision import (
+    CollisionRows,
+    SelfCollisionModel,
+    collision_rows,
+    damper_bound,
+)
 
 __all__ = [
     "SCALE_FLOOR",
     "WRENCH_CONE_ROWS",
+    "CollisionRows",
     "ConstraintStatus",
     "ContactForceBounds",
     "ContactInfo",
@@ -31,8 +39,12 @@ __all__ = [
     "LimitBuilder",
     "LimitConfig",
     "RowBlocks",
+    "SelfCollisionModel",
+    "collision_rows",
     "contact_infos",
     "contact_wrench_cone",
+    "damper_bound",
     "friction_pyramid",
     "joint_acceleration_bounds",
+    "viable_acceleration_bounds",
 ]

@@ -6,6 +6,13 @@
   (:mod:`wbc.solvers.limits.contact_cones`). The normal-force rows are part of the friction
   constraints: with ``friction`` off, the forces are free (the closed form's assumption).
 * Joint limits (optional): :mod:`wbc.solvers.limits.joint_limits`.
+* Self-collision (optional): :mod:`wbc.solvers.limits.self_collision`.
+
+Every row has a name saying what it is (``torque[leg_left_4_joint]``,
+``friction[l_sole][friction+x]``, ``joint_limit[arm_left_4_joint]``,
+``self_collision[arm_left_7_link|torso_2_link]``) and the rows of one kind form a named group
+(``Inequalities.groups``: ``"torque"``, ``"contact[l_sole]"``, ``"joint_limit"``,
+``"self_collision"``).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wbc.errors import InvalidParameterError
 from wbc.solvers.limits.config import ContactForceBounds, LimitConfig
 from wbc.solvers.limits.contact_cones import (
     _WRENCH_CONE_UNITS,
@@ -25,7 +33,8 @@ from wbc.solvers.limits.contact_cones import (
     friction_pyramid,
 )
 from wbc.solvers.limits.inequalities import Inequalities, RowBlocks
-from wbc.solvers.limits.joint_limits import joint_acceleration_bounds
+from wbc.solvers.limits.joint_limits import joint_acceleration_bounds, viable_acceleration_bounds
+from wbc.solvers.limits.self_collision import CollisionRows, SelfCollisionModel, collision_rows
 
 
 @dataclass
@@ -38,23 +47,53 @@ class _Layout:
     joint_idx: list[int]
     n_rows: int
     cone_norms: dict[str, np.ndarray]
+    groups: dict[str, slice]
+    joint_row: int  # first joint-limit row
+    collision_row: int  # first self-collision row
+
+
+def _cone_rows(cfg: LimitConfig, c: ContactInfo) -> tuple[np.ndarray, list[str], list[str]]:
+    """(local rows, names, units) of one contact's friction cone."""
+    mu = cfg.mu_for(c.mu)
+    if c.kind == "6d":
+        G = contact_wrench_cone(mu, c.half_length, c.half_width)
+        tags = [f"{_tag_group(t)}[{c.name}][{t}]" for t in WRENCH_CONE_ROWS]
+        return G, tags, list(_WRENCH_CONE_UNITS)
+    G = friction_pyramid(mu, cfg.facets)
+    return G, [f"friction[{c.name}][{k}]" for k in range(cfg.facets)], ["N"] * cfg.facets
+
+
+def _self_collision_model(robot) -> SelfCollisionModel:
+    scm = getattr(robot, "self_collision", None)
+    if not isinstance(scm, SelfCollisionModel):
+        raise InvalidParameterError(
+            f"self_collision is on but robot {getattr(robot, 'name', robot)!r} has no "
+            "self-collision model (robot.self_collision); attach one with "
+            "robots.attach_self_collision(robot)"
+        )
+    return scm
 
 
 class LimitBuilder:
     """Assembles the inequality rows of each tick; the row layout is cached between ticks.
 
     Rows come in this order: torque (one per actuated joint), then per contact its normal force
-    and its cone rows, then joint limits. With friction off, a contact still gets its normal-force
-    row while it has :class:`ContactForceBounds` (a ramp), and no cone rows.
+    and its cone rows, then joint limits, then one self-collision row per near pair. With
+    friction off, a contact still gets its normal-force row while it has
+    :class:`ContactForceBounds` (a ramp), and no cone rows.
 
     Args:
         config: Which limits to enforce.
+
+    Attributes:
+        last_collisions: The self-collision rows of the last build (None with the limit off).
     """
 
     def __init__(self, config: LimitConfig | None = None):
         self.config = config or LimitConfig()
         self._layout: _Layout | None = None
         self._key: tuple | None = None
+        self.last_collisions: CollisionRows | None = None
 
     def _make_layout(
         self,
@@ -62,38 +101,41 @@ class LimitBuilder:
         contacts: Sequence[ContactInfo],
         bounded: frozenset[str],
         joint_idx: list[int],
+        collision_labels: tuple[str, ...],
     ) -> _Layout:
         cfg = self.config
         names: list[str] = []
         units: list[str] = []
+        groups: dict[str, slice] = {}
         n_torque = robot.na if cfg.torque else 0
         if cfg.torque:
             names += [f"torque[{j}]" for j in robot.joint_names]
             units += ["N·m"] * robot.na
+            groups["torque"] = slice(0, n_torque)
         normals, cones = [], []
         for c in contacts:
             if not (cfg.friction_on or c.name in bounded):
                 continue
+            first = len(names)
             normals.append((c, len(names)))
             names.append(f"normal_force[{c.name}]")
             units.append("N")
-            if not cfg.friction_on:
-                continue
-            mu = cfg.mu_for(c.mu)
-            if c.kind == "6d":
-                G = contact_wrench_cone(mu, c.half_length, c.half_width)
-                tags = [f"{_tag_group(t)}[{c.name}][{t}]" for t in WRENCH_CONE_ROWS]
-                u = list(_WRENCH_CONE_UNITS)
-            else:
-                G = friction_pyramid(mu, cfg.facets)
-                tags = [f"friction[{c.name}][{k}]" for k in range(cfg.facets)]
-                u = ["N"] * cfg.facets
-            cones.append((c, G, len(names)))
-            names += tags
-            units += u
-        if cfg.joint_limits:
+            if cfg.friction_on:
+                G, tags, u = _cone_rows(cfg, c)
+                cones.append((c, G, len(names)))
+                names += tags
+                units += u
+            groups[f"contact[{c.name}]"] = slice(first, len(names))
+        joint_row = len(names)
+        if cfg.joint_limits and joint_idx:
             names += [f"joint_limit[{robot.joint_names[i]}]" for i in joint_idx]
             units += ["rad/s²"] * len(joint_idx)
+            groups["joint_limit"] = slice(joint_row, len(names))
+        collision_row = len(names)
+        if collision_labels:
+            names += [f"self_collision[{lab}]" for lab in collision_labels]
+            units += ["m/s²"] * len(collision_labels)
+            groups["self_collision"] = slice(collision_row, len(names))
         cone_norms = {c.name: np.sqrt(np.einsum("ij,ij->i", G, G)) for c, G, _ in cones}
         return _Layout(
             tuple(names),
@@ -104,7 +146,26 @@ class LimitBuilder:
             list(joint_idx),
             len(names),
             cone_norms,
+            groups,
+            joint_row,
+            collision_row,
         )
+
+    def _joint_bounds(self, robot) -> tuple[list[int], np.ndarray, np.ndarray]:
+        cfg = self.config
+        if not cfg.joint_limits:
+            return [], np.zeros(0), np.zeros(0)
+        if cfg.joint_acceleration is not None:
+            return viable_acceleration_bounds(robot, cfg.horizon, cfg.joint_acceleration)
+        return joint_acceleration_bounds(robot, cfg.horizon)
+
+    def _collisions(self, robot) -> CollisionRows | None:
+        cfg = self.config
+        if not cfg.self_collision:
+            return None
+        kp, kd = cfg.damper_gains
+        scm = _self_collision_model(robot)
+        return collision_rows(robot, scm, cfg.collision_margin, cfg.collision_influence, kp, kd)
 
     def build(
         self,
@@ -122,17 +183,18 @@ class LimitBuilder:
             bounds: Per-contact normal-force overrides by contact name (ramps).
 
         Returns:
-            The rows, with names and units.
+            The rows, with names, units and groups.
+
+        Raises:
+            InvalidParameterError: Self-collision on for a robot without a collision model.
         """
         cfg = self.config
-        nv = robot.nv
-        nc = Jc.shape[0]
-        n = nv + nc
+        nv, nc = robot.nv, Jc.shape[0]
         bounds = bounds or {}
-        if cfg.joint_limits:
-            jidx, jlo, jhi = joint_acceleration_bounds(robot, cfg.horizon)
-        else:
-            jidx, jlo, jhi = [], np.zeros(0), np.zeros(0)
+        jidx, jlo, jhi = self._joint_bounds(robot)
+        coll = self._collisions(robot)
+        self.last_collisions = coll
+        labels = coll.labels if coll is not None else ()
         bounded = frozenset(bounds) if not cfg.friction_on else frozenset()
         key = (
             nv,
@@ -141,15 +203,14 @@ class LimitBuilder:
             tuple((c.name, c.kind, c.mu, c.half_length, c.half_width) for c in contacts),
             bounded,
             tuple(jidx),
+            labels,
         )
-        if key != self._key:
-            self._layout = self._make_layout(robot, contacts, bounded, jidx)
+        if key != self._key or self._layout is None:
+            self._layout = self._make_layout(robot, contacts, bounded, jidx, labels)
             self._key = key
         lay = self._layout
         m = lay.n_rows
-        lower = np.full(m, -np.inf)
-        upper = np.full(m, np.inf)
-        offset = np.zeros(m)
+        lower, upper, offset = np.full(m, -np.inf), np.full(m, np.inf), np.zeros(m)
         k = lay.n_torque
         torque = None
         if k:
@@ -158,6 +219,37 @@ class LimitBuilder:
             offset[:k] = h_a
             lower[:k] = robot.tau_min - h_a
             upper[:k] = robot.tau_max - h_a
+        normals, cones = self._contact_blocks(robot, lay, bounds, lower, upper)
+        joints = None
+        if jidx:
+            s = lay.joint_row
+            joints = (s, 6 + np.asarray(jidx))
+            lower[s : s + len(jidx)] = jlo
+            upper[s : s + len(jidx)] = jhi
+        collision = None
+        if coll is not None and labels:
+            s = lay.collision_row
+            collision = (s, coll.J)
+            lower[s:] = coll.lower
+            offset[s:] = coll.drift
+        blocks = RowBlocks(nv + nc, nv, m, torque, normals, cones, joints, collision)
+        ineq = Inequalities(
+            lower=lower, upper=upper, offset=offset, names=lay.names, units=lay.units, blocks=blocks
+        )
+        ineq.groups = dict(lay.groups)
+        ineq.collisions = coll
+        return ineq
+
+    def _contact_blocks(
+        self,
+        robot,
+        lay: _Layout,
+        bounds: Mapping[str, ContactForceBounds],
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> tuple[tuple, tuple]:
+        """Normal-force and cone blocks of the tick (their bounds written into lower/upper)."""
+        cfg = self.config
         rotations = {}
         normals = []
         for c, row in lay.normals:
@@ -179,18 +271,4 @@ class LimitBuilder:
             # a rotation of the force keeps each row's norm: the local rows' norms serve
             cones.append((row, c.offset, G[:, :3] @ R.T, Gt, lay.cone_norms[c.name]))
             upper[row : row + r] = 0.0
-        joints = None
-        if cfg.joint_limits and jidx:
-            s = m - len(jidx)
-            joints = (s, 6 + np.asarray(jidx))
-            lower[s:] = jlo
-            upper[s:] = jhi
-        blocks = RowBlocks(n, nv, m, torque, tuple(normals), tuple(cones), joints)
-        return Inequalities(
-            lower=lower,
-            upper=upper,
-            offset=offset,
-            names=lay.names,
-            units=lay.units,
-            blocks=blocks,
-        )
+        return tuple(normals), tuple(cones)

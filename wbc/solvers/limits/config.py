@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,10 +24,24 @@ class LimitConfig:
         facets: Number of facets N ≥ 3 of the linearized cone of point contacts.
         f_min: Lower bound on every normal force (N), ≥ 0; used with ``friction`` on.
         joint_limits: Turn joint position and velocity limits into q̈ bounds.
-        horizon: Horizon T of the joint-limit bounds (s), > 0.
+        horizon: Horizon T of the joint-limit bounds (s), > 0: the control period with
+            ``joint_acceleration`` set, the braking horizon without.
+        joint_acceleration: Joint acceleration limit A (rad/s²) of every one-dof joint; when
+            set, the joint-limit bounds are the viability (maximum braking) ones of
+            :func:`~wbc.solvers.limits.joint_limits.viable_acceleration_bounds`; None keeps
+            the horizon bounds of
+            :func:`~wbc.solvers.limits.joint_limits.joint_acceleration_bounds`.
+        self_collision: Keep the robot's collision bodies apart (needs ``robot.self_collision``,
+            a :class:`~wbc.solvers.limits.self_collision.SelfCollisionModel`).
+        collision_margin: Smallest distance d_m kept between two bodies (m), ≥ 0.
+        collision_influence: A pair gets a row once its distance is below
+            d_m + collision_influence (m), > 0.
+        collision_kp: Stiffness k_p of the distance damper (1/s²), > 0.
+        collision_kd: Damping k_d of the damper (1/s); None: 2√k_p.
 
     Raises:
-        InvalidParameterError: μ ≤ 0, facets < 3, f_min < 0, horizon ≤ 0 or non-finite values.
+        InvalidParameterError: μ ≤ 0, facets < 3, f_min < 0, horizon ≤ 0, a non-positive
+            acceleration limit, collision parameters out of range or non-finite values.
     """
 
     torque: bool = True
@@ -35,8 +50,14 @@ class LimitConfig:
     f_min: float = 0.0
     joint_limits: bool = False
     horizon: float = 0.05
+    joint_acceleration: float | None = None
+    self_collision: bool = False
+    collision_margin: float = 0.02
+    collision_influence: float = 0.05
+    collision_kp: float = 400.0
+    collision_kd: float | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         fr = self.friction
         if fr is None or isinstance(fr, bool):
             pass
@@ -50,6 +71,19 @@ class LimitConfig:
         h = check_gain("joint-limit horizon", self.horizon)
         if h <= 0.0:
             raise InvalidParameterError(f"joint-limit horizon must be > 0 s, got {self.horizon}")
+        if self.joint_acceleration is not None:
+            check_positive("joint acceleration limit", self.joint_acceleration)
+        check_gain("collision_margin", self.collision_margin)
+        check_positive("collision_influence", self.collision_influence)
+        check_positive("collision_kp", self.collision_kp)
+        if self.collision_kd is not None:
+            check_gain("collision_kd", self.collision_kd)
+
+    @property
+    def damper_gains(self) -> tuple[float, float]:
+        """(k_p (1/s²), k_d (1/s)) of the self-collision damper."""
+        kd = 2.0 * math.sqrt(self.collision_kp) if self.collision_kd is None else self.collision_kd
+        return float(self.collision_kp), float(kd)
 
     @property
     def friction_on(self) -> bool:
@@ -58,7 +92,7 @@ class LimitConfig:
 
     def mu_for(self, contact_mu: float) -> float:
         """The friction coefficient used for a contact whose own coefficient is ``contact_mu``."""
-        if self.friction is True:
+        if self.friction is True or self.friction is None or self.friction is False:
             return float(contact_mu)
         return float(self.friction)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,7 @@ class RowBlocks:
         cones: (first row, first force column, G_f Rᵀ (r×3), G_τ Rᵀ (r×3) or None, row norms
             (r,)) per cone.
         joints: (first row, q̈ indices) of the joint-limit rows, or None.
+        collision: (first row, J_d (k×nv)) of the self-collision rows (on q̈ only), or None.
     """
 
     n: int
@@ -66,6 +68,7 @@ class RowBlocks:
     normals: tuple[tuple[int, int, np.ndarray], ...]
     cones: tuple[tuple[int, int, np.ndarray, np.ndarray | None, np.ndarray], ...]
     joints: tuple[int, np.ndarray] | None
+    collision: tuple[int, np.ndarray] | None = None
 
     def times(self, x: np.ndarray) -> np.ndarray:
         """C x (m,) block by block, without forming C."""
@@ -85,7 +88,10 @@ class RowBlocks:
             cx[row : row + r] = v
         if self.joints is not None:
             row, idx = self.joints
-            cx[row:] = qdd[idx]
+            cx[row : row + idx.shape[0]] = qdd[idx]
+        if self.collision is not None:
+            row, Jd = self.collision
+            cx[row : row + Jd.shape[0]] = Jd @ qdd
         return cx
 
     def dense(self) -> np.ndarray:
@@ -106,7 +112,10 @@ class RowBlocks:
                 C[row : row + r, nv + col + 3 : nv + col + 6] = Gt
         if self.joints is not None:
             row, idx = self.joints
-            C[np.arange(row, self.n_rows), idx] = 1.0
+            C[np.arange(row, row + idx.shape[0]), idx] = 1.0
+        if self.collision is not None:
+            row, Jd = self.collision
+            C[row : row + Jd.shape[0], :nv] = Jd
         return C
 
     def row_norms(self) -> np.ndarray:
@@ -119,6 +128,9 @@ class RowBlocks:
             out[row] = math.sqrt(float(normal @ normal))
         for row, _, _, _, norms in self.cones:
             out[row : row + norms.shape[0]] = norms
+        if self.collision is not None:
+            row, Jd = self.collision
+            out[row : row + Jd.shape[0]] = np.sqrt((Jd * Jd).sum(axis=1))
         return out
 
 
@@ -130,6 +142,8 @@ def _blocks_norm_bound(blocks: RowBlocks) -> float:
         bound = max(bound, frobenius(Ma) + frobenius(JaT))
     for *_, norms in blocks.cones:
         bound = max(bound, max(norms.tolist()))
+    if blocks.collision is not None:
+        bound = max(bound, frobenius(blocks.collision[1]))
     return bound
 
 
@@ -147,6 +161,10 @@ class Inequalities:
         names: Row names (m).
         units: Row units (m).
         row_norm: ‖C[i]‖ (m,), the scale of the activity tolerance (formed on first use).
+        groups: Row range of each limit kind by name (``"torque"``, ``"contact[l_sole]"``,
+            ``"joint_limit"``, ``"self_collision"``), as :class:`LimitBuilder` sets it.
+        collisions: The self-collision rows' distances and rates (a
+            :class:`~wbc.solvers.limits.self_collision.CollisionRows`), or None.
     """
 
     def __init__(
@@ -163,23 +181,39 @@ class Inequalities:
     ):
         if C is None and blocks is None:
             raise InvalidParameterError("Inequalities needs C or its row blocks")
+        if lower is None or upper is None:
+            raise InvalidParameterError("Inequalities needs both bound vectors (lower, upper)")
         self._C = C
         self._blocks = blocks
         self._row_norm = row_norm
-        self.lower, self.upper, self.offset = lower, upper, offset
+        self.lower: np.ndarray = lower
+        self.upper: np.ndarray = upper
+        self.offset: np.ndarray = np.zeros(lower.shape[0]) if offset is None else offset
         self.names, self.units = tuple(names), tuple(units)
+        self.groups: dict[str, slice] = {}
+        self.collisions: Any = None
 
     def __repr__(self) -> str:
         return f"Inequalities({self.n_rows} rows)"
 
     @property
     def C(self) -> np.ndarray:
+        """The dense rows (m×n), formed from the blocks on first use."""
         if self._C is None:
+            assert self._blocks is not None  # one of the two is given (checked at construction)
             self._C = self._blocks.dense()
         return self._C
 
+    def group_of(self, i: int) -> str | None:
+        """The name of the limit kind row i belongs to (None when no group holds it)."""
+        for name, sl in self.groups.items():
+            if sl.start <= i < sl.stop:
+                return name
+        return None
+
     @property
     def row_norm(self) -> np.ndarray:
+        """‖C[i]‖ (m,), from the blocks when there are some."""
         if self._row_norm is None:
             if self._blocks is not None:
                 self._row_norm = self._blocks.row_norms()
@@ -202,7 +236,7 @@ class Inequalities:
         """C x (m,), block by block when C has not been formed."""
         if self._C is None and self._blocks is not None:
             return self._blocks.times(x)
-        return self._C @ x
+        return self.C @ x
 
     def margins(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(C x − lower, upper − C x), positive inside."""
