@@ -69,12 +69,12 @@ def test_pyramid_four_facets_is_the_square():
 
 @pytest.mark.parametrize("bad", [0.0, -0.3, np.nan, np.inf])
 def test_pyramid_rejects_bad_mu(bad):
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="friction coefficient"):
         friction_pyramid(bad, 4)
 
 
 def test_pyramid_rejects_few_facets():
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=">= 3 facets, got 2"):
         friction_pyramid(0.5, 2)
 
 
@@ -136,28 +136,33 @@ def test_wrench_cone_cop_rows():
 
 
 def test_wrench_cone_validation():
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="friction coefficient must be > 0"):
         contact_wrench_cone(0.0, 0.1, 0.05)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match="sole half length"):
         contact_wrench_cone(0.5, -0.1, 0.05)
 
 
 # ---------------------------------------------------------------------- configuration objects
 @pytest.mark.parametrize(
-    "kwargs",
+    ("kwargs", "message"),
     [
-        {"friction": 0.0},
-        {"friction": -1.0},
-        {"friction": float("nan")},
-        {"facets": 2},
-        {"facets": 4.5},
-        {"f_min": -1.0},
-        {"horizon": 0.0},
-        {"horizon": -0.1},
+        ({"friction": 0.0}, "friction coefficient"),
+        ({"friction": -1.0}, "friction coefficient"),
+        ({"friction": float("nan")}, "friction coefficient"),
+        ({"facets": 2}, "facets must be >= 3, got 2"),
+        ({"facets": 4.5}, "facets must be an integer"),
+        ({"f_min": -1.0}, "f_min"),
+        ({"horizon": 0.0}, "horizon must be > 0"),
+        ({"horizon": -0.1}, "horizon"),
+        ({"joint_acceleration": 0.0}, "joint acceleration limit"),
+        ({"collision_margin": -0.01}, "collision_margin"),
+        ({"collision_influence": 0.0}, "collision_influence"),
+        ({"collision_kp": float("inf")}, "collision_kp"),
+        ({"collision_kd": -1.0}, "collision_kd"),
     ],
 )
-def test_limit_config_rejects_bad_values(kwargs):
-    with pytest.raises(InvalidParameterError):
+def test_limit_config_rejects_bad_values(kwargs, message):
+    with pytest.raises(InvalidParameterError, match=message):
         LimitConfig(**kwargs)
 
 
@@ -169,17 +174,17 @@ def test_limit_config_friction_modes():
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    ("kwargs", "message"),
     [
-        {"f_min": 5.0, "f_max": 1.0},
-        {"f_max": -1.0},
-        {"scale": 1.5},
-        {"scale": -0.1},
-        {"f_min": -2.0},
+        ({"f_min": 5.0, "f_max": 1.0}, "lower 5.0 > upper 1.0"),
+        ({"f_max": -1.0}, "upper bound must be >= 0"),
+        ({"scale": 1.5}, "ramp scale must be in"),
+        ({"scale": -0.1}, "ramp scale must be in"),
+        ({"f_min": -2.0}, "normal force lower bound"),
     ],
 )
-def test_contact_force_bounds_validation(kwargs):
-    with pytest.raises(InvalidParameterError):
+def test_contact_force_bounds_validation(kwargs, message):
+    with pytest.raises(InvalidParameterError, match=message):
         ContactForceBounds(**kwargs)
 
 
@@ -280,7 +285,7 @@ def test_contact_infos_needs_a_spec(talos):
 
     stack = Stack([[FrameTask(talos, "l_sole")]])
     fake = TaskRows("l_sole", np.zeros((6, talos.nv)), np.zeros(6), 1.0, True)
-    with pytest.raises(StackError):
+    with pytest.raises(StackError, match="has no contact spec"):
         contact_infos(stack, [fake])
 
 
@@ -321,7 +326,7 @@ def test_joint_limit_bounds_stop_at_the_limit(talos):
     idx, lo, hi = joint_acceleration_bounds(talos, T)
     k = idx.index(iv - 6)
     assert lo[k] == pytest.approx(-vmax / T) and hi[k] == pytest.approx(vmax / T)
-    with pytest.raises(InvalidParameterError):
+    with pytest.raises(InvalidParameterError, match=r"horizon must be > 0 s, got 0\.0"):
         joint_acceleration_bounds(talos, 0.0)
     talos.update(talos.q_standing, np.zeros(talos.nv))
 

@@ -7,10 +7,12 @@ Two formulations, both per actuated one-dof joint, vectorized over the joints:
 * Viability bounds (:func:`viable_acceleration_bounds`), with an acceleration limit A and the
   control period T: besides the position, velocity and acceleration limits of the next state
   (q' = q + T q̇ + ½ T² q̈, q̇' = q̇ + T q̈), the next state must still be able to stop before
-  the limit with the braking available, q̇'² ≤ 2 A (q_max − q') when q̇' ≥ 0 (mirrored for the
-  lower limit). The bound is clamped to [−A, A], so it never asks for more deceleration than A:
-  a joint pressed against its limit brakes once and stays, instead of alternating between a
-  braking and a pulling bound.
+  the limit with the braking available, sampled at the period T: q̇'² + A T q̇' ≤ 2 A (q_max − q')
+  when q̇' ≥ 0 (mirrored for the lower limit; the ½ T q̇' term is the last, partial braking
+  period, without which a joint held against its limit alternates between ±q̇ every tick).
+  The bound is clamped to [−A, A], so it never asks for more deceleration than A: a joint
+  pressed against its limit brakes once and stays, instead of alternating between a braking
+  and a pulling bound.
 """
 
 from __future__ import annotations
@@ -90,15 +92,18 @@ def joint_acceleration_bounds(robot, horizon: float) -> tuple[list[int], np.ndar
 
 
 def _braking_bound(gap: np.ndarray, v: np.ndarray, T: float, A: float) -> np.ndarray:
-    """Largest u with (v + T u)² ≤ 2 A (gap − T v − ½ T² u) (next state can stop in time).
+    """Largest u after which the sampled joint can still stop before its limit.
 
-    ``gap`` is the distance to the limit ahead (q_max − q, ≥ 0 inside), ``v`` the velocity
-    towards it. The quadratic T² u² + T (2 v + A T) u + v² − 2 A (gap − T v) ≤ 0 has its larger
-    root as the bound; without a real root (no braking can save it) the bound is −A.
+    ``gap`` is the distance to the limit ahead (≥ 0 inside), ``v`` the velocity towards it.
+    Braking at most A per period, a joint at velocity v' > 0 stops within v'²/(2A) + ½ T v'
+    (the last period brakes only what is left); the next state (gap' = gap − T v − ½ T² u,
+    v' = v + T u) must have that much room: v'² + A T v' ≤ 2 A gap', i.e.
+    T² u² + 2 T (v + A T) u + v² + 3 A T v − 2 A gap ≤ 0, whose larger root is the bound;
+    without a real root (no braking can save it) the bound is −A.
     """
     a = T * T
-    b = T * (2.0 * v + A * T)
-    c = v * v - 2.0 * A * (gap - T * v)
+    b = 2.0 * T * (v + A * T)
+    c = v * v + 3.0 * A * T * v - 2.0 * A * gap
     disc = b * b - 4.0 * a * c
     with np.errstate(invalid="ignore"):
         root = (-b + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * a)

@@ -179,5 +179,7 @@ def _least_violation_optimum(H, g, Cn, ln, un, A_eq, b_eq, x_lp) -> np.ndarray:
         A_eq if A_eq.size else None,
         b_eq if A_eq.size else None,
         solver="proxqp",
+        eps_abs=1e-10,
+        eps_rel=0.0,
     )
     return x_lp if x is None or not np.all(np.isfinite(x)) else np.asarray(x)

@@ -106,6 +106,7 @@ from wbc.solvers.limits import (
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import solve_level_qr, solve_levels_stacked, stacked_prefix
 from wbc.solvers.qp.backends import Attempt, ChainBackend, make_backend
+from wbc.solvers.qp.elastic import conflicting_rows
 from wbc.stack import Stack
 from wbc.task import TaskRows
 
@@ -1242,6 +1243,11 @@ class QPSolver:
         dyn = u - Jc.T @ f
         tau, base_norm = dyn[6:], _norm(dyn[:6])
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
+        info = {}
+        if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
+            E = np.hstack([robot.M[:6], -Jc[:, :6].T])
+            report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:6])
+            info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
         residuals: dict[str, np.ndarray] = {}
         level_sq: list[float] = []
         for level in rows:
@@ -1295,6 +1301,7 @@ class QPSolver:
             backend=self.backend.name,
             timings=dict(cas.timings),
             x=x.copy(),
+            info=info,
         )
 
     def _closed_form(self, robot, stack, rows, ineq, cas, t_start) -> QPResult:
