@@ -27,7 +27,7 @@ from wbc.robot import Robot
 from wbc.solvers.limits.self_collision import SelfCollisionModel
 
 #: Pairs closer than this in the standing configuration (m) are not checked.
-REST_CLEARANCE = 0.03
+REST_CLEARANCE = 0.05
 
 
 @dataclass(frozen=True)

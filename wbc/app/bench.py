@@ -20,6 +20,11 @@ Cases:
 - ``talos-ects``: the two hand tasks replaced by one ECTSTask (parallel mode).
 - ``hubo2plus-scissors``: the scissors scenario's own stack and timeline (``tick_both`` is the
   default scheduler of ``wbc run scissors``: closed form + HQP).
+- ``talos-hands-cross``: the ``hands-cross`` scene on Talos (hands commanded through each other
+  in front of the torso) with self-collision avoidance on (HQP). Its extra stage
+  ``self_collision`` is the bounding-sphere screening, the coal distance queries and the damper
+  rows of a tick; ``collision`` reports the candidate pairs and the mean distance queries and
+  rows per tick.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ class BenchCase:
         reference: Called with the time (s) to move the references, every tick.
         q0: Initial configuration.
         configs: Solver configurations to run: name → (solvers, which stack).
+        options: Scheduler options beyond the torque and friction limits.
     """
 
     name: str
@@ -62,6 +68,7 @@ class BenchCase:
     reference: Callable[[float], None]
     q0: np.ndarray
     configs: dict[str, tuple[tuple[str, ...], str]] = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
 
 
 def _standing_hands(robot_name: str, ects: bool = False, extra_tasks: int = 0) -> BenchCase:
@@ -180,11 +187,44 @@ def _extra_frames(robot, n: int) -> list[str]:
     return bodies[::step][:n]
 
 
+# ---------------------------------------------------------------------- self-collision case
+def _hands_cross() -> BenchCase:
+    import robots
+    from scenarios.hands_cross import build
+
+    robot = robots.load("talos", geometry=False)
+    robots.attach_self_collision(robot)
+    setup = build(robot=robot)
+    state = {"phase": -1}
+
+    def move(t: float) -> None:
+        t = t % setup.duration
+        i = setup.phase_at(t)
+        phase = setup.phases[i]
+        if i != state["phase"] and phase.enter is not None:
+            phase.enter(t)
+            state["phase"] = i
+        if phase.update is not None:
+            phase.update(t)
+
+    return BenchCase(
+        name="talos-hands-cross",
+        robot=robot,
+        weighted=setup.stack,
+        leveled=setup.stack,
+        reference=move,
+        q0=setup.q0,
+        configs={"hqp": (("hqp",), "leveled")},
+        options={"self_collision": True},
+    )
+
+
 CASES: dict[str, Callable[[], BenchCase]] = {
     "talos-standing-hands": lambda: _standing_hands("talos"),
     "g1-standing-hands": lambda: _standing_hands("g1"),
     "talos-ects": lambda: _standing_hands("talos", ects=True),
     "hubo2plus-scissors": _scissors,
+    "talos-hands-cross": _hands_cross,
 }
 
 
@@ -202,7 +242,9 @@ def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> di
     solvers, which = case.configs[config]
     stack = case.weighted if which == "weighted" else case.leveled
     robot = case.robot
-    sched = Scheduler(robot, stack, solvers=solvers, torque_limits=True, friction=True)
+    sched = Scheduler(
+        robot, stack, solvers=solvers, torque_limits=True, friction=True, **case.options
+    )
     q, v = case.q0.copy(), np.zeros(robot.nv)
     robot.update(q, v)
     for task in stack:
@@ -227,6 +269,7 @@ def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> di
         timings["tick"] = timings["total"]
         for key, value in timings.items():
             stages.setdefault(key, []).append(value)
+        _collision_stage(cmd, stages)
         if k == 0:
             n_rows = sum(r.dim for level in stack.rows() for r in level)
             for res in cmd.results.values():
@@ -241,6 +284,17 @@ def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> di
         q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
         v = v_next
     return {"stages": stages, "rows": n_rows, "qp_size": qp_size}
+
+
+def _collision_stage(cmd, stages: dict[str, list[float]]) -> None:
+    """Add the tick's self-collision cost (s) and counts to the stages, when the QP has them."""
+    for res in cmd.results.values():
+        rows = getattr(getattr(res, "inequalities", None), "collisions", None)
+        if rows is not None:
+            stages.setdefault("self_collision", []).append(rows.seconds)
+            stages.setdefault("collision_queries", []).append(float(rows.queries))
+            stages.setdefault("collision_rows", []).append(float(len(rows.labels)))
+            stages.setdefault("collision_candidates", []).append(float(rows.candidates))
 
 
 def run_case(name: str, ticks: int = 2000, repeats: int = 1) -> dict:
@@ -262,6 +316,7 @@ def run_case(name: str, ticks: int = 2000, repeats: int = 1) -> dict:
 
 def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
     collected: dict[str, list[float]] = {}
+    counts: dict[str, list[float]] = {}
     rows, qp_size = 0, None
     for _ in range(repeats):
         for config in case.configs:
@@ -271,11 +326,15 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
             for stage, values in out["stages"].items():
                 if stage == "tick":
                     collected.setdefault(f"tick_{config}", []).extend(values)
-                elif stage in ("update", "rows", "reference") or stage == config:
+                elif stage in ("update", "rows", "reference", "self_collision") or stage == config:
                     collected.setdefault(stage, []).extend(values)
+                elif stage.startswith("collision_"):
+                    counts.setdefault(stage[len("collision_") :], []).extend(values)
     stages_us = {stage: _stats(values) for stage, values in collected.items()}
     tick_key = "tick_both" if "tick_both" in stages_us else "tick_gauss"
-    return {
+    if tick_key not in stages_us:  # a case with one configuration only
+        tick_key = next(k for k in stages_us if k.startswith("tick_"))
+    out = {
         "stages_us": stages_us,
         "nv": int(case.robot.nv),
         "rows": int(rows),
@@ -285,6 +344,13 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
         },
         "default_tick": tick_key,
     }
+    if counts:
+        out["collision"] = {
+            "candidate_pairs": int(max(counts["candidates"])),
+            "mean_queries_per_tick": float(np.mean(counts["queries"])),
+            "mean_rows_per_tick": float(np.mean(counts["rows"])),
+        }
+    return out
 
 
 def machine_info() -> dict:

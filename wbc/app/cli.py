@@ -125,6 +125,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_run_arguments(args)
     factory = scenarios.get(args.scenario)
     setup = factory(args.robot, phase2=args.phase2)
+    scheduler_options = {}
+    if args.self_collision:
+        import robots
+
+        robots.attach_self_collision(setup.robot)
+        scheduler_options["self_collision"] = True
     columns = (
         TextColumn("{task.description}"),
         BarColumn(),
@@ -148,6 +154,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             mass_error=args.mass_error,
             noise=args.noise,
             sim_options=_sim_options(args),
+            scheduler_options=scheduler_options,
         )
     summary = result.summary
     tau_peak = result.recorder.peak_abs_tau  # over every tick, however many were kept
@@ -401,6 +408,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--phase2",
         default="parallel",
         help="phase-2 mode: parallel | blended:<alpha> | serial:left | serial:right",
+    )
+    p_run.add_argument(
+        "--self-collision",
+        action="store_true",
+        help="keep the robot's collision capsules 2 cm apart (QP inequality rows)",
     )
     p_run.add_argument("--duration", type=float, default=None, help="run time (s)")
     p_run.add_argument("--dt", type=float, default=1e-3, help="control period (s), default 1e-3")

@@ -8,7 +8,10 @@ and turns them into the stable summary documented in the README:
 ``max_orientation_error_rad``, ``mean_orientation_error_rad``}, ``feet_max_drift_m``,
 ``agreement`` → {``ticks_compared``, ``ticks_limits_active``, ``max_rel_qdd_diff_inactive``},
 ``torque`` → {``max_abs_Nm``, ``max_jump_at_switch_Nm``, ``max_jump_elsewhere_Nm``},
-``timing_ms`` → {``median_tick``, ``p99_tick``}.
+``timing_ms`` → {``median_tick``, ``p99_tick``},
+``momentum`` → {``max_angular_Nms``, ``mean_angular_Nms``} (‖L_c‖, the angular momentum about
+the CoM) and, with self-collision avoidance on, ``self_collision`` → {``min_distance_m``,
+``pair``, ``t``} (the closest pair that had a row, and when).
 """
 
 from __future__ import annotations
@@ -41,6 +44,9 @@ class TickSample:
         switch: Whether a mode switch (phase change) happened at this tick.
         label: The phase label at this tick (for the mode timeline).
         base_height: Torso height (m), for the fall check.
+        angular_momentum: ‖L_c‖, the angular momentum about the CoM (N·m·s); NaN if unknown.
+        collision: (pair label, distance m) of the closest pair with a self-collision row, or
+            None.
     """
 
     t: float
@@ -54,6 +60,8 @@ class TickSample:
     switch: bool
     label: str
     base_height: float
+    angular_momentum: float = float("nan")
+    collision: tuple[str, float] | None = None
 
 
 #: Ticks whose controller time enters the median / p99 (the most recent ones on longer runs).
@@ -95,6 +103,8 @@ class Recorder:
         self._jump_switch = 0.0
         self._jump_else = 0.0
         self._tick_ms = np.zeros(TIMING_WINDOW)
+        self._momentum = [0.0, 0.0, 0]  # max, sum, count of ‖L_c‖
+        self._closest: tuple[str, float, float] | None = None  # pair, distance, time
         samples, self.samples = self.samples, []
         for sample in samples:
             self.add(sample)
@@ -120,6 +130,7 @@ class Recorder:
                 m = self._max_rel_inactive
                 self._max_rel_inactive = r if m is None or r > m else m
         self._feet_drift = max(self._feet_drift, float(sample.feet_drift))
+        self._add_momentum_and_collision(sample)
         tau = np.abs(sample.tau)
         self.peak_abs_tau = (
             tau.copy() if self.peak_abs_tau is None else np.maximum(self.peak_abs_tau, tau)
@@ -208,9 +219,27 @@ class Recorder:
                 "p99_tick": float(np.percentile(ticks, 99)) if ticks.size else 0.0,
             },
         }
+        mom = self._momentum
+        out["momentum"] = {
+            "max_angular_Nms": float(mom[0]) if mom[2] else None,
+            "mean_angular_Nms": float(mom[1] / mom[2]) if mom[2] else None,
+        }
+        if self._closest is not None:
+            pair, d, t = self._closest
+            out["self_collision"] = {"min_distance_m": d, "pair": pair, "t": t}
         if extra:
             out.update(extra)
         return out
+
+    def _add_momentum_and_collision(self, sample: TickSample) -> None:
+        L = float(sample.angular_momentum)
+        if np.isfinite(L):
+            mom = self._momentum
+            mom[0], mom[1], mom[2] = max(mom[0], L), mom[1] + L, mom[2] + 1
+        if sample.collision is not None:
+            pair, d = sample.collision
+            if self._closest is None or d < self._closest[1]:
+                self._closest = (pair, float(d), float(sample.t))
 
 
 def _nanmax(x: np.ndarray) -> float | None:

@@ -150,6 +150,17 @@ def run_setup(
                 robot.model.inertias[j] = inertia
 
 
+def closest_pair(cmd) -> tuple[str, float] | None:
+    """(label, distance m) of the closest self-collision pair that had a row this tick, or None."""
+    for res in cmd.results.values():
+        ineq = getattr(res, "inequalities", None)
+        rows = getattr(ineq, "collisions", None)
+        if rows is not None and len(rows.labels):
+            k = int(np.argmin(rows.distance))
+            return rows.labels[k], float(rows.distance[k])
+    return None
+
+
 def scale_masses(model, factor: float) -> list:
     """Scale every body's mass and rotational inertia by ``factor`` in place (CoMs kept).
 
@@ -209,6 +220,7 @@ def _loop(
     noisy = bool(getattr(simulator, "noise", 0.0))
     contact_stats = ContactStats(dynamic=sim != "kinematic")
     ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
+    momentum_data = robot.model.createData()
     for k in range(n_ticks):
         t = k * dt
         index = setup.phase_at(t)
@@ -237,6 +249,7 @@ def _loop(
         contact_stats.add(slip, lift, simulator.last)
         base_z = float(robot.frame_placement("torso").translation[2])
         ag = cmd.agreement
+        momentum = pin.computeCentroidalMomentum(robot.model, momentum_data, robot.q, robot.v)
         recorder.add(
             TickSample(
                 t=t,
@@ -250,6 +263,8 @@ def _loop(
                 switch=switch,
                 label=phase.label,
                 base_height=base_z,
+                angular_momentum=float(np.linalg.norm(momentum.angular)),
+                collision=closest_pair(cmd),
             )
         )
         if k % keep_every == 0:

@@ -53,7 +53,7 @@ class LimitConfig:
     joint_acceleration: float | None = None
     self_collision: bool = False
     collision_margin: float = 0.02
-    collision_influence: float = 0.05
+    collision_influence: float = 0.1
     collision_kp: float = 400.0
     collision_kd: float | None = None
 

@@ -6,7 +6,7 @@ points p₁, p₂ and unit normal n from body 1 to body 2 (d = nᵀ(p₂ − p�
     d̈ = J_d q̈ + γ_d ≥ −k_d ḋ − k_p s(d) (d − d_m),
 
 with d_m the margin, J_d = nᵀ(J_{c₂} − J_{c₁}) from the point Jacobians of the inner points
-c₁ = p₁ + r₁ n, c₂ = p₂ − r₂ n (r the radius of a capsule or sphere, 0 for other shapes),
+c₁ = p₁ − r₁ n, c₂ = p₂ + r₂ n (r the radius of a capsule or sphere, 0 for other shapes),
 ḋ = nᵀ(ċ₂ − ċ₁) and the drift γ_d = nᵀ(c̈₂ − c̈₁)|_{q̈=0} + ‖(I − n nᵀ)(ċ₂ − ċ₁)‖²/(d + r₁ + r₂)
 (exact for spheres and whenever the witness points stay the same material points; a witness
 point sliding along a capsule's axis adds a term this leaves out).
@@ -23,6 +23,7 @@ runs only for the pairs whose bound is below d_m + δ.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -147,6 +148,7 @@ class CollisionRows:
         rate: ḋ (k,), m/s.
         queries: Distance queries run this tick.
         candidates: Candidate pairs screened by the bounding spheres this tick.
+        seconds: Wall time of the screening, the distance queries and the rows (s).
     """
 
     labels: tuple[str, ...]
@@ -157,6 +159,7 @@ class CollisionRows:
     rate: np.ndarray
     queries: int
     candidates: int
+    seconds: float = 0.0
 
 
 def _point_terms(robot, joint: int, point: np.ndarray, cache: dict) -> tuple[np.ndarray, ...]:
@@ -173,16 +176,24 @@ def _point_terms(robot, joint: int, point: np.ndarray, cache: dict) -> tuple[np.
     R = M.rotation
     r = R.T @ (point - M.translation)  # point in the joint frame
     v, a = data.v[joint], data.a[joint]  # local, a at q̈ = 0
-    w, lin = v.angular, v.linear
-    vp_local = lin + np.cross(w, r)
-    ap_local = a.linear + np.cross(a.angular, r) + np.cross(w, vp_local)
-    rw = point - M.translation
-    J = Jj[:3] - _skew(rw) @ Jj[3:]
+    w = v.angular
+    vp_local = v.linear + _cross(w, r)
+    ap_local = a.linear + _cross(a.angular, r) + _cross(w, vp_local)
+    x, y, z = point - M.translation
+    Jl, Ja = Jj[:3], Jj[3:]
+    # J_p = J_lin − [p − o]× J_ang, the skew product written out row by row
+    J = np.empty_like(Jl)
+    J[0] = Jl[0] + z * Ja[1] - y * Ja[2]
+    J[1] = Jl[1] + x * Ja[2] - z * Ja[0]
+    J[2] = Jl[2] + y * Ja[0] - x * Ja[1]
     return J, R @ vp_local, R @ ap_local
 
 
-def _skew(x: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors (numpy's cross costs more than the product for one pair)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 def damper_bound(
@@ -213,6 +224,7 @@ def collision_rows(
         kp: k_p (1/s²).
         kd: k_d (1/s).
     """
+    t0 = time.perf_counter()
     cutoff = margin + influence
     bound = scm.lower_bounds(robot)
     near = np.flatnonzero(bound < cutoff)
@@ -224,8 +236,8 @@ def collision_rows(
         if d >= cutoff:
             continue
         a, b = scm.pairs[k]
-        c1 = p1 + scm.radii[a] * n
-        c2 = p2 - scm.radii[b] * n
+        c1 = p1 - scm.radii[a] * n  # on body 1's core (segment or centre)
+        c2 = p2 + scm.radii[b] * n
         J1, v1, a1 = _point_terms(robot, int(scm.parent_joints[a]), c1, cache)
         J2, v2, a2 = _point_terms(robot, int(scm.parent_joints[b]), c2, cache)
         vrel = v2 - v1
@@ -242,4 +254,7 @@ def collision_rows(
     J = np.array(Js).reshape(len(Js), nv)
     drift, dist, rate_v = np.array(drifts), np.array(ds), np.array(rates)
     lower = damper_bound(dist, rate_v, margin, influence, kp, kd) - drift
-    return CollisionRows(tuple(labels), J, lower, drift, dist, rate_v, len(near), scm.n_pairs)
+    seconds = time.perf_counter() - t0
+    return CollisionRows(
+        tuple(labels), J, lower, drift, dist, rate_v, len(near), scm.n_pairs, seconds
+    )

@@ -1,0 +1,125 @@
+"""Hands crossing: both hands commanded through each other in front of the torso, then apart.
+
+A self-collision scene (``wbc run hands-cross --self-collision``). Timeline:
+
+- **cross, 0–1 s**: minimum-jerk hand targets from the standing pose to a point in front of the
+  chest, each hand aimed at the other side: the left target at −y, the right at +y (half spacing
+  ``CROSS_HALF_SPACING``·s, s the robot's CoM height over Hubo II+'s). Without self-collision
+  avoidance the hands pass through each other.
+- **hold, 1–1.2 s**: the crossed targets hold.
+- **separate, 1.2–2 s**: minimum-jerk targets to the sides they came from (left at +y, right at
+  −y): the hands are free again and the tasks converge.
+
+Stack: [feet] > [CoM xy, left hand position, right hand position] > [posture], weights 1e4, 1,
+1e-4 for the weighted solvers; gains: hands 100 s⁻², CoM 100 s⁻², posture 10 s⁻².
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+import robots
+from scenarios.scenario import Phase, ScenarioSetup, frame_errors, point_errors
+from tasks import CoMTask, ContactTask, FrameTask, PostureTask
+from wbc.stack import Stack
+from wbc.trajectory import MinJerkPoint
+
+HUBO_COM_HEIGHT = 0.607
+#: The crossing point, from the midpoint of the standing hands (m, × s).
+CROSS_FROM_HANDS = np.array([0.12, 0.0, 0.05])
+#: Half distance between the crossed targets (m, × s).
+CROSS_HALF_SPACING = 0.08
+CROSS_END = 1.0
+HOLD_END = 1.2
+SEPARATE_END = 2.0
+GAINS = {"hands": 100.0, "com": 100.0, "posture": 10.0}
+
+
+def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> ScenarioSetup:
+    """Build the hands-crossing scene for a robot (see the module docstring).
+
+    Args:
+        robot_name: A name of ``robots.names()``.
+        phase2: Not used (the scene has no ECTS phase 2); accepted like every scenario factory.
+        robot: An already loaded robot to use instead of loading ``robot_name``.
+    """
+    robot = robots.load(robot_name) if robot is None else robot
+    q0 = robot.q_standing.copy()
+    robot.update(q0, np.zeros(robot.nv))
+    s = float(robot.com[2]) / HUBO_COM_HEIGHT
+    p_l = robot.frame_placement("l_hand").translation.copy()
+    p_r = robot.frame_placement("r_hand").translation.copy()
+    centre = 0.5 * (p_l + p_r) + s * CROSS_FROM_HANDS
+    side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
+    crossed = {"l": centre - side, "r": centre + side}
+    apart = {"l": centre + side, "r": centre - side}
+    feet = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
+    com = CoMTask(robot, kp=GAINS["com"], mask="xy")
+    hands = {
+        h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=[1, 1, 1, 0, 0, 0])
+        for h in ("l", "r")
+    }
+    posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
+    stack = Stack([feet, [com, hands["l"], hands["r"]], [posture]])
+    trajs: dict[str, MinJerkPoint] = {}
+
+    def go(targets: dict[str, np.ndarray], duration: float):
+        def enter(t: float) -> None:
+            for h in hands:
+                start = robot.frame_placement(f"{h}_hand").translation
+                trajs[h] = MinJerkPoint(start, goal=targets[h], duration=duration, t0=t)
+
+        return enter
+
+    def update(t: float) -> None:
+        for h, task in hands.items():
+            p = trajs[h].sample(t)
+            task.set_reference(
+                pin.SE3(np.eye(3), p.position),
+                np.r_[p.velocity, 0, 0, 0],
+                np.r_[p.acceleration, 0, 0, 0],
+            )
+
+    phases = [
+        Phase("cross", 0.0, CROSS_END, go(crossed, CROSS_END), update),
+        Phase("hold", CROSS_END, HOLD_END, None, update),
+        Phase("separate", HOLD_END, SEPARATE_END, go(apart, SEPARATE_END - HOLD_END), update),
+    ]
+    tracked = {
+        "l_hand": lambda: frame_errors(hands["l"]),
+        "r_hand": lambda: frame_errors(hands["r"]),
+        "com": lambda: point_errors(com),
+    }
+    parameters = {
+        "scale": s,
+        "crossed_left_m": crossed["l"].tolist(),
+        "crossed_right_m": crossed["r"].tolist(),
+        "apart_left_m": apart["l"].tolist(),
+        "apart_right_m": apart["r"].tolist(),
+        "gains": dict(GAINS),
+    }
+    return ScenarioSetup(
+        name="hands-cross",
+        robot=robot,
+        stack=stack,
+        q0=q0,
+        phases=phases,
+        tracked=tracked,
+        contact_frames=["l_sole", "r_sole"],
+        parameters=parameters,
+    )
+
+
+def _register() -> None:
+    from scenarios import register
+
+    register(
+        "hands-cross",
+        build,
+        "both hands commanded through each other in front of the torso, then apart "
+        "(self-collision: --self-collision)",
+    )
+
+
+_register()
