@@ -36,7 +36,15 @@ import pinocchio as pin
 
 import robots
 from scenarios.scenario import Phase, ScenarioSetup, frame_errors, point_errors
-from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
+from tasks import (
+    CentroidalMomentumTask,
+    CoMTask,
+    ContactTask,
+    ECTSTask,
+    FrameTask,
+    Mode,
+    PostureTask,
+)
 from wbc.errors import InvalidModeError
 from wbc.stack import Stack
 from wbc.trajectory import MinJerkPoint, MinJerkPose
@@ -73,7 +81,11 @@ def phase2_mode(text: str) -> Mode:
 
 
 def build(
-    robot_name: str = "hubo2plus", phase2: str = "parallel", robot=None, loop: bool = False
+    robot_name: str = "hubo2plus",
+    phase2: str = "parallel",
+    robot=None,
+    loop: bool = False,
+    zero_angular_momentum: bool = False,
 ) -> ScenarioSetup:
     """Build the scissors scenario for a robot.
 
@@ -84,6 +96,9 @@ def build(
         loop: The looping variant ``scissors-loop``: after the reach, the scissors open (θ in
             1 s) and close (back to 0 in 1 s) again and again for as long as the run lasts
             (``wbc run scissors-loop --duration 100``); one pass of the timeline is 3 s.
+        zero_angular_momentum: Add a :class:`~tasks.CentroidalMomentumTask` regulating the
+            angular momentum about the CoM to zero (gain 10 s⁻¹, weight 1) to the middle
+            level.
 
     Returns:
         The setup; the robot is at its standing configuration.
@@ -129,7 +144,10 @@ def build(
         name="ects",
     )
     posture = PostureTask(robot, kp=GAINS["posture"], weight=WEIGHTS["posture"])
-    stack = Stack([feet, [com, waist, ects], [posture]])
+    middle: list = [com, waist, ects]
+    if zero_angular_momentum:
+        middle.append(CentroidalMomentumTask(robot, mask="angular", gain=10.0, weight=1.0))
+    stack = Stack([feet, middle, [posture]])
 
     duration = PHASE1_DURATION + PHASE2_DURATION
     waist_goal = pin.SE3(np.eye(3), M_w0.translation + [0.0, 0.0, WAIST_DZ * s])
@@ -231,6 +249,7 @@ def build(
         "waist_dz_m": WAIST_DZ * s,
         "phase2": mode2.name,
         "gains": dict(GAINS),
+        "zero_angular_momentum": bool(zero_angular_momentum),
     }
     return ScenarioSetup(
         name="scissors-loop" if loop else "scissors",

@@ -1,0 +1,148 @@
+"""Figures of the self-collision, momentum and joint-limit pages, from real runs.
+
+Run from the repository root: ``python docs/figures/feature_figures.py [joint-limits|momentum|
+self-collision]`` (all three by default); the PNGs go to ``docs/img/``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
+
+import robots
+from tasks import PostureTask
+from wbc import HQPSolver, LimitConfig, Scheduler, Stack
+from wbc.sim.factory import make_simulator
+
+OUT = Path(__file__).resolve().parents[1] / "img"
+
+
+def joint_limits() -> None:
+    """arm_left_4_joint of Talos driven at full speed into its upper limit, both formulations."""
+    robot = robots.load("talos", geometry=False)
+    model = robot.model
+    j = model.getJointId("arm_left_4_joint")
+    iq, iv = model.joints[j].idx_q, model.joints[j].idx_v
+    dt = 5e-3
+    fig, (ax_q, ax_a) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    for label, cfg in (
+        ("horizon bounds (T = 50 ms)", LimitConfig(torque=False, joint_limits=True, horizon=0.05)),
+        (
+            "viability bounds (A = 30 rad/s²)",
+            LimitConfig(torque=False, joint_limits=True, horizon=dt, joint_acceleration=30.0),
+        ),
+    ):
+        q0 = robot.q_standing.copy()
+        q0[iq] = -2.0
+        v0 = np.zeros(robot.nv)
+        v0[iv] = model.velocityLimit[iv]
+        ref = q0.copy()
+        ref[iq] = 1.0
+        stack = Stack([[PostureTask(robot, kp=400.0, reference=ref, weight=1.0)]])
+        qp = HQPSolver(cfg)
+        sim = make_simulator("kinematic", robot, dt=dt, q=q0, v=v0, integrator="trapezoid")
+        q, v, ts, qs, qdds = q0, v0, [], [], []
+        for k in range(160):
+            robot.update(q, v)
+            res = qp.solve(robot, stack)
+            ts.append(k * dt)
+            qs.append(q[iq])
+            qdds.append(res.qdd[iv])
+            q, v = sim.step(None, res.qdd)
+        ax_q.plot(ts, qs, label=label)
+        ax_a.plot(ts, qdds, label=label)
+    ax_q.axhline(model.upperPositionLimit[iq], color="k", ls="--", lw=0.8, label="q_max")
+    ax_q.set_ylabel("q (rad)")
+    ax_q.set_ylim(-0.6, 0.05)
+    ax_a.set_ylabel("q̈ (rad/s²)")
+    ax_a.set_xlabel("t (s)")
+    ax_q.legend(fontsize=8)
+    ax_q.set_title("Talos arm_left_4_joint at full speed into its limit (posture pulls past it)")
+    fig.tight_layout()
+    fig.savefig(OUT / "joint_limits.png", dpi=120)
+
+
+def momentum() -> None:
+    """‖L_c‖ over the Hubo II+ scissors run, with and without the angular-momentum task."""
+    from scenarios.scissors import build
+    from wbc.app.runner import run_setup
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for zero in (False, True):
+        setup = build("hubo2plus", zero_angular_momentum=zero, robot=robots.load("hubo2plus"))
+        robot = setup.robot
+        data = robot.model.createData()
+        ts, Ls = [], []
+        result = run_setup(setup, solver="hqp", sim="kinematic", dt=2e-3, keep_every=1)
+        for k, q in enumerate(result.qs[:-1]):
+            q_next = result.qs[k + 1]
+            v = pin.difference(robot.model, q, q_next) / (2e-3 * result.keep_every)
+            L = pin.computeCentroidalMomentum(robot.model, data, q, v).angular
+            ts.append(k * 2e-3 * result.keep_every)
+            Ls.append(np.linalg.norm(L))
+        label = "with CentroidalMomentumTask(mask='angular')" if zero else "without"
+        peak = result.summary["momentum"]["max_angular_Nms"]
+        ax.plot(ts, Ls, label=f"{label} (max {peak:.3f} N·m·s)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("‖L_c‖ (N·m·s)")
+    ax.set_title("Hubo II+ scissors: angular momentum about the CoM")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / "momentum.png", dpi=120)
+
+
+def self_collision() -> None:
+    """Closest capsule distance in the hands-cross scene on Hubo II+, avoidance on and off."""
+    from scenarios.hands_cross import build
+
+    dt = 5e-3
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for on in (False, True):
+        robot = robots.load("hubo2plus", geometry=False)
+        scm = robots.attach_self_collision(robot)
+        setup = build(robot=robot)
+        sched = Scheduler(robot, setup.stack, solvers=("hqp",), friction=0.6, self_collision=on)
+        q, v = setup.q0.copy(), np.zeros(robot.nv)
+        sim = make_simulator("rigid", robot, contacts=setup.contact_frames, dt=dt, q=q, v=v)
+        ts, ds, current = [], [], -1
+        for k in range(round(setup.duration / dt)):
+            t = k * dt
+            i = setup.phase_at(t)
+            phase = setup.phases[i]
+
+            def prepare(t=t, phase=phase, enter=i != current):
+                if enter and phase.enter is not None:
+                    phase.enter(t)
+                phase.update(t)
+
+            current = i
+            cmd = sched.step(q, v, t, prepare=prepare)
+            ts.append(t)
+            scm.lower_bounds(robot)  # places the bodies at the current state
+            ds.append(min(scm.distance(j)[0] for j in range(scm.n_pairs)))
+            q, v = sim.step(cmd.tau, cmd.qdd)
+        ax.plot(ts, ds, label="self-collision on" if on else "off")
+    ax.axhline(0.02, color="k", ls="--", lw=0.8, label="margin 0.02 m")
+    ax.axhline(0.0, color="r", ls=":", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("closest distance (m)")
+    ax.set_title("Hubo II+ hands-cross (rigid simulation): closest capsule pair")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / "self_collision.png", dpi=120)
+
+
+FIGURES = {"joint-limits": joint_limits, "momentum": momentum, "self-collision": self_collision}
+
+if __name__ == "__main__":
+    OUT.mkdir(parents=True, exist_ok=True)
+    for name in sys.argv[1:] or list(FIGURES):
+        FIGURES[name]()
+        print(f"wrote {OUT}/{name.replace('-', '_')}.png")

@@ -1,0 +1,160 @@
+"""Self-collision rows: distances, rates and accelerations from witness points; the damper."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from fdcheck import random_state
+
+import robots
+from wbc.errors import InvalidParameterError, ModelError
+from wbc.solvers.limits import (
+    LimitBuilder,
+    LimitConfig,
+    SelfCollisionModel,
+    collision_rows,
+    damper_bound,
+)
+
+EPS = 1e-6
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return robots.load("talos", geometry=False)
+
+
+def _two_spheres(robot) -> tuple[SelfCollisionModel, list]:
+    """Spheres on the two wrists (centres off the joint axes), for an exact d̈ check."""
+    model = robot.model
+    geom = pin.GeometryModel()
+    spec = [
+        ("a", "arm_left_7_joint", [0.02, 0.01, -0.1], 0.05),
+        ("b", "arm_right_7_joint", [0.0, -0.02, -0.12], 0.04),
+    ]
+    for name, joint, offset, radius in spec:
+        j = model.getJointId(joint)
+        geom.addGeometryObject(
+            pin.GeometryObject(name, j, pin.SE3(np.eye(3), np.array(offset)), coal.Sphere(radius))
+        )
+    return SelfCollisionModel(model, geom), spec
+
+
+def _rows(robot, scm, q, v):
+    robot.update(q, v)
+    return collision_rows(robot, scm, margin=0.0, influence=100.0, kp=1.0, kd=1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sphere_rows_match_pinocchio_and_finite_differences(talos, seed):
+    scm, spec = _two_spheres(talos)
+    q, v, a = random_state(talos, np.random.default_rng(seed))
+    rows = _rows(talos, scm, q, v)
+    # the distance straight from pinocchio's joint placements
+    data = talos.model.createData()
+    pin.forwardKinematics(talos.model, data, q)
+    centres = [data.oMi[talos.model.getJointId(j)].act(np.array(o)) for _, j, o, _ in spec]
+    d_ref = np.linalg.norm(centres[1] - centres[0]) - spec[0][3] - spec[1][3]
+    assert rows.distance[0] == pytest.approx(d_ref, abs=1e-9)
+    # ḋ = J_d q̇ and by central differences along q ⊕ v t
+    dp = _rows(talos, scm, pin.integrate(talos.model, q, v * EPS), v).distance
+    dm = _rows(talos, scm, pin.integrate(talos.model, q, -v * EPS), v).distance
+    fd_rate = (dp - dm) / (2 * EPS)
+    assert rows.rate[0] == pytest.approx(fd_rate[0], rel=1e-6, abs=1e-8)
+    assert float(rows.J[0] @ v) == pytest.approx(rows.rate[0], rel=1e-10, abs=1e-12)
+    # d̈ = J_d q̈ + γ_d against central differences of ḋ along (q ⊕ v t, v + a t)
+    rp = _rows(talos, scm, pin.integrate(talos.model, q, v * EPS), v + a * EPS).rate
+    rm = _rows(talos, scm, pin.integrate(talos.model, q, -v * EPS), v - a * EPS).rate
+    fd_acc = (rp - rm) / (2 * EPS)
+    assert float(rows.J[0] @ a + rows.drift[0]) == pytest.approx(fd_acc[0], rel=1e-5, abs=1e-6)
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+
+
+def test_capsule_rows_distance_and_rate(talos):
+    """Fitted capsules: d from coal agrees with the segment distance, ḋ with finite differences."""
+    scm = robots.attach_self_collision(talos)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(5):
+        q, v, _ = random_state(talos, rng, spread=0.8)
+        talos.update(q, v)
+        bound = scm.lower_bounds(talos)
+        for k in range(scm.n_pairs):
+            d, p1, p2, n = scm.distance(k)
+            assert bound[k] <= d + 1e-9  # the bounding spheres never overestimate
+            assert float(n @ (p2 - p1)) == pytest.approx(d, abs=1e-9)
+        rows = _rows(talos, scm, q, v)
+        dp = _rows(talos, scm, pin.integrate(talos.model, q, v * EPS), v)
+        dm = _rows(talos, scm, pin.integrate(talos.model, q, -v * EPS), v)
+        for i, label in enumerate(rows.labels):
+            if label in dp.labels and label in dm.labels:
+                fd = dp.distance[dp.labels.index(label)] - dm.distance[dm.labels.index(label)]
+                assert rows.rate[i] == pytest.approx(fd / (2 * EPS), rel=1e-5, abs=1e-7), label
+                checked += 1
+    assert checked >= 50
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+
+
+def test_damper_bound_is_continuous_at_the_margin_and_off_beyond_the_influence():
+    margin, influence, kp, kd = 0.02, 0.1, 400.0, 40.0
+    rate = np.array([-0.3])
+    below = damper_bound(np.array([margin - 1e-9]), rate, margin, influence, kp, kd)
+    above = damper_bound(np.array([margin + 1e-9]), rate, margin, influence, kp, kd)
+    assert below[0] == pytest.approx(above[0], abs=1e-5)
+    assert below[0] == pytest.approx(-kd * rate[0], abs=1e-5)
+    # the bound falls to −∞ continuously as the pair leaves the influence zone
+    d = margin + influence * (1 - np.logspace(-1, -8, 8))
+    b = damper_bound(d, np.zeros(8), margin, influence, kp, kd)
+    assert np.all(np.diff(b) < 0) and b[-1] < -1e9
+    assert damper_bound(np.array([margin + influence]), rate, margin, influence, kp, kd)[0] == (
+        -np.inf
+    )
+
+
+def test_builder_rows_are_named_grouped_and_exact(talos):
+    scm, _ = _two_spheres(talos)
+    talos.self_collision = scm
+    try:
+        q, v, _ = random_state(talos, np.random.default_rng(9))
+        talos.update(q, v)
+        cfg = LimitConfig(torque=True, self_collision=True, collision_influence=100.0)
+        ineq = LimitBuilder(cfg).build(talos, [], np.zeros((0, talos.nv)))
+        sl = ineq.groups["self_collision"]
+        assert ineq.names[sl] == ("self_collision[a|b]",)
+        assert ineq.units[sl.start] == "m/s²"
+        assert ineq.group_of(sl.start) == "self_collision"
+        assert ineq.group_of(0) == "torque"
+        x = np.random.default_rng(1).normal(size=talos.nv)
+        np.testing.assert_allclose(ineq.times(x), ineq.C @ x, rtol=1e-12, atol=1e-9)
+        assert ineq.collisions.labels == ("a|b",)
+    finally:
+        del talos.self_collision
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+
+
+def test_missing_model_and_bad_pairs_are_named(talos):
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+    builder = LimitBuilder(LimitConfig(self_collision=True))
+    with pytest.raises(InvalidParameterError, match="has no self-collision model"):
+        builder.build(talos, [], np.zeros((0, talos.nv)))
+    scm, _ = _two_spheres(talos)
+    with pytest.raises(InvalidParameterError, match="collision body 'c' is not in the geometry"):
+        SelfCollisionModel(talos.model, scm.geometry, pairs=[("a", "c")])
+    with pytest.raises(InvalidParameterError, match="no pair to check"):
+        SelfCollisionModel(talos.model, scm.geometry, disabled=[("a", "b")])
+    other = robots.load("hubo2plus", geometry=False)
+    other.name = "unknown_robot"
+    with pytest.raises(ModelError, match="no collision capsules for robot 'unknown_robot'"):
+        robots.attach_self_collision(other)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "hubo2plus"])
+def test_every_robot_has_capsules_apart_at_rest(name):
+    robot = robots.load(name, geometry=False)
+    scm = robots.attach_self_collision(robot)
+    assert robot.self_collision is scm and scm.n_pairs >= 10
+    robot.update(robot.q_standing, np.zeros(robot.nv))
+    d = np.array([scm.distance(k)[0] for k in range(scm.n_pairs)])
+    assert d.min() >= 0.05 - 1e-9  # pairs nearer than that at rest are not checked
