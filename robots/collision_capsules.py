@@ -13,7 +13,7 @@ Use :func:`attach_self_collision` before turning ``LimitConfig(self_collision=Tr
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -130,7 +130,7 @@ def _shape_points(shape) -> np.ndarray:
 
 
 def fitted_capsules(
-    model: pin.Model, collision: pin.GeometryModel, groups: dict[str, Sequence[str]]
+    model: pin.Model, collision: pin.GeometryModel, groups: Mapping[str, Sequence[str]]
 ) -> list[CapsuleSpec]:
     """One capsule per group of links, fitted to the links' collision shapes.
 
@@ -157,9 +157,9 @@ def fitted_capsules(
         if joint is None:
             raise ModelError(f"capsule {name!r}: no collision shape on links {list(links)}")
         a, b, r = fit_capsule(np.vstack(pts))
-        specs.append(
-            CapsuleSpec(name, model.names[joint], links[0], tuple(a), tuple(b), r)  # type: ignore[arg-type]
-        )
+        a3 = (float(a[0]), float(a[1]), float(a[2]))
+        b3 = (float(b[0]), float(b[1]), float(b[2]))
+        specs.append(CapsuleSpec(name, model.names[joint], links[0], a3, b3, r))
     return specs
 
 

@@ -23,6 +23,7 @@ import robots
 from scenarios.scenario import Phase, ScenarioSetup, frame_errors, point_errors
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 from wbc.stack import Stack
+from wbc.task import Task
 from wbc.trajectory import MinJerkPoint
 
 HUBO_COM_HEIGHT = 0.607
@@ -54,14 +55,16 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
     side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
     crossed = {"l": centre - side, "r": centre + side}
     apart = {"l": centre + side, "r": centre - side}
-    feet = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
+    feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
     com = CoMTask(robot, kp=GAINS["com"], mask="xy")
     hands = {
         h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=[1, 1, 1, 0, 0, 0])
         for h in ("l", "r")
     }
     posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
-    stack = Stack([feet, [com, hands["l"], hands["r"]], [posture]])
+    middle: list[Task] = [com, hands["l"], hands["r"]]
+    lowest: list[Task] = [posture]
+    stack = Stack([feet, middle, lowest])
     trajs: dict[str, MinJerkPoint] = {}
 
     def go(targets: dict[str, np.ndarray], duration: float):

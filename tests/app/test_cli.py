@@ -71,3 +71,16 @@ def test_run_user_mistakes_are_one_line_errors(capsys):
     assert "phase 2" in capsys.readouterr().err
     assert main(["run", "scissors", "--dt", "-1", "--no-files", "--quiet"]) == 2
     assert "dt" in capsys.readouterr().err
+
+
+def test_run_with_self_collision_reports_the_closest_pair_and_the_momentum(tmp_path):
+    path = tmp_path / "run.json"
+    args = ["run", "hands-cross", "--robot", "hubo2plus", "--sim", "rigid", "--solver", "hqp"]
+    args += ["--self-collision", "--dt", "0.005", "--duration", "0.8", "--no-files", "--quiet"]
+    assert main([*args, "--json", str(path)]) == 0
+    s = json.loads(path.read_text())
+    sc = s["self_collision"]
+    assert sc["pair"] == "left_hand|right_hand"
+    assert 0.019 <= sc["min_distance_m"] <= 0.03
+    assert 0.5 < sc["t"] <= 0.8
+    assert s["momentum"]["max_angular_Nms"] > 0.0

@@ -149,9 +149,11 @@ def conflicting_rows(
     dual[hi_rows] += marg[k_lo:]
     total = float(s.sum())
     feasible = total <= SLACK_TOL
-    order = np.argsort(-s)
+    order = np.argsort(-s).tolist()
     slacked = tuple(labels[i] for i in order if s[i] > SLACK_TOL)
-    conflicting = () if feasible else tuple(labels[i] for i in np.flatnonzero(dual > DUAL_TOL))
+    conflicting = (
+        () if feasible else tuple(labels[i] for i in np.flatnonzero(dual > DUAL_TOL).tolist())
+    )
     x = res.x[:n]
     if H is not None:
         x = _least_violation_optimum(H, g, Cn, ln - s, un + s, A_eq, b_eq, x)
