@@ -33,6 +33,18 @@ def test_scissors_case_runs_its_own_timeline():
     assert result["nv"] == 31
 
 
+def test_self_collision_case_reports_its_stage_and_counts():
+    result = bench.run_case("talos-hands-cross", ticks=10)
+    assert {"hqp", "tick_hqp", "self_collision"} <= set(result["stages_us"])
+    st = result["stages_us"]["self_collision"]
+    assert 0.0 < st["median"] <= st["p99"]
+    counts = result["collision"]
+    assert counts["candidate_pairs"] == 26
+    # hands at rest: the bounding spheres leave only a few pairs for the distance queries
+    assert 0 <= counts["mean_queries_per_tick"] < counts["candidate_pairs"]
+    assert counts["mean_rows_per_tick"] <= counts["mean_queries_per_tick"]
+
+
 def test_unknown_case():
     with pytest.raises(UnknownNameError, match="talos-standing-hands"):
         bench.run_case("talos-sitting")
