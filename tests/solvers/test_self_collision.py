@@ -156,5 +156,6 @@ def test_every_robot_has_capsules_apart_at_rest(name):
     scm = robots.attach_self_collision(robot)
     assert robot.self_collision is scm and scm.n_pairs >= 10
     robot.update(robot.q_standing, np.zeros(robot.nv))
+    scm.update_placements(robot)
     d = np.array([scm.distance(k)[0] for k in range(scm.n_pairs)])
     assert d.min() >= 0.05 - 1e-9  # pairs nearer than that at rest are not checked
