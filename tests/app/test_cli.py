@@ -294,3 +294,16 @@ def test_bench_refuses_an_existing_json_before_timing(tmp_path, monkeypatch, cap
     assert main([*argv, "--quiet"]) == 2
     assert "exists; pass --overwrite" in one_line(capsys.readouterr().err)
     assert ran == [] and path.read_text() == "{}"
+
+
+def test_run_with_self_collision_reports_the_closest_pair_and_the_momentum(tmp_path):
+    path = tmp_path / "run.json"
+    args = ["run", "hands-cross", "--robot", "hubo2plus", "--sim", "rigid", "--solver", "hqp"]
+    args += ["--self-collision", "--dt", "0.005", "--duration", "0.8", "--no-files", "--quiet"]
+    assert main([*args, "--json", str(path)]) == 0
+    s = json.loads(path.read_text())
+    sc = s["self_collision"]
+    assert sc["pair"] == "left_hand|right_hand"
+    assert 0.019 <= sc["min_distance_m"] <= 0.03
+    assert 0.5 < sc["t"] <= 0.8
+    assert s["momentum"]["max_angular_Nms"] > 0.0

@@ -128,6 +128,11 @@ def _add_run_parser(sub) -> None:
         help="phase-2 mode: parallel | blended:<alpha> | serial:left | serial:right",
     )
     p.add_argument(
+        "--self-collision",
+        action="store_true",
+        help="keep the robot's collision capsules 2 cm apart (QP inequality rows)",
+    )
+    p.add_argument(
         "--duration",
         type=float,
         default=None,

@@ -144,6 +144,12 @@ def _run_with_progress(args: argparse.Namespace, setup, console):
         TextColumn("{task.percentage:>3.0f}%"),
         TimeRemainingColumn(),
     )
+    scheduler_options: dict[str, object] = {}
+    if args.self_collision:
+        import robots
+
+        robots.attach_self_collision(setup.robot)
+        scheduler_options["self_collision"] = True
     with Progress(*columns, console=console, transient=True, disable=args.quiet) as progress:
         bar = progress.add_task(f"{args.scenario} on {setup.robot.name}", total=1)
 
@@ -162,6 +168,7 @@ def _run_with_progress(args: argparse.Namespace, setup, console):
             noise=args.noise,
             sim_options={} if args.substeps is None else {"substeps": args.substeps},
             force=args.force,
+            scheduler_options=scheduler_options,
         )
 
 

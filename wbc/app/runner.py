@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -210,6 +210,17 @@ def stiffest_rate(stack) -> tuple[str, float]:
     return best
 
 
+def closest_pair(cmd) -> tuple[str, float] | None:
+    """(label, distance m) of the closest self-collision pair that had a row this tick, or None."""
+    for res in cmd.results.values():
+        ineq = getattr(res, "inequalities", None)
+        rows = getattr(ineq, "collisions", None)
+        if rows is not None and len(rows.labels):
+            k = int(np.argmin(rows.distance))
+            return rows.labels[k], float(rows.distance[k])
+    return None
+
+
 def scale_masses(model, factor: float) -> list:
     """Scale every body's mass and rotational inertia by ``factor`` in place (CoMs kept).
 
@@ -269,6 +280,7 @@ def _loop(
     noisy = bool(getattr(simulator, "noise", 0.0))
     contact_stats = ContactStats(dynamic=sim != "kinematic")
     ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
+    momentum_data = robot.model.createData()
     for k in range(n_ticks):
         t = k * dt
         index = setup.phase_at(t)
@@ -285,7 +297,15 @@ def _loop(
         drift, slip, lift = _feet_offsets(robot, feet0)
         contact_stats.add(slip, lift, simulator.last)
         base_z = float(robot.frame_placement("torso").translation[2])
-        recorder.add(_sample(t, cmd, errors, drift, tick, switch, phase.label, base_z))
+        momentum = pin.computeCentroidalMomentum(robot.model, momentum_data, robot.q, robot.v)
+        sample = _sample(t, cmd, errors, drift, tick, switch, phase.label, base_z)
+        recorder.add(
+            replace(
+                sample,
+                angular_momentum=float(np.linalg.norm(momentum.angular)),
+                collision=closest_pair(cmd),
+            )
+        )
         if k % frames.keep_every == 0:
             frames.keep(q)
         if drift > FALL_DRIFT_M or base_z < torso0 - FALL_DROP_M:

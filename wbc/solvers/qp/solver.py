@@ -105,6 +105,7 @@ from wbc.solvers.limits import (
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.qp.backends import ChainBackend, make_backend
 from wbc.solvers.qp.budget import Clock, check_budget
+from wbc.solvers.qp.elastic import conflicting_rows
 from wbc.solvers.qp.paths import StagePaths
 from wbc.solvers.qp.result import (
     BUDGET,
@@ -376,6 +377,11 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         dyn = u - Jc.T @ f
         tau, base_norm = dyn[6:], _norm(dyn[:6])
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
+        info = {}
+        if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
+            E = np.hstack([robot.M[:6], -Jc[:, :6].T])
+            report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:6])
+            info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
         residuals: dict[str, np.ndarray] = {}
         level_sq: list[float] = []
         for level in rows:
@@ -430,6 +436,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
             timings=dict(cas.timings),
             x=x.copy(),
             counters=self._clock.counters(),
+            info=info,
         )
 
     def _closed_form(self, robot, stack, rows, ineq, cas, t_start, status=CLOSED_FORM) -> QPResult:
