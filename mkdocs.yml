@@ -102,7 +102,7 @@ nav:
   - Writing your own task: custom-tasks.md
   - JSON output: json.md
   - Performance: performance.md
-  # lands with its page:  - Reliability: reliability.md
+  - Reliability: reliability.md
   - API reference:
       - api/index.md
       - Model: api/model.md

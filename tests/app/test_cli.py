@@ -195,7 +195,10 @@ def test_force_runs_a_coarse_dt(tmp_path):
     path = tmp_path / "coarse.json"
     argv = ["run", "scissors", "--dt", "0.5", "--force", "--no-files", "--quiet"]
     assert main([*argv, "--json", str(path)]) == 0
-    assert json.loads(path.read_text())["ticks"] == 4
+    summary = json.loads(path.read_text())
+    # The unstable loop diverges: the run stops, as a fall, at the first state past any
+    # physical speed (which the controller refuses), before the 4 ticks of the timeline.
+    assert summary["fell"] is True and 1 <= summary["ticks"] < 4
 
 
 def test_run_user_mistakes_are_one_line_errors(capsys):

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.app.recorder import Recorder, TickSample
-from wbc.errors import InvalidParameterError
+from wbc.errors import InvalidParameterError, StateBoundError
 from wbc.scheduler import Scheduler
 from wbc.sim import make_simulator
 from wbc.sim.contact_stats import ContactStats
@@ -265,7 +265,7 @@ def _loop(
     recorder = Recorder(max_samples=RECORD_SAMPLES)
     frames = _Frames(setup, keep_every)
     current = -1
-    fell = False
+    fell = diverged = False
     noisy = bool(getattr(simulator, "noise", 0.0))
     contact_stats = ContactStats(dynamic=sim != "kinematic")
     ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
@@ -277,7 +277,11 @@ def _loop(
         prepare = _prepare(ects_tasks, phase, t, enter=index != current)
         current = index
         start = time.perf_counter()
-        cmd = sched.step(q, v, t, prepare=prepare)
+        try:
+            cmd = sched.step(q, v, t, prepare=prepare)
+        except StateBoundError:
+            fell = diverged = True  # the simulated state went past any physical speed
+            break
         tick = time.perf_counter() - start
         if noisy:  # errors, drift and falls are judged on the true state, not the measured
             robot.update(simulator.q, simulator.v)
@@ -292,11 +296,19 @@ def _loop(
             fell = True
         if fell and sim == "mujoco":
             break  # the robot is down: MuJoCo would only simulate it lying on the floor
-        q, v = simulator.step(cmd.tau, cmd.qdd)
+        try:
+            q, v = simulator.step(cmd.tau, cmd.qdd)
+        except StateBoundError:
+            fell = diverged = True
+            break
         if progress is not None and (k % 50 == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
-    robot.update(q, v)  # the state after the last step, for the last frame's object poses
-    frames.keep(q)
+    if not diverged:
+        try:
+            robot.update(q, v)  # the state after the last step, for the last frame's objects
+            frames.keep(q)
+        except StateBoundError:
+            fell = True  # the last step diverged past any physical speed
     extra = {
         "parameters": setup.parameters,
         "contact": contact_stats.summary(),
