@@ -31,18 +31,27 @@ reach and scaled to other robots by s = (CoM height) / (Hubo's CoM height, 0.607
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 import pinocchio as pin
 
 import robots
-from scenarios.scenario import Phase, ScenarioSetup, frame_errors, point_errors
-from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
+from scenarios.lower_body import (
+    FEET,
+    HUBO_COM_HEIGHT,
+    LOWER_GAINS,
+    LowerBody,
+    ects_tracked,
+    standing,
+)
+from scenarios.scenario import Phase, ScenarioSetup
+from tasks import ECTSTask, Mode
 from wbc.errors import InvalidModeError
-from wbc.stack import Stack
+from wbc.robot import Robot
 from wbc.trajectory import MinJerkPoint, MinJerkPose
 
-#: Hubo II+'s CoM height in its standing posture (m), the unit of the geometry scale.
-HUBO_COM_HEIGHT = 0.607
+__all__ = ["HUBO_COM_HEIGHT", "build", "build_loop", "phase2_mode"]
 
 PHASE1_DURATION = 1.0
 PHASE2_DURATION = 1.0
@@ -50,8 +59,7 @@ THETA = 0.3
 PIVOT_FROM_HANDS = np.array([0.08, 0.0, 0.005])
 HANDLE_FROM_PIVOT = np.array([-0.08, 0.09, 0.0])
 WAIST_DZ = -0.03
-GAINS = {"ects": 400.0, "com": 100.0, "waist": 400.0, "posture": 10.0}
-WEIGHTS = {"feet": 1e4, "posture": 1e-4}
+GAINS = {"ects": 400.0, **LOWER_GAINS}
 
 PHASE2_VARIANTS = ("parallel", "blended:<alpha>", "serial:left", "serial:right")
 
@@ -72,6 +80,133 @@ def phase2_mode(text: str) -> Mode:
     return mode
 
 
+@dataclass(frozen=True)
+class ScissorsGeometry:
+    """Where the scissors are, from the hands of the standing robot (world frame, m).
+
+    Attributes:
+        pivot: The scissors' pivot.
+        handles: Per side (``"l"``, ``"r"``), the handle the hand grasps.
+        tools: Per side, the tool frame in the hand frame: at the grasp it sits at the pivot,
+            aligned with the world.
+    """
+
+    pivot: np.ndarray
+    handles: dict[str, np.ndarray]
+    tools: dict[str, pin.SE3]
+
+    @classmethod
+    def of(cls, robot: Robot, s: float) -> ScissorsGeometry:
+        """The geometry for a robot at its standing posture, scaled by s."""
+        M_l0, M_r0 = robot.frame_placement("l_hand"), robot.frame_placement("r_hand")
+        pivot = 0.5 * (M_l0.translation + M_r0.translation) + s * PIVOT_FROM_HANDS
+        handles = {
+            "l": pivot + s * HANDLE_FROM_PIVOT,
+            "r": pivot + s * HANDLE_FROM_PIVOT * [1.0, -1.0, 1.0],
+        }
+        tools = {
+            side: pin.SE3(M.rotation.T, M.rotation.T @ (pivot - handles[side]))
+            for side, M in (("l", M_l0), ("r", M_r0))
+        }
+        return cls(pivot, handles, tools)
+
+
+def _ects_task(robot: Robot, geometry: ScissorsGeometry) -> ECTSTask:
+    """The ECTS task on the two tool points, orthogonal to start with."""
+    return ECTSTask(
+        robot,
+        "l_hand",
+        "r_hand",
+        Mode.orthogonal(),
+        tool_1=geometry.tools["l"],
+        tool_2=geometry.tools["r"],
+        kp_absolute=GAINS["ects"],
+        kp_relative=GAINS["ects"],
+        name="ects",
+    )
+
+
+@dataclass
+class ScissorsTimeline:
+    """The phases' callbacks: the reach (orthogonal), then the opening and closing.
+
+    Attributes:
+        robot: The robot.
+        ects: The ECTS task.
+        lower: The lower body (its references are sampled in every phase).
+        pivot: Where both tool points go in the reach (world, m).
+        mode2: The cooperative mode of the opening.
+        state: The running trajectories.
+    """
+
+    robot: Robot
+    ects: ECTSTask
+    lower: LowerBody
+    pivot: np.ndarray
+    mode2: Mode
+    state: dict = field(default_factory=dict)
+
+    def reach_enter(self, t: float) -> None:
+        """Orthogonal mode; both tool points head for the pivot, world-aligned."""
+        self.ects.set_mode(Mode.orthogonal(), t=t)
+        goal = pin.SE3(np.eye(3), self.pivot)
+        for key, frame in (("a", self.ects.frames[0]), ("r", self.ects.frames[1])):
+            self.state[key] = MinJerkPose.between(
+                self.robot.frame_placement(frame), goal, duration=PHASE1_DURATION, t0=t
+            )
+
+    def reach_update(self, t: float) -> None:
+        """Sample the reach into the ECTS and lower-body references."""
+        a, r = self.state["a"].sample(t), self.state["r"].sample(t)
+        self.ects.set_absolute_reference(a.pose, a.twist, a.acceleration)
+        self.ects.set_relative_reference(r.pose, r.twist, r.acceleration)
+        self.lower.update(t)
+
+    def open_enter(self, t: float) -> None:
+        """Switch to the cooperative mode (first time) and open by θ; later passes only open."""
+        if "rel0" in self.state:
+            self.state["phi"] = MinJerkPoint([0.0], goal=[THETA], duration=PHASE2_DURATION, t0=t)
+            return
+        self.ects.set_mode(self.mode2, t=t, reseed="goal")
+        # The absolute variable holds where phase 1 put it: at rest, whatever rates the last
+        # phase-1 sample (one tick before its end) carried.
+        self.ects.set_absolute_reference(self.ects.absolute_reference.pose)
+        self.state["rel0"] = self.ects.relative_reference.copy().pose
+        R_1 = self.robot.frame_placement(self.ects.frames[0]).rotation
+        self.state["axis_1"] = R_1.T @ np.array([0, 0, 1.0])
+        self.state["phi"] = MinJerkPoint([0.0], [THETA], duration=PHASE2_DURATION, t0=t)
+
+    def close_enter(self, t: float) -> None:
+        """Close the scissors back to 0 (looping variant)."""
+        self.state["phi"] = MinJerkPoint([THETA], goal=[0.0], duration=PHASE2_DURATION, t0=t)
+
+    def rotate_update(self, t: float) -> None:
+        """Sample the relative rotation about world z (the scissors' axis) through the pivot."""
+        ph = self.state["phi"].sample(t)
+        phi, dphi, ddphi = float(ph.position[0]), float(ph.velocity[0]), float(ph.acceleration[0])
+        rel0 = self.state["rel0"]
+        R = pin.exp3(phi * self.state["axis_1"]) @ rel0.rotation
+        self.ects.set_relative_reference(
+            pin.SE3(R, rel0.translation),
+            np.array([0.0, 0.0, 0.0, 0.0, 0.0, dphi]),
+            np.array([0.0, 0.0, 0.0, 0.0, 0.0, ddphi]),
+        )
+        self.lower.update(t)
+
+    def phases(self, loop: bool) -> list[Phase]:
+        """Reach then open; with ``loop`` reach, open, close (the loop repeats open/close)."""
+        t1, t2 = PHASE1_DURATION, PHASE1_DURATION + PHASE2_DURATION
+        reach = Phase("orthogonal", 0.0, t1, self.reach_enter, self.reach_update)
+        name = self.mode2.name
+        if not loop:
+            return [reach, Phase(name, t1, t2, self.open_enter, self.rotate_update)]
+        return [
+            reach,
+            Phase(f"{name} open", t1, t2, self.open_enter, self.rotate_update),
+            Phase(f"{name} close", t2, t2 + PHASE2_DURATION, self.close_enter, self.rotate_update),
+        ]
+
+
 def build(
     robot_name: str = "hubo2plus", phase2: str = "parallel", robot=None, loop: bool = False
 ) -> ScenarioSetup:
@@ -90,143 +225,21 @@ def build(
     """
     mode2 = phase2_mode(phase2)
     robot = robots.load(robot_name) if robot is None else robot
-    q0 = robot.q_standing.copy()
-    robot.update(q0, np.zeros(robot.nv))
-    s = float(robot.com[2]) / HUBO_COM_HEIGHT
-
-    M_l0, M_r0 = robot.frame_placement("l_hand").copy(), robot.frame_placement("r_hand").copy()
-    pivot = 0.5 * (M_l0.translation + M_r0.translation) + s * PIVOT_FROM_HANDS
-    handles = {
-        "l": pivot + s * HANDLE_FROM_PIVOT,
-        "r": pivot + s * HANDLE_FROM_PIVOT * [1.0, -1.0, 1.0],
-    }
-    # Tool frames: rigidly fixed in the hand; at the grasp they sit at the pivot, world-aligned.
-    tools = {
-        side: pin.SE3(M.rotation.T, M.rotation.T @ (pivot - handles[side]))
-        for side, M in (("l", M_l0), ("r", M_r0))
-    }
-    # Weights mirror the priorities, so that the weighted solvers (``--solver qp``, one level
-    # with every row) behave like the prioritized ones: feet ≫ upper tasks ≫ posture.
-    feet = [ContactTask(robot, s, weight=WEIGHTS["feet"]) for s in ("l_sole", "r_sole")]
-    mid = 0.5 * (
-        robot.frame_placement("l_sole").translation + robot.frame_placement("r_sole").translation
-    )
-    com = CoMTask(robot, kp=GAINS["com"], mask="xy")
-    com_traj = MinJerkPoint(
-        robot.com * [1.0, 1.0, 0.0], goal=[mid[0], mid[1], 0.0], duration=PHASE1_DURATION
-    )
-    waist = FrameTask(robot, "waist", kp=GAINS["waist"], mask=[0, 0, 1, 1, 1, 1])
-    M_w0 = robot.frame_placement("waist").copy()
-    ects = ECTSTask(
+    q0, s = standing(robot)
+    geometry = ScissorsGeometry.of(robot, s)
+    lower = LowerBody.create(
         robot,
-        "l_hand",
-        "r_hand",
-        Mode.orthogonal(),
-        tool_1=tools["l"],
-        tool_2=tools["r"],
-        kp_absolute=GAINS["ects"],
-        kp_relative=GAINS["ects"],
-        name="ects",
+        com_duration=PHASE1_DURATION,
+        waist_dz=WAIST_DZ * s,
+        waist_duration=PHASE1_DURATION + PHASE2_DURATION,
     )
-    posture = PostureTask(robot, kp=GAINS["posture"], weight=WEIGHTS["posture"])
-    stack = Stack([feet, [com, waist, ects], [posture]])
-
-    duration = PHASE1_DURATION + PHASE2_DURATION
-    waist_goal = pin.SE3(np.eye(3), M_w0.translation + [0.0, 0.0, WAIST_DZ * s])
-    waist_traj = MinJerkPose.between(M_w0, waist_goal, duration=duration)
-    state: dict = {}
-
-    def waist_update(t: float) -> None:
-        c = com_traj.sample(t)
-        com.set_reference(c.position, c.velocity, c.acceleration)
-        w = waist_traj.sample(t)
-        waist.set_reference(w.pose, w.twist, w.acceleration)
-
-    def phase1_enter(t: float) -> None:
-        ects.set_mode(Mode.orthogonal(), t=t)
-        goal = pin.SE3(np.eye(3), pivot)
-        state["a"] = MinJerkPose.between(
-            robot.frame_placement(ects.frames[0]), goal, duration=PHASE1_DURATION, t0=t
-        )
-        state["r"] = MinJerkPose.between(
-            robot.frame_placement(ects.frames[1]), goal, duration=PHASE1_DURATION, t0=t
-        )
-
-    def phase1_update(t: float) -> None:
-        a, r = state["a"].sample(t), state["r"].sample(t)
-        ects.set_absolute_reference(a.pose, a.twist, a.acceleration)
-        ects.set_relative_reference(r.pose, r.twist, r.acceleration)
-        waist_update(t)
-
-    def phase2_enter(t: float) -> None:
-        ects.set_mode(mode2, t=t, reseed="goal")
-        # The absolute variable holds where phase 1 put it: at rest, whatever rates the last
-        # phase-1 sample (one tick before its end) carried.
-        ects.set_absolute_reference(ects.absolute_reference.pose)
-        rel = ects.relative_reference.copy()
-        state["rel0"] = rel.pose
-        state["axis_1"] = robot.frame_placement(ects.frames[0]).rotation.T @ np.array([0, 0, 1.0])
-        state["phi"] = MinJerkPoint([0.0], [THETA], duration=PHASE2_DURATION, t0=t)
-
-    def phase2_update(t: float) -> None:
-        ph = state["phi"].sample(t)
-        phi, dphi, ddphi = float(ph.position[0]), float(ph.velocity[0]), float(ph.acceleration[0])
-        rel0 = state["rel0"]
-        R = pin.exp3(phi * state["axis_1"]) @ rel0.rotation
-        # The relative angular rate and acceleration about world z (the scissors' axis).
-        ects.set_relative_reference(
-            pin.SE3(R, rel0.translation),
-            np.array([0.0, 0.0, 0.0, 0.0, 0.0, dphi]),
-            np.array([0.0, 0.0, 0.0, 0.0, 0.0, ddphi]),
-        )
-        waist_update(t)
-
-    def ects_error(part: str):
-        def err():
-            e = ects.errors()
-            if part == "absolute":
-                return e.absolute_position_norm, e.absolute_orientation_norm
-            return e.relative_position_norm, e.relative_orientation_norm
-
-        return err
-
-    phases = [
-        Phase("orthogonal", 0.0, PHASE1_DURATION, phase1_enter, phase1_update),
-        Phase(mode2.name, PHASE1_DURATION, duration, phase2_enter, phase2_update),
-    ]
-    if loop:
-
-        def open_enter(t: float) -> None:
-            if "rel0" not in state:  # the first time: the mode switch of phase 2
-                phase2_enter(t)
-            else:
-                state["phi"] = MinJerkPoint([0.0], goal=[THETA], duration=PHASE2_DURATION, t0=t)
-
-        def close_enter(t: float) -> None:
-            state["phi"] = MinJerkPoint([THETA], goal=[0.0], duration=PHASE2_DURATION, t0=t)
-
-        phases = [
-            phases[0],
-            Phase(f"{mode2.name} open", PHASE1_DURATION, duration, open_enter, phase2_update),
-            Phase(
-                f"{mode2.name} close",
-                duration,
-                duration + PHASE2_DURATION,
-                close_enter,
-                phase2_update,
-            ),
-        ]
-    tracked = {
-        "ects.absolute": ects_error("absolute"),
-        "ects.relative": ects_error("relative"),
-        "com": lambda: point_errors(com),
-        "waist": lambda: frame_errors(waist),
-    }
+    ects = _ects_task(robot, geometry)
+    timeline = ScissorsTimeline(robot, ects, lower, geometry.pivot, mode2)
     parameters = {
         "scale": s,
-        "pivot_m": pivot.tolist(),
-        "left_handle_m": handles["l"].tolist(),
-        "right_handle_m": handles["r"].tolist(),
+        "pivot_m": geometry.pivot.tolist(),
+        "left_handle_m": geometry.handles["l"].tolist(),
+        "right_handle_m": geometry.handles["r"].tolist(),
         "theta_rad": THETA,
         "waist_dz_m": WAIST_DZ * s,
         "phase2": mode2.name,
@@ -235,11 +248,11 @@ def build(
     return ScenarioSetup(
         name="scissors-loop" if loop else "scissors",
         robot=robot,
-        stack=stack,
+        stack=lower.stack([ects]),
         q0=q0,
-        phases=phases,
-        tracked=tracked,
-        contact_frames=["l_sole", "r_sole"],
+        phases=timeline.phases(loop),
+        tracked={**ects_tracked(ects), **lower.tracked()},
+        contact_frames=list(FEET),
         parameters=parameters,
         loop_from=1 if loop else None,
     )
