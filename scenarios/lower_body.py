@@ -100,7 +100,8 @@ class LowerBody:
         """[feet] > [CoM, waist, scene tasks] > [posture]."""
         feet: list[Task] = list(self.feet)
         middle: list[Task] = [self.com, self.waist, *scene_tasks]
-        return Stack([feet, middle, [self.posture]])
+        levels: list[list[Task]] = [feet, middle, [self.posture]]
+        return Stack(levels)
 
     def update(self, t: float) -> None:
         """Sample the CoM and waist trajectories at time t (s) into their references."""

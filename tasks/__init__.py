@@ -6,5 +6,20 @@ from tasks.ects_task import ECTSTask
 from tasks.frame_task import FrameTask
 from tasks.mode import Mode
 from tasks.posture_task import PostureTask
+from tasks.velocity_constraint_task import (
+    FrameAxisVelocity,
+    VelocityConstraint,
+    VelocityConstraintTask,
+)
 
-__all__ = ["CoMTask", "ContactTask", "ECTSTask", "FrameTask", "Mode", "PostureTask"]
+__all__ = [
+    "CoMTask",
+    "ContactTask",
+    "ECTSTask",
+    "FrameAxisVelocity",
+    "FrameTask",
+    "Mode",
+    "PostureTask",
+    "VelocityConstraint",
+    "VelocityConstraintTask",
+]

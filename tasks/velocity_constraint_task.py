@@ -1,0 +1,178 @@
+"""VelocityConstraintTask: a velocity-level (possibly non-holonomic) constraint c(q, q̇) = 0.
+
+A velocity-level constraint restricts how the robot may move without restricting where it may
+be: a rolling blade may not slip sideways, a wheel may not skid. Such a constraint
+c(q, q̇) = 0 (m,) has no position-level form; differentiated once along the motion it gives
+
+    ċ = ∂c/∂q̇ · q̈ + ∂c/∂q · q̇
+
+which is linear in q̈, so it is a row block A q̈ = b of the same kind as every other task
+(Gauss's principle treats it like a holonomic constraint, differentiated twice):
+
+    A = ∂c/∂q̇,   b = −∂c/∂q · q̇ − k c
+
+The term −k c (k in 1/s) pulls a violation left by the discrete integration back to zero at the
+rate k instead of letting it accumulate. For the common case c = J_c(q) q̇ (the constraint is a
+linear function of the velocity), A = J_c and ∂c/∂q · q̇ = J̇_c q̇.
+
+A constraint is a :class:`VelocityConstraint`: it gives (A, drift, c) at the robot's current state,
+drift being ∂c/∂q · q̇ (the rate of c at q̈ = 0). :class:`FrameAxisVelocity` is the one the scenes
+use: components of a frame's twist along axes fixed in the frame.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from wbc.errors import InvalidParameterError, check_finite_array, check_gain
+from wbc.robot import Robot
+from wbc.task import Task
+
+
+class VelocityConstraint(ABC):
+    """A velocity-level constraint c(q, q̇) = 0 of fixed dimension.
+
+    Attributes:
+        dim: Number of scalar constraints m.
+    """
+
+    dim: int
+
+    @abstractmethod
+    def terms(self, robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A, drift, c) at the robot's current state.
+
+        Returns:
+            A = ∂c/∂q̇ (m×nv); drift = ∂c/∂q · q̇ (m,), the rate of c when q̈ = 0; c (m,).
+        """
+
+    def value(self, robot: Robot) -> np.ndarray:
+        """The constraint value c(q, q̇) (m,) at the robot's current state."""
+        return self.terms(robot)[2]
+
+
+class FrameAxisVelocity(VelocityConstraint):
+    """Components of a frame's twist along axes fixed in the frame: c = Nᵀ(q) [v; ω] = 0.
+
+    With n_i = R(q) a_i the i-th axis in world axes (R the frame's rotation, a_i its axis in
+    frame axes), v the velocity of the frame origin and ω the angular velocity (world axes):
+
+        c_i = n_iᵀ v  (linear axis)  or  n_iᵀ ω  (angular axis)
+
+    and, since ṅ_i = ω × n_i and [v̇; ω̇] = J q̈ + J̇q̇ (the frame's classical acceleration),
+
+        A_i = n_iᵀ J_v (or n_iᵀ J_ω),   drift_i = (ω × n_i)ᵀ v + n_iᵀ (J̇q̇)_v  (or n_iᵀ (J̇q̇)_ω)
+
+    ((ω × n)ᵀ ω = 0). A blade that may not slip sideways at its contact point is the linear
+    axis across the blade at a frame on that point.
+
+    Args:
+        robot: The robot (for the frame lookup).
+        frame: Frame name.
+        linear_axes: Axes (k×3, frame axes) along which the frame origin may not move.
+        angular_axes: Axes (l×3, frame axes) about which the frame may not turn.
+
+    Raises:
+        UnknownFrameError: The robot has no such frame.
+        ShapeError: Axes that are not (k, 3).
+        NonFiniteError: Axes with NaN or inf.
+        InvalidParameterError: No axis at all, or an axis that is not of unit length.
+    """
+
+    def __init__(self, robot: Robot, frame: str, *, linear_axes=(), angular_axes=()):
+        self.frame = frame
+        self.frame_index = robot.frame_id(frame)
+        lin, ang = _axes(linear_axes, "linear"), _axes(angular_axes, "angular")
+        if lin.shape[0] + ang.shape[0] == 0:
+            raise InvalidParameterError(
+                f"velocity constraint on {frame!r} has no axis; give linear_axes or angular_axes"
+            )
+        self.linear_axes, self.angular_axes = lin, ang
+        self.dim = lin.shape[0] + ang.shape[0]
+
+    def terms(self, robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        J, twist, acc = robot.frame_terms(self.frame_index)
+        R = robot.frame_placement(self.frame_index).rotation
+        v, w = twist[:3], twist[3:]
+        k = self.linear_axes.shape[0]
+        n_lin = self.linear_axes @ R.T  # rows n_iᵀ, world axes
+        n_ang = self.angular_axes @ R.T
+        A = np.vstack([n_lin @ J[:3], n_ang @ J[3:]])
+        drift = np.empty(self.dim)
+        drift[:k] = np.cross(w, n_lin) @ v + n_lin @ acc[:3]
+        drift[k:] = n_ang @ acc[3:]
+        c = np.concatenate([n_lin @ v, n_ang @ w])
+        return A, drift, c
+
+
+def _axes(axes, what: str) -> np.ndarray:
+    """Validated (k, 3) unit axes from a sequence of 3-vectors (k may be 0)."""
+    raw = np.asarray(axes, dtype=float)
+    if raw.size == 0:
+        return np.zeros((0, 3))
+    if raw.ndim == 1:
+        raw = raw[None, :]
+    a = check_finite_array(f"{what} axes", raw, (raw.shape[0], 3))
+    norms = np.linalg.norm(a, axis=1)
+    if np.any(np.abs(norms - 1.0) > 1e-9):
+        raise InvalidParameterError(f"{what} axes must be unit vectors, got norms {norms}")
+    return a
+
+
+class VelocityConstraintTask(Task):
+    """Hold a velocity-level constraint c(q, q̇) = 0 as rows A q̈ = −drift − k c.
+
+    Args:
+        robot: The robot.
+        constraint: The constraint (e.g. :class:`FrameAxisVelocity`).
+        gain: k (1/s), the rate at which a violation left by the integration decays.
+        weight: Task weight inside its level (put it in a high level to enforce it).
+        name: Task name.
+
+    Raises:
+        InvalidParameterError: A negative or non-finite gain or weight.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        constraint: VelocityConstraint,
+        *,
+        gain: float = 100.0,
+        weight: float = 1.0,
+        name: str = "velocity_constraint",
+    ):
+        if not isinstance(constraint, VelocityConstraint):
+            raise InvalidParameterError(
+                f"task {name!r} needs a VelocityConstraint, got {type(constraint).__name__}"
+            )
+        super().__init__(robot, name, weight, np.ones(constraint.dim, dtype=bool))
+        self.constraint = constraint
+        self.gain = check_gain(f"gain of task {name!r}", gain)
+
+    def jacobian(self) -> np.ndarray:
+        """A = ∂c/∂q̇ (m×nv)."""
+        return self.constraint.terms(self.robot)[0]
+
+    def drift(self) -> np.ndarray:
+        """∂c/∂q · q̇ (m,): the rate of c at q̈ = 0."""
+        return self.constraint.terms(self.robot)[1]
+
+    def velocity(self) -> np.ndarray:
+        """The constraint value c(q, q̇) (m,), e.g. m/s for a linear axis."""
+        return self.constraint.value(self.robot)
+
+    def error(self) -> np.ndarray:
+        """−c (m,): how far the motion is from the constraint (velocity units)."""
+        return -self.constraint.value(self.robot)
+
+    def desired_acceleration(self) -> np.ndarray:
+        """The desired rate of c: −k c (m,)."""
+        return -self.gain * self.constraint.value(self.robot)
+
+    def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
+        J, drift, c = self.constraint.terms(self.robot)
+        A[:] = J
+        b[:] = -drift - self.gain * c
