@@ -42,7 +42,7 @@ def get(name: str) -> Callable:
     return _REGISTRY[name][0]
 
 
-_BUILTIN_MODULES: tuple[str, ...] = ("scenarios.scissors",)
+_BUILTIN_MODULES: tuple[str, ...] = ("scenarios.scissors", "scenarios.cutter")
 _loaded = False
 
 

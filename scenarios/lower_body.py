@@ -96,9 +96,15 @@ class LowerBody:
         posture = PostureTask(robot, kp=LOWER_GAINS["posture"], weight=WEIGHTS["posture"])
         return cls(feet, com, waist, posture, com_traj, waist_traj)
 
-    def stack(self, scene_tasks: Sequence[Task]) -> Stack:
-        """[feet] > [CoM, waist, scene tasks] > [posture]."""
-        feet: list[Task] = list(self.feet)
+    def stack(self, scene_tasks: Sequence[Task], constraints: Sequence[Task] = ()) -> Stack:
+        """[feet, constraints] > [CoM, waist, scene tasks] > [posture].
+
+        Args:
+            scene_tasks: The scene's tasks (the ECTS task, ...), in the middle level.
+            constraints: Scene constraints held at the feet's priority (a blade that may not
+                slip, a tool point on a table).
+        """
+        feet: list[Task] = [*self.feet, *constraints]
         middle: list[Task] = [self.com, self.waist, *scene_tasks]
         levels: list[list[Task]] = [feet, middle, [self.posture]]
         return Stack(levels)

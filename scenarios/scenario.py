@@ -65,6 +65,9 @@ class ScenarioSetup:
         objects: What the scene holds besides the robot, for drawing (tools, objects, targets).
         object_poses: Called after a tick: each object's pose in the world frame (a
             ``pin.SE3`` by object name); ``None`` when the scene has no moving object.
+        series: The scene's own quantities, recorded every tick after the solve and drawn as
+            extra panels of the figure: per name (with its unit, e.g. ``"lateral slip velocity
+            (m/s)"``), a function returning a number or a vector.
     """
 
     name: str
@@ -79,6 +82,7 @@ class ScenarioSetup:
     loop_from: int | None = None
     objects: list[SceneObject] = field(default_factory=list)
     object_poses: Callable[[], dict[str, pin.SE3]] | None = None
+    series: dict[str, Callable[[], float | np.ndarray]] = field(default_factory=dict)
 
     def __post_init__(self):
         if not self.phases:

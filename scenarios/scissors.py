@@ -208,13 +208,17 @@ class ScissorsTimeline:
 
 
 def build(
-    robot_name: str = "hubo2plus", phase2: str = "parallel", robot=None, loop: bool = False
+    robot_name: str = "hubo2plus",
+    phase2: str | None = "parallel",
+    robot=None,
+    loop: bool = False,
 ) -> ScenarioSetup:
     """Build the scissors scenario for a robot.
 
     Args:
         robot_name: A name of ``robots.names()``.
-        phase2: Phase-2 mode: ``parallel``, ``blended:<α>``, ``serial:left``, ``serial:right``.
+        phase2: Phase-2 mode: ``parallel``, ``blended:<α>``, ``serial:left``, ``serial:right``;
+            ``None`` is ``parallel``.
         robot: An already loaded robot to use instead of loading ``robot_name``.
         loop: The looping variant ``scissors-loop``: after the reach, the scissors open (θ in
             1 s) and close (back to 0 in 1 s) again and again for as long as the run lasts
@@ -223,7 +227,7 @@ def build(
     Returns:
         The setup; the robot is at its standing configuration.
     """
-    mode2 = phase2_mode(phase2)
+    mode2 = phase2_mode("parallel" if phase2 is None else phase2)
     robot = robots.load(robot_name) if robot is None else robot
     q0, s = standing(robot)
     geometry = ScissorsGeometry.of(robot, s)
@@ -259,7 +263,7 @@ def build(
 
 
 def build_loop(
-    robot_name: str = "hubo2plus", phase2: str = "parallel", robot=None
+    robot_name: str = "hubo2plus", phase2: str | None = "parallel", robot=None
 ) -> ScenarioSetup:
     """The looping scissors (``scissors-loop``): :func:`build` with ``loop=True``."""
     return build(robot_name, phase2, robot, loop=True)

@@ -8,6 +8,7 @@ from tasks.mode import Mode
 from tasks.posture_task import PostureTask
 from tasks.velocity_constraint_task import (
     FrameAxisVelocity,
+    PlanarSideSlip,
     VelocityConstraint,
     VelocityConstraintTask,
 )
@@ -19,6 +20,7 @@ __all__ = [
     "FrameAxisVelocity",
     "FrameTask",
     "Mode",
+    "PlanarSideSlip",
     "PostureTask",
     "VelocityConstraint",
     "VelocityConstraintTask",

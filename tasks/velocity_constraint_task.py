@@ -16,8 +16,10 @@ rate k instead of letting it accumulate. For the common case c = J_c(q) q̇ (the
 linear function of the velocity), A = J_c and ∂c/∂q · q̇ = J̇_c q̇.
 
 A constraint is a :class:`VelocityConstraint`: it gives (A, drift, c) at the robot's current state,
-drift being ∂c/∂q · q̇ (the rate of c at q̈ = 0). :class:`FrameAxisVelocity` is the one the scenes
-use: components of a frame's twist along axes fixed in the frame.
+drift being ∂c/∂q · q̇ (the rate of c at q̈ = 0). :class:`FrameAxisVelocity` constrains
+components of a frame's twist along axes fixed in the frame; :class:`PlanarSideSlip` the
+sideways velocity of a blade rolling on a plane, across the blade within the plane whatever the
+blade's tilt.
 """
 
 from __future__ import annotations
@@ -105,6 +107,72 @@ class FrameAxisVelocity(VelocityConstraint):
         drift[k:] = n_ang @ acc[3:]
         c = np.concatenate([n_lin @ v, n_ang @ w])
         return A, drift, c
+
+
+class PlanarSideSlip(VelocityConstraint):
+    """A blade rolling on a plane may not slip sideways: c = n_latᵀ v = 0 (1 row).
+
+    The blade rolls along d = R(q) a (a fixed in the frame, e.g. its x axis); on a plane of unit
+    normal z (world), the sideways direction is the in-plane one across the blade,
+
+        u = z × d,   n_lat = u / ‖u‖
+
+    whatever the blade's tilt. With ḋ = ω × d, u̇ = z × (ω × d) and
+    ṅ_lat = (I − n_lat n_latᵀ) u̇ / ‖u‖, both velocity terms:
+
+        A = n_latᵀ J_v,   drift = ṅ_latᵀ v + n_latᵀ (J̇q̇)_v
+
+    Args:
+        robot: The robot (for the frame lookup).
+        frame: Frame at the blade's contact point.
+        rolling_axis: The blade's rolling direction a in frame axes (unit); x by default.
+        normal: The plane's unit normal in the world; up by default.
+
+    Raises:
+        UnknownFrameError: The robot has no such frame.
+        InvalidParameterError: An axis or normal that is not of unit length.
+    """
+
+    dim = 1
+
+    def __init__(
+        self, robot: Robot, frame: str, *, rolling_axis=(1.0, 0.0, 0.0), normal=(0, 0, 1.0)
+    ):
+        self.frame = frame
+        self.frame_index = robot.frame_id(frame)
+        self.rolling_axis = _axes(rolling_axis, "rolling")[0]
+        self.normal = _axes(normal, "normal")[0]
+
+    def lateral_axis(self, robot: Robot) -> np.ndarray:
+        """n_lat (3,), world axes: in the plane, across the blade.
+
+        Raises:
+            FloatingPointError: The blade's rolling direction is along the plane's normal.
+        """
+        d = robot.frame_placement(self.frame_index).rotation @ self.rolling_axis
+        u = np.cross(self.normal, d)
+        norm = float(np.linalg.norm(u))
+        if norm < 1e-9:
+            raise FloatingPointError(
+                f"the rolling direction of {self.frame!r} is along the plane's normal: "
+                "sideways is undefined"
+            )
+        return u / norm
+
+    def terms(self, robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        J, twist, acc = robot.frame_terms(self.frame_index)
+        d = robot.frame_placement(self.frame_index).rotation @ self.rolling_axis
+        v, w = twist[:3], twist[3:]
+        u = np.cross(self.normal, d)
+        norm = float(np.linalg.norm(u))
+        if norm < 1e-9:
+            self.lateral_axis(robot)  # raises with the message
+        n = u / norm
+        u_dot = np.cross(self.normal, np.cross(w, d))
+        n_dot = (u_dot - n * (n @ u_dot)) / norm
+        A = (n @ J[:3])[None, :]
+        drift = np.array([n_dot @ v + n @ acc[:3]])
+        return A, drift, np.array([n @ v])
 
 
 def _axes(axes, what: str) -> np.ndarray:

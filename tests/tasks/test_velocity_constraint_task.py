@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from fdcheck import fd_acceleration, random_state, rel_err
 
-from tasks import FrameAxisVelocity, VelocityConstraintTask
+from tasks import FrameAxisVelocity, PlanarSideSlip, VelocityConstraintTask
 from wbc.errors import InvalidParameterError, ShapeError, UnknownFrameError
 
 LOCAL = pin.ReferenceFrame.LOCAL
@@ -81,3 +81,38 @@ def test_bad_constraints_are_rejected(talos):
     ok = FrameAxisVelocity(talos, "r_hand", linear_axes=[0.0, 0.0, 1.0])
     with pytest.raises(InvalidParameterError, match="gain"):
         VelocityConstraintTask(talos, ok, gain=-1.0)
+
+
+def planar_slip(robot, fid: int) -> np.ndarray:
+    """Sideways velocity of a blade along the frame's x on the floor plane, from the body twist."""
+    pin.forwardKinematics(robot.model, robot.data, robot.q, robot.v)
+    pin.updateFramePlacements(robot.model, robot.data)
+    twist = pin.getFrameVelocity(robot.model, robot.data, fid, LOCAL)
+    R = robot.data.oMf[fid].rotation
+    d = R[:, 0]
+    across = np.array([-d[1], d[0], 0.0]) / np.hypot(d[0], d[1])  # z × d, normalized
+    return np.array([across @ (R @ twist.linear)])
+
+
+@pytest.mark.parametrize("frame", ["r_hand", "l_sole"])
+def test_planar_side_slip_rows_match_finite_differences(any_robot, frame):
+    robot = any_robot
+    task = VelocityConstraintTask(robot, PlanarSideSlip(robot, frame), gain=0.0)
+    fid = robot.frame_id(frame)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        q, v, a = random_state(robot, rng)
+        robot.update(q, v)
+        assert rel_err(task.velocity(), planar_slip(robot, fid)) <= 1e-12
+        np.testing.assert_allclose(task.jacobian() @ v, task.velocity(), atol=1e-12)
+        fd = fd_acceleration(robot, q, v, a, lambda r: planar_slip(r, fid))
+        robot.update(q, v)
+        assert rel_err(task.jacobian() @ a + task.drift(), fd) <= 1e-6
+
+
+def test_planar_side_slip_undefined_when_rolling_along_the_normal(talos):
+    talos.update(talos.q_standing, np.zeros(talos.nv))
+    R = talos.frame_placement("l_sole").rotation
+    slip = PlanarSideSlip(talos, "l_sole", rolling_axis=R.T @ np.array([0.0, 0.0, 1.0]))
+    with pytest.raises(FloatingPointError, match="sideways is undefined"):
+        slip.terms(talos)

@@ -399,8 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_run.add_argument(
         "--phase2",
-        default="parallel",
-        help="phase-2 mode: parallel | blended:<alpha> | serial:left | serial:right",
+        default=None,
+        help="mode of the coordinated phase: parallel | blended:<alpha> | serial:left | "
+        "serial:right (default: the scene's own, see 'wbc list'; scissors: parallel)",
     )
     p_run.add_argument("--duration", type=float, default=None, help="run time (s)")
     p_run.add_argument("--dt", type=float, default=1e-3, help="control period (s), default 1e-3")

@@ -20,10 +20,20 @@ def phase_spans(recorder: Recorder) -> list[tuple[str, float, float]]:
     return spans
 
 
+def draw_series(axes, t: np.ndarray, series: dict[str, np.ndarray]) -> None:
+    """One panel per scenario series (its components as lines), labelled with its name."""
+    for ax, (name, values) in zip(axes, series.items(), strict=True):
+        ax.plot(t, values, lw=0.8)
+        ax.set_ylabel(name.replace(" (", "\n("), fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+
+
 def write_figure(
     recorder: Recorder, limbs: dict[str, np.ndarray], path: str | Path, title: str
 ) -> Path:
-    """Write the PNG: torques per limb, position/orientation errors, and the mode timeline.
+    """Write the PNG: torques per limb, position/orientation errors, the scenario's own series
+    (one panel each) and the mode timeline.
 
     Args:
         recorder: The run's samples.
@@ -38,19 +48,22 @@ def write_figure(
 
     t, tau = recorder.t, recorder.tau
     errors = recorder.task_errors()
-    n_limb = len(limbs)
+    series = recorder.series()
+    n_limb, n_series = len(limbs), len(series)
+    n_rows = n_limb + n_series + 3
     fig, axes = plt.subplots(
-        n_limb + 3,
+        n_rows,
         1,
-        figsize=(9, 2.0 * (n_limb + 3)),
+        figsize=(9, 2.0 * n_rows),
         sharex=True,
-        gridspec_kw={"height_ratios": [2] * (n_limb + 2) + [0.6]},
+        gridspec_kw={"height_ratios": [2] * (n_rows - 1) + [0.6]},
     )
     for ax, (limb, idx) in zip(axes[:n_limb], limbs.items(), strict=False):
         ax.plot(t, tau[:, idx], lw=0.8)
         ax.set_ylabel(f"{limb}\nτ (N·m)")
         ax.grid(alpha=0.3)
-    ax_p, ax_o, ax_m = axes[n_limb], axes[n_limb + 1], axes[n_limb + 2]
+    ax_p, ax_o, ax_m = axes[n_limb], axes[n_limb + 1], axes[-1]
+    draw_series(axes[n_limb + 2 : n_limb + 2 + n_series], t, series)
     for name, err in errors.items():
         if np.isfinite(err[:, 0]).any():
             ax_p.semilogy(t, np.maximum(err[:, 0] * 1e3, 1e-9), lw=0.8, label=name)

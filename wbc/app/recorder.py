@@ -41,6 +41,7 @@ class TickSample:
         switch: Whether a mode switch (phase change) happened at this tick.
         label: The phase label at this tick (for the mode timeline).
         base_height: Torso height (m), for the fall check.
+        series: The scenario's own quantities this tick, by name (each a 1-D array).
     """
 
     t: float
@@ -54,6 +55,11 @@ class TickSample:
     switch: bool
     label: str
     base_height: float
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+#: Most points per scenario series in the summary's time history.
+SERIES_POINTS = 500
 
 
 #: Ticks whose controller time enters the median / p99 (the most recent ones on longer runs).
@@ -95,6 +101,7 @@ class Recorder:
         self._jump_switch = 0.0
         self._jump_else = 0.0
         self._tick_ms = np.zeros(TIMING_WINDOW)
+        self._series_abs: dict[str, np.ndarray] = {}  # per series: max |value| per component
         samples, self.samples = self.samples, []
         for sample in samples:
             self.add(sample)
@@ -120,6 +127,11 @@ class Recorder:
                 m = self._max_rel_inactive
                 self._max_rel_inactive = r if m is None or r > m else m
         self._feet_drift = max(self._feet_drift, float(sample.feet_drift))
+        for name, value in sample.series.items():
+            peak = self._series_abs.get(name)
+            self._series_abs[name] = (
+                np.abs(value) if peak is None else np.maximum(peak, np.abs(value))
+            )
         tau = np.abs(sample.tau)
         self.peak_abs_tau = (
             tau.copy() if self.peak_abs_tau is None else np.maximum(self.peak_abs_tau, tau)
@@ -155,6 +167,26 @@ class Recorder:
         """Per task, errors of the kept samples (kept×2): position (m), orientation (rad)."""
         names = list(self.samples[0].errors) if self.samples else []
         return {n: np.array([s.errors[n] for s in self.samples]) for n in names}
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Per scenario series, its values at the kept samples (kept×k)."""
+        names = list(self.samples[0].series) if self.samples else []
+        return {n: np.array([s.series[n] for s in self.samples]) for n in names}
+
+    def series_summary(self) -> dict[str, dict]:
+        """Per scenario series: ``max_abs`` over every tick (per component) and its time
+        history ``t_s`` / ``values`` at no more than ``SERIES_POINTS`` evenly spaced samples."""
+        out: dict[str, dict] = {}
+        kept = self.series()
+        step = max(1, -(-len(self.samples) // SERIES_POINTS))
+        t = self.t[::step]
+        for name, peak in self._series_abs.items():
+            out[name] = {
+                "max_abs": peak.tolist(),
+                "t_s": t.tolist(),
+                "values": kept[name][::step].tolist() if name in kept else [],
+            }
+        return out
 
     def torque_jumps(self) -> tuple[float, float]:
         """Largest |Δτ|∞ between consecutive ticks at switches and elsewhere (N·m), all ticks."""
@@ -208,6 +240,8 @@ class Recorder:
                 "p99_tick": float(np.percentile(ticks, 99)) if ticks.size else 0.0,
             },
         }
+        if self._series_abs:
+            out["series"] = self.series_summary()
         if extra:
             out.update(extra)
         return out

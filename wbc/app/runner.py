@@ -150,6 +150,21 @@ def run_setup(
                 robot.model.inertias[j] = inertia
 
 
+def scenario_series(setup) -> dict[str, np.ndarray]:
+    """This tick's values of the scenario's own series (``ScenarioSetup.series``), 1-D arrays.
+
+    Raises:
+        FloatingPointError: A series that is not finite.
+    """
+    out = {}
+    for name, f in getattr(setup, "series", {}).items():
+        value = np.atleast_1d(np.asarray(f(), dtype=float)).copy()
+        if not np.isfinite(value).all():
+            raise FloatingPointError(f"scenario series {name!r} is not finite: {value}")
+        out[name] = value
+    return out
+
+
 def scale_masses(model, factor: float) -> list:
     """Scale every body's mass and rotational inertia by ``factor`` in place (CoMs kept).
 
@@ -230,6 +245,7 @@ def _loop(
         if noisy:  # errors, drift and falls are judged on the true state, not the measured
             robot.update(simulator.q, simulator.v)
         errors = {name: f() for name, f in setup.tracked.items()}
+        series = scenario_series(setup)
         offsets = [robot.frame_placement(f).translation - p0 for f, p0 in feet0.items()]
         drift = max(float(np.linalg.norm(d)) for d in offsets)
         slip = max(float(np.linalg.norm(d[:2])) for d in offsets)
@@ -250,6 +266,7 @@ def _loop(
                 switch=switch,
                 label=phase.label,
                 base_height=base_z,
+                series=series,
             )
         )
         if k % keep_every == 0:

@@ -1,0 +1,48 @@
+"""Thresholds every scene of the library meets on Hubo II+ (kinematic and rigid simulators)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Worst tracking error in every coordinated phase (m, rad).
+COORDINATED_POSITION_M = 1e-4
+COORDINATED_ORIENTATION_RAD = 1e-4
+#: Largest displacement of a held foot (m).
+FEET_DRIFT_M = 1e-6
+#: Closed form and QP: relative q̈ difference on ticks where no limit is active.
+AGREEMENT_REL_QDD = 1e-6
+
+
+def phase_mask(recorder, labels: set[str]) -> np.ndarray:
+    """Kept samples whose phase label is one of ``labels`` (the run keeps every tick here)."""
+    assert len(recorder.samples) == recorder.ticks, "a decimated record: shorten the run"
+    return np.array([s.label in labels for s in recorder.samples])
+
+
+def worst_errors(recorder, mask: np.ndarray, skip: set[str] = frozenset()) -> tuple[float, float]:
+    """Worst (position m, orientation rad) error of every tracked task over the masked ticks."""
+    pos = ori = 0.0
+    for name, err in recorder.task_errors().items():
+        if name in skip:
+            continue
+        e = err[mask]
+        if np.isfinite(e[:, 0]).any():
+            pos = max(pos, float(np.nanmax(e[:, 0])))
+        if np.isfinite(e[:, 1]).any():
+            ori = max(ori, float(np.nanmax(e[:, 1])))
+    return pos, ori
+
+
+def check_scene(result, coordinated: set[str]) -> None:
+    """The library's bounds: tracking in the coordinated phases, feet, agreement, torques."""
+    s, rec = result.summary, result.recorder
+    pos, ori = worst_errors(rec, phase_mask(rec, coordinated))
+    assert pos <= COORDINATED_POSITION_M, s["tasks"]
+    assert ori <= COORDINATED_ORIENTATION_RAD, s["tasks"]
+    assert s["feet_max_drift_m"] <= FEET_DRIFT_M
+    assert s["fell"] is False
+    ag = s["agreement"]
+    assert ag["ticks_compared"] == s["ticks"]
+    assert ag["max_rel_qdd_diff_inactive"] <= AGREEMENT_REL_QDD, ag
+    tq = s["torque"]
+    assert tq["max_jump_at_switch_Nm"] <= tq["max_jump_elsewhere_Nm"], tq
