@@ -1,7 +1,7 @@
 """Scenarios: a robot, an initial posture and a timeline of phases, by name.
 
-``scenarios.names()`` is what ``wbc list`` shows; ``scenarios.get(name)`` returns the scenario's
-factory.
+``scenarios.names()`` is what ``wbc list`` shows (with :func:`describe`: a one-line description
+and the mode sequence); ``scenarios.get(name)`` returns the scenario's factory.
 """
 
 from __future__ import annotations
@@ -13,9 +13,17 @@ from wbc.errors import UnknownScenarioError
 _REGISTRY: dict[str, tuple[Callable, str]] = {}
 
 
-def register(name: str, factory: Callable, description: str) -> None:
-    """Add a scenario factory to the registry under ``name``."""
-    _REGISTRY[name] = (factory, description)
+def register(name: str, factory: Callable, description: str, modes: str = "") -> None:
+    """Add a scenario factory to the registry under ``name``.
+
+    Args:
+        name: Scenario name (``wbc run NAME``).
+        factory: ``factory(robot_name, phase2=None)`` returning a ``ScenarioSetup``.
+        description: One line saying what the scenario shows.
+        modes: Its ECTS mode sequence, e.g. ``"orthogonal → serial(left)"``.
+    """
+    text = f"{description}; modes: {modes}" if modes else description
+    _REGISTRY[name] = (factory, text)
 
 
 def names() -> list[str]:
@@ -25,7 +33,7 @@ def names() -> list[str]:
 
 
 def describe() -> dict[str, str]:
-    """``{name: one-line description}`` of every scenario."""
+    """``{name: one-line description; modes: the mode sequence}`` of every scenario."""
     _load_builtin()
     return {n: _REGISTRY[n][1] for n in sorted(_REGISTRY)}
 

@@ -59,10 +59,12 @@ TABLE_BELOW_TOOLS = 0.04
 #: about a centre behind the blade (towards the shoulder), so the arm mostly swings about its
 #: shoulder's vertical axis.
 START_HEADING = 0.5 * np.pi
+#: +1: the line turns left (counter-clockwise seen from above); −1: right.
+TURN = 1.0
 WAIST_DZ = -0.03
 #: Rate (1/s) at which a side-slip velocity left by the integration decays.
-SLIP_GAIN = 200.0
-TABLE_GAIN = 400.0
+SLIP_GAIN = 800.0
+TABLE_GAIN = 1600.0
 CUT_MODE = Mode.serial("left")
 
 
@@ -109,7 +111,7 @@ class CutterGeometry:
             table_z,
             start,
             heading,
-            start + radius * left_of_heading,
+            start + TURN * radius * left_of_heading,
             radius,
             (tool_in_hand(M_l, tool_l0), tool_in_hand(M_r, tool_r0)),
             np.array([*tool_l0.translation[:2], table_z]),
@@ -122,7 +124,7 @@ class CutterGeometry:
 
     def line(self, n: int = 46) -> np.ndarray:
         """Points of the quarter circle (n×3, world)."""
-        phi = np.linspace(self.heading - 0.5 * np.pi, self.heading, n)
+        phi = self.heading - TURN * 0.5 * np.pi + TURN * np.linspace(0.0, 0.5 * np.pi, n)
         return self.centre + self.radius * np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], axis=1)
 
 
@@ -169,7 +171,7 @@ class CutterTimeline:
         self.height.set_reference(start)
         self.path = MinJerkPose(
             start,
-            angle=0.5 * np.pi,
+            angle=TURN * 0.5 * np.pi,
             axis=[0.0, 0.0, 1.0],
             pivot=self.geometry.centre,
             duration=CUT_DURATION,
@@ -323,6 +325,7 @@ def _register() -> None:
         build,
         "a rolling cutter scores a quarter circle on a table without slipping sideways "
         "(a velocity-level, non-holonomic constraint)",
+        "orthogonal → serial(left)",
     )
 
 

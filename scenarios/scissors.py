@@ -275,13 +275,14 @@ def _register() -> None:
     register(
         "scissors",
         build,
-        "Park & Lee 2015 bimanual scissors: orthogonal reach, then a relative rotation "
-        "(phase 2: parallel | blended:<a> | serial:left | serial:right)",
+        "Park & Lee 2015 bimanual scissors: orthogonal reach, then a relative rotation",
+        "orthogonal → parallel (--phase2: blended:<a> | serial:left | serial:right)",
     )
     register(
         "scissors-loop",
         build_loop,
         "scissors, then open/close repeated for the whole run (soak: --duration 100)",
+        "orthogonal → parallel open → parallel close → open → ...",
     )
 
 

@@ -34,8 +34,8 @@ def test_approach_never_slips_and_lands_on_the_table(hubo):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="Hubo II+'s right arm loses the line in the last third of the quarter circle "
-    "(shoulder yaw near its workspace boundary): path error reaches millimetres",
+    reason="on Hubo II+ the right arm cannot keep the blade upright past about 55° of the "
+    "line's 90° turn: torque limits become active and the path error reaches millimetres",
 )
 @pytest.mark.parametrize("sim", ["kinematic"])
 def test_cutter_on_hubo(hubo, sim):
@@ -52,3 +52,12 @@ def test_cutter_on_hubo(hubo, sim):
 def test_cutter_mode_is_serial_left():
     with pytest.raises(InvalidModeError, match="serial:left"):
         build("hubo2plus", phase2="parallel")
+
+
+def test_listed_with_description_and_modes():
+    import scenarios
+
+    listing = scenarios.describe()
+    assert "non-holonomic" in listing["cutter"]
+    assert listing["cutter"].endswith("modes: orthogonal → serial(left)")
+    assert "modes: orthogonal → parallel" in listing["scissors"]
