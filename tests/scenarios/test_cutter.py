@@ -20,8 +20,9 @@ def hubo():
     return robots.load("hubo2plus", geometry=False)
 
 
-def test_approach_never_slips_and_lands_on_the_table(hubo):
-    result = run_setup(build("hubo2plus", robot=hubo), solver="both", duration=1.0)
+@pytest.mark.parametrize("sim", ["kinematic", "rigid"])
+def test_approach_never_slips_and_lands_on_the_table(hubo, sim):
+    result = run_setup(build("hubo2plus", robot=hubo), solver="both", sim=sim, duration=1.0)
     rec, s = result.recorder, result.summary
     series = rec.series()
     assert np.abs(series[SLIP]).max() <= 1e-6
