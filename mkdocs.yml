@@ -72,31 +72,24 @@ validation:
     not_found: warn
     anchors: warn
 
-# Pages written on other branches are not in this nav yet, so that `mkdocs build --strict`
-# passes without them. Each line marked "# lands with its page:" goes in as written (uncommented,
-# same indentation) when that page is merged.
 nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts:
       - ECTS variables and modes: concepts/ects.md
       - "Gauss's principle and the closed form": concepts/gauss.md
-      # lands with its page:      - The QP twin: concepts/qp-twin.md
+      - The QP twin: concepts/qp-twin.md
       - Priorities: concepts/priorities.md
   - Robots: robots.md
   - Simulation: simulation.md
-  # lands with its pages:  - Features:
-  # lands with its page:      - Self-collision: features/self-collision.md
-  # lands with its page:      - Momentum: features/momentum.md
-  # lands with its page:      - Joint limits: features/joint-limits.md
+  - Features:
+      - Self-collision: features/self-collision.md
+      - Centroidal momentum: features/momentum.md
+      - Joint limits: features/joint-limits.md
   - Scenarios:
-      # lands with its page:      - scenarios/index.md
+      - scenarios/index.md
       - The scissors task: scenarios/scissors.md
-      # lands with its page:      - Box carry: scenarios/box-carry.md
-      # lands with its page:      - Bottle open: scenarios/bottle-open.md
-      # lands with its page:      - Wheel turn: scenarios/wheel-turn.md
-      # lands with its page:      - Pour: scenarios/pour.md
-      # lands with its page:      - Cutter: scenarios/cutter.md
+      - Cutter: scenarios/cutter.md
   - Command line: cli.md
   - Outputs, files and exit codes: cli-files.md
   - Writing your own task: custom-tasks.md

@@ -7,13 +7,23 @@ from tasks.ects_task import ECTSTask
 from tasks.frame_task import FrameTask
 from tasks.mode import Mode
 from tasks.posture_task import PostureTask
+from tasks.velocity_constraint_task import (
+    FrameAxisVelocity,
+    PlanarSideSlip,
+    VelocityConstraint,
+    VelocityConstraintTask,
+)
 
 __all__ = [
     "CentroidalMomentumTask",
     "CoMTask",
     "ContactTask",
     "ECTSTask",
+    "FrameAxisVelocity",
     "FrameTask",
     "Mode",
+    "PlanarSideSlip",
     "PostureTask",
+    "VelocityConstraint",
+    "VelocityConstraintTask",
 ]

@@ -124,8 +124,9 @@ def _add_run_parser(sub) -> None:
     )
     p.add_argument(
         "--phase2",
-        default="parallel",
-        help="phase-2 mode: parallel | blended:<alpha> | serial:left | serial:right",
+        default=None,
+        help="mode of the coordinated phase: parallel | blended:<alpha> | serial:left | "
+        "serial:right; default: the scene's own (see 'wbc list'; scissors: parallel)",
     )
     p.add_argument(
         "--self-collision",

@@ -37,6 +37,15 @@ def phase_spans(recorder: Recorder) -> list[tuple[str, float, float]]:
     return spans
 
 
+def draw_series(axes, t: np.ndarray, series: dict[str, np.ndarray]) -> None:
+    """One panel per scenario series (its components as lines), labelled with its name."""
+    for ax, (name, values) in zip(axes, series.items(), strict=True):
+        ax.plot(t, values, lw=0.8)
+        ax.set_ylabel(name.replace(" (", "\n("), fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+
+
 def joint_colors(n: int) -> list[Any]:
     """``n`` distinct colours: matplotlib's qualitative palettes one after the other, then hues.
 
@@ -128,7 +137,8 @@ def build_figure(
     title: str,
     joint_names: Sequence[str] | None = None,
 ):
-    """The run figure (a matplotlib ``Figure``): torques per limb, errors, modes.
+    """The run figure (a matplotlib ``Figure``): torques per limb, errors, the scenario's own
+    series (one panel each), modes.
 
     Args:
         recorder: The run's samples.
@@ -143,17 +153,20 @@ def build_figure(
     import matplotlib.pyplot as plt
 
     t, tau = recorder.t, recorder.tau
-    n_limb = len(limbs)
+    series = recorder.series()
+    n_limb, n_series = len(limbs), len(series)
+    n_rows = n_limb + n_series + 3
     fig, axes = plt.subplots(
-        n_limb + 3,
+        n_rows,
         1,
-        figsize=(11, 2.0 * (n_limb + 3)),
+        figsize=(11, 2.0 * (n_limb + n_series + 3)),
         sharex=True,
-        gridspec_kw={"height_ratios": [2] * (n_limb + 2) + [0.6]},
+        gridspec_kw={"height_ratios": [2] * (n_rows - 1) + [0.6]},
     )
     _torque_panels(axes[:n_limb], t, tau, limbs, joint_names)
     _error_panels(axes[n_limb], axes[n_limb + 1], t, recorder.task_errors())
-    _mode_timeline(axes[n_limb + 2], recorder, t)
+    draw_series(axes[n_limb + 2 : n_limb + 2 + n_series], t, series)
+    _mode_timeline(axes[-1], recorder, t)
     fig.suptitle(title)
     fig.tight_layout()
     return fig

@@ -47,6 +47,7 @@ class TickSample:
         angular_momentum: ‖L_c‖, the angular momentum about the CoM (N·m·s); NaN if unknown.
         collision: (pair label, distance m) of the closest pair with a self-collision row, or
             None.
+        series: The scenario's own quantities this tick, by name (each a 1-D array).
     """
 
     t: float
@@ -62,6 +63,11 @@ class TickSample:
     base_height: float
     angular_momentum: float = float("nan")
     collision: tuple[str, float] | None = None
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+#: Most points per scenario series in the summary's time history.
+SERIES_POINTS = 500
 
 
 #: Ticks whose controller time enters the median / p99 (the most recent ones on longer runs).
@@ -105,6 +111,7 @@ class Recorder:
         self._tick_ms = np.zeros(TIMING_WINDOW)
         self._momentum = [0.0, 0.0, 0]  # max, sum, count of ‖L_c‖
         self._closest: tuple[str, float, float] | None = None  # pair, distance, time
+        self._series_abs: dict[str, np.ndarray] = {}  # per series: max |value| per component
         samples, self.samples = self.samples, []
         for sample in samples:
             self.add(sample)
@@ -131,6 +138,11 @@ class Recorder:
                 self._max_rel_inactive = r if m is None or r > m else m
         self._feet_drift = max(self._feet_drift, float(sample.feet_drift))
         self._add_momentum_and_collision(sample)
+        for name, value in sample.series.items():
+            peak = self._series_abs.get(name)
+            self._series_abs[name] = (
+                np.abs(value) if peak is None else np.maximum(peak, np.abs(value))
+            )
         tau = np.abs(sample.tau)
         self.peak_abs_tau = (
             tau.copy() if self.peak_abs_tau is None else np.maximum(self.peak_abs_tau, tau)
@@ -166,6 +178,26 @@ class Recorder:
         """Per task, errors of the kept samples (kept×2): position (m), orientation (rad)."""
         names = list(self.samples[0].errors) if self.samples else []
         return {n: np.array([s.errors[n] for s in self.samples]) for n in names}
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Per scenario series, its values at the kept samples (kept×k)."""
+        names = list(self.samples[0].series) if self.samples else []
+        return {n: np.array([s.series[n] for s in self.samples]) for n in names}
+
+    def series_summary(self) -> dict[str, dict]:
+        """Per scenario series: ``max_abs`` over every tick (per component) and its time
+        history ``t_s`` / ``values`` at no more than ``SERIES_POINTS`` evenly spaced samples."""
+        out: dict[str, dict] = {}
+        kept = self.series()
+        step = max(1, -(-len(self.samples) // SERIES_POINTS))
+        t = self.t[::step]
+        for name, peak in self._series_abs.items():
+            out[name] = {
+                "max_abs": peak.tolist(),
+                "t_s": t.tolist(),
+                "values": kept[name][::step].tolist() if name in kept else [],
+            }
+        return out
 
     def torque_jumps(self) -> tuple[float, float]:
         """Largest |Δτ|∞ between consecutive ticks at switches and elsewhere (N·m), all ticks."""
@@ -227,6 +259,8 @@ class Recorder:
         if self._closest is not None:
             pair, d, t = self._closest
             out["self_collision"] = {"min_distance_m": d, "pair": pair, "t": t}
+        if self._series_abs:
+            out["series"] = self.series_summary()
         if extra:
             out.update(extra)
         return out

@@ -221,6 +221,21 @@ def closest_pair(cmd) -> tuple[str, float] | None:
     return None
 
 
+def scenario_series(setup) -> dict[str, np.ndarray]:
+    """This tick's values of the scenario's own series (``ScenarioSetup.series``), 1-D arrays.
+
+    Raises:
+        FloatingPointError: A series that is not finite.
+    """
+    out = {}
+    for name, f in getattr(setup, "series", {}).items():
+        value = np.atleast_1d(np.asarray(f(), dtype=float)).copy()
+        if not np.isfinite(value).all():
+            raise FloatingPointError(f"scenario series {name!r} is not finite: {value}")
+        out[name] = value
+    return out
+
+
 def scale_masses(model, factor: float) -> list:
     """Scale every body's mass and rotational inertia by ``factor`` in place (CoMs kept).
 
@@ -298,6 +313,7 @@ def _loop(
         if noisy:  # errors, drift and falls are judged on the true state, not the measured
             robot.update(simulator.q, simulator.v)
         errors = {name: f() for name, f in setup.tracked.items()}
+        series = scenario_series(setup)
         drift, slip, lift = _feet_offsets(robot, feet0)
         contact_stats.add(slip, lift, simulator.last)
         base_z = float(robot.frame_placement("torso").translation[2])
@@ -308,6 +324,7 @@ def _loop(
                 sample,
                 angular_momentum=float(np.linalg.norm(momentum.angular)),
                 collision=closest_pair(cmd),
+                series=series,
             )
         )
         if k % frames.keep_every == 0:
