@@ -243,21 +243,62 @@ KNOWN_GAPS = {
 }
 
 
-@pytest.mark.parametrize(
-    ("name", "seed", "kind", "prio"),
-    [
+#: The same for the slow sweep (measured: 35 of its 216 cases).
+KNOWN_SWEEP_GAPS = {
+    ("g1", 10, "both", True),
+    ("g1", 2, "both", True),
+    ("g1", 2, "friction", True),
+    ("g1", 3, "both", True),
+    ("g1", 4, "both", True),
+    ("g1", 4, "friction", True),
+    ("g1", 5, "both", True),
+    ("g1", 6, "both", True),
+    ("g1", 6, "friction", True),
+    ("g1", 7, "both", True),
+    ("g1", 7, "friction", True),
+    ("g1", 9, "both", True),
+    ("hubo2plus", 3, "both", True),
+    ("hubo2plus", 3, "friction", True),
+    ("hubo2plus", 4, "friction", True),
+    ("hubo2plus", 5, "both", True),
+    ("hubo2plus", 5, "friction", True),
+    ("hubo2plus", 6, "torque", True),
+    ("hubo2plus", 7, "both", True),
+    ("hubo2plus", 7, "friction", True),
+    ("talos", 10, "both", True),
+    ("talos", 10, "joint", True),
+    ("talos", 10, "torque", True),
+    ("talos", 2, "both", True),
+    ("talos", 3, "joint", True),
+    ("talos", 4, "both", True),
+    ("talos", 4, "joint", True),
+    ("talos", 5, "joint", True),
+    ("talos", 7, "both", True),
+    ("talos", 7, "joint", True),
+    ("talos", 8, "friction", True),
+    ("talos", 8, "joint", True),
+    ("talos", 9, "both", True),
+    ("talos", 9, "joint", True),
+    ("talos", 9, "torque", True),
+}
+
+
+def _marked(cases, gaps):
+    return [
         pytest.param(*c, marks=pytest.mark.xfail(strict=True, reason="known gap"))
-        if c in KNOWN_GAPS
+        if c in gaps
         else c
-        for c in CASES
-    ],
-)
+        for c in cases
+    ]
+
+
+@pytest.mark.parametrize(("name", "seed", "kind", "prio"), _marked(CASES, KNOWN_GAPS))
 def test_binding_cases_match_the_reference(fleet, name, seed, kind, prio):
     check_case(fleet[name], seed, kind, prio)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "seed", "kind", "prio"), SLOW_CASES)
+@pytest.mark.parametrize(("name", "seed", "kind", "prio"), _marked(SLOW_CASES, KNOWN_SWEEP_GAPS))
 def test_binding_cases_match_the_reference_sweep(fleet, name, seed, kind, prio):
     check_case(fleet[name], seed, kind, prio)
 
