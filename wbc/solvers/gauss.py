@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -55,6 +56,9 @@ from wbc.solvers.linalg import (
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.stack import Stack
 from wbc.task import TaskRows
+
+if TYPE_CHECKING:
+    from wbc.solvers.kernel import CompiledGauss
 
 
 @dataclass(frozen=True)
@@ -134,6 +138,9 @@ _TINY = float(np.finfo(float).tiny)
 
 #: Solves without trying to stack leading levels after a stack was row-rank deficient.
 STACK_RETRY_TICKS = 50
+
+#: The implementations of :class:`GaussSolver` (``engine=``).
+ENGINES = ("kernel", "python")
 
 
 def stack_rows(rows: Sequence[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
@@ -228,6 +235,22 @@ def base_feasible_basis(L: np.ndarray, N: np.ndarray) -> np.ndarray:
     return Z0
 
 
+def task_residuals(all_rows: Sequence[Sequence[TaskRows]], qdd: np.ndarray) -> dict:
+    """A_i q̈ − b_i per task name (unweighted): one product per stacked level, a view per task."""
+    residuals = {}
+    for level in all_rows:
+        if isinstance(level, LevelRows):
+            res, k = level.A @ qdd - level.b, 0
+            for r in level:
+                d = r.b.shape[0]
+                residuals[r.name] = res[k : k + d]
+                k += d
+        else:
+            for r in level:
+                residuals[r.name] = r.residual(qdd)
+    return residuals
+
+
 def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
     """‖M q̈ + h − S τ − J_cᵀ f‖."""
     r = robot.mass_times(qdd) + robot.h - Jc.T @ f  # M q̈ from its upper triangle (symv)
@@ -246,11 +269,15 @@ class GaussSolver:
             Damping uses the SVD kernel.
         method: ``"qr"`` (rank-revealing pivoted QR, default, fast) or ``"svd"`` (reference).
         exact_sigma: With ``"qr"``, report exact smallest singular values per level (one more
-            LAPACK call per level, ~50 µs on Talos); by default the pivoted-QR estimate |R_rr|
-            (within a small factor of σ_min; the SVD kernel is always exact).
+            LAPACK call per level); by default the pivoted-QR estimate |R_rr| (within a small
+            factor of σ_min; the SVD kernel is always exact).
+        engine: ``"kernel"`` (default): the compiled closed form (:mod:`wbc.solvers.kernel`);
+            ``"python"``: this module's numpy/LAPACK code, the reference the kernel is tested
+            against. Both take the same rows and return the same result.
 
     Raises:
-        InvalidParameterError: rcond or damping negative or non-finite, unknown method.
+        InvalidParameterError: rcond or damping negative or non-finite, unknown method or
+            engine.
     """
 
     name = "gauss"
@@ -262,6 +289,7 @@ class GaussSolver:
         damping: float = 0.0,
         method: str = "qr",
         exact_sigma: bool = False,
+        engine: str = "kernel",
     ):
         self.prioritized = bool(prioritized)
         self.rcond = check_gain("rcond", rcond)
@@ -272,6 +300,14 @@ class GaussSolver:
             raise InvalidParameterError(f"method must be 'qr' or 'svd', got {method!r}")
         self.method = "svd" if self.damping > 0.0 else method
         self.exact_sigma = bool(exact_sigma)
+        if engine not in ENGINES:
+            raise InvalidParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
+        self.engine = engine
+        self._compiled: CompiledGauss | None = None
+        if engine == "kernel":
+            from wbc.solvers.kernel import CompiledGauss
+
+            self._compiled = CompiledGauss()
         self._stack_skip = 0
 
     def _level(self, B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution:
@@ -300,6 +336,8 @@ class GaussSolver:
         blocks = [stack_rows(level, nv) for level in levels]
         contact_rows = [r for level in all_rows for r in level if r.is_contact]
         Jc = contact_jacobian(contact_rows, nv)
+        if self._compiled is not None:
+            return self._solve_compiled(robot, all_rows, blocks, contact_rows, Jc)
         N = unreachable_base_directions(Jc, self.rcond)
         fast = None
         if N is None and self.method == "qr":
@@ -311,17 +349,7 @@ class GaussSolver:
             qdd, u, gauss_cost, diags = fast
         split = split_contact_forces(robot, u, contact_rows, Jc)
         tau = u[6:] - Jc[:, 6:].T @ split.f
-        residuals = {}
-        for level in all_rows:
-            if isinstance(level, LevelRows):  # one product per level, a view per task
-                res, k = level.A @ qdd - level.b, 0
-                for r in level:
-                    d = r.b.shape[0]
-                    residuals[r.name] = res[k : k + d]
-                    k += d
-            else:
-                for r in level:
-                    residuals[r.name] = r.residual(qdd)
+        residuals = task_residuals(all_rows, qdd)
         return GaussResult(
             qdd=qdd,
             u=u,
@@ -339,6 +367,61 @@ class GaussSolver:
             if fast is not None
             else dynamics_residual(robot, qdd, tau, Jc, split.f),
             info={"base_constraint_rows": 0 if N is None else N.shape[1]},
+        )
+
+    def _solve_compiled(self, robot, all_rows, blocks, contact_rows, Jc) -> GaussResult:
+        """The same tick through the compiled kernel (``engine="kernel"``)."""
+        assert self._compiled is not None
+        A_all = blocks[0][0] if len(blocks) == 1 else np.concatenate([blk[0] for blk in blocks])
+        b_all = blocks[0][1] if len(blocks) == 1 else np.concatenate([blk[1] for blk in blocks])
+        out = self._compiled.solve(
+            robot.data.M,
+            robot.h,
+            A_all,
+            b_all,
+            [blk[0].shape[0] for blk in blocks],
+            Jc,
+            rcond=self.rcond,
+            damping=self.damping,
+            use_svd=self.method == "svd",
+            exact_sigma=self.exact_sigma,
+            try_stack=self._stack_skip == 0,
+        )
+        # The retry counter of the stacked leading levels, kept as the Python engine keeps it.
+        if out.stack_considered and self._stack_skip > 0:
+            self._stack_skip -= 1
+        if out.stack_deficient:
+            self._stack_skip = STACK_RETRY_TICKS
+        forces, k = {}, 0
+        for r in contact_rows:
+            forces[r.name] = out.f[k : k + r.dim]
+            k += r.dim
+        diags = [
+            LevelDiagnostics(
+                index=i,
+                rows=int(d[0]),
+                rank=int(d[1]),
+                sigma_min=float(d[2]),
+                sigma_min_all=float(d[3]),
+                truncated=int(d[4]),
+                damping=self.damping,
+                residual_norm=float(d[5]),
+                null_space_dim=int(d[6]),
+            )
+            for i, d in enumerate(out.diagnostics.tolist())
+        ]
+        return GaussResult(
+            qdd=out.qdd,
+            u=out.u,
+            tau=out.tau,
+            f=out.f,
+            forces=forces,
+            residuals=task_residuals(all_rows, out.qdd),
+            levels=diags,
+            gauss_cost=out.gauss_cost,
+            split_residual=out.split_residual,
+            dynamics_residual=out.dynamics_residual,
+            info={"base_constraint_rows": out.base_constraint_rows},
         )
 
     def _tall_first_level(self, robot, blocks):

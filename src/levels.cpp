@@ -1,0 +1,141 @@
+#include "levels.hpp"
+
+#include <cmath>
+
+namespace wbc_kernel {
+
+namespace {
+
+// Normal-equation solve of a tall level; false when BᵀB is not safely positive definite.
+// σ_min(B) is reported as √(1/‖G⁻¹‖₁), ‖G⁻¹‖₁ estimated (Hager–Higham), G = BᵀB.
+bool tall_normal(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
+                 LevelSolution& out) {
+    const Eigen::Index p = B.cols();
+    Mat G(p, p);
+    G.noalias() = B.transpose() * B;
+    const double anorm = G.trace();
+    Eigen::LLT<Mat> llt(G);
+    if (llt.info() != Eigen::Success || !(anorm > 0.0)) return false;
+    const double l1 = G.cwiseAbs().colwise().sum().maxCoeff();
+    const double rc_eigen = llt.rcond();  // 1 / (‖G‖₁ · est ‖G⁻¹‖₁)
+    if (!(rc_eigen > 0.0) || !(l1 > 0.0)) return false;
+    const double inv_norm = 1.0 / (rc_eigen * l1);
+    const double rc = 1.0 / (anorm * inv_norm);  // with trace(G) as the norm bound
+    if (!(rc * kNormalEquationsMaxCond >= 1.0)) return false;
+    const double sigma_min = std::sqrt(rc * anorm);
+    if (sigma_min <= tol) return false;
+    out.w = llt.solve(B.transpose() * e);
+    if (!out.w.allFinite()) return false;
+    out.null_basis.resize(p, 0);
+    out.rank = static_cast<int>(p);
+    out.sigma_min = sigma_min;
+    out.sigma_min_all = sigma_min;
+    out.truncated = 0;
+    out.residual_norm = (B * out.w - e).norm();
+    return true;
+}
+
+double smallest_singular_value(const Eigen::Ref<const Mat>& R) {
+    Eigen::JacobiSVD<Mat> svd(R);
+    const Vec& s = svd.singularValues();
+    return s.size() ? s(s.size() - 1) : 0.0;
+}
+
+}  // namespace
+
+bool solve_level_tall(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
+                      bool exact_sigma, LevelSolution& out) {
+    const Eigen::Index m = B.rows(), p = B.cols();
+    if (!exact_sigma && tall_normal(B, e, tol, out)) return true;
+    Eigen::ColPivHouseholderQR<Mat> qr(B);
+    const Mat& QR = qr.matrixQR();
+    const double dlast = p ? std::abs(QR(p - 1, p - 1)) : 0.0;
+    if (p == 0 || dlast <= tol) return false;
+    Vec qte = qr.householderQ().adjoint() * e;
+    Vec c = QR.topLeftCorner(p, p).triangularView<Eigen::Upper>().solve(qte.head(p));
+    out.w = qr.colsPermutation() * c;
+    out.null_basis.resize(p, 0);
+    out.rank = static_cast<int>(p);
+    out.sigma_min = exact_sigma
+        ? smallest_singular_value(QR.topLeftCorner(p, p).triangularView<Eigen::Upper>().toDenseMatrix())
+        : dlast;
+    out.sigma_min_all = out.sigma_min;
+    out.truncated = 0;
+    out.residual_norm = qte.tail(m - p).norm();
+    return true;
+}
+
+void solve_level_qr(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
+                    bool exact_sigma, LevelSolution& out) {
+    const Eigen::Index m = B.rows(), p = B.cols();
+    if (m > p && solve_level_tall(B, e, tol, exact_sigma, out)) return;
+    Eigen::ColPivHouseholderQR<Mat> qr(B.transpose());  // Bᵀ P = Q R
+    const Mat& QR = qr.matrixQR();
+    const Eigen::Index k = std::min(m, p);
+    Vec diag = QR.diagonal().head(k).cwiseAbs();
+    int r = 0;
+    for (Eigen::Index i = 0; i < k; ++i) r += diag(i) > tol ? 1 : 0;
+    Mat Q = qr.householderQ();  // p × p
+    out.residual_norm = kNaN;
+    out.truncated = static_cast<int>(k - r);
+    if (r == 0) {
+        out.w = Vec::Zero(p);
+        out.null_basis = Q;
+        out.rank = 0;
+        out.sigma_min = 0.0;
+        out.sigma_min_all = k ? diag(k - 1) : 0.0;
+        return;
+    }
+    Vec pe = qr.colsPermutation().transpose() * e;
+    Vec c;
+    Mat R_top = QR.topRows(r).triangularView<Eigen::Upper>();  // r × m
+    if (r == m) {
+        c = R_top.leftCols(m).transpose().triangularView<Eigen::Lower>().solve(pe);
+    } else {
+        c = R_top.transpose().householderQr().solve(pe);  // full column rank r: unique
+    }
+    out.w = Q.leftCols(r) * c;
+    out.null_basis = Q.rightCols(p - r);
+    out.rank = r;
+    out.sigma_min = exact_sigma ? smallest_singular_value(R_top) : diag(r - 1);
+    out.sigma_min_all = r < k ? diag(k - 1) : out.sigma_min;
+}
+
+void solve_level_svd(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
+                     double damping, LevelSolution& out) {
+    const Eigen::Index m = B.rows(), p = B.cols();
+    Eigen::JacobiSVD<Mat> svd(B, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    const Vec& s = svd.singularValues();
+    int r = 0;
+    for (Eigen::Index i = 0; i < s.size(); ++i) r += s(i) > tol ? 1 : 0;
+    const Mat& U = svd.matrixU();
+    const Mat& V = svd.matrixV();
+    if (r) {
+        Vec g = U.leftCols(r).transpose() * e;
+        for (int i = 0; i < r; ++i) {
+            const double si = s(i);
+            g(i) *= damping > 0.0 ? si / (si * si + damping * damping) : 1.0 / si;
+        }
+        out.w = V.leftCols(r) * g;
+    } else {
+        out.w = Vec::Zero(p);
+    }
+    out.null_basis = V.rightCols(p - r);
+    out.rank = r;
+    out.sigma_min = r ? s(r - 1) : 0.0;
+    out.sigma_min_all = s.size() ? s(s.size() - 1) : 0.0;
+    out.truncated = static_cast<int>(std::min(m, p) - r);
+    out.residual_norm = kNaN;
+}
+
+int stacked_prefix(const int* rows, int levels, int p) {
+    int total = 0, k = 0;
+    for (int i = 0; i < levels; ++i) {
+        if (rows[i] == 0 || total + rows[i] > p) break;
+        total += rows[i];
+        ++k;
+    }
+    return k >= 2 ? k : 0;
+}
+
+}  // namespace wbc_kernel

@@ -1,0 +1,135 @@
+// Python bindings of the compiled closed form: wbc._kernel.GaussKernel. Every argument is
+// checked here (shapes, finiteness, ranges) and a bad one raises the matching wbc.errors
+// exception before any arithmetic touches it.
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "gauss.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using wbc_kernel::Mat;
+using wbc_kernel::MatR;
+using wbc_kernel::Vec;
+
+namespace {
+
+[[noreturn]] void raise_error(const char* cls, const nb::tuple& args) {
+    nb::object type = nb::module_::import_("wbc.errors").attr(cls);
+    nb::object exc = type(*args);
+    PyErr_SetObject(type.ptr(), exc.ptr());
+    throw nb::python_error();
+}
+
+void check_shape(const char* what, Eigen::Index rows, Eigen::Index cols, Eigen::Index want_rows,
+                 Eigen::Index want_cols, bool matrix) {
+    if (rows == want_rows && (!matrix || cols == want_cols)) return;
+    nb::tuple expected = matrix ? nb::make_tuple(want_rows, want_cols) : nb::make_tuple(want_rows);
+    nb::tuple got = matrix ? nb::make_tuple(rows, cols) : nb::make_tuple(rows);
+    raise_error("ShapeError", nb::make_tuple(what, expected, got));
+}
+
+template <class Derived>
+void check_finite(const char* what, const Eigen::DenseBase<Derived>& x, bool upper_only = false) {
+    std::vector<Eigen::Index> bad;
+    for (Eigen::Index i = 0; i < x.rows(); ++i) {
+        for (Eigen::Index j = upper_only ? i : 0; j < x.cols(); ++j) {
+            if (!std::isfinite(x(i, j))) bad.push_back(i * x.cols() + j);
+        }
+    }
+    if (bad.empty()) return;
+    nb::list idx;
+    for (auto k : bad) idx.append(k);
+    raise_error("NonFiniteError", nb::make_tuple(what, idx));
+}
+
+void check_parameter(const char* what, double value, double hi, bool hi_open) {
+    const bool ok = std::isfinite(value) && value >= 0.0 && (hi_open ? value < hi : value <= hi);
+    if (ok) return;
+    std::string range = hi_open ? "[0, " + std::to_string(hi) + ")" : "[0, inf)";
+    raise_error("InvalidParameterError",
+                nb::make_tuple(std::string(what) + " must be in " + range + ", got " +
+                               std::to_string(value)));
+}
+
+nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
+                const Eigen::Ref<const Vec>& h, const Eigen::Ref<const MatR>& A,
+                const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
+                const Eigen::Ref<const MatR>& Jc, double rcond, double damping, bool use_svd,
+                bool exact_sigma, bool try_stack) {
+    const Eigen::Index nv = M.rows();
+    if (nv <= 6) raise_error("ShapeError", nb::make_tuple("M", nb::make_tuple(7, 7),
+                                                          nb::make_tuple(M.rows(), M.cols())));
+    check_shape("M", M.rows(), M.cols(), nv, nv, true);
+    check_shape("h", h.rows(), 1, nv, 1, false);
+    check_shape("A", A.rows(), A.cols(), A.rows(), nv, true);
+    check_shape("b", b.rows(), 1, A.rows(), 1, false);
+    check_shape("Jc", Jc.rows(), Jc.cols(), Jc.rows(), nv, true);
+    long total = 0;
+    for (int m : rows) {
+        if (m < 0) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("level rows must be >= 0, got " + std::to_string(m)));
+        }
+        total += m;
+    }
+    if (total != A.rows()) {
+        raise_error("ShapeError", nb::make_tuple("A", nb::make_tuple(total, nv),
+                                                 nb::make_tuple(A.rows(), A.cols())));
+    }
+    check_parameter("rcond", rcond, 1.0, true);
+    check_parameter("damping", damping, HUGE_VAL, false);
+    check_finite("M", M, true);
+    check_finite("h", h);
+    check_finite("A", A);
+    check_finite("b", b);
+    check_finite("Jc", Jc);
+    wbc_kernel::Options opt;
+    opt.rcond = rcond;
+    opt.damping = damping;
+    opt.use_svd = use_svd || damping > 0.0;
+    opt.exact_sigma = exact_sigma;
+    opt.try_stack = try_stack;
+    wbc_kernel::Result out;
+    {
+        nb::gil_scoped_release release;
+        try {
+            self.solve(M, h, A, b, rows, Jc, opt, out);
+        } catch (const std::runtime_error& err) {
+            nb::gil_scoped_acquire acquire;
+            PyErr_SetString(PyExc_FloatingPointError, err.what());
+            throw nb::python_error();
+        }
+    }
+    return nb::make_tuple(std::move(out.qdd), std::move(out.u), std::move(out.tau),
+                          std::move(out.f), std::move(out.diagnostics), out.gauss_cost,
+                          out.split_residual, out.dynamics_residual, out.base_constraint_rows,
+                          out.tall_path, out.stack_considered, out.stack_deficient);
+}
+
+}  // namespace
+
+NB_MODULE(_kernel, m) {
+    m.doc() = "Compiled closed form of Gauss's principle with strict priorities (Eigen).";
+    m.attr("DIAGNOSTIC_COLUMNS") =
+        nb::make_tuple("rows", "rank", "sigma_min", "sigma_min_all", "truncated",
+                       "residual_norm", "null_space_dim");
+    m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "." +
+                              std::to_string(EIGEN_MAJOR_VERSION) + "." +
+                              std::to_string(EIGEN_MINOR_VERSION);
+    nb::class_<wbc_kernel::GaussKernel>(m, "GaussKernel")
+        .def(nb::init<>())
+        .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,
+                     "Number of solves this kernel has run.")
+        .def("solve", &solve, "M"_a, "h"_a, "A"_a, "b"_a, "rows"_a, "Jc"_a, "rcond"_a,
+             "damping"_a, "use_svd"_a, "exact_sigma"_a, "try_stack"_a,
+             "Solve one tick. Returns (qdd, u, tau, f, diagnostics, gauss_cost, "
+             "split_residual, dynamics_residual, base_constraint_rows, tall_path, "
+             "stack_considered, stack_deficient).");
+}

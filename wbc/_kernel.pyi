@@ -1,0 +1,39 @@
+"""Type stub of the compiled closed form (built from src/ by CMake and nanobind)."""
+
+import numpy as np
+import numpy.typing as npt
+
+DIAGNOSTIC_COLUMNS: tuple[str, ...]
+EIGEN_VERSION: str
+
+class GaussKernel:
+    def __init__(self) -> None: ...
+    @property
+    def ticks(self) -> int: ...
+    def solve(
+        self,
+        M: npt.ArrayLike,
+        h: npt.ArrayLike,
+        A: npt.ArrayLike,
+        b: npt.ArrayLike,
+        rows: list[int],
+        Jc: npt.ArrayLike,
+        rcond: float,
+        damping: float,
+        use_svd: bool,
+        exact_sigma: bool,
+        try_stack: bool,
+    ) -> tuple[
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        float,
+        float,
+        float,
+        int,
+        bool,
+        bool,
+        bool,
+    ]: ...

@@ -1,0 +1,152 @@
+"""The compiled closed form (``wbc._kernel``, C++17 + Eigen) behind a checked Python boundary.
+
+:class:`CompiledGauss` takes what :class:`~wbc.solvers.gauss.GaussSolver` has already built in
+Python (the mass matrix M as pinocchio fills it, upper triangle; the nonlinear effects h; every
+level's weighted rows stacked in one pair (A, b) with the rows per level; the stacked contact
+Jacobian J_c) and returns q̈, u, τ, f and the per-level diagnostics, computed as the Python
+reference computes them. Every argument is checked before the kernel touches it: a wrong shape,
+a non-finite entry or a parameter out of range raises a :mod:`wbc.errors` exception.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.errors import InvalidParameterError, ShapeError
+
+try:
+    from wbc import _kernel
+except ImportError as exc:  # the package was not built (a source tree used without installing)
+    raise ImportError(
+        "the compiled kernel wbc._kernel is missing: install the package with "
+        "`python -m pip install -e .` (it builds the kernel), or use GaussSolver(engine='python')"
+    ) from exc
+
+#: Names of the columns of :attr:`KernelOutput.diagnostics`.
+DIAGNOSTIC_COLUMNS: tuple[str, ...] = tuple(_kernel.DIAGNOSTIC_COLUMNS)
+
+
+@dataclass(frozen=True)
+class KernelOutput:
+    """What the compiled closed form returns for one tick.
+
+    Attributes:
+        qdd: Joint-space acceleration q̈ (nv,).
+        u: Generalized constraint force M (q̈ − a) (nv,).
+        tau: Actuated joint torques (nv − 6,), N·m.
+        f: Stacked contact forces (nc,), per contact [force; torque] at the frame, world axes.
+        diagnostics: One row per level, columns :data:`DIAGNOSTIC_COLUMNS`.
+        gauss_cost: (q̈ − a)ᵀ M (q̈ − a).
+        split_residual: ‖u_b − (J_cᵀ)_b f‖ (N, N·m).
+        dynamics_residual: ‖M q̈ + h − S τ − J_cᵀ f‖.
+        base_constraint_rows: Base directions no contact can push (0 when they span all six).
+        tall_path: The first level alone fixed q̈ (at least nv rows of full column rank).
+        stack_considered: The recursion reached the stage that stacks leading levels.
+        stack_deficient: Leading levels tried as one block were row-rank deficient.
+    """
+
+    qdd: np.ndarray
+    u: np.ndarray
+    tau: np.ndarray
+    f: np.ndarray
+    diagnostics: np.ndarray
+    gauss_cost: float
+    split_residual: float
+    dynamics_residual: float
+    base_constraint_rows: int
+    tall_path: bool
+    stack_considered: bool
+    stack_deficient: bool
+
+
+def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
+    """``x`` as a float64 array of ``ndim`` dimensions, or a typed error naming ``what``."""
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{what} must be an array of real numbers: {exc}") from exc
+    if arr.ndim != ndim:
+        expected = ("n", "nv") if ndim == 2 else ("n",)
+        raise ShapeError(what, expected, arr.shape)  # type: ignore[arg-type]
+    return arr
+
+
+def _level_sizes(rows: Sequence[int]) -> list[int]:
+    out = []
+    for m in rows:
+        if isinstance(m, bool) or not isinstance(m, int | np.integer):
+            raise InvalidParameterError(f"level rows must be integers, got {m!r}")
+        if m < 0:
+            raise InvalidParameterError(f"level rows must be >= 0, got {m}")
+        out.append(int(m))
+    return out
+
+
+class CompiledGauss:
+    """One compiled closed-form solver; its buffers are reused from tick to tick."""
+
+    def __init__(self) -> None:
+        self._kernel = _kernel.GaussKernel()
+
+    @property
+    def ticks(self) -> int:
+        """Number of solves run."""
+        return int(self._kernel.ticks)
+
+    def solve(
+        self,
+        M: np.ndarray,
+        h: np.ndarray,
+        A: np.ndarray,
+        b: np.ndarray,
+        rows: Sequence[int],
+        Jc: np.ndarray,
+        *,
+        rcond: float,
+        damping: float = 0.0,
+        use_svd: bool = False,
+        exact_sigma: bool = False,
+        try_stack: bool = True,
+    ) -> KernelOutput:
+        """Solve one tick of the closed form.
+
+        Args:
+            M: Joint-space inertia (nv×nv, nv > 6); only its upper triangle is read.
+            h: Nonlinear effects (nv,), N·m / N.
+            A: Every level's rows, weighted by √weight, stacked (m×nv).
+            b: Their right-hand sides, weighted (m,).
+            rows: Rows per level, highest priority first; they sum to m.
+            Jc: Stacked contact Jacobian (nc×nv, unweighted; nc may be 0).
+            rcond: Relative truncation threshold in [0, 1).
+            damping: Damping λ ≥ 0 (the SVD level kernel when positive).
+            use_svd: The SVD level kernel instead of pivoted QR.
+            exact_sigma: Exact smallest singular values per level.
+            try_stack: Allow solving leading full-row-rank levels as one block.
+
+        Returns:
+            The tick's :class:`KernelOutput`.
+
+        Raises:
+            ShapeError: An array of the wrong shape, or rows that do not sum to m.
+            NonFiniteError: NaN or infinity in an input.
+            InvalidParameterError: rcond, damping or a level size out of range, or a non-numeric
+                argument.
+            FloatingPointError: M is not positive definite.
+        """
+        out = self._kernel.solve(
+            _real_array("M", M, 2),
+            _real_array("h", h, 1),
+            _real_array("A", A, 2),
+            _real_array("b", b, 1),
+            _level_sizes(rows),
+            _real_array("Jc", Jc, 2),
+            float(rcond),
+            float(damping),
+            bool(use_svd),
+            bool(exact_sigma),
+            bool(try_stack),
+        )
+        return KernelOutput(*out)
