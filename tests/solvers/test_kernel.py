@@ -10,6 +10,7 @@ scenario. The inputs of the kernel are fuzzed with hypothesis: every bad one rai
 from __future__ import annotations
 
 import copy
+import os
 from typing import ClassVar
 
 import numpy as np
@@ -466,3 +467,34 @@ def test_fuzz_raw_module_entry_rejects_bad_arrays(shape, which):
         return
     with pytest.raises((InputError, TypeError)):
         _kernel.GaussKernel().solve(*args, 1e-9, 0.0, False, False, True)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+def test_kernel_spawns_no_threads(talos):
+    """The process has as many OS threads after a hundred kernel solves as before."""
+    rng = np.random.default_rng(2)
+    q, v, _ = random_state(talos, rng)
+    talos.update(q, v)
+    stack = random_stack(talos, rng, 3, "feasible")
+    solver = GaussSolver(engine="kernel")
+    solver.solve(talos, stack)
+    before = len(os.listdir("/proc/self/task"))
+    for _ in range(100):
+        solver.solve(talos, stack)
+    assert solver._compiled is not None and solver._compiled.ticks == 101
+    assert len(os.listdir("/proc/self/task")) == before
+
+
+def test_solver_with_the_kernel_pickles_and_copies(talos):
+    import pickle
+
+    rng = np.random.default_rng(4)
+    q, v, _ = random_state(talos, rng)
+    talos.update(q, v)
+    stack = random_stack(talos, rng, 2, "feasible")
+    solver = GaussSolver(engine="kernel", rcond=1e-8)
+    expected = solver.solve(talos, stack)
+    for other in (pickle.loads(pickle.dumps(solver)), copy.deepcopy(solver)):
+        assert other.engine == "kernel" and other.rcond == 1e-8
+        assert other._compiled is not None and other._compiled is not solver._compiled
+        np.testing.assert_array_equal(other.solve(talos, stack).qdd, expected.qdd)

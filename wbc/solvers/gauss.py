@@ -310,6 +310,19 @@ class GaussSolver:
             self._compiled = CompiledGauss()
         self._stack_skip = 0
 
+    def __getstate__(self) -> dict:
+        """Picklable and copyable: the compiled kernel holds only work buffers, made anew."""
+        state = self.__dict__.copy()
+        state["_compiled"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.engine == "kernel":
+            from wbc.solvers.kernel import CompiledGauss
+
+            self._compiled = CompiledGauss()
+
     def _level(self, B: np.ndarray, e: np.ndarray, tol: float) -> LevelSolution:
         if self.method == "svd":
             return solve_level_svd(B, e, tol, self.damping)
