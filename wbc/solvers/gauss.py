@@ -405,37 +405,7 @@ class GaussSolver:
             self._stack_skip -= 1
         if out.stack_deficient:
             self._stack_skip = STACK_RETRY_TICKS
-        forces, k = {}, 0
-        for r in contact_rows:
-            forces[r.name] = out.f[k : k + r.dim]
-            k += r.dim
-        diags = [
-            LevelDiagnostics(
-                index=i,
-                rows=int(d[0]),
-                rank=int(d[1]),
-                sigma_min=float(d[2]),
-                sigma_min_all=float(d[3]),
-                truncated=int(d[4]),
-                damping=self.damping,
-                residual_norm=float(d[5]),
-                null_space_dim=int(d[6]),
-            )
-            for i, d in enumerate(out.diagnostics.tolist())
-        ]
-        return GaussResult(
-            qdd=out.qdd,
-            u=out.u,
-            tau=out.tau,
-            f=out.f,
-            forces=forces,
-            residuals=task_residuals(all_rows, out.qdd),
-            levels=diags,
-            gauss_cost=out.gauss_cost,
-            split_residual=out.split_residual,
-            dynamics_residual=out.dynamics_residual,
-            info={"base_constraint_rows": out.base_constraint_rows},
-        )
+        return self._compiled.result(out, self.damping, all_rows, contact_rows)
 
     def _tall_first_level(self, robot, blocks):
         """A first level with at least nv rows and full column rank fixes q̈ by itself.

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.errors import InvalidParameterError, ShapeError
+from wbc.solvers.gauss import GaussResult, LevelDiagnostics, task_residuals
+from wbc.task import TaskRows
 
 try:
     from wbc import _kernel
@@ -91,6 +93,16 @@ class CompiledGauss:
     def __init__(self) -> None:
         self._kernel = _kernel.GaussKernel()
 
+    def result(
+        self,
+        out: KernelOutput,
+        damping: float,
+        all_rows: Sequence[Sequence[TaskRows]],
+        contact_rows: Sequence[TaskRows],
+    ) -> GaussResult:
+        """:func:`gauss_result` of a tick this kernel solved."""
+        return gauss_result(out, damping, all_rows, contact_rows)
+
     @property
     def ticks(self) -> int:
         """Number of solves run."""
@@ -150,3 +162,50 @@ class CompiledGauss:
             bool(try_stack),
         )
         return KernelOutput(*out)
+
+
+def gauss_result(
+    out: KernelOutput,
+    damping: float,
+    all_rows: Sequence[Sequence[TaskRows]],
+    contact_rows: Sequence[TaskRows],
+) -> GaussResult:
+    """The kernel's output as the :class:`~wbc.solvers.gauss.GaussResult` of the Python engine.
+
+    Args:
+        out: What :meth:`CompiledGauss.solve` returned.
+        damping: The solver's damping λ (reported per level).
+        all_rows: The tick's rows per level (for the per-task residuals).
+        contact_rows: The contact rows in the order their Jacobians were stacked.
+    """
+    forces, k = {}, 0
+    for r in contact_rows:
+        forces[r.name] = out.f[k : k + r.dim]
+        k += r.dim
+    diags = [
+        LevelDiagnostics(
+            index=i,
+            rows=int(d[0]),
+            rank=int(d[1]),
+            sigma_min=float(d[2]),
+            sigma_min_all=float(d[3]),
+            truncated=int(d[4]),
+            damping=damping,
+            residual_norm=float(d[5]),
+            null_space_dim=int(d[6]),
+        )
+        for i, d in enumerate(out.diagnostics.tolist())
+    ]
+    return GaussResult(
+        qdd=out.qdd,
+        u=out.u,
+        tau=out.tau,
+        f=out.f,
+        forces=forces,
+        residuals=task_residuals(all_rows, out.qdd),
+        levels=diags,
+        gauss_cost=out.gauss_cost,
+        split_residual=out.split_residual,
+        dynamics_residual=out.dynamics_residual,
+        info={"base_constraint_rows": out.base_constraint_rows},
+    )
