@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import os
+import zlib
 from typing import ClassVar
 
 import numpy as np
@@ -146,13 +147,27 @@ KINDS = ("feasible", "infeasible", "deficient", "point", "airborne")
 @pytest.mark.parametrize("kind", KINDS)
 def test_kernel_equals_python_on_random_stacks(name, n_levels, kind):
     robot = fresh_robot(name)
-    rng = np.random.default_rng(hash((name, n_levels, kind)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{name}-{n_levels}-{kind}".encode()))
     for _ in range(3):
         q, v, _ = random_state(robot, rng)
         robot.update(q, v)
         stack = random_stack(robot, rng, n_levels, kind)
         kernel, ref = _both(robot, stack)
         assert_engines_agree(kernel, ref)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["talos", "g1", "hubo2plus"])
+def test_kernel_equals_python_sweep(name):
+    """Twenty states for every kind and depth of stack."""
+    robot = fresh_robot(name)
+    rng = np.random.default_rng(zlib.crc32(f"sweep-{name}".encode()))
+    for kind in KINDS:
+        for n_levels in (1, 2, 3, 4):
+            for _ in range(20):
+                q, v, _ = random_state(robot, rng)
+                robot.update(q, v)
+                assert_engines_agree(*_both(robot, random_stack(robot, rng, n_levels, kind)))
 
 
 @pytest.mark.parametrize("name", ["talos", "hubo2plus"])
