@@ -95,6 +95,7 @@ nav:
   - Writing your own task: custom-tasks.md
   - JSON output: json.md
   - Performance: performance.md
+  - The compiled kernel: kernel.md
   - Reliability: reliability.md
   - API reference:
       - api/index.md

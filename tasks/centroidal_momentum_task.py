@@ -21,10 +21,10 @@ from wbc.errors import check_gains
 from wbc.reference import as_vector
 from wbc.task import Task, parse_mask
 
-MOMENTUM_MASKS: dict[str, np.ndarray] = {
-    "all": np.ones(6, dtype=bool),
-    "linear": np.array([True, True, True, False, False, False]),
-    "angular": np.array([False, False, False, True, True, True]),
+MOMENTUM_MASKS: dict[str, tuple[bool, ...]] = {
+    "all": (True,) * 6,
+    "linear": (True, True, True, False, False, False),
+    "angular": (False, False, False, True, True, True),
 }
 
 

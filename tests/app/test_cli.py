@@ -310,3 +310,15 @@ def test_run_with_self_collision_reports_the_closest_pair_and_the_momentum(tmp_p
     assert 0.019 <= sc["min_distance_m"] <= 0.03
     assert 0.5 < sc["t"] <= 0.8
     assert s["momentum"]["max_angular_Nms"] > 0.0
+
+
+def test_bench_setup_names_the_peer_folder_and_sets_it_up(tmp_path, monkeypatch, capsys):
+    from wbc.app.peers import venv as peers
+
+    done: list[str] = []
+    monkeypatch.setenv("ECTS_WBC_PEERS_DIR", str(tmp_path))
+    monkeypatch.setattr(peers, "setup_peer", done.append)
+    assert main(["bench", "--setup", "placo"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert f"setting up placo in {tmp_path / 'placo'}" in out and "placo is ready" in out
+    assert done == ["placo"]

@@ -27,11 +27,14 @@ def test_the_shipped_file_is_what_the_generator_writes():
 
 
 def test_the_urdf_is_package_data():
+    """The wheel takes the ``robots`` folder whole, and no exclusion pattern drops the URDF."""
     pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
-    data = tomllib.loads(pyproject.read_text(encoding="utf-8"))
-    patterns = data["tool"]["setuptools"]["package-data"]["robots"]
-    path = hubo2plus_urdf.URDF_PATH.relative_to(Path(robots.__file__).parent)
-    assert any(path.match(p) for p in patterns)
+    wheel = tomllib.loads(pyproject.read_text(encoding="utf-8"))["tool"]["scikit-build"]["wheel"]
+    assert "robots" in wheel["packages"]
+    root = Path(robots.__file__).parents[1]
+    path = hubo2plus_urdf.URDF_PATH.relative_to(root)
+    assert path.parts[0] == "robots" and hubo2plus_urdf.URDF_PATH.is_file()
+    assert not any(path.match(p.removeprefix("**/")) for p in wheel.get("exclude", []))
 
 
 def test_joints_bodies_and_limits_equal_the_table_model(models):

@@ -238,7 +238,6 @@ KNOWN_GAPS = {
     ("talos", 0, "joint", True),
     ("talos", 1, "joint", True),
     ("g1", 1, "both", True),
-    ("hubo2plus", 1, "friction", True),
     ("hubo2plus", 1, "both", True),
 }
 

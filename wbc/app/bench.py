@@ -39,14 +39,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from wbc.app.peers.machine import machine_info as peer_machine_info
 from wbc.errors import InvalidParameterError, UnknownNameError
+from wbc.robot import Robot
 from wbc.scheduler import Scheduler
+from wbc.solvers.qp import QPResult
 from wbc.stack import Stack
+from wbc.task import Task
 
 FRICTION = 0.3
 
@@ -67,7 +71,7 @@ class BenchCase:
     """
 
     name: str
-    robot: object
+    robot: Robot
     weighted: Stack
     leveled: Stack
     reference: Callable[[float], None]
@@ -89,6 +93,7 @@ def _standing_hands(
     com = CoMTask(robot, kp=100.0)
     posture = PostureTask(robot, kp=10.0, weight=1e-2)
     starts = {s: robot.frame_placement(s).copy() for s in ("l_hand", "r_hand")}
+    hands: list[Any]
     if ects:
         hands = [
             ECTSTask(
@@ -127,7 +132,7 @@ def _standing_hands(
 
     for f in feet:
         f.set_weight(1e3)
-    extra = [
+    extra: list[Task] = [
         FrameTask(robot, frame, kp=50.0, weight=0.1, name=f"extra_{i}")
         for i, frame in enumerate(_extra_frames(robot, extra_tasks))
     ]
@@ -164,9 +169,11 @@ def _scissors() -> BenchCase:
         for task in ects_tasks:
             task.update_time(t)
         if i != state["phase"]:
-            phase.enter(t)
+            if phase.enter is not None:
+                phase.enter(t)
             state["phase"] = i
-        phase.update(t)
+        if phase.update is not None:
+            phase.update(t)
 
     return BenchCase(
         name="hubo2plus-scissors",
@@ -306,8 +313,10 @@ def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> di
     )
     q, v = case.q0.copy(), np.zeros(robot.nv)
     robot.update(q, v)
+    from tasks import ContactTask
+
     for task in stack:
-        if getattr(task, "is_contact", False):
+        if isinstance(task, ContactTask):
             task.reset_reference()
     stages: dict[str, list[float]] = {}
     ref_time = [0.0]
@@ -333,7 +342,7 @@ def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> di
             n_rows = sum(r.dim for level in stack.rows() for r in level)
             for res in cmd.results.values():
                 ineq = getattr(res, "inequalities", None)
-                if ineq is not None:
+                if ineq is not None and isinstance(res, QPResult):
                     qp_size = {
                         "variables": int(res.x.shape[0]),
                         "equalities": 6,
@@ -429,7 +438,7 @@ def machine_info() -> dict[str, object]:
 
 def versions() -> dict:
     """Versions of the libraries that set the speed."""
-    out = {}
+    out: dict[str, str | None] = {}
     for dist in ("ects-wbc", "pin", "proxsuite", "qpsolvers", "numpy", "scipy"):
         try:
             out[dist] = metadata.version(dist)

@@ -60,7 +60,7 @@ def bench_command(args: argparse.Namespace) -> int:
     if args.setup:
         from wbc.app.peers import venv as peers
 
-        console.print(f"setting up {args.setup} in {peers.peer_dir(args.setup)} ...")
+        console.print(f"setting up {args.setup} in {peers.venv_dir(args.setup)} ...")
         peers.setup_peer(args.setup)
         console.print(f"{args.setup} is ready")
         return 0
