@@ -164,10 +164,15 @@ class ScissorsTimeline:
         self.lower.update(t)
 
     def open_enter(self, t: float) -> None:
-        """Switch to the cooperative mode (first time) and open by θ; later passes only open."""
+        """Looping variant: the mode switch and the opening the first time; later passes only
+        open again (the mode is already the cooperative one)."""
         if "rel0" in self.state:
             self.state["phi"] = MinJerkPoint([0.0], goal=[THETA], duration=PHASE2_DURATION, t0=t)
             return
+        self.switch_enter(t)
+
+    def switch_enter(self, t: float) -> None:
+        """Switch to the cooperative mode (re-seeded from the goal) and open by θ."""
         self.ects.set_mode(self.mode2, t=t, reseed="goal")
         # The absolute variable holds where phase 1 put it: at rest, whatever rates the last
         # phase-1 sample (one tick before its end) carried.
@@ -200,7 +205,7 @@ class ScissorsTimeline:
         reach = Phase("orthogonal", 0.0, t1, self.reach_enter, self.reach_update)
         name = self.mode2.name
         if not loop:
-            return [reach, Phase(name, t1, t2, self.open_enter, self.rotate_update)]
+            return [reach, Phase(name, t1, t2, self.switch_enter, self.rotate_update)]
         return [
             reach,
             Phase(f"{name} open", t1, t2, self.open_enter, self.rotate_update),

@@ -61,3 +61,18 @@ def test_phase2_must_be_cooperative():
         phase2_mode("orthogonal")
     with pytest.raises(InvalidModeError, match="forms"):
         phase2_mode("paralel")
+
+
+def test_the_timeline_entered_again_switches_the_mode_again():
+    """Running the timeline a second time from t = 0 (a benchmark's repeats) switches the
+    mode again at the start of phase 2: its callbacks keep no state that skips the switch."""
+    from scenarios.scissors import build
+
+    setup = build("hubo2plus", "parallel")
+    (ects,) = [t for t in setup.stack if hasattr(t, "update_time")]
+    reach, opening = setup.phases
+    for _ in range(2):
+        reach.enter(0.0)
+        assert ects.mode.name == "orthogonal"
+        opening.enter(opening.start)
+        assert ects.mode.name == "parallel"
