@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from fdcheck import random_state, rel_err
+from stack_cases import random_hand_task
 
 import wbc
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
@@ -14,17 +15,7 @@ from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 def _random_tasks(robot, rng, with_posture: bool):
     """Contacts, CoM, two hand tasks with random references (and optionally a posture task)."""
     tasks = [ContactTask(robot, "l_sole"), ContactTask(robot, "r_sole"), CoMTask(robot)]
-    for frame in ("l_hand", "r_hand"):
-        t = FrameTask(robot, frame, kp=rng.uniform(10, 100), weight=rng.uniform(0.1, 10))
-        M = robot.frame_placement(frame)
-        t.set_reference(
-            pin.SE3(
-                pin.exp3(rng.normal(0, 0.2, 3)) @ M.rotation, M.translation + rng.normal(0, 0.05, 3)
-            ),
-            rng.normal(size=6),
-            rng.normal(size=6),
-        )
-        tasks.append(t)
+    tasks.extend(random_hand_task(robot, rng, frame) for frame in ("l_hand", "r_hand"))
     tasks[2].set_reference(robot.com + rng.normal(0, 0.02, 3))
     if with_posture:
         tasks.append(PostureTask(robot, weight=rng.uniform(0.01, 1.0)))

@@ -15,15 +15,15 @@ import zlib
 from typing import ClassVar
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from fdcheck import random_state
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stack_cases import random_hand_task
 
 import robots
 import wbc
-from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
+from tasks import CoMTask, ContactTask, ECTSTask, PostureTask
 from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
 from wbc.solvers.gauss import GaussSolver
@@ -80,19 +80,6 @@ def assert_engines_agree(
             assert 0.5 * dr.sigma_min - 1e-12 <= dk.sigma_min <= 2.0 * dr.sigma_min + 1e-12
 
 
-def _hand_task(robot, rng, frame: str, name: str | None = None) -> FrameTask:
-    t = FrameTask(robot, frame, name=name, kp=rng.uniform(10, 100), weight=rng.uniform(0.1, 10))
-    M = robot.frame_placement(frame)
-    t.set_reference(
-        pin.SE3(
-            pin.exp3(rng.normal(0, 0.2, 3)) @ M.rotation, M.translation + rng.normal(0, 0.05, 3)
-        ),
-        rng.normal(size=6),
-        rng.normal(size=6),
-    )
-    return t
-
-
 def random_stack(robot, rng, n_levels: int, kind: str) -> wbc.Stack:
     """A random stack of ``n_levels`` levels.
 
@@ -110,9 +97,13 @@ def random_stack(robot, rng, n_levels: int, kind: str) -> wbc.Stack:
         contacts = [ContactTask(robot, "l_sole"), ContactTask(robot, "r_sole")]
     com = CoMTask(robot, weight=rng.uniform(0.5, 5))
     com.set_reference(robot.com + rng.normal(0, 0.02, 3))
-    others: list = [com, _hand_task(robot, rng, "l_hand"), _hand_task(robot, rng, "r_hand")]
+    others: list = [
+        com,
+        random_hand_task(robot, rng, "l_hand"),
+        random_hand_task(robot, rng, "r_hand"),
+    ]
     if kind == "deficient":
-        others.append(_hand_task(robot, rng, "l_hand", name="l_hand_again"))
+        others.append(random_hand_task(robot, rng, "l_hand", name="l_hand_again"))
     if kind == "infeasible" or rng.random() < 0.5:
         others.append(PostureTask(robot, weight=rng.uniform(0.01, 1.0)))
     if n_levels == 1:
@@ -121,13 +112,13 @@ def random_stack(robot, rng, n_levels: int, kind: str) -> wbc.Stack:
     if kind == "infeasible":
         # a first level with more rows than joints (the tall path or its fallback)
         levels = [contacts + others]
-        others = [_hand_task(robot, rng, "l_hand", name="l_hand_low")]
+        others = [random_hand_task(robot, rng, "l_hand", name="l_hand_low")]
     while len(levels) < n_levels and others:
         levels.append([others.pop(0)])
     if others:
         levels[-1].extend(others)
     while len(levels) < n_levels:
-        levels.append([_hand_task(robot, rng, "r_hand", name=f"r_hand_{len(levels)}")])
+        levels.append([random_hand_task(robot, rng, "r_hand", name=f"r_hand_{len(levels)}")])
     return wbc.Stack(levels)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from stack_cases import com_and_offset_hands
 
 import robots
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
@@ -37,14 +38,7 @@ def reaching_stack(robot, seed: int, prioritized: bool) -> Stack:
     """Feet, CoM, both hands offset from their poses, posture."""
     rng = np.random.default_rng(seed)
     feet = [ContactTask(robot, s) for s in ("l_sole", "r_sole")]
-    com = CoMTask(robot, kp=100.0)
-    com.set_reference(robot.com + rng.uniform(-0.02, 0.02, 3))
-    hands = []
-    for h in ("l_hand", "r_hand"):
-        t = FrameTask(robot, h, kp=100.0)
-        off = pin.SE3(pin.exp3(rng.uniform(-0.3, 0.3, 3)), rng.uniform(-0.08, 0.08, 3))
-        t.set_reference(robot.frame_placement(h) * off)
-        hands.append(t)
+    com, hands = com_and_offset_hands(robot, rng, com_spread=0.02)
     post = PostureTask(robot, weight=1e-2)
     if prioritized:
         return Stack([feet, [com, *hands], [post]])
@@ -286,7 +280,7 @@ _CHILD = textwrap.dedent(
     """
     import json, sys
     import numpy as np
-    sys.path.insert(0, {tests!r})
+    sys.path[:0] = [{tests!r}, {helpers!r}]
     import robots
     from test_qp_contract import bind_torques, reaching_stack
     from wbc import HQPSolver, LimitConfig
@@ -307,7 +301,9 @@ def test_same_answer_in_fresh_processes():
     outs = []
     for seed, junk in (("0", 0), ("12345", 1000), ("random", 77)):
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        code = _CHILD.format(tests=str(ROOT / "tests" / "solvers"), junk=junk)
+        code = _CHILD.format(
+            tests=str(ROOT / "tests" / "solvers"), helpers=str(ROOT / "tests"), junk=junk
+        )
         run = subprocess.run(
             [sys.executable, "-c", code],
             cwd=ROOT,

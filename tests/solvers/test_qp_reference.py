@@ -16,9 +16,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import qpsolvers
+from stack_cases import com_and_offset_hands
 
 import robots
-from tasks import CoMTask, ContactTask, FrameTask, PostureTask
+from tasks import ContactTask, PostureTask
 from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Stack
 from wbc.solvers.gauss import stack_rows
 
@@ -78,14 +79,7 @@ def make_case(robot, seed: int, kind: str, prioritized: bool):
         v[6:][arms] = np.abs(v[6:][arms]) + 0.5
     robot.update(q, v)
     feet = [ContactTask(robot, s) for s in SOLES]
-    com = CoMTask(robot, kp=100.0)
-    com.set_reference(robot.com + rng.uniform(-0.03, 0.03, 3))
-    hands = []
-    for h in ("l_hand", "r_hand"):
-        t = FrameTask(robot, h, kp=100.0)
-        off = pin.SE3(pin.exp3(rng.uniform(-0.3, 0.3, 3)), rng.uniform(-0.08, 0.08, 3))
-        t.set_reference(robot.frame_placement(h) * off)
-        hands.append(t)
+    com, hands = com_and_offset_hands(robot, rng, com_spread=0.03)
     post = PostureTask(robot, weight=1e-2)
     if prioritized:
         levels = [feet, [com, *hands], [post]]
