@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -43,6 +44,14 @@ class Phase:
     end: float
     enter: Callable[[float], None] | None = None
     update: Callable[[float], None] | None = None
+
+    def apply(self, t: float, *, enter: bool) -> None:
+        """Run the phase's hooks for the tick at time t (s): ``enter`` first when the tick is
+        the phase's first, then ``update``."""
+        if enter and self.enter is not None:
+            self.enter(t)
+        if self.update is not None:
+            self.update(t)
 
 
 @dataclass
@@ -118,6 +127,21 @@ class ScenarioSetup:
             if t < ph.end - 1e-12:
                 return i
         return len(self.phases) - 1
+
+    def prepare_at(self, t: float, previous: int) -> tuple[int, Callable[[], None]]:
+        """The phase running at time t (s) and the scheduler's ``prepare`` hook for that tick.
+
+        Args:
+            t: Time of the tick (s).
+            previous: Index of the phase of the previous tick (-1 before the first tick); the
+                hook enters the phase when the index changes.
+
+        Returns:
+            (phase index, hook): the hook runs :meth:`Phase.apply` at t.
+        """
+        i = self.phase_at(t)
+        phase = self.phases[i]
+        return i, partial(phase.apply, t, enter=i != previous)
 
 
 def frame_errors(task) -> ErrorPair:

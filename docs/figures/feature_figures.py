@@ -114,15 +114,7 @@ def self_collision() -> None:
         ts, ds, current = [], [], -1
         for k in range(round(setup.duration / dt)):
             t = k * dt
-            i = setup.phase_at(t)
-            phase = setup.phases[i]
-
-            def prepare(t=t, phase=phase, enter=i != current):
-                if enter and phase.enter is not None:
-                    phase.enter(t)
-                phase.update(t)
-
-            current = i
+            current, prepare = setup.prepare_at(t, current)
             cmd = sched.step(q, v, t, prepare=prepare)
             ts.append(t)
             scm.lower_bounds(robot)  # places the bodies at the current state

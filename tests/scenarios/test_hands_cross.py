@@ -34,15 +34,7 @@ def _run(name: str, self_collision: bool, solver: str = "hqp") -> dict:
     d_min, qdd, current = np.inf, [], -1
     for k in range(round(setup.duration / DT)):
         t = k * DT
-        i = setup.phase_at(t)
-        phase = setup.phases[i]
-
-        def prepare(t=t, phase=phase, enter=i != current):
-            if enter and phase.enter is not None:
-                phase.enter(t)
-            phase.update(t)
-
-        current = i
+        current, prepare = setup.prepare_at(t, current)
         cmd = sched.step(q, v, t, prepare=prepare)
         assert np.all(np.isfinite(cmd.qdd))
         qdd.append(cmd.qdd.copy())

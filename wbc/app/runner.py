@@ -365,10 +365,7 @@ def _prepare(ects_tasks, phase, t: float, *, enter: bool) -> Callable[[], None]:
     def prepare() -> None:
         for task in ects_tasks:
             task.update_time(t)
-        if enter and phase.enter is not None:
-            phase.enter(t)
-        if phase.update is not None:
-            phase.update(t)
+        phase.apply(t, enter=enter)
 
     return prepare
 
