@@ -143,6 +143,32 @@ class ScenarioSetup:
         phase = self.phases[i]
         return i, partial(phase.apply, t, enter=i != previous)
 
+    def looping_reference(
+        self, before: Callable[[float], None] | None = None
+    ) -> Callable[[float], None]:
+        """A reference function of time that replays the timeline without end.
+
+        The time wraps at :attr:`duration`; each call runs the phase of the wrapped time
+        (entering it when it differs from the previous call's phase).
+
+        Args:
+            before: Called with the wrapped time (s) before the phase's hooks (e.g. to set the
+                time of the ECTS tasks); ``None`` for nothing.
+
+        Returns:
+            A function of the time (s) that sets the task references for that time.
+        """
+        state = {"phase": -1}
+
+        def move(t: float) -> None:
+            t = t % self.duration
+            if before is not None:
+                before(t)
+            state["phase"], prepare = self.prepare_at(t, state["phase"])
+            prepare()
+
+        return move
+
 
 def frame_errors(task) -> ErrorPair:
     """Error pair of a task whose ``error()`` is [position (3); orientation (3)]."""

@@ -60,3 +60,21 @@ def test_gap_between_phases_is_rejected():
             {},
             [],
         )
+
+
+def test_looping_reference_wraps_time_and_reenters_after_the_end():
+    log: list[tuple[str, float]] = []
+    setup = _timeline(log)
+    times: list[float] = []
+    move = setup.looping_reference(before=times.append)
+    for t in (0.5, 1.5, 2.5):
+        move(t)
+    assert times == [0.5, 1.5, 0.5]
+    assert log == [
+        ("enter a", 0.5),
+        ("update a", 0.5),
+        ("enter b", 1.5),
+        ("update b", 1.5),
+        ("enter a", 0.5),
+        ("update a", 0.5),
+    ]

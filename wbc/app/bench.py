@@ -159,28 +159,18 @@ def _scissors() -> BenchCase:
 
     setup = build("hubo2plus", "parallel")
     robot = setup.robot
-    state = {"phase": -1}
     ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
 
-    def move(t: float) -> None:
-        t = t % setup.duration
-        i = setup.phase_at(t)
-        phase = setup.phases[i]
+    def set_time(t: float) -> None:
         for task in ects_tasks:
             task.update_time(t)
-        if i != state["phase"]:
-            if phase.enter is not None:
-                phase.enter(t)
-            state["phase"] = i
-        if phase.update is not None:
-            phase.update(t)
 
     return BenchCase(
         name="hubo2plus-scissors",
         robot=robot,
         weighted=setup.stack,
         leveled=setup.stack,
-        reference=move,
+        reference=setup.looping_reference(set_time),
         q0=setup.q0,
         configs={
             "gauss": (("gauss",), "leveled"),
@@ -259,24 +249,13 @@ def _hands_cross() -> BenchCase:
     robot = robots.load("talos", geometry=False)
     robots.attach_self_collision(robot)
     setup = build(robot=robot)
-    state = {"phase": -1}
-
-    def move(t: float) -> None:
-        t = t % setup.duration
-        i = setup.phase_at(t)
-        phase = setup.phases[i]
-        if i != state["phase"] and phase.enter is not None:
-            phase.enter(t)
-            state["phase"] = i
-        if phase.update is not None:
-            phase.update(t)
 
     return BenchCase(
         name="talos-hands-cross",
         robot=robot,
         weighted=setup.stack,
         leveled=setup.stack,
-        reference=move,
+        reference=setup.looping_reference(),
         q0=setup.q0,
         configs={"hqp": (("hqp",), "leveled")},
         options={"self_collision": True},
