@@ -11,6 +11,7 @@ import numpy as np
 from wbc.solvers.gauss import stack_rows
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import null_space
+from wbc.solvers.qp.certificate import KKTCertificate
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade
 
@@ -32,20 +33,7 @@ class CascadeStages:
         p = Z.shape[1]
         r_vec = b - A @ cas.x[:nv]
         if A.shape[0] == 0 or p == 0:
-            cas.stages.append(
-                StageInfo(
-                    name,
-                    p,
-                    cas.Cn.shape[0],
-                    "skipped",
-                    0,
-                    0,
-                    time.perf_counter() - t0,
-                    0,
-                    _norm(r_vec),
-                )
-            )
-            cas.timings[name] = time.perf_counter() - t0
+            self._record_stage(cas, name, p, t0, "skipped", 0, 0, 0, _norm(r_vec))
             return _norm(r_vec)
         B = A @ Z[:nv]
         tol = self.rcond * max(_norm(A), _TINY)
@@ -61,23 +49,7 @@ class CascadeStages:
             cas.x = cas.x + Z @ y
         fixed = self._restrict(cas, Z @ N, strict)
         res = float(np.linalg.norm(A @ cas.x[:nv] - b))
-        cas.stages.append(
-            StageInfo(
-                name,
-                p,
-                cas.Cn.shape[0],
-                status,
-                iters,
-                retries,
-                time.perf_counter() - t0,
-                rank,
-                res,
-                fixed,
-                path,
-                cert,
-            )
-        )
-        cas.timings[name] = time.perf_counter() - t0
+        self._record_stage(cas, name, p, t0, status, iters, retries, rank, res, fixed, path, cert)
         return res
 
     def _gauss_stage(self, cas: Cascade, robot, nv: int, x_warm) -> None:
@@ -104,23 +76,9 @@ class CascadeStages:
             fixed = self._restrict(cas, Z @ N, strict)
         d = cas.x[:nv] - robot.a_free
         cost = float(d @ robot.M @ d)
-        cas.stages.append(
-            StageInfo(
-                "gauss",
-                p,
-                cas.Cn.shape[0],
-                status,
-                iters,
-                retries,
-                time.perf_counter() - t0,
-                rank,
-                cost,
-                fixed,
-                path,
-                cert,
-            )
+        self._record_stage(
+            cas, "gauss", p, t0, status, iters, retries, rank, cost, fixed, path, cert
         )
-        cas.timings["gauss"] = time.perf_counter() - t0
 
     def _force_stage(self, cas: Cascade, nv: int, weights: np.ndarray, x_warm) -> None:
         t0 = time.perf_counter()
@@ -141,23 +99,44 @@ class CascadeStages:
             y, status, iters, retries, _, path, cert = self._run(cas, "forces", H, g, x_warm)
             cas.x = cas.x + Z @ y
         f = cas.x[nv:]
+        self._record_stage(
+            cas, "forces", p, t0, status, iters, retries, p, float(f @ (weights * f)), 0, path, cert
+        )
+
+    @staticmethod
+    def _record_stage(
+        cas: Cascade,
+        name: str,
+        p: int,
+        t0: float,
+        status: str,
+        iterations: int,
+        retries: int,
+        rank: int,
+        objective: float,
+        fixed: int = 0,
+        path: str = "",
+        certificate: KKTCertificate | None = None,
+    ) -> None:
+        """Append the stage's :class:`StageInfo` and its wall time since t0 (s) to the cascade."""
+        seconds = time.perf_counter() - t0
         cas.stages.append(
             StageInfo(
-                "forces",
+                name,
                 p,
                 cas.Cn.shape[0],
                 status,
-                iters,
+                iterations,
                 retries,
-                time.perf_counter() - t0,
-                p,
-                float(f @ (weights * f)),
-                0,
+                seconds,
+                rank,
+                objective,
+                fixed,
                 path,
-                cert,
+                certificate,
             )
         )
-        cas.timings["forces"] = time.perf_counter() - t0
+        cas.timings[name] = seconds
 
     def _implicit_equalities(self, cas: Cascade) -> int:
         """Fix rows that the feasible set itself keeps at their bound, before a stage starts.
