@@ -1,0 +1,238 @@
+"""The benchmark cases of ``wbc bench``: each a robot, its stacks, a moving reference and the
+solver configurations to time (the case list and what each case holds is in :mod:`wbc.app.bench`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.errors import InvalidParameterError
+from wbc.robot import Robot
+from wbc.stack import Stack
+from wbc.task import Task
+
+FRICTION = 0.3
+
+
+@dataclass
+class BenchCase:
+    """A benchmark case ready to run.
+
+    Attributes:
+        name: Case name.
+        robot: The robot.
+        weighted: One-level stack for the closed form and the weighted QP.
+        leveled: Multi-level stack for the HQP (and the prioritized closed form).
+        reference: Called with the time (s) to move the references, every tick.
+        q0: Initial configuration.
+        configs: Solver configurations to run: name → (solvers, which stack).
+        options: Scheduler options beyond the torque and friction limits.
+    """
+
+    name: str
+    robot: Robot
+    weighted: Stack
+    leveled: Stack
+    reference: Callable[[float], None]
+    q0: np.ndarray
+    configs: dict[str, tuple[tuple[str, ...], str]] = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+
+
+def _standing_hands(
+    robot_name: str, ects: bool = False, extra_tasks: int = 0, mu: float = FRICTION
+) -> BenchCase:
+    import robots
+    from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
+
+    robot = robots.load(robot_name, geometry=False)
+    q0 = robot.q_standing.copy()
+    robot.update(q0, np.zeros(robot.nv))
+    feet = [ContactTask(robot, s, mu=mu) for s in ("l_sole", "r_sole")]
+    com = CoMTask(robot, kp=100.0)
+    posture = PostureTask(robot, kp=10.0, weight=1e-2)
+    starts = {s: robot.frame_placement(s).copy() for s in ("l_hand", "r_hand")}
+    hands: list[Any]
+    if ects:
+        hands = [
+            ECTSTask(
+                robot, "l_hand", "r_hand", Mode.parallel(), kp_absolute=100.0, kp_relative=100.0
+            )
+        ]
+        a0 = hands[0].absolute_reference.pose.copy()
+        R_a, p_a = a0.rotation.copy(), a0.translation.copy()
+
+        def move(t: float) -> None:
+            w = 2.0 * math.pi * 0.5
+            s, c = math.sin(w * t), math.cos(w * t)
+            p = p_a.copy()
+            p[2] += 0.03 * s
+            twist, acc = np.zeros(6), np.zeros(6)
+            twist[2] = 0.03 * w * c
+            acc[2] = -0.03 * w * w * s
+            hands[0].set_absolute_reference(pin.SE3(R_a, p), twist, acc)
+    else:
+        hands = [FrameTask(robot, s, kp=100.0) for s in ("l_hand", "r_hand")]
+        held = [
+            (task, starts[task.frame].rotation.copy(), starts[task.frame].translation.copy(), sign)
+            for task, sign in zip(hands, (1.0, -1.0), strict=True)
+        ]
+
+        def move(t: float) -> None:
+            w = 2.0 * math.pi * 0.5
+            s, c = math.sin(w * t), math.cos(w * t)
+            for task, R0, p0, sign in held:
+                p = p0.copy()
+                p[2] += sign * 0.03 * s
+                twist, acc = np.zeros(6), np.zeros(6)
+                twist[2] = sign * 0.03 * w * c
+                acc[2] = -sign * 0.03 * w * w * s
+                task.set_reference(pin.SE3(R0, p), twist, acc)
+
+    for f in feet:
+        f.set_weight(1e3)
+    extra: list[Task] = [
+        FrameTask(robot, frame, kp=50.0, weight=0.1, name=f"extra_{i}")
+        for i, frame in enumerate(_extra_frames(robot, extra_tasks))
+    ]
+    weighted = Stack([[*feet, com, *hands, *extra, posture]])
+    leveled = Stack([feet, [com, *hands, *extra], [posture]])
+    return BenchCase(
+        name=f"{robot_name}-{'ects' if ects else 'standing-hands'}",
+        robot=robot,
+        weighted=weighted,
+        leveled=leveled,
+        reference=move,
+        q0=q0,
+        configs={
+            "gauss": (("gauss",), "weighted"),
+            "qp": (("qp",), "weighted"),
+            "hqp": (("hqp",), "leveled"),
+            "both": (("gauss", "qp"), "weighted"),
+        },
+    )
+
+
+def _scissors() -> BenchCase:
+    from scenarios.scissors import build
+
+    setup = build("hubo2plus", "parallel")
+    robot = setup.robot
+    ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
+
+    def set_time(t: float) -> None:
+        for task in ects_tasks:
+            task.update_time(t)
+
+    return BenchCase(
+        name="hubo2plus-scissors",
+        robot=robot,
+        weighted=setup.stack,
+        leveled=setup.stack,
+        reference=setup.looping_reference(set_time),
+        q0=setup.q0,
+        configs={
+            "gauss": (("gauss",), "leveled"),
+            "hqp": (("hqp",), "leveled"),
+            "both": (("gauss", "hqp"), "leveled"),
+        },
+    )
+
+
+#: Fraction of the standing closed-form torque the bound joints of ``talos-torque-bound`` get.
+TORQUE_BOUND_FRACTION = 0.5
+
+#: Friction coefficient of ``hubo2plus-friction-bound`` (small: the cone binds on most ticks).
+FRICTION_BOUND_MU = 0.02
+
+
+def _torque_bound() -> BenchCase:
+    """``talos-standing-hands`` with the three most loaded joints (|τ| / τ_max of the standing
+    closed form) bounded at ``TORQUE_BOUND_FRACTION`` of that torque: a torque limit binds on
+    (nearly) every tick, since the load of standing changes little with the hands' motion."""
+    from wbc.solvers.gauss import GaussSolver
+
+    case = _standing_hands("talos")
+    robot = case.robot
+    robot.update(case.q0, np.zeros(robot.nv))
+    tau = GaussSolver(prioritized=False).solve(robot, case.weighted).tau
+    for i in np.argsort(-np.abs(tau) / robot.tau_max)[:3]:
+        bound = TORQUE_BOUND_FRACTION * abs(float(tau[i]))
+        robot.set_joint_torque_limit(robot.joint_names[i], -bound, bound)
+    case.name = "talos-torque-bound"
+    return case
+
+
+def _friction_bound() -> BenchCase:
+    """Hubo II+ standing with moving hands, a lateral CoM sway and μ = ``FRICTION_BOUND_MU`` on
+    both soles: the tangential forces the sway needs exceed the cone on most ticks."""
+    from tasks import CoMTask
+
+    case = _standing_hands("hubo2plus", mu=FRICTION_BOUND_MU)
+    robot = case.robot
+    robot.update(case.q0, np.zeros(robot.nv))
+    com = next(t for t in case.weighted if isinstance(t, CoMTask))
+    c0 = robot.com.copy()
+    hands = case.reference
+
+    def move(t: float) -> None:
+        # the hands' sinusoids and a lateral CoM sway of 2 cm at 1 Hz (0.8 m/s² peak)
+        hands(t)
+        w = 2.0 * math.pi
+        s, c = math.sin(w * t), math.cos(w * t)
+        com.set_reference(
+            c0 + [0.0, 0.02 * s, 0.0], [0.0, 0.02 * w * c, 0.0], [0.0, -0.02 * w * w * s, 0.0]
+        )
+
+    case.reference = move
+    case.name = "hubo2plus-friction-bound"
+    return case
+
+
+def _extra_frames(robot, n: int) -> list[str]:
+    """n distinct body frames spread over the robot (for the task-count sweep)."""
+    import pinocchio as pin
+
+    bodies = [f.name for f in robot.model.frames if f.type == pin.FrameType.BODY]
+    if n > len(bodies):
+        raise InvalidParameterError(f"at most {len(bodies)} extra tasks on {robot.name}")
+    step = max(1, len(bodies) // max(n, 1))
+    return bodies[::step][:n]
+
+
+# ---------------------------------------------------------------------- self-collision case
+def _hands_cross() -> BenchCase:
+    import robots
+    from scenarios.hands_cross import build
+
+    robot = robots.load("talos", geometry=False)
+    robots.attach_self_collision(robot)
+    setup = build(robot=robot)
+
+    return BenchCase(
+        name="talos-hands-cross",
+        robot=robot,
+        weighted=setup.stack,
+        leveled=setup.stack,
+        reference=setup.looping_reference(),
+        q0=setup.q0,
+        configs={"hqp": (("hqp",), "leveled")},
+        options={"self_collision": True},
+    )
+
+
+CASES: dict[str, Callable[[], BenchCase]] = {
+    "talos-standing-hands": lambda: _standing_hands("talos"),
+    "g1-standing-hands": lambda: _standing_hands("g1"),
+    "talos-ects": lambda: _standing_hands("talos", ects=True),
+    "hubo2plus-scissors": _scissors,
+    "talos-torque-bound": _torque_bound,
+    "hubo2plus-friction-bound": _friction_bound,
+    "talos-hands-cross": _hands_cross,
+}
