@@ -36,15 +36,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
-from wbc.level_rows import LevelRows, level_rows, one_level
+from wbc.level_rows import one_level
+from wbc.solvers.gauss_result import ContactSplit as ContactSplit
+from wbc.solvers.gauss_result import GaussResult as GaussResult
+from wbc.solvers.gauss_result import LevelDiagnostics as LevelDiagnostics
+from wbc.solvers.gauss_rows import base_feasible_basis as base_feasible_basis
+from wbc.solvers.gauss_rows import contact_jacobian as contact_jacobian
+from wbc.solvers.gauss_rows import dynamics_residual as dynamics_residual
+from wbc.solvers.gauss_rows import split_contact_forces as split_contact_forces
+from wbc.solvers.gauss_rows import stack_rows as stack_rows
+from wbc.solvers.gauss_rows import task_residuals as task_residuals
+from wbc.solvers.gauss_rows import unreachable_base_directions as unreachable_base_directions
 from wbc.solvers.linalg import (
     LevelSolution,
     solve_level_qr,
@@ -61,79 +69,6 @@ if TYPE_CHECKING:
     from wbc.solvers.kernel import CompiledGauss
 
 
-@dataclass(frozen=True)
-class LevelDiagnostics:
-    """What happened in one priority level.
-
-    Attributes:
-        index: Level index (0 = highest priority).
-        rows: Number of rows in the level.
-        rank: Numerical rank of the level's rows projected into the remaining null space.
-        sigma_min: Smallest singular value kept (0 when the rank is 0).
-        sigma_min_all: Smallest singular value, truncated ones included.
-        truncated: Singular values dropped under the threshold.
-        damping: Damping λ used for this level.
-        residual_norm: ‖A_k q̈ − b_k‖ of the weighted rows after the solve.
-        null_space_dim: Dimension of the null space left for lower levels.
-    """
-
-    index: int
-    rows: int
-    rank: int
-    sigma_min: float
-    sigma_min_all: float
-    truncated: int
-    damping: float
-    residual_norm: float
-    null_space_dim: int
-
-
-@dataclass(frozen=True)
-class ContactSplit:
-    """Contact forces chosen from the generalized force and what they leave unexplained.
-
-    Attributes:
-        f: Stacked contact forces (nc,): per contact [force; torque] at the frame origin, world
-            axes.
-        forces: Per contact task name, its slice of ``f``.
-        residual: ‖u_b − (J_cᵀ)_b f‖ on the base rows (N, N·m); 0 when the contacts can produce u_b.
-    """
-
-    f: np.ndarray
-    forces: dict[str, np.ndarray]
-    residual: float
-
-
-@dataclass(frozen=True)
-class GaussResult:
-    """Result of a closed-form solve.
-
-    Attributes:
-        qdd: Joint-space acceleration q̈ (nv,).
-        u: Generalized constraint force u = M (q̈ − a) (nv,), base rows included.
-        tau: Actuated joint torques (nv − 6,), N·m.
-        f: Stacked contact forces (nc,).
-        forces: Contact force per contact task name.
-        residuals: A_i q̈ − b_i per task name (unweighted).
-        levels: Diagnostics per priority level.
-        gauss_cost: (q̈ − a)ᵀ M (q̈ − a) = ‖z‖².
-        split_residual: Part of the base generalized force no contact can supply.
-        dynamics_residual: ‖M q̈ + h − S τ − J_cᵀ f‖ (equals ``split_residual`` up to round-off).
-    """
-
-    qdd: np.ndarray
-    u: np.ndarray
-    tau: np.ndarray
-    f: np.ndarray
-    forces: dict[str, np.ndarray]
-    residuals: dict[str, np.ndarray]
-    levels: list[LevelDiagnostics]
-    gauss_cost: float
-    split_residual: float
-    dynamics_residual: float
-    info: dict = field(default_factory=dict)
-
-
 _TINY = float(np.finfo(float).tiny)
 
 #: Solves without trying to stack leading levels after a stack was row-rank deficient.
@@ -141,121 +76,6 @@ STACK_RETRY_TICKS = 50
 
 #: The implementations of :class:`GaussSolver` (``engine=``).
 ENGINES = ("kernel", "python")
-
-
-def stack_rows(rows: Sequence[TaskRows], nv: int) -> tuple[np.ndarray, np.ndarray]:
-    """Stack rows of one level, each scaled by √weight: (A (m×nv), b (m,))."""
-    return level_rows(rows, nv).weighted()
-
-
-def split_contact_forces(
-    robot, u: np.ndarray, contact_rows: list[TaskRows], Jc: np.ndarray | None = None
-) -> ContactSplit:
-    """Choose contact forces f with (J_cᵀ)_b f = u_b of minimum norm.
-
-    Args:
-        robot: Robot (for nv).
-        u: Generalized force (nv,).
-        contact_rows: The rows of the contact tasks (their A is J_c, unweighted).
-        Jc: Their stacked Jacobian when already built (:func:`contact_jacobian`).
-
-    Returns:
-        The forces and the base-row residual.
-    """
-    if not contact_rows:
-        return ContactSplit(np.zeros(0), {}, _norm(u[:6]))
-    if Jc is None:
-        Jc = contact_jacobian(contact_rows, robot.nv)
-    JbT = Jc[:, :6].T
-    ub = u[:6]
-    f = None
-    if JbT.shape[1] >= 6:
-        # Full row rank (two flat feet, three points, ...): f = J_b (J_bᵀ J_b)⁻¹ u_b through the
-        # 6×6 normal matrix, factored and solved in one LAPACK call.
-        G = JbT @ JbT.T
-        c, y, info = lapack.dposv(G, ub)
-        # potrf's diagonal is positive when it succeeds; a tiny one means J_b is rank deficient
-        if info == 0 and min(c.diagonal().tolist()) > 1e-8 * math.sqrt(G.trace()):
-            f = JbT.T @ y
-    if f is None:
-        f, *_ = sla.lstsq(JbT, ub, check_finite=False, lapack_driver="gelsy")
-    r = JbT @ f - ub
-    res = math.sqrt(float(r @ r))
-    forces, k = {}, 0
-    for r in contact_rows:
-        forces[r.name] = f[k : k + r.dim]
-        k += r.dim
-    return ContactSplit(f, forces, res)
-
-
-def contact_jacobian(contact_rows: list[TaskRows], nv: int) -> np.ndarray:
-    """Stacked contact Jacobian J_c (nc×nv) of the contact rows."""
-    if not contact_rows:
-        return np.zeros((0, nv))
-    if len(contact_rows) == 1:
-        return contact_rows[0].A
-    return np.concatenate([r.A for r in contact_rows])
-
-
-def unreachable_base_directions(Jc: np.ndarray, rcond: float) -> np.ndarray | None:
-    """Base directions no contact force can produce: a basis N of range((J_cᵀ)_b)⊥.
-
-    Args:
-        Jc: Stacked contact Jacobian (nc×nv); its first six columns are (J_cᵀ)_bᵀ.
-        rcond: Singular values of (J_cᵀ)_b under ``rcond`` × its largest are taken as zero.
-
-    Returns:
-        N (6×(6 − rank)), orthonormal columns, or None when the contacts span all six base
-        directions (rank 6: the base rows do not restrict q̈).
-    """
-    if Jc.shape[0] >= 6:
-        s, info = lapack.dgesdd(Jc[:, :6], compute_uv=0)[1::2]  # singular values only
-        if info == 0 and s[-1] > rcond * max(float(s[0]), _TINY):
-            return None
-    if Jc.shape[0] == 0:
-        return np.eye(6)
-    _, s, Vt = np.linalg.svd(Jc[:, :6], full_matrices=True)
-    rank = int(np.count_nonzero(s > rcond * max(float(s[0]), _TINY)))
-    return np.ascontiguousarray(Vt[rank:].T)
-
-
-def base_feasible_basis(L: np.ndarray, N: np.ndarray) -> np.ndarray:
-    """Orthonormal basis Z₀ of {z : Nᵀ (L z)_b = 0}, the z the contacts can balance (nv×p).
-
-    (L z)_b = L_bb z_b since L is lower triangular, so Z₀ = diag(B, I) with B an orthonormal basis
-    of the null space of Nᵀ L_bb (6×6, full row rank 6 − rank).
-    """
-    nv = L.shape[0]
-    C = N.T @ L[:6, :6]
-    _, _, Vt = np.linalg.svd(C, full_matrices=True)
-    B = Vt[C.shape[0] :].T
-    Z0 = np.zeros((nv, B.shape[1] + nv - 6))
-    Z0[:6, : B.shape[1]] = B
-    Z0[6:, B.shape[1] :] = np.eye(nv - 6)
-    return Z0
-
-
-def task_residuals(all_rows: Sequence[Sequence[TaskRows]], qdd: np.ndarray) -> dict:
-    """A_i q̈ − b_i per task name (unweighted): one product per stacked level, a view per task."""
-    residuals = {}
-    for level in all_rows:
-        if isinstance(level, LevelRows):
-            res, k = level.A @ qdd - level.b, 0
-            for r in level:
-                d = r.b.shape[0]
-                residuals[r.name] = res[k : k + d]
-                k += d
-        else:
-            for r in level:
-                residuals[r.name] = r.residual(qdd)
-    return residuals
-
-
-def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
-    """‖M q̈ + h − S τ − J_cᵀ f‖."""
-    r = robot.mass_times(qdd) + robot.h - Jc.T @ f  # M q̈ from its upper triangle (symv)
-    r[6:] -= tau
-    return math.sqrt(float(r @ r))
 
 
 class GaussSolver:

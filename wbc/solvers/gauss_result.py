@@ -1,0 +1,81 @@
+"""What the closed form returns: per-level diagnostics, the contact-force split and the result
+record of :class:`wbc.solvers.gauss.GaussSolver`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LevelDiagnostics:
+    """What happened in one priority level.
+
+    Attributes:
+        index: Level index (0 = highest priority).
+        rows: Number of rows in the level.
+        rank: Numerical rank of the level's rows projected into the remaining null space.
+        sigma_min: Smallest singular value kept (0 when the rank is 0).
+        sigma_min_all: Smallest singular value, truncated ones included.
+        truncated: Singular values dropped under the threshold.
+        damping: Damping λ used for this level.
+        residual_norm: ‖A_k q̈ − b_k‖ of the weighted rows after the solve.
+        null_space_dim: Dimension of the null space left for lower levels.
+    """
+
+    index: int
+    rows: int
+    rank: int
+    sigma_min: float
+    sigma_min_all: float
+    truncated: int
+    damping: float
+    residual_norm: float
+    null_space_dim: int
+
+
+@dataclass(frozen=True)
+class ContactSplit:
+    """Contact forces chosen from the generalized force and what they leave unexplained.
+
+    Attributes:
+        f: Stacked contact forces (nc,): per contact [force; torque] at the frame origin, world
+            axes.
+        forces: Per contact task name, its slice of ``f``.
+        residual: ‖u_b − (J_cᵀ)_b f‖ on the base rows (N, N·m); 0 when the contacts can produce u_b.
+    """
+
+    f: np.ndarray
+    forces: dict[str, np.ndarray]
+    residual: float
+
+
+@dataclass(frozen=True)
+class GaussResult:
+    """Result of a closed-form solve.
+
+    Attributes:
+        qdd: Joint-space acceleration q̈ (nv,).
+        u: Generalized constraint force u = M (q̈ − a) (nv,), base rows included.
+        tau: Actuated joint torques (nv − 6,), N·m.
+        f: Stacked contact forces (nc,).
+        forces: Contact force per contact task name.
+        residuals: A_i q̈ − b_i per task name (unweighted).
+        levels: Diagnostics per priority level.
+        gauss_cost: (q̈ − a)ᵀ M (q̈ − a) = ‖z‖².
+        split_residual: Part of the base generalized force no contact can supply.
+        dynamics_residual: ‖M q̈ + h − S τ − J_cᵀ f‖ (equals ``split_residual`` up to round-off).
+    """
+
+    qdd: np.ndarray
+    u: np.ndarray
+    tau: np.ndarray
+    f: np.ndarray
+    forces: dict[str, np.ndarray]
+    residuals: dict[str, np.ndarray]
+    levels: list[LevelDiagnostics]
+    gauss_cost: float
+    split_residual: float
+    dynamics_residual: float
+    info: dict = field(default_factory=dict)
