@@ -10,6 +10,9 @@ next update. Tasks never call pinocchio's dynamics algorithms themselves.
 Conventions (pinocchio's): q = [p_world (3), quaternion x, y, z, w (4), joints], v = [v_local (3),
 ω_local (3), joint rates]; frame quantities are ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
 velocity, both in world axes) unless named otherwise.
+
+**Why one module.** It holds one job, the state of a tick: every cached quantity shares the one
+:meth:`Robot.update` that invalidates it, so splitting them would separate each from its cache.
 """
 
 from __future__ import annotations

@@ -3,6 +3,9 @@
 Per tick: the phase callbacks set modes and references (right after the robot state is updated,
 so mode switches re-seed from the current state), the :class:`~wbc.scheduler.Scheduler` computes
 the command, the tracked errors and foot drift are recorded, and the simulator advances.
+
+**Why one module.** It holds one job, the closed loop of a scenario run (set-up, the tick loop,
+the summary); recording, simulation and plots are their own modules.
 """
 
 from __future__ import annotations

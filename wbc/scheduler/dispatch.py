@@ -42,6 +42,10 @@ nothing to explain it). ``strict=True`` raises :class:`wbc.errors.DisagreementEr
 The ramps are in :attr:`Scheduler.transitions` and each command lists the scale used per contact.
 A change that would leave the stack without a task is refused when it is asked for
 (:mod:`wbc.scheduler.contacts`).
+
+**Why one module.** It holds one job, the tick of the :class:`Scheduler` and the records it
+returns; agreement, guards and contact transitions already live in their own modules, and
+splitting the tick further would scatter one sequence over several files.
 """
 
 from __future__ import annotations

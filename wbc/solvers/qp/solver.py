@@ -81,6 +81,10 @@ the closed form with its τ clipped to the torque limits (``"closed_form"``). Th
 backend call: once spent, the stages done so far stand (or, before the first level is certified,
 the clipped closed form goes out) with ``status="budget"``. ``relaxed``, ``partial``, ``budget``
 and ``closed_form`` are fallbacks (``QPResult.fallback``).
+
+**Why one module.** It holds one job, the public entry of the QP twin (set-up, the tick's solve
+and its result); the stages, paths, active-set corrections and the unconstrained shortcut are
+already mixins in their own modules of :mod:`wbc.solvers.qp`.
 """
 
 from __future__ import annotations
