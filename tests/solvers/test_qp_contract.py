@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 import textwrap
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +47,25 @@ def reaching_stack(robot, seed: int, prioritized: bool) -> Stack:
     return Stack([[*feet, com, *hands, post]])
 
 
+def standing(robot) -> tuple[np.ndarray, np.ndarray]:
+    """Put the robot at rest in its standing configuration; returns (q, v)."""
+    q = robot.q_standing.copy()
+    v = np.zeros(robot.nv)
+    robot.update(q, v)
+    return q, v
+
+
+@contextmanager
+def torque_limits(robot, lo: np.ndarray, hi: np.ndarray) -> Iterator[None]:
+    """Torque limits (lo, hi) (N·m) on the robot inside the block, its own ones restored after."""
+    lo0, hi0 = robot.tau_min.copy(), robot.tau_max.copy()
+    try:
+        robot.set_torque_limits(lo, hi)
+        yield
+    finally:
+        robot.set_torque_limits(lo0, hi0)
+
+
 def bind_torques(robot, stack, prioritized):
     """Bound the three most loaded joints at half the closed form's torque; returns (lo, hi)."""
     tg = GaussSolver(prioritized=prioritized).solve(robot, stack).tau
@@ -68,18 +89,12 @@ def bind_torques(robot, stack, prioritized):
 def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
     """With torque limits binding, the closed form re-solved with the QP's active rows held as
     equalities on top is the QP's q̈ to 1e-8: the Scheduler's verdict is exact."""
-    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
-    q = talos.q_standing.copy()
-    v = np.zeros(talos.nv)
-    talos.update(q, v)
+    q, v = standing(talos)
     stack = reaching_stack(talos, seed, prioritized)
-    try:
-        talos.set_torque_limits(*bind_torques(talos, stack, prioritized))
+    with torque_limits(talos, *bind_torques(talos, stack, prioritized)):
         name = "hqp" if prioritized else "qp"
         sched = Scheduler(talos, stack, solvers=("gauss", name), strict=True)
         cmd = sched.step(q, v, 0.0)
-    finally:
-        talos.set_torque_limits(lo0, hi0)
     a = cmd.agreement
     assert cmd.results[name].active
     assert a.verdict in ("agree", "explained")
@@ -89,13 +104,9 @@ def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
 def test_a_damped_closed_form_disagrees(talos):
     """A closed form that is wrong for another reason than the limits (damping) is not
     ``explained`` by an active limit: ``disagree``, and ``strict=True`` raises."""
-    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
-    q = talos.q_standing.copy()
-    v = np.zeros(talos.nv)
-    talos.update(q, v)
+    q, v = standing(talos)
     stack = reaching_stack(talos, 0, True)
-    try:
-        talos.set_torque_limits(*bind_torques(talos, stack, True))
+    with torque_limits(talos, *bind_torques(talos, stack, True)):
         damped = GaussSolver(prioritized=True, damping=0.05)
         sched = Scheduler(talos, stack, solvers=(damped, "hqp"))
         cmd = sched.step(q, v, 0.0)
@@ -105,8 +116,6 @@ def test_a_damped_closed_form_disagrees(talos):
         strict = Scheduler(talos, stack, solvers=(damped, "hqp"), strict=True)
         with pytest.raises(DisagreementError, match="disagree"):
             strict.step(q, v, 0.0)
-    finally:
-        talos.set_torque_limits(lo0, hi0)
 
 
 def test_perturbed_rows_give_a_large_exact_difference(talos):
@@ -177,18 +186,12 @@ def test_bad_time_budget_is_rejected(bad):
 def test_budget_status_and_warning(talos):
     """A budget too small for any backend call: status ``budget`` (a fallback), no call started
     after the deadline, the command within the torque limits, a warning in the command."""
-    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
-    q = talos.q_standing.copy()
-    v = np.zeros(talos.nv)
-    talos.update(q, v)
+    q, v = standing(talos)
     stack = reaching_stack(talos, 0, True)
-    try:
-        lo, hi = bind_torques(talos, stack, True)
-        talos.set_torque_limits(lo, hi)
+    lo, hi = bind_torques(talos, stack, True)
+    with torque_limits(talos, lo, hi):
         qp = HQPSolver(LimitConfig(torque=True), time_budget=1e-9)
         cmd = Scheduler(talos, stack, solvers=("gauss", qp)).step(q, v, 0.0)
-    finally:
-        talos.set_torque_limits(lo0, hi0)
     res = cmd.results["hqp"]
     assert res.status == "budget" and res.fallback
     assert res.counters["budget_ran_out"] == 1 and res.counters["late_calls"] == 0
