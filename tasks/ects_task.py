@@ -225,19 +225,7 @@ class ECTSTask(Task):
                 unknown reseed choice, or ``reseed="none"`` with a ramp.
         """
         mode = as_mode(mode)
-        duration = check_nonnegative_duration("ramp duration", duration)
-        if reseed not in RESEED_CHOICES:
-            raise InvalidParameterError(
-                f"unknown reseed {reseed!r}; choose one of {', '.join(RESEED_CHOICES)}"
-            )
-        if duration > 0.0:
-            if t is None:
-                raise InvalidParameterError(
-                    "a mode ramp needs the current time: set_mode(mode, duration=..., t=now)"
-                )
-            if reseed == "none":
-                raise InvalidParameterError("reseed='none' cannot be combined with a ramp")
-        now = None if t is None else check_time("time t", t)
+        duration, now = _checked_switch(duration, t, reseed)
         if reseed != "none":
             hands_now = self._hand_poses() if reseed == "state" else None
             self._abs_ref, self._rel_ref = reexpress(
@@ -392,3 +380,25 @@ __all__ = [
     "parse_ects_mask",
     "smoothstep",
 ]
+
+
+def _checked_switch(duration: float, t: float | None, reseed: str) -> tuple[float, float | None]:
+    """The checked (ramp duration s, time s or None) of :meth:`ECTSTask.set_mode`.
+
+    Raises:
+        InvalidParameterError: A negative or non-finite duration, a ramp without t, an unknown
+            reseed choice, or ``reseed="none"`` with a ramp.
+    """
+    duration = check_nonnegative_duration("ramp duration", duration)
+    if reseed not in RESEED_CHOICES:
+        raise InvalidParameterError(
+            f"unknown reseed {reseed!r}; choose one of {', '.join(RESEED_CHOICES)}"
+        )
+    if duration > 0.0:
+        if t is None:
+            raise InvalidParameterError(
+                "a mode ramp needs the current time: set_mode(mode, duration=..., t=now)"
+            )
+        if reseed == "none":
+            raise InvalidParameterError("reseed='none' cannot be combined with a ramp")
+    return duration, None if t is None else check_time("time t", t)
