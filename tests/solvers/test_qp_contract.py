@@ -8,11 +8,14 @@ import os
 import subprocess
 import sys
 import textwrap
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from stack_cases import com_and_offset_hands
 
 import robots
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
@@ -37,18 +40,30 @@ def reaching_stack(robot, seed: int, prioritized: bool) -> Stack:
     """Feet, CoM, both hands offset from their poses, posture."""
     rng = np.random.default_rng(seed)
     feet = [ContactTask(robot, s) for s in ("l_sole", "r_sole")]
-    com = CoMTask(robot, kp=100.0)
-    com.set_reference(robot.com + rng.uniform(-0.02, 0.02, 3))
-    hands = []
-    for h in ("l_hand", "r_hand"):
-        t = FrameTask(robot, h, kp=100.0)
-        off = pin.SE3(pin.exp3(rng.uniform(-0.3, 0.3, 3)), rng.uniform(-0.08, 0.08, 3))
-        t.set_reference(robot.frame_placement(h) * off)
-        hands.append(t)
+    com, hands = com_and_offset_hands(robot, rng, com_spread=0.02)
     post = PostureTask(robot, weight=1e-2)
     if prioritized:
         return Stack([feet, [com, *hands], [post]])
     return Stack([[*feet, com, *hands, post]])
+
+
+def standing(robot) -> tuple[np.ndarray, np.ndarray]:
+    """Put the robot at rest in its standing configuration; returns (q, v)."""
+    q = robot.q_standing.copy()
+    v = np.zeros(robot.nv)
+    robot.update(q, v)
+    return q, v
+
+
+@contextmanager
+def torque_limits(robot, lo: np.ndarray, hi: np.ndarray) -> Iterator[None]:
+    """Torque limits (lo, hi) (N·m) on the robot inside the block, its own ones restored after."""
+    lo0, hi0 = robot.tau_min.copy(), robot.tau_max.copy()
+    try:
+        robot.set_torque_limits(lo, hi)
+        yield
+    finally:
+        robot.set_torque_limits(lo0, hi0)
 
 
 def bind_torques(robot, stack, prioritized):
@@ -74,18 +89,12 @@ def bind_torques(robot, stack, prioritized):
 def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
     """With torque limits binding, the closed form re-solved with the QP's active rows held as
     equalities on top is the QP's q̈ to 1e-8: the Scheduler's verdict is exact."""
-    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
-    q = talos.q_standing.copy()
-    v = np.zeros(talos.nv)
-    talos.update(q, v)
+    q, v = standing(talos)
     stack = reaching_stack(talos, seed, prioritized)
-    try:
-        talos.set_torque_limits(*bind_torques(talos, stack, prioritized))
+    with torque_limits(talos, *bind_torques(talos, stack, prioritized)):
         name = "hqp" if prioritized else "qp"
         sched = Scheduler(talos, stack, solvers=("gauss", name), strict=True)
         cmd = sched.step(q, v, 0.0)
-    finally:
-        talos.set_torque_limits(lo0, hi0)
     a = cmd.agreement
     assert cmd.results[name].active
     assert a.verdict in ("agree", "explained")
@@ -95,13 +104,9 @@ def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
 def test_a_damped_closed_form_disagrees(talos):
     """A closed form that is wrong for another reason than the limits (damping) is not
     ``explained`` by an active limit: ``disagree``, and ``strict=True`` raises."""
-    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
-    q = talos.q_standing.copy()
-    v = np.zeros(talos.nv)
-    talos.update(q, v)
+    q, v = standing(talos)
     stack = reaching_stack(talos, 0, True)
-    try:
-        talos.set_torque_limits(*bind_torques(talos, stack, True))
+    with torque_limits(talos, *bind_torques(talos, stack, True)):
         damped = GaussSolver(prioritized=True, damping=0.05)
         sched = Scheduler(talos, stack, solvers=(damped, "hqp"))
         cmd = sched.step(q, v, 0.0)
@@ -111,8 +116,6 @@ def test_a_damped_closed_form_disagrees(talos):
         strict = Scheduler(talos, stack, solvers=(damped, "hqp"), strict=True)
         with pytest.raises(DisagreementError, match="disagree"):
             strict.step(q, v, 0.0)
-    finally:
-        talos.set_torque_limits(lo0, hi0)
 
 
 def test_perturbed_rows_give_a_large_exact_difference(talos):
@@ -183,18 +186,12 @@ def test_bad_time_budget_is_rejected(bad):
 def test_budget_status_and_warning(talos):
     """A budget too small for any backend call: status ``budget`` (a fallback), no call started
     after the deadline, the command within the torque limits, a warning in the command."""
-    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
-    q = talos.q_standing.copy()
-    v = np.zeros(talos.nv)
-    talos.update(q, v)
+    q, v = standing(talos)
     stack = reaching_stack(talos, 0, True)
-    try:
-        lo, hi = bind_torques(talos, stack, True)
-        talos.set_torque_limits(lo, hi)
+    lo, hi = bind_torques(talos, stack, True)
+    with torque_limits(talos, lo, hi):
         qp = HQPSolver(LimitConfig(torque=True), time_budget=1e-9)
         cmd = Scheduler(talos, stack, solvers=("gauss", qp)).step(q, v, 0.0)
-    finally:
-        talos.set_torque_limits(lo0, hi0)
     res = cmd.results["hqp"]
     assert res.status == "budget" and res.fallback
     assert res.counters["budget_ran_out"] == 1 and res.counters["late_calls"] == 0
@@ -286,7 +283,7 @@ _CHILD = textwrap.dedent(
     """
     import json, sys
     import numpy as np
-    sys.path.insert(0, {tests!r})
+    sys.path[:0] = [{tests!r}, {helpers!r}]
     import robots
     from test_qp_contract import bind_torques, reaching_stack
     from wbc import HQPSolver, LimitConfig
@@ -307,7 +304,9 @@ def test_same_answer_in_fresh_processes():
     outs = []
     for seed, junk in (("0", 0), ("12345", 1000), ("random", 77)):
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        code = _CHILD.format(tests=str(ROOT / "tests" / "solvers"), junk=junk)
+        code = _CHILD.format(
+            tests=str(ROOT / "tests" / "solvers"), helpers=str(ROOT / "tests"), junk=junk
+        )
         run = subprocess.run(
             [sys.executable, "-c", code],
             cwd=ROOT,
