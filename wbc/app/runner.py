@@ -307,11 +307,7 @@ def _loop(
         prepare = _prepare(ects_tasks, phase, t, enter=index != current)
         current = index
         start = time.perf_counter()
-        try:
-            cmd = sched.step(q, v, t, prepare=prepare)
-        except StateBoundError:
-            fell = diverged = True  # the simulated state went past any physical speed
-            break
+        cmd = sched.step(q, v, t, prepare=prepare)
         tick = time.perf_counter() - start
         if noisy:  # errors, drift and falls are judged on the true state, not the measured
             robot.update(simulator.q, simulator.v)
@@ -336,19 +332,17 @@ def _loop(
             fell = True
         if fell and sim == "mujoco":
             break  # the robot is down: MuJoCo would only simulate it lying on the floor
-        try:
+        try:  # a simulation that diverged past any physical speed (an unstable dt) is a fall
             q, v = simulator.step(cmd.tau, cmd.qdd)
+            robot.check_state(q, v)
         except StateBoundError:
             fell = diverged = True
             break
         if progress is not None and (k % 50 == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
     if not diverged:
-        try:
-            robot.update(q, v)  # the state after the last step, for the last frame's objects
-            frames.keep(q)
-        except StateBoundError:
-            fell = True  # the last step diverged past any physical speed
+        robot.update(q, v)  # the state after the last step, for the last frame's object poses
+        frames.keep(q)
     extra = {
         "parameters": setup.parameters,
         "contact": contact_stats.summary(),
