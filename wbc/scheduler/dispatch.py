@@ -117,6 +117,25 @@ class Command:
     warnings: list[str] = field(default_factory=list)
 
 
+@dataclass
+class _Tick:
+    """What one tick has gathered before the solvers run.
+
+    Attributes:
+        t: Time of the tick (s).
+        timings: Wall time per stage so far (s).
+        bounds: Contact-force bounds of the contacts in transition, by contact name.
+        rows: Every task's rows, per level.
+        warnings: What degraded the tick so far.
+    """
+
+    t: float
+    timings: dict[str, float]
+    bounds: dict[str, ContactForceBounds] = field(default_factory=dict)
+    rows: list[LevelRows] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
 class Scheduler:
     """Run the closed form and/or a QP twin on the same rows each tick (module docstring).
 
@@ -289,18 +308,43 @@ class Scheduler:
                 ``Command.warnings``.
         """
         t_start = time.perf_counter()
+        tick = self._begin_tick(q, v, t, prepare, t_start)
+        gauss_res, qp_res = self._solve(tick.rows, tick.bounds, tick.t, tick.warnings, tick.timings)
+        cmd = self._command(tick, gauss_res, qp_res, t_start)
+        self.last_command = cmd
+        agreement = cmd.agreement
+        if self.strict and agreement is not None and agreement.verdict == "disagree":
+            raise DisagreementError(
+                f"closed form and its QP twin disagree at t = {cmd.t:.4f} s: {agreement}"
+            )
+        return cmd
+
+    def _begin_tick(self, q, v, t, prepare: Callable[[], object] | None, t_start: float) -> _Tick:
+        """Check the time, update the robot, apply contact changes and collect the rows.
+
+        ``t_start`` is the tick's start (``time.perf_counter``, s): the ``update`` timing runs
+        from it.
+        """
         t = self._check_time(t)
         self.robot.update(q, v)
         if prepare is not None:
             prepare()
         t1 = time.perf_counter()
-        timings: dict[str, float] = {"update": t1 - t_start}
-        warnings: list[str] = []
+        tick = _Tick(t=t, timings={"update": t1 - t_start})
         last_forces = {} if self.last_command is None else self.last_command.forces
-        bounds = self._contacts.apply(t, last_forces, warnings)
-        rows = self._collect_rows(warnings)
-        timings["rows"] = time.perf_counter() - t1
-        gauss_res, qp_res = self._solve(rows, bounds, t, warnings, timings)
+        tick.bounds = self._contacts.apply(t, last_forces, tick.warnings)
+        tick.rows = self._collect_rows(tick.warnings)
+        tick.timings["rows"] = time.perf_counter() - t1
+        return tick
+
+    def _command(
+        self,
+        tick: _Tick,
+        gauss_res: GaussResult | None,
+        qp_res: QPResult | None,
+        t_start: float,
+    ) -> Command:
+        """The tick's :class:`Command` from the solvers' results (agreement, chosen τ, timings)."""
         results: dict[str, GaussResult | QPResult] = {}
         if gauss_res is not None and self.gauss is not None:
             results[self.gauss.name] = gauss_res
@@ -309,29 +353,25 @@ class Scheduler:
         agreement = None
         if gauss_res is not None and qp_res is not None:
             t2 = time.perf_counter()
-            agreement = self._agreement(gauss_res, qp_res, rows)
-            timings["agreement"] = time.perf_counter() - t2
-        ramps = {k: b.scale for k, b in bounds.items()}
-        source, tau, qdd, forces = self._chosen(gauss_res, qp_res, rows, ramps, t, warnings)
-        timings["total"] = time.perf_counter() - t_start
-        cmd = Command(
-            t=t,
+            agreement = self._agreement(gauss_res, qp_res, tick.rows)
+            tick.timings["agreement"] = time.perf_counter() - t2
+        ramps = {k: b.scale for k, b in tick.bounds.items()}
+        source, tau, qdd, forces = self._chosen(
+            gauss_res, qp_res, tick.rows, ramps, tick.t, tick.warnings
+        )
+        tick.timings["total"] = time.perf_counter() - t_start
+        return Command(
+            t=tick.t,
             tau=tau,
             qdd=qdd,
             forces=forces,
             source=source,
             results=results,
-            timings=timings,
+            timings=tick.timings,
             agreement=agreement,
             ramps=ramps,
-            warnings=warnings,
+            warnings=tick.warnings,
         )
-        self.last_command = cmd
-        if self.strict and agreement is not None and agreement.verdict == "disagree":
-            raise DisagreementError(
-                f"closed form and its QP twin disagree at t = {t:.4f} s: {agreement}"
-            )
-        return cmd
 
     def _check_time(self, t) -> float:
         """The tick's time as a float; not before the last tick's."""
