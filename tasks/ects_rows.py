@@ -115,51 +115,118 @@ def evaluate(
         branch: The task's memory of φ.
     """
     i1, i2 = frames
-    a, b, s = mode.alpha, mode.beta, 1.0 - mode.alpha
     M1, M2 = robot.frame_placement(i1), robot.frame_placement(i2)
-    R1, R2 = M1.rotation, M2.rotation
-    J1, v1, d1 = robot.frame_terms(i1)
-    J2, v2, d2 = robot.frame_terms(i2)
-
-    J = np.empty((12, J1.shape[1]))
-    J[:6] = a * J1 + s * J2
-    J[6:] = J2 - b * J1
-    drift = np.empty(12)
-    drift[:6] = a * d1 + s * d2
-    drift[6:] = d2 - b * d1
-    velocity = np.empty(12)
-    velocity[:6] = a * v1 + s * v2
-    velocity[6:] = v2 - b * v1
-    R12 = R1.T @ R2
-    fallback: OrientationFallback = None
-    if 0.0 < s < 1.0:
-        phi, fallback = branch(R12)
-        Ra = R1 @ pin.exp3(s * phi)
-        if exact_orientation and fallback is None:
-            with np.errstate(all="ignore"):
-                amap = ev.absolute_angular_map_from(R1, R12, phi, s, v1[3:], v2[3:])
-            if np.all(np.isfinite(amap.G)) and np.all(np.isfinite(amap.G_dot_dw)):
-                G = amap.G
-                J[3:6] = J1[3:] + G @ (J2[3:] - J1[3:])
-                drift[3:6] = d1[3:] + G @ (d2[3:] - d1[3:]) + amap.G_dot_dw
-                velocity[3:6] = v1[3:] + G @ (v2[3:] - v1[3:])
-            else:  # keep the paper form's rows computed above
-                fallback = "non_finite"
-    else:
-        Ra = R1 if s == 0.0 else R2
+    terms1, terms2 = _FrameTerms(*robot.frame_terms(i1)), _FrameTerms(*robot.frame_terms(i2))
+    rows = _paper_rows(mode, terms1, terms2)
+    R12 = M1.rotation.T @ M2.rotation
+    Ra, fallback = _absolute_rotation(
+        M1.rotation, M2.rotation, R12, mode, exact_orientation, branch, rows, (terms1, terms2)
+    )
     ref_a, ref_r = references
     return ECTSTick(
         mode=mode,
         M1=M1,
         M2=M2,
-        J=J,
-        drift=drift,
-        velocity=velocity,
+        J=rows.J,
+        drift=rows.drift,
+        velocity=rows.velocity,
         error=_errors(M1, M2, Ra, R12, mode, ref_a, ref_r),
         reference_twist=np.concatenate([ref_a.twist, ref_r.twist]),
         reference_acceleration=np.concatenate([ref_a.acceleration, ref_r.acceleration]),
         fallback=fallback,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class _FrameTerms:
+    """One end effector's terms (``Robot.frame_terms``), world axes.
+
+    Attributes:
+        J: Frame Jacobian (6×nv).
+        v: Spatial velocity J q̇ (6,), m/s and rad/s.
+        d: Drift J̇ q̇ (6,), m/s² and rad/s².
+    """
+
+    J: np.ndarray
+    v: np.ndarray
+    d: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Rows:
+    """The task's 12 rows, written in place by the exact absolute angular map.
+
+    Attributes:
+        J: A (12×nv).
+        drift: A's drift (12,).
+        velocity: ẏ = A q̇ (12,).
+    """
+
+    J: np.ndarray
+    drift: np.ndarray
+    velocity: np.ndarray
+
+
+def _paper_rows(mode: Mode, t1: _FrameTerms, t2: _FrameTerms) -> _Rows:
+    """A, drift and ẏ in the paper's form: [α x₁ + s x₂; x₂ − β x₁] for each of them."""
+    a, b, s = mode.alpha, mode.beta, 1.0 - mode.alpha
+    J = np.empty((12, t1.J.shape[1]))
+    J[:6] = a * t1.J + s * t2.J
+    J[6:] = t2.J - b * t1.J
+    drift = np.empty(12)
+    drift[:6] = a * t1.d + s * t2.d
+    drift[6:] = t2.d - b * t1.d
+    velocity = np.empty(12)
+    velocity[:6] = a * t1.v + s * t2.v
+    velocity[6:] = t2.v - b * t1.v
+    return _Rows(J, drift, velocity)
+
+
+def _absolute_rotation(
+    R1: np.ndarray,
+    R2: np.ndarray,
+    R12: np.ndarray,
+    mode: Mode,
+    exact_orientation: bool,
+    branch: RelativeLogBranch,
+    rows: _Rows,
+    terms: tuple[_FrameTerms, _FrameTerms],
+) -> tuple[np.ndarray, OrientationFallback]:
+    """R_a = R₁ Exp(s Log(R₁ᵀR₂)) and the fallback flag; with ``exact_orientation`` (and no
+    fallback) the absolute angular rows 3:6 of ``rows`` become the exact map's."""
+    s = 1.0 - mode.alpha
+    if not 0.0 < s < 1.0:
+        return (R1 if s == 0.0 else R2), None
+    phi, fallback = branch(R12)
+    Ra = R1 @ pin.exp3(s * phi)
+    if (
+        exact_orientation
+        and fallback is None
+        and not _exact_angular_rows(rows, R1, R12, phi, s, terms)
+    ):
+        fallback = "non_finite"  # keep the paper form's rows
+    return Ra, fallback
+
+
+def _exact_angular_rows(
+    rows: _Rows,
+    R1: np.ndarray,
+    R12: np.ndarray,
+    phi: np.ndarray,
+    s: float,
+    terms: tuple[_FrameTerms, _FrameTerms],
+) -> bool:
+    """Write the true derivative of R_a into rows 3:6; False (rows untouched) if not finite."""
+    t1, t2 = terms
+    with np.errstate(all="ignore"):
+        amap = ev.absolute_angular_map_from(R1, R12, phi, s, t1.v[3:], t2.v[3:])
+    if not (np.all(np.isfinite(amap.G)) and np.all(np.isfinite(amap.G_dot_dw))):
+        return False
+    G = amap.G
+    rows.J[3:6] = t1.J[3:] + G @ (t2.J[3:] - t1.J[3:])
+    rows.drift[3:6] = t1.d[3:] + G @ (t2.d[3:] - t1.d[3:]) + amap.G_dot_dw
+    rows.velocity[3:6] = t1.v[3:] + G @ (t2.v[3:] - t1.v[3:])
+    return True
 
 
 def _errors(
