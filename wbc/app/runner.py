@@ -11,15 +11,17 @@ the summary); recording, simulation and plots are their own modules.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from wbc.app.recorder import Recorder, TickSample
 from wbc.errors import InvalidParameterError, StateBoundError
-from wbc.scheduler import Scheduler
+from wbc.scheduler import Command, Scheduler
 from wbc.sim import make_simulator
 from wbc.sim.contact_stats import ContactStats
 
@@ -125,20 +127,35 @@ def run_setup(
         InvalidParameterError: See :func:`check_timing`; bad disturbances.
     """
     n_ticks = check_timing(setup, dt, duration, force=force)
-    robot = setup.robot
     disturbances = _disturbances(sim, push, mass_error, noise)
+    sched = _scheduler(setup, solver, scheduler_options)
+    simulator = _simulator(setup, sim, dt, sim_options, disturbances)
+    # The simulator has its own copy of the true model (MuJoCo) before the controller's is skewed.
+    with _controller_masses(setup.robot.model, mass_error):
+        return _loop(
+            setup, sched, simulator, sim, solver, dt, n_ticks, progress, keep_every, disturbances
+        )
+
+
+def _scheduler(setup, solver: str, scheduler_options: dict | None) -> Scheduler:
+    """The run's scheduler: torque limits and the scenario's friction unless the options say."""
     options = {"torque_limits": True, "friction": setup.friction}
     options.update(scheduler_options or {})
-    sched = Scheduler(
-        robot, setup.stack, solvers=solvers_for(solver, setup.stack.n_levels), **options
+    return Scheduler(
+        setup.robot, setup.stack, solvers=solvers_for(solver, setup.stack.n_levels), **options
     )
+
+
+def _simulator(setup, sim: str, dt: float, sim_options: dict | None, disturbances: dict):
+    """The run's simulator, started at the scenario's q0 at rest (the robot updated there)."""
+    robot = setup.robot
     q, v = setup.q0.copy(), np.zeros(robot.nv)
     robot.update(q, v)
     extra_sim = dict(sim_options or {})
     if sim == "mujoco":
         extra_sim.setdefault("push", disturbances["push_obj"])
         extra_sim.setdefault("noise", disturbances["noise"])
-    simulator = make_simulator(
+    return make_simulator(
         sim,
         robot,
         contacts=setup.contact_frames,
@@ -148,16 +165,18 @@ def run_setup(
         integrator="trapezoid",
         **extra_sim,
     )
-    # The simulator has its own copy of the true model (MuJoCo) before the controller's is skewed.
-    saved = scale_masses(robot.model, 1.0 + mass_error) if mass_error else None
+
+
+@contextmanager
+def _controller_masses(model, mass_error: float) -> Iterator[None]:
+    """The controller's model with its masses scaled by 1 + ``mass_error``, restored after."""
+    saved = scale_masses(model, 1.0 + mass_error) if mass_error else None
     try:
-        return _loop(
-            setup, sched, simulator, sim, solver, dt, n_ticks, progress, keep_every, disturbances
-        )
+        yield
     finally:
         if saved is not None:
             for j, inertia in enumerate(saved):
-                robot.model.inertias[j] = inertia
+                model.inertias[j] = inertia
 
 
 def check_timing(setup, dt: float, duration: float | None, *, force: bool = False) -> int:
@@ -284,76 +303,171 @@ def _disturbances(sim: str, push, mass_error: float, noise: float) -> dict:
     }
 
 
+@dataclass
+class _Run:
+    """What a closed-loop run carries from tick to tick.
+
+    Attributes:
+        setup: The scenario setup.
+        sched: The scheduler.
+        simulator: The simulator.
+        sim: Simulator name (``kinematic``, ``rigid`` or ``mujoco``).
+        recorder: Per-tick samples.
+        frames: The animation's frames.
+        contact_stats: Slip, lift and contact-force statistics of the held feet.
+        feet0: World position (m) of each held foot at the start.
+        torso0: Torso height (m) at the start.
+        ects_tasks: The stack's tasks that follow the scenario's clock (``update_time``).
+        momentum_data: Pinocchio data for the centroidal momentum.
+        noisy: Whether the simulator measures q and v with noise.
+        current: Index of the last tick's phase (−1 before the first tick).
+        fell: Whether the robot fell (or the simulation diverged).
+        diverged: Whether the simulated state passed the physical bounds.
+    """
+
+    setup: Any
+    sched: Scheduler
+    simulator: Any
+    sim: str
+    recorder: Recorder
+    frames: _Frames
+    contact_stats: ContactStats
+    feet0: dict[str, np.ndarray]
+    torso0: float
+    ects_tasks: list
+    momentum_data: Any
+    noisy: bool
+    current: int = -1
+    fell: bool = False
+    diverged: bool = False
+
+
+def _start(setup, sched: Scheduler, simulator, sim: str, keep_every: int) -> _Run:
+    """A run's loop state, from the robot's state at the start."""
+    robot = setup.robot
+    return _Run(
+        setup=setup,
+        sched=sched,
+        simulator=simulator,
+        sim=sim,
+        recorder=Recorder(max_samples=RECORD_SAMPLES),
+        frames=_Frames(setup, keep_every),
+        contact_stats=ContactStats(dynamic=sim != "kinematic"),
+        feet0={f: robot.frame_placement(f).translation.copy() for f in setup.contact_frames},
+        torso0=float(robot.frame_placement("torso").translation[2]),
+        ects_tasks=[t for t in setup.stack if hasattr(t, "update_time")],
+        momentum_data=robot.model.createData(),
+        noisy=bool(getattr(simulator, "noise", 0.0)),
+    )
+
+
 def _loop(
     setup, sched, simulator, sim, solver, dt, n_ticks, progress, keep_every, disturbances
 ) -> RunResult:
-    robot = setup.robot
+    """The ticks of a run (see :func:`run_setup`), until the end, a fall in MuJoCo or a
+    diverged simulation; then its summary."""
     q, v = simulator.q.copy(), simulator.v.copy()
-    feet0 = {f: robot.frame_placement(f).translation.copy() for f in setup.contact_frames}
-    torso0 = float(robot.frame_placement("torso").translation[2])
-    recorder = Recorder(max_samples=RECORD_SAMPLES)
-    frames = _Frames(setup, keep_every)
-    current = -1
-    fell = diverged = False
-    noisy = bool(getattr(simulator, "noise", 0.0))
-    contact_stats = ContactStats(dynamic=sim != "kinematic")
-    ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
-    momentum_data = robot.model.createData()
+    run = _start(setup, sched, simulator, sim, keep_every)
     for k in range(n_ticks):
-        t = k * dt
-        index = setup.phase_at(t)
-        switch = index != current and current >= 0
-        phase = setup.phases[index]
-        prepare = _prepare(ects_tasks, phase, t, enter=index != current)
-        current = index
-        start = time.perf_counter()
-        cmd = sched.step(q, v, t, prepare=prepare)
-        tick = time.perf_counter() - start
-        if noisy:  # errors, drift and falls are judged on the true state, not the measured
-            robot.update(simulator.q, simulator.v)
-        errors = {name: f() for name, f in setup.tracked.items()}
-        series = scenario_series(setup)
-        drift, slip, lift = _feet_offsets(robot, feet0)
-        contact_stats.add(slip, lift, simulator.last)
-        base_z = float(robot.frame_placement("torso").translation[2])
-        momentum = pin.computeCentroidalMomentum(robot.model, momentum_data, robot.q, robot.v)
-        sample = _sample(t, cmd, errors, drift, tick, switch, phase.label, base_z)
-        recorder.add(
-            replace(
-                sample,
-                angular_momentum=float(np.linalg.norm(momentum.angular)),
-                collision=closest_pair(cmd),
-                series=series,
-            )
-        )
-        if k % frames.keep_every == 0:
-            frames.keep(q)
-        if drift > FALL_DRIFT_M or base_z < torso0 - FALL_DROP_M:
-            fell = True
-        if fell and sim == "mujoco":
+        cmd, sample = _control_tick(run, q, v, k * dt)
+        if k % run.frames.keep_every == 0:
+            run.frames.keep(q)
+        if sample.feet_drift > FALL_DRIFT_M or sample.base_height < run.torso0 - FALL_DROP_M:
+            run.fell = True
+        if run.fell and sim == "mujoco":
             break  # the robot is down: MuJoCo would only simulate it lying on the floor
-        try:  # a simulation that diverged past any physical speed (an unstable dt) is a fall
-            q, v = simulator.step(cmd.tau, cmd.qdd)
-            robot.check_state(q, v)
-        except StateBoundError:
-            fell = diverged = True
+        stepped = _advance(run, cmd)
+        if stepped is None:
             break
+        q, v = stepped
         if progress is not None and (k % 50 == 0 or k == n_ticks - 1):
             progress(k + 1, n_ticks)
-    if not diverged:
-        robot.update(q, v)  # the state after the last step, for the last frame's object poses
-        frames.keep(q)
+    if not run.diverged:
+        setup.robot.update(q, v)  # the state after the last step, for the last frame's poses
+        run.frames.keep(q)
+    frames = run.frames
+    summary = _summary(run, solver, dt, disturbances)
+    return RunResult(summary, run.recorder, frames.qs, frames.keep_every, frames.poses)
+
+
+def _control_tick(run: _Run, q: np.ndarray, v: np.ndarray, t: float) -> tuple[Command, TickSample]:
+    """The command at the measured state (q, v) and time t (s), and its recorded sample."""
+    setup = run.setup
+    index = setup.phase_at(t)
+    switch = index != run.current and run.current >= 0
+    phase = setup.phases[index]
+    prepare = _prepare(run.ects_tasks, phase, t, enter=index != run.current)
+    run.current = index
+    start = time.perf_counter()
+    cmd = run.sched.step(q, v, t, prepare=prepare)
+    tick = time.perf_counter() - start
+    if run.noisy:  # errors, drift and falls are judged on the true state, not the measured
+        setup.robot.update(run.simulator.q, run.simulator.v)
+    return cmd, _record(run, cmd, t, tick, switch, phase.label)
+
+
+def _record(run: _Run, cmd: Command, t: float, tick: float, switch: bool, label: str) -> TickSample:
+    """Measure one tick on the robot's current state and add its sample to the recorder.
+
+    Args:
+        run: The run's loop state.
+        cmd: The tick's command.
+        t: Time of the tick (s).
+        tick: Wall time of the controller tick (s).
+        switch: Whether the phase changed at this tick.
+        label: The phase label.
+    """
+    setup, robot = run.setup, run.setup.robot
+    errors = {name: f() for name, f in setup.tracked.items()}
+    series = scenario_series(setup)
+    drift, slip, lift = _feet_offsets(robot, run.feet0)
+    run.contact_stats.add(slip, lift, run.simulator.last)
+    base_z = float(robot.frame_placement("torso").translation[2])
+    momentum = pin.computeCentroidalMomentum(robot.model, run.momentum_data, robot.q, robot.v)
+    sample = replace(
+        _sample(t, cmd, errors, drift, tick, switch, label, base_z),
+        angular_momentum=float(np.linalg.norm(momentum.angular)),
+        collision=closest_pair(cmd),
+        series=series,
+    )
+    run.recorder.add(sample)
+    return sample
+
+
+def _advance(run: _Run, cmd: Command) -> tuple[np.ndarray, np.ndarray] | None:
+    """Step the simulator with the command: the next (q, v), or None when it diverged.
+
+    A simulation that diverged past any physical speed (an unstable dt) is a fall.
+    """
+    try:
+        q, v = run.simulator.step(cmd.tau, cmd.qdd)
+        run.setup.robot.check_state(q, v)
+    except StateBoundError:
+        run.fell = run.diverged = True
+        return None
+    return q, v
+
+
+def _summary(run: _Run, solver: str, dt: float, disturbances: dict) -> dict:
+    """The run's JSON summary (the recorder's, with the parameters, contact and disturbances)."""
+    setup = run.setup
     extra = {
         "parameters": setup.parameters,
-        "contact": contact_stats.summary(),
+        "contact": run.contact_stats.summary(),
         "disturbances": {k: v for k, v in disturbances.items() if k != "push_obj"},
     }
-    summary = recorder.summary(
-        scenario=setup.name, robot=robot.name, sim=sim, solver=solver, dt=dt, fell=fell, extra=extra
+    summary = run.recorder.summary(
+        scenario=setup.name,
+        robot=setup.robot.name,
+        sim=run.sim,
+        solver=solver,
+        dt=dt,
+        fell=run.fell,
+        extra=extra,
     )
-    if sim == "mujoco":
-        summary["mujoco"] = _mujoco_settings(simulator)
-    return RunResult(summary, recorder, frames.qs, frames.keep_every, frames.poses)
+    if run.sim == "mujoco":
+        summary["mujoco"] = _mujoco_settings(run.simulator)
+    return summary
 
 
 def _prepare(ects_tasks, phase, t: float, *, enter: bool) -> Callable[[], None]:
