@@ -43,9 +43,10 @@ The ramps are in :attr:`Scheduler.transitions` and each command lists the scale 
 A change that would leave the stack without a task is refused when it is asked for
 (:mod:`wbc.scheduler.contacts`).
 
-**Why one module.** It holds one job, the tick of the :class:`Scheduler` and the records it
-returns; agreement, guards and contact transitions already live in their own modules, and
-splitting the tick further would scatter one sequence over several files.
+**Why one module.** It holds one job, the tick of the :class:`Scheduler`; the command it returns
+and the choice of what goes out (:mod:`wbc.scheduler.command`), agreement, guards and contact
+transitions live in their own modules, and splitting the tick further would scatter one sequence
+over several files.
 """
 
 from __future__ import annotations
@@ -70,8 +71,8 @@ from wbc.errors import (
 from wbc.level_rows import LevelRows, collect_level
 from wbc.robot import Robot
 from wbc.scheduler.agreement import Agreement, assess, qp_fallback_warning
+from wbc.scheduler.command import Candidates, Command, choose_command
 from wbc.scheduler.contacts import ContactChanges, Transition, ramped_split
-from wbc.scheduler.guard import forward_dynamics, guard_command
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
@@ -80,41 +81,6 @@ from wbc.solvers.limits import ContactForceBounds, LimitConfig
 from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack, check_same_robot
 from wbc.task import Task, TaskRows
-
-
-@dataclass(frozen=True)
-class Command:
-    """What one control tick sends out.
-
-    Attributes:
-        t: Time of the tick (s).
-        tau: Actuated joint torques (nv − 6,), N·m; never NaN, always within the robot's
-            torque limits.
-        qdd: Joint-space acceleration (nv,); with ``tau`` and ``forces`` it satisfies the
-            dynamics M q̈ + h = Sᵀτ + J_cᵀ f.
-        forces: Contact force per contact task name, [force (N); torque (N·m)] at the frame
-            origin, world axes.
-        source: Name of the solver the command comes from (``"qp"``, ``"hqp"`` or ``"gauss"``).
-        results: Every solver's result by name.
-        timings: Wall time per stage (s): ``update``, ``rows``, one per solver, ``agreement``,
-            ``total``.
-        agreement: The comparison, when both a closed form and a QP ran.
-        ramps: Ramp scale per contact in transition this tick (1 = fully in, 0 = out).
-        warnings: What degraded this tick (a task that raised or whose rows were not finite
-            and was left out, torques clipped to the limits, a contact change dropped, an ECTS
-            orientation fallback near π, a held command); empty on a normal tick.
-    """
-
-    t: float
-    tau: np.ndarray
-    qdd: np.ndarray
-    forces: dict[str, np.ndarray]
-    source: str
-    results: dict[str, GaussResult | QPResult]
-    timings: dict[str, float]
-    agreement: Agreement | None
-    ramps: dict[str, float] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -356,16 +322,29 @@ class Scheduler:
             agreement = self._agreement(gauss_res, qp_res, tick.rows)
             tick.timings["agreement"] = time.perf_counter() - t2
         ramps = {k: b.scale for k, b in tick.bounds.items()}
-        source, tau, qdd, forces = self._chosen(
-            gauss_res, qp_res, tick.rows, ramps, tick.t, tick.warnings
+        candidates = Candidates(
+            gauss=gauss_res,
+            qp=qp_res,
+            gauss_name=self.gauss.name if self.gauss is not None else "gauss",
+            qp_name=self.qp.name if self.qp is not None else "qp",
+        )
+        out = choose_command(
+            self.robot,
+            candidates,
+            tick.rows,
+            ramps,
+            tick.t,
+            tick.warnings,
+            strict=self.strict,
+            last=self.last_command,
         )
         tick.timings["total"] = time.perf_counter() - t_start
         return Command(
             t=tick.t,
-            tau=tau,
-            qdd=qdd,
-            forces=forces,
-            source=source,
+            tau=out.tau,
+            qdd=out.qdd,
+            forces=out.forces,
+            source=out.source,
             results=results,
             timings=tick.timings,
             agreement=agreement,
@@ -424,45 +403,6 @@ class Scheduler:
             timings[qp.name] = time.perf_counter() - t0
         return gauss_res, qp_res
 
-    def _chosen(
-        self,
-        gauss_res: GaussResult | None,
-        qp_res: QPResult | None,
-        rows: list[LevelRows],
-        ramps: dict[str, float],
-        t: float,
-        warnings: list[str],
-    ) -> tuple[str, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The command that goes out: (source, τ, q̈, forces), τ within the torque limits and
-        (q̈, f, τ) satisfying the dynamics (:func:`~wbc.scheduler.guard.guard_command`).
-
-        Contacts ramped out to scale 0 are not held when q̈ and f are recomputed.
-        """
-        chosen: GaussResult | QPResult | None = gauss_res
-        if qp_res is not None and _finite_result(qp_res):
-            chosen = qp_res
-        contact_rows = [r for level in rows for r in level if r.is_contact]
-        held = [r for r in contact_rows if ramps.get(r.name, 1.0) > 0.0]
-        if chosen is None or not _finite_result(chosen):
-            if self.strict:
-                raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
-            warnings.append("no solver produced finite torques: holding the last command")
-            tau = self._held_torques()
-            qdd, forces = forward_dynamics(self.robot, tau, held)
-            source, base_residual = "hold", 0.0
-        else:
-            tau, qdd = chosen.tau.copy(), chosen.qdd.copy()
-            forces = {k: f.copy() for k, f in chosen.forces.items()}
-            base_residual = _base_residual(chosen)
-            if chosen is qp_res and self.qp is not None:
-                source = self.qp.name
-            else:
-                source = self.gauss.name if self.gauss is not None else "gauss"
-        guarded = guard_command(self.robot, tau, qdd, forces, held, base_residual)
-        if guarded.warning is not None:
-            warnings.append(guarded.warning)
-        return source, guarded.tau, guarded.qdd, guarded.forces
-
     def _run_solver(self, label: str, solve, t: float, warnings: list[str]):
         """Run one solver; a numerical failure is a warning (``SolverError`` when strict).
 
@@ -503,13 +443,6 @@ class Scheduler:
                 if flag is not None:
                     warnings.append(f"task {task.name!r}: absolute orientation fallback {flag!r}")
         return out
-
-    def _held_torques(self) -> np.ndarray:
-        """The last finite command's τ within the limits, or zeros before any command."""
-        last = self.last_command
-        if last is not None and np.all(np.isfinite(last.tau)):
-            return np.clip(last.tau, self.robot.tau_min, self.robot.tau_max)
-        return np.zeros(self.robot.na)
 
     def _agreement(self, g: GaussResult, q: QPResult, rows) -> Agreement:
         assert self.gauss is not None and self.qp is not None  # both ran this tick
@@ -561,24 +494,3 @@ def _build_solvers(
                 cls = HQPSolver if s == "hqp" else QPSolver
                 qp = cls(limits, solver=backend, **dict(qp_options or {}))
     return gauss, qp
-
-
-def _base_residual(res: GaussResult | QPResult) -> float:
-    """‖(M q̈ + h − J_cᵀ f)_b‖ of a solver's result (N, N·m)."""
-    if isinstance(res, GaussResult):
-        return res.split_residual
-    return res.base_residual
-
-
-def _finite_result(res) -> bool:
-    """Whether a solver result's τ, q̈ and contact forces are all finite."""
-    # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum of
-    # finite entries needs the entrywise check. The forces are views of the stacked f.
-    if math.isfinite(float(res.tau.sum()) + float(res.qdd.sum()) + float(res.f.sum())):
-        return True
-    return bool(
-        np.all(np.isfinite(res.tau))
-        and np.all(np.isfinite(res.qdd))
-        and np.all(np.isfinite(res.f))
-        and all(np.all(np.isfinite(f)) for f in res.forces.values())
-    )
