@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -48,8 +47,16 @@ class BenchCase:
 def _standing_hands(
     robot_name: str, ects: bool = False, extra_tasks: int = 0, mu: float = FRICTION
 ) -> BenchCase:
+    """A robot standing on both soles while its hands bob up and down (a 3 cm sine at 0.5 Hz).
+
+    Args:
+        robot_name: Robot to load.
+        ects: One ECTS task (parallel mode) on both hands instead of a frame task per hand.
+        extra_tasks: Extra frame tasks on other bodies (the task-count sweep).
+        mu: Friction coefficient of the soles.
+    """
     import robots
-    from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, Mode, PostureTask
+    from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 
     robot = robots.load(robot_name, geometry=False)
     q0 = robot.q_standing.copy()
@@ -57,57 +64,20 @@ def _standing_hands(
     feet = [ContactTask(robot, s, mu=mu) for s in ("l_sole", "r_sole")]
     com = CoMTask(robot, kp=100.0)
     posture = PostureTask(robot, kp=10.0, weight=1e-2)
-    starts = {s: robot.frame_placement(s).copy() for s in ("l_hand", "r_hand")}
-    hands: list[Any]
-    if ects:
-        hands = [
-            ECTSTask(
-                robot, "l_hand", "r_hand", Mode.parallel(), kp_absolute=100.0, kp_relative=100.0
-            )
-        ]
-        a0 = hands[0].absolute_reference.pose.copy()
-        R_a, p_a = a0.rotation.copy(), a0.translation.copy()
-
-        def move(t: float) -> None:
-            w = 2.0 * math.pi * 0.5
-            s, c = math.sin(w * t), math.cos(w * t)
-            p = p_a.copy()
-            p[2] += 0.03 * s
-            twist, acc = np.zeros(6), np.zeros(6)
-            twist[2] = 0.03 * w * c
-            acc[2] = -0.03 * w * w * s
-            hands[0].set_absolute_reference(pin.SE3(R_a, p), twist, acc)
-    else:
-        hands = [FrameTask(robot, s, kp=100.0) for s in ("l_hand", "r_hand")]
-        held = [
-            (task, starts[task.frame].rotation.copy(), starts[task.frame].translation.copy(), sign)
-            for task, sign in zip(hands, (1.0, -1.0), strict=True)
-        ]
-
-        def move(t: float) -> None:
-            w = 2.0 * math.pi * 0.5
-            s, c = math.sin(w * t), math.cos(w * t)
-            for task, R0, p0, sign in held:
-                p = p0.copy()
-                p[2] += sign * 0.03 * s
-                twist, acc = np.zeros(6), np.zeros(6)
-                twist[2] = sign * 0.03 * w * c
-                acc[2] = -sign * 0.03 * w * w * s
-                task.set_reference(pin.SE3(R0, p), twist, acc)
-
+    hands, move = _ects_hands(robot) if ects else _frame_hands(robot)
     for f in feet:
         f.set_weight(1e3)
     extra: list[Task] = [
         FrameTask(robot, frame, kp=50.0, weight=0.1, name=f"extra_{i}")
         for i, frame in enumerate(_extra_frames(robot, extra_tasks))
     ]
-    weighted = Stack([[*feet, com, *hands, *extra, posture]])
-    leveled = Stack([feet, [com, *hands, *extra], [posture]])
+    level: list[Task] = [*feet, com, *hands, *extra, posture]
+    levels: list[list[Task]] = [[*feet], [com, *hands, *extra], [posture]]
     return BenchCase(
         name=f"{robot_name}-{'ects' if ects else 'standing-hands'}",
         robot=robot,
-        weighted=weighted,
-        leveled=leveled,
+        weighted=Stack([level]),
+        leveled=Stack(levels),
         reference=move,
         q0=q0,
         configs={
@@ -117,6 +87,57 @@ def _standing_hands(
             "both": (("gauss", "qp"), "weighted"),
         },
     )
+
+
+def _bob(t: float, sign: float) -> tuple[float, float, float]:
+    """Height offset (m), vertical speed (m/s) and acceleration (m/s²) of the hands' 3 cm sine
+    at 0.5 Hz at time t (s); ``sign`` −1 for the opposite phase."""
+    w = 2.0 * math.pi * 0.5
+    s, c = math.sin(w * t), math.cos(w * t)
+    return sign * 0.03 * s, sign * 0.03 * w * c, -sign * 0.03 * w * w * s
+
+
+def _vertical(pose: pin.SE3, t: float, sign: float) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
+    """``pose`` raised by :func:`_bob` at time t (s), with its twist and acceleration (6,)."""
+    dz, vz, az = _bob(t, sign)
+    p = pose.translation.copy()
+    p[2] += dz
+    twist, acc = np.zeros(6), np.zeros(6)
+    twist[2], acc[2] = vz, az
+    return pin.SE3(pose.rotation.copy(), p), twist, acc
+
+
+def _ects_hands(robot: Robot) -> tuple[list[Task], Callable[[float], None]]:
+    """One ECTS task on both hands (parallel mode) and the reference that moves its absolute
+    pose up and down."""
+    from tasks import ECTSTask, Mode
+
+    task = ECTSTask(
+        robot, "l_hand", "r_hand", Mode.parallel(), kp_absolute=100.0, kp_relative=100.0
+    )
+    a0 = task.absolute_reference.pose.copy()
+
+    def move(t: float) -> None:
+        task.set_absolute_reference(*_vertical(a0, t, 1.0))
+
+    return [task], move
+
+
+def _frame_hands(robot: Robot) -> tuple[list[Task], Callable[[float], None]]:
+    """A frame task per hand and the reference that moves them up and down in opposite phase."""
+    from tasks import FrameTask
+
+    hands = [FrameTask(robot, s, kp=100.0) for s in ("l_hand", "r_hand")]
+    held = [
+        (task, robot.frame_placement(task.frame).copy(), sign)
+        for task, sign in zip(hands, (1.0, -1.0), strict=True)
+    ]
+
+    def move(t: float) -> None:
+        for task, start, sign in held:
+            task.set_reference(*_vertical(start, t, sign))
+
+    return list(hands), move
 
 
 def _scissors() -> BenchCase:
