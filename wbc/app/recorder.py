@@ -215,17 +215,6 @@ class Recorder:
         extra: dict | None = None,
     ) -> dict:
         """The run summary with the documented JSON keys (over every tick of the run)."""
-        tasks = {}
-        for name, acc in self._err.items():
-            tasks[name] = {
-                "max_position_error_m": float(acc[0]) if acc[2] else None,
-                "mean_position_error_m": float(acc[1] / acc[2]) if acc[2] else None,
-                "max_orientation_error_rad": float(acc[3]) if acc[5] else None,
-                "mean_orientation_error_rad": float(acc[4] / acc[5]) if acc[5] else None,
-            }
-        js, je = self.torque_jumps()
-        ticks = self._tick_ms[: min(self.ticks, TIMING_WINDOW)]
-        peak = self.peak_abs_tau
         out = {
             "scenario": scenario,
             "robot": robot,
@@ -234,27 +223,16 @@ class Recorder:
             "dt": dt,
             "ticks": self.ticks,
             "fell": bool(fell),
-            "tasks": tasks,
+            "tasks": self._task_summary(),
             "feet_max_drift_m": float(self._feet_drift),
             "agreement": {
                 "ticks_compared": self._compared,
                 "ticks_limits_active": self._limits_active,
                 "max_rel_qdd_diff_inactive": float(self._max_rel_inactive or 0.0),
             },
-            "torque": {
-                "max_abs_Nm": float(peak.max()) if peak is not None and peak.size else 0.0,
-                "max_jump_at_switch_Nm": js,
-                "max_jump_elsewhere_Nm": je,
-            },
-            "timing_ms": {
-                "median_tick": float(np.median(ticks)) if ticks.size else 0.0,
-                "p99_tick": float(np.percentile(ticks, 99)) if ticks.size else 0.0,
-            },
-        }
-        mom = self._momentum
-        out["momentum"] = {
-            "max_angular_Nms": float(mom[0]) if mom[2] else None,
-            "mean_angular_Nms": float(mom[1] / mom[2]) if mom[2] else None,
+            "torque": self._torque_summary(),
+            "timing_ms": self._timing_summary(),
+            "momentum": self._momentum_summary(),
         }
         if self._closest is not None:
             pair, d, t = self._closest
@@ -264,6 +242,44 @@ class Recorder:
         if extra:
             out.update(extra)
         return out
+
+    def _task_summary(self) -> dict[str, dict[str, float | None]]:
+        """Per tracked task, its largest and mean position (m) and orientation (rad) errors."""
+        tasks = {}
+        for name, acc in self._err.items():
+            tasks[name] = {
+                "max_position_error_m": float(acc[0]) if acc[2] else None,
+                "mean_position_error_m": float(acc[1] / acc[2]) if acc[2] else None,
+                "max_orientation_error_rad": float(acc[3]) if acc[5] else None,
+                "mean_orientation_error_rad": float(acc[4] / acc[5]) if acc[5] else None,
+            }
+        return tasks
+
+    def _torque_summary(self) -> dict[str, float]:
+        """Largest |τ| and the largest jumps at switches and elsewhere (N·m)."""
+        js, je = self.torque_jumps()
+        peak = self.peak_abs_tau
+        return {
+            "max_abs_Nm": float(peak.max()) if peak is not None and peak.size else 0.0,
+            "max_jump_at_switch_Nm": js,
+            "max_jump_elsewhere_Nm": je,
+        }
+
+    def _timing_summary(self) -> dict[str, float]:
+        """Median and 99th percentile of the controller tick (ms) over the timing window."""
+        ticks = self._tick_ms[: min(self.ticks, TIMING_WINDOW)]
+        return {
+            "median_tick": float(np.median(ticks)) if ticks.size else 0.0,
+            "p99_tick": float(np.percentile(ticks, 99)) if ticks.size else 0.0,
+        }
+
+    def _momentum_summary(self) -> dict[str, float | None]:
+        """Largest and mean ‖L_c‖ (N·m·s); None without a finite sample."""
+        mom = self._momentum
+        return {
+            "max_angular_Nms": float(mom[0]) if mom[2] else None,
+            "mean_angular_Nms": float(mom[1] / mom[2]) if mom[2] else None,
+        }
 
     def _add_momentum_and_collision(self, sample: TickSample) -> None:
         L = float(sample.angular_momentum)
