@@ -16,6 +16,8 @@ Stack: [feet] > [CoM xy, left hand position, right hand position] > [posture], w
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pinocchio as pin
 
@@ -48,13 +50,80 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
     robot = robots.load(robot_name) if robot is None else robot
     q0 = robot.q_standing.copy()
     robot.update(q0, np.zeros(robot.nv))
+    targets = _targets(robot)
+    tasks = _stack(robot)
+    hands, com = tasks.hands, tasks.com
+    tracked = {
+        "l_hand": lambda: frame_errors(hands["l"]),
+        "r_hand": lambda: frame_errors(hands["r"]),
+        "com": lambda: point_errors(com),
+    }
+    parameters = {
+        "scale": targets.scale,
+        "crossed_left_m": targets.crossed["l"].tolist(),
+        "crossed_right_m": targets.crossed["r"].tolist(),
+        "apart_left_m": targets.apart["l"].tolist(),
+        "apart_right_m": targets.apart["r"].tolist(),
+        "gains": dict(GAINS),
+    }
+    return ScenarioSetup(
+        name="hands-cross",
+        robot=robot,
+        stack=tasks.stack,
+        q0=q0,
+        phases=_phases(robot, hands, targets),
+        tracked=tracked,
+        contact_frames=["l_sole", "r_sole"],
+        parameters=parameters,
+    )
+
+
+@dataclass(frozen=True)
+class _Targets:
+    """The hands' targets, world frame.
+
+    Attributes:
+        scale: s, the robot's CoM height over Hubo II+'s.
+        crossed: Per hand (``"l"``, ``"r"``), its crossed target (m): each at the other side.
+        apart: Per hand, its target after the crossing (m): back on its own side.
+    """
+
+    scale: float
+    crossed: dict[str, np.ndarray]
+    apart: dict[str, np.ndarray]
+
+
+def _targets(robot) -> _Targets:
+    """The crossed and apart targets around a point in front of the standing hands."""
     s = float(robot.com[2]) / HUBO_COM_HEIGHT
     p_l = robot.frame_placement("l_hand").translation.copy()
     p_r = robot.frame_placement("r_hand").translation.copy()
     centre = 0.5 * (p_l + p_r) + s * CROSS_FROM_HANDS
     side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
-    crossed = {"l": centre - side, "r": centre + side}
-    apart = {"l": centre + side, "r": centre - side}
+    return _Targets(
+        scale=s,
+        crossed={"l": centre - side, "r": centre + side},
+        apart={"l": centre + side, "r": centre - side},
+    )
+
+
+@dataclass(frozen=True)
+class _Tasks:
+    """The scene's stack and the tasks the phases and the tracked errors use.
+
+    Attributes:
+        stack: [feet] > [CoM xy, left hand, right hand] > [posture].
+        com: The CoM task (xy).
+        hands: Per hand (``"l"``, ``"r"``), its position task.
+    """
+
+    stack: Stack
+    com: CoMTask
+    hands: dict[str, FrameTask]
+
+
+def _stack(robot) -> _Tasks:
+    """The scene's stack (gains :data:`GAINS`, weights 1e4, 1, 1e-4)."""
     feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
     com = CoMTask(robot, kp=GAINS["com"], mask="xy")
     hands = {
@@ -64,14 +133,18 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
     posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
     middle: list[Task] = [com, hands["l"], hands["r"]]
     lowest: list[Task] = [posture]
-    stack = Stack([feet, middle, lowest])
+    return _Tasks(stack=Stack([feet, middle, lowest]), com=com, hands=hands)
+
+
+def _phases(robot, hands: dict[str, FrameTask], targets: _Targets) -> list[Phase]:
+    """Cross, hold, separate: minimum-jerk hand references from where the hands are."""
     trajs: dict[str, MinJerkPoint] = {}
 
-    def go(targets: dict[str, np.ndarray], duration: float):
+    def go(goals: dict[str, np.ndarray], duration: float):
         def enter(t: float) -> None:
             for h in hands:
                 start = robot.frame_placement(f"{h}_hand").translation
-                trajs[h] = MinJerkPoint(start, goal=targets[h], duration=duration, t0=t)
+                trajs[h] = MinJerkPoint(start, goal=goals[h], duration=duration, t0=t)
 
         return enter
 
@@ -84,34 +157,12 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
                 np.r_[p.acceleration, 0, 0, 0],
             )
 
-    phases = [
-        Phase("cross", 0.0, CROSS_END, go(crossed, CROSS_END), update),
+    cross, apart = targets.crossed, targets.apart
+    return [
+        Phase("cross", 0.0, CROSS_END, go(cross, CROSS_END), update),
         Phase("hold", CROSS_END, HOLD_END, None, update),
         Phase("separate", HOLD_END, SEPARATE_END, go(apart, SEPARATE_END - HOLD_END), update),
     ]
-    tracked = {
-        "l_hand": lambda: frame_errors(hands["l"]),
-        "r_hand": lambda: frame_errors(hands["r"]),
-        "com": lambda: point_errors(com),
-    }
-    parameters = {
-        "scale": s,
-        "crossed_left_m": crossed["l"].tolist(),
-        "crossed_right_m": crossed["r"].tolist(),
-        "apart_left_m": apart["l"].tolist(),
-        "apart_right_m": apart["r"].tolist(),
-        "gains": dict(GAINS),
-    }
-    return ScenarioSetup(
-        name="hands-cross",
-        robot=robot,
-        stack=stack,
-        q0=q0,
-        phases=phases,
-        tracked=tracked,
-        contact_frames=["l_sole", "r_sole"],
-        parameters=parameters,
-    )
 
 
 def _register() -> None:
