@@ -249,20 +249,8 @@ def build(
     )
     ects = _ects_task(robot, geometry)
     timeline = ScissorsTimeline(robot, ects, lower, geometry.pivot, mode2)
-    parameters = {
-        "scale": s,
-        "pivot_m": geometry.pivot.tolist(),
-        "left_handle_m": geometry.handles["l"].tolist(),
-        "right_handle_m": geometry.handles["r"].tolist(),
-        "theta_rad": THETA,
-        "waist_dz_m": WAIST_DZ * s,
-        "phase2": mode2.name,
-        "gains": dict(GAINS),
-        "zero_angular_momentum": bool(zero_angular_momentum),
-    }
-    scene_tasks: list = [ects]
-    if zero_angular_momentum:
-        scene_tasks.append(CentroidalMomentumTask(robot, mask="angular", gain=10.0, weight=1.0))
+    parameters = _parameters(geometry, s, mode2, zero_angular_momentum)
+    scene_tasks = _scene_tasks(robot, ects, zero_angular_momentum)
     objects, object_poses = scissors_objects(
         robot, ects.frames, geometry.pivot, geometry.handles, s
     )
@@ -279,6 +267,32 @@ def build(
         objects=objects,
         object_poses=object_poses,
     )
+
+
+def _scene_tasks(robot: Robot, ects: ECTSTask, zero_angular_momentum: bool) -> list:
+    """The scene's tasks of the middle level: the ECTS task, and the angular-momentum task
+    (gain 10 s⁻¹, weight 1) with ``zero_angular_momentum``."""
+    scene_tasks: list = [ects]
+    if zero_angular_momentum:
+        scene_tasks.append(CentroidalMomentumTask(robot, mask="angular", gain=10.0, weight=1.0))
+    return scene_tasks
+
+
+def _parameters(
+    geometry: ScissorsGeometry, s: float, mode2: Mode, zero_angular_momentum: bool
+) -> dict:
+    """The scenario's parameters for the summary (geometry in m, θ in rad, the gains)."""
+    return {
+        "scale": s,
+        "pivot_m": geometry.pivot.tolist(),
+        "left_handle_m": geometry.handles["l"].tolist(),
+        "right_handle_m": geometry.handles["r"].tolist(),
+        "theta_rad": THETA,
+        "waist_dz_m": WAIST_DZ * s,
+        "phase2": mode2.name,
+        "gains": dict(GAINS),
+        "zero_angular_momentum": bool(zero_angular_momentum),
+    }
 
 
 #: Tool points this close to the pivot (m, times the scale) count as holding the scissors.
