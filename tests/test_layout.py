@@ -105,3 +105,85 @@ def test_public_names_from_their_earlier_paths():
 
     assert GaussSolver is wbc.GaussSolver and QPSolver is wbc.QPSolver
     assert SimulationError is errors.SimulationError and callable(make_simulator)
+
+
+#: Longest function (lines, ``def`` to its last line) in the packages.
+MAX_FUNCTION_LINES = 60
+
+#: Functions over the limit, kept for now: (module, qualified name) → reason.
+LONG_FUNCTIONS = {
+    ("wbc.solvers.qp.shortcut", "UnconstrainedShortcut._unconstrained_joint_space"): (
+        "QP solver internals, maintained with the qp package"
+    ),
+    ("wbc.solvers.qp.shortcut", "UnconstrainedShortcut._unconstrained_full"): (
+        "QP solver internals, maintained with the qp package"
+    ),
+    ("wbc.solvers.qp.solver", "QPSolver.solve"): "the QP entry, maintained with the qp package",
+    ("wbc.solvers.qp.solver", "QPSolver._result"): "the QP entry, maintained with the qp package",
+    ("wbc.solvers.qp.elastic", "conflicting_rows"): "QP internals, maintained with the qp package",
+    ("wbc.solvers.qp.active_set", "primal_active_set"): (
+        "QP internals, maintained with the qp package"
+    ),
+    ("wbc.solvers.qp.paths", "StagePaths._elastic"): "QP internals, maintained with the qp package",
+    ("wbc.solvers.limits.builder", "LimitBuilder.build"): (
+        "limit rows, maintained with the limits package"
+    ),
+    ("wbc.scheduler.agreement", "assess"): "the agreement verdict, maintained with agreement.py",
+}
+
+
+def _function_lengths(source: str) -> dict[str, int]:
+    """Lines of every function and method of a module's source, by qualified name."""
+    lengths: dict[str, int] = {}
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                name = prefix + child.name
+                lengths[name] = child.end_lineno - child.lineno + 1
+                visit(child, name + ".")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, prefix + child.name + ".")
+            else:
+                visit(child, prefix)
+
+    visit(ast.parse(source), "")
+    return lengths
+
+
+FUNCTION_LENGTHS = {
+    (m, name): n for m, p in MODULES.items() for name, n in _function_lengths(p.read_text()).items()
+}
+
+
+def test_no_function_over_the_line_limit():
+    """Each function fits on a screen; the allow-list names the few that do not yet, and why."""
+    offenders = [
+        f"{m}:{name} has {n} lines (limit {MAX_FUNCTION_LINES})"
+        for (m, name), n in sorted(FUNCTION_LENGTHS.items())
+        if n > MAX_FUNCTION_LINES and (m, name) not in LONG_FUNCTIONS
+    ]
+    assert offenders == []
+
+
+def test_allowed_long_functions_still_exist_and_are_still_long():
+    """An entry of the allow-list goes once its function is split (or renamed)."""
+    stale = [k for k in LONG_FUNCTIONS if FUNCTION_LENGTHS.get(k, 0) <= MAX_FUNCTION_LINES]
+    assert stale == []
+
+
+def test_function_lengths_count_methods_and_nested_functions():
+    """The measure runs from ``def`` to the last line, for methods and nested functions too."""
+    source = (
+        "class A:\n"
+        "    def method(self):\n"
+        "        def inner():\n"
+        "            return 1\n"
+        "\n"
+        "        return inner()\n"
+        "\n"
+        "\n"
+        "async def top():\n"
+        "    pass\n"
+    )
+    assert _function_lengths(source) == {"A.method": 5, "A.method.inner": 2, "top": 2}
