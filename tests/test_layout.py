@@ -73,7 +73,16 @@ def test_no_import_cycles_between_modules():
 
 
 @pytest.mark.parametrize(
-    "layer", ["wbc.robot", "wbc.task", "wbc.stack", "wbc.level_rows", "wbc.solvers", "tasks"]
+    "layer",
+    [
+        "wbc.robot",
+        "wbc.robot_description",
+        "wbc.task",
+        "wbc.stack",
+        "wbc.level_rows",
+        "wbc.solvers",
+        "tasks",
+    ],
 )
 def test_model_and_solvers_never_import_sim_or_app(layer):
     """Not even inside a function: the model and the solvers know nothing of what runs them."""

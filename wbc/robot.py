@@ -11,6 +11,9 @@ Conventions (pinocchio's): q = [p_world (3), quaternion x, y, z, w (4), joints],
 ω_local (3), joint rates]; frame quantities are ``LOCAL_WORLD_ALIGNED`` (origin velocity and angular
 velocity, both in world axes) unless named otherwise.
 
+What a robot is made of before any state, its contact surfaces (:class:`ContactSpec`, importable
+from here too) and its model read from a URDF file, is in :mod:`wbc.robot_description`.
+
 **Why one module.** It holds one job, the state of a tick: every cached quantity shares the one
 :meth:`Robot.update` that invalidates it, so splitting them would separate each from its cache.
 """
@@ -34,6 +37,7 @@ from wbc.errors import (
     UnknownFrameError,
     check_finite_array,
 )
+from wbc.robot_description import ContactSpec, load_urdf
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -47,40 +51,6 @@ MAX_SPEED = 1e3
 
 #: Largest |q_i| outside the base quaternion (m for the base position, rad for joints).
 MAX_COORDINATE = 1e4
-
-
-@dataclass(frozen=True)
-class ContactSpec:
-    """A contact surface of the robot.
-
-    Attributes:
-        frame: Frame name at the contact (sole centre for a foot), z axis along the surface normal.
-        kind: ``"6d"`` for a flat foot (wrench at the frame origin) or ``"point"`` (force only).
-        half_length: Half size of the sole along the frame's x axis (m); 0 for a point.
-        half_width: Half size of the sole along the frame's y axis (m); 0 for a point.
-        mu: Default Coulomb friction coefficient.
-    """
-
-    frame: str
-    kind: str = "6d"
-    half_length: float = 0.1
-    half_width: float = 0.05
-    mu: float = 0.6
-
-    def __post_init__(self):
-        if self.kind not in ("6d", "point"):
-            raise InvalidParameterError(f"contact kind must be '6d' or 'point', got {self.kind!r}")
-        if not (self.half_length >= 0.0 and self.half_width >= 0.0):
-            raise InvalidParameterError(
-                f"sole half sizes must be >= 0, got {self.half_length}, {self.half_width}"
-            )
-        if not (np.isfinite(self.mu) and self.mu > 0.0):
-            raise InvalidParameterError(f"friction coefficient must be > 0, got {self.mu!r}")
-
-    def corners(self) -> np.ndarray:
-        """Sole corners in the contact frame (4×3, m), counter-clockwise from (+x, +y)."""
-        a, b = self.half_length, self.half_width
-        return np.array([[a, b, 0.0], [-a, b, 0.0], [-a, -b, 0.0], [a, -b, 0.0]])
 
 
 @dataclass
@@ -189,26 +159,12 @@ class Robot:
             ModelError: The file does not exist or does not parse (the parser's message is kept).
         """
         path = Path(urdf_path)
-        if not path.is_file():
-            raise ModelError(f"URDF file {str(path)!r} does not exist")
-        try:
-            model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(
-                f"URDF file {str(path)!r} does not parse: {exc}{_xml_problem(path)}"
-            ) from exc
-        visual = collision = None
-        if package_dirs is not None:
-            try:
-                visual = pin.buildGeomFromUrdf(model, str(path), pin.VISUAL, package_dirs)
-                collision = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION, package_dirs)
-            except (RuntimeError, ValueError):
-                visual = collision = None
+        urdf = load_urdf(path, package_dirs)
         return cls(
-            model,
+            urdf.model,
             name=name or path.stem,
-            visual_model=visual,
-            collision_model=collision,
+            visual_model=urdf.visual,
+            collision_model=urdf.collision,
             **kwargs,
         )
 
@@ -473,21 +429,3 @@ class Robot:
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, contacts={list(self.contacts)})"
-
-
-def _xml_problem(path: Path) -> str:
-    """The XML parser's own message for a file that pinocchio's URDF parser rejected.
-
-    urdfdom prints its XML diagnostics on stderr only; this re-parses the file with the standard
-    library so the message (with line and column) ends up in the exception. Empty when the XML
-    itself is well formed (the URDF content was the problem).
-    """
-    import xml.etree.ElementTree as ET
-
-    try:
-        ET.parse(path)
-    except ET.ParseError as exc:
-        return f" (XML: {exc})"
-    except OSError as exc:
-        return f" ({exc})"
-    return ""
