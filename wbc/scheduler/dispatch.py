@@ -43,10 +43,9 @@ The ramps are in :attr:`Scheduler.transitions` and each command lists the scale 
 A change that would leave the stack without a task is refused when it is asked for
 (:mod:`wbc.scheduler.contacts`).
 
-**Why one module.** It holds one job, the tick of the :class:`Scheduler`; the command it returns
-and the choice of what goes out (:mod:`wbc.scheduler.command`), agreement, guards and contact
-transitions live in their own modules, and splitting the tick further would scatter one sequence
-over several files.
+The tick's steps live in their own modules: collecting the rows and running the solvers
+(:mod:`wbc.scheduler.solving`), the command and the choice of what goes out
+(:mod:`wbc.scheduler.command`), the agreement, the guards and the contact transitions.
 """
 
 from __future__ import annotations
@@ -54,52 +53,28 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
-import numpy as np
 import pinocchio as pin
 
 from wbc.errors import (
     DisagreementError,
     InvalidParameterError,
-    SolverError,
     StackError,
-    TaskError,
-    WBCError,
     check_gain,
 )
-from wbc.level_rows import LevelRows, collect_level
 from wbc.robot import Robot
-from wbc.scheduler.agreement import Agreement, assess, qp_fallback_warning
+from wbc.scheduler.agreement import Agreement, assess
 from wbc.scheduler.command import Candidates, Command, choose_command
-from wbc.scheduler.contacts import ContactChanges, Transition, ramped_split
+from wbc.scheduler.contacts import ContactChanges, Transition
+from wbc.scheduler.solving import TickInputs, collect_rows, solve_tick
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
 )
-from wbc.solvers.limits import ContactForceBounds, LimitConfig
+from wbc.solvers.limits import LimitConfig
 from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack, check_same_robot
-from wbc.task import Task, TaskRows
-
-
-@dataclass
-class _Tick:
-    """What one tick has gathered before the solvers run.
-
-    Attributes:
-        t: Time of the tick (s).
-        timings: Wall time per stage so far (s).
-        bounds: Contact-force bounds of the contacts in transition, by contact name.
-        rows: Every task's rows, per level.
-        warnings: What degraded the tick so far.
-    """
-
-    t: float
-    timings: dict[str, float]
-    bounds: dict[str, ContactForceBounds] = field(default_factory=dict)
-    rows: list[LevelRows] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)
+from wbc.task import Task
 
 
 class Scheduler:
@@ -275,7 +250,9 @@ class Scheduler:
         """
         t_start = time.perf_counter()
         tick = self._begin_tick(q, v, t, prepare, t_start)
-        gauss_res, qp_res = self._solve(tick.rows, tick.bounds, tick.t, tick.warnings, tick.timings)
+        gauss_res, qp_res = solve_tick(
+            self.robot, self.stack, self.gauss, self.qp, tick, strict=self.strict
+        )
         cmd = self._command(tick, gauss_res, qp_res, t_start)
         self.last_command = cmd
         agreement = cmd.agreement
@@ -285,7 +262,9 @@ class Scheduler:
             )
         return cmd
 
-    def _begin_tick(self, q, v, t, prepare: Callable[[], object] | None, t_start: float) -> _Tick:
+    def _begin_tick(
+        self, q, v, t, prepare: Callable[[], object] | None, t_start: float
+    ) -> TickInputs:
         """Check the time, update the robot, apply contact changes and collect the rows.
 
         ``t_start`` is the tick's start (``time.perf_counter``, s): the ``update`` timing runs
@@ -296,16 +275,16 @@ class Scheduler:
         if prepare is not None:
             prepare()
         t1 = time.perf_counter()
-        tick = _Tick(t=t, timings={"update": t1 - t_start})
+        tick = TickInputs(t=t, timings={"update": t1 - t_start})
         last_forces = {} if self.last_command is None else self.last_command.forces
         tick.bounds = self._contacts.apply(t, last_forces, tick.warnings)
-        tick.rows = self._collect_rows(tick.warnings)
+        tick.rows = collect_rows(self.robot, self.stack, tick.warnings, strict=self.strict)
         tick.timings["rows"] = time.perf_counter() - t1
         return tick
 
     def _command(
         self,
-        tick: _Tick,
+        tick: TickInputs,
         gauss_res: GaussResult | None,
         qp_res: QPResult | None,
         t_start: float,
@@ -367,82 +346,6 @@ class Scheduler:
                 "go backwards (call Scheduler.reset() to start the clock anew)"
             )
         return t
-
-    def _solve(
-        self,
-        rows: list[LevelRows],
-        bounds: dict[str, ContactForceBounds],
-        t: float,
-        warnings: list[str],
-        timings: dict[str, float],
-    ) -> tuple[GaussResult | None, QPResult | None]:
-        """Run the closed form and the QP on the tick's rows (a failed one gives None)."""
-        gauss_res = qp_res = None
-        gauss, qp = self.gauss, self.qp
-        if gauss is not None:
-            t0 = time.perf_counter()
-
-            def closed_form() -> GaussResult:
-                res = gauss.solve(self.robot, self.stack, rows)
-                scales = {k: b.scale for k, b in bounds.items() if b.scale < 1.0}
-                return ramped_split(self.robot, res, rows, scales) if scales else res
-
-            gauss_res = self._run_solver("closed form", closed_form, t, warnings)
-            timings[gauss.name] = time.perf_counter() - t0
-        if qp is not None:
-            t0 = time.perf_counter()
-            qp_rows: list[list[TaskRows]] = list(rows)
-            qp_res = self._run_solver(
-                qp.name,
-                lambda: qp.solve(self.robot, self.stack, qp_rows, contact_bounds=bounds),
-                t,
-                warnings,
-            )
-            if qp_res is not None and qp_res.fallback:
-                warnings.append(qp_fallback_warning(qp.name, qp_res))
-            timings[qp.name] = time.perf_counter() - t0
-        return gauss_res, qp_res
-
-    def _run_solver(self, label: str, solve, t: float, warnings: list[str]):
-        """Run one solver; a numerical failure is a warning (``SolverError`` when strict).
-
-        User errors (``WBCError``) propagate. Returns the result, or None when the solver failed.
-        """
-        try:
-            return solve()
-        except WBCError:
-            raise
-        except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
-            if self.strict:
-                raise SolverError(f"{label} failed at t = {t:.4f} s: {exc}") from exc
-            warnings.append(f"{label} failed: {exc}")
-            return None
-
-    def _collect_rows(self, warnings: list[str]) -> list[LevelRows]:
-        """Every task's rows, per level; a task that fails is left out this tick.
-
-        A task fails when it raises (any exception but a typed :mod:`wbc.errors` one, which
-        propagates: a wrong-shape Jacobian gives a ``ShapeError``) or its rows are not finite.
-        It then contributes no rows this tick (its level may be left empty, which both solvers
-        skip), and a warning names it. With ``strict=True`` a :class:`~wbc.errors.TaskError`
-        is raised instead. Contact rows are never left out (they carry the contact forces): a
-        failing contact task raises ``TaskError``.
-        """
-
-        def failed(task: Task, exc: Exception) -> None:
-            reason = f"{type(exc).__name__}: {exc}"
-            if self.strict or task.is_contact:
-                raise TaskError(task.name, reason) from exc
-            warnings.append(f"task {task.name!r} left out this tick: {reason}")
-
-        nv = self.robot.nv
-        out = [collect_level(level, nv, failed) for level in self.stack.levels]
-        for level in self.stack.levels:
-            for task in level:
-                flag = getattr(task, "orientation_fallback", None)
-                if flag is not None:
-                    warnings.append(f"task {task.name!r}: absolute orientation fallback {flag!r}")
-        return out
 
     def _agreement(self, g: GaussResult, q: QPResult, rows) -> Agreement:
         assert self.gauss is not None and self.qp is not None  # both ran this tick

@@ -1,0 +1,139 @@
+"""The solvers' part of a tick: every task's rows collected once, then each solver run on them.
+
+A task that fails is left out for the tick and a solver that fails numerically is skipped, each
+with a warning; with ``strict`` they raise instead (:meth:`wbc.scheduler.Scheduler.step`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TypeVar
+
+import numpy as np
+
+from wbc.errors import SolverError, TaskError, WBCError
+from wbc.level_rows import LevelRows, collect_level
+from wbc.scheduler.agreement import qp_fallback_warning
+from wbc.scheduler.contacts import ramped_split
+from wbc.solvers.gauss import GaussResult, GaussSolver
+from wbc.solvers.limits import ContactForceBounds
+from wbc.solvers.qp.solver import QPResult, QPSolver
+from wbc.stack import Stack
+from wbc.task import Task, TaskRows
+
+R = TypeVar("R")
+
+
+@dataclass
+class TickInputs:
+    """What one tick has gathered before the solvers run.
+
+    Attributes:
+        t: Time of the tick (s).
+        timings: Wall time per stage so far (s).
+        bounds: Contact-force bounds of the contacts in transition, by contact name.
+        rows: Every task's rows, per level.
+        warnings: What degraded the tick so far.
+    """
+
+    t: float
+    timings: dict[str, float]
+    bounds: dict[str, ContactForceBounds] = field(default_factory=dict)
+    rows: list[LevelRows] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def collect_rows(robot, stack: Stack, warnings: list[str], *, strict: bool) -> list[LevelRows]:
+    """Every task's rows, per level; a task that fails is left out this tick.
+
+    A task fails when it raises (any exception but a typed :mod:`wbc.errors` one, which
+    propagates: a wrong-shape Jacobian gives a ``ShapeError``) or its rows are not finite.
+    It then contributes no rows this tick (its level may be left empty, which both solvers
+    skip), and a warning names it. With ``strict=True`` a :class:`~wbc.errors.TaskError`
+    is raised instead. Contact rows are never left out (they carry the contact forces): a
+    failing contact task raises ``TaskError``.
+
+    Args:
+        robot: The robot, updated to the tick's state.
+        stack: The task stack.
+        warnings: The tick's warnings (appended to).
+        strict: Raise ``TaskError`` for any failing task.
+    """
+
+    def failed(task: Task, exc: Exception) -> None:
+        reason = f"{type(exc).__name__}: {exc}"
+        if strict or task.is_contact:
+            raise TaskError(task.name, reason) from exc
+        warnings.append(f"task {task.name!r} left out this tick: {reason}")
+
+    nv = robot.nv
+    out = [collect_level(level, nv, failed) for level in stack.levels]
+    for level in stack.levels:
+        for task in level:
+            flag = getattr(task, "orientation_fallback", None)
+            if flag is not None:
+                warnings.append(f"task {task.name!r}: absolute orientation fallback {flag!r}")
+    return out
+
+
+def solve_tick(
+    robot,
+    stack: Stack,
+    gauss: GaussSolver | None,
+    qp: QPSolver | None,
+    tick: TickInputs,
+    *,
+    strict: bool,
+) -> tuple[GaussResult | None, QPResult | None]:
+    """Run the closed form and the QP on the tick's rows (a failed one gives None).
+
+    The closed form re-splits its generalized force with the ramp weights of the contacts in
+    transition; the QP bounds their forces. Each solver's wall time goes into ``tick.timings``
+    under its name.
+    """
+    gauss_res = qp_res = None
+    rows, bounds, t, warnings = tick.rows, tick.bounds, tick.t, tick.warnings
+    if gauss is not None:
+        t0 = time.perf_counter()
+
+        def closed_form() -> GaussResult:
+            res = gauss.solve(robot, stack, rows)
+            scales = {k: b.scale for k, b in bounds.items() if b.scale < 1.0}
+            return ramped_split(robot, res, rows, scales) if scales else res
+
+        gauss_res = run_solver("closed form", closed_form, t, warnings, strict=strict)
+        tick.timings[gauss.name] = time.perf_counter() - t0
+    if qp is not None:
+        t0 = time.perf_counter()
+        qp_rows: list[list[TaskRows]] = list(rows)
+        qp_res = run_solver(
+            qp.name,
+            lambda: qp.solve(robot, stack, qp_rows, contact_bounds=bounds),
+            t,
+            warnings,
+            strict=strict,
+        )
+        if qp_res is not None and qp_res.fallback:
+            warnings.append(qp_fallback_warning(qp.name, qp_res))
+        tick.timings[qp.name] = time.perf_counter() - t0
+    return gauss_res, qp_res
+
+
+def run_solver(
+    label: str, solve: Callable[[], R], t: float, warnings: list[str], *, strict: bool
+) -> R | None:
+    """Run one solver; a numerical failure is a warning (``SolverError`` when strict).
+
+    User errors (``WBCError``) propagate. Returns the result, or None when the solver failed.
+    """
+    try:
+        return solve()
+    except WBCError:
+        raise
+    except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
+        if strict:
+            raise SolverError(f"{label} failed at t = {t:.4f} s: {exc}") from exc
+        warnings.append(f"{label} failed: {exc}")
+        return None
