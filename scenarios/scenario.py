@@ -19,6 +19,7 @@ import pinocchio as pin
 from scenarios.objects import SceneObject
 from wbc.errors import InvalidParameterError
 from wbc.robot import Robot
+from wbc.sim.loads import AxisInertia
 from wbc.stack import Stack
 
 #: (position error norm m, orientation error norm rad); NaN for a part a task does not have.
@@ -77,6 +78,9 @@ class ScenarioSetup:
         series: The scene's own quantities, recorded every tick after the solve and drawn as
             extra panels of the figure: per name (with its unit, e.g. ``"lateral slip velocity
             (m/s)"``), a function returning a number or a vector.
+        loads: Held bodies whose inertia loads the robot in the dynamic simulators (a wheel
+            on a fixed axis, :class:`~wbc.sim.loads.AxisInertia`); the scene adds the same
+            load to the controller's dynamics itself.
     """
 
     name: str
@@ -92,6 +96,7 @@ class ScenarioSetup:
     objects: list[SceneObject] = field(default_factory=list)
     object_poses: Callable[[], dict[str, pin.SE3]] | None = None
     series: dict[str, Callable[[], float | np.ndarray]] = field(default_factory=dict)
+    loads: list[AxisInertia] = field(default_factory=list)
 
     def __post_init__(self):
         if not self.phases:

@@ -381,6 +381,24 @@ class Robot:
         self._ticks += 1
         return self
 
+    def add_generalized_force(self, f) -> None:
+        """Add a known generalized force acting on the robot at this tick, until the next update.
+
+        For the load of an object the robot holds (a wheel turned through a grasp, say): with
+        the force F (nv,) the dynamics become M q̈ + h = Sᵀτ + J_cᵀ f + F, so h ← h − F, and every
+        solver reading ``h`` (and a = −M⁻¹h) produces the torques that also carry F.
+
+        Args:
+            f: Generalized force F (nv,): N and N·m on the base rows (base frame), N·m on the
+                joints; ``J_frameᵀ w`` for a wrench w on a frame.
+
+        Raises:
+            ShapeError, NonFiniteError: F is not a finite (nv,) vector.
+        """
+        F = check_finite_array("generalized force", f, (self.nv,))
+        self.h = self.h - F
+        self._cache.a_free = None
+
     @property
     def L(self) -> np.ndarray:
         """Lower Cholesky factor of M = L Lᵀ (nv×nv), LAPACK ``potrf`` on first use per tick.

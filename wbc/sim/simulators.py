@@ -36,6 +36,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import ClassVar, Literal, get_args
 
 import numpy as np
@@ -49,6 +50,7 @@ from wbc.errors import (
     check_positive,
 )
 from wbc.reference import as_se3
+from wbc.sim.loads import AxisInertia, solve_with_loads
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -201,6 +203,10 @@ class RigidContactSimulator(Simulator):
         prox_max_iter: Proximal iterations (1 is exact with ``prox_mu = 0``).
         substeps: Dynamics steps per control tick, τ held constant (zero-order hold) over the
             tick; more substeps integrate the physics more finely (less contact drift).
+        loads: Held bodies turning about fixed axes (:class:`~wbc.sim.loads.AxisInertia`):
+            while one is ``held`` its inertia and damping load the robot, exactly
+            (:func:`~wbc.sim.loads.solve_with_loads`); the torque each applied at the last
+            dynamics evaluation is in :attr:`load_torques` (N·m).
 
     Raises:
         UnknownFrameError: A contact frame the robot does not have.
@@ -223,8 +229,12 @@ class RigidContactSimulator(Simulator):
         prox_mu: float = 0.0,
         prox_max_iter: int = 1,
         substeps: int = 1,
+        loads: Sequence[AxisInertia] = (),
     ):
         super().__init__(robot, dt, q=q, v=v, integrator=integrator)
+        self.loads = list(loads)
+        self.load_torques: list[float] = [0.0] * len(self.loads)
+        self._load_data = robot.model.createData()
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
@@ -334,15 +344,16 @@ class RigidContactSimulator(Simulator):
         )
         tau_full = np.zeros(self.robot.nv)
         tau_full[6:] = tau_a
+        held = [
+            (body, body.terms_at(self.model, self._load_data, q, v))
+            for body in self.loads
+            if body.held
+        ]
+        qdd, lam, torques = solve_with_loads(partial(self._forward, q, v), tau_full, held)
+        it = iter(torques)
+        self.load_torques = [next(it) if body.held else 0.0 for body in self.loads]
         if not self._models:
-            qdd = pin.aba(self.model, self.data, q, v, tau_full)
-            return np.array(qdd), {}
-        qdd = np.array(
-            pin.constraintDynamics(
-                self.model, self.data, q, v, tau_full, self._models, self._datas, self._prox
-            )
-        )
-        lam = np.array(self.data.lambda_c)
+            return qdd, {}
         if not (np.all(np.isfinite(qdd)) and np.all(np.isfinite(lam))):
             raise SimulationError(f"rigid contact solve failed at t = {self.t:.4f} s")
         forces, k = {}, 0
@@ -350,6 +361,17 @@ class RigidContactSimulator(Simulator):
             forces[name] = lam[k : k + n].copy()
             k += n
         return qdd, forces
+
+    def _forward(self, q, v, tau_full: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q̈, stacked contact forces) under the generalized force τ_full (nv,)."""
+        if not self._models:
+            return np.array(pin.aba(self.model, self.data, q, v, tau_full)), np.zeros(0)
+        qdd = np.array(
+            pin.constraintDynamics(
+                self.model, self.data, q, v, tau_full, self._models, self._datas, self._prox
+            )
+        )
+        return qdd, np.array(self.data.lambda_c)
 
     def step(self, tau=None, qdd_controller=None) -> tuple[np.ndarray, np.ndarray]:
         if tau is None:
