@@ -102,7 +102,8 @@ def _standing_hands(
         for i, frame in enumerate(_extra_frames(robot, extra_tasks))
     ]
     weighted = Stack([[*feet, com, *hands, *extra, posture]])
-    leveled = Stack([feet, [com, *hands, *extra], [posture]])
+    levels: list[list[Task]] = [[*feet], [com, *hands, *extra], [posture]]
+    leveled = Stack(levels)
     return BenchCase(
         name=f"{robot_name}-{'ects' if ects else 'standing-hands'}",
         robot=robot,
