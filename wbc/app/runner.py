@@ -135,7 +135,7 @@ def run_setup(
     q, v = setup.q0.copy(), np.zeros(robot.nv)
     robot.update(q, v)
     extra_sim = dict(sim_options or {})
-    if sim == "rigid" and setup.loads:
+    if sim != "kinematic" and setup.loads:
         extra_sim.setdefault("loads", setup.loads)
     if sim == "mujoco":
         extra_sim.setdefault("push", disturbances["push_obj"])

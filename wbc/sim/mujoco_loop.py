@@ -27,6 +27,8 @@ from wbc.errors import (
     check_finite_array,
     check_scalar,
 )
+from wbc.sim.loads import AxisInertia
+from wbc.sim.mujoco_loads import MujocoAxisLoads
 from wbc.sim.mujoco_model import (
     DEFAULT_SOLIMP,
     DEFAULT_SOLREF,
@@ -138,6 +140,8 @@ class MujocoSimulator(Simulator):
         noise: Standard deviation of the Gaussian noise on the measured q (per tangent
             coordinate: m, rad) and v (m/s, rad/s) returned by :meth:`step`; 0 = exact.
         seed: Seed of the noise generator.
+        loads: Held bodies turning about fixed axes (a wheel): while ``held`` their inertia
+            and damping load the holding bodies (:mod:`wbc.sim.mujoco_loads`).
 
     Raises:
         InvalidParameterError: Bad substeps, noise or physics options.
@@ -166,6 +170,7 @@ class MujocoSimulator(Simulator):
         push: Push | None = None,
         noise: float = 0.0,
         seed: int = 0,
+        loads: Sequence[AxisInertia] = (),
     ):
         import mujoco
 
@@ -200,6 +205,7 @@ class MujocoSimulator(Simulator):
             for n in self.contact_frames
         }
         self._push_body = self._find_push_body()
+        self.loads = MujocoAxisLoads(mujoco, self.mj_model, robot, loads)
         self._write_state()
 
     def _find_foot_geoms(self) -> dict[int, str]:
@@ -314,6 +320,7 @@ class MujocoSimulator(Simulator):
         for k in range(self.substeps):
             if self.push is not None:
                 d.xfrc_applied[self._push_body, :3] = self.push.force(self.t + k * h)
+            self.loads.apply(m, d)
             self._mj.mj_step(m, d)
         self.t += self.dt
         self.ticks += 1
