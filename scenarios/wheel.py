@@ -25,10 +25,12 @@ prioritized solve); the rigid simulator adds it from the true θ̈, exactly (it 
 The wheel's centre of mass is on the axis, so its weight is the column's, not the hands'.
 
 Values (ours): wheel diameter 0.35 m (a car's), rim mass 2 kg, I = 0.06 kg·m² about the axis,
-bearing damping d = 1 N·m·s/rad (a steering column's resistance); the wheel's centre is
-s·[−0.08, 0, 0] m from the midpoint of the standing hands (8 cm nearer: the
-hand that turns away from the robot keeps its reach) and its size is the same on every
-robot (s = CoM height / Hubo's 0.607 m; the grips are at ±0.175 m across the axis).
+bearing damping d = 1 N·m·s/rad (a steering column's resistance). The wheel's size is the same
+on every robot (the grips are ±0.175 m across the axis); its centre is 0.29·s m ahead of the
+torso frame at the height of the standing hands (s = CoM height / Hubo's 0.607 m; Hubo II+:
+8 cm nearer than its standing hands, so the hand that turns away from the robot keeps its
+reach). Talos, whose arms hang at its sides, gets it 0.20·s m ahead and 0.10·s m higher
+(:data:`CENTRE_BY_ROBOT`).
 """
 
 from __future__ import annotations
@@ -56,8 +58,13 @@ DIAMETER = 0.35
 TILT = np.deg2rad(30.0)
 #: Turn of the absolute frame about the axis (rad); positive: a left turn (left hand down).
 TURN_ANGLE = np.deg2rad(45.0)
-#: Wheel centre from the midpoint of the standing hands (m, times the scale s).
-CENTRE_FROM_HANDS = np.array([-0.08, 0.0, 0.0])
+#: Where the wheel's centre is (m, times the scale s): how far ahead of the torso frame, and
+#: how far above the standing hands (midway between them); the rim's near edge is then 12 to
+#: 17 cm ahead of the torso frame.
+CENTRE_FROM_TORSO_AND_HANDS = np.array([0.29, 0.0])
+#: Robots whose arms hang at their sides when standing: the wheel higher and nearer, where
+#: their arms reach it (Talos: 0.3 m ahead of the torso, 0.15 m above its standing hands).
+CENTRE_BY_ROBOT = {"talos": np.array([0.20, 0.10]), "talos_full": np.array([0.20, 0.10])}
 #: Rim mass (kg), moment of inertia about the axis (kg·m²), bearing damping (N·m·s/rad).
 MASS = 2.0
 INERTIA = 0.06
@@ -95,7 +102,10 @@ class WheelGeometry:
     def of(cls, robot: Robot, s: float) -> WheelGeometry:
         """The geometry for a robot at its standing posture, scaled by s."""
         M_l, M_r = robot.frame_placement("l_hand"), robot.frame_placement("r_hand")
-        centre = 0.5 * (M_l.translation + M_r.translation) + s * CENTRE_FROM_HANDS
+        hands = 0.5 * (M_l.translation + M_r.translation)
+        torso = robot.frame_placement("torso").translation
+        ahead, above = s * CENTRE_BY_ROBOT.get(robot.name, CENTRE_FROM_TORSO_AND_HANDS)
+        centre = np.array([torso[0] + ahead, hands[1], hands[2] + above])
         z = np.array([-np.sin(TILT), 0.0, np.cos(TILT)])
         y = np.array([0.0, 1.0, 0.0])
         R_w = np.column_stack([np.cross(y, z), y, z])

@@ -181,6 +181,7 @@ NAMED = {
     "cases.<case>.stages_us": "<stage>",
     "cases.<case>.ticks_per_second": "<config>",
     "versions": "<package>",
+    "series": "<name>",
 }
 
 
@@ -227,6 +228,12 @@ def run_json(tmp_path: Path, *args: str) -> dict:
 def test_every_key_of_wbc_run_json_is_documented(tmp_path):
     summary = run_json(tmp_path, "run", "scissors", "--duration", "0.01", "--no-files")
     assert {"contact", "disturbances", "agreement", "torque"} <= set(summary)
+    assert_documented(summary)
+
+
+def test_every_key_of_a_wheel_turn_run_is_documented(tmp_path):
+    summary = run_json(tmp_path, "run", "wheel-turn", "--duration", "0.01", "--no-files")
+    assert "wheel_inertia_kgm2" in summary["parameters"] and "series" in summary
     assert_documented(summary)
 
 

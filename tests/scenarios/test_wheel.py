@@ -147,3 +147,38 @@ def test_listed_with_description_and_modes():
     listing = scenarios.describe()
     assert "steering wheel" in listing["wheel-turn"]
     assert listing["wheel-turn"].endswith("modes: orthogonal → parallel")
+
+
+def test_the_drawn_wheel_turns_with_the_hands(hubo_run, hubo):
+    """At the end the drawn rim passes through both hands' grips, turned 45° from rest."""
+    poses = hubo_run.object_poses[-1]
+    W = poses["wheel.rim"]
+    hubo.update(hubo_run.qs[-1], np.zeros(hubo.nv))
+    radius = 0.5 * DIAMETER
+    for hand in ("l_hand", "r_hand"):
+        local = W.actInv(hubo.frame_placement(hand).translation)
+        assert abs(local[2]) <= 1e-4  # in the wheel's plane
+        assert np.linalg.norm(local[:2]) == pytest.approx(radius, abs=1e-4)  # on the rim
+    rest = hubo_run.object_poses[0]["wheel.rim"]
+    turned = pin.log3(W.rotation @ rest.rotation.T)
+    np.testing.assert_allclose(turned, TURN_ANGLE * rest.rotation[:, 2], atol=1e-4)
+
+
+def test_wheel_turn_in_mujoco(hubo):
+    """MuJoCo (soft unilateral contacts) with the wheel loading the hands: within the paper's
+    bounds (1.89 mm, 1e-3 rad) and standing."""
+    pytest.importorskip("mujoco")
+    result = run_setup(build("hubo2plus", robot=hubo), solver="gauss", sim="mujoco")
+    assert result.summary["fell"] is False
+    pos, ori = worst_errors(result.recorder, phase_mask(result.recorder, {"parallel"}))
+    assert pos <= 1.89e-3 and ori <= 1e-3
+
+
+@pytest.mark.parametrize("name", ["hubo2plus", "talos", "g1"])
+def test_the_rim_is_clear_of_the_torso(name):
+    """The rim's nearest point to the robot is at least 10 cm ahead of the torso frame."""
+    robot = robots.load(name, geometry=False)
+    _, s = standing(robot)
+    g = WheelGeometry.of(robot, s)
+    near = g.centre - 0.5 * DIAMETER * g.frame.rotation[:, 0]  # x of W points away, upwards
+    assert near[0] - robot.frame_placement("torso").translation[0] >= 0.1
