@@ -151,7 +151,9 @@ class WheelTimeline:
     _angle_ref: float = 0.0
 
     def approach_enter(self, t: float) -> None:
-        """Orthogonal reach of both tool points to the wheel's centre."""
+        """Orthogonal reach of both tool points to the wheel's centre; the wheel is free."""
+        self.wheel.held = False
+        self.turn, self.torque = None, 0.0
         self.reach.enter(t)
 
     def approach_update(self, t: float) -> None:
@@ -181,7 +183,10 @@ class WheelTimeline:
 
     def add_load(self) -> None:
         """The wheel's generalized force −J_θᵀ τ_w on the robot, τ_w = I θ̈ + d θ̇ with θ̈ the
-        commanded acceleration about the axis (rows 3:6 of the ECTS task are ω̇_a)."""
+        commanded acceleration about the axis (rows 3:6 of the ECTS task are ω̇_a).
+
+        Once per robot update: the force adds to the tick's h (the turn's hook runs once per
+        tick, after the update and before the rows are collected)."""
         axis = self.wheel.axis
         terms = self.ects.terms()
         theta_dd = float(axis @ self.ects.attractor(terms)[3:6])

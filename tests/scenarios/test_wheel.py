@@ -182,3 +182,12 @@ def test_the_rim_is_clear_of_the_torso(name):
     g = WheelGeometry.of(robot, s)
     near = g.centre - 0.5 * DIAMETER * g.frame.rotation[:, 0]  # x of W points away, upwards
     assert near[0] - robot.frame_placement("torso").translation[0] >= 0.1
+
+
+def test_a_rerun_starts_with_the_wheel_free(hubo):
+    setup, timeline = build_with_timeline("hubo2plus", robot=hubo)
+    run_setup(setup, solver="gauss", sim="rigid", duration=1.2)
+    assert timeline.wheel.held
+    again = run_setup(setup, solver="gauss", sim="rigid", duration=0.5)
+    assert not timeline.wheel.held
+    assert np.abs(again.recorder.series()[TORQUE]).max() == 0.0

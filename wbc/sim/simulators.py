@@ -19,6 +19,9 @@ While a contact frame is at rest this equals the classical acceleration the cont
 with the controller's τ the rigid q̈ equals the controller's q̈ (and the contact forces its f) to
 round-off whenever the contact sets match and the feet have not drifted.
 
+Held bodies (``loads=``, :mod:`wbc.sim.loads`: a wheel turning about a fixed axis in the hands)
+add their inertia and damping to the rigid dynamics, exactly: the load is affine in q̈.
+
 A simulator keeps its own state and its own ``pin.Data``; it never touches the robot's per-tick
 state (the control loop calls ``robot.update(sim.q, sim.v)`` itself).
 
