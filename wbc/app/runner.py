@@ -139,6 +139,8 @@ def _simulator(setup, sim: str, dt: float, sim_options: dict | None, disturbance
     q, v = setup.q0.copy(), np.zeros(robot.nv)
     robot.update(q, v)
     extra_sim = dict(sim_options or {})
+    if sim != "kinematic" and setup.loads:
+        extra_sim.setdefault("loads", setup.loads)
     if sim == "mujoco":
         extra_sim.setdefault("push", disturbances["push_obj"])
         extra_sim.setdefault("noise", disturbances["noise"])
