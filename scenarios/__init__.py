@@ -54,6 +54,8 @@ _BUILTIN_MODULES: tuple[str, ...] = (
     "scenarios.scissors",
     "scenarios.hands_cross",
     "scenarios.cutter",
+    "scenarios.bottle_open",
+    "scenarios.pour",
 )
 _loaded = False
 
