@@ -120,9 +120,7 @@ class Coordinated:
         end = approach + self.duration
         return [
             Phase("orthogonal", 0.0, approach, self.approach_enter, self.approach_update),
-            Phase(
-                self.mode.name, approach, end, self.coordinated_enter, self.coordinated_update
-            ),
+            Phase(self.mode.name, approach, end, self.coordinated_enter, self.coordinated_update),
         ]
 
 
