@@ -26,8 +26,8 @@ import pinocchio as pin
 
 import robots
 from scenarios.bimanual import ECTS_GAIN, Reach, coordinated_mode, ects_task, tool_in_hand
-from scenarios.held import Coordinated, angle_about, hold
-from scenarios.lower_body import FEET, LOWER_GAINS, LowerBody, ects_tracked, standing
+from scenarios.held import Coordinated, angle_about, hold, standing_scale
+from scenarios.lower_body import FEET, LOWER_GAINS, LowerBody, ects_tracked
 from scenarios.objects import SceneObject
 from scenarios.scenario import ScenarioSetup
 from tasks import ECTSTask, Mode
@@ -93,7 +93,7 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
     """
     coordinated_mode("bottle-open", phase2, MODE, ("serial:left",))
     robot = robots.load(robot_name) if robot is None else robot
-    q0, s = standing(robot)
+    q0, s = standing_scale(robot)
     geo = _geometry(robot, s)
     bottle = Payload.cylinder(
         "bottle-open.bottle", BOTTLE_MASS, BOTTLE_RADIUS * s, (BOTTLE_LENGTH + CAP_LENGTH) * s

@@ -17,12 +17,11 @@ import numpy as np
 import pinocchio as pin
 
 from scenarios.bimanual import Reach, absolute_path, relative_turn, switch_and_hold, tool_in_hand
-from scenarios.lower_body import LowerBody
+from scenarios.lower_body import HUBO_COM_HEIGHT, LowerBody, standing
 from scenarios.scenario import Phase
 from tasks import ECTSTask, Mode
-from wbc.payload import Payload, attach_payload
+from wbc.payload import Payload, attach_payload, payload_masses
 from wbc.robot import Robot
-from wbc.trajectory import MinJerkPose
 
 
 def hold(robot: Robot, payload: Payload, hand: str, centre_world: pin.SE3) -> None:
@@ -35,6 +34,25 @@ def hold(robot: Robot, payload: Payload, hand: str, centre_world: pin.SE3) -> No
         centre_world: The object's frame (centre of mass, object axes) in the world (m).
     """
     attach_payload(robot, payload, hand, tool_in_hand(robot.frame_placement(hand), centre_world))
+
+
+def standing_scale(robot: Robot) -> tuple[np.ndarray, float]:
+    """:func:`~scenarios.lower_body.standing` with the scale of the robot without payloads.
+
+    The scale s = CoM height / Hubo's is the robot's own: payloads already attached (a scene
+    built before on this robot) are taken out of the CoM, so a scene's geometry does not depend
+    on what the robot holds.
+
+    Returns:
+        (q0 (nq,), s).
+    """
+    q0, _ = standing(robot)
+    total = float(pin.computeTotalMass(robot.model))
+    moment = total * float(robot.com[2])
+    for name, mass in payload_masses(robot).items():
+        total -= mass
+        moment -= mass * float(robot.frame_placement(name).translation[2])
+    return q0, moment / total / HUBO_COM_HEIGHT
 
 
 def rotation_angle(R: np.ndarray) -> float:
@@ -124,4 +142,10 @@ class Coordinated:
         ]
 
 
-__all__ = ["Coordinated", "MinJerkPose", "angle_about", "hold", "rotation_angle"]
+__all__ = [
+    "Coordinated",
+    "angle_about",
+    "hold",
+    "rotation_angle",
+    "standing_scale",
+]

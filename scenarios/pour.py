@@ -27,8 +27,8 @@ import pinocchio as pin
 
 import robots
 from scenarios.bimanual import ECTS_GAIN, Reach, coordinated_mode, ects_task, tool_in_hand
-from scenarios.held import Coordinated, hold, rotation_angle
-from scenarios.lower_body import FEET, LOWER_GAINS, LowerBody, ects_tracked, standing
+from scenarios.held import Coordinated, hold, rotation_angle, standing_scale
+from scenarios.lower_body import FEET, LOWER_GAINS, LowerBody, ects_tracked
 from scenarios.objects import SceneObject
 from scenarios.scenario import ScenarioSetup
 from tasks import ECTSTask, Mode
@@ -102,7 +102,7 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
     """
     coordinated_mode("pour", phase2, MODE, (f"blended:{ALPHA:g}",))
     robot = robots.load(robot_name) if robot is None else robot
-    q0, s = standing(robot)
+    q0, s = standing_scale(robot)
     geo = _geometry(robot, s)
     _hold_objects(robot, s, geo)
     lower = LowerBody.create(
