@@ -52,9 +52,12 @@ BOTTLE_LENGTH = 0.2
 CAP_RADIUS = 0.016
 CAP_LENGTH = 0.02
 #: Where the bottle's centre goes in the approach, from the standing hands' midpoint (m, s = 1).
-BOTTLE_FROM_HANDS = np.array([-0.10, 0.05, 0.0])
-#: Each hand's side grasp: the hand this far (m, s = 1) beside the bottle's (cap's) axis.
-GRASP_OFFSET = 0.05
+BOTTLE_FROM_HANDS = np.array([-0.14, 0.04, 0.03])
+#: The side grasps at the standing posture (m, s = 1, world axes, from the hand frame, which
+#: sits at the hand's tip): the bottle's centre beside the left palm, the cap's centre beside the
+#: right fingers (the hand's half width plus the object's radius to the side).
+BOTTLE_FROM_LEFT_HAND = np.array([-0.05, -0.068, 0.0])
+CAP_FROM_RIGHT_HAND = np.array([-0.03, 0.068, 0.0])
 WAIST_DZ = -0.03
 #: The bottle's axes: z (its axis) forward, x up.
 BOTTLE_AXES = pin.utils.rotate("y", 0.5 * np.pi)
@@ -68,12 +71,11 @@ def cap_offset(s: float) -> float:
 def _geometry(robot: Robot, s: float) -> dict[str, pin.SE3]:
     """World poses at standing and goals: bottle centre and cap grasp (tools 1 and 2)."""
     M_l, M_r = robot.frame_placement("l_hand"), robot.frame_placement("r_hand")
-    side = np.array([0.0, GRASP_OFFSET * s, 0.0])
     bottle = 0.5 * (M_l.translation + M_r.translation) + s * BOTTLE_FROM_HANDS
     axis = BOTTLE_AXES[:, 2]
     return {
-        "bottle_start": pin.SE3(BOTTLE_AXES, M_l.translation - side),
-        "cap_start": pin.SE3(BOTTLE_AXES, M_r.translation + side),
+        "bottle_start": pin.SE3(BOTTLE_AXES, M_l.translation + s * BOTTLE_FROM_LEFT_HAND),
+        "cap_start": pin.SE3(BOTTLE_AXES, M_r.translation + s * CAP_FROM_RIGHT_HAND),
         "bottle_goal": pin.SE3(BOTTLE_AXES, bottle),
         "cap_goal": pin.SE3(BOTTLE_AXES, bottle + cap_offset(s) * axis),
     }

@@ -54,8 +54,11 @@ BOTTLE_LENGTH = 0.24
 CUP_FROM_HANDS = np.array([-0.05, 0.06, 0.05])
 #: The bottle's mouth from the cup's rim centre (m, s = 1): to its right and above.
 MOUTH_FROM_CUP = np.array([0.0, -0.07, 0.07])
-#: Each hand's side grasp: the hand this far (m, s = 1) beside the object's axis.
-GRASP_OFFSET = 0.05
+#: The side grasps at the standing posture (m, s = 1, world axes, from the hand frame, which
+#: sits at the hand's tip): each object's axis beside the palm, the hand's half width plus the
+#: object's radius to the side, its centre at the palm's height.
+CUP_FROM_LEFT_HAND = np.array([-0.05, -0.075, 0.0])
+BOTTLE_FROM_RIGHT_HAND = np.array([-0.05, 0.07, 0.0])
 WAIST_DZ = -0.03
 #: Relative rotations (rad) below which the right-arm share is reported as 0.
 SHARE_FROM = 0.01
@@ -64,9 +67,8 @@ SHARE_FROM = 0.01
 def _geometry(robot: Robot, s: float) -> dict[str, pin.SE3]:
     """World poses: tools (rim, mouth) at standing and at the goals, the objects' centres."""
     M_l, M_r = robot.frame_placement("l_hand"), robot.frame_placement("r_hand")
-    side = np.array([0.0, GRASP_OFFSET * s, 0.0])
-    rim_start = M_l.translation - side + [0.0, 0.0, 0.5 * CUP_HEIGHT * s]
-    mouth_start = M_r.translation + side + [0.0, 0.0, 0.5 * BOTTLE_LENGTH * s]
+    rim_start = M_l.translation + s * CUP_FROM_LEFT_HAND + [0.0, 0.0, 0.5 * CUP_HEIGHT * s]
+    mouth_start = M_r.translation + s * BOTTLE_FROM_RIGHT_HAND + [0.0, 0.0, 0.5 * BOTTLE_LENGTH * s]
     rim = 0.5 * (M_l.translation + M_r.translation) + s * CUP_FROM_HANDS
     I3 = np.eye(3)
     return {
