@@ -90,6 +90,8 @@ nav:
       - scenarios/index.md
       - The scissors task: scenarios/scissors.md
       - Cutter: scenarios/cutter.md
+      - Bottle opening: scenarios/bottle-open.md
+      - Pouring: scenarios/pour.md
   - Command line: cli.md
   - Outputs, files and exit codes: cli-files.md
   - Writing your own task: custom-tasks.md

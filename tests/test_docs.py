@@ -177,6 +177,7 @@ NAMED = {
     "tasks": "<task>",
     "torque.peak_abs_by_limb_Nm": "<limb>",
     "parameters.gains": "<task>",
+    "series": "<name>",
     "cases": "<case>",
     "cases.<case>.stages_us": "<stage>",
     "cases.<case>.ticks_per_second": "<config>",
