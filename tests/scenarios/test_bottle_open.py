@@ -9,6 +9,7 @@ from checks import COORDINATED_ORIENTATION_RAD, COORDINATED_POSITION_M, check_sc
 from conftest import fresh_robot
 
 from scenarios.bottle_open import BOTTLE_MASS, CAP_TURN, LIFT, build
+from tasks import ECTSTask
 from wbc.app.runner import run_setup
 from wbc.errors import InvalidModeError
 from wbc.payload import payload_masses
@@ -77,3 +78,17 @@ def test_only_serial_left():
     assert build("hubo2plus", phase2="serial:left").parameters["phase2"] == "serial(left)"
     with pytest.raises(InvalidModeError, match="serial:left"):
         build("hubo2plus", phase2="parallel")
+
+
+def test_the_drawing_follows_the_hands(hubo_run):
+    """Every drawn object has a pose in every kept frame; at the end the drawn cap sits at the
+    right hand's tool point, turned with it, and the bottle at the left's."""
+    setup, result = hubo_run
+    names = {o.name for o in setup.objects}
+    assert all(set(poses) == names for poses in result.object_poses)
+    ects = next(t for t in setup.stack if isinstance(t, ECTSTask))
+    M_1, M_2 = (setup.robot.frame_placement(f) for f in ects.frames)
+    drawn = setup.object_poses()
+    assert np.linalg.norm(drawn["cap"].translation - M_2.translation) <= COORDINATED_POSITION_M
+    assert np.abs(drawn["cap"].rotation - M_2.rotation).max() <= COORDINATED_ORIENTATION_RAD
+    assert drawn["bottle"].isApprox(M_1, 1e-12)

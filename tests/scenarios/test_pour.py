@@ -89,3 +89,22 @@ def test_only_blended_07():
     assert build("hubo2plus", phase2="blended:0.7").parameters["phase2"] == "blended(0.7)"
     with pytest.raises(InvalidModeError, match=r"blended:0\.7"):
         build("hubo2plus", phase2="parallel")
+
+
+def test_the_drawing_follows_the_hands(hubo_run):
+    """Every drawn object has a pose in every kept frame; the cup hangs below the rim (tool 1)
+    and the bottle's neck ends at the mouth (tool 2), each turned with its tool."""
+    setup, result = hubo_run
+    names = {o.name for o in setup.objects}
+    assert all(set(poses) == names for poses in result.object_poses)
+    ects = next(t for t in setup.stack if isinstance(t, ECTSTask))
+    M_1, M_2 = (setup.robot.frame_placement(f) for f in ects.frames)
+    drawn = setup.object_poses()
+    height = setup.parameters["cup_height_m"]
+    np.testing.assert_allclose(
+        drawn["cup"].translation, M_1.translation - 0.5 * height * M_1.rotation[:, 2], atol=1e-12
+    )
+    neck = next(o for o in setup.objects if o.name == "bottle_neck")
+    top = drawn["bottle_neck"].translation + 0.5 * neck.size[1] * M_2.rotation[:, 2]
+    np.testing.assert_allclose(top, M_2.translation, atol=1e-12)
+    np.testing.assert_allclose(drawn["bottle"].rotation, M_2.rotation, atol=1e-12)
