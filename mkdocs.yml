@@ -91,6 +91,8 @@ nav:
       - The scissors task: scenarios/scissors.md
       - Cutter: scenarios/cutter.md
       - Wheel turn: scenarios/wheel.md
+      - Bottle opening: scenarios/bottle-open.md
+      - Pouring: scenarios/pour.md
   - Command line: cli.md
   - Outputs, files and exit codes: cli-files.md
   - Writing your own task: custom-tasks.md

@@ -55,6 +55,8 @@ _BUILTIN_MODULES: tuple[str, ...] = (
     "scenarios.hands_cross",
     "scenarios.cutter",
     "scenarios.wheel",
+    "scenarios.bottle_open",
+    "scenarios.pour",
 )
 _loaded = False
 
