@@ -182,7 +182,6 @@ NAMED = {
     "cases.<case>.stages_us": "<stage>",
     "cases.<case>.ticks_per_second": "<config>",
     "versions": "<package>",
-    "series": "<name>",
 }
 
 
