@@ -25,6 +25,7 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
                         const std::vector<int>& rows, const Eigen::Ref<const MatR>& Jc,
                         const Options& opt, Result& out) {
     const Eigen::Index nv = M.rows();
+    nu_ = opt.n_unactuated;
     ++ticks_;
     llt_.compute(M);  // reads the upper triangle
     if (llt_.info() != Eigen::Success) {
@@ -45,13 +46,13 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
     out.tall_path = !base_rows && !opt.use_svd && tall_first_level(A, b, rows, opt, out);
     if (!out.tall_path) recursion(A, b, rows, base_rows, opt, out);
     split_contact_forces(Jc, out);
-    out.tau = out.u.tail(nv - 6) - Jc.rightCols(nv - 6).transpose() * out.f;
+    out.tau = out.u.tail(nv - nu_) - Jc.rightCols(nv - nu_).transpose() * out.f;
     if (out.tall_path) {
         // u is M q̈ + h itself, so the dynamics residual is the split's.
         out.dynamics_residual = out.split_residual;
     } else {
         Vec res = Msym_ * out.qdd + h_ - Jc.transpose() * out.f;
-        res.tail(nv - 6) -= out.tau;
+        res.tail(nv - nu_) -= out.tau;
         out.dynamics_residual = res.norm();
     }
 }
@@ -59,29 +60,29 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
 bool GaussKernel::unreachable_base_directions(const Eigen::Ref<const MatR>& Jc, double rcond) {
     const Eigen::Index nc = Jc.rows();
     if (nc == 0) {
-        N_ = Mat::Identity(6, 6);
+        N_ = Mat::Identity(nu_, nu_);
         return true;
     }
-    Mat Jb = Jc.leftCols(6);
+    Mat Jb = Jc.leftCols(nu_);
     Eigen::JacobiSVD<Mat> svd(Jb, Eigen::ComputeFullV);
     const Vec& s = svd.singularValues();
     const double thr = rcond * std::max(s(0), kTiny);
     int rank = 0;
     for (Eigen::Index i = 0; i < s.size(); ++i) rank += s(i) > thr ? 1 : 0;
-    if (rank == 6) return false;
-    N_ = svd.matrixV().rightCols(6 - rank);
+    if (rank == nu_) return false;
+    N_ = svd.matrixV().rightCols(nu_ - rank);
     return true;
 }
 
 void GaussKernel::base_feasible_basis() {
-    // Z₀ = diag(B, I), B an orthonormal basis of the null space of Nᵀ L_bb (6 × 6).
+    // Z₀ = diag(B, I), B an orthonormal basis of the null space of Nᵀ L_bb (nu × nu).
     const Eigen::Index nv = L_.rows();
-    Mat C = N_.transpose() * L_.topLeftCorner(6, 6);
+    Mat C = N_.transpose() * L_.topLeftCorner(nu_, nu_);
     Eigen::JacobiSVD<Mat> svd(C, Eigen::ComputeFullV);
-    const Eigen::Index nb = 6 - C.rows();
-    Z_.setZero(nv, nb + nv - 6);
-    Z_.topLeftCorner(6, nb) = svd.matrixV().rightCols(nb);
-    Z_.bottomRightCorner(nv - 6, nv - 6).setIdentity();
+    const Eigen::Index nb = nu_ - C.rows();
+    Z_.setZero(nv, nb + nv - nu_);
+    Z_.topLeftCorner(nu_, nb) = svd.matrixV().rightCols(nb);
+    Z_.bottomRightCorner(nv - nu_, nv - nu_).setIdentity();
     z_free_ = false;
 }
 
@@ -196,16 +197,16 @@ void GaussKernel::recursion(const Eigen::Ref<const MatR>& A, const Eigen::Ref<co
 
 void GaussKernel::split_contact_forces(const Eigen::Ref<const MatR>& Jc, Result& out) {
     const Eigen::Index nc = Jc.rows();
-    const Vec ub = out.u.head(6);
+    const Vec ub = out.u.head(nu_);
     if (nc == 0) {
         out.f.resize(0);
         out.split_residual = ub.norm();
         return;
     }
-    Mat JbT = Jc.leftCols(6).transpose();  // 6 × nc
+    Mat JbT = Jc.leftCols(nu_).transpose();  // nu × nc
     bool done = false;
-    if (nc >= 6) {
-        // Full row rank: f = J_b (J_bᵀ J_b)⁻¹ u_b through the 6 × 6 normal matrix.
+    if (nc >= nu_) {
+        // Full row rank: f = J_b (J_bᵀ J_b)⁻¹ u_b through the nu × nu normal matrix.
         Mat G = JbT * JbT.transpose();
         Eigen::LLT<Mat> llt(G);
         if (llt.info() == Eigen::Success) {

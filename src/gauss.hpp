@@ -1,7 +1,8 @@
 // The closed form of Gauss's principle with strict priorities, compiled (the twin of
 // wbc/solvers/gauss.py, which stays the reference). Inputs: the mass matrix M (upper triangle
 // read), the nonlinear effects h, every level's weighted rows stacked in (A, b), the rows per
-// level, and the stacked contact Jacobian J_c (unweighted). Outputs: q̈, u, τ, f and per-level
+// level, the stacked contact Jacobian J_c (unweighted) and the number nu of leading
+// unactuated dofs (6 for one floating base). Outputs: q̈, u, τ, f and per-level
 // diagnostics. Buffers are members, reused from tick to tick.
 #pragma once
 
@@ -19,6 +20,7 @@ struct Options {
     bool use_svd = false;
     bool exact_sigma = false;
     bool try_stack = true;
+    int n_unactuated = 6;  // leading dofs without an actuator (free-flyer bases)
 };
 
 // Per-level diagnostics, one row per level:
@@ -68,7 +70,8 @@ private:
     Vec z_;        // Lᵀ (q̈ − a)
     Mat Z_;        // orthonormal null-space basis (nv × p); identity when z_free_
     bool z_free_ = true;
-    Mat N_;        // base directions no contact can push (6 × (6 − rank))
+    Mat N_;        // base directions no contact can push (nu × (nu − rank))
+    Eigen::Index nu_ = 6;  // leading unactuated dofs of this tick
     LevelSolution sol_;
     long ticks_ = 0;
 };

@@ -62,10 +62,17 @@ nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
                 const Eigen::Ref<const Vec>& h, const Eigen::Ref<const MatR>& A,
                 const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
                 const Eigen::Ref<const MatR>& Jc, double rcond, double damping, bool use_svd,
-                bool exact_sigma, bool try_stack) {
+                bool exact_sigma, bool try_stack, int n_unactuated) {
     const Eigen::Index nv = M.rows();
-    if (nv <= 6) raise_error("ShapeError", nb::make_tuple("M", nb::make_tuple(7, 7),
-                                                          nb::make_tuple(M.rows(), M.cols())));
+    if (n_unactuated < 6 || n_unactuated % 6 != 0) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("n_unactuated must be a positive multiple of 6 (one per "
+                                   "free-flyer), got " + std::to_string(n_unactuated)));
+    }
+    if (nv <= n_unactuated)
+        raise_error("ShapeError",
+                    nb::make_tuple("M", nb::make_tuple(n_unactuated + 1, n_unactuated + 1),
+                                   nb::make_tuple(M.rows(), M.cols())));
     check_shape("M", M.rows(), M.cols(), nv, nv, true);
     check_shape("h", h.rows(), 1, nv, 1, false);
     check_shape("A", A.rows(), A.cols(), A.rows(), nv, true);
@@ -96,6 +103,7 @@ nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
     opt.use_svd = use_svd || damping > 0.0;
     opt.exact_sigma = exact_sigma;
     opt.try_stack = try_stack;
+    opt.n_unactuated = n_unactuated;
     wbc_kernel::Result out;
     {
         nb::gil_scoped_release release;
@@ -128,7 +136,7 @@ NB_MODULE(_kernel, m) {
         .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,
                      "Number of solves this kernel has run.")
         .def("solve", &solve, "M"_a, "h"_a, "A"_a, "b"_a, "rows"_a, "Jc"_a, "rcond"_a,
-             "damping"_a, "use_svd"_a, "exact_sigma"_a, "try_stack"_a,
+             "damping"_a, "use_svd"_a, "exact_sigma"_a, "try_stack"_a, "n_unactuated"_a = 6,
              "Solve one tick. Returns (qdd, u, tau, f, diagnostics, gauss_cost, "
              "split_residual, dynamics_residual, base_constraint_rows, tall_path, "
              "stack_considered, stack_deficient).");

@@ -5,6 +5,7 @@ from tasks.com_task import CoMTask
 from tasks.contact_task import ContactTask
 from tasks.ects_task import ECTSTask
 from tasks.frame_task import FrameTask
+from tasks.grasp_task import GraspTask
 from tasks.mode import Mode
 from tasks.posture_task import PostureTask
 from tasks.velocity_constraint_task import (
@@ -21,6 +22,7 @@ __all__ = [
     "ECTSTask",
     "FrameAxisVelocity",
     "FrameTask",
+    "GraspTask",
     "Mode",
     "PlanarSideSlip",
     "PostureTask",

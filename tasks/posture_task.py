@@ -36,7 +36,7 @@ class PostureTask(Task):
     ):
         super().__init__(robot, name, weight, parse_mask(mask, robot.na))
         self.set_gains(pd_gains(kp, kd, robot.na, f"task {name!r}"))
-        self._J = np.hstack([np.zeros((robot.na, 6)), np.eye(robot.na)])
+        self._J = np.hstack([np.zeros((robot.na, robot.n_unactuated)), np.eye(robot.na)])
         self._zero = np.zeros(robot.na)
         self.set_reference(robot.q_standing if reference is None else reference)
 
@@ -55,10 +55,12 @@ class PostureTask(Task):
         return self._zero
 
     def velocity(self) -> np.ndarray:
-        return self.robot.v[6:]
+        return self.robot.v[self.robot.n_unactuated :]
 
     def error(self) -> np.ndarray:
-        return pin.difference(self.robot.model, self.robot.q, self.reference_q)[6:]
+        return pin.difference(self.robot.model, self.robot.q, self.reference_q)[
+            self.robot.n_unactuated :
+        ]
 
     def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """Reference actuated velocity (na,) and acceleration (na,)."""

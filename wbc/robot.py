@@ -95,11 +95,13 @@ class Robot:
     """A floating-base robot: pinocchio model, named frames, limits, contacts and per-tick state.
 
     Args:
-        model: Pinocchio model whose first joint is a free-flyer.
+        model: Pinocchio model whose first joint is a free-flyer. Free-flyer joints right
+            after it (joints 2, 3, ... with consecutive dofs) are free bodies: unactuated, like
+            the base (``n_unactuated``), and not in ``joint_names``.
         name: Short robot name (e.g. ``"talos"``).
         q_standing: Standing configuration (nq,), both soles flat at z = 0.
         contacts: Contact surfaces by name (usually ``"l_sole"`` and ``"r_sole"``).
-        torque_limits: Symmetric torque bound per actuated joint (nv − 6,), N·m; defaults to
+        torque_limits: Symmetric torque bound per actuated joint (na,), N·m; defaults to
             the model's effort limits.
         visual_model: Optional pinocchio geometry model for drawing.
         collision_model: Optional pinocchio geometry model for collisions.
@@ -138,9 +140,13 @@ class Robot:
         self.data = model.createData()
         self.nq = model.nq
         self.nv = model.nv
-        self.na = model.nv - 6
+        free = _leading_free_flyers(model)
+        #: Leading dofs without an actuator: 6 for the floating base, 6 more per free body
+        #: ordered among them (a held object, see :mod:`wbc.free_body`).
+        self.n_unactuated = 6 * free
+        self.na = model.nv - self.n_unactuated
         self._frame_ids = {f.name: i for i, f in enumerate(model.frames)}
-        self.joint_names: list[str] = [model.names[j] for j in range(2, model.njoints)]
+        self.joint_names: list[str] = [model.names[j] for j in range(1 + free, model.njoints)]
         self.q_standing = (
             pin.neutral(model) if q_standing is None else np.array(q_standing, dtype=float)
         )
@@ -156,7 +162,7 @@ class Robot:
         self.contacts: dict[str, ContactSpec] = dict(contacts or {})
         for spec in self.contacts.values():
             self.frame_id(spec.frame)
-        limits = model.effortLimit[6:] if torque_limits is None else torque_limits
+        limits = model.effortLimit[self.n_unactuated :] if torque_limits is None else torque_limits
         self._tau_max = np.array(limits, dtype=float)
         self.set_torque_limits(-self._tau_max, self._tau_max)
         self.q = self.q_standing.copy()
@@ -473,6 +479,17 @@ class Robot:
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, contacts={list(self.contacts)})"
+
+
+def _leading_free_flyers(model: pin.Model) -> int:
+    """How many free-flyer joints lead the model (joint 1 on) with consecutive velocity indices."""
+    n = 0
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.shortname() != "JointModelFreeFlyer" or jm.idx_v != 6 * n:
+            break
+        n += 1
+    return n
 
 
 def _xml_problem(path: Path) -> str:

@@ -194,7 +194,9 @@ def exact_difference(
     blocks = [stack_rows(level, nv) for level in levels]
     contact_rows = [r for level in rows for r in level if r.is_contact]
     Jc = contact_jacobian(contact_rows, nv)
-    cf = closed_form_with_rows(robot.M, robot.h, Jc, blocks, (C, b), rcond=rcond, damping=damping)
+    cf = closed_form_with_rows(
+        robot.M, robot.h, Jc, blocks, (C, b), rcond=rcond, damping=damping, nu=robot.n_unactuated
+    )
     return _norm(cf.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
 
 

@@ -274,8 +274,9 @@ def ramped_split(
         forces[r.name] = f[k : k + r.dim]
         k += r.dim
     Jc = contact_jacobian(contact_rows, robot.nv)
-    tau = res.u[6:] - Jc[:, 6:].T @ f
-    base = frobenius(res.u[:6] - Jc[:, :6].T @ f)
+    nu = robot.n_unactuated
+    tau = res.u[nu:] - Jc[:, nu:].T @ f
+    base = frobenius(res.u[:nu] - Jc[:, :nu].T @ f)
     return dataclasses.replace(
         res,
         f=f,

@@ -125,7 +125,7 @@ def forward_dynamics(
     Returns:
         (q̈ (nv,), contact force per contact name).
     """
-    tau_full = np.concatenate([np.zeros(6), tau])
+    tau_full = np.concatenate([np.zeros(robot.n_unactuated), tau])
     if contact_rows:
         Jc = np.concatenate([r.A for r in contact_rows])
         gamma = -np.concatenate([r.b for r in contact_rows])

@@ -157,7 +157,7 @@ class Simulator(ABC):
         """Advance one time step.
 
         Args:
-            tau: Actuated torques (nv − 6,), N·m.
+            tau: Actuated torques (na,), N·m.
             qdd_controller: The controller's acceleration (nv,).
 
         Returns:
@@ -316,7 +316,7 @@ class RigidContactSimulator(Simulator):
         """Constrained forward dynamics at (q, v) (the current state by default), no integration.
 
         Args:
-            tau: Actuated torques (nv − 6,), N·m.
+            tau: Actuated torques (na,), N·m.
             q: Configuration (nq,).
             v: Velocity (nv,).
 
@@ -333,7 +333,7 @@ class RigidContactSimulator(Simulator):
             else self.robot.check_state(self.q if q is None else q, self.v if v is None else v)
         )
         tau_full = np.zeros(self.robot.nv)
-        tau_full[6:] = tau_a
+        tau_full[self.robot.n_unactuated :] = tau_a
         if not self._models:
             qdd = pin.aba(self.model, self.data, q, v, tau_full)
             return np.array(qdd), {}

@@ -51,6 +51,7 @@ def closed_form_with_rows(
     *,
     rcond: float = 1e-9,
     damping: float = 0.0,
+    nu: int = 6,
 ) -> ConstrainedForm:
     """Closed form of ``levels`` with the rows ``held`` = (C_A, b_A) kept as equalities on top.
 
@@ -63,15 +64,16 @@ def closed_form_with_rows(
         held: (C_A (k×(nv + nc)), b_A (k,)) rows held at their bounds.
         rcond: Relative rank threshold of the level solves (``GaussSolver.rcond``).
         damping: Damping λ of the level solves (σ / (σ² + λ²)), as a damped closed form uses.
+        nu: Leading unactuated dofs (``robot.n_unactuated``), the rows of the base equations.
 
     Returns:
         The solution.
     """
     nv, nc = M.shape[0], Jc.shape[0]
-    E = np.hstack([M[:6], -Jc[:, :6].T])
+    E = np.hstack([M[:nu], -Jc[:, :nu].T])
     CA, bA = held
     top = np.vstack([E, CA])
-    rhs = np.concatenate([-h[:6], bA])
+    rhs = np.concatenate([-h[:nu], bA])
     sol = solve_level_qr(top, rhs, TOP_RCOND * max(frobenius(top), 1e-300))
     x, Z = sol.w, sol.null_basis
     top_res = frobenius(top @ x - rhs)

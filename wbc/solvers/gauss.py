@@ -171,7 +171,8 @@ class GaussSolver:
         Jc = contact_jacobian(contact_rows, nv)
         if self._compiled is not None:
             return self._solve_compiled(robot, all_rows, blocks, contact_rows, Jc)
-        N = unreachable_base_directions(Jc, self.rcond)
+        nu = robot.n_unactuated
+        N = unreachable_base_directions(Jc, self.rcond, nu)
         fast = None
         if N is None and self.method == "qr":
             fast = self._tall_first_level(robot, blocks)
@@ -181,7 +182,7 @@ class GaussSolver:
         else:
             qdd, u, gauss_cost, diags = fast
         split = split_contact_forces(robot, u, contact_rows, Jc)
-        tau = u[6:] - Jc[:, 6:].T @ split.f
+        tau = u[nu:] - Jc[:, nu:].T @ split.f
         residuals = task_residuals(all_rows, qdd)
         return GaussResult(
             qdd=qdd,
@@ -219,6 +220,7 @@ class GaussSolver:
             use_svd=self.method == "svd",
             exact_sigma=self.exact_sigma,
             try_stack=self._stack_skip == 0,
+            n_unactuated=robot.n_unactuated,
         )
         # The retry counter of the stacked leading levels, kept as the Python engine keeps it.
         if out.stack_considered and self._stack_skip > 0:

@@ -30,7 +30,7 @@ def split_contact_forces(
     """Choose contact forces f with (J_cᵀ)_b f = u_b of minimum norm.
 
     Args:
-        robot: Robot (for nv).
+        robot: Robot (for nv and its ``n_unactuated`` leading dofs, the rows b).
         u: Generalized force (nv,).
         contact_rows: The rows of the contact tasks (their A is J_c, unweighted).
         Jc: Their stacked Jacobian when already built (:func:`contact_jacobian`).
@@ -38,14 +38,15 @@ def split_contact_forces(
     Returns:
         The forces and the base-row residual.
     """
+    nu = robot.n_unactuated
     if not contact_rows:
-        return ContactSplit(np.zeros(0), {}, _norm(u[:6]))
+        return ContactSplit(np.zeros(0), {}, _norm(u[:nu]))
     if Jc is None:
         Jc = contact_jacobian(contact_rows, robot.nv)
-    JbT = Jc[:, :6].T
-    ub = u[:6]
+    JbT = Jc[:, :nu].T
+    ub = u[:nu]
     f = None
-    if JbT.shape[1] >= 6:
+    if JbT.shape[1] >= nu:
         # Full row rank (two flat feet, three points, ...): f = J_b (J_bᵀ J_b)⁻¹ u_b through the
         # 6×6 normal matrix, factored and solved in one LAPACK call.
         G = JbT @ JbT.T
@@ -73,24 +74,26 @@ def contact_jacobian(contact_rows: list[TaskRows], nv: int) -> np.ndarray:
     return np.concatenate([r.A for r in contact_rows])
 
 
-def unreachable_base_directions(Jc: np.ndarray, rcond: float) -> np.ndarray | None:
+def unreachable_base_directions(Jc: np.ndarray, rcond: float, nu: int = 6) -> np.ndarray | None:
     """Base directions no contact force can produce: a basis N of range((J_cᵀ)_b)⊥.
 
     Args:
-        Jc: Stacked contact Jacobian (nc×nv); its first six columns are (J_cᵀ)_bᵀ.
+        Jc: Stacked contact Jacobian (nc×nv); its first ``nu`` columns are (J_cᵀ)_bᵀ.
         rcond: Singular values of (J_cᵀ)_b under ``rcond`` × its largest are taken as zero.
+        nu: Leading unactuated dofs (``robot.n_unactuated``: 6 for the floating base, 12 with
+            a held free body).
 
     Returns:
-        N (6×(6 − rank)), orthonormal columns, or None when the contacts span all six base
-        directions (rank 6: the base rows do not restrict q̈).
+        N (nu×(nu − rank)), orthonormal columns, or None when the contacts span every base
+        direction (rank nu: the base rows do not restrict q̈).
     """
-    if Jc.shape[0] >= 6:
-        s, info = lapack.dgesdd(Jc[:, :6], compute_uv=0)[1::2]  # singular values only
+    if Jc.shape[0] >= nu:
+        s, info = lapack.dgesdd(Jc[:, :nu], compute_uv=0)[1::2]  # singular values only
         if info == 0 and s[-1] > rcond * max(float(s[0]), _TINY):
             return None
     if Jc.shape[0] == 0:
-        return np.eye(6)
-    _, s, Vt = np.linalg.svd(Jc[:, :6], full_matrices=True)
+        return np.eye(nu)
+    _, s, Vt = np.linalg.svd(Jc[:, :nu], full_matrices=True)
     rank = int(np.count_nonzero(s > rcond * max(float(s[0]), _TINY)))
     return np.ascontiguousarray(Vt[rank:].T)
 
@@ -99,15 +102,15 @@ def base_feasible_basis(L: np.ndarray, N: np.ndarray) -> np.ndarray:
     """Orthonormal basis Z₀ of {z : Nᵀ (L z)_b = 0}, the z the contacts can balance (nv×p).
 
     (L z)_b = L_bb z_b since L is lower triangular, so Z₀ = diag(B, I) with B an orthonormal basis
-    of the null space of Nᵀ L_bb (6×6, full row rank 6 − rank).
+    of the null space of Nᵀ L_bb (nu×nu, full row rank nu − rank), nu = N's row count.
     """
-    nv = L.shape[0]
-    C = N.T @ L[:6, :6]
+    nv, nu = L.shape[0], N.shape[0]
+    C = N.T @ L[:nu, :nu]
     _, _, Vt = np.linalg.svd(C, full_matrices=True)
     B = Vt[C.shape[0] :].T
-    Z0 = np.zeros((nv, B.shape[1] + nv - 6))
-    Z0[:6, : B.shape[1]] = B
-    Z0[6:, B.shape[1] :] = np.eye(nv - 6)
+    Z0 = np.zeros((nv, B.shape[1] + nv - nu))
+    Z0[:nu, : B.shape[1]] = B
+    Z0[nu:, B.shape[1] :] = np.eye(nv - nu)
     return Z0
 
 
@@ -130,5 +133,5 @@ def task_residuals(all_rows: Sequence[Sequence[TaskRows]], qdd: np.ndarray) -> d
 def dynamics_residual(robot, qdd, tau, Jc, f) -> float:
     """‖M q̈ + h − S τ − J_cᵀ f‖."""
     r = robot.mass_times(qdd) + robot.h - Jc.T @ f  # M q̈ from its upper triangle (symv)
-    r[6:] -= tau
+    r[robot.n_unactuated :] -= tau
     return math.sqrt(float(r @ r))

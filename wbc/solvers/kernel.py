@@ -122,11 +122,12 @@ class CompiledGauss:
         use_svd: bool = False,
         exact_sigma: bool = False,
         try_stack: bool = True,
+        n_unactuated: int = 6,
     ) -> KernelOutput:
         """Solve one tick of the closed form.
 
         Args:
-            M: Joint-space inertia (nv×nv, nv > 6); only its upper triangle is read.
+            M: Joint-space inertia (nv×nv, nv > n_unactuated); only its upper triangle is read.
             h: Nonlinear effects (nv,), N·m / N.
             A: Every level's rows, weighted by √weight, stacked (m×nv).
             b: Their right-hand sides, weighted (m,).
@@ -137,6 +138,7 @@ class CompiledGauss:
             use_svd: The SVD level kernel instead of pivoted QR.
             exact_sigma: Exact smallest singular values per level.
             try_stack: Allow solving leading full-row-rank levels as one block.
+            n_unactuated: Leading unactuated dofs (6 per free-flyer: the base, a held body).
 
         Returns:
             The tick's :class:`KernelOutput`.
@@ -160,6 +162,7 @@ class CompiledGauss:
             bool(use_svd),
             bool(exact_sigma),
             bool(try_stack),
+            int(n_unactuated),
         )
         return KernelOutput(*out)
 

@@ -214,8 +214,9 @@ class LimitBuilder:
         k = lay.n_torque
         torque = None
         if k:
-            h_a = robot.h[6:]
-            torque = (robot.M[6:], Jc[:, 6:].T)
+            nu = robot.n_unactuated
+            h_a = robot.h[nu:]
+            torque = (robot.M[nu:], Jc[:, nu:].T)
             offset[:k] = h_a
             lower[:k] = robot.tau_min - h_a
             upper[:k] = robot.tau_max - h_a
@@ -223,7 +224,7 @@ class LimitBuilder:
         joints = None
         if jidx:
             s = lay.joint_row
-            joints = (s, 6 + np.asarray(jidx))
+            joints = (s, robot.n_unactuated + np.asarray(jidx))
             lower[s : s + len(jidx)] = jlo
             upper[s : s + len(jidx)] = jhi
         collision = None

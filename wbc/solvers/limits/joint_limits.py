@@ -53,9 +53,9 @@ def _limits(robot) -> tuple[np.ndarray, ...]:
     return iv, robot.q[iq], robot.v[iv], qmin, qmax, vmax
 
 
-def _keep_finite(iv, lo, hi) -> tuple[list[int], np.ndarray, np.ndarray]:
+def _keep_finite(iv, lo, hi, nu: int) -> tuple[list[int], np.ndarray, np.ndarray]:
     keep = np.isfinite(lo) | np.isfinite(hi)
-    return (iv[keep] - 6).tolist(), lo[keep], hi[keep]
+    return (iv[keep] - nu).tolist(), lo[keep], hi[keep]
 
 
 def joint_acceleration_bounds(robot, horizon: float) -> tuple[list[int], np.ndarray, np.ndarray]:
@@ -71,7 +71,7 @@ def joint_acceleration_bounds(robot, horizon: float) -> tuple[list[int], np.ndar
         horizon: T (s), > 0.
 
     Returns:
-        (actuated indices i (q̈ index 6 + i), lower (rad/s²), upper (rad/s²)) for the joints that
+        (actuated indices i (q̈ index nu + i, nu = ``robot.n_unactuated``), lower (rad/s²), upper (rad/s²)) for the joints that
         have a finite limit.
 
     Raises:
@@ -88,7 +88,7 @@ def joint_acceleration_bounds(robot, horizon: float) -> tuple[list[int], np.ndar
     a_lo, a_hi = np.maximum(p_lo, v_lo), np.minimum(p_hi, v_hi)
     past = a_lo > a_hi  # past a position limit: the velocity bounds alone are kept
     a_lo[past], a_hi[past] = v_lo[past], v_hi[past]
-    return _keep_finite(iv, a_lo, a_hi)
+    return _keep_finite(iv, a_lo, a_hi, robot.n_unactuated)
 
 
 def _braking_bound(gap: np.ndarray, v: np.ndarray, T: float, A: float) -> np.ndarray:
@@ -127,7 +127,7 @@ def viable_acceleration_bounds(
         acceleration: Acceleration limit A (rad/s²), > 0.
 
     Returns:
-        (actuated indices i (q̈ index 6 + i), lower, upper (rad/s²)), every joint with a limit.
+        (actuated indices i (q̈ index nu + i), lower, upper (rad/s²)), every joint with a limit.
 
     Raises:
         InvalidParameterError: period or acceleration ≤ 0.
@@ -154,4 +154,4 @@ def viable_acceleration_bounds(
     towards_upper = crossed & (v >= 0.0)
     lo[towards_upper] = hi[towards_upper]
     hi[crossed & ~towards_upper] = lo[crossed & ~towards_upper]
-    return _keep_finite(iv, lo, hi)
+    return _keep_finite(iv, lo, hi, robot.n_unactuated)

@@ -41,17 +41,19 @@ class Cascade:
 
 
 def base_rows(Mb: np.ndarray, Jc: np.ndarray, hb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-norm solution x0 of the base rows E x = −h_b, E = [M_b, −(J_cᵀ)_b] (6×n, full row
+    """Minimum-norm solution x0 of the base rows E x = −h_b, E = [M_b, −(J_cᵀ)_b] (nu×n, full row
     rank), and an orthonormal basis Z of their null space: Eᵀ = Q R, x0 = Q₁ R⁻ᵀ (−h_b), Z = Q₂.
+
+    M_b are the first nu rows of M (nu = ``robot.n_unactuated``, M_b's row count).
     """
-    nv = Mb.shape[1]
+    nu, nv = Mb.shape
     n = nv + Jc.shape[0]
-    E = np.empty((6, n))
+    E = np.empty((nu, n))
     E[:, :nv] = Mb
-    E[:, nv:] = -Jc[:, :6].T
+    E[:, nv:] = -Jc[:, :nu].T
     Q, R = sla.qr(E.T, mode="full", check_finite=False)
-    x0 = Q[:, :6] @ sla.solve_triangular(R[:6], -hb, trans="T", check_finite=False)
-    return x0, Q[:, 6:]
+    x0 = Q[:, :nu] @ sla.solve_triangular(R[:nu], -hb, trans="T", check_finite=False)
+    return x0, Q[:, nu:]
 
 
 def spd_solve(H: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:

@@ -68,7 +68,8 @@ class UnconstrainedShortcut:
         try:
             fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
             if fast is None:
-                x0, Z0 = base_rows(robot.M[:6], Jc, robot.h[:6])
+                nu = robot.n_unactuated
+                x0, Z0 = base_rows(robot.M[:nu], Jc, robot.h[:nu])
                 fast = self._unconstrained_full(robot, levels, nv, weights, x0, Z0, n_in)
         except (FloatingPointError, np.linalg.LinAlgError, ValueError):
             return None
@@ -91,28 +92,28 @@ class UnconstrainedShortcut:
     ) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
         """The unconstrained cascade in q̈ alone, when the contacts can balance any base force.
 
-        When (J_cᵀ)_b (6×nc) has full row rank, every q̈ satisfies the base rows with some f,
+        When (J_cᵀ)_b (nu×nc, nu = ``robot.n_unactuated``) has full row rank, every q̈ satisfies the base rows with some f,
         so the q̈-part of each stage's optimal set is the optimal set of the same stage over q̈
         alone, and f is then the weighted minimum-norm solution of (J_cᵀ)_b f = M_b q̈ + h_b (the
         force stage). Same optimum as :meth:`_unconstrained_full` on smaller matrices (nv
-        columns instead of nv + nc − 6); the directions of f the base rows leave free
-        (nc − 6 of them) are counted in the stages' ``n``. None when (J_cᵀ)_b is rank deficient.
+        columns instead of nv + nc − nu); the directions of f the base rows leave free
+        (nc − nu of them) are counted in the stages' ``n``. None when (J_cᵀ)_b is rank deficient.
         """
-        nc = Jc.shape[0]
-        if nc < 6:
+        nc, nu = Jc.shape[0], robot.n_unactuated
+        if nc < nu:
             return None
         t_split = time.perf_counter()
         # the force split's factorization first: it also decides whether this path applies
         unit = bool((weights == 1.0).all())  # no contact ramp: W = I
         sw = np.sqrt(weights)
-        Gt = Jc[:, :6] if unit else Jc[:, :6] / sw[:, None]  # ((J_cᵀ)_b W^-½)ᵀ, nc×6
+        Gt = Jc[:, :nu] if unit else Jc[:, :nu] / sw[:, None]  # ((J_cᵀ)_b W^-½)ᵀ, nc×nu
         qr, tau, _, info = lapack.dgeqrf(Gt)  # the wrapper works on a Fortran copy
         if info != 0:
             return None
         if min(map(abs, qr.diagonal().tolist())) <= self.rcond * max(_norm(Gt), 1e-300):
             return None
         t_split = time.perf_counter() - t_split
-        extra = nc - 6
+        extra = nc - nu
         stages: list[StageInfo] = []
         timings: dict[str, float] = {}
         tiny = _TINY
@@ -171,15 +172,16 @@ class UnconstrainedShortcut:
         timings["gauss"] = dt
         # the force stage: f = W^-½ g, g the minimum-norm solution of (J_cᵀ)_b W^-½ g = u_b
         t0 = time.perf_counter()
-        u_b = Md[:6]
-        c, info = lapack.dtrtrs(qr[:6], u_b, lower=0, trans=1)
+        ref = getattr(self, "_force_ref", None)
+        u_b = Md[:nu] if ref is None else Md[:nu] - Jc[:, :nu].T @ ref
+        c, info = lapack.dtrtrs(qr[:nu], u_b, lower=0, trans=1)
         if info != 0:
             return None
-        Q1, _, info = lapack.dorgqr(qr, tau)  # nc×6: the thin Q of the reflectors
+        Q1, _, info = lapack.dorgqr(qr, tau)  # nc×nu: the thin Q of the reflectors
         if info != 0:
             return None
         f = Q1 @ c if unit else (Q1 @ c) / sw
-        x = np.concatenate([qdd, f])
+        x = np.concatenate([qdd, f if ref is None else f + ref])
         dt = time.perf_counter() - t0 + t_split
         stages.append(
             StageInfo(
@@ -297,19 +299,20 @@ class UnconstrainedShortcut:
         dt = time.perf_counter() - t0
         stages.append(StageInfo("gauss", p, n_in, status, 0, 0, dt, rank, float(d @ robot.M @ d)))
         timings["gauss"] = dt
-        # the force choice: minimize Σ w_i ‖f_i‖² over f = x_f + Z_f y
+        # the force choice: minimize Σ w_i ‖f_i − f_ref,i‖² over f = x_f + Z_f y
         t0 = time.perf_counter()
         p = Z.shape[1]
         status = "skipped"
+        ref = getattr(self, "_force_ref", None)
         if p and weights.size:
             sw = np.sqrt(weights)
             Bf = sw[:, None] * Z[nv:]
             tol = self.rcond * max(_norm(Bf), tiny)
-            sol = solve_level_qr(Bf, -sw * x[nv:], tol)
+            sol = solve_level_qr(Bf, -sw * (x[nv:] if ref is None else x[nv:] - ref), tol)
             if sol.rank:
                 x = x + Z @ sol.w
             status = "unconstrained"
-        f = x[nv:]
+        f = x[nv:] if ref is None else x[nv:] - ref
         dt = time.perf_counter() - t0
         stages.append(StageInfo("forces", p, n_in, status, 0, 0, dt, p, float(f @ (weights * f))))
         timings["forces"] = dt

@@ -222,6 +222,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         self._builder = LimitBuilder(self.limits)
         self._x_prev: np.ndarray | None = None
         self._x_key: tuple | None = None
+        self._force_ref: np.ndarray | None = None
         self._duals: dict[str, np.ndarray] = {}
         self._contacts_key: tuple | None = None
         self._stack_skip = 0
@@ -299,6 +300,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
             b = bounds.get(c.name)
             if b is not None:
                 weights[c.offset : c.offset + c.dim] = b.weight
+        self._force_ref = force_references(stack, contacts, nc)
         key = (n, tuple((c.name, c.dim) for c in contacts))
         t_tried = 0.0  # time spent on an unconstrained cascade that broke a limit
         if self.unconstrained_first:
@@ -326,7 +328,8 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
                 return self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start, cx)
         Cn, ln, un = ineq.normalized()
         # base rows of the dynamics: E x = e, E = [M_b, −(J_cᵀ)_b] (full row rank since M ≻ 0)
-        x0, Z0 = base_rows(robot.M[:6], Jc, robot.h[:6])
+        nu = robot.n_unactuated
+        x0, Z0 = base_rows(robot.M[:nu], Jc, robot.h[:nu])
         cas = Cascade(x=x0, Z=Z0, Cn=Cn, ln=ln, un=un, feasible=False)
         cas.feasible = violation(Cn @ x0, ln, un) <= self.feas_tol
         x_warm = self._x_prev if (self.warm_start and key == self._x_key) else None
@@ -379,12 +382,13 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         # M q̈ + h − J_cᵀ f: its actuated rows are τ, its base rows what the contacts leave over
         # (so the dynamics residual ‖M q̈ + h − S τ − J_cᵀ f‖ is the base residual)
         dyn = u - Jc.T @ f
-        tau, base_norm = dyn[6:], _norm(dyn[:6])
+        nu = robot.n_unactuated
+        tau, base_norm = dyn[nu:], _norm(dyn[:nu])
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
         info = {}
         if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
-            E = np.hstack([robot.M[:6], -Jc[:, :6].T])
-            report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:6])
+            E = np.hstack([robot.M[:nu], -Jc[:, :nu].T])
+            report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:nu])
             info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
         residuals: dict[str, np.ndarray] = {}
         level_sq: list[float] = []
@@ -496,3 +500,19 @@ def _rescue_backend(rescue, primary: str, eps: float, max_iter: int):
         return None
     backends = [make_backend(n, eps, max_iter, None) for n in names]
     return backends[0] if len(backends) == 1 else ChainBackend(backends)
+
+
+def force_references(stack, contacts, nc: int) -> np.ndarray | None:
+    """The contacts' force references stacked as f (nc,), None when no contact has one.
+
+    A contact task with a ``force_reference`` (a grasp's squeeze, :class:`tasks.GraspTask`)
+    draws the QP's force choice to it: the force stage minimizes Σ w_i ‖f_i − f_ref,i‖² instead
+    of Σ w_i ‖f_i‖², among the forces that balance the unactuated rows and meet the limits.
+    """
+    ref, any_ref = np.zeros(nc), False
+    for c in contacts:
+        r = getattr(stack.task(c.name), "force_reference", None)
+        if r is not None:
+            ref[c.offset : c.offset + c.dim] = np.asarray(r, dtype=float)[: c.dim]
+            any_ref = True
+    return ref if any_ref else None

@@ -85,7 +85,8 @@ class CascadeStages:
         self._implicit_equalities(cas)
         Z = cas.Z
         p = Z.shape[1]
-        f = cas.x[nv:]
+        ref = getattr(self, "_force_ref", None)
+        f = cas.x[nv:] if ref is None else cas.x[nv:] - ref
         path, cert = "", None
         if p == 0 or f.size == 0:
             status, iters, retries = "skipped", 0, 0
@@ -98,7 +99,7 @@ class CascadeStages:
             g = (WZ.T @ f) * scale
             y, status, iters, retries, _, path, cert = self._run(cas, "forces", H, g, x_warm)
             cas.x = cas.x + Z @ y
-        f = cas.x[nv:]
+        f = cas.x[nv:] if ref is None else cas.x[nv:] - ref
         self._record_stage(
             cas, "forces", p, t0, status, iters, retries, p, float(f @ (weights * f)), 0, path, cert
         )
