@@ -54,6 +54,7 @@ _BUILTIN_MODULES: tuple[str, ...] = (
     "scenarios.scissors",
     "scenarios.hands_cross",
     "scenarios.cutter",
+    "scenarios.box_carry",
 )
 _loaded = False
 

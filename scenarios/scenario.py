@@ -12,6 +12,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -54,6 +55,35 @@ class Phase:
             self.update(t)
 
 
+@dataclass(frozen=True)
+class ContactEvent:
+    """A change of the contact set at a time of the timeline (a grasp, a release).
+
+    The runner asks the scheduler for it at the first tick at or after ``t``
+    (``Scheduler.add_contact`` / ``remove_contact`` with the ramp ``transition``) and gives the
+    rigid simulator its new constraints.
+
+    Attributes:
+        t: Time (s).
+        add: Contact tasks put in (level ``level``).
+        remove: Names of contact tasks taken out.
+        transition: Ramp time of the changes (s).
+        level: Priority level the added contacts go into.
+        sim_contacts: The rigid simulator's world contacts from ``t`` on (frames held where they
+            are); ``None`` leaves them as they are.
+        sim_grasps: Its frame-to-frame constraints from ``t`` on (name → (hand frame, body
+            frame), see ``RigidContactSimulator.set_contacts``).
+    """
+
+    t: float
+    add: tuple = ()
+    remove: tuple[str, ...] = ()
+    transition: float = 0.0
+    level: int = 0
+    sim_contacts: tuple[str, ...] | None = None
+    sim_grasps: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+
 @dataclass
 class ScenarioSetup:
     """A scenario ready to run on one robot.
@@ -77,6 +107,11 @@ class ScenarioSetup:
         series: The scene's own quantities, recorded every tick after the solve and drawn as
             extra panels of the figure: per name (with its unit, e.g. ``"lateral slip velocity
             (m/s)"``), a function returning a number or a vector.
+        command_series: Like ``series``, from the tick's scheduler command (its contact forces):
+            per name, a function of the ``Command``.
+        contact_events: Contact changes along the timeline, in time order.
+        sim_contacts: The rigid simulator's initial world contacts; ``contact_frames`` when
+            ``None`` (a scene that holds an object on a support adds the support).
     """
 
     name: str
@@ -92,6 +127,9 @@ class ScenarioSetup:
     objects: list[SceneObject] = field(default_factory=list)
     object_poses: Callable[[], dict[str, pin.SE3]] | None = None
     series: dict[str, Callable[[], float | np.ndarray]] = field(default_factory=dict)
+    command_series: dict[str, Callable[[Any], float | np.ndarray]] = field(default_factory=dict)
+    contact_events: list[ContactEvent] = field(default_factory=list)
+    sim_contacts: list[str] | None = None
 
     def __post_init__(self):
         if not self.phases:

@@ -23,6 +23,7 @@ class GaussKernel:
         use_svd: bool,
         exact_sigma: bool,
         try_stack: bool,
+        n_unactuated: int = 6,
     ) -> tuple[
         np.ndarray,
         np.ndarray,

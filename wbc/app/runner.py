@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -141,7 +142,7 @@ def run_setup(
     simulator = make_simulator(
         sim,
         robot,
-        contacts=setup.contact_frames,
+        contacts=setup.contact_frames if setup.sim_contacts is None else setup.sim_contacts,
         dt=dt,
         q=q,
         v=v,
@@ -224,14 +225,18 @@ def closest_pair(cmd) -> tuple[str, float] | None:
     return None
 
 
-def scenario_series(setup) -> dict[str, np.ndarray]:
-    """This tick's values of the scenario's own series (``ScenarioSetup.series``), 1-D arrays.
+def scenario_series(setup, cmd=None) -> dict[str, np.ndarray]:
+    """This tick's values of the scenario's own series (``ScenarioSetup.series``, and
+    ``command_series`` of the tick's command ``cmd`` when given), 1-D arrays.
 
     Raises:
         FloatingPointError: A series that is not finite.
     """
     out = {}
-    for name, f in getattr(setup, "series", {}).items():
+    calls = [(n, f) for n, f in getattr(setup, "series", {}).items()]
+    if cmd is not None:
+        calls += [(n, partial(f, cmd)) for n, f in getattr(setup, "command_series", {}).items()]
+    for name, f in calls:
         value = np.atleast_1d(np.asarray(f(), dtype=float)).copy()
         if not np.isfinite(value).all():
             raise FloatingPointError(f"scenario series {name!r} is not finite: {value}")
@@ -299,6 +304,7 @@ def _loop(
     contact_stats = ContactStats(dynamic=sim != "kinematic")
     ects_tasks = [t for t in setup.stack if hasattr(t, "update_time")]
     momentum_data = robot.model.createData()
+    events = sorted(getattr(setup, "contact_events", []), key=lambda ev: ev.t)
     for k in range(n_ticks):
         t = k * dt
         index = setup.phase_at(t)
@@ -306,13 +312,15 @@ def _loop(
         phase = setup.phases[index]
         prepare = _prepare(ects_tasks, phase, t, enter=index != current)
         current = index
+        while events and events[0].t <= t + 1e-12:
+            _apply_contact_event(events.pop(0), sched, simulator, sim)
         start = time.perf_counter()
         cmd = sched.step(q, v, t, prepare=prepare)
         tick = time.perf_counter() - start
         if noisy:  # errors, drift and falls are judged on the true state, not the measured
             robot.update(simulator.q, simulator.v)
         errors = {name: f() for name, f in setup.tracked.items()}
-        series = scenario_series(setup)
+        series = scenario_series(setup, cmd)
         drift, slip, lift = _feet_offsets(robot, feet0)
         contact_stats.add(slip, lift, simulator.last)
         base_z = float(robot.frame_placement("torso").translation[2])
@@ -354,6 +362,18 @@ def _loop(
     if sim == "mujoco":
         summary["mujoco"] = _mujoco_settings(simulator)
     return RunResult(summary, recorder, frames.qs, frames.keep_every, frames.poses)
+
+
+def _apply_contact_event(event, sched, simulator, sim: str) -> None:
+    """Ask the scheduler for a scene's contact change; give the rigid simulator its new set."""
+    for name in event.remove:
+        sched.remove_contact(name, event.transition)
+    for task in event.add:
+        sched.add_contact(task, event.level, event.transition)
+    if event.sim_contacts is not None and sim == "rigid":
+        frames = list(event.sim_contacts)
+        anchors = {k: M for k, M in simulator.anchors().items() if k in frames}
+        simulator.set_contacts(frames, anchors, grasps=event.sim_grasps)
 
 
 def _prepare(ects_tasks, phase, t: float, *, enter: bool) -> Callable[[], None]:

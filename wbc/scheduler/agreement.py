@@ -219,6 +219,13 @@ def _reasons(g: GaussResult, q: QPResult, viol: list[ConstraintStatus]) -> list[
             + ", ".join(str(s) for s in viol[:5])
             + (" ..." if len(viol) > 5 else "")
         )
+    refs = q.info.get("force_references") if isinstance(q.info, dict) else None
+    if refs:
+        reasons.append(
+            f"the QP's forces follow the force references of {', '.join(refs)} (a grasp's "
+            "squeeze, the internal force); the closed form splits its base force with minimum "
+            "norm: the same q̈ with other contact forces and τ"
+        )
     if g.split_residual > SPLIT_TOL:
         reasons.append(
             f"closed-form base force not splittable onto the contacts "

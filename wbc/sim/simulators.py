@@ -244,7 +244,10 @@ class RigidContactSimulator(Simulator):
 
     # ------------------------------------------------------------------ contacts
     def set_contacts(
-        self, frames: Sequence[str], anchors: dict[str, pin.SE3] | None = None
+        self,
+        frames: Sequence[str],
+        anchors: dict[str, pin.SE3] | None = None,
+        grasps: dict[str, tuple[str, str]] | None = None,
     ) -> None:
         """Make ``frames`` the rigid contacts, each held at an anchor pose in the world.
 
@@ -253,6 +256,10 @@ class RigidContactSimulator(Simulator):
         Args:
             frames: Contact frame names.
             anchors: World pose to hold per frame; a frame not in it is held where it is now.
+            grasps: Rigid 6D constraints between two frames (a hand and a held free body's
+                grasp frame), by name → (hand frame, body frame), held at their current
+                relative pose; their forces are reported under these names as the wrench on the
+                hand at the hand frame, world axes (the :class:`~tasks.GraspTask` convention).
 
         Raises:
             UnknownFrameError: A frame the robot does not have.
@@ -270,6 +277,9 @@ class RigidContactSimulator(Simulator):
         self.contact_frames: list[str] = []
         self._models = pin.StdVec_RigidConstraintModel()
         self._sizes: list[int] = []
+        self.grasps = dict(grasps or {})
+        for name, (hand, body) in self.grasps.items():
+            self._add_grasp(name, hand, body)
         for name in frames:
             spec = self.robot.contacts.get(name)
             fid = self.robot.frame_id(name if spec is None else spec.frame)
@@ -302,14 +312,40 @@ class RigidContactSimulator(Simulator):
         if self._models:
             pin.initConstraintDynamics(model, self.data, self._models, self._datas)
 
+    def _add_grasp(self, name: str, hand: str, body: str) -> None:
+        """A 6D constraint holding frame ``hand`` on frame ``body`` where they are now."""
+        model, data = self.model, self.data
+        fh, fb = model.frames[self.robot.frame_id(hand)], model.frames[self.robot.frame_id(body)]
+        M_h = data.oMf[self.robot.frame_id(hand)]
+        # the body side of the constraint sits where the hand frame is (its pose in the body's
+        # joint frame), so the constraint starts satisfied
+        on_body = data.oMi[fb.parentJoint].actInv(M_h)
+        cm = pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_6D,
+            model,
+            fh.parentJoint,
+            fh.placement,
+            fb.parentJoint,
+            on_body,
+            LWA,
+        )
+        cm.name = name
+        params = cm.m_baumgarte_parameters
+        params.Kp, params.Kd = self.baumgarte
+        cm.m_baumgarte_parameters = params
+        self._models.append(cm)
+        self.contact_frames.append(name)
+        self._sizes.append(6)
+
     def anchors(self) -> dict[str, pin.SE3]:
-        """World poses the contact frames are held at."""
-        return {cm.name: cm.joint2_placement.copy() for cm in self._models}
+        """World poses the contact frames are held at (grasps excluded)."""
+        return {cm.name: cm.joint2_placement.copy() for cm in self._models if cm.joint2_id == 0}
 
     def reset(self, q=None, v=None, t: float = 0.0) -> None:
         """Restart from (q, v) and re-anchor the current contacts there."""
         super().reset(q, v, t)
-        self.set_contacts(self.contact_frames)
+        grasps = getattr(self, "grasps", {})
+        self.set_contacts([n for n in self.contact_frames if n not in grasps], grasps=grasps)
 
     # ------------------------------------------------------------------ dynamics
     def acceleration(self, tau, q=None, v=None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -363,7 +399,7 @@ class RigidContactSimulator(Simulator):
         diff = None
         if qc is not None:
             diff = float(np.linalg.norm(qdd - qc) / max(float(np.linalg.norm(qc)), 1.0))
-        fmin = min((float(f[2]) for f in forces.values()), default=None)
+        fmin = min((float(f[2]) for n, f in forces.items() if n not in self.grasps), default=None)
         h = self.dt / self.substeps
         self._integrate(qdd, h)
         for _ in range(self.substeps - 1):

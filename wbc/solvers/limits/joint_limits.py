@@ -71,8 +71,8 @@ def joint_acceleration_bounds(robot, horizon: float) -> tuple[list[int], np.ndar
         horizon: T (s), > 0.
 
     Returns:
-        (actuated indices i (q̈ index nu + i, nu = ``robot.n_unactuated``), lower (rad/s²), upper (rad/s²)) for the joints that
-        have a finite limit.
+        (actuated indices i (q̈ index nu + i, nu = ``robot.n_unactuated``), lower (rad/s²),
+        upper (rad/s²)) for the joints that have a finite limit.
 
     Raises:
         InvalidParameterError: horizon ≤ 0.

@@ -223,6 +223,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         self._x_prev: np.ndarray | None = None
         self._x_key: tuple | None = None
         self._force_ref: np.ndarray | None = None
+        self._force_ref_names: list[str] = []
         self._duals: dict[str, np.ndarray] = {}
         self._contacts_key: tuple | None = None
         self._stack_skip = 0
@@ -300,7 +301,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
             b = bounds.get(c.name)
             if b is not None:
                 weights[c.offset : c.offset + c.dim] = b.weight
-        self._force_ref = force_references(stack, contacts, nc)
+        self._force_ref, self._force_ref_names = force_references(stack, contacts, nc)
         key = (n, tuple((c.name, c.dim) for c in contacts))
         t_tried = 0.0  # time spent on an unconstrained cascade that broke a limit
         if self.unconstrained_first:
@@ -385,7 +386,9 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         nu = robot.n_unactuated
         tau, base_norm = dyn[nu:], _norm(dyn[:nu])
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
-        info = {}
+        info: dict = {}
+        if self._force_ref is not None:
+            info["force_references"] = list(self._force_ref_names)
         if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
             E = np.hstack([robot.M[:nu], -Jc[:, :nu].T])
             report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:nu])
@@ -502,17 +505,18 @@ def _rescue_backend(rescue, primary: str, eps: float, max_iter: int):
     return backends[0] if len(backends) == 1 else ChainBackend(backends)
 
 
-def force_references(stack, contacts, nc: int) -> np.ndarray | None:
-    """The contacts' force references stacked as f (nc,), None when no contact has one.
+def force_references(stack, contacts, nc: int) -> tuple[np.ndarray | None, list[str]]:
+    """The contacts' force references stacked as f (nc,) (None when no contact has one) and
+    the names of the contacts that have one.
 
     A contact task with a ``force_reference`` (a grasp's squeeze, :class:`tasks.GraspTask`)
     draws the QP's force choice to it: the force stage minimizes Σ w_i ‖f_i − f_ref,i‖² instead
     of Σ w_i ‖f_i‖², among the forces that balance the unactuated rows and meet the limits.
     """
-    ref, any_ref = np.zeros(nc), False
+    ref, names = np.zeros(nc), []
     for c in contacts:
         r = getattr(stack.task(c.name), "force_reference", None)
         if r is not None:
             ref[c.offset : c.offset + c.dim] = np.asarray(r, dtype=float)[: c.dim]
-            any_ref = True
-    return ref if any_ref else None
+            names.append(c.name)
+    return (ref if names else None), names
