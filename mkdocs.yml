@@ -90,6 +90,7 @@ nav:
       - scenarios/index.md
       - The scissors task: scenarios/scissors.md
       - Cutter: scenarios/cutter.md
+      - Box carry: scenarios/box-carry.md
   - Command line: cli.md
   - Outputs, files and exit codes: cli-files.md
   - Writing your own task: custom-tasks.md

@@ -177,6 +177,7 @@ NAMED = {
     "tasks": "<task>",
     "torque.peak_abs_by_limb_Nm": "<limb>",
     "parameters.gains": "<task>",
+    "series": "<name>",
     "cases": "<case>",
     "cases.<case>.stages_us": "<stage>",
     "cases.<case>.ticks_per_second": "<config>",
@@ -227,6 +228,12 @@ def run_json(tmp_path: Path, *args: str) -> dict:
 def test_every_key_of_wbc_run_json_is_documented(tmp_path):
     summary = run_json(tmp_path, "run", "scissors", "--duration", "0.01", "--no-files")
     assert {"contact", "disturbances", "agreement", "torque"} <= set(summary)
+    assert_documented(summary)
+
+
+def test_every_key_of_a_box_carry_run_is_documented(tmp_path):
+    summary = run_json(tmp_path, "run", "box-carry", "--duration", "0.01", "--no-files")
+    assert "internal force (N)" in summary["series"]
     assert_documented(summary)
 
 

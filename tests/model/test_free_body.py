@@ -121,3 +121,58 @@ def test_gauss_and_qp_agree_on_the_motion_and_the_qp_squeezes():
     # stage); the closed form's minimum-norm split squeezes far less
     np.testing.assert_allclose(squeeze_qp, 20.0, atol=1e-6)
     assert max(abs(s) for s in squeeze_gauss) < 5.0
+
+
+def test_agreement_names_the_squeeze_as_the_reason_the_forces_differ():
+    from wbc.scheduler import Scheduler
+
+    _, rb, _ = held_box()
+    stack = _stack(rb, squeeze=20.0)
+    sched = Scheduler(rb, stack, solvers=("gauss", "hqp"), torque_limits=True, friction=True)
+    cmd = sched.step(rb.q, rb.v, 0.0)
+    ag = cmd.agreement
+    assert ag is not None and ag.verdict in ("agree", "explained")
+    assert ag.qdd_rel <= 1e-8
+    assert ag.force_abs > 1.0  # 20 N of squeeze per hand against the minimum-norm split
+    assert any("force references" in r for r in ag.reasons), ag.reasons
+    # the command's forces are the QP's: the squeeze at its set value
+    grasps = [t for t in stack if isinstance(t, GraspTask)]
+    for t in grasps:
+        assert t.normal_force(cmd.forces[t.name]) == pytest.approx(20.0, abs=1e-6)
+
+
+def test_mujoco_refuses_a_robot_with_a_free_body():
+    from wbc.errors import InvalidParameterError
+    from wbc.sim import make_simulator
+
+    _, rb, _ = held_box()
+    with pytest.raises(InvalidParameterError, match="free body"):
+        make_simulator("mujoco", rb, dt=1e-3)
+
+
+def test_a_second_free_body_and_a_taken_name_are_refused():
+    from wbc.errors import InputError, InvalidParameterError
+
+    robot, rb, _ = held_box()
+    with pytest.raises(InvalidParameterError, match="one free body"):
+        with_free_body(rb, FreeBody("other", 1.0, (0.1, 0.1, 0.1), {}))
+    with pytest.raises(InputError, match="l_hand"):
+        with_free_body(robot, FreeBody("l_hand", 1.0, (0.1, 0.1, 0.1), {}))
+
+
+@pytest.mark.parametrize("squeeze", [0.0, 20.0])
+def test_rigid_simulator_with_grasps_reproduces_the_solved_tick(squeeze):
+    """pinocchio's constrained dynamics with the hands welded to the box, driven by the solver's
+    τ, give back the solver's q̈ and contact forces (closed form and QP: any squeeze)."""
+    from wbc.sim.simulators import RigidContactSimulator
+
+    _, rb, _ = held_box()
+    stack = _stack(rb, squeeze=squeeze)
+    res = (HQPSolver() if squeeze else GaussSolver()).solve(rb, stack)
+    sim = RigidContactSimulator(rb, 1e-3, ["l_sole", "r_sole"], q=rb.q)
+    grasps = {t.name: (t.hand, t.frame) for t in stack if isinstance(t, GraspTask)}
+    sim.set_contacts(["l_sole", "r_sole"], grasps=grasps)
+    qdd, forces = sim.acceleration(res.tau)
+    assert np.linalg.norm(qdd - res.qdd) <= 1e-8 * max(np.linalg.norm(res.qdd), 1.0)
+    for name in grasps:  # the wrench on the hand, world axes, as the grasp task reports it
+        np.testing.assert_allclose(forces[name], res.forces[name], atol=1e-6)

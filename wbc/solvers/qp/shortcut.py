@@ -94,10 +94,12 @@ class UnconstrainedShortcut:
 
         When (J_cᵀ)_b (nu×nc, nu = ``robot.n_unactuated``) has full row rank, every q̈
         satisfies the base rows with some f, so the q̈-part of each stage's optimal set is the
-        optimal set of the same stage over q̈ alone, and f is then the weighted minimum-norm solution of (J_cᵀ)_b f = M_b q̈ + h_b (the
-        force stage). Same optimum as :meth:`_unconstrained_full` on smaller matrices (nv
-        columns instead of nv + nc − nu); the directions of f the base rows leave free
-        (nc − nu of them) are counted in the stages' ``n``. None when (J_cᵀ)_b is rank deficient.
+        optimal set of the same stage over q̈ alone, and f is then the weighted minimum-norm
+        solution of (J_cᵀ)_b f = M_b q̈ + h_b (the force stage; minimum distance to the force
+        references when contacts have some). Same optimum as :meth:`_unconstrained_full` on
+        smaller matrices (nv columns instead of nv + nc − nu); the directions of f the base rows
+        leave free (nc − nu of them) are counted in the stages' ``n``. None when (J_cᵀ)_b is
+        rank deficient.
         """
         nc, nu = Jc.shape[0], robot.n_unactuated
         if nc < nu:

@@ -1,0 +1,66 @@
+"""The box-carry scene: a box in the dynamics, grasped, lifted and carried in parallel mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from checks import check_scene, phase_mask
+
+import robots
+import scenarios
+from scenarios import box_carry
+from scenarios.box_carry import CARRY, LIFT, SQUEEZE, build
+from wbc.app.runner import run_setup
+from wbc.errors import InvalidModeError
+
+INTERNAL = "internal force (N)"
+SLIP = "grasp slip (m)"
+
+
+@pytest.fixture(scope="module")
+def hubo():
+    return robots.load("hubo2plus", geometry=False)
+
+
+@pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
+@pytest.mark.parametrize("sim", ["kinematic", "rigid"])
+def test_box_carry_on_hubo(hubo, sim):
+    setup = build("hubo2plus", robot=hubo)
+    box0 = setup.robot.frame_placement("box").copy()
+    result = run_setup(setup, solver="both", sim=sim)
+    check_scene(result, {"parallel"})
+    rec = result.recorder
+    series = rec.series()
+    t = np.array([s.t for s in rec.samples])
+    held = phase_mask(rec, {"parallel"}) & (t >= box_carry.APPROACH_DURATION + box_carry.GRASP_RAMP)
+    # the QP's force choice holds the squeeze at its set value once the table has let go (the
+    # friction limits leave room: 10 N of weight per hand needs 14 N of normal force at μ = 1)
+    np.testing.assert_allclose(series[INTERNAL][held, 0], SQUEEZE, atol=1e-6)
+    # the hands stay on the box: the grasp points and the faces' points within 0.1 mm
+    assert np.abs(series[SLIP][held]).max() <= 1e-4
+    # the box went up and forward by the commanded 10 cm each (within 1 mm of tracking)
+    moved = setup.robot.frame_placement("box").translation - box0.translation
+    np.testing.assert_allclose(moved, [CARRY, 0.0, LIFT], atol=1e-3)
+    # the grasp wrenches carry the box's weight (2 kg) between them at rest at the end
+    wrenches = series["grasp_left wrench (N, N·m)"][-1] + series["grasp_right wrench (N, N·m)"][-1]
+    assert wrenches[2] == pytest.approx(-box_carry.BOX_MASS * 9.81, rel=0.02)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_box_carry_builds_and_starts_on_other_robots(name):
+    setup = build(name)
+    assert setup.robot.n_unactuated == 12
+    result = run_setup(setup, solver="both", sim="kinematic", duration=0.02)
+    assert result.summary["fell"] is False
+    assert result.summary["agreement"]["max_rel_qdd_diff_inactive"] <= 1e-6
+
+
+def test_box_carry_mode_is_parallel():
+    with pytest.raises(InvalidModeError, match="parallel"):
+        build("hubo2plus", phase2="serial:left")
+
+
+def test_box_carry_is_listed_with_its_modes():
+    listing = scenarios.describe()
+    assert "2 kg box" in listing["box-carry"]
+    assert listing["box-carry"].endswith("modes: orthogonal → parallel")
