@@ -15,8 +15,9 @@ Timeline (Ts = 1 ms):
   absolute variable (the box centre) lifts by 10 cm and moves 10 cm forward in 1.5 s (minimum
   jerk), the relative pose held; then the box is held still.
 
-The QP draws each grasp's normal force to the squeeze set value (20 N): the internal force of the
-grasp, inside the grasps' friction limits (μ = 1, 8 × 6 cm contact patches); the closed form keeps
+The QP draws each grasp's normal force to the squeeze set value (20 N, ramped up with the grasp):
+the internal force of the grasp, inside the grasps' friction limits (μ = 1, 8 × 6 cm contact
+patches); the closed form keeps
 its minimum-norm force split (the agreement report says so). Lower body and gains as in
 ``scissors``; stack [feet, table, grasps] > [CoM xy, waist, ECTS] > [posture].
 """
@@ -128,14 +129,16 @@ class BoxTimeline:
         ects: The ECTS task.
         lower: The lower body.
         reach: The approach.
-        start: Start time of the lift and carry (s).
-        state: The running trajectory.
+        grasps: The two grasps (their squeeze ramps up with the grasp's ramp).
+        start: Start time of the lift and carry (s), the end of the grasp's ramp.
+        state: The running trajectory, and ``held`` once the grasps are in.
     """
 
     robot: Robot
     ects: ECTSTask
     lower: LowerBody
     reach: Reach
+    grasps: list[GraspTask]
     start: float
     state: dict = field(default_factory=dict)
 
@@ -151,12 +154,17 @@ class BoxTimeline:
     def carry_enter(self, t: float) -> None:
         """Parallel mode, both variables held; the lift and carry path starts after the ramp."""
         switch_and_hold(self.ects, MODE, t)
+        self.state["held"] = True
+        self.state["t_grasp"] = t
         self.state["path"] = absolute_path(
             self.ects, self.start, CARRY_DURATION, displacement=[CARRY, 0.0, LIFT]
         )
 
     def carry_update(self, t: float) -> None:
         """The absolute variable on its path (held before and after it), the relative held."""
+        ramp = (t - self.state["t_grasp"]) / (self.start - self.state["t_grasp"])
+        for g in self.grasps:  # the squeeze follows the load onto the hands
+            g.set_squeeze(SQUEEZE * min(max(ramp, 0.0), 1.0))
         if t >= self.start:
             a = self.state["path"].sample(t)
             self.ects.set_absolute_reference(a.pose, a.twist, a.acceleration)
@@ -210,10 +218,8 @@ def build(
     t_end = t1 + GRASP_RAMP + CARRY_DURATION + HOLD_DURATION
     lower = LowerBody.create(robot, com_duration=t1, waist_dz=WAIST_DZ * s, waist_duration=t_end)
     ects = ects_task(robot, _tools(robot))
-    goals = tuple(
-        pin.SE3(np.eye(3), robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES
-    )
-    reach = Reach(robot, ects, (goals[0], goals[1]), t1)
+    goal = [pin.SE3(np.eye(3), robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
+    reach = Reach(robot, ects, (goal[0], goal[1]), t1)
     support = ContactTask(
         robot, "box_bottom", kp=GAINS["contacts"], weight=WEIGHTS["feet"], name="table"
     )
@@ -221,20 +227,7 @@ def build(
     scene: list = [ects]
     if zero_angular_momentum:
         scene.append(CentroidalMomentumTask(robot, mask="angular", gain=10.0, weight=1.0))
-    timeline = BoxTimeline(robot, ects, lower, reach, t1 + GRASP_RAMP)
-    pairs = {g.name: (g.hand, g.frame) for g in grasps}
-    events = [
-        ContactEvent(
-            t1,
-            add=tuple(grasps),
-            remove=("table",),
-            transition=GRASP_RAMP,
-            sim_contacts=(*FEET, "box_bottom"),
-            sim_grasps=pairs,
-        ),
-        # the ramp has ended: the table contact left the stack, the rigid simulator's too
-        ContactEvent(t1 + GRASP_RAMP + 2e-3, sim_contacts=FEET, sim_grasps=pairs),
-    ]
+    timeline = BoxTimeline(robot, ects, lower, reach, grasps, t1 + GRASP_RAMP)
     return ScenarioSetup(
         name="box-carry",
         robot=robot,
@@ -251,11 +244,28 @@ def build(
         parameters=_parameters(s, centre, zero_angular_momentum),
         objects=_objects(),
         object_poses=_object_poses(robot, centre),
-        series={"grasp slip (m)": _slip(grasps)},
+        series={"grasp slip (m)": _slip(grasps, timeline)},
         command_series=_force_series(grasps),
-        contact_events=events,
+        contact_events=_grasp_events(grasps, t1),
         sim_contacts=[*FEET, "box_bottom"],
     )
+
+
+def _grasp_events(grasps: list[GraspTask], t: float) -> list[ContactEvent]:
+    """The grasps in and the table out at t (s), ramped; the rigid simulator's constraints."""
+    pairs = {g.name: (g.hand, g.frame) for g in grasps}
+    return [
+        ContactEvent(
+            t,
+            add=tuple(grasps),
+            remove=("table",),
+            transition=GRASP_RAMP,
+            sim_contacts=(*FEET, "box_bottom"),
+            sim_grasps=pairs,
+        ),
+        # the ramp has ended: the table contact left the stack, the rigid simulator's too
+        ContactEvent(t + GRASP_RAMP + 2e-3, sim_contacts=FEET, sim_grasps=pairs),
+    ]
 
 
 def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool) -> dict:
@@ -299,14 +309,14 @@ def _force_series(grasps: list[GraspTask]) -> dict:
     return out
 
 
-def _slip(grasps: list[GraspTask]):
-    """Largest distance (m) between a hand's grasp point and its face point once grasped."""
-    state = {"held": False}
+def _slip(grasps: list[GraspTask], timeline: BoxTimeline):
+    """Largest distance (m) between a hand's grasp point and its face point from the grasp on
+    (0 before)."""
 
     def slip() -> float:
-        gaps = [float(np.linalg.norm(g.error()[:3])) for g in grasps]
-        state["held"] = state["held"] or max(gaps) < 1e-3
-        return max(gaps) if state["held"] else 0.0
+        if not timeline.state.get("held"):
+            return 0.0
+        return max(float(np.linalg.norm(g.error()[:3])) for g in grasps)
 
     return slip
 

@@ -70,6 +70,10 @@ class GraspTask(Task):
         """Friction coefficient of the grasp."""
         return self.spec.mu
 
+    def set_squeeze(self, squeeze: float) -> None:
+        """Change the normal force the QP's force choice regulates (N), ≥ 0."""
+        self.squeeze = check_gain("squeeze force", squeeze)
+
     @property
     def normal(self) -> np.ndarray:
         """Outward normal of the body's face at the grasp (world axes, unit)."""

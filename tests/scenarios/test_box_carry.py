@@ -41,6 +41,9 @@ def test_box_carry_on_hubo(hubo, sim):
     # the box went up and forward by the commanded 10 cm each (within 1 mm of tracking)
     moved = setup.robot.frame_placement("box").translation - box0.translation
     np.testing.assert_allclose(moved, [CARRY, 0.0, LIFT], atol=1e-3)
+    if sim == "rigid":  # the feet (not the grasps, which pull down on the hands) stay loaded
+        assert result.summary["contact"]["time_in_contact_fraction"] == 1.0
+        assert result.summary["contact"]["min_normal_force_N"] > 0.0
     # the grasp wrenches carry the box's weight (2 kg) between them at rest at the end
     wrenches = series["grasp_left wrench (N, N·m)"][-1] + series["grasp_right wrench (N, N·m)"][-1]
     assert wrenches[2] == pytest.approx(-box_carry.BOX_MASS * 9.81, rel=0.02)

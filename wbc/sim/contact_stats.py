@@ -45,8 +45,11 @@ class ContactStats:
         self.max_lift = max(self.max_lift, float(lift))
         if not self.dynamic or step_info is None or not step_info.forces:
             return
-        normals = [float(f[2]) for f in step_info.forces.values()]
-        low = min(normals)
+        # the simulator's smallest normal force: its world contacts' (a grasp of a held body is
+        # no support and does not count)
+        low = step_info.min_normal_force
+        if low is None:
+            low = min(float(f[2]) for f in step_info.forces.values())
         self.min_normal = low if self.min_normal is None else min(self.min_normal, low)
         self.ticks += 1
         self.ticks_in_contact += int(low > CONTACT_FORCE_EPS_N)

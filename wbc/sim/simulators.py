@@ -49,6 +49,7 @@ from wbc.errors import (
     check_positive,
 )
 from wbc.reference import as_se3
+from wbc.sim.constraints import grasp, world_contact
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -278,64 +279,30 @@ class RigidContactSimulator(Simulator):
         self._models = pin.StdVec_RigidConstraintModel()
         self._sizes: list[int] = []
         self.grasps = dict(grasps or {})
+        rid = self.robot.frame_id
         for name, (hand, body) in self.grasps.items():
-            self._add_grasp(name, hand, body)
+            self._append(grasp(model, self.data, rid(hand), rid(body), name, self.baumgarte), 6)
         for name in frames:
             spec = self.robot.contacts.get(name)
-            fid = self.robot.frame_id(name if spec is None else spec.frame)
+            fid = rid(name if spec is None else spec.frame)
             point = spec is not None and spec.kind == "point"
-            frame = model.frames[fid]
             anchor = (
                 self.data.oMf[fid].copy()
                 if name not in anchors
                 else as_se3(anchors[name], f"anchor of contact {name!r}")
             )
-            cm = pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_3D if point else pin.ContactType.CONTACT_6D,
-                model,
-                frame.parentJoint,
-                frame.placement,
-                0,
-                anchor,
-                LWA,
-            )
-            cm.name = name
-            params = cm.m_baumgarte_parameters
-            params.Kp, params.Kd = self.baumgarte
-            cm.m_baumgarte_parameters = params
-            self._models.append(cm)
-            self.contact_frames.append(name)
-            self._sizes.append(3 if point else 6)
+            cm = world_contact(model, fid, anchor, name, point, self.baumgarte)
+            self._append(cm, 3 if point else 6)
         self._datas = pin.StdVec_RigidConstraintData()
         for cm in self._models:
             self._datas.append(cm.createData())
         if self._models:
             pin.initConstraintDynamics(model, self.data, self._models, self._datas)
 
-    def _add_grasp(self, name: str, hand: str, body: str) -> None:
-        """A 6D constraint holding frame ``hand`` on frame ``body`` where they are now."""
-        model, data = self.model, self.data
-        fh, fb = model.frames[self.robot.frame_id(hand)], model.frames[self.robot.frame_id(body)]
-        M_h = data.oMf[self.robot.frame_id(hand)]
-        # the body side of the constraint sits where the hand frame is (its pose in the body's
-        # joint frame), so the constraint starts satisfied
-        on_body = data.oMi[fb.parentJoint].actInv(M_h)
-        cm = pin.RigidConstraintModel(
-            pin.ContactType.CONTACT_6D,
-            model,
-            fh.parentJoint,
-            fh.placement,
-            fb.parentJoint,
-            on_body,
-            LWA,
-        )
-        cm.name = name
-        params = cm.m_baumgarte_parameters
-        params.Kp, params.Kd = self.baumgarte
-        cm.m_baumgarte_parameters = params
+    def _append(self, cm: pin.RigidConstraintModel, size: int) -> None:
         self._models.append(cm)
-        self.contact_frames.append(name)
-        self._sizes.append(6)
+        self.contact_frames.append(cm.name)
+        self._sizes.append(size)
 
     def anchors(self) -> dict[str, pin.SE3]:
         """World poses the contact frames are held at (grasps excluded)."""
