@@ -67,3 +67,18 @@ def test_box_carry_is_listed_with_its_modes():
     listing = scenarios.describe()
     assert "2 kg box" in listing["box-carry"]
     assert listing["box-carry"].endswith("modes: orthogonal → parallel")
+
+
+def test_zero_angular_momentum_option_reaches_the_scene(tmp_path):
+    import json
+
+    from wbc.app.cli import main
+
+    out = tmp_path / "run.json"
+    args = ["run", "box-carry", "--zero-angular-momentum", "--duration", "0.01", "--no-files"]
+    assert main([*args, "--quiet", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text(encoding="utf-8"))
+    assert summary["parameters"]["zero_angular_momentum"] is True
+    assert summary["momentum"]["max_angular_Nms"] is not None
+    # a scene without the option refuses it (exit code 2, nothing run)
+    assert main(["run", "cutter", "--zero-angular-momentum", "--no-files", "--quiet"]) == 2

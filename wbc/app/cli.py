@@ -134,6 +134,12 @@ def _add_run_parser(sub) -> None:
         help="keep the robot's collision capsules 2 cm apart (QP inequality rows)",
     )
     p.add_argument(
+        "--zero-angular-momentum",
+        action="store_true",
+        help="regulate the angular momentum about the CoM to zero (scenes that offer it: "
+        "scissors, box-carry)",
+    )
+    p.add_argument(
         "--duration",
         type=float,
         default=None,

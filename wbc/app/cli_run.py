@@ -36,6 +36,25 @@ def _clean(text: str) -> str:
     return "".join(c if c in _NAME_CHARS else "_" for c in text)
 
 
+def scene_options(args: argparse.Namespace, factory) -> dict:
+    """The scene factory's keyword arguments of a ``wbc run`` invocation.
+
+    Raises:
+        InvalidParameterError: ``--zero-angular-momentum`` for a scene without that option.
+    """
+    import inspect
+
+    options: dict = {"phase2": args.phase2}
+    if getattr(args, "zero_angular_momentum", False):
+        if "zero_angular_momentum" not in inspect.signature(factory).parameters:
+            raise InvalidParameterError(
+                f"scene {args.scenario!r} has no --zero-angular-momentum option; "
+                "scenes with it: scissors, box-carry"
+            )
+        options["zero_angular_momentum"] = True
+    return options
+
+
 def output_stem(args: argparse.Namespace) -> str:
     """``<scenario>-<robot>[-<variant>]`` for a ``wbc run`` invocation (see the module doc)."""
     parser: argparse.ArgumentParser = args.subparser
@@ -113,7 +132,7 @@ def run_command(args: argparse.Namespace) -> int:
         raise UnknownRobotError(args.robot, robots.names())
     outputs = check_run_arguments(args)
     console = Console(stderr=bool(args.json == "-"))
-    setup = factory(args.robot, phase2=args.phase2)
+    setup = factory(args.robot, **scene_options(args, factory))
     check_timing(setup, args.dt, args.duration, force=args.force)
     with threadpool_limits(limits=1):  # small matrices: threads only cost (see the docs)
         result = _run_with_progress(args, setup, console)
