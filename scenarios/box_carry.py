@@ -15,6 +15,9 @@ Timeline (Ts = 1 ms):
   absolute variable (the box centre) lifts by 10 cm and moves 10 cm forward in 1.5 s (minimum
   jerk), the relative pose held; then the box is held still.
 
+On Talos the approach keeps the grippers pointing down and drives the torso pitch and the wrists
+beyond their limits: the scene builds there but does not hold its bounds (see the docs page).
+
 The QP draws each grasp's normal force to the squeeze set value (20 N, ramped up with the grasp):
 the internal force of the grasp, inside the grasps' friction limits (μ = 1, 8 × 6 cm contact
 patches); the closed form keeps
