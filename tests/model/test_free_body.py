@@ -80,17 +80,17 @@ def _stack(rb, squeeze: float = 0.0) -> Stack:
     return Stack([[*feet, *grasps], [PostureTask(rb, weight=1.0)]])
 
 
-@pytest.mark.parametrize(
-    "solver",
-    [
-        GaussSolver(),
-        GaussSolver(engine="python"),
-        QPSolver(),
-        HQPSolver(),
-    ],
-    ids=["gauss-kernel", "gauss-python", "qp", "hqp"],
-)
-def test_solvers_meet_the_dynamics_of_pinocchio(solver):
+SOLVERS = {
+    "gauss-kernel": GaussSolver,
+    "gauss-python": lambda: GaussSolver(engine="python"),
+    "qp": QPSolver,
+    "hqp": HQPSolver,
+}
+
+
+@pytest.mark.parametrize("name", list(SOLVERS))
+def test_solvers_meet_the_dynamics_of_pinocchio(name):
+    solver = SOLVERS[name]()
     _, rb, _ = held_box()
     rng = np.random.default_rng(5)
     rb.update(rb.q, 0.1 * rng.normal(size=rb.nv))
