@@ -93,6 +93,7 @@ nav:
       - Wheel turn: scenarios/wheel.md
       - Bottle opening: scenarios/bottle-open.md
       - Pouring: scenarios/pour.md
+      - Box carry: scenarios/box-carry.md
   - Command line: cli.md
   - Outputs, files and exit codes: cli-files.md
   - Writing your own task: custom-tasks.md

@@ -57,6 +57,7 @@ _BUILTIN_MODULES: tuple[str, ...] = (
     "scenarios.wheel",
     "scenarios.bottle_open",
     "scenarios.pour",
+    "scenarios.box_carry",
 )
 _loaded = False
 

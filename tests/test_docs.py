@@ -237,6 +237,12 @@ def test_every_key_of_a_wheel_turn_run_is_documented(tmp_path):
     assert_documented(summary)
 
 
+def test_every_key_of_a_box_carry_run_is_documented(tmp_path):
+    summary = run_json(tmp_path, "run", "box-carry", "--duration", "0.01", "--no-files")
+    assert "internal force (N)" in summary["series"]
+    assert_documented(summary)
+
+
 def test_every_key_of_a_mujoco_run_with_a_push_is_documented(tmp_path):
     pytest.importorskip("mujoco")
     summary = run_json(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -67,14 +68,18 @@ def closest_pair(cmd) -> tuple[str, float] | None:
     return None
 
 
-def scenario_series(setup) -> dict[str, np.ndarray]:
-    """This tick's values of the scenario's own series (``ScenarioSetup.series``), 1-D arrays.
+def scenario_series(setup, cmd: Command | None = None) -> dict[str, np.ndarray]:
+    """This tick's values of the scenario's own series (``ScenarioSetup.series``, and
+    ``command_series`` of the tick's command ``cmd`` when given), 1-D arrays.
 
     Raises:
         FloatingPointError: A series that is not finite.
     """
     out = {}
-    for name, f in getattr(setup, "series", {}).items():
+    calls = list(getattr(setup, "series", {}).items())
+    if cmd is not None:
+        calls += [(n, partial(f, cmd)) for n, f in getattr(setup, "command_series", {}).items()]
+    for name, f in calls:
         value = np.atleast_1d(np.asarray(f(), dtype=float)).copy()
         if not np.isfinite(value).all():
             raise FloatingPointError(f"scenario series {name!r} is not finite: {value}")
@@ -99,6 +104,7 @@ class _Run:
         ects_tasks: The stack's tasks that follow the scenario's clock (``update_time``).
         momentum_data: Pinocchio data for the centroidal momentum.
         noisy: Whether the simulator measures q and v with noise.
+        events: The scene's contact changes still to come, in time order.
         current: Index of the last tick's phase (−1 before the first tick).
         fell: Whether the robot fell (or the simulation diverged).
         diverged: Whether the simulated state passed the physical bounds.
@@ -116,6 +122,7 @@ class _Run:
     ects_tasks: list
     momentum_data: Any
     noisy: bool
+    events: list = field(default_factory=list)
     current: int = -1
     fell: bool = False
     diverged: bool = False
@@ -137,6 +144,7 @@ def _start(setup, sched: Scheduler, simulator, sim: str, keep_every: int) -> _Ru
         ects_tasks=[t for t in setup.stack if hasattr(t, "update_time")],
         momentum_data=robot.model.createData(),
         noisy=bool(getattr(simulator, "noise", 0.0)),
+        events=sorted(getattr(setup, "contact_events", []), key=lambda ev: ev.t),
     )
 
 
@@ -195,6 +203,8 @@ def _control_tick(run: _Run, q: np.ndarray, v: np.ndarray, t: float) -> tuple[Co
     phase = setup.phases[index]
     prepare = _prepare(run.ects_tasks, phase, t, enter=index != run.current)
     run.current = index
+    while run.events and run.events[0].t <= t + 1e-12:
+        _apply_contact_event(run.events.pop(0), run.sched, run.simulator, run.sim)
     start = time.perf_counter()
     cmd = run.sched.step(q, v, t, prepare=prepare)
     tick = time.perf_counter() - start
@@ -216,7 +226,7 @@ def _record(run: _Run, cmd: Command, t: float, tick: float, switch: bool, label:
     """
     setup, robot = run.setup, run.setup.robot
     errors = {name: f() for name, f in setup.tracked.items()}
-    series = scenario_series(setup)
+    series = scenario_series(setup, cmd)
     drift, slip, lift = _feet_offsets(robot, run.feet0)
     run.contact_stats.add(slip, lift, run.simulator.last)
     base_z = float(robot.frame_placement("torso").translation[2])
@@ -229,6 +239,18 @@ def _record(run: _Run, cmd: Command, t: float, tick: float, switch: bool, label:
     )
     run.recorder.add(sample)
     return sample
+
+
+def _apply_contact_event(event, sched: Scheduler, simulator, sim: str) -> None:
+    """Ask the scheduler for a scene's contact change; give the rigid simulator its new set."""
+    for name in event.remove:
+        sched.remove_contact(name, event.transition)
+    for task in event.add:
+        sched.add_contact(task, event.level, event.transition)
+    if event.sim_contacts is not None and sim == "rigid":
+        frames = list(event.sim_contacts)
+        anchors = {k: M for k, M in simulator.anchors().items() if k in frames}
+        simulator.set_contacts(frames, anchors, grasps=event.sim_grasps)
 
 
 def _advance(run: _Run, cmd: Command) -> tuple[np.ndarray, np.ndarray] | None:

@@ -147,7 +147,7 @@ def _simulator(setup, sim: str, dt: float, sim_options: dict | None, disturbance
     return make_simulator(
         sim,
         robot,
-        contacts=setup.contact_frames,
+        contacts=setup.contact_frames if setup.sim_contacts is None else setup.sim_contacts,
         dt=dt,
         q=q,
         v=v,

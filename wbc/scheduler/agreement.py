@@ -194,7 +194,9 @@ def exact_difference(
     blocks = [stack_rows(level, nv) for level in levels]
     contact_rows = [r for level in rows for r in level if r.is_contact]
     Jc = contact_jacobian(contact_rows, nv)
-    cf = closed_form_with_rows(robot.M, robot.h, Jc, blocks, (C, b), rcond=rcond, damping=damping)
+    cf = closed_form_with_rows(
+        robot.M, robot.h, Jc, blocks, (C, b), rcond=rcond, damping=damping, nu=robot.n_unactuated
+    )
     return _norm(cf.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
 
 
@@ -216,6 +218,13 @@ def _reasons(g: GaussResult, q: QPResult, viol: list[ConstraintStatus]) -> list[
             "closed form violates: "
             + ", ".join(str(s) for s in viol[:5])
             + (" ..." if len(viol) > 5 else "")
+        )
+    refs = q.info.get("force_references") if isinstance(q.info, dict) else None
+    if refs:
+        reasons.append(
+            f"the QP's forces follow the force references of {', '.join(refs)} (a grasp's "
+            "squeeze, the internal force); the closed form splits its base force with minimum "
+            "norm: the same q̈ with other contact forces and τ"
         )
     if g.split_residual > SPLIT_TOL:
         reasons.append(

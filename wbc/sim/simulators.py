@@ -53,6 +53,7 @@ from wbc.errors import (
     check_positive,
 )
 from wbc.reference import as_se3
+from wbc.sim.constraints import grasp, world_contact
 from wbc.sim.loads import AxisInertia, solve_with_loads
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -162,7 +163,7 @@ class Simulator(ABC):
         """Advance one time step.
 
         Args:
-            tau: Actuated torques (nv − 6,), N·m.
+            tau: Actuated torques (na,), N·m.
             qdd_controller: The controller's acceleration (nv,).
 
         Returns:
@@ -257,7 +258,10 @@ class RigidContactSimulator(Simulator):
 
     # ------------------------------------------------------------------ contacts
     def set_contacts(
-        self, frames: Sequence[str], anchors: dict[str, pin.SE3] | None = None
+        self,
+        frames: Sequence[str],
+        anchors: dict[str, pin.SE3] | None = None,
+        grasps: dict[str, tuple[str, str]] | None = None,
     ) -> None:
         """Make ``frames`` the rigid contacts, each held at an anchor pose in the world.
 
@@ -266,6 +270,10 @@ class RigidContactSimulator(Simulator):
         Args:
             frames: Contact frame names.
             anchors: World pose to hold per frame; a frame not in it is held where it is now.
+            grasps: Rigid 6D constraints between two frames (a hand and a held free body's
+                grasp frame), by name → (hand frame, body frame), held at their current
+                relative pose; their forces are reported under these names as the wrench on the
+                hand at the hand frame, world axes (the :class:`~tasks.GraspTask` convention).
 
         Raises:
             UnknownFrameError: A frame the robot does not have.
@@ -283,53 +291,48 @@ class RigidContactSimulator(Simulator):
         self.contact_frames: list[str] = []
         self._models = pin.StdVec_RigidConstraintModel()
         self._sizes: list[int] = []
+        self.grasps = dict(grasps or {})
+        rid = self.robot.frame_id
+        for name, (hand, body) in self.grasps.items():
+            self._append(grasp(model, self.data, rid(hand), rid(body), name, self.baumgarte), 6)
         for name in frames:
             spec = self.robot.contacts.get(name)
-            fid = self.robot.frame_id(name if spec is None else spec.frame)
+            fid = rid(name if spec is None else spec.frame)
             point = spec is not None and spec.kind == "point"
-            frame = model.frames[fid]
             anchor = (
                 self.data.oMf[fid].copy()
                 if name not in anchors
                 else as_se3(anchors[name], f"anchor of contact {name!r}")
             )
-            cm = pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_3D if point else pin.ContactType.CONTACT_6D,
-                model,
-                frame.parentJoint,
-                frame.placement,
-                0,
-                anchor,
-                LWA,
-            )
-            cm.name = name
-            params = cm.m_baumgarte_parameters
-            params.Kp, params.Kd = self.baumgarte
-            cm.m_baumgarte_parameters = params
-            self._models.append(cm)
-            self.contact_frames.append(name)
-            self._sizes.append(3 if point else 6)
+            cm = world_contact(model, fid, anchor, name, point, self.baumgarte)
+            self._append(cm, 3 if point else 6)
         self._datas = pin.StdVec_RigidConstraintData()
         for cm in self._models:
             self._datas.append(cm.createData())
         if self._models:
             pin.initConstraintDynamics(model, self.data, self._models, self._datas)
 
+    def _append(self, cm: pin.RigidConstraintModel, size: int) -> None:
+        self._models.append(cm)
+        self.contact_frames.append(cm.name)
+        self._sizes.append(size)
+
     def anchors(self) -> dict[str, pin.SE3]:
-        """World poses the contact frames are held at."""
-        return {cm.name: cm.joint2_placement.copy() for cm in self._models}
+        """World poses the contact frames are held at (grasps excluded)."""
+        return {cm.name: cm.joint2_placement.copy() for cm in self._models if cm.joint2_id == 0}
 
     def reset(self, q=None, v=None, t: float = 0.0) -> None:
         """Restart from (q, v) and re-anchor the current contacts there."""
         super().reset(q, v, t)
-        self.set_contacts(self.contact_frames)
+        grasps = getattr(self, "grasps", {})
+        self.set_contacts([n for n in self.contact_frames if n not in grasps], grasps=grasps)
 
     # ------------------------------------------------------------------ dynamics
     def acceleration(self, tau, q=None, v=None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Constrained forward dynamics at (q, v) (the current state by default), no integration.
 
         Args:
-            tau: Actuated torques (nv − 6,), N·m.
+            tau: Actuated torques (na,), N·m.
             q: Configuration (nq,).
             v: Velocity (nv,).
 
@@ -346,7 +349,7 @@ class RigidContactSimulator(Simulator):
             else self.robot.check_state(self.q if q is None else q, self.v if v is None else v)
         )
         tau_full = np.zeros(self.robot.nv)
-        tau_full[6:] = tau_a
+        tau_full[self.robot.n_unactuated :] = tau_a
         held = [
             (body, body.terms_at(self.model, self._load_data, q, v))
             for body in self.loads
@@ -388,7 +391,7 @@ class RigidContactSimulator(Simulator):
         diff = None
         if qc is not None:
             diff = float(np.linalg.norm(qdd - qc) / max(float(np.linalg.norm(qc)), 1.0))
-        fmin = min((float(f[2]) for f in forces.values()), default=None)
+        fmin = min((float(f[2]) for n, f in forces.items() if n not in self.grasps), default=None)
         h = self.dt / self.substeps
         self._integrate(qdd, h)
         for _ in range(self.substeps - 1):
