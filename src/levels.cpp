@@ -11,12 +11,13 @@ namespace {
 bool tall_normal(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
                  LevelSolution& out) {
     const Eigen::Index p = B.cols();
-    Mat G(p, p);
-    G.noalias() = B.transpose() * B;
+    // G = BᵀB as a symmetric rank-k update (its lower triangle, half the products).
+    Mat G = Mat::Zero(p, p);
+    G.selfadjointView<Eigen::Lower>().rankUpdate(B.transpose());
     const double anorm = G.trace();
-    Eigen::LLT<Mat> llt(G);
+    Eigen::LLT<Mat, Eigen::Lower> llt(G);
     if (llt.info() != Eigen::Success || !(anorm > 0.0)) return false;
-    const double l1 = G.cwiseAbs().colwise().sum().maxCoeff();
+    const double l1 = G.selfadjointView<Eigen::Lower>().toDenseMatrix().cwiseAbs().colwise().sum().maxCoeff();
     const double rc_eigen = llt.rcond();  // 1 / (‖G‖₁ · est ‖G⁻¹‖₁)
     if (!(rc_eigen > 0.0) || !(l1 > 0.0)) return false;
     const double inv_norm = 1.0 / (rc_eigen * l1);

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gauss.hpp"
+#include "rows.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -113,6 +114,14 @@ nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
                           out.tall_path, out.stack_considered, out.stack_deficient);
 }
 
+bool pd_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat& J,
+             const wbc_kernel::InVec& drift, const wbc_kernel::InVec& velocity,
+             const wbc_kernel::InVec& error, const wbc_kernel::InVec& kp,
+             const wbc_kernel::InVec& kd, const wbc_kernel::InVec& v_d,
+             const wbc_kernel::InVec& a_d, const wbc_kernel::Index& kept) {
+    return wbc_kernel::pd_rows({J, drift, velocity, error, kp, kd, v_d, a_d, kept}, A, b);
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -123,6 +132,14 @@ NB_MODULE(_kernel, m) {
     m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "." +
                               std::to_string(EIGEN_MAJOR_VERSION) + "." +
                               std::to_string(EIGEN_MINOR_VERSION);
+    m.def("pd_rows", &pd_rows, "A"_a.noconvert(), "b"_a.noconvert(), "J"_a, "drift"_a,
+          "velocity"_a, "error"_a, "kp"_a, "kd"_a, "v_d"_a, "a_d"_a, "kept"_a,
+          "Write one task's masked PD rows in place: A = J[kept], b = (a_d + kd (v_d - v) + "
+          "kp e - drift)[kept] (empty v_d / a_d for zero, empty kept for every row). Returns "
+          "False, writing nothing, when a shape does not fit.");
+    m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
+          "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
+          "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");
     nb::class_<wbc_kernel::GaussKernel>(m, "GaussKernel")
         .def(nb::init<>())
         .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,

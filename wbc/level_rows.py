@@ -96,11 +96,14 @@ def collect_level(
     A = np.empty((m, nv))
     b = np.empty(m)
     failed: list[int] = []
+    views: list[TaskRows] = []
     k = 0
     for i, t in enumerate(tasks):
         d = t.dim
+        Ak, bk = A[k : k + d], b[k : k + d]
+        views.append(TaskRows(t.name, Ak, bk, t.weight, t.is_contact))
         try:
-            t.write_rows(A[k : k + d], b[k : k + d])
+            t.write_rows(Ak, bk)
         except WBCError:
             raise
         except Exception as exc:  # a user task may raise anything: it is left out, named
@@ -113,12 +116,7 @@ def collect_level(
     # (or an overflow) needs the per-task check.
     if failed or not math.isfinite(float(A.sum()) + float(b.sum())):
         return _without_failed(tasks, A, b, failed, on_failure)
-    out, k = [], 0
-    for t in tasks:
-        d = t.dim
-        out.append(TaskRows(t.name, A[k : k + d], b[k : k + d], t.weight, t.is_contact))
-        k += d
-    return LevelRows(out, A, b)
+    return LevelRows(views, A, b)
 
 
 def _without_failed(tasks, A, b, failed, on_failure) -> LevelRows:

@@ -35,6 +35,11 @@ from wbc.errors import (
     check_finite_array,
 )
 
+try:  # one compiled pass over q and v (the checks below stay the reference and the messages)
+    from wbc._kernel import state_quaternion_norm as _state_quaternion_norm
+except ImportError:  # a source tree used without building the kernel
+    _state_quaternion_norm = None
+
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 #: Largest deviation of the base quaternion norm from 1 that ``update`` silently normalizes.
@@ -322,6 +327,9 @@ class Robot:
             InputError: A base quaternion whose norm is off by more than
                 ``QUATERNION_NORM_TOLERANCE``.
         """
+        fast = self._checked_fast(q, v)
+        if fast is not None:
+            return fast
         q = check_finite_array("q", q, (self.nq,))  # a float64 array costs one sum (fast path)
         v = check_finite_array("v", v, (self.nv,))
         if max(v.max(), -v.min()) > MAX_SPEED:
@@ -335,6 +343,28 @@ class Robot:
                 f"base quaternion q[3:7] = {quat.tolist()} has norm {norm:.6g}; "
                 f"it must be 1 within {QUATERNION_NORM_TOLERANCE}"
             )
+        if norm != 1.0:
+            q = q.copy()
+            q[3:7] /= norm
+        return q, v
+
+    def _checked_fast(self, q, v) -> tuple[np.ndarray, np.ndarray] | None:
+        """(q, v) of :meth:`check_state` from one compiled pass, or None when they are not
+        float64 arrays of the right lengths or fail a check (the full check then names it)."""
+        if (
+            _state_quaternion_norm is None
+            or type(q) is not np.ndarray
+            or type(v) is not np.ndarray
+            or q.shape != (self.nq,)
+            or v.shape != (self.nv,)
+        ):
+            return None
+        try:
+            norm = _state_quaternion_norm(q, v, MAX_SPEED, MAX_COORDINATE)
+        except TypeError:  # not float64
+            return None
+        if not abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE:  # NaN: a check failed
+            return None
         if norm != 1.0:
             q = q.copy()
             q[3:7] /= norm

@@ -17,6 +17,14 @@ import numpy as np
 
 from wbc.errors import InvalidParameterError, ShapeError, check_gain, check_gains
 
+try:  # the compiled rows of the standard PD law (the Python code below stays the reference)
+    from wbc._kernel import pd_rows as _pd_rows
+except ImportError:  # a source tree used without building the kernel
+    _pd_rows = None
+
+_NO_VECTOR = np.empty(0)
+_ALL_ROWS = np.empty(0, dtype=np.int64)
+
 
 @dataclass(slots=True)
 class TaskRows:
@@ -212,10 +220,13 @@ class Task(ABC):
     kp: np.ndarray
     kd: np.ndarray
     _own_attractor: bool = False
+    _compiled_rows: bool = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls._own_attractor = cls.desired_acceleration is not Task.desired_acceleration
+        # The compiled PD rows stand for attractor() and _put_rows() only where they are ours.
+        cls._compiled_rows = cls.attractor is Task.attractor and cls._put_rows is Task._put_rows
 
     def __init__(self, robot: Any, name: str, weight: float, mask: np.ndarray):
         self.robot = robot
@@ -233,6 +244,7 @@ class Task(ABC):
         self._mask = mask
         self._masked = not bool(np.all(mask))
         self._dim = int(np.count_nonzero(mask))
+        self._kept = np.flatnonzero(mask).astype(np.int64) if self._masked else _ALL_ROWS
 
     @property
     def full_dim(self) -> int:
@@ -317,12 +329,39 @@ class Task(ABC):
             self._put_rows(A, b, J, desired - drift)
             return
         terms = self.terms()
+        if self._compiled_rows and _pd_rows is not None and self._write_compiled(A, b, terms):
+            return
         for what, x in (("error", terms.error), ("drift", terms.drift)):
             if np.shape(x) != full:
                 raise ShapeError(f"{what} of task {self.name!r}", full, np.shape(x))
         rhs = self.attractor(terms)
         rhs -= terms.drift
         self._put_rows(A, b, terms.jacobian, rhs)
+
+    def _write_compiled(self, A: np.ndarray, b: np.ndarray, terms: TaskTerms) -> bool:
+        """:meth:`attractor` and :meth:`_put_rows` in one compiled call (same operations, same
+        order, so the rows are bit-identical). False, with nothing written, when an argument
+        does not fit it (a wrong shape, a non-float array): the Python path then runs and
+        reports it."""
+        v_d, a_d = terms.reference_velocity, terms.reference_acceleration
+        try:
+            return bool(
+                _pd_rows(  # type: ignore[misc]
+                    A,
+                    b,
+                    terms.jacobian,
+                    terms.drift,
+                    terms.velocity,
+                    terms.error,
+                    self.kp,
+                    self.kd,
+                    _NO_VECTOR if v_d is None else v_d,
+                    _NO_VECTOR if a_d is None else a_d,
+                    self._kept,
+                )
+            )
+        except (TypeError, ValueError):
+            return False
 
     def _put_rows(self, A: np.ndarray, b: np.ndarray, J: np.ndarray, rhs: np.ndarray) -> None:
         """Copy the full-dimension rows (J, rhs) into (A, b), keeping the masked rows only.

@@ -66,6 +66,8 @@ class KernelOutput:
 
 def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
     """``x`` as a float64 array of ``ndim`` dimensions, or a typed error naming ``what``."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == ndim:
+        return x  # the kernel checks shapes and finiteness itself
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -77,6 +79,8 @@ def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
 
 
 def _level_sizes(rows: Sequence[int]) -> list[int]:
+    if type(rows) is list and all(type(m) is int for m in rows):
+        return rows  # plain integers: the kernel checks the signs and the sum
     out = []
     for m in rows:
         if isinstance(m, bool) or not isinstance(m, int | np.integer):

@@ -1,0 +1,35 @@
+// Per-task rows of the standard tasks and the per-tick state check, compiled (the twins of
+// Task.attractor / Task._put_rows and Robot.check_state in Python, which stay the reference).
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+
+namespace wbc_kernel {
+
+using MatR = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Strided = Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>;
+using InVec = Eigen::Ref<const Eigen::VectorXd, 0, Eigen::InnerStride<>>;
+using InMat = Eigen::Ref<const Eigen::MatrixXd, 0, Strided>;
+using OutVec = Eigen::Ref<Eigen::VectorXd, 0, Eigen::InnerStride<>>;
+using OutMat = Eigen::Ref<MatR, 0, Strided>;
+using Index = Eigen::Ref<const Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>>;
+
+// The terms of one task in its full dimension n (J: n × nv; the others n; v_d, a_d may be empty
+// for zero) and the rows it keeps (kept: indices into 0..n−1 in increasing order, empty for all).
+struct PDTerms {
+    InMat J;
+    InVec drift, velocity, error, kp, kd, v_d, a_d;
+    Index kept;
+};
+
+// A = J[kept], b = (a_d + K_d (v_d − v) + K_p e − J̇q̇)[kept]. Returns false (nothing written)
+// when a shape does not fit; the caller then reports which.
+bool pd_rows(const PDTerms& t, OutMat A, OutVec b);
+
+// The norm of the base quaternion q[3:7] when every entry of q and v is finite, |v_i| ≤ max_speed
+// and |q_i| ≤ max_coordinate outside q[3:7]; NaN otherwise (the caller then finds which).
+double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
+                             double max_coordinate);
+
+}  // namespace wbc_kernel
