@@ -37,3 +37,20 @@ class GaussKernel:
         bool,
         bool,
     ]: ...
+
+def pd_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    J: npt.ArrayLike,
+    drift: npt.ArrayLike,
+    velocity: npt.ArrayLike,
+    error: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    v_d: npt.ArrayLike,
+    a_d: npt.ArrayLike,
+    kept: npt.ArrayLike,
+) -> bool: ...
+def state_quaternion_norm(
+    q: np.ndarray, v: np.ndarray, max_speed: float, max_coordinate: float
+) -> float: ...

@@ -38,7 +38,7 @@ from wbc.errors import (
 try:  # one compiled pass over q and v (the checks below stay the reference and the messages)
     from wbc._kernel import state_quaternion_norm as _state_quaternion_norm
 except ImportError:  # a source tree used without building the kernel
-    _state_quaternion_norm = None
+    _state_quaternion_norm = None  # type: ignore[assignment]
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

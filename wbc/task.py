@@ -20,7 +20,7 @@ from wbc.errors import InvalidParameterError, ShapeError, check_gain, check_gain
 try:  # the compiled rows of the standard PD law (the Python code below stays the reference)
     from wbc._kernel import pd_rows as _pd_rows
 except ImportError:  # a source tree used without building the kernel
-    _pd_rows = None
+    _pd_rows = None  # type: ignore[assignment]
 
 _NO_VECTOR = np.empty(0)
 _ALL_ROWS = np.empty(0, dtype=np.int64)
@@ -346,7 +346,7 @@ class Task(ABC):
         v_d, a_d = terms.reference_velocity, terms.reference_acceleration
         try:
             return bool(
-                _pd_rows(  # type: ignore[misc]
+                _pd_rows(
                     A,
                     b,
                     terms.jacobian,

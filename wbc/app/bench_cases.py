@@ -101,7 +101,8 @@ def _standing_hands(
         FrameTask(robot, frame, kp=50.0, weight=0.1, name=f"extra_{i}")
         for i, frame in enumerate(_extra_frames(robot, extra_tasks))
     ]
-    weighted = Stack([[*feet, com, *hands, *extra, posture]])
+    one_level: list[Task] = [*feet, com, *hands, *extra, posture]
+    weighted = Stack([one_level])
     leveled = Stack([feet, [com, *hands, *extra], [posture]])
     return BenchCase(
         name=f"{robot_name}-{'ects' if ects else 'standing-hands'}",
