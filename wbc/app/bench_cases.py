@@ -103,7 +103,8 @@ def _standing_hands(
     ]
     one_level: list[Task] = [*feet, com, *hands, *extra, posture]
     weighted = Stack([one_level])
-    leveled = Stack([feet, [com, *hands, *extra], [posture]])
+    levels: list[list[Task]] = [list(feet), [com, *hands, *extra], [posture]]
+    leveled = Stack(levels)
     return BenchCase(
         name=f"{robot_name}-{'ects' if ects else 'standing-hands'}",
         robot=robot,
