@@ -122,6 +122,23 @@ bool pd_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat
     return wbc_kernel::pd_rows({J, drift, velocity, error, kp, kd, v_d, a_d, kept}, A, b);
 }
 
+bool pose_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat& J,
+               const wbc_kernel::InVec& drift, const wbc_kernel::InVec& velocity,
+               const wbc_kernel::InMat& R, const wbc_kernel::InVec& p,
+               const wbc_kernel::InMat& R_ref, const wbc_kernel::InVec& p_ref,
+               const wbc_kernel::InVec& kp, const wbc_kernel::InVec& kd,
+               const wbc_kernel::InVec& v_d, const wbc_kernel::InVec& a_d,
+               const wbc_kernel::Index& kept, int n) {
+    return wbc_kernel::pose_rows({J, drift, velocity, R, R_ref, p, p_ref, kp, kd, v_d, a_d, kept, n},
+                                 A, b);
+}
+
+Eigen::Vector3d log3(const Eigen::Matrix3d& R) {
+    Eigen::Vector3d out;
+    if (!wbc_kernel::log3(R, out)) out.setConstant(std::nan(""));
+    return out;
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -137,6 +154,14 @@ NB_MODULE(_kernel, m) {
           "Write one task's masked PD rows in place: A = J[kept], b = (a_d + kd (v_d - v) + "
           "kp e - drift)[kept] (empty v_d / a_d for zero, empty kept for every row). Returns "
           "False, writing nothing, when a shape does not fit.");
+    m.def("pose_rows", &pose_rows, "A"_a.noconvert(), "b"_a.noconvert(), "J"_a, "drift"_a,
+          "velocity"_a, "R"_a, "p"_a, "R_ref"_a, "p_ref"_a, "kp"_a, "kd"_a, "v_d"_a, "a_d"_a,
+          "kept"_a, "n"_a,
+          "Write a pose task's masked PD rows in place from its first n (3 or 6) rows, with the "
+          "error e = [p_ref - p; Log(R_ref R^T)]. Returns False, writing nothing, when a shape "
+          "does not fit or the rotation error is within 18 degrees of pi.");
+    m.def("log3", &log3, "R"_a,
+          "Log of a rotation matrix (3,), rad; NaN when its angle is within 18 degrees of pi.");
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
           "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
           "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");

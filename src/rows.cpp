@@ -30,6 +30,39 @@ bool pd_rows(const PDTerms& t, OutMat A, OutVec b) {
     return true;
 }
 
+bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out) {
+    const Eigen::Vector3d w(R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1));
+    const double c = 0.5 * (R.trace() - 1.0);  // cos θ
+    if (!(c >= -0.95)) return false;           // near π (or NaN): the caller's log3 decides
+    const double s = 0.5 * w.norm();           // sin θ, accurate away from π
+    const double theta = std::atan2(s, std::min(c, 1.0));
+    // w = 2 sin θ · axis, so Log R = θ / (2 sin θ) · w, with its Taylor series at small θ.
+    const double half = theta < 1e-4 ? 0.5 * (1.0 + theta * theta / 6.0) : 0.5 * theta / s;
+    out = half * w;
+    return true;
+}
+
+bool pose_rows(const PoseTerms& t, OutMat A, OutVec b) {
+    const int n = t.n;
+    if ((n != 3 && n != 6) || t.J.rows() < n || t.drift.size() < n || t.velocity.size() < n ||
+        t.R.rows() != 3 || t.R.cols() != 3 || t.R_ref.rows() != 3 || t.R_ref.cols() != 3 ||
+        t.p.size() != 3 || t.p_ref.size() != 3) {
+        return false;
+    }
+    Eigen::Matrix<double, 6, 1> e;
+    e.head<3>() = t.p_ref - t.p;
+    if (n == 6) {
+        const Eigen::Matrix3d Rd = t.R_ref * t.R.transpose();
+        Eigen::Vector3d w;
+        if (!log3(Rd, w)) return false;
+        e.tail<3>() = w;
+    }
+    const InVec error(e.head(n));
+    return pd_rows({t.J.topRows(n), t.drift.head(n), t.velocity.head(n), error, t.kp, t.kd, t.v_d,
+                    t.a_d, t.kept},
+                   A, b);
+}
+
 double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
                              double max_coordinate) {
     constexpr double nan = std::numeric_limits<double>::quiet_NaN();

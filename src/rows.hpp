@@ -27,6 +27,23 @@ struct PDTerms {
 // when a shape does not fit; the caller then reports which.
 bool pd_rows(const PDTerms& t, OutMat A, OutVec b);
 
+// The rows of a pose task in its first n ∈ {3, 6} rows: e = [p_ref − p; Log(R_ref Rᵀ)] (world
+// axes), then the PD rows of pd_rows from the first n rows of J, drift and velocity. Returns false
+// (nothing written) when a shape does not fit or when the rotation error is within 18° of π, where
+// the caller's reference logarithm takes over.
+struct PoseTerms {
+    InMat J;
+    InVec drift, velocity;
+    InMat R, R_ref;
+    InVec p, p_ref, kp, kd, v_d, a_d;
+    Index kept;
+    int n;
+};
+bool pose_rows(const PoseTerms& t, OutMat A, OutVec b);
+
+// Log of a rotation (3,), rad, when its angle is below 162° (cos θ ≥ −0.95); false otherwise.
+bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out);
+
 // The norm of the base quaternion q[3:7] when every entry of q and v is finite, |v_i| ≤ max_speed
 // and |q_i| ≤ max_coordinate outside q[3:7]; NaN otherwise (the caller then finds which).
 double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,

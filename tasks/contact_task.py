@@ -6,7 +6,7 @@ from typing import Literal
 
 import numpy as np
 
-from tasks.frame_task import pose_error
+from tasks.frame_task import pose_error, write_pose_rows
 from wbc.errors import check_positive
 from wbc.reference import as_se3
 from wbc.robot import ContactSpec
@@ -91,6 +91,11 @@ class ContactTask(Task):
     def error(self) -> np.ndarray:
         M = self.robot.frame_placement(self.frame_index)
         return pose_error(M, self.reference_pose, self.full_dim)
+
+    def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
+        if type(self).terms is not ContactTask.terms:  # a subclass's own terms are honoured
+            return False
+        return write_pose_rows(self, A, b, self.full_dim, None, None)
 
     def terms(self) -> TaskTerms:
         """J, drift, velocity and pose error of the held frame from one evaluation (no reference

@@ -8,6 +8,13 @@ import pinocchio as pin
 from wbc.reference import as_se3, as_vector
 from wbc.task import Task, TaskTerms, parse_mask, pose_gains
 
+try:  # the compiled pose error and PD rows (pose_error and Task.attractor stay the reference)
+    from wbc._kernel import pose_rows as _pose_rows
+except ImportError:  # a source tree used without building the kernel
+    _pose_rows = None  # type: ignore[assignment]
+
+_NO_VECTOR = np.empty(0)
+
 FRAME_MASKS = {
     "full": [True] * 6,
     "position": [True, True, True, False, False, False],
@@ -25,6 +32,51 @@ def pose_error(M: pin.SE3, ref: pin.SE3, dim: int = 6) -> np.ndarray:
     if dim == 6:
         e[3:] = pin.log3(ref.rotation @ M.rotation.T)
     return e
+
+
+def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) -> bool:
+    """A pose task's rows (its ``terms`` from the frame, the PD law) in one compiled call.
+
+    The same quantities as :func:`pose_error` and :meth:`Task.attractor` (the rotation error's
+    logarithm computed in the kernel, equal to ``pin.log3`` to round-off); False, with nothing
+    written, when the kernel is missing, an argument does not fit or the rotation error is
+    within 18° of π (the Python path then runs).
+
+    Args:
+        task: A task with ``frame_index``, ``reference_pose``, ``kp``, ``kd``.
+        A: The task's rows (dim×nv), written in place.
+        b: Their right-hand side (dim,), written in place.
+        n: Rows of the full pose used: 6, or 3 for the position only.
+        v_d: Reference twist (n,) or None for zero.
+        a_d: Reference acceleration (n,) or None for zero.
+    """
+    if _pose_rows is None:
+        return False
+    robot = task.robot
+    fid = task.frame_index  # type: ignore[attr-defined]
+    J, twist, drift = robot.frame_terms(fid)
+    M = robot.data.oMf[fid]
+    ref = task.reference_pose  # type: ignore[attr-defined]
+    try:
+        return _pose_rows(
+            A,
+            b,
+            J,
+            drift,
+            twist,
+            M.rotation,
+            M.translation,
+            ref.rotation,
+            ref.translation,
+            task.kp,
+            task.kd,
+            _NO_VECTOR if v_d is None else v_d,
+            _NO_VECTOR if a_d is None else a_d,
+            task._kept,
+            n,
+        )
+    except (TypeError, ValueError, AttributeError):
+        return False
 
 
 class FrameTask(Task):
@@ -108,6 +160,11 @@ class FrameTask(Task):
     def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """Reference twist and acceleration (6,), world axes."""
         return self.reference_twist, self.reference_acceleration
+
+    def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
+        if type(self).terms is not FrameTask.terms:  # a subclass's own terms are honoured
+            return False
+        return write_pose_rows(self, A, b, 6, self.reference_twist, self.reference_acceleration)
 
     def terms(self) -> TaskTerms:
         """J, drift, twist and pose error from one evaluation of the frame."""

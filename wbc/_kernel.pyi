@@ -54,3 +54,21 @@ def pd_rows(
 def state_quaternion_norm(
     q: np.ndarray, v: np.ndarray, max_speed: float, max_coordinate: float
 ) -> float: ...
+def pose_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    J: npt.ArrayLike,
+    drift: npt.ArrayLike,
+    velocity: npt.ArrayLike,
+    R: npt.ArrayLike,
+    p: npt.ArrayLike,
+    R_ref: npt.ArrayLike,
+    p_ref: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    v_d: npt.ArrayLike,
+    a_d: npt.ArrayLike,
+    kept: npt.ArrayLike,
+    n: int,
+) -> bool: ...
+def log3(R: npt.ArrayLike) -> np.ndarray: ...

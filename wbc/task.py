@@ -328,15 +328,25 @@ class Task(ABC):
                     raise ShapeError(f"{what} of task {self.name!r}", full, x.shape)
             self._put_rows(A, b, J, desired - drift)
             return
-        terms = self.terms()
-        if self._compiled_rows and _pd_rows is not None and self._write_compiled(A, b, terms):
-            return
+        if self._compiled_rows and _pd_rows is not None:
+            if self._write_pose(A, b):
+                return
+            terms = self.terms()
+            if self._write_compiled(A, b, terms):
+                return
+        else:
+            terms = self.terms()
         for what, x in (("error", terms.error), ("drift", terms.drift)):
             if np.shape(x) != full:
                 raise ShapeError(f"{what} of task {self.name!r}", full, np.shape(x))
         rhs = self.attractor(terms)
         rhs -= terms.drift
         self._put_rows(A, b, terms.jacobian, rhs)
+
+    def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
+        """The rows of a pose task (error and PD law) in one compiled call; False when the task
+        has none (the default) or the call does not apply this tick."""
+        return False
 
     def _write_compiled(self, A: np.ndarray, b: np.ndarray, terms: TaskTerms) -> bool:
         """:meth:`attractor` and :meth:`_put_rows` in one compiled call (same operations, same
