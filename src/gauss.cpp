@@ -45,7 +45,6 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
         throw std::runtime_error("mass matrix is not positive definite (Cholesky failed)");
     }
     Msym_ = M.selfadjointView<Eigen::Upper>();
-    L_ = llt_.matrixL();
     h_ = h;
     a_ = -llt_.solve(h);
     if (!a_.allFinite()) {
@@ -158,6 +157,7 @@ void GaussKernel::recursion(const Eigen::Ref<const MatR>& A, const Eigen::Ref<co
                             const std::vector<int>& rows, bool base_rows, const Options& opt,
                             Result& out) {
     const Eigen::Index nv = A.cols();
+    L_ = llt_.matrixL();  // the dense factor only where the recursion needs it
     // All levels at once: Â = A L⁻ᵀ (one triangular solve), r = b − A a.
     Ahat_ = L_.triangularView<Eigen::Lower>().solve(A.transpose()).transpose();
     r_ = b - A * a_;

@@ -1,19 +1,61 @@
 #include "levels.hpp"
 
 #include <cmath>
+#include <vector>
 
 namespace wbc_kernel {
 
 namespace {
+
+// G = BᵀB (its lower triangle) and Bᵀe. A row with a single nonzero entry (a joint-space task's
+// row) adds to one diagonal entry; the other rows go through one symmetric rank-k update (half
+// the products of a general one).
+void normal_equations(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, Mat& G,
+                      Vec& Bte) {
+    const Eigen::Index m = B.rows(), p = B.cols();
+    G.setZero(p, p);
+    Bte.setZero(p);
+    std::vector<Eigen::Index> dense;
+    dense.reserve(static_cast<size_t>(m));
+    for (Eigen::Index i = 0; i < m; ++i) {
+        Eigen::Index nonzero = 0, col = 0;
+        for (Eigen::Index j = 0; j < p && nonzero < 2; ++j) {
+            if (B(i, j) != 0.0) {
+                ++nonzero;
+                col = j;
+            }
+        }
+        if (nonzero >= 2) {
+            dense.push_back(i);
+        } else if (nonzero == 1) {
+            G(col, col) += B(i, col) * B(i, col);
+            Bte(col) += B(i, col) * e(i);
+        }
+    }
+    const auto md = static_cast<Eigen::Index>(dense.size());
+    if (md == m) {
+        G.selfadjointView<Eigen::Lower>().rankUpdate(B.transpose());
+        Bte.noalias() += B.transpose() * e;
+        return;
+    }
+    Mat Bd(md, p);
+    Vec ed(md);
+    for (Eigen::Index k = 0; k < md; ++k) {
+        Bd.row(k) = B.row(dense[static_cast<size_t>(k)]);
+        ed(k) = e(dense[static_cast<size_t>(k)]);
+    }
+    G.selfadjointView<Eigen::Lower>().rankUpdate(Bd.transpose());
+    Bte.noalias() += Bd.transpose() * ed;
+}
 
 // Normal-equation solve of a tall level; false when BᵀB is not safely positive definite.
 // σ_min(B) is reported as √(1/‖G⁻¹‖₁), ‖G⁻¹‖₁ estimated (Hager–Higham), G = BᵀB.
 bool tall_normal(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
                  LevelSolution& out) {
     const Eigen::Index p = B.cols();
-    // G = BᵀB as a symmetric rank-k update (its lower triangle, half the products).
-    Mat G = Mat::Zero(p, p);
-    G.selfadjointView<Eigen::Lower>().rankUpdate(B.transpose());
+    Mat G;
+    Vec Bte;
+    normal_equations(B, e, G, Bte);
     const double anorm = G.trace();
     Eigen::LLT<Mat, Eigen::Lower> llt(G);
     if (llt.info() != Eigen::Success || !(anorm > 0.0)) return false;
@@ -25,7 +67,7 @@ bool tall_normal(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e,
     if (!(rc * kNormalEquationsMaxCond >= 1.0)) return false;
     const double sigma_min = std::sqrt(rc * anorm);
     if (sigma_min <= tol) return false;
-    out.w = llt.solve(B.transpose() * e);
+    out.w = llt.solve(Bte);
     if (!out.w.allFinite()) return false;
     out.null_basis.resize(p, 0);
     out.rank = static_cast<int>(p);
