@@ -43,9 +43,9 @@ The ramps are in :attr:`Scheduler.transitions` and each command lists the scale 
 A change that would leave the stack without a task is refused when it is asked for
 (:mod:`wbc.scheduler.contacts`).
 
-**Why one module.** It holds one job, the tick of the :class:`Scheduler` and the records it
-returns; agreement, guards and contact transitions already live in their own modules, and
-splitting the tick further would scatter one sequence over several files.
+The tick's steps live in their own modules: collecting the rows and running the solvers
+(:mod:`wbc.scheduler.solving`), the command and the choice of what goes out
+(:mod:`wbc.scheduler.command`), the agreement, the guards and the contact transitions.
 """
 
 from __future__ import annotations
@@ -53,68 +53,28 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
-import numpy as np
 import pinocchio as pin
 
 from wbc.errors import (
     DisagreementError,
     InvalidParameterError,
-    SolverError,
     StackError,
-    TaskError,
-    WBCError,
     check_gain,
 )
-from wbc.level_rows import LevelRows, collect_level
 from wbc.robot import Robot
-from wbc.scheduler.agreement import Agreement, assess, qp_fallback_warning
-from wbc.scheduler.contacts import ContactChanges, Transition, ramped_split
-from wbc.scheduler.guard import forward_dynamics, guard_command
+from wbc.scheduler.agreement import Agreement, assess
+from wbc.scheduler.command import Candidates, Command, choose_command
+from wbc.scheduler.contacts import ContactChanges, Transition
+from wbc.scheduler.solving import TickInputs, collect_rows, solve_tick
 from wbc.solvers.gauss import (
     GaussResult,
     GaussSolver,
 )
-from wbc.solvers.limits import ContactForceBounds, LimitConfig
+from wbc.solvers.limits import LimitConfig
 from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack, check_same_robot
-from wbc.task import Task, TaskRows
-
-
-@dataclass(frozen=True)
-class Command:
-    """What one control tick sends out.
-
-    Attributes:
-        t: Time of the tick (s).
-        tau: Actuated joint torques (nv − 6,), N·m; never NaN, always within the robot's
-            torque limits.
-        qdd: Joint-space acceleration (nv,); with ``tau`` and ``forces`` it satisfies the
-            dynamics M q̈ + h = Sᵀτ + J_cᵀ f.
-        forces: Contact force per contact task name, [force (N); torque (N·m)] at the frame
-            origin, world axes.
-        source: Name of the solver the command comes from (``"qp"``, ``"hqp"`` or ``"gauss"``).
-        results: Every solver's result by name.
-        timings: Wall time per stage (s): ``update``, ``rows``, one per solver, ``agreement``,
-            ``total``.
-        agreement: The comparison, when both a closed form and a QP ran.
-        ramps: Ramp scale per contact in transition this tick (1 = fully in, 0 = out).
-        warnings: What degraded this tick (a task that raised or whose rows were not finite
-            and was left out, torques clipped to the limits, a contact change dropped, an ECTS
-            orientation fallback near π, a held command); empty on a normal tick.
-    """
-
-    t: float
-    tau: np.ndarray
-    qdd: np.ndarray
-    forces: dict[str, np.ndarray]
-    source: str
-    results: dict[str, GaussResult | QPResult]
-    timings: dict[str, float]
-    agreement: Agreement | None
-    ramps: dict[str, float] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
+from wbc.task import Task
 
 
 class Scheduler:
@@ -289,18 +249,47 @@ class Scheduler:
                 ``Command.warnings``.
         """
         t_start = time.perf_counter()
+        tick = self._begin_tick(q, v, t, prepare, t_start)
+        gauss_res, qp_res = solve_tick(
+            self.robot, self.stack, self.gauss, self.qp, tick, strict=self.strict
+        )
+        cmd = self._command(tick, gauss_res, qp_res, t_start)
+        self.last_command = cmd
+        agreement = cmd.agreement
+        if self.strict and agreement is not None and agreement.verdict == "disagree":
+            raise DisagreementError(
+                f"closed form and its QP twin disagree at t = {cmd.t:.4f} s: {agreement}"
+            )
+        return cmd
+
+    def _begin_tick(
+        self, q, v, t, prepare: Callable[[], object] | None, t_start: float
+    ) -> TickInputs:
+        """Check the time, update the robot, apply contact changes and collect the rows.
+
+        ``t_start`` is the tick's start (``time.perf_counter``, s): the ``update`` timing runs
+        from it.
+        """
         t = self._check_time(t)
         self.robot.update(q, v)
         if prepare is not None:
             prepare()
         t1 = time.perf_counter()
-        timings: dict[str, float] = {"update": t1 - t_start}
-        warnings: list[str] = []
+        tick = TickInputs(t=t, timings={"update": t1 - t_start})
         last_forces = {} if self.last_command is None else self.last_command.forces
-        bounds = self._contacts.apply(t, last_forces, warnings)
-        rows = self._collect_rows(warnings)
-        timings["rows"] = time.perf_counter() - t1
-        gauss_res, qp_res = self._solve(rows, bounds, t, warnings, timings)
+        tick.bounds = self._contacts.apply(t, last_forces, tick.warnings)
+        tick.rows = collect_rows(self.robot, self.stack, tick.warnings, strict=self.strict)
+        tick.timings["rows"] = time.perf_counter() - t1
+        return tick
+
+    def _command(
+        self,
+        tick: TickInputs,
+        gauss_res: GaussResult | None,
+        qp_res: QPResult | None,
+        t_start: float,
+    ) -> Command:
+        """The tick's :class:`Command` from the solvers' results (agreement, chosen τ, timings)."""
         results: dict[str, GaussResult | QPResult] = {}
         if gauss_res is not None and self.gauss is not None:
             results[self.gauss.name] = gauss_res
@@ -309,29 +298,38 @@ class Scheduler:
         agreement = None
         if gauss_res is not None and qp_res is not None:
             t2 = time.perf_counter()
-            agreement = self._agreement(gauss_res, qp_res, rows)
-            timings["agreement"] = time.perf_counter() - t2
-        ramps = {k: b.scale for k, b in bounds.items()}
-        source, tau, qdd, forces = self._chosen(gauss_res, qp_res, rows, ramps, t, warnings)
-        timings["total"] = time.perf_counter() - t_start
-        cmd = Command(
-            t=t,
-            tau=tau,
-            qdd=qdd,
-            forces=forces,
-            source=source,
+            agreement = self._agreement(gauss_res, qp_res, tick.rows)
+            tick.timings["agreement"] = time.perf_counter() - t2
+        ramps = {k: b.scale for k, b in tick.bounds.items()}
+        candidates = Candidates(
+            gauss=gauss_res,
+            qp=qp_res,
+            gauss_name=self.gauss.name if self.gauss is not None else "gauss",
+            qp_name=self.qp.name if self.qp is not None else "qp",
+        )
+        out = choose_command(
+            self.robot,
+            candidates,
+            tick.rows,
+            ramps,
+            tick.t,
+            tick.warnings,
+            strict=self.strict,
+            last=self.last_command,
+        )
+        tick.timings["total"] = time.perf_counter() - t_start
+        return Command(
+            t=tick.t,
+            tau=out.tau,
+            qdd=out.qdd,
+            forces=out.forces,
+            source=out.source,
             results=results,
-            timings=timings,
+            timings=tick.timings,
             agreement=agreement,
             ramps=ramps,
-            warnings=warnings,
+            warnings=tick.warnings,
         )
-        self.last_command = cmd
-        if self.strict and agreement is not None and agreement.verdict == "disagree":
-            raise DisagreementError(
-                f"closed form and its QP twin disagree at t = {t:.4f} s: {agreement}"
-            )
-        return cmd
 
     def _check_time(self, t) -> float:
         """The tick's time as a float; not before the last tick's."""
@@ -348,128 +346,6 @@ class Scheduler:
                 "go backwards (call Scheduler.reset() to start the clock anew)"
             )
         return t
-
-    def _solve(
-        self,
-        rows: list[LevelRows],
-        bounds: dict[str, ContactForceBounds],
-        t: float,
-        warnings: list[str],
-        timings: dict[str, float],
-    ) -> tuple[GaussResult | None, QPResult | None]:
-        """Run the closed form and the QP on the tick's rows (a failed one gives None)."""
-        gauss_res = qp_res = None
-        gauss, qp = self.gauss, self.qp
-        if gauss is not None:
-            t0 = time.perf_counter()
-
-            def closed_form() -> GaussResult:
-                res = gauss.solve(self.robot, self.stack, rows)
-                scales = {k: b.scale for k, b in bounds.items() if b.scale < 1.0}
-                return ramped_split(self.robot, res, rows, scales) if scales else res
-
-            gauss_res = self._run_solver("closed form", closed_form, t, warnings)
-            timings[gauss.name] = time.perf_counter() - t0
-        if qp is not None:
-            t0 = time.perf_counter()
-            qp_rows: list[list[TaskRows]] = list(rows)
-            qp_res = self._run_solver(
-                qp.name,
-                lambda: qp.solve(self.robot, self.stack, qp_rows, contact_bounds=bounds),
-                t,
-                warnings,
-            )
-            if qp_res is not None and qp_res.fallback:
-                warnings.append(qp_fallback_warning(qp.name, qp_res))
-            timings[qp.name] = time.perf_counter() - t0
-        return gauss_res, qp_res
-
-    def _chosen(
-        self,
-        gauss_res: GaussResult | None,
-        qp_res: QPResult | None,
-        rows: list[LevelRows],
-        ramps: dict[str, float],
-        t: float,
-        warnings: list[str],
-    ) -> tuple[str, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The command that goes out: (source, τ, q̈, forces), τ within the torque limits and
-        (q̈, f, τ) satisfying the dynamics (:func:`~wbc.scheduler.guard.guard_command`).
-
-        Contacts ramped out to scale 0 are not held when q̈ and f are recomputed.
-        """
-        chosen: GaussResult | QPResult | None = gauss_res
-        if qp_res is not None and _finite_result(qp_res):
-            chosen = qp_res
-        contact_rows = [r for level in rows for r in level if r.is_contact]
-        held = [r for r in contact_rows if ramps.get(r.name, 1.0) > 0.0]
-        if chosen is None or not _finite_result(chosen):
-            if self.strict:
-                raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
-            warnings.append("no solver produced finite torques: holding the last command")
-            tau = self._held_torques()
-            qdd, forces = forward_dynamics(self.robot, tau, held)
-            source, base_residual = "hold", 0.0
-        else:
-            tau, qdd = chosen.tau.copy(), chosen.qdd.copy()
-            forces = {k: f.copy() for k, f in chosen.forces.items()}
-            base_residual = _base_residual(chosen)
-            if chosen is qp_res and self.qp is not None:
-                source = self.qp.name
-            else:
-                source = self.gauss.name if self.gauss is not None else "gauss"
-        guarded = guard_command(self.robot, tau, qdd, forces, held, base_residual)
-        if guarded.warning is not None:
-            warnings.append(guarded.warning)
-        return source, guarded.tau, guarded.qdd, guarded.forces
-
-    def _run_solver(self, label: str, solve, t: float, warnings: list[str]):
-        """Run one solver; a numerical failure is a warning (``SolverError`` when strict).
-
-        User errors (``WBCError``) propagate. Returns the result, or None when the solver failed.
-        """
-        try:
-            return solve()
-        except WBCError:
-            raise
-        except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
-            if self.strict:
-                raise SolverError(f"{label} failed at t = {t:.4f} s: {exc}") from exc
-            warnings.append(f"{label} failed: {exc}")
-            return None
-
-    def _collect_rows(self, warnings: list[str]) -> list[LevelRows]:
-        """Every task's rows, per level; a task that fails is left out this tick.
-
-        A task fails when it raises (any exception but a typed :mod:`wbc.errors` one, which
-        propagates: a wrong-shape Jacobian gives a ``ShapeError``) or its rows are not finite.
-        It then contributes no rows this tick (its level may be left empty, which both solvers
-        skip), and a warning names it. With ``strict=True`` a :class:`~wbc.errors.TaskError`
-        is raised instead. Contact rows are never left out (they carry the contact forces): a
-        failing contact task raises ``TaskError``.
-        """
-
-        def failed(task: Task, exc: Exception) -> None:
-            reason = f"{type(exc).__name__}: {exc}"
-            if self.strict or task.is_contact:
-                raise TaskError(task.name, reason) from exc
-            warnings.append(f"task {task.name!r} left out this tick: {reason}")
-
-        nv = self.robot.nv
-        out = [collect_level(level, nv, failed) for level in self.stack.levels]
-        for level in self.stack.levels:
-            for task in level:
-                flag = getattr(task, "orientation_fallback", None)
-                if flag is not None:
-                    warnings.append(f"task {task.name!r}: absolute orientation fallback {flag!r}")
-        return out
-
-    def _held_torques(self) -> np.ndarray:
-        """The last finite command's τ within the limits, or zeros before any command."""
-        last = self.last_command
-        if last is not None and np.all(np.isfinite(last.tau)):
-            return np.clip(last.tau, self.robot.tau_min, self.robot.tau_max)
-        return np.zeros(self.robot.na)
 
     def _agreement(self, g: GaussResult, q: QPResult, rows) -> Agreement:
         assert self.gauss is not None and self.qp is not None  # both ran this tick
@@ -521,24 +397,3 @@ def _build_solvers(
                 cls = HQPSolver if s == "hqp" else QPSolver
                 qp = cls(limits, solver=backend, **dict(qp_options or {}))
     return gauss, qp
-
-
-def _base_residual(res: GaussResult | QPResult) -> float:
-    """‖(M q̈ + h − J_cᵀ f)_b‖ of a solver's result (N, N·m)."""
-    if isinstance(res, GaussResult):
-        return res.split_residual
-    return res.base_residual
-
-
-def _finite_result(res) -> bool:
-    """Whether a solver result's τ, q̈ and contact forces are all finite."""
-    # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum of
-    # finite entries needs the entrywise check. The forces are views of the stacked f.
-    if math.isfinite(float(res.tau.sum()) + float(res.qdd.sum()) + float(res.f.sum())):
-        return True
-    return bool(
-        np.all(np.isfinite(res.tau))
-        and np.all(np.isfinite(res.qdd))
-        and np.all(np.isfinite(res.f))
-        and all(np.all(np.isfinite(f)) for f in res.forces.values())
-    )
