@@ -3,10 +3,12 @@
 // exception before any arithmetic touches it.
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -20,6 +22,10 @@ using wbc_kernel::MatR;
 using wbc_kernel::Vec;
 
 namespace {
+
+using Array = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using MapMatR = Eigen::Map<const MatR>;
+using MapVec = Eigen::Map<const Vec>;
 
 [[noreturn]] void raise_error(const char* cls, const nb::tuple& args) {
     nb::object type = nb::module_::import_("wbc.errors").attr(cls);
@@ -114,6 +120,85 @@ nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
                           out.tall_path, out.stack_considered, out.stack_deficient);
 }
 
+// One tick from the levels as the stack collects them: unweighted rows per level, √weight per
+// row, and the indices of the contact rows among all rows. The weighted stacked (A, b) and J_c are
+// assembled here, then solve() runs; the unweighted residuals A q̈ − b of every row are returned
+// after its tuple.
+nb::tuple solve_levels(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
+                       const Eigen::Ref<const Vec>& h,
+                       const std::vector<Array>& A_list, const std::vector<Array>& b_list,
+                       const std::vector<Array>& sw_list,
+                       const Eigen::Ref<const Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>>& contact,
+                       double rcond, double damping, bool use_svd, bool exact_sigma,
+                       bool try_stack) {
+    const Eigen::Index nv = M.rows();
+    // Views of the arrays (each ndarray keeps its Python object alive during the call).
+    std::vector<MapMatR> As;
+    std::vector<MapVec> bs, sws;
+    for (const Array& a : A_list) {
+        if (a.ndim() != 2) raise_error("ShapeError", nb::make_tuple("A", nb::make_tuple(-1, nv), nb::make_tuple(a.ndim())));
+        As.emplace_back(a.data(), static_cast<Eigen::Index>(a.shape(0)), static_cast<Eigen::Index>(a.shape(1)));
+    }
+    for (const Array& x : b_list) {
+        if (x.ndim() != 1) raise_error("ShapeError", nb::make_tuple("b", nb::make_tuple(-1), nb::make_tuple(x.ndim())));
+        bs.emplace_back(x.data(), static_cast<Eigen::Index>(x.shape(0)));
+    }
+    for (const Array& x : sw_list) {
+        if (x.ndim() != 1) raise_error("ShapeError", nb::make_tuple("sqrt_weights", nb::make_tuple(-1), nb::make_tuple(x.ndim())));
+        sws.emplace_back(x.data(), static_cast<Eigen::Index>(x.shape(0)));
+    }
+    if (bs.size() != As.size() || sws.size() != As.size()) {
+        raise_error("ShapeError", nb::make_tuple("levels", nb::make_tuple(As.size()),
+                                                 nb::make_tuple(bs.size(), sws.size())));
+    }
+    std::vector<int> rows;
+    Eigen::Index m = 0;
+    for (size_t k = 0; k < As.size(); ++k) {
+        check_shape("A", As[k].rows(), As[k].cols(), As[k].rows(), nv, true);
+        check_shape("b", bs[k].rows(), 1, As[k].rows(), 1, false);
+        check_shape("sqrt_weights", sws[k].rows(), 1, As[k].rows(), 1, false);
+        check_finite("sqrt_weights", sws[k]);
+        if (sws[k].size() && sws[k].minCoeff() < 0.0) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple(std::string("sqrt_weights must be >= 0")));
+        }
+        rows.push_back(static_cast<int>(As[k].rows()));
+        m += As[k].rows();
+    }
+    MatR A(m, nv), Jc(contact.size(), nv);
+    Vec b(m);
+    Eigen::Index start = 0;
+    for (size_t k = 0; k < As.size(); ++k) {
+        const Eigen::Index mk = As[k].rows();
+        A.middleRows(start, mk) = sws[k].asDiagonal() * As[k];
+        b.segment(start, mk) = sws[k].cwiseProduct(bs[k]);
+        start += mk;
+    }
+    for (Eigen::Index i = 0; i < contact.size(); ++i) {
+        if (contact(i) < 0 || contact(i) >= m) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("contact row index " + std::to_string(contact(i)) +
+                                       " outside 0.." + std::to_string(m - 1)));
+        }
+        // the contact rows unweighted: find the level of row contact(i)
+        Eigen::Index r = contact(i);
+        size_t k = 0;
+        while (r >= As[k].rows()) r -= As[k++].rows();
+        Jc.row(i) = As[k].row(r);
+    }
+    nb::tuple out = solve(self, M, h, A, b, rows, Jc, rcond, damping, use_svd, exact_sigma,
+                          try_stack);
+    const Vec qdd = nb::cast<Vec>(out[0]);
+    Vec residual(m);
+    start = 0;
+    for (size_t k = 0; k < As.size(); ++k) {
+        const Eigen::Index mk = As[k].rows();
+        residual.segment(start, mk) = As[k] * qdd - bs[k];
+        start += mk;
+    }
+    return nb::make_tuple(out, std::move(residual));
+}
+
 bool pd_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat& J,
              const wbc_kernel::InVec& drift, const wbc_kernel::InVec& velocity,
              const wbc_kernel::InVec& error, const wbc_kernel::InVec& kp,
@@ -169,6 +254,12 @@ NB_MODULE(_kernel, m) {
         .def(nb::init<>())
         .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,
                      "Number of solves this kernel has run.")
+        .def("solve_levels", &solve_levels, "M"_a, "h"_a, "As"_a, "bs"_a, "sqrt_weights"_a,
+             "contact_rows"_a, "rcond"_a, "damping"_a, "use_svd"_a, "exact_sigma"_a,
+             "try_stack"_a,
+             "Solve one tick from unweighted rows per level, sqrt(weight) per row and the "
+             "indices of the contact rows. Returns (the tuple of solve, the unweighted "
+             "residuals A qdd - b of every row).")
         .def("solve", &solve, "M"_a, "h"_a, "A"_a, "b"_a, "rows"_a, "Jc"_a, "rcond"_a,
              "damping"_a, "use_svd"_a, "exact_sigma"_a, "try_stack"_a,
              "Solve one tick. Returns (qdd, u, tau, f, diagnostics, gauss_cost, "

@@ -10,6 +10,20 @@ class GaussKernel:
     def __init__(self) -> None: ...
     @property
     def ticks(self) -> int: ...
+    def solve_levels(
+        self,
+        M: npt.ArrayLike,
+        h: npt.ArrayLike,
+        As: list[np.ndarray],
+        bs: list[np.ndarray],
+        sqrt_weights: list[np.ndarray],
+        contact_rows: np.ndarray,
+        rcond: float,
+        damping: float,
+        use_svd: bool,
+        exact_sigma: bool,
+        try_stack: bool,
+    ) -> tuple[tuple, np.ndarray]: ...
     def solve(
         self,
         M: npt.ArrayLike,

@@ -273,3 +273,71 @@ def test_state_check_takes_the_python_path_for_other_inputs():
     assert q_out.dtype == v_out.dtype == np.float64
     with pytest.raises(TypeError):
         _kernel.state_quaternion_norm(np.zeros(robot.nq, dtype=np.float32), np.zeros(3), 1.0, 1.0)
+
+
+# ---------------------------------------------------------------------- the levels entry
+def _levels_args(rng, nv: int = 9, sizes=(3, 4)) -> dict:
+    M = rng.normal(size=(nv, nv))
+    return {
+        "M": M @ M.T + nv * np.eye(nv),
+        "h": rng.normal(size=nv),
+        "As": [rng.normal(size=(m, nv)) for m in sizes],
+        "bs": [rng.normal(size=m) for m in sizes],
+        "sqrt_weights": [rng.uniform(0.1, 2.0, m) for m in sizes],
+        "contact_rows": np.arange(3, dtype=np.int64),
+        "rcond": 1e-9,
+        "damping": 0.0,
+        "use_svd": False,
+        "exact_sigma": False,
+        "try_stack": True,
+    }
+
+
+def test_levels_entry_equals_the_stacked_entry():
+    rng = np.random.default_rng(5)
+    args = _levels_args(rng)
+    (out, residual) = _kernel.GaussKernel().solve_levels(**args)
+    sw = np.concatenate(args["sqrt_weights"])
+    A, b = np.vstack(args["As"]), np.concatenate(args["bs"])
+    ref = _kernel.GaussKernel().solve(
+        args["M"], args["h"], sw[:, None] * A, sw * b, [3, 4], A[:3], 1e-9, 0.0, False, False, True
+    )
+    for x, y in zip(out[:5], ref[:5], strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(residual, A @ out[0] - b, rtol=1e-14, atol=1e-13)
+
+
+@settings(max_examples=120, deadline=None, derandomize=True)
+@given(
+    case=st.sampled_from(
+        ["levels", "columns", "b", "weights", "negative", "contact", "nan_A", "nan_w", "fine"]
+    ),
+    sizes=st.lists(st.integers(0, 6), min_size=1, max_size=4),
+)
+def test_fuzz_levels_entry_raises_typed_errors(case, sizes):
+    rng = np.random.default_rng(len(sizes))
+    args = _levels_args(rng, sizes=tuple(sizes))
+    m = sum(sizes)
+    args["contact_rows"] = np.arange(min(m, 3), dtype=np.int64)
+    if case == "levels":
+        args["bs"] = args["bs"][:-1]
+    elif case == "columns":
+        args["As"][0] = np.zeros((sizes[0], 8))
+    elif case == "b":
+        args["bs"][-1] = np.zeros(sizes[-1] + 1)
+    elif case == "weights":
+        args["sqrt_weights"][0] = np.ones(sizes[0] + 1)
+    elif case == "negative" and sizes[0]:
+        args["sqrt_weights"][0][0] = -1.0
+    elif case == "contact":
+        args["contact_rows"] = np.array([m], dtype=np.int64)
+    elif case == "nan_A" and sizes[0]:
+        args["As"][0][0, 0] = np.nan
+    elif case == "nan_w" and sizes[0]:
+        args["sqrt_weights"][0][0] = np.nan
+    else:
+        out, residual = _kernel.GaussKernel().solve_levels(**args)
+        assert np.isfinite(out[0]).all() and residual.shape == (m,)
+        return
+    with pytest.raises(wbc.errors.WBCError):
+        _kernel.GaussKernel().solve_levels(**args)

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from wbc.errors import InvalidParameterError, check_gain
-from wbc.level_rows import one_level
+from wbc.level_rows import LevelRows, level_rows, one_level
 from wbc.solvers.gauss_result import ContactSplit as ContactSplit
 from wbc.solvers.gauss_result import GaussResult as GaussResult
 from wbc.solvers.gauss_result import LevelDiagnostics as LevelDiagnostics
@@ -166,11 +166,11 @@ class GaussSolver:
         all_rows: Sequence[Sequence[TaskRows]] = stack.rows() if rows is None else rows
         nv = robot.nv
         levels = all_rows if self.prioritized else [one_level(all_rows, nv)]
+        if self._compiled is not None:
+            return self._solve_compiled(robot, [level_rows(level, nv) for level in levels])
         blocks = [stack_rows(level, nv) for level in levels]
         contact_rows = [r for level in all_rows for r in level if r.is_contact]
         Jc = contact_jacobian(contact_rows, nv)
-        if self._compiled is not None:
-            return self._solve_compiled(robot, all_rows, blocks, contact_rows, Jc)
         N = unreachable_base_directions(Jc, self.rcond)
         fast = None
         if N is None and self.method == "qr":
@@ -202,18 +202,14 @@ class GaussSolver:
             info={"base_constraint_rows": 0 if N is None else N.shape[1]},
         )
 
-    def _solve_compiled(self, robot, all_rows, blocks, contact_rows, Jc) -> GaussResult:
-        """The same tick through the compiled kernel (``engine="kernel"``)."""
+    def _solve_compiled(self, robot, levels: list[LevelRows]) -> GaussResult:
+        """The same tick through the compiled kernel (``engine="kernel"``): the levels' rows go
+        in unweighted, the kernel weights them and forms J_c and the task residuals."""
         assert self._compiled is not None
-        A_all = blocks[0][0] if len(blocks) == 1 else np.concatenate([blk[0] for blk in blocks])
-        b_all = blocks[0][1] if len(blocks) == 1 else np.concatenate([blk[1] for blk in blocks])
-        out = self._compiled.solve(
+        out, residual = self._compiled.solve_levels(
             robot.data.M,
             robot.h,
-            A_all,
-            b_all,
-            [blk[0].shape[0] for blk in blocks],
-            Jc,
+            levels,
             rcond=self.rcond,
             damping=self.damping,
             use_svd=self.method == "svd",
@@ -225,7 +221,7 @@ class GaussSolver:
             self._stack_skip -= 1
         if out.stack_deficient:
             self._stack_skip = STACK_RETRY_TICKS
-        return self._compiled.result(out, self.damping, all_rows, contact_rows)
+        return self._compiled.result_levels(out, residual, self.damping, levels)
 
     def _tall_first_level(self, robot, blocks):
         """A first level with at least nv rows and full column rank fixes q̈ by itself.

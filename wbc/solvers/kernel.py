@@ -10,12 +10,14 @@ a non-finite entry or a parameter out of range raises a :mod:`wbc.errors` except
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from wbc.errors import InvalidParameterError, ShapeError
+from wbc.level_rows import LevelRows
 from wbc.solvers.gauss import GaussResult, LevelDiagnostics, task_residuals
 from wbc.task import TaskRows
 
@@ -78,6 +80,12 @@ def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
     return arr
 
 
+def _c_array(what: str, x: object, ndim: int) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array (the kernel reads a list of them without copies)."""
+    arr = _real_array(what, x, ndim)
+    return arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)
+
+
 def _level_sizes(rows: Sequence[int]) -> list[int]:
     if type(rows) is list and all(type(m) is int for m in rows):
         return rows  # plain integers: the kernel checks the signs and the sum
@@ -106,6 +114,81 @@ class CompiledGauss:
     ) -> GaussResult:
         """:func:`gauss_result` of a tick this kernel solved."""
         return gauss_result(out, damping, all_rows, contact_rows)
+
+    def result_levels(
+        self,
+        out: KernelOutput,
+        residual: np.ndarray,
+        damping: float,
+        levels: Sequence[Sequence[TaskRows]],
+    ) -> GaussResult:
+        """:func:`gauss_result_levels` of a tick this kernel solved by :meth:`solve_levels`."""
+        return gauss_result_levels(out, residual, damping, levels)
+
+    def solve_levels(
+        self,
+        M: np.ndarray,
+        h: np.ndarray,
+        levels: Sequence[LevelRows],
+        *,
+        rcond: float,
+        damping: float = 0.0,
+        use_svd: bool = False,
+        exact_sigma: bool = False,
+        try_stack: bool = True,
+    ) -> tuple[KernelOutput, np.ndarray]:
+        """:meth:`solve` from the levels as a stack collects them (no weighted copy in Python).
+
+        The kernel weights each level's rows by √weight, gathers the contact rows into J_c and
+        also returns the unweighted residuals A q̈ − b of every row (stacked in level order).
+
+        Args:
+            M: Joint-space inertia (nv×nv); only its upper triangle is read.
+            h: Nonlinear effects (nv,).
+            levels: Each level's unweighted rows, highest priority first.
+            rcond: As in :meth:`solve`.
+            damping: As in :meth:`solve`.
+            use_svd: As in :meth:`solve`.
+            exact_sigma: As in :meth:`solve`.
+            try_stack: As in :meth:`solve`.
+
+        Returns:
+            The tick's :class:`KernelOutput` and the residuals (m,).
+
+        Raises:
+            The exceptions of :meth:`solve`.
+        """
+        As: list[np.ndarray] = []
+        bs: list[np.ndarray] = []
+        sws: list[np.ndarray] = []
+        contact: list[int] = []
+        k = 0
+        for level in levels:
+            sw = np.empty(level.b.shape[0])
+            start = k
+            for r in level:
+                d = r.b.shape[0]
+                sw[k - start : k - start + d] = math.sqrt(r.weight)
+                if r.is_contact:
+                    contact.extend(range(k, k + d))
+                k += d
+            As.append(_c_array("A", level.A, 2))
+            bs.append(_c_array("b", level.b, 1))
+            sws.append(sw)
+        out, residual = self._kernel.solve_levels(
+            _real_array("M", M, 2),
+            _real_array("h", h, 1),
+            As,
+            bs,
+            sws,
+            np.array(contact, dtype=np.int64),
+            float(rcond),
+            float(damping),
+            bool(use_svd),
+            bool(exact_sigma),
+            bool(try_stack),
+        )
+        return KernelOutput(*out), residual
 
     @property
     def ticks(self) -> int:
@@ -168,6 +251,53 @@ class CompiledGauss:
         return KernelOutput(*out)
 
 
+def gauss_result_levels(
+    out: KernelOutput, residual: np.ndarray, damping: float, levels: Sequence[Sequence[TaskRows]]
+) -> GaussResult:
+    """The output of :meth:`CompiledGauss.solve_levels` as a
+    :class:`~wbc.solvers.gauss.GaussResult`: per-task views of its residuals and forces."""
+    forces, residuals = {}, {}
+    k = kc = 0
+    for level in levels:
+        for r in level:
+            d = r.b.shape[0]
+            residuals[r.name] = residual[k : k + d]
+            k += d
+            if r.is_contact:
+                forces[r.name] = out.f[kc : kc + d]
+                kc += d
+    return GaussResult(
+        qdd=out.qdd,
+        u=out.u,
+        tau=out.tau,
+        f=out.f,
+        forces=forces,
+        residuals=residuals,
+        levels=_diagnostics(out, damping),
+        gauss_cost=out.gauss_cost,
+        split_residual=out.split_residual,
+        dynamics_residual=out.dynamics_residual,
+        info={"base_constraint_rows": out.base_constraint_rows},
+    )
+
+
+def _diagnostics(out: KernelOutput, damping: float) -> list[LevelDiagnostics]:
+    return [
+        LevelDiagnostics(
+            index=i,
+            rows=int(d[0]),
+            rank=int(d[1]),
+            sigma_min=float(d[2]),
+            sigma_min_all=float(d[3]),
+            truncated=int(d[4]),
+            damping=damping,
+            residual_norm=float(d[5]),
+            null_space_dim=int(d[6]),
+        )
+        for i, d in enumerate(out.diagnostics.tolist())
+    ]
+
+
 def gauss_result(
     out: KernelOutput,
     damping: float,
@@ -186,20 +316,7 @@ def gauss_result(
     for r in contact_rows:
         forces[r.name] = out.f[k : k + r.dim]
         k += r.dim
-    diags = [
-        LevelDiagnostics(
-            index=i,
-            rows=int(d[0]),
-            rank=int(d[1]),
-            sigma_min=float(d[2]),
-            sigma_min_all=float(d[3]),
-            truncated=int(d[4]),
-            damping=damping,
-            residual_norm=float(d[5]),
-            null_space_dim=int(d[6]),
-        )
-        for i, d in enumerate(out.diagnostics.tolist())
-    ]
+    diags = _diagnostics(out, damping)
     return GaussResult(
         qdd=out.qdd,
         u=out.u,
