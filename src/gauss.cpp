@@ -18,15 +18,14 @@ void set_diag(Mat& d, int k, double rows, double rank, double smin, double sall,
     d(k, 6) = null_dim;
 }
 
-// Whether B (m × 6, m ≥ 6) has all six singular values above rcond × σ_max, decided from the
-// eigenvalues of the 6 × 6 Gram matrix BᵀB (λ = σ²) with a margin that covers their round-off
+// Whether B (m × n, m ≥ n) has all n singular values above rcond × σ_max, decided from the
+// eigenvalues of the small Gram matrix BᵀB (λ = σ²) with a margin that covers their round-off
 // (absolute error ≲ m ε ‖B‖²): false means "not sure", and the SVD decides.
 bool surely_full_column_rank(const Mat& B, double rcond) {
-    Eigen::Matrix<double, 6, 6> G;
-    G.noalias() = B.transpose() * B;
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(G, Eigen::EigenvaluesOnly);
-    if (eig.info() != Eigen::Success) return false;
-    const double lmin = eig.eigenvalues()(0), lmax = eig.eigenvalues()(5);
+    const Mat G = B.transpose() * B;
+    Eigen::SelfAdjointEigenSolver<Mat> eig(G, Eigen::EigenvaluesOnly);
+    if (eig.info() != Eigen::Success || G.rows() == 0) return false;
+    const double lmin = eig.eigenvalues()(0), lmax = eig.eigenvalues()(G.rows() - 1);
     if (!(lmax > 0.0) || !std::isfinite(lmax)) return false;
     const double margin = 1e3 * static_cast<double>(B.rows()) * 2.2e-16 * lmax;
     return lmin > 4.0 * rcond * rcond * lmax + margin;
@@ -76,7 +75,7 @@ bool GaussKernel::unreachable_base_directions(const Eigen::Ref<const MatR>& Jc, 
         return true;
     }
     Mat Jb = Jc.leftCols(6);
-    if (nc >= 6 && surely_full_column_rank(Jb, rcond)) return false;
+    if (nc >= Jb.cols() && surely_full_column_rank(Jb, rcond)) return false;
     Eigen::JacobiSVD<Mat> svd(Jb, Eigen::ComputeFullV);
     const Vec& s = svd.singularValues();
     const double thr = rcond * std::max(s(0), kTiny);

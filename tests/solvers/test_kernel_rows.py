@@ -341,3 +341,24 @@ def test_fuzz_levels_entry_raises_typed_errors(case, sizes):
         return
     with pytest.raises(wbc.errors.WBCError):
         _kernel.GaussKernel().solve_levels(**args)
+
+
+@pytest.mark.parametrize("factor", [0.5, 0.9, 1.1, 2.0, 10.0])
+def test_base_rank_decision_near_the_threshold_matches_python(factor):
+    """The Gram-matrix test of the contacts' base rank decides as the SVD does, on both sides of
+    rcond (inside its margin the SVD decides)."""
+    from wbc.solvers.gauss_rows import unreachable_base_directions
+
+    rng = np.random.default_rng(int(factor * 10))
+    nv, nc, rcond = 9, 8, 1e-3
+    U, _ = np.linalg.qr(rng.normal(size=(nc, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    s = np.array([1.0, 0.8, 0.5, 0.3, 0.2, factor * rcond])
+    Jc = np.hstack([U @ np.diag(s) @ V.T, rng.normal(size=(nc, nv - 6))])
+    args = _levels_args(rng, nv=nv, sizes=(nc,))
+    args["As"] = [Jc]
+    args["contact_rows"] = np.arange(nc, dtype=np.int64)
+    out, _ = _kernel.GaussKernel().solve_levels(**{**args, "rcond": rcond})
+    N = unreachable_base_directions(Jc, rcond)
+    assert out[8] == (0 if N is None else N.shape[1])
+    assert out[8] == (1 if factor < 1.0 else 0)
