@@ -362,3 +362,30 @@ def test_base_rank_decision_near_the_threshold_matches_python(factor):
     N = unreachable_base_directions(Jc, rcond)
     assert out[8] == (0 if N is None else N.shape[1])
     assert out[8] == (1 if factor < 1.0 else 0)
+
+
+def test_standard_tasks_take_the_compiled_path(monkeypatch):
+    """On an ordinary state every standard task's rows come from the compiled entries (none
+    silently falls back to Python every tick)."""
+    from tasks import ECTSTask, Mode
+
+    robot = fresh_robot("talos")
+    rng = np.random.default_rng(11)
+    q, v, _a = random_state(robot, rng, spread=0.2)
+    robot.update(q, v)
+    ects = ECTSTask(robot, "l_hand", "r_hand", Mode.parallel(), kp_absolute=50.0)
+    tasks = [*random_tasks(robot, rng), ects]
+    calls: list[str] = []
+    for module, name in ((task_module, "_pd_rows"), (frame_task_module, "_pose_rows")):
+        entry = getattr(module, name)
+
+        def spy(*args, _entry=entry, _name=name):
+            ok = _entry(*args)
+            calls.append(f"{_name}:{ok}")
+            return ok
+
+        monkeypatch.setattr(module, name, spy)
+    for task in tasks:
+        calls.clear()
+        task.write_rows(np.empty((task.dim, robot.nv)), np.empty(task.dim))
+        assert calls and calls[-1].endswith("True"), (task.name, calls)
