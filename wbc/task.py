@@ -353,23 +353,11 @@ class Task(ABC):
         order, so the rows are bit-identical). False, with nothing written, when an argument
         does not fit it (a wrong shape, a non-float array): the Python path then runs and
         reports it."""
-        v_d, a_d = terms.reference_velocity, terms.reference_acceleration
         try:
-            return bool(
-                _pd_rows(
-                    A,
-                    b,
-                    terms.jacobian,
-                    terms.drift,
-                    terms.velocity,
-                    terms.error,
-                    self.kp,
-                    self.kd,
-                    _NO_VECTOR if v_d is None else v_d,
-                    _NO_VECTOR if a_d is None else a_d,
-                    self._kept,
-                )
-            )
+            J, drift, vel, err, v_d, a_d = terms
+            v_d = _NO_VECTOR if v_d is None else v_d
+            a_d = _NO_VECTOR if a_d is None else a_d
+            return _pd_rows(A, b, J, drift, vel, err, self.kp, self.kd, v_d, a_d, self._kept)
         except (TypeError, ValueError):
             return False
 
