@@ -80,6 +80,31 @@ def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
     return arr
 
 
+def _level_arrays(
+    levels: Sequence[LevelRows],
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """Per level its rows A, b (C-contiguous float64) and √weight per row, and the indices of
+    the contact rows among all rows (int64), for :meth:`CompiledGauss.solve_levels`."""
+    As: list[np.ndarray] = []
+    bs: list[np.ndarray] = []
+    sws: list[np.ndarray] = []
+    contact: list[int] = []
+    k = 0
+    for level in levels:
+        sw = np.empty(level.b.shape[0])
+        start = k
+        for r in level:
+            d = r.b.shape[0]
+            sw[k - start : k - start + d] = math.sqrt(r.weight)
+            if r.is_contact:
+                contact.extend(range(k, k + d))
+            k += d
+        As.append(_c_array("A", level.A, 2))
+        bs.append(_c_array("b", level.b, 1))
+        sws.append(sw)
+    return As, bs, sws, np.array(contact, dtype=np.int64)
+
+
 def _c_array(what: str, x: object, ndim: int) -> np.ndarray:
     """``x`` as a C-contiguous float64 array (the kernel reads a list of them without copies)."""
     arr = _real_array(what, x, ndim)
@@ -158,30 +183,14 @@ class CompiledGauss:
         Raises:
             The exceptions of :meth:`solve`.
         """
-        As: list[np.ndarray] = []
-        bs: list[np.ndarray] = []
-        sws: list[np.ndarray] = []
-        contact: list[int] = []
-        k = 0
-        for level in levels:
-            sw = np.empty(level.b.shape[0])
-            start = k
-            for r in level:
-                d = r.b.shape[0]
-                sw[k - start : k - start + d] = math.sqrt(r.weight)
-                if r.is_contact:
-                    contact.extend(range(k, k + d))
-                k += d
-            As.append(_c_array("A", level.A, 2))
-            bs.append(_c_array("b", level.b, 1))
-            sws.append(sw)
+        As, bs, sws, contact = _level_arrays(levels)
         out, residual = self._kernel.solve_levels(
             _real_array("M", M, 2),
             _real_array("h", h, 1),
             As,
             bs,
             sws,
-            np.array(contact, dtype=np.int64),
+            contact,
             float(rcond),
             float(damping),
             bool(use_svd),
