@@ -18,6 +18,19 @@ void set_diag(Mat& d, int k, double rows, double rank, double smin, double sall,
     d(k, 6) = null_dim;
 }
 
+// Whether B (m × n, m ≥ n) has all n singular values above rcond × σ_max, decided from the
+// eigenvalues of the small Gram matrix BᵀB (λ = σ²) with a margin that covers their round-off
+// (absolute error ≲ m ε ‖B‖²): false means "not sure", and the SVD decides.
+bool surely_full_column_rank(const Mat& B, double rcond) {
+    const Mat G = B.transpose() * B;
+    Eigen::SelfAdjointEigenSolver<Mat> eig(G, Eigen::EigenvaluesOnly);
+    if (eig.info() != Eigen::Success || G.rows() == 0) return false;
+    const double lmin = eig.eigenvalues()(0), lmax = eig.eigenvalues()(G.rows() - 1);
+    if (!(lmax > 0.0) || !std::isfinite(lmax)) return false;
+    const double margin = 1e3 * static_cast<double>(B.rows()) * 2.2e-16 * lmax;
+    return lmin > 4.0 * rcond * rcond * lmax + margin;
+}
+
 }  // namespace
 
 void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const Vec>& h,
@@ -32,7 +45,6 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
         throw std::runtime_error("mass matrix is not positive definite (Cholesky failed)");
     }
     Msym_ = M.selfadjointView<Eigen::Upper>();
-    L_ = llt_.matrixL();
     h_ = h;
     a_ = -llt_.solve(h);
     if (!a_.allFinite()) {
@@ -64,6 +76,7 @@ bool GaussKernel::unreachable_base_directions(const Eigen::Ref<const MatR>& Jc, 
         return true;
     }
     Mat Jb = Jc.leftCols(nu_);
+    if (nc >= Jb.cols() && surely_full_column_rank(Jb, rcond)) return false;
     Eigen::JacobiSVD<Mat> svd(Jb, Eigen::ComputeFullV);
     const Vec& s = svd.singularValues();
     const double thr = rcond * std::max(s(0), kTiny);
@@ -144,6 +157,7 @@ void GaussKernel::recursion(const Eigen::Ref<const MatR>& A, const Eigen::Ref<co
                             const std::vector<int>& rows, bool base_rows, const Options& opt,
                             Result& out) {
     const Eigen::Index nv = A.cols();
+    L_ = llt_.matrixL();  // the dense factor only where the recursion needs it
     // All levels at once: Â = A L⁻ᵀ (one triangular solve), r = b − A a.
     Ahat_ = L_.triangularView<Eigen::Lower>().solve(A.transpose()).transpose();
     r_ = b - A * a_;

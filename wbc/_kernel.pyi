@@ -10,6 +10,21 @@ class GaussKernel:
     def __init__(self) -> None: ...
     @property
     def ticks(self) -> int: ...
+    def solve_levels(
+        self,
+        M: npt.ArrayLike,
+        h: npt.ArrayLike,
+        As: list[np.ndarray],
+        bs: list[np.ndarray],
+        sqrt_weights: list[np.ndarray],
+        contact_rows: np.ndarray,
+        rcond: float,
+        damping: float,
+        use_svd: bool,
+        exact_sigma: bool,
+        try_stack: bool,
+        n_unactuated: int = 6,
+    ) -> tuple[tuple, np.ndarray]: ...
     def solve(
         self,
         M: npt.ArrayLike,
@@ -38,3 +53,38 @@ class GaussKernel:
         bool,
         bool,
     ]: ...
+
+def pd_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    J: npt.ArrayLike,
+    drift: npt.ArrayLike,
+    velocity: npt.ArrayLike,
+    error: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    v_d: npt.ArrayLike,
+    a_d: npt.ArrayLike,
+    kept: npt.ArrayLike,
+) -> bool: ...
+def state_quaternion_norm(
+    q: np.ndarray, v: np.ndarray, max_speed: float, max_coordinate: float
+) -> float: ...
+def pose_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    J: npt.ArrayLike,
+    drift: npt.ArrayLike,
+    velocity: npt.ArrayLike,
+    R: npt.ArrayLike,
+    p: npt.ArrayLike,
+    R_ref: npt.ArrayLike,
+    p_ref: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    v_d: npt.ArrayLike,
+    a_d: npt.ArrayLike,
+    kept: npt.ArrayLike,
+    n: int,
+) -> bool: ...
+def log3(R: npt.ArrayLike) -> np.ndarray: ...
