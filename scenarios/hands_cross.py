@@ -57,10 +57,8 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
     apart = {"l": centre + side, "r": centre - side}
     feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
     com = CoMTask(robot, kp=GAINS["com"], mask="xy")
-    hands = {
-        h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=[1, 1, 1, 0, 0, 0])
-        for h in ("l", "r")
-    }
+    hands = {h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"]) for h in ("l", "r")}
+    held = {h: robot.frame_placement(f"{h}_hand").rotation.copy() for h in hands}
     posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
     middle: list[Task] = [com, hands["l"], hands["r"]]
     lowest: list[Task] = [posture]
@@ -79,7 +77,7 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
         for h, task in hands.items():
             p = trajs[h].sample(t)
             task.set_reference(
-                pin.SE3(np.eye(3), p.position),
+                pin.SE3(held[h], p.position),
                 np.r_[p.velocity, 0, 0, 0],
                 np.r_[p.acceleration, 0, 0, 0],
             )

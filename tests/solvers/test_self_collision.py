@@ -17,6 +17,7 @@ from wbc.solvers.limits import (
     collision_rows,
     damper_bound,
 )
+from wbc.solvers.limits.collision_damper import speed_limit
 
 EPS = 1e-6
 
@@ -97,20 +98,52 @@ def test_capsule_rows_distance_and_rate(talos):
     talos.update(talos.q_standing, np.zeros(talos.nv))
 
 
-def test_damper_bound_is_continuous_at_the_margin_and_off_beyond_the_influence():
+def test_damper_bound_is_the_plain_damper_near_the_margin():
     margin, influence, kp, kd = 0.02, 0.1, 400.0, 40.0
-    rate = np.array([-0.3])
-    below = damper_bound(np.array([margin - 1e-9]), rate, margin, influence, kp, kd)
-    above = damper_bound(np.array([margin + 1e-9]), rate, margin, influence, kp, kd)
-    assert below[0] == pytest.approx(above[0], abs=1e-5)
-    assert below[0] == pytest.approx(-kd * rate[0], abs=1e-5)
-    # the bound falls to −∞ continuously as the pair leaves the influence zone
-    d = margin + influence * (1 - np.logspace(-1, -8, 8))
-    b = damper_bound(d, np.zeros(8), margin, influence, kp, kd)
-    assert np.all(np.diff(b) < 0) and b[-1] < -1e9
-    assert damper_bound(np.array([margin + influence]), rate, margin, influence, kp, kd)[0] == (
-        -np.inf
-    )
+    rate = np.full(5, -0.3)
+    d = margin + np.array([-0.01, -1e-9, 0.0, 1e-9, 0.05])
+    b = damper_bound(d, rate, margin, influence, kp, kd)
+    np.testing.assert_allclose(b, -kd * rate - kp * (d - margin), rtol=1e-12, atol=1e-9)
+
+
+def test_speed_limit_is_c1_and_braking_beyond_the_linear_zone():
+    kp, kd, a_b = 400.0, 40.0, 10.0
+    lam = kp / kd
+    e_c = a_b / lam**2
+    h = 1e-7
+    e = np.array([e_c - h, e_c, e_c + h])
+    v = speed_limit(e, kp, kd, a_b)
+    assert v[0] == pytest.approx(lam * (e_c - h)) and v[2] == pytest.approx(v[1], abs=1e-5)
+    assert (v[2] - v[0]) / (2 * h) == pytest.approx(lam, rel=1e-4)  # no kink at e_c
+    # far out: the speed from which braking at a_b stops the pair at e_c, v² = v_c² + 2 a_b Δe
+    far = np.array([0.3, 0.7])
+    v2 = speed_limit(far, kp, kd, a_b) ** 2
+    np.testing.assert_allclose(v2, (lam * e_c) ** 2 + 2 * a_b * (far - e_c), rtol=1e-12)
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.5, 1.5, 3.0])
+def test_rows_enter_at_one_finite_bound_and_faster_pairs_enter_earlier(speed):
+    margin, influence, kp, kd, a_b = 0.02, 0.1, 400.0, 40.0, 10.0
+    d = margin + np.linspace(0.0, 1.0, 100001)
+    b = damper_bound(d, np.full(d.shape, -speed), margin, influence, kp, kd, a_b)
+    inside = np.isfinite(b)
+    entry = np.flatnonzero(inside)[-1]  # the farthest distance with a row
+    assert np.all(inside[: entry + 1]) and not inside[entry + 1 :].any()
+    v_entry = float(speed_limit(np.array([influence]), kp, kd, a_b)[0])
+    # every row enters at the same bound −k_d v_max(δ) (m/s²), to the grid step's change of it
+    assert b[entry] == pytest.approx(-kd * v_entry, abs=kd * lam_step(kp, kd))
+    e_entry = d[entry] - margin
+    if speed == 0.0:
+        assert e_entry == pytest.approx(influence, abs=1e-5)
+    else:
+        assert e_entry > influence
+        # the bound rises continuously from there as the gap closes
+        assert np.all(np.abs(np.diff(b[: entry + 1])) < kd * lam_step(kp, kd) * 1.01)
+
+
+def lam_step(kp: float, kd: float) -> float:
+    """Largest change of v_max over one 1e-5 m grid step (m/s): its slope is at most k_p/k_d."""
+    return kp / kd * 1e-5
 
 
 def test_builder_rows_are_named_grouped_and_exact(talos):

@@ -165,7 +165,15 @@ class LimitBuilder:
             return None
         kp, kd = cfg.damper_gains
         scm = _self_collision_model(robot)
-        return collision_rows(robot, scm, cfg.collision_margin, cfg.collision_influence, kp, kd)
+        return collision_rows(
+            robot,
+            scm,
+            cfg.collision_margin,
+            cfg.collision_influence,
+            kp,
+            kd,
+            cfg.collision_deceleration,
+        )
 
     def build(
         self,

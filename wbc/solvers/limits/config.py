@@ -38,6 +38,9 @@ class LimitConfig:
             d_m + collision_influence (m), > 0.
         collision_kp: Stiffness k_p of the distance damper (1/s²), > 0.
         collision_kd: Damping k_d of the damper (1/s); None: 2√k_p.
+        collision_deceleration: Braking deceleration a_b (m/s²), > 0: beyond the damper's
+            linear zone a pair may approach only as fast as braking at a_b stops it
+            (:mod:`~wbc.solvers.limits.collision_damper`), so a fast pair engages early.
 
     Raises:
         InvalidParameterError: μ ≤ 0, facets < 3, f_min < 0, horizon ≤ 0, a non-positive
@@ -56,6 +59,7 @@ class LimitConfig:
     collision_influence: float = 0.1
     collision_kp: float = 400.0
     collision_kd: float | None = None
+    collision_deceleration: float = 10.0
 
     def __post_init__(self) -> None:
         fr = self.friction
@@ -78,6 +82,7 @@ class LimitConfig:
         check_positive("collision_kp", self.collision_kp)
         if self.collision_kd is not None:
             check_gain("collision_kd", self.collision_kd)
+        check_positive("collision_deceleration", self.collision_deceleration)
 
     @property
     def damper_gains(self) -> tuple[float, float]:

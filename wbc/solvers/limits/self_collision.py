@@ -3,22 +3,21 @@
 For a pair of collision bodies with signed distance d (m, negative when they overlap), witness
 points p₁, p₂ and unit normal n from body 1 to body 2 (d = nᵀ(p₂ − p₁)), the row is
 
-    d̈ = J_d q̈ + γ_d ≥ −k_d ḋ − k_p s(d) (d − d_m),
+    d̈ = J_d q̈ + γ_d ≥ b(d, ḋ)
 
-with d_m the margin, J_d = nᵀ(J_{c₂} − J_{c₁}) from the point Jacobians of the inner points
-c₁ = p₁ − r₁ n, c₂ = p₂ + r₂ n (r the radius of a capsule or sphere, 0 for other shapes),
-ḋ = nᵀ(ċ₂ − ċ₁) and the drift γ_d = nᵀ(c̈₂ − c̈₁)|_{q̈=0} + ‖(I − n nᵀ)(ċ₂ − ċ₁)‖²/(d + r₁ + r₂)
-(exact for spheres and whenever the witness points stay the same material points; a witness
-point sliding along a capsule's axis adds a term this leaves out).
+(the bound of :mod:`~wbc.solvers.limits.collision_damper`), with J_d = nᵀ(J_{c₂} − J_{c₁})
+from the point Jacobians of the inner points c₁ = p₁ − r₁ n, c₂ = p₂ + r₂ n (r the radius of a
+capsule or sphere, 0 for other shapes), ḋ = nᵀ(ċ₂ − ċ₁) and the drift
+γ_d = nᵀ(c̈₂ − c̈₁)|_{q̈=0} + ‖(I − n nᵀ)(ċ₂ − ċ₁)‖²/(d + r₁ + r₂) (exact for spheres and whenever
+the witness points stay the same material points; a witness point sliding along a capsule's
+axis adds a term this leaves out).
 
-Engagement: a pair gets a row only when d < d_m + δ (δ the influence distance), and the
-position gain is scaled by s(d) = δ/(δ − (d − d_m)) above the margin (1 below it). The bound
-starts at −∞ when the pair enters and tightens continuously to the plain damper at d = d_m,
-so adding a row never makes q̈ jump.
-
-Pair selection: per tick, each body's bounding sphere (about its placement origin) gives a
-lower bound on every pair's distance; pinocchio's coal integration (``pin.computeDistance``)
-runs only for the pairs whose bound is below d_m + δ.
+Distances: when every body is a capsule or a sphere, the distances of all pairs come from one
+vectorized segment–segment computation (:mod:`~wbc.solvers.limits.segments`), exact, no coal
+call; other shapes go through pinocchio's coal integration (``pin.computeDistance``), after a
+bounding-sphere screening. Point velocities, drifts and Jacobian rows of all pairs are formed
+together from pinocchio's world-frame joint Jacobian and its time variation (``data.J``,
+``data.dJ``) masked by each body's joint support: no loop over the pairs.
 """
 
 from __future__ import annotations
@@ -31,8 +30,10 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.errors import InvalidParameterError
+from wbc.solvers.limits.collision_damper import damper_bound
+from wbc.solvers.limits.segments import closest_points, cross
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+__all__ = ["CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
 
 
 def _inner_radius(shape) -> float:
@@ -50,12 +51,39 @@ def _bounding_radius(obj: pin.GeometryObject) -> float:
     return float(shape.aabb_radius + np.linalg.norm(shape.aabb_center))
 
 
+def _core_segment(obj: pin.GeometryObject) -> np.ndarray | None:
+    """The core segment's ends in the parent joint's frame, homogeneous (4×2), or None."""
+    name = type(obj.geometry).__name__
+    if name == "Capsule":
+        half = float(obj.geometry.halfLength)
+    elif name == "Sphere":
+        half = 0.0
+    else:
+        return None
+    M = obj.placement
+    z = M.rotation[:, 2]
+    ends = np.column_stack([M.translation - half * z, M.translation + half * z])
+    return np.vstack([ends, np.ones((1, 2))])
+
+
+def _support_masks(model: pin.Model, joints: np.ndarray) -> np.ndarray:
+    """(n_bodies×nv) 1 on the velocity indices of the joints that move each body, else 0."""
+    masks = np.zeros((len(joints), model.nv))
+    for i, j in enumerate(joints.tolist()):
+        for s in model.supports[j]:
+            if s > 0:
+                jm = model.joints[s]
+                masks[i, jm.idx_v : jm.idx_v + jm.nv] = 1.0
+    return masks
+
+
 class SelfCollisionModel:
     """The collision bodies of a robot and the pairs to keep apart.
 
     Args:
         model: The robot's pinocchio model (the bodies' parent joints refer to it).
-        geometry: Collision bodies (any coal shape; capsules give exact signed distances).
+        geometry: Collision bodies (any coal shape; capsules and spheres take the vectorized
+            exact path, other shapes coal).
         pairs: Pairs of body names to check; default: every pair of bodies on different
             joints, minus ``disabled``.
         disabled: Pairs of body names never checked (e.g. an SRDF's disabled pairs).
@@ -73,39 +101,25 @@ class SelfCollisionModel:
     ):
         self.model = model
         self.geometry = geometry
-        names = [g.name for g in geometry.geometryObjects]
-        index = {n: i for i, n in enumerate(names)}
-        off = {frozenset(p) for p in disabled}
-        if pairs is None:
-            parents = [g.parentJoint for g in geometry.geometryObjects]
-            cand = [
-                (a, b)
-                for a in range(len(names))
-                for b in range(a + 1, len(names))
-                if parents[a] != parents[b]
-            ]
-        else:
-            cand = []
-            for na, nb in pairs:
-                for n in (na, nb):
-                    if n not in index:
-                        raise InvalidParameterError(
-                            f"collision body {n!r} is not in the geometry (bodies: {names})"
-                        )
-                cand.append((index[na], index[nb]))
-        cand = [(a, b) for a, b in cand if frozenset((names[a], names[b])) not in off]
-        if not cand:
-            raise InvalidParameterError("self-collision model has no pair to check")
+        objects = list(geometry.geometryObjects)
+        names = [g.name for g in objects]
+        cand = _candidate_pairs(objects, pairs, disabled)
         geometry.removeAllCollisionPairs()
         for a, b in cand:
             geometry.addCollisionPair(pin.CollisionPair(a, b))
         self.pairs = np.array(cand, dtype=int)
         self.labels = tuple(f"{names[a]}|{names[b]}" for a, b in cand)
         self.body_names = tuple(names)
-        self.radii = np.array([_inner_radius(g.geometry) for g in geometry.geometryObjects])
-        self.bounds = np.array([_bounding_radius(g) for g in geometry.geometryObjects])
-        self.parent_joints = np.array([g.parentJoint for g in geometry.geometryObjects])
+        self.radii = np.array([_inner_radius(g.geometry) for g in objects])
+        self.bounds = np.array([_bounding_radius(g) for g in objects])
+        self.parent_joints = np.array([g.parentJoint for g in objects], dtype=int)
         self.data = pin.GeometryData(geometry)
+        segments = [_core_segment(g) for g in objects]
+        #: Whether every body is a capsule or a sphere (distances without coal).
+        self.segment_bodies = all(s is not None for s in segments)
+        self._segments = np.array(segments) if self.segment_bodies else None
+        self._joints, self._body_joint = np.unique(self.parent_joints, return_inverse=True)
+        self.masks = _support_masks(model, self.parent_joints)
         #: Distance queries (coal calls) and candidate pairs seen, summed over all ticks.
         self.queries = 0
         self.candidates = 0
@@ -134,6 +148,67 @@ class SelfCollisionModel:
         n = np.array(res.normal, dtype=float)
         return float(res.min_distance), res.getNearestPoint1(), res.getNearestPoint2(), n
 
+    def core_points(self, robot) -> tuple[np.ndarray, ...]:
+        """(d, c₁, c₂, n) of every pair at the robot's state, from the bodies' core segments.
+
+        Needs :attr:`segment_bodies`. c₁, c₂ (n_pairs×3, m) are the inner witness points, n the
+        unit normals from body 1 to body 2 and d (n_pairs,) the signed distances (m).
+        """
+        assert self._segments is not None
+        oMi = robot.data.oMi
+        H = np.array([oMi[j].homogeneous for j in self._joints.tolist()])
+        ends = (H[self._body_joint] @ self._segments)[:, :3, :]  # n_bodies×3×2, world
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        c1, c2 = closest_points(ends[a, :, 0], ends[a, :, 1], ends[b, :, 0], ends[b, :, 1])
+        gap = c2 - c1
+        core = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+        touching = core < 1e-12
+        if touching.any():  # crossing cores: any unit normal (the pair is deep inside anyway)
+            gap[touching] = np.array([0.0, 0.0, 1.0])
+            core[touching] = 1.0
+        n = gap / core[:, None]
+        d = np.where(touching, 0.0, core) - self.radii[a] - self.radii[b]
+        return d, c1, c2, n
+
+    def coal_points(self, robot, cutoff: float) -> tuple[np.ndarray, ...]:
+        """(pair indices, d, c₁, c₂, n) through coal for the pairs whose bound is below cutoff."""
+        near = np.flatnonzero(self.lower_bounds(robot) < cutoff)
+        out = [self.distance(k) for k in near.tolist()]
+        d = np.array([o[0] for o in out])
+        n = np.array([o[3] for o in out]).reshape(-1, 3)
+        a, b = self.pairs[near, 0], self.pairs[near, 1]
+        c1 = np.array([o[1] for o in out]).reshape(-1, 3) - self.radii[a, None] * n
+        c2 = np.array([o[2] for o in out]).reshape(-1, 3) + self.radii[b, None] * n
+        return near, d, c1, c2, n
+
+
+def _candidate_pairs(objects, pairs, disabled) -> list[tuple[int, int]]:
+    """Index pairs of bodies to check (class docstring)."""
+    names = [g.name for g in objects]
+    index = {n: i for i, n in enumerate(names)}
+    off = {frozenset(p) for p in disabled}
+    if pairs is None:
+        parents = [g.parentJoint for g in objects]
+        cand = [
+            (a, b)
+            for a in range(len(names))
+            for b in range(a + 1, len(names))
+            if parents[a] != parents[b]
+        ]
+    else:
+        cand = []
+        for na, nb in pairs:
+            for n in (na, nb):
+                if n not in index:
+                    raise InvalidParameterError(
+                        f"collision body {n!r} is not in the geometry (bodies: {names})"
+                    )
+            cand.append((index[na], index[nb]))
+    cand = [(a, b) for a, b in cand if frozenset((names[a], names[b])) not in off]
+    if not cand:
+        raise InvalidParameterError("self-collision model has no pair to check")
+    return cand
+
 
 @dataclass(frozen=True)
 class CollisionRows:
@@ -146,9 +221,9 @@ class CollisionRows:
         drift: γ_d (k,), m/s²: the row's value d̈ = J_d q̈ + γ_d.
         distance: d (k,), m.
         rate: ḋ (k,), m/s.
-        queries: Distance queries run this tick.
-        candidates: Candidate pairs screened by the bounding spheres this tick.
-        seconds: Wall time of the screening, the distance queries and the rows (s).
+        queries: Coal distance queries run this tick (0 for capsules and spheres).
+        candidates: Candidate pairs checked this tick.
+        seconds: Wall time of the distances, the engagement test and the rows (s).
     """
 
     labels: tuple[str, ...]
@@ -162,48 +237,44 @@ class CollisionRows:
     seconds: float = 0.0
 
 
-def _point_terms(robot, joint: int, point: np.ndarray, cache: dict) -> tuple[np.ndarray, ...]:
-    """(J (3×nv), velocity (3,), drift (3,)) of a point fixed on a joint's body, world axes."""
-    if joint == 0:
-        nv = robot.nv
-        return np.zeros((3, nv)), np.zeros(3), np.zeros(3)
-    Jj = cache.get(joint)
-    if Jj is None:
-        Jj = pin.getJointJacobian(robot.model, robot.data, joint, _LWA)
-        cache[joint] = Jj
+def _body_motion(robot, scm: SelfCollisionModel) -> tuple[np.ndarray, np.ndarray]:
+    """World spatial velocity and drift acceleration (q̈ = 0) of each body (n_bodies×6 each).
+
+    Rows are (linear at the world origin, angular), the world-frame convention of ``data.J``.
+    """
+    mv = scm.masks * robot.v  # each body's joint velocities (n_bodies×nv)
     data = robot.data
-    M = data.oMi[joint]
-    R = M.rotation
-    r = R.T @ (point - M.translation)  # point in the joint frame
-    v, a = data.v[joint], data.a[joint]  # local, a at q̈ = 0
-    w = v.angular
-    vp_local = v.linear + _cross(w, r)
-    ap_local = a.linear + _cross(a.angular, r) + _cross(w, vp_local)
-    x, y, z = point - M.translation
-    Jl, Ja = Jj[:3], Jj[3:]
-    # J_p = J_lin − [p − o]× J_ang, the skew product written out row by row
-    J = np.empty_like(Jl)
-    J[0] = Jl[0] + z * Ja[1] - y * Ja[2]
-    J[1] = Jl[1] + x * Ja[2] - z * Ja[0]
-    J[2] = Jl[2] + y * Ja[0] - x * Ja[1]
-    return J, R @ vp_local, R @ ap_local
+    return mv @ data.J.T, mv @ data.dJ.T
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors (numpy's cross costs more than the product for one pair)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def _point_motion(V: np.ndarray, A: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ṗ, p̈|_{q̈=0}) of points p (k×3, world) fixed on bodies with motions V, A (k×6)."""
+    w = V[:, 3:]
+    pd = V[:, :3] + cross(w, p)
+    pdd = A[:, :3] + cross(A[:, 3:], p) + cross(w, pd)
+    return pd, pdd
 
 
-def damper_bound(
-    d: np.ndarray, rate: np.ndarray, margin: float, influence: float, kp: float, kd: float
-) -> np.ndarray:
-    """The damper's bound on d̈ (m/s²): −k_d ḋ − k_p s(d) (d − d_m), −∞ from d_m + δ on."""
-    e = d - margin
-    scale = np.where(e > 0.0, influence / np.maximum(influence - e, 1e-300), 1.0)
-    out = -kd * rate - kp * scale * e
-    return np.where(e < influence, out, -np.inf)
+def _pair_terms(robot, scm, idx, c1, c2, n) -> tuple[np.ndarray, ...]:
+    """(J_d, ḋ, γ_d) of pairs ``idx`` with inner points c₁, c₂ and normals n (k×3)."""
+    V, A = _body_motion(robot, scm)
+    a, b = scm.pairs[idx, 0], scm.pairs[idx, 1]
+    pts = np.vstack([c1, c2])
+    ends = np.concatenate([a, b])
+    pd, pdd = _point_motion(V[ends], A[ends], pts)
+    k = len(idx)
+    vrel = pd[k:] - pd[:k]
+    rate = np.einsum("ij,ij->i", n, vrel)
+    tangential = vrel - rate[:, None] * n
+    core = np.einsum("ij,ij->i", n, c2 - c1)
+    tt = np.einsum("ij,ij->i", tangential, tangential)
+    curvature = np.where(core > 1e-9, tt / np.maximum(core, 1e-9), 0.0)
+    drift = np.einsum("ij,ij->i", n, pdd[k:] - pdd[:k]) + curvature
+    # nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support, J_lin/J_ang of data.J
+    nn = np.vstack([n, n])
+    W = np.hstack([nn, cross(pts, nn)])
+    rows = (W @ robot.data.J) * scm.masks[ends]
+    return rows[k:] - rows[:k], rate, drift
 
 
 def collision_rows(
@@ -213,48 +284,41 @@ def collision_rows(
     influence: float,
     kp: float,
     kd: float,
+    deceleration: float = 10.0,
 ) -> CollisionRows:
-    """The damper rows of the pairs within d_m + δ at the robot's current state.
+    """The damper rows of the pairs that engage at the robot's current state.
 
     Args:
-        robot: Robot, updated to the current state (joint placements, velocities, Jacobians).
+        robot: Robot, updated to the current state (joint placements, velocities, Jacobians
+            and their time variation: ``Robot.update``).
         scm: The collision bodies and pairs.
         margin: d_m (m).
         influence: δ (m), > 0.
         kp: k_p (1/s²).
         kd: k_d (1/s).
+        deceleration: a_b, the braking deceleration of the approach-speed limit (m/s²).
     """
     t0 = time.perf_counter()
-    cutoff = margin + influence
-    bound = scm.lower_bounds(robot)
-    near = np.flatnonzero(bound < cutoff)
+    queries = scm.queries
+    if scm.segment_bodies:
+        d, c1, c2, n = scm.core_points(robot)
+        idx = np.arange(scm.n_pairs)
+    else:  # coal: only pairs that may be within reach of a fast approach
+        idx, d, c1, c2, n = scm.coal_points(robot, margin + 4.0 * influence)
+    J, rate, drift = _pair_terms(robot, scm, idx, c1, c2, n)
+    bound = damper_bound(d, rate, margin, influence, kp, kd, deceleration)
+    keep = np.flatnonzero(np.isfinite(bound))
     scm.candidates += scm.n_pairs
-    labels, Js, drifts, ds, rates = [], [], [], [], []
-    cache: dict[int, np.ndarray] = {}
-    for k in near.tolist():
-        d, p1, p2, n = scm.distance(k)
-        if d >= cutoff:
-            continue
-        a, b = scm.pairs[k]
-        c1 = p1 - scm.radii[a] * n  # on body 1's core (segment or centre)
-        c2 = p2 + scm.radii[b] * n
-        J1, v1, a1 = _point_terms(robot, int(scm.parent_joints[a]), c1, cache)
-        J2, v2, a2 = _point_terms(robot, int(scm.parent_joints[b]), c2, cache)
-        vrel = v2 - v1
-        rate = float(n @ vrel)
-        tangential = vrel - rate * n
-        core = d + scm.radii[a] + scm.radii[b]
-        curvature = float(tangential @ tangential) / core if core > 1e-9 else 0.0
-        labels.append(scm.labels[k])
-        Js.append(n @ (J2 - J1))
-        drifts.append(float(n @ (a2 - a1)) + curvature)
-        ds.append(d)
-        rates.append(rate)
-    nv = robot.nv
-    J = np.array(Js).reshape(len(Js), nv)
-    drift, dist, rate_v = np.array(drifts), np.array(ds), np.array(rates)
-    lower = damper_bound(dist, rate_v, margin, influence, kp, kd) - drift
+    labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0
     return CollisionRows(
-        tuple(labels), J, lower, drift, dist, rate_v, len(near), scm.n_pairs, seconds
+        labels,
+        J[keep],
+        bound[keep] - drift[keep],
+        drift[keep],
+        d[keep],
+        rate[keep],
+        scm.queries - queries,
+        scm.n_pairs,
+        seconds,
     )
