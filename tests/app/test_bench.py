@@ -41,9 +41,10 @@ def test_self_collision_case_reports_its_stage_and_counts():
     assert 0.0 < st["median"] <= st["p99"]
     counts = result["collision"]
     assert counts["candidate_pairs"] == 26
-    # hands at rest: the bounding spheres leave only a few pairs for the distance queries
-    assert 0 <= counts["mean_queries_per_tick"] < counts["candidate_pairs"]
-    assert counts["mean_rows_per_tick"] <= counts["mean_queries_per_tick"]
+    # capsules: every pair's distance from the vectorized segment computation, no coal query
+    assert counts["mean_queries_per_tick"] == 0
+    assert 0 < counts["mean_rows_per_tick"] < counts["candidate_pairs"]
+    assert counts["stage_us_per_tick"] == pytest.approx(st["median"])
 
 
 def test_unknown_case():

@@ -192,3 +192,25 @@ def test_every_robot_has_capsules_apart_at_rest(name):
     scm.update_placements(robot)
     d = np.array([scm.distance(k)[0] for k in range(scm.n_pairs)])
     assert d.min() >= 0.05 - 1e-9  # pairs nearer than that at rest are not checked
+
+
+@pytest.mark.parametrize("name", ["talos", "hubo2plus"])
+def test_vectorized_capsule_distances_match_coal(name):
+    """Every pair's distance and witness points from the segments agree with coal's."""
+    robot = robots.load(name, geometry=False)
+    scm = robots.attach_self_collision(robot)
+    assert scm.segment_bodies
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        q, v, _ = random_state(robot, rng, spread=1.2)
+        robot.update(q, v)
+        d, c1, c2, n = scm.core_points(robot)
+        scm.update_placements(robot)
+        for k in range(scm.n_pairs):
+            dk, p1, p2, nk = scm.distance(k)
+            assert d[k] == pytest.approx(dk, abs=1e-6), scm.labels[k]
+            if dk > 1e-3:  # apart: unique witness points and normal
+                a, b = scm.pairs[k]
+                np.testing.assert_allclose(c1[k] + scm.radii[a] * n[k], p1, atol=1e-5)
+                np.testing.assert_allclose(c2[k] - scm.radii[b] * n[k], p2, atol=1e-5)
+                np.testing.assert_allclose(n[k], nk, atol=1e-5)

@@ -27,9 +27,9 @@ Cases:
   1 Hz and μ = 0.02 on the soles, so that the friction cone binds on most ticks.
 - ``talos-hands-cross``: the ``hands-cross`` scene on Talos (hands commanded through each other
   in front of the torso) with self-collision avoidance on (HQP). Its extra stage
-  ``self_collision`` is the bounding-sphere screening, the coal distance queries and the damper
-  rows of a tick; ``collision`` reports the candidate pairs and the mean distance queries and
-  rows per tick.
+  ``self_collision`` is the distances of all pairs, the engagement test and the damper rows of
+  a tick; ``collision`` reports the candidate pairs, the mean coal distance queries (0 with
+  capsules) and rows per tick, and the stage's median cost per tick (µs).
 """
 
 from __future__ import annotations
@@ -173,6 +173,7 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
             "candidate_pairs": int(max(counts["candidates"])),
             "mean_queries_per_tick": float(np.mean(counts["queries"])),
             "mean_rows_per_tick": float(np.mean(counts["rows"])),
+            "stage_us_per_tick": stages_us["self_collision"]["median"],
         }
     return out
 

@@ -26,6 +26,8 @@ never makes q̈ jump.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -36,7 +38,7 @@ def speed_limit(e: np.ndarray, kp: float, kd: float, deceleration: float) -> np.
         return np.full_like(e, np.inf)
     lam = kp / kd
     e_c = deceleration / (lam * lam)
-    braking = np.sqrt(np.maximum(2.0 * deceleration * e - e_c * deceleration, 0.0))
+    braking = np.sqrt(np.maximum(deceleration * (2.0 * e - e_c), 0.0))
     return np.where(e <= e_c, lam * e, braking)
 
 
@@ -61,10 +63,13 @@ def damper_bound(
         deceleration: a_b (m/s²), > 0.
     """
     e = np.asarray(d, dtype=float) - margin
-    rate = np.asarray(rate, dtype=float)
     if kd <= 0.0:
         return np.where(e < influence, -kp * e, -np.inf)
-    v_max = speed_limit(e, kp, kd, deceleration)
-    v_entry = float(speed_limit(np.array([influence]), kp, kd, deceleration)[0])
-    headroom = v_max + rate  # v_max − u
+    lam = kp / kd
+    e_c = deceleration / (lam * lam)
+    v_entry = (
+        lam * influence if influence <= e_c else math.sqrt(deceleration * (2 * influence - e_c))
+    )
+    braking = np.sqrt(np.maximum(deceleration * (2.0 * e - e_c), 0.0))
+    headroom = np.where(e <= e_c, lam * e, braking) + rate  # v_max − u
     return np.where(headroom < v_entry, -kd * headroom, -np.inf)

@@ -118,8 +118,14 @@ class SelfCollisionModel:
         #: Whether every body is a capsule or a sphere (distances without coal).
         self.segment_bodies = all(s is not None for s in segments)
         self._segments = np.array(segments) if self.segment_bodies else None
+        if self._segments is not None:
+            axis = self._segments[:, :3, 1] - self._segments[:, :3, 0]
+            length2 = np.einsum("ij,ij->i", axis, axis)
+            inv = np.where(length2 > 1e-18, 1.0 / np.maximum(length2, 1e-18), 0.0)
+            self._inv_a, self._inv_e = inv[self.pairs[:, 0]], inv[self.pairs[:, 1]]
         self._joints, self._body_joint = np.unique(self.parent_joints, return_inverse=True)
         self.masks = _support_masks(model, self.parent_joints)
+        self._radius_sum = self.radii[self.pairs[:, 0]] + self.radii[self.pairs[:, 1]]
         #: Distance queries (coal calls) and candidate pairs seen, summed over all ticks.
         self.queries = 0
         self.candidates = 0
@@ -158,8 +164,9 @@ class SelfCollisionModel:
         oMi = robot.data.oMi
         H = np.array([oMi[j].homogeneous for j in self._joints.tolist()])
         ends = (H[self._body_joint] @ self._segments)[:, :3, :]  # n_bodies×3×2, world
+        start, axis = ends[:, :, 0], ends[:, :, 1] - ends[:, :, 0]
         a, b = self.pairs[:, 0], self.pairs[:, 1]
-        c1, c2 = closest_points(ends[a, :, 0], ends[a, :, 1], ends[b, :, 0], ends[b, :, 1])
+        c1, c2 = closest_points(start[a], axis[a], start[b], axis[b], self._inv_a, self._inv_e)
         gap = c2 - c1
         core = np.sqrt(np.einsum("ij,ij->i", gap, gap))
         touching = core < 1e-12
@@ -167,7 +174,7 @@ class SelfCollisionModel:
             gap[touching] = np.array([0.0, 0.0, 1.0])
             core[touching] = 1.0
         n = gap / core[:, None]
-        d = np.where(touching, 0.0, core) - self.radii[a] - self.radii[b]
+        d = np.where(touching, 0.0, core) - self._radius_sum
         return d, c1, c2, n
 
     def coal_points(self, robot, cutoff: float) -> tuple[np.ndarray, ...]:
@@ -237,44 +244,42 @@ class CollisionRows:
     seconds: float = 0.0
 
 
-def _body_motion(robot, scm: SelfCollisionModel) -> tuple[np.ndarray, np.ndarray]:
-    """World spatial velocity and drift acceleration (q̈ = 0) of each body (n_bodies×6 each).
+def _rows_and_rates(robot, scm, idx, c1, c2, n) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J_d (k×nv), ḋ (k,), W (2k×6)) of pairs ``idx`` with inner points c₁, c₂, normals n.
 
-    Rows are (linear at the world origin, angular), the world-frame convention of ``data.J``.
+    nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support, J_lin/J_ang the rows of
+    pinocchio's world-frame ``data.J``; W stacks (n, p × n) of the first then second points.
     """
-    mv = scm.masks * robot.v  # each body's joint velocities (n_bodies×nv)
-    data = robot.data
-    return mv @ data.J.T, mv @ data.dJ.T
-
-
-def _point_motion(V: np.ndarray, A: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(ṗ, p̈|_{q̈=0}) of points p (k×3, world) fixed on bodies with motions V, A (k×6)."""
-    w = V[:, 3:]
-    pd = V[:, :3] + cross(w, p)
-    pdd = A[:, :3] + cross(A[:, 3:], p) + cross(w, pd)
-    return pd, pdd
-
-
-def _pair_terms(robot, scm, idx, c1, c2, n) -> tuple[np.ndarray, ...]:
-    """(J_d, ḋ, γ_d) of pairs ``idx`` with inner points c₁, c₂ and normals n (k×3)."""
-    V, A = _body_motion(robot, scm)
-    a, b = scm.pairs[idx, 0], scm.pairs[idx, 1]
     pts = np.vstack([c1, c2])
-    ends = np.concatenate([a, b])
-    pd, pdd = _point_motion(V[ends], A[ends], pts)
-    k = len(idx)
-    vrel = pd[k:] - pd[:k]
-    rate = np.einsum("ij,ij->i", n, vrel)
-    tangential = vrel - rate[:, None] * n
-    core = np.einsum("ij,ij->i", n, c2 - c1)
-    tt = np.einsum("ij,ij->i", tangential, tangential)
-    curvature = np.where(core > 1e-9, tt / np.maximum(core, 1e-9), 0.0)
-    drift = np.einsum("ij,ij->i", n, pdd[k:] - pdd[:k]) + curvature
-    # nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support, J_lin/J_ang of data.J
     nn = np.vstack([n, n])
     W = np.hstack([nn, cross(pts, nn)])
+    ends = np.concatenate([scm.pairs[idx, 0], scm.pairs[idx, 1]])
     rows = (W @ robot.data.J) * scm.masks[ends]
-    return rows[k:] - rows[:k], rate, drift
+    k = len(idx)
+    J = rows[k:] - rows[:k]
+    return J, J @ robot.v, W
+
+
+def _drifts(robot, scm, idx, c1, c2, n, W, rate) -> np.ndarray:
+    """γ_d (k,) of pairs ``idx``: nᵀ(c̈₂ − c̈₁) at q̈ = 0 plus the normal's turning term.
+
+    With (v, ω) and (a, α) a body's world spatial velocity and drift (``data.J``, ``data.dJ``
+    times its joints' velocities), a point p on it has ṗ = v + ω × p and
+    p̈ = a + α × p + ω × ṗ, so nᵀp̈ = Wᵀ(a, α) + nᵀ(ω × ṗ).
+    """
+    ends = np.concatenate([scm.pairs[idx, 0], scm.pairs[idx, 1]])
+    mv = scm.masks[ends] * robot.v
+    V, A = mv @ robot.data.J.T, mv @ robot.data.dJ.T
+    pts, nn = np.vstack([c1, c2]), np.vstack([n, n])
+    w = V[:, 3:]
+    pd = V[:, :3] + cross(w, pts)
+    acc = np.einsum("ij,ij->i", W, A) + np.einsum("ij,ij->i", nn, cross(w, pd))
+    k = len(idx)
+    vrel = pd[k:] - pd[:k]
+    core = np.einsum("ij,ij->i", n, c2 - c1)
+    tangential2 = np.einsum("ij,ij->i", vrel, vrel) - rate * rate
+    curvature = np.where(core > 1e-9, tangential2 / np.maximum(core, 1e-9), 0.0)
+    return acc[k:] - acc[:k] + curvature
 
 
 def collision_rows(
@@ -305,17 +310,19 @@ def collision_rows(
         idx = np.arange(scm.n_pairs)
     else:  # coal: only pairs that may be within reach of a fast approach
         idx, d, c1, c2, n = scm.coal_points(robot, margin + 4.0 * influence)
-    J, rate, drift = _pair_terms(robot, scm, idx, c1, c2, n)
+    J, rate, W = _rows_and_rates(robot, scm, idx, c1, c2, n)
     bound = damper_bound(d, rate, margin, influence, kp, kd, deceleration)
-    keep = np.flatnonzero(np.isfinite(bound))
+    keep = np.flatnonzero(bound > -np.inf)
     scm.candidates += scm.n_pairs
+    W = W[np.concatenate([keep, keep + len(idx)])]
+    drift = _drifts(robot, scm, idx[keep], c1[keep], c2[keep], n[keep], W, rate[keep])
     labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0
     return CollisionRows(
         labels,
         J[keep],
-        bound[keep] - drift[keep],
-        drift[keep],
+        bound[keep] - drift,
+        drift,
         d[keep],
         rate[keep],
         scm.queries - queries,
