@@ -11,7 +11,8 @@ and turns them into the stable summary documented in the README:
 ``timing_ms`` → {``median_tick``, ``p99_tick``},
 ``momentum`` → {``max_angular_Nms``, ``mean_angular_Nms``} (‖L_c‖, the angular momentum about
 the CoM) and, with self-collision avoidance on, ``self_collision`` → {``min_distance_m``,
-``pair``, ``t``} (the closest pair that had a row, and when).
+``pair``, ``t``} (the closest pair that had a row, and when) and ``binding_pair``,
+``binding_distance_m``, ``binding_t`` (the closest pair whose row was active, and when).
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ class TickSample:
         angular_momentum: ‖L_c‖, the angular momentum about the CoM (N·m·s); NaN if unknown.
         collision: (pair label, distance m) of the closest pair with a self-collision row, or
             None.
+        binding: (pair label, distance m) of the closest pair whose self-collision row is active
+            (binds) in the QP, or None.
         series: The scenario's own quantities this tick, by name (each a 1-D array).
     """
 
@@ -63,6 +66,7 @@ class TickSample:
     base_height: float
     angular_momentum: float = float("nan")
     collision: tuple[str, float] | None = None
+    binding: tuple[str, float] | None = None
     series: dict[str, np.ndarray] = field(default_factory=dict)
 
 
@@ -111,6 +115,7 @@ class Recorder:
         self._tick_ms = np.zeros(TIMING_WINDOW)
         self._momentum = [0.0, 0.0, 0]  # max, sum, count of ‖L_c‖
         self._closest: tuple[str, float, float] | None = None  # pair, distance, time
+        self._binding: tuple[str, float, float] | None = None  # the closest active pair
         self._series_abs: dict[str, np.ndarray] = {}  # per series: max |value| per component
         samples, self.samples = self.samples, []
         for sample in samples:
@@ -259,6 +264,12 @@ class Recorder:
         if self._closest is not None:
             pair, d, t = self._closest
             out["self_collision"] = {"min_distance_m": d, "pair": pair, "t": t}
+            bind = self._binding
+            out["self_collision"] |= {
+                "binding_pair": bind[0] if bind else None,
+                "binding_distance_m": bind[1] if bind else None,
+                "binding_t": bind[2] if bind else None,
+            }
         if self._series_abs:
             out["series"] = self.series_summary()
         if extra:
@@ -274,6 +285,10 @@ class Recorder:
             pair, d = sample.collision
             if self._closest is None or d < self._closest[1]:
                 self._closest = (pair, float(d), float(sample.t))
+        if sample.binding is not None:
+            pair, d = sample.binding
+            if self._binding is None or d < self._binding[1]:
+                self._binding = (pair, float(d), float(sample.t))
 
 
 def _nanmax(x: np.ndarray) -> float | None:

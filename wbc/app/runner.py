@@ -213,6 +213,17 @@ def stiffest_rate(stack) -> tuple[str, float]:
     return best
 
 
+def binding_pair(cmd) -> tuple[str, float] | None:
+    """(label, distance m) of the closest self-collision pair whose row is active, or None."""
+    from wbc.scheduler.agreement import binding_collision
+    from wbc.solvers.qp import QPResult
+
+    for res in cmd.results.values():
+        if isinstance(res, QPResult):
+            return binding_collision(res)
+    return None
+
+
 def closest_pair(cmd) -> tuple[str, float] | None:
     """(label, distance m) of the closest self-collision pair that had a row this tick, or None."""
     for res in cmd.results.values():
@@ -323,6 +334,7 @@ def _loop(
                 sample,
                 angular_momentum=float(np.linalg.norm(momentum.angular)),
                 collision=closest_pair(cmd),
+                binding=binding_pair(cmd),
                 series=series,
             )
         )

@@ -62,6 +62,8 @@ class Agreement:
         tol: Relative q̈ tolerance of the verdict.
         exact_rel: With rows active: relative q̈ difference between the QP and the closed form
             re-solved with those rows held as equalities (NaN when nothing is active).
+        binding_collision: (pair ``"body_a|body_b"``, distance m) of the closest self-collision
+            pair whose row is active at the QP's point, or None.
     """
 
     qdd_abs: float
@@ -77,6 +79,7 @@ class Agreement:
     reasons: list[str]
     tol: float
     exact_rel: float = float("nan")
+    binding_collision: tuple[str, float] | None = None
 
     @property
     def any_active(self) -> bool:
@@ -125,29 +128,19 @@ def assess(
     """
     d = _norm(q.qdd - g.qdd)
     rel = d / max(_norm(g.qdd), QDD_FLOOR)
-    ineq = q.inequalities
     same_f = g.f.shape == q.f.shape
-    viol: list[ConstraintStatus] = []
-    if same_f:
-        xg = np.concatenate([g.qdd, g.f])
-        # with no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form
-        # point within tol of it breaks no row and the rows need not be evaluated again
-        if q.active or q.fallback or _norm(xg - q.x) > active_tol:
-            viol = ineq.violations(xg, active_tol)
+    viol = _closed_form_violations(g, q, active_tol) if same_f else []
     reasons = _reasons(g, q, viol)
-    exact = float("nan")
-    if q.fallback:
-        verdict = "fallback"
-    elif q.active:
-        exact = exact_difference(q, robot, rows, prioritized, rcond, damping, active_tol)
-        verdict = "agree" if rel <= tol else "explained"
-        if exact > EXACT_TOL:
-            verdict = "disagree"
-        reasons.append(f"closed form with the active rows held: q̈ rel diff {exact:.2e}")
-    elif rel <= tol:
-        verdict = "agree"
-    else:
-        verdict = "explained" if reasons else "disagree"
+    binding = binding_collision(q)
+    if binding is not None:
+        reasons.append(f"self-collision binds: {binding[0]} at {binding[1]:.4f} m")
+    verdict, exact = _verdict(
+        q,
+        rel,
+        tol,
+        reasons,
+        lambda: exact_difference(q, robot, rows, prioritized, rcond, damping, active_tol),
+    )
     return Agreement(
         qdd_abs=d,
         qdd_rel=rel,
@@ -162,7 +155,51 @@ def assess(
         reasons=reasons,
         tol=tol,
         exact_rel=exact,
+        binding_collision=binding,
     )
+
+
+def _verdict(q: QPResult, rel: float, tol: float, reasons: list[str], exact_of) -> tuple:
+    """(verdict, exact_rel) of the module docstring; ``exact_of()`` re-solves with rows held."""
+    if q.fallback:
+        return "fallback", float("nan")
+    if q.active:
+        exact = float(exact_of())
+        reasons.append(f"closed form with the active rows held: q̈ rel diff {exact:.2e}")
+        if exact > EXACT_TOL:
+            return "disagree", exact
+        return ("agree" if rel <= tol else "explained"), exact
+    if rel <= tol:
+        return "agree", float("nan")
+    return ("explained" if reasons else "disagree"), float("nan")
+
+
+def _closed_form_violations(g: GaussResult, q: QPResult, active_tol: float) -> list:
+    """The QP's inequality rows the closed form's (q̈, f) breaks, worst first.
+
+    With no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form point
+    within tol of it breaks no row and the rows need not be evaluated again.
+    """
+    xg = np.concatenate([g.qdd, g.f])
+    if q.active or q.fallback or _norm(xg - q.x) > active_tol:
+        return q.inequalities.violations(xg, active_tol)
+    return []
+
+
+def binding_collision(q: QPResult) -> tuple[str, float] | None:
+    """(pair, distance m) of the closest self-collision pair whose row is active, or None."""
+    rows = getattr(q.inequalities, "collisions", None)
+    if rows is None or not len(rows.labels) or not q.active:
+        return None
+    prefix = "self_collision["
+    active = {a.name[len(prefix) : -1] for a in q.active if a.name.startswith(prefix)}
+    hits = [
+        (float(d), lab) for lab, d in zip(rows.labels, rows.distance, strict=True) if lab in active
+    ]
+    if not hits:
+        return None
+    d, lab = min(hits)
+    return lab, d
 
 
 def exact_difference(
