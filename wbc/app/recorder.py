@@ -263,9 +263,11 @@ class Recorder:
         }
         if self._closest is not None:
             pair, d, t = self._closest
-            out["self_collision"] = {"min_distance_m": d, "pair": pair, "t": t}
             bind = self._binding
-            out["self_collision"] |= {
+            out["self_collision"] = {
+                "min_distance_m": d,
+                "pair": pair,
+                "t": t,
                 "binding_pair": bind[0] if bind else None,
                 "binding_distance_m": bind[1] if bind else None,
                 "binding_t": bind[2] if bind else None,
