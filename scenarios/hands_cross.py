@@ -37,6 +37,14 @@ SEPARATE_END = 2.0
 GAINS = {"hands": 100.0, "com": 100.0, "posture": 10.0}
 
 
+def arm_dofs(robot) -> int:
+    """Joints that move one hand and not the other (the left arm's dofs)."""
+    model = robot.model
+    left = set(model.supports[model.frames[robot.frame_id("l_hand")].parentJoint])
+    right = set(model.supports[model.frames[robot.frame_id("r_hand")].parentJoint])
+    return sum(model.joints[j].nv for j in left - right)
+
+
 def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> ScenarioSetup:
     """Build the hands-crossing scene for a robot (see the module docstring).
 
@@ -57,7 +65,8 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
     apart = {"l": centre + side, "r": centre - side}
     feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
     com = CoMTask(robot, kp=GAINS["com"], mask="xy")
-    hands = {h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"]) for h in ("l", "r")}
+    mask = None if arm_dofs(robot) >= 7 else [1, 1, 1, 0, 0, 0]
+    hands = {h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=mask) for h in ("l", "r")}
     held = {h: robot.frame_placement(f"{h}_hand").rotation.copy() for h in hands}
     posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
     middle: list[Task] = [com, hands["l"], hands["r"]]

@@ -57,7 +57,7 @@ class LimitConfig:
     self_collision: bool = False
     collision_margin: float = 0.02
     collision_influence: float = 0.1
-    collision_kp: float = 400.0
+    collision_kp: float = 100.0
     collision_kd: float | None = None
     collision_deceleration: float = 10.0
 
