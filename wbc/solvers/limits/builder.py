@@ -196,37 +196,15 @@ class LimitBuilder:
         Raises:
             InvalidParameterError: Self-collision on for a robot without a collision model.
         """
-        cfg = self.config
-        nv, nc = robot.nv, Jc.shape[0]
         bounds = bounds or {}
         jidx, jlo, jhi = self._joint_bounds(robot)
         coll = self._collisions(robot)
         self.last_collisions = coll
         labels = coll.labels if coll is not None else ()
-        bounded = frozenset(bounds) if not cfg.friction_on else frozenset()
-        key = (
-            nv,
-            nc,
-            cfg,
-            tuple((c.name, c.kind, c.mu, c.half_length, c.half_width) for c in contacts),
-            bounded,
-            tuple(jidx),
-            labels,
-        )
-        if key != self._key or self._layout is None:
-            self._layout = self._make_layout(robot, contacts, bounded, jidx, labels)
-            self._key = key
-        lay = self._layout
+        lay = self._layout_for(robot, contacts, Jc.shape[0], bounds, jidx, labels)
         m = lay.n_rows
         lower, upper, offset = np.full(m, -np.inf), np.full(m, np.inf), np.zeros(m)
-        k = lay.n_torque
-        torque = None
-        if k:
-            h_a = robot.h[6:]
-            torque = (robot.M[6:], Jc[:, 6:].T)
-            offset[:k] = h_a
-            lower[:k] = robot.tau_min - h_a
-            upper[:k] = robot.tau_max - h_a
+        torque = self._torque_block(robot, lay, Jc, lower, upper, offset)
         normals, cones = self._contact_blocks(robot, lay, bounds, lower, upper)
         joints = None
         if jidx:
@@ -240,13 +218,52 @@ class LimitBuilder:
             collision = (s, coll.J)
             lower[s:] = coll.lower
             offset[s:] = coll.drift
-        blocks = RowBlocks(nv + nc, nv, m, torque, normals, cones, joints, collision)
+        nv = robot.nv
+        blocks = RowBlocks(nv + Jc.shape[0], nv, m, torque, normals, cones, joints, collision)
         ineq = Inequalities(
             lower=lower, upper=upper, offset=offset, names=lay.names, units=lay.units, blocks=blocks
         )
         ineq.groups = dict(lay.groups)
         ineq.collisions = coll
         return ineq
+
+    def _layout_for(
+        self,
+        robot,
+        contacts: Sequence[ContactInfo],
+        nc: int,
+        bounds: Mapping[str, ContactForceBounds],
+        jidx: list[int],
+        labels: tuple[str, ...],
+    ) -> _Layout:
+        """The row layout of this tick, rebuilt only when what it depends on changed."""
+        cfg = self.config
+        bounded = frozenset(bounds) if not cfg.friction_on else frozenset()
+        key = (
+            robot.nv,
+            nc,
+            cfg,
+            tuple((c.name, c.kind, c.mu, c.half_length, c.half_width) for c in contacts),
+            bounded,
+            tuple(jidx),
+            labels,
+        )
+        if key != self._key or self._layout is None:
+            self._layout = self._make_layout(robot, contacts, bounded, jidx, labels)
+            self._key = key
+        return self._layout
+
+    @staticmethod
+    def _torque_block(robot, lay: _Layout, Jc, lower, upper, offset) -> tuple | None:
+        """The torque rows' block (M_a, J_c,aᵀ), their bounds and offset h_a written in place."""
+        k = lay.n_torque
+        if not k:
+            return None
+        h_a = robot.h[6:]
+        offset[:k] = h_a
+        lower[:k] = robot.tau_min - h_a
+        upper[:k] = robot.tau_max - h_a
+        return (robot.M[6:], Jc[:, 6:].T)
 
     def _contact_blocks(
         self,

@@ -112,12 +112,32 @@ def conflicting_rows(
         SolverError: The equalities alone are infeasible or the LP fails.
     """
     C, lower, upper, A_eq, b_eq = _check(C, lower, upper, labels, A_eq, b_eq)
-    m, n = C.shape
+    n = C.shape[1]
     norms = np.linalg.norm(C, axis=1)
     scale = 1.0 / np.where(norms > 0.0, norms, 1.0)
     Cn, ln, un = C * scale[:, None], lower * scale, upper * scale
-    has_lo, has_hi = np.isfinite(ln), np.isfinite(un)
-    lo_rows, hi_rows = np.flatnonzero(has_lo), np.flatnonzero(has_hi)
+    s, dual, x = _elastic_lp(Cn, ln, un, A_eq, b_eq)
+    total = float(s.sum())
+    feasible = total <= SLACK_TOL
+    order = np.argsort(-s).tolist()
+    slacked = tuple(labels[i] for i in order if s[i] > SLACK_TOL)
+    conflicting = (
+        () if feasible else tuple(labels[i] for i in np.flatnonzero(dual > DUAL_TOL).tolist())
+    )
+    if H is not None:
+        x = _least_violation_optimum(H, g, Cn, ln - s, un + s, A_eq, b_eq, x)
+    slack = {labels[i]: float(s[i]) for i in order if s[i] > SLACK_TOL}
+    return ElasticReport(feasible, slacked, slack, conflicting, total, x[:n])
+
+
+def _elastic_lp(Cn, ln, un, A_eq, b_eq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(slack per row, |multiplier| per row, x) of the L1 elastic program on unit-norm rows.
+
+    Raises:
+        SolverError: The equalities alone are infeasible or the LP fails.
+    """
+    m, n = Cn.shape
+    lo_rows, hi_rows = np.flatnonzero(np.isfinite(ln)), np.flatnonzero(np.isfinite(un))
     k_lo, k_hi = lo_rows.size, hi_rows.size
     # variables z = (x (n), s⁻ (k_lo), s⁺ (k_hi)); −Ĉ x − s⁻ ≤ −l and Ĉ x − s⁺ ≤ u
     A_ub = np.zeros((k_lo + k_hi, n + k_lo + k_hi))
@@ -147,18 +167,7 @@ def conflicting_rows(
     marg = np.abs(np.asarray(res.ineqlin.marginals))
     dual[lo_rows] += marg[:k_lo]
     dual[hi_rows] += marg[k_lo:]
-    total = float(s.sum())
-    feasible = total <= SLACK_TOL
-    order = np.argsort(-s).tolist()
-    slacked = tuple(labels[i] for i in order if s[i] > SLACK_TOL)
-    conflicting = (
-        () if feasible else tuple(labels[i] for i in np.flatnonzero(dual > DUAL_TOL).tolist())
-    )
-    x = res.x[:n]
-    if H is not None:
-        x = _least_violation_optimum(H, g, Cn, ln - s, un + s, A_eq, b_eq, x)
-    slack = {labels[i]: float(s[i]) for i in order if s[i] > SLACK_TOL}
-    return ElasticReport(feasible, slacked, slack, conflicting, total, x)
+    return s, dual, res.x[:n]
 
 
 def _least_violation_optimum(H, g, Cn, ln, un, A_eq, b_eq, x_lp) -> np.ndarray:
