@@ -10,8 +10,12 @@ A self-collision scene (``wbc run hands-cross --self-collision``). Timeline:
 - **separate, 1.2–2 s**: minimum-jerk targets to the sides they came from (left at +y, right at
   −y): the hands are free again and the tasks converge.
 
-Stack: [feet] > [CoM xy, left hand position, right hand position] > [posture], weights 1e4, 1,
-1e-4 for the weighted solvers; gains: hands 100 s⁻², CoM 100 s⁻², posture 10 s⁻².
+Stack: [feet] > [CoM xy, left hand, right hand] > [posture], weights 1e4, 1, 1e-4 for the
+weighted solvers; gains: hands 100 s⁻², CoM 100 s⁻², posture 10 s⁻². The hand tasks hold the
+hands' standing orientation when an arm has a spare dof (7 or more, Talos and G1), so that no
+free hand rotation is left for the QP to meet a self-collision row with (a hand spun about its
+frame moves its collision body at no cost to the tasks above the posture); a 6-dof arm (Hubo
+II+) controls its hand's position only, keeping the freedom to go around the other hand.
 """
 
 from __future__ import annotations
@@ -45,33 +49,18 @@ def arm_dofs(robot) -> int:
     return sum(model.joints[j].nv for j in left - right)
 
 
-def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> ScenarioSetup:
-    """Build the hands-crossing scene for a robot (see the module docstring).
-
-    Args:
-        robot_name: A name of ``robots.names()``.
-        phase2: Not used (the scene has no ECTS phase 2); accepted like every scenario factory.
-        robot: An already loaded robot to use instead of loading ``robot_name``.
-    """
-    robot = robots.load(robot_name) if robot is None else robot
-    q0 = robot.q_standing.copy()
-    robot.update(q0, np.zeros(robot.nv))
+def _targets(robot) -> tuple[float, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(scale s, crossed targets, apart targets) of the hands (m, world), robot at rest."""
     s = float(robot.com[2]) / HUBO_COM_HEIGHT
     p_l = robot.frame_placement("l_hand").translation.copy()
     p_r = robot.frame_placement("r_hand").translation.copy()
     centre = 0.5 * (p_l + p_r) + s * CROSS_FROM_HANDS
     side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
-    crossed = {"l": centre - side, "r": centre + side}
-    apart = {"l": centre + side, "r": centre - side}
-    feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
-    com = CoMTask(robot, kp=GAINS["com"], mask="xy")
-    mask = None if arm_dofs(robot) >= 7 else [1, 1, 1, 0, 0, 0]
-    hands = {h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=mask) for h in ("l", "r")}
-    held = {h: robot.frame_placement(f"{h}_hand").rotation.copy() for h in hands}
-    posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
-    middle: list[Task] = [com, hands["l"], hands["r"]]
-    lowest: list[Task] = [posture]
-    stack = Stack([feet, middle, lowest])
+    return s, {"l": centre - side, "r": centre + side}, {"l": centre + side, "r": centre - side}
+
+
+def _phases(robot, hands: dict, held: dict, crossed: dict, apart: dict) -> list[Phase]:
+    """The cross, hold and separate phases: minimum-jerk hand targets, orientations held."""
     trajs: dict[str, MinJerkPoint] = {}
 
     def go(targets: dict[str, np.ndarray], duration: float):
@@ -91,11 +80,35 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
                 np.r_[p.acceleration, 0, 0, 0],
             )
 
-    phases = [
+    return [
         Phase("cross", 0.0, CROSS_END, go(crossed, CROSS_END), update),
         Phase("hold", CROSS_END, HOLD_END, None, update),
         Phase("separate", HOLD_END, SEPARATE_END, go(apart, SEPARATE_END - HOLD_END), update),
     ]
+
+
+def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> ScenarioSetup:
+    """Build the hands-crossing scene for a robot (see the module docstring).
+
+    Args:
+        robot_name: A name of ``robots.names()``.
+        phase2: Not used (the scene has no ECTS phase 2); accepted like every scenario factory.
+        robot: An already loaded robot to use instead of loading ``robot_name``.
+    """
+    robot = robots.load(robot_name) if robot is None else robot
+    q0 = robot.q_standing.copy()
+    robot.update(q0, np.zeros(robot.nv))
+    s, crossed, apart = _targets(robot)
+    feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
+    com = CoMTask(robot, kp=GAINS["com"], mask="xy")
+    mask = None if arm_dofs(robot) >= 7 else [1, 1, 1, 0, 0, 0]
+    hands = {h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=mask) for h in ("l", "r")}
+    held = {h: robot.frame_placement(f"{h}_hand").rotation.copy() for h in hands}
+    posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
+    middle: list[Task] = [com, hands["l"], hands["r"]]
+    lowest: list[Task] = [posture]
+    stack = Stack([feet, middle, lowest])
+    phases = _phases(robot, hands, held, crossed, apart)
     tracked = {
         "l_hand": lambda: frame_errors(hands["l"]),
         "r_hand": lambda: frame_errors(hands["r"]),
