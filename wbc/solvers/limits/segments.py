@@ -15,6 +15,9 @@ import numpy as np
 #: Floor of the divisors (‖d₁‖²‖d₂‖² − (d₁·d₂)², and ‖d₂‖² where the segment is a point).
 TINY = 1e-30
 
+#: Squared segment lengths (m²) below which a segment counts as a point.
+POINT_TOL = 1e-18
+
 
 def _unit(x: np.ndarray) -> np.ndarray:
     """x clamped to [0, 1] (cheaper than ``np.clip`` on short arrays)."""
@@ -26,8 +29,7 @@ def closest_points(
     d1: np.ndarray,
     b0: np.ndarray,
     d2: np.ndarray,
-    inv_a: np.ndarray,
-    inv_e: np.ndarray,
+    lengths: SegmentLengths,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Closest points of segments a0 → a0 + d1 and b0 → b0 + d2, pair by pair.
 
@@ -36,8 +38,7 @@ def closest_points(
         d1: Their directions, end minus start (P×3), m.
         b0: Start points of the second segments (P×3), m.
         d2: Their directions (P×3), m.
-        inv_a: 1/‖d1‖² per pair (1/m²), 0 for a point (a sphere's core).
-        inv_e: 1/‖d2‖² per pair (1/m²), 0 for a point.
+        lengths: The pairs' squared segment lengths (constant for rigid bodies).
 
     Returns:
         (c_a, c_b): the closest point on each first and each second segment (P×3 each), m.
@@ -47,19 +48,35 @@ def closest_points(
     b = np.einsum("ij,ij->i", d1, d2)
     c = np.einsum("ij,ij->i", d1, r)
     f = np.einsum("ij,ij->i", d2, r)
-    a_e = 1.0 / np.maximum(inv_a * inv_e, TINY)  # ‖d1‖²‖d2‖² (0 with a point)
-    denom = a_e - b * b
     # s of the closest points of the two lines, clamped (any s in [0, 1] for parallel lines);
     # then t for that s, clamped, and s again for that t: the closest points of the segments
-    s = _unit((b * f - c / np.maximum(inv_e, TINY)) / np.maximum(denom, TINY))
-    t = _unit((b * s + f) * inv_e)
-    s = _unit((b * t - c) * inv_a)
+    s = _unit((b * f - c * lengths.e) / np.maximum(lengths.ae - b * b, TINY))
+    t = _unit((b * s + f) * lengths.inv_e)
+    s = _unit((b * t - c) * lengths.inv_a)
     return a0 + s[:, None] * d1, b0 + t[:, None] * d2
 
 
-_I1, _I2 = [1, 2, 0], [2, 0, 1]
+class SegmentLengths:
+    """Per pair of segments: ‖d1‖², ‖d2‖² and their inverses (0 for a point), ‖d1‖²‖d2‖².
+
+    Args:
+        length2_a: ‖d1‖² of each pair (P,), m².
+        length2_b: ‖d2‖² of each pair (P,), m².
+    """
+
+    def __init__(self, length2_a: np.ndarray, length2_b: np.ndarray):
+        def inverse(x: np.ndarray) -> np.ndarray:
+            return np.where(x > POINT_TOL, 1.0 / np.maximum(x, POINT_TOL), 0.0)
+
+        self.inv_a, self.inv_e = inverse(length2_a), inverse(length2_b)
+        self.e = np.where(self.inv_e > 0.0, length2_b, 1.0 / TINY)
+        self.ae = length2_a * length2_b + np.where(self.inv_a * self.inv_e > 0.0, 0.0, 1.0 / TINY)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products a × b of two (P×3) arrays (cheaper than ``np.cross`` on few rows)."""
-    return a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
+    """Row-wise cross products a × b of two (P×3) arrays (cheaper than ``np.cross`` on few rows).
+
+    Each operand is tiled once, [x y z x y], so the cyclic shifts are plain slices.
+    """
+    a2, b2 = np.concatenate([a, a[:, :2]], axis=1), np.concatenate([b, b[:, :2]], axis=1)
+    return a2[:, 1:4] * b2[:, 2:5] - a2[:, 2:5] * b2[:, 1:4]

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from wbc.errors import InvalidParameterError
 from wbc.solvers.limits.collision_damper import damper_bound
-from wbc.solvers.limits.segments import closest_points, cross
+from wbc.solvers.limits.segments import SegmentLengths, closest_points, cross
 
 __all__ = ["CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
 
@@ -121,8 +121,7 @@ class SelfCollisionModel:
         if self._segments is not None:
             axis = self._segments[:, :3, 1] - self._segments[:, :3, 0]
             length2 = np.einsum("ij,ij->i", axis, axis)
-            inv = np.where(length2 > 1e-18, 1.0 / np.maximum(length2, 1e-18), 0.0)
-            self._inv_a, self._inv_e = inv[self.pairs[:, 0]], inv[self.pairs[:, 1]]
+            self._lengths = SegmentLengths(length2[self.pairs[:, 0]], length2[self.pairs[:, 1]])
         self._joints, self._body_joint = np.unique(self.parent_joints, return_inverse=True)
         self.masks = _support_masks(model, self.parent_joints)
         self._radius_sum = self.radii[self.pairs[:, 0]] + self.radii[self.pairs[:, 1]]
@@ -164,9 +163,9 @@ class SelfCollisionModel:
         oMi = robot.data.oMi
         H = np.array([oMi[j].homogeneous for j in self._joints.tolist()])
         ends = (H[self._body_joint] @ self._segments)[:, :3, :]  # n_bodies×3×2, world
-        start, axis = ends[:, :, 0], ends[:, :, 1] - ends[:, :, 0]
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        c1, c2 = closest_points(start[a], axis[a], start[b], axis[b], self._inv_a, self._inv_e)
+        seg = np.hstack([ends[:, :, 0], ends[:, :, 1] - ends[:, :, 0]])  # start, axis
+        sa, sb = seg[self.pairs[:, 0]], seg[self.pairs[:, 1]]
+        c1, c2 = closest_points(sa[:, :3], sa[:, 3:], sb[:, :3], sb[:, 3:], self._lengths)
         gap = c2 - c1
         core = np.sqrt(np.einsum("ij,ij->i", gap, gap))
         touching = core < 1e-12
@@ -244,42 +243,58 @@ class CollisionRows:
     seconds: float = 0.0
 
 
-def _rows_and_rates(robot, scm, idx, c1, c2, n) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(J_d (k×nv), ḋ (k,), W (2k×6)) of pairs ``idx`` with inner points c₁, c₂, normals n.
+@dataclass
+class _PairMotion:
+    """Witness points of pairs and how they move (2k rows: first points, then second points)."""
 
-    nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support, J_lin/J_ang the rows of
-    pinocchio's world-frame ``data.J``; W stacks (n, p × n) of the first then second points.
+    ends: np.ndarray  # body of each point (2k,)
+    pts: np.ndarray  # inner points c (2k×3), world, m
+    motion: np.ndarray  # (v, ω, a, α) of each point's body (2k×12), world frame of data.J
+    pd: np.ndarray  # ċ (2k×3), m/s
+    rate: np.ndarray  # ḋ (k,), m/s
+
+
+def _pair_motion(robot, scm, idx, c1, c2, n) -> _PairMotion:
+    """Velocities of the witness points and the pairs' rates ḋ = nᵀ(ċ₂ − ċ₁).
+
+    A body's world spatial velocity and drift (v, ω), (a, α) are ``data.J`` and ``data.dJ`` times
+    its joints' velocities; a point p on it moves at ṗ = v + ω × p.
     """
+    data = robot.data
+    mv = scm.masks * robot.v  # each body's joint velocities (n_bodies×nv)
+    bodies = mv @ np.vstack([data.J, data.dJ]).T  # n_bodies×12
+    ends = np.concatenate([scm.pairs[idx, 0], scm.pairs[idx, 1]])
+    motion = bodies[ends]
     pts = np.vstack([c1, c2])
-    nn = np.vstack([n, n])
-    W = np.hstack([nn, cross(pts, nn)])
-    ends = np.concatenate([scm.pairs[idx, 0], scm.pairs[idx, 1]])
-    rows = (W @ robot.data.J) * scm.masks[ends]
+    pd = motion[:, :3] + cross(motion[:, 3:6], pts)
     k = len(idx)
-    J = rows[k:] - rows[:k]
-    return J, J @ robot.v, W
+    rate = np.einsum("ij,ij->i", n, pd[k:] - pd[:k])
+    return _PairMotion(ends, pts, motion, pd, rate)
 
 
-def _drifts(robot, scm, idx, c1, c2, n, W, rate) -> np.ndarray:
-    """γ_d (k,) of pairs ``idx``: nᵀ(c̈₂ − c̈₁) at q̈ = 0 plus the normal's turning term.
+def _kept_rows(robot, scm, pm: _PairMotion, keep, n, core) -> tuple[np.ndarray, np.ndarray]:
+    """(J_d (k×nv), γ_d (k,)) of the pairs ``keep`` (indices into the pairs of ``pm``).
 
-    With (v, ω) and (a, α) a body's world spatial velocity and drift (``data.J``, ``data.dJ``
-    times its joints' velocities), a point p on it has ṗ = v + ω × p and
-    p̈ = a + α × p + ω × ṗ, so nᵀp̈ = Wᵀ(a, α) + nᵀ(ω × ṗ).
+    nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support; with W = (n, p × n),
+    nᵀ p̈ = Wᵀ (a, α) + nᵀ (ω × ṗ) at q̈ = 0; the normal turning adds ‖ḋ_⊥‖² / (core distance).
     """
-    ends = np.concatenate([scm.pairs[idx, 0], scm.pairs[idx, 1]])
-    mv = scm.masks[ends] * robot.v
-    V, A = mv @ robot.data.J.T, mv @ robot.data.dJ.T
-    pts, nn = np.vstack([c1, c2]), np.vstack([n, n])
-    w = V[:, 3:]
-    pd = V[:, :3] + cross(w, pts)
-    acc = np.einsum("ij,ij->i", W, A) + np.einsum("ij,ij->i", nn, cross(w, pd))
-    k = len(idx)
+    k_all = pm.rate.shape[0]
+    both = np.concatenate([keep, keep + k_all])
+    pts, motion, pd = pm.pts[both], pm.motion[both], pm.pd[both]
+    nk = n[keep]
+    nn = np.vstack([nk, nk])
+    W = np.hstack([nn, cross(pts, nn)])
+    rows = (W @ robot.data.J) * scm.masks[pm.ends[both]]
+    k = keep.shape[0]
+    acc = np.einsum("ij,ij->i", W, motion[:, 6:]) + np.einsum(
+        "ij,ij->i", nn, cross(motion[:, 3:6], pd)
+    )
     vrel = pd[k:] - pd[:k]
-    core = np.einsum("ij,ij->i", n, c2 - c1)
+    rate = pm.rate[keep]
     tangential2 = np.einsum("ij,ij->i", vrel, vrel) - rate * rate
-    curvature = np.where(core > 1e-9, tangential2 / np.maximum(core, 1e-9), 0.0)
-    return acc[k:] - acc[:k] + curvature
+    ck = core[keep]
+    curvature = np.where(ck > 1e-9, tangential2 / np.maximum(ck, 1e-9), 0.0)
+    return rows[k:] - rows[:k], acc[k:] - acc[:k] + curvature
 
 
 def collision_rows(
@@ -310,21 +325,21 @@ def collision_rows(
         idx = np.arange(scm.n_pairs)
     else:  # coal: only pairs that may be within reach of a fast approach
         idx, d, c1, c2, n = scm.coal_points(robot, margin + 4.0 * influence)
-    J, rate, W = _rows_and_rates(robot, scm, idx, c1, c2, n)
-    bound = damper_bound(d, rate, margin, influence, kp, kd, deceleration)
+    pm = _pair_motion(robot, scm, idx, c1, c2, n)
+    bound = damper_bound(d, pm.rate, margin, influence, kp, kd, deceleration)
     keep = np.flatnonzero(bound > -np.inf)
+    core = d + scm._radius_sum[idx]
+    J, drift = _kept_rows(robot, scm, pm, keep, n, core)
     scm.candidates += scm.n_pairs
-    W = W[np.concatenate([keep, keep + len(idx)])]
-    drift = _drifts(robot, scm, idx[keep], c1[keep], c2[keep], n[keep], W, rate[keep])
     labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0
     return CollisionRows(
         labels,
-        J[keep],
+        J,
         bound[keep] - drift,
         drift,
         d[keep],
-        rate[keep],
+        pm.rate[keep],
         scm.queries - queries,
         scm.n_pairs,
         seconds,
