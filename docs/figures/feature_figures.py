@@ -98,35 +98,42 @@ def momentum() -> None:
     fig.savefig(OUT / "momentum.png", dpi=120)
 
 
-def self_collision() -> None:
-    """Closest capsule distance in the hands-cross scene on Hubo II+, avoidance on and off."""
+def _closest_distances(name: str, on: bool, dt: float) -> tuple[list[float], list[float]]:
+    """(t, closest capsule distance) of the hands-cross scene on one robot, rows on or off."""
     from scenarios.hands_cross import build
 
-    dt = 5e-3
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for on in (False, True):
-        robot = robots.load("hubo2plus", geometry=False)
-        scm = robots.attach_self_collision(robot)
-        setup = build(robot=robot)
-        sched = Scheduler(robot, setup.stack, solvers=("hqp",), friction=0.6, self_collision=on)
-        q, v = setup.q0.copy(), np.zeros(robot.nv)
-        sim = make_simulator("rigid", robot, contacts=setup.contact_frames, dt=dt, q=q, v=v)
-        ts, ds, current = [], [], -1
-        for k in range(round(setup.duration / dt)):
-            t = k * dt
-            current, prepare = setup.prepare_at(t, current)
-            cmd = sched.step(q, v, t, prepare=prepare)
-            ts.append(t)
-            scm.lower_bounds(robot)  # places the bodies at the current state
-            ds.append(min(scm.distance(j)[0] for j in range(scm.n_pairs)))
-            q, v = sim.step(cmd.tau, cmd.qdd)
-        ax.plot(ts, ds, label="self-collision on" if on else "off")
-    ax.axhline(0.02, color="k", ls="--", lw=0.8, label="margin 0.02 m")
-    ax.axhline(0.0, color="r", ls=":", lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("closest distance (m)")
-    ax.set_title("Hubo II+ hands-cross (rigid simulation): closest capsule pair")
-    ax.legend(fontsize=8)
+    robot = robots.load(name, geometry=False)
+    scm = robots.attach_self_collision(robot)
+    setup = build(robot=robot)
+    sched = Scheduler(robot, setup.stack, solvers=("hqp",), friction=0.6, self_collision=on)
+    q, v = setup.q0.copy(), np.zeros(robot.nv)
+    sim = make_simulator("rigid", robot, contacts=setup.contact_frames, dt=dt, q=q, v=v)
+    ts, ds, current = [], [], -1
+    for k in range(round(setup.duration / dt)):
+        t = k * dt
+        current, prepare = setup.prepare_at(t, current)
+        cmd = sched.step(q, v, t, prepare=prepare)
+        ts.append(t)
+        scm.update_placements(robot)
+        ds.append(min(scm.distance(j)[0] for j in range(scm.n_pairs)))
+        q, v = sim.step(cmd.tau, cmd.qdd)
+    return ts, ds
+
+
+def self_collision() -> None:
+    """Closest capsule distance in the hands-cross scene on Hubo II+ and Talos, on and off."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), sharey=True)
+    robots_shown = (("hubo2plus", "Hubo II+"), ("talos", "Talos"))
+    for ax, (name, title) in zip(axes, robots_shown, strict=True):
+        for on in (False, True):
+            ts, ds = _closest_distances(name, on, 5e-3)
+            ax.plot(ts, ds, label="self-collision on" if on else "off")
+        ax.axhline(0.02, color="k", ls="--", lw=0.8, label="margin 0.02 m")
+        ax.axhline(0.0, color="r", ls=":", lw=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_title(f"{title} hands-cross: closest capsule pair", fontsize=10)
+    axes[0].set_ylabel("closest distance (m)")
+    axes[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(OUT / "self_collision.png", dpi=120)
 
