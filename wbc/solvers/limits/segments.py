@@ -45,9 +45,9 @@ def closest_points(
         Parallel segments get one of their closest pairs.
     """
     r = a0 - b0
-    b = np.einsum("ij,ij->i", d1, d2)
-    c = np.einsum("ij,ij->i", d1, r)
-    f = np.einsum("ij,ij->i", d2, r)
+    b = np.vecdot(d1, d2)
+    c = np.vecdot(d1, r)
+    f = np.vecdot(d2, r)
     # s of the closest points of the two lines, clamped (any s in [0, 1] for parallel lines);
     # then t for that s, clamped, and s again for that t: the closest points of the segments
     s = _unit((b * f - c * lengths.e) / np.maximum(lengths.ae - b * b, TINY))

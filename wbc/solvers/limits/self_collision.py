@@ -120,7 +120,7 @@ class SelfCollisionModel:
         self._segments = np.array(segments) if self.segment_bodies else None
         if self._segments is not None:
             axis = self._segments[:, :3, 1] - self._segments[:, :3, 0]
-            length2 = np.einsum("ij,ij->i", axis, axis)
+            length2 = np.vecdot(axis, axis)
             self._lengths = SegmentLengths(length2[self.pairs[:, 0]], length2[self.pairs[:, 1]])
         self._joints, self._body_joint = np.unique(self.parent_joints, return_inverse=True)
         self.masks = _support_masks(model, self.parent_joints)
@@ -167,14 +167,13 @@ class SelfCollisionModel:
         sa, sb = seg[self.pairs[:, 0]], seg[self.pairs[:, 1]]
         c1, c2 = closest_points(sa[:, :3], sa[:, 3:], sb[:, :3], sb[:, 3:], self._lengths)
         gap = c2 - c1
-        core = np.sqrt(np.einsum("ij,ij->i", gap, gap))
-        touching = core < 1e-12
-        if touching.any():  # crossing cores: any unit normal (the pair is deep inside anyway)
+        core = np.sqrt(np.vecdot(gap, gap))
+        d = core - self._radius_sum
+        if core.min() < 1e-12:  # crossing cores: any unit normal (the pair is deep inside anyway)
+            touching = core < 1e-12
             gap[touching] = np.array([0.0, 0.0, 1.0])
-            core[touching] = 1.0
-        n = gap / core[:, None]
-        d = np.where(touching, 0.0, core) - self._radius_sum
-        return d, c1, c2, n
+            core = np.where(touching, 1.0, core)
+        return d, c1, c2, gap / core[:, None]
 
     def coal_points(self, robot, cutoff: float) -> tuple[np.ndarray, ...]:
         """(pair indices, d, c₁, c₂, n) through coal for the pairs whose bound is below cutoff."""
@@ -268,7 +267,7 @@ def _pair_motion(robot, scm, idx, c1, c2, n) -> _PairMotion:
     pts = np.vstack([c1, c2])
     pd = motion[:, :3] + cross(motion[:, 3:6], pts)
     k = len(idx)
-    rate = np.einsum("ij,ij->i", n, pd[k:] - pd[:k])
+    rate = np.vecdot(n, pd[k:] - pd[:k])
     return _PairMotion(ends, pts, motion, pd, rate)
 
 
@@ -286,12 +285,10 @@ def _kept_rows(robot, scm, pm: _PairMotion, keep, n, core) -> tuple[np.ndarray, 
     W = np.hstack([nn, cross(pts, nn)])
     rows = (W @ robot.data.J) * scm.masks[pm.ends[both]]
     k = keep.shape[0]
-    acc = np.einsum("ij,ij->i", W, motion[:, 6:]) + np.einsum(
-        "ij,ij->i", nn, cross(motion[:, 3:6], pd)
-    )
+    acc = np.vecdot(W, motion[:, 6:]) + np.vecdot(nn, cross(motion[:, 3:6], pd))
     vrel = pd[k:] - pd[:k]
     rate = pm.rate[keep]
-    tangential2 = np.einsum("ij,ij->i", vrel, vrel) - rate * rate
+    tangential2 = np.vecdot(vrel, vrel) - rate * rate
     ck = core[keep]
     curvature = np.where(ck > 1e-9, tangential2 / np.maximum(ck, 1e-9), 0.0)
     return rows[k:] - rows[:k], acc[k:] - acc[:k] + curvature
