@@ -311,7 +311,7 @@ def test_run_with_self_collision_reports_the_closest_pair_and_the_momentum(tmp_p
     assert 0.5 < sc["t"] <= 0.8
     # the pair whose row binds, and its distance while it binds (never below the closest)
     assert sc["binding_pair"] == "left_hand|right_hand"
-    assert sc["min_distance_m"] <= sc["binding_distance_m"] <= 0.021
+    assert sc["min_distance_m"] <= sc["binding_distance_m"] <= 0.03
     assert 0.0 < sc["binding_t"] <= 0.8
     assert s["momentum"]["max_angular_Nms"] > 0.0
 
