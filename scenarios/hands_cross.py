@@ -10,13 +10,15 @@ A self-collision scene (``wbc run hands-cross --self-collision``). Timeline:
 - **separate, 1.2–2 s**: minimum-jerk targets to the sides they came from (left at +y, right at
   −y): the hands are free again and the tasks converge.
 
-Stack: [feet] > [CoM xy, left hand position, right hand position] > [posture], weights 1e4, 1,
-1e-4 for the weighted solvers; gains: hands 100 s⁻², CoM 100 s⁻², posture 10 s⁻².
+Stack: [feet] > [CoM xy, left hand, right hand] > [posture], weights 1e4, 1, 1e-4 for the
+weighted solvers; gains: hands 100 s⁻², CoM 100 s⁻², posture 10 s⁻². The hand tasks hold the
+hands' standing orientation when an arm has a spare dof (7 or more, Talos and G1), so that no
+free hand rotation is left for the QP to meet a self-collision row with (a hand spun about its
+frame moves its collision body at no cost to the tasks above the posture); a 6-dof arm (Hubo
+II+) controls its hand's position only, keeping the freedom to go around the other hand.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -39,6 +41,52 @@ SEPARATE_END = 2.0
 GAINS = {"hands": 100.0, "com": 100.0, "posture": 10.0}
 
 
+def arm_dofs(robot) -> int:
+    """Joints that move one hand and not the other (the left arm's dofs)."""
+    model = robot.model
+    left = set(model.supports[model.frames[robot.frame_id("l_hand")].parentJoint])
+    right = set(model.supports[model.frames[robot.frame_id("r_hand")].parentJoint])
+    return sum(model.joints[j].nv for j in left - right)
+
+
+def _targets(robot) -> tuple[float, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(scale s, crossed targets, apart targets) of the hands (m, world), robot at rest."""
+    s = float(robot.com[2]) / HUBO_COM_HEIGHT
+    p_l = robot.frame_placement("l_hand").translation.copy()
+    p_r = robot.frame_placement("r_hand").translation.copy()
+    centre = 0.5 * (p_l + p_r) + s * CROSS_FROM_HANDS
+    side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
+    return s, {"l": centre - side, "r": centre + side}, {"l": centre + side, "r": centre - side}
+
+
+def _phases(robot, hands: dict, held: dict, crossed: dict, apart: dict) -> list[Phase]:
+    """The cross, hold and separate phases: minimum-jerk hand targets, orientations held."""
+    trajs: dict[str, MinJerkPoint] = {}
+
+    def go(targets: dict[str, np.ndarray], duration: float):
+        def enter(t: float) -> None:
+            for h in hands:
+                start = robot.frame_placement(f"{h}_hand").translation
+                trajs[h] = MinJerkPoint(start, goal=targets[h], duration=duration, t0=t)
+
+        return enter
+
+    def update(t: float) -> None:
+        for h, task in hands.items():
+            p = trajs[h].sample(t)
+            task.set_reference(
+                pin.SE3(held[h], p.position),
+                np.r_[p.velocity, 0, 0, 0],
+                np.r_[p.acceleration, 0, 0, 0],
+            )
+
+    return [
+        Phase("cross", 0.0, CROSS_END, go(crossed, CROSS_END), update),
+        Phase("hold", CROSS_END, HOLD_END, None, update),
+        Phase("separate", HOLD_END, SEPARATE_END, go(apart, SEPARATE_END - HOLD_END), update),
+    ]
+
+
 def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> ScenarioSetup:
     """Build the hands-crossing scene for a robot (see the module docstring).
 
@@ -50,119 +98,40 @@ def build(robot_name: str = "talos", phase2: str | None = None, robot=None) -> S
     robot = robots.load(robot_name) if robot is None else robot
     q0 = robot.q_standing.copy()
     robot.update(q0, np.zeros(robot.nv))
-    targets = _targets(robot)
-    tasks = _stack(robot)
-    hands, com = tasks.hands, tasks.com
+    s, crossed, apart = _targets(robot)
+    feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
+    com = CoMTask(robot, kp=GAINS["com"], mask="xy")
+    mask = None if arm_dofs(robot) >= 7 else [1, 1, 1, 0, 0, 0]
+    hands = {h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=mask) for h in ("l", "r")}
+    held = {h: robot.frame_placement(f"{h}_hand").rotation.copy() for h in hands}
+    posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
+    middle: list[Task] = [com, hands["l"], hands["r"]]
+    lowest: list[Task] = [posture]
+    stack = Stack([feet, middle, lowest])
+    phases = _phases(robot, hands, held, crossed, apart)
     tracked = {
         "l_hand": lambda: frame_errors(hands["l"]),
         "r_hand": lambda: frame_errors(hands["r"]),
         "com": lambda: point_errors(com),
     }
     parameters = {
-        "scale": targets.scale,
-        "crossed_left_m": targets.crossed["l"].tolist(),
-        "crossed_right_m": targets.crossed["r"].tolist(),
-        "apart_left_m": targets.apart["l"].tolist(),
-        "apart_right_m": targets.apart["r"].tolist(),
+        "scale": s,
+        "crossed_left_m": crossed["l"].tolist(),
+        "crossed_right_m": crossed["r"].tolist(),
+        "apart_left_m": apart["l"].tolist(),
+        "apart_right_m": apart["r"].tolist(),
         "gains": dict(GAINS),
     }
     return ScenarioSetup(
         name="hands-cross",
         robot=robot,
-        stack=tasks.stack,
+        stack=stack,
         q0=q0,
-        phases=_phases(robot, hands, targets),
+        phases=phases,
         tracked=tracked,
         contact_frames=["l_sole", "r_sole"],
         parameters=parameters,
     )
-
-
-@dataclass(frozen=True)
-class _Targets:
-    """The hands' targets, world frame.
-
-    Attributes:
-        scale: s, the robot's CoM height over Hubo II+'s.
-        crossed: Per hand (``"l"``, ``"r"``), its crossed target (m): each at the other side.
-        apart: Per hand, its target after the crossing (m): back on its own side.
-    """
-
-    scale: float
-    crossed: dict[str, np.ndarray]
-    apart: dict[str, np.ndarray]
-
-
-def _targets(robot) -> _Targets:
-    """The crossed and apart targets around a point in front of the standing hands."""
-    s = float(robot.com[2]) / HUBO_COM_HEIGHT
-    p_l = robot.frame_placement("l_hand").translation.copy()
-    p_r = robot.frame_placement("r_hand").translation.copy()
-    centre = 0.5 * (p_l + p_r) + s * CROSS_FROM_HANDS
-    side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
-    return _Targets(
-        scale=s,
-        crossed={"l": centre - side, "r": centre + side},
-        apart={"l": centre + side, "r": centre - side},
-    )
-
-
-@dataclass(frozen=True)
-class _Tasks:
-    """The scene's stack and the tasks the phases and the tracked errors use.
-
-    Attributes:
-        stack: [feet] > [CoM xy, left hand, right hand] > [posture].
-        com: The CoM task (xy).
-        hands: Per hand (``"l"``, ``"r"``), its position task.
-    """
-
-    stack: Stack
-    com: CoMTask
-    hands: dict[str, FrameTask]
-
-
-def _stack(robot) -> _Tasks:
-    """The scene's stack (gains :data:`GAINS`, weights 1e4, 1, 1e-4)."""
-    feet: list[Task] = [ContactTask(robot, f, weight=1e4) for f in ("l_sole", "r_sole")]
-    com = CoMTask(robot, kp=GAINS["com"], mask="xy")
-    hands = {
-        h: FrameTask(robot, f"{h}_hand", kp=GAINS["hands"], mask=[1, 1, 1, 0, 0, 0])
-        for h in ("l", "r")
-    }
-    posture = PostureTask(robot, kp=GAINS["posture"], weight=1e-4)
-    middle: list[Task] = [com, hands["l"], hands["r"]]
-    lowest: list[Task] = [posture]
-    return _Tasks(stack=Stack([feet, middle, lowest]), com=com, hands=hands)
-
-
-def _phases(robot, hands: dict[str, FrameTask], targets: _Targets) -> list[Phase]:
-    """Cross, hold, separate: minimum-jerk hand references from where the hands are."""
-    trajs: dict[str, MinJerkPoint] = {}
-
-    def go(goals: dict[str, np.ndarray], duration: float):
-        def enter(t: float) -> None:
-            for h in hands:
-                start = robot.frame_placement(f"{h}_hand").translation
-                trajs[h] = MinJerkPoint(start, goal=goals[h], duration=duration, t0=t)
-
-        return enter
-
-    def update(t: float) -> None:
-        for h, task in hands.items():
-            p = trajs[h].sample(t)
-            task.set_reference(
-                pin.SE3(np.eye(3), p.position),
-                np.r_[p.velocity, 0, 0, 0],
-                np.r_[p.acceleration, 0, 0, 0],
-            )
-
-    cross, apart = targets.crossed, targets.apart
-    return [
-        Phase("cross", 0.0, CROSS_END, go(cross, CROSS_END), update),
-        Phase("hold", CROSS_END, HOLD_END, None, update),
-        Phase("separate", HOLD_END, SEPARATE_END, go(apart, SEPARATE_END - HOLD_END), update),
-    ]
 
 
 def _register() -> None:

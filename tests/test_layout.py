@@ -129,15 +129,10 @@ LONG_FUNCTIONS = {
     ),
     ("wbc.solvers.qp.solver", "QPSolver.solve"): "the QP entry, maintained with the qp package",
     ("wbc.solvers.qp.solver", "QPSolver._result"): "the QP entry, maintained with the qp package",
-    ("wbc.solvers.qp.elastic", "conflicting_rows"): "QP internals, maintained with the qp package",
     ("wbc.solvers.qp.active_set", "primal_active_set"): (
         "QP internals, maintained with the qp package"
     ),
     ("wbc.solvers.qp.paths", "StagePaths._elastic"): "QP internals, maintained with the qp package",
-    ("wbc.solvers.limits.builder", "LimitBuilder.build"): (
-        "limit rows, maintained with the limits package"
-    ),
-    ("wbc.scheduler.agreement", "assess"): "the agreement verdict, maintained with agreement.py",
 }
 
 

@@ -22,7 +22,9 @@ import pinocchio as pin
 from wbc.app.recorder import Recorder, TickSample
 from wbc.errors import StateBoundError
 from wbc.scheduler import Command, Scheduler
+from wbc.scheduler.agreement import binding_collision
 from wbc.sim.contact_stats import ContactStats
+from wbc.solvers.qp import QPResult
 
 #: Per-tick samples the recorder keeps in full (20 s at 1 kHz); longer runs are decimated
 #: (the summary still covers every tick), so memory stays bounded on a soak run.
@@ -55,6 +57,14 @@ class RunResult:
     qs: list[np.ndarray]
     keep_every: int = 20
     object_poses: list[dict[str, pin.SE3]] = field(default_factory=list)
+
+
+def binding_pair(cmd) -> tuple[str, float] | None:
+    """(label, distance m) of the closest self-collision pair whose row is active, or None."""
+    for res in cmd.results.values():
+        if isinstance(res, QPResult):
+            return binding_collision(res)
+    return None
 
 
 def closest_pair(cmd) -> tuple[str, float] | None:
@@ -235,6 +245,7 @@ def _record(run: _Run, cmd: Command, t: float, tick: float, switch: bool, label:
         _sample(t, cmd, errors, drift, tick, switch, label, base_z),
         angular_momentum=float(np.linalg.norm(momentum.angular)),
         collision=closest_pair(cmd),
+        binding=binding_pair(cmd),
         series=series,
     )
     run.recorder.add(sample)
