@@ -249,7 +249,6 @@ def primal_active_set(
     Returns:
         The certified point, or None (no certificate within ``max_steps``).
     """
-    m = C.shape[0]
     cy = C @ y
     upper = (hi - cy) <= GUESS_NEAR
     lower = ((cy - lo) <= GUESS_NEAR) & ~upper
@@ -260,45 +259,67 @@ def primal_active_set(
         if not np.all(np.isfinite(yp)):
             return None
         step = yp - y
+        reach = 1.0
         if float(np.abs(step).max(initial=0.0)) <= 1e-12 * max(
             1.0, float(np.abs(y).max(initial=0.0))
         ):
-            zn = signed_multipliers(H, g, C, upper, lower, y)
-            cert = certify(H, g, C, lo, hi, y, zn, k)
-            if cert.passed:
-                return CertifiedPoint(y, zn, upper.copy(), lower.copy(), cert)
-            wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
-            j = int(np.argmax(wrong)) if m else 0
-            scale = max(1.0, float(np.abs(zp).max(initial=0.0)))
-            if m and wrong[j] > DUAL_TOL * scale:
-                upper[j] = lower[j] = False
+            # at the working set's optimum: certified, a row leaves, or a flat descent
+            at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k)
+            if at is None or isinstance(at, CertifiedPoint):
+                return at
+            if isinstance(at, int):
+                upper[at] = lower[at] = False
                 continue
-            # stationarity fails on a consistent set: a zero-curvature descent direction
-            step = -(H @ y + g + C.T @ zp)
-            if float(np.abs(H @ step).max(initial=0.0)) > 1e-9 * float(
-                np.abs(step).max(initial=1.0)
-            ):
-                return None
-            reach = np.inf
-        else:
-            reach = 1.0
-        cs = C @ step
-        cy = C @ y
-        free = ~(upper | lower)
-        t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
-        t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
-        t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
-        i = int(np.argmin(t)) if m else 0
-        alpha = min(reach, float(t[i])) if m else reach
-        if not np.isfinite(alpha):
-            return None  # unbounded along the step: the stage is not bounded below
-        y = y + alpha * step
-        if m and float(t[i]) <= reach:
-            if t_hi[i] <= t_lo[i]:
-                upper[i] = True
-            else:
-                lower[i] = True
+            step, reach = at, np.inf
+        moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower)
+        if moved is None:
+            return None
+        y = moved
     return None
+
+
+def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
+    """At the optimum of the working set: the certified point, the index of a row to leave the
+    set (wrong multiplier sign), a zero-curvature descent direction, or None (stuck)."""
+    m = C.shape[0]
+    zn = signed_multipliers(H, g, C, upper, lower, y)
+    cert = certify(H, g, C, lo, hi, y, zn, k)
+    if cert.passed:
+        return CertifiedPoint(y, zn, upper.copy(), lower.copy(), cert)
+    wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
+    j = int(np.argmax(wrong)) if m else 0
+    scale = max(1.0, float(np.abs(zp).max(initial=0.0)))
+    if m and wrong[j] > DUAL_TOL * scale:
+        return j
+    # stationarity fails on a consistent set: a zero-curvature descent direction
+    step = -(H @ y + g + C.T @ zp)
+    if float(np.abs(H @ step).max(initial=0.0)) > 1e-9 * float(np.abs(step).max(initial=1.0)):
+        return None
+    return step
+
+
+def _ratio_step(C, lo, hi, y, step, reach, upper, lower) -> np.ndarray | None:
+    """Move y along ``step`` up to ``reach`` (a multiple of it) or until a free row blocks; the
+    blocking row joins the working set (``upper``/``lower``, updated in place). None when the
+    step is unbounded."""
+    m = C.shape[0]
+    cs = C @ step
+    cy = C @ y
+    free = ~(upper | lower)
+    t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
+    t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
+    t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
+    i = int(np.argmin(t)) if m else 0
+    alpha = min(reach, float(t[i])) if m else reach
+    if not np.isfinite(alpha):
+        return None  # unbounded along the step: the stage is not bounded below
+    y = y + alpha * step
+    if m and float(t[i]) <= reach:
+        if t_hi[i] <= t_lo[i]:
+            upper[i] = True
+        else:
+            lower[i] = True
+    return y
 
 
 def _violation(cx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:

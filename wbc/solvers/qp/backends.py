@@ -361,3 +361,19 @@ def make_backend(solver: str, eps: float, max_iter: int, options: dict | None) -
         # dual infeasibility of semi-definite stages: the name goes to the native backend
         return ProxsuiteBackend(eps, max_iter, options)
     return QpsolversBackend(solver, eps, max_iter, options)
+
+
+def rescue_backend(rescue, primary: str, eps: float, max_iter: int):
+    """The retry backend: None, a name, a sequence of names (tried in turn), or "auto"."""
+    if rescue is None:
+        return None
+    if rescue == "auto":
+        import qpsolvers
+
+        rescue = [n for n in ("daqp", "quadprog") if n in qpsolvers.available_solvers]
+    names = [rescue] if isinstance(rescue, str) else list(rescue)
+    names = [n for n in names if n != primary]
+    if not names:
+        return None
+    backends = [make_backend(n, eps, max_iter, None) for n in names]
+    return backends[0] if len(backends) == 1 else ChainBackend(backends)

@@ -280,19 +280,8 @@ class StagePaths:
         H[p:, p:] = np.eye(m)
         g = np.zeros(p + m)
         CE = np.hstack([cas.Cn @ Z, np.eye(m)])
-        a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
-        cas.iterations += a.iterations
-        ya = a.y if (a.ok and a.y is not None and bool(np.all(np.isfinite(a.y)))) else None
-        if self.rescue is not None and (
-            ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol
-        ):
-            # a small violation may be the main backend's accuracy, not an infeasibility: an
-            # active-set backend settles it exactly
-            b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
-            cas.iterations += b.iterations
-            yb = b.y if (b.ok and b.y is not None and bool(np.all(np.isfinite(b.y)))) else None
-            if yb is not None and (ya is None or yb[p:] @ yb[p:] <= ya[p:] @ ya[p:]):
-                a, ya = b, yb
+        a, ya, iterations = self._elastic_point(H, g, CE, lo, hi, p)
+        cas.iterations += iterations
         ok = ya is not None
         cost = float(ya[p:] @ ya[p:]) if ya is not None else float("nan")
         cas.stages.append(
@@ -325,3 +314,27 @@ class StagePaths:
                 cas.status = worse(cas.status, RELAXED)
         cas.feasible = True
         return y
+
+    def _elastic_point(self, H, g, CE, lo, hi, p: int):
+        """The elastic QP by the main backend, then by the rescue backend when the main one
+        failed or left a violation above ``feas_tol``: (accepted attempt, its finite point or
+        None, backend iterations of both)."""
+
+        def finite(att: Attempt) -> np.ndarray | None:
+            ok = att.ok and att.y is not None and bool(np.all(np.isfinite(att.y)))
+            return att.y if ok else None
+
+        a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
+        iterations = a.iterations
+        ya = finite(a)
+        if self.rescue is not None and (
+            ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol
+        ):
+            # a small violation may be the main backend's accuracy, not an infeasibility: an
+            # active-set backend settles it exactly
+            b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
+            iterations += b.iterations
+            yb = finite(b)
+            if yb is not None and (ya is None or yb[p:] @ yb[p:] <= ya[p:] @ ya[p:]):
+                a, ya = b, yb
+        return a, ya, iterations

@@ -98,24 +98,53 @@ class UnconstrainedShortcut:
         columns instead of nv + nc − 6); the directions of f the base rows leave free
         (nc − 6 of them) are counted in the stages' ``n``. None when (J_cᵀ)_b is rank deficient.
         """
-        nc = Jc.shape[0]
-        if nc < 6:
-            return None
         t_split = time.perf_counter()
         # the force split's factorization first: it also decides whether this path applies
+        split = self._force_split(Jc, weights)
+        if split is None:
+            return None
+        t_split = time.perf_counter() - t_split
+        extra = Jc.shape[0] - 6
+        qdd, N, stages, timings = self._joint_space_levels(levels, nv, n_in, extra)
+        gauss = self._joint_space_gauss(robot, qdd, N, n_in, extra)
+        if gauss is None:
+            return None
+        qdd, Md, stage, dt = gauss
+        stages.append(stage)
+        timings["gauss"] = dt
+        # the force stage: f = W^-½ g, g the minimum-norm solution of (J_cᵀ)_b W^-½ g = u_b
+        t0 = time.perf_counter()
+        f = _split_forces(split, Md[:6])
+        if f is None:
+            return None
+        x = np.concatenate([qdd, f])
+        dt = time.perf_counter() - t0 + t_split
+        status = "unconstrained" if extra else "skipped"
+        cost = float(f @ (weights * f))
+        stages.append(StageInfo("forces", extra, n_in, status, 0, 0, dt, extra, cost))
+        timings["forces"] = dt
+        return x, stages, timings
+
+    def _force_split(self, Jc: np.ndarray, weights: np.ndarray):
+        """QR of ((J_cᵀ)_b W^-½)ᵀ (nc×6) as (qr, tau, √w or None for W = I), or None when
+        (J_cᵀ)_b is not of full row rank (``rcond``) or has fewer than 6 columns."""
+        if Jc.shape[0] < 6:
+            return None
         unit = bool((weights == 1.0).all())  # no contact ramp: W = I
         sw = np.sqrt(weights)
-        Gt = Jc[:, :6] if unit else Jc[:, :6] / sw[:, None]  # ((J_cᵀ)_b W^-½)ᵀ, nc×6
+        Gt = Jc[:, :6] if unit else Jc[:, :6] / sw[:, None]
         qr, tau, _, info = lapack.dgeqrf(Gt)  # the wrapper works on a Fortran copy
         if info != 0:
             return None
         if min(map(abs, qr.diagonal().tolist())) <= self.rcond * max(_norm(Gt), 1e-300):
             return None
-        t_split = time.perf_counter() - t_split
-        extra = nc - 6
+        return qr, tau, None if unit else sw
+
+    def _joint_space_levels(self, levels, nv: int, n_in: int, extra: int):
+        """The level stages over q̈ alone: (q̈, null basis or None for all of it, stages,
+        timings)."""
         stages: list[StageInfo] = []
         timings: dict[str, float] = {}
-        tiny = _TINY
         qdd = np.zeros(nv)
         N = None  # orthonormal basis of the remaining q̈ space (None: all of it)
         blocks = [stack_rows(cast(list, level), nv) for level in levels]
@@ -136,7 +165,7 @@ class UnconstrainedShortcut:
             res = None
             if A.shape[0] and p:
                 B = A if N is None else A @ N
-                tol = self.rcond * max(_norm(A), tiny)
+                tol = self.rcond * max(_norm(A), _TINY)
                 sol = solve_level_qr(B, b if N is None else b - A @ qdd, tol)
                 rank = sol.rank
                 if rank:
@@ -150,8 +179,14 @@ class UnconstrainedShortcut:
             dt = time.perf_counter() - t0
             stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, rank, res))
             timings[name] = dt
-        # the Gauss stage: minimize (q̈ − a)ᵀ M (q̈ − a) over q̈ + range(N)
+        return qdd, N, stages, timings
+
+    @staticmethod
+    def _joint_space_gauss(robot, qdd: np.ndarray, N, n_in: int, extra: int):
+        """The Gauss stage over q̈ + range(N): (q̈, M (q̈ − a), stage, seconds), or None when the
+        projected mass matrix is not positive definite."""
         t0 = time.perf_counter()
+        nv = qdd.shape[0]
         p = nv if N is None else N.shape[1]
         status = "skipped"
         if p:
@@ -167,35 +202,8 @@ class UnconstrainedShortcut:
         d = qdd - robot.a_free
         Md = robot.mass_times(d)  # M (q̈ − a) = M q̈ + h
         dt = time.perf_counter() - t0
-        stages.append(StageInfo("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ Md)))
-        timings["gauss"] = dt
-        # the force stage: f = W^-½ g, g the minimum-norm solution of (J_cᵀ)_b W^-½ g = u_b
-        t0 = time.perf_counter()
-        u_b = Md[:6]
-        c, info = lapack.dtrtrs(qr[:6], u_b, lower=0, trans=1)
-        if info != 0:
-            return None
-        Q1, _, info = lapack.dorgqr(qr, tau)  # nc×6: the thin Q of the reflectors
-        if info != 0:
-            return None
-        f = Q1 @ c if unit else (Q1 @ c) / sw
-        x = np.concatenate([qdd, f])
-        dt = time.perf_counter() - t0 + t_split
-        stages.append(
-            StageInfo(
-                "forces",
-                extra,
-                n_in,
-                "unconstrained" if extra else "skipped",
-                0,
-                0,
-                dt,
-                extra,
-                float(f @ (weights * f)),
-            )
-        )
-        timings["forces"] = dt
-        return x, stages, timings
+        stage = StageInfo("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ Md))
+        return qdd, Md, stage, dt
 
     def _stacked_levels(self, blocks, nv: int, n_in: int, extra: int):
         """Leading levels of full row rank solved as one block (``level_solve.stacked_prefix``):
@@ -275,7 +283,33 @@ class UnconstrainedShortcut:
             dt = time.perf_counter() - t0
             stages.append(StageInfo(name, p, n_in, status, 0, 0, dt, rank, res))
             timings[name] = dt
-        # the Gauss stage: minimize (q̈ − a)ᵀ M (q̈ − a) over q̈ = x_q + Z_q y
+        x, Z, stage = self._full_gauss(robot, x, Z, nv, n_in)
+        stages.append(stage)
+        timings["gauss"] = stage.seconds
+        # the force choice: minimize Σ w_i ‖f_i‖² over f = x_f + Z_f y
+        t0 = time.perf_counter()
+        p = Z.shape[1]
+        status = "skipped"
+        if p and weights.size:
+            sw = np.sqrt(weights)
+            Bf = sw[:, None] * Z[nv:]
+            tol = self.rcond * max(_norm(Bf), tiny)
+            sol = solve_level_qr(Bf, -sw * x[nv:], tol)
+            if sol.rank:
+                x = x + Z @ sol.w
+            status = "unconstrained"
+        f = x[nv:]
+        dt = time.perf_counter() - t0
+        stages.append(StageInfo("forces", p, n_in, status, 0, 0, dt, p, float(f @ (weights * f))))
+        timings["forces"] = dt
+        return x, stages, timings
+
+    def _full_gauss(self, robot, x: np.ndarray, Z: np.ndarray, nv: int, n_in: int):
+        """The Gauss stage on x + range(Z): minimize (q̈ − a)ᵀ M (q̈ − a) over q̈ = x_q + Z_q y.
+
+        Returns:
+            (x, the remaining basis, the stage's diagnostics).
+        """
         t0 = time.perf_counter()
         p = Z.shape[1]
         Zq = Z[:nv]
@@ -295,22 +329,18 @@ class UnconstrainedShortcut:
                 status = "unconstrained"
         d = x[:nv] - robot.a_free
         dt = time.perf_counter() - t0
-        stages.append(StageInfo("gauss", p, n_in, status, 0, 0, dt, rank, float(d @ robot.M @ d)))
-        timings["gauss"] = dt
-        # the force choice: minimize Σ w_i ‖f_i‖² over f = x_f + Z_f y
-        t0 = time.perf_counter()
-        p = Z.shape[1]
-        status = "skipped"
-        if p and weights.size:
-            sw = np.sqrt(weights)
-            Bf = sw[:, None] * Z[nv:]
-            tol = self.rcond * max(_norm(Bf), tiny)
-            sol = solve_level_qr(Bf, -sw * x[nv:], tol)
-            if sol.rank:
-                x = x + Z @ sol.w
-            status = "unconstrained"
-        f = x[nv:]
-        dt = time.perf_counter() - t0
-        stages.append(StageInfo("forces", p, n_in, status, 0, 0, dt, p, float(f @ (weights * f))))
-        timings["forces"] = dt
-        return x, stages, timings
+        cost = float(d @ robot.M @ d)
+        return x, Z, StageInfo("gauss", p, n_in, status, 0, 0, dt, rank, cost)
+
+
+def _split_forces(split, u_b: np.ndarray) -> np.ndarray | None:
+    """f = W^-½ g, g the minimum-norm solution of (J_cᵀ)_b W^-½ g = u_b, from the factorization
+    of :meth:`UnconstrainedShortcut._force_split` (None when LAPACK fails)."""
+    qr, tau, sw = split
+    c, info = lapack.dtrtrs(qr[:6], u_b, lower=0, trans=1)
+    if info != 0:
+        return None
+    Q1, _, info = lapack.dorgqr(qr, tau)  # nc×6: the thin Q of the reflectors
+    if info != 0:
+        return None
+    return Q1 @ c if sw is None else (Q1 @ c) / sw

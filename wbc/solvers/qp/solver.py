@@ -82,34 +82,33 @@ backend call: once spent, the stages done so far stand (or, before the first lev
 the clipped closed form goes out) with ``status="budget"``. ``relaxed``, ``partial``, ``budget``
 and ``closed_form`` are fallbacks (``QPResult.fallback``).
 
-**Why one module.** It holds one job, the public entry of the QP twin (set-up, the tick's solve
-and its result); the stages, paths, active-set corrections and the unconstrained shortcut are
-already mixins in their own modules of :mod:`wbc.solvers.qp`.
+This module holds the public entry of the QP twin (set-up and the tick's solve); the stages,
+paths, active-set corrections, the unconstrained shortcut and the result are mixins in their own
+modules of :mod:`wbc.solvers.qp`.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from wbc.errors import InvalidParameterError, check_gain
-from wbc.level_rows import level_rows, one_level
-from wbc.solvers.gauss import GaussSolver, contact_jacobian
+from wbc.errors import InvalidParameterError, check_gain, check_positive
+from wbc.level_rows import one_level
+from wbc.solvers.gauss import contact_jacobian
 from wbc.solvers.limits import (
     ContactForceBounds,
     ContactInfo,
+    Inequalities,
     LimitBuilder,
     LimitConfig,
     contact_infos,
 )
-from wbc.solvers.linalg import frobenius as _norm
-from wbc.solvers.qp.backends import ChainBackend, make_backend
+from wbc.solvers.qp.backends import make_backend, rescue_backend
 from wbc.solvers.qp.budget import Clock, check_budget
-from wbc.solvers.qp.elastic import conflicting_rows
+from wbc.solvers.qp.outcome import ResultBuilder
 from wbc.solvers.qp.paths import StagePaths
 from wbc.solvers.qp.result import (
     BUDGET,
@@ -141,7 +140,21 @@ __all__ = [
 ]
 
 
-class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
+@dataclass
+class _Tick:
+    """What one tick's solve is about: its rows, contacts, inequality rows and weights."""
+
+    rows: Sequence[Sequence[TaskRows]]
+    levels: Sequence[Sequence[TaskRows]]
+    contact_rows: list[TaskRows]
+    Jc: np.ndarray
+    ineq: Inequalities
+    weights: np.ndarray
+    key: tuple
+    t_start: float = 0.0
+
+
+class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
     """Weighted QP twin of ``GaussSolver(prioritized=False)`` (module docstring).
 
     Args:
@@ -204,12 +217,12 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         self._clock = Clock(self.time_budget)
         if not isinstance(self.limits, LimitConfig):
             raise InvalidParameterError(f"limits must be a LimitConfig, got {limits!r}")
-        self.eps = _positive("eps", eps)
+        self.eps = check_positive("eps", eps)
         self.rcond = check_gain("rcond", rcond)
         if self.rcond >= 1.0:
             raise InvalidParameterError(f"rcond must be in [0, 1), got {rcond}")
-        self.feas_tol = _positive("feas_tol", feas_tol)
-        self.active_tol = _positive("active_tol", active_tol)
+        self.feas_tol = check_positive("feas_tol", feas_tol)
+        self.active_tol = check_positive("active_tol", active_tol)
         if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
             raise InvalidParameterError(f"max_iter must be a positive integer, got {max_iter!r}")
         self.warm_start = bool(warm_start)
@@ -218,7 +231,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
         self._masks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.solver = solver
         self.backend = make_backend(solver, self.eps, max_iter, solver_options)
-        self.rescue = _rescue_backend(rescue, self.backend.name, self.eps, max_iter)
+        self.rescue = rescue_backend(rescue, self.backend.name, self.eps, max_iter)
         self._builder = LimitBuilder(self.limits)
         self._x_prev: np.ndarray | None = None
         self._x_key: tuple | None = None
@@ -273,14 +286,26 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
             The typed result; never NaN (see the module docstring for fallbacks).
         """
         t_start = time.perf_counter()
-        if rows is None:
-            rows = stack.rows()
+        tick = self._tick(robot, stack, stack.rows() if rows is None else rows, contact_bounds)
+        tick.t_start = t_start
+        # the budget covers the cascade (the rows above are built once per tick either way)
+        self._clock = Clock(self.time_budget)
+        t_tried = 0.0  # time spent on an unconstrained cascade that broke a limit
+        if self.unconstrained_first:
+            t_fast = time.perf_counter()
+            fast = self._unconstrained(
+                robot, tick.levels, robot.nv, tick.weights, tick.Jc, tick.ineq
+            )
+            t_tried = time.perf_counter() - t_fast
+            if fast is not None:
+                return self._unconstrained_result(robot, tick, fast, t_fast)
+        return self._constrained(robot, stack, tick, t_tried)
+
+    def _tick(self, robot, stack: Stack, rows, contact_bounds) -> _Tick:
+        """The tick's rows, contacts, inequality rows and force-choice weights."""
         levels = rows if self.prioritized else [one_level(rows, robot.nv)]
         contact_rows = [r for level in rows for r in level if r.is_contact]
-        nv = robot.nv
-        Jc = contact_jacobian(contact_rows, nv)
-        nc = Jc.shape[0]
-        n = nv + nc
+        Jc = contact_jacobian(contact_rows, robot.nv)
         bounds = dict(contact_bounds or {})
         needs_infos = self.limits.friction_on or bool(bounds)
         infos = contact_infos if needs_infos else plain_infos_of
@@ -292,49 +317,51 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
                 f"(contacts: {[c.name for c in contacts]})"
             )
         ineq = self._builder.build(robot, contacts, Jc, bounds)
-        # the budget covers the cascade (the rows above are built once per tick either way)
-        self._clock = Clock(self.time_budget)
-        weights = np.ones(nc)
+        weights = np.ones(Jc.shape[0])
         for c in contacts:
             b = bounds.get(c.name)
             if b is not None:
                 weights[c.offset : c.offset + c.dim] = b.weight
-        key = (n, tuple((c.name, c.dim) for c in contacts))
-        t_tried = 0.0  # time spent on an unconstrained cascade that broke a limit
-        if self.unconstrained_first:
-            t_fast = time.perf_counter()
-            fast = self._unconstrained(robot, levels, nv, weights, Jc, ineq)
-            t_tried = time.perf_counter() - t_fast
-            if fast is not None:
-                x, stages, timings, cx = fast
-                cas = Cascade(
-                    x=x,
-                    Z=np.zeros((n, 0)),
-                    Cn=np.zeros((0, n)),
-                    ln=np.asarray(ineq.lower),
-                    un=np.asarray(ineq.upper),
-                    feasible=True,
-                )
-                cas.stages = stages
-                cas.timings["build"] = t_fast - t_start
-                cas.timings.update(timings)
-                self._x_prev, self._x_key = x.copy(), key
-                # nothing is active at x*: its multipliers are zero and its active set empty,
-                # which is what the next backend solve should start from
-                self._duals.clear()
-                self._masks.clear()
-                return self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start, cx)
+        key = (robot.nv + Jc.shape[0], tuple((c.name, c.dim) for c in contacts))
+        return _Tick(rows, levels, contact_rows, Jc, ineq, weights, key)
+
+    def _unconstrained_result(self, robot, tick: _Tick, fast, t_fast: float) -> QPResult:
+        """The result of a tick whose unconstrained cascade met every row."""
+        x, stages, timings, cx = fast
+        n = x.shape[0]
+        cas = Cascade(
+            x=x,
+            Z=np.zeros((n, 0)),
+            Cn=np.zeros((0, n)),
+            ln=np.asarray(tick.ineq.lower),
+            un=np.asarray(tick.ineq.upper),
+            feasible=True,
+        )
+        cas.stages = stages
+        cas.timings["build"] = t_fast - tick.t_start
+        cas.timings.update(timings)
+        self._x_prev, self._x_key = x.copy(), tick.key
+        # nothing is active at x*: its multipliers are zero and its active set empty, which is
+        # what the next backend solve should start from
+        self._duals.clear()
+        self._masks.clear()
+        return self._result(
+            robot, tick.rows, tick.contact_rows, tick.Jc, tick.ineq, cas, x, tick.t_start, cx
+        )
+
+    def _constrained(self, robot, stack: Stack, tick: _Tick, t_tried: float) -> QPResult:
+        """The constrained cascade: the level stages, the Gauss stage, the force stage."""
+        rows, ineq, t_start, nv = tick.rows, tick.ineq, tick.t_start, robot.nv
         Cn, ln, un = ineq.normalized()
         # base rows of the dynamics: E x = e, E = [M_b, −(J_cᵀ)_b] (full row rank since M ≻ 0)
-        x0, Z0 = base_rows(robot.M[:6], Jc, robot.h[:6])
+        x0, Z0 = base_rows(robot.M[:6], tick.Jc, robot.h[:6])
         cas = Cascade(x=x0, Z=Z0, Cn=Cn, ln=ln, un=un, feasible=False)
         cas.feasible = violation(Cn @ x0, ln, un) <= self.feas_tol
-        x_warm = self._x_prev if (self.warm_start and key == self._x_key) else None
+        x_warm = self._x_prev if (self.warm_start and tick.key == self._x_key) else None
         cas.timings["build"] = time.perf_counter() - t_start - t_tried
         if self.unconstrained_first:
             cas.timings["unconstrained"] = t_tried
-
-        for k, level in enumerate(levels):
+        for k, level in enumerate(tick.levels):
             name = "tasks" if not self.prioritized else f"level {k}"
             self._task_stage(cas, name, level, nv, x_warm)
             first = next(
@@ -349,118 +376,15 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths):
                 # the limits
                 return self._closed_form(robot, stack, rows, ineq, cas, t_start, BUDGET)
         self._gauss_stage(cas, robot, nv, x_warm)
-        self._force_stage(cas, nv, weights, x_warm)
+        self._force_stage(cas, nv, tick.weights, x_warm)
         if not cas.feasible and ineq.n_rows and self._elastic(cas) is None:
             # no stage could run (no freedom left) and the elastic check failed
             return self._closed_form(robot, stack, rows, ineq, cas, t_start)
-
         x = cas.x
         if not np.all(np.isfinite(x)):
             return self._closed_form(robot, stack, rows, ineq, cas, t_start)
-        self._x_prev, self._x_key = x.copy(), key
-        return self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start)
-
-    # ------------------------------------------------------------------ unconstrained first
-
-    # ------------------------------------------------------------------ stages
-
-    # ------------------------------------------------------------------ one stage, with retry
-
-    # ------------------------------------------------------------------ results
-    def _result(self, robot, rows, contact_rows, Jc, ineq, cas, x, t_start, cx=None) -> QPResult:
-        nv = robot.nv
-        qdd, f = x[:nv].copy(), x[nv:].copy()
-        forces, k = {}, 0
-        for r in contact_rows:
-            forces[r.name] = f[k : k + r.dim]
-            k += r.dim
-        u = robot.mass_times(qdd) + robot.h  # M (q̈ − a), a = −M⁻¹h
-        d = qdd - robot.a_free
-        # M q̈ + h − J_cᵀ f: its actuated rows are τ, its base rows what the contacts leave over
-        # (so the dynamics residual ‖M q̈ + h − S τ − J_cᵀ f‖ is the base residual)
-        dyn = u - Jc.T @ f
-        tau, base_norm = dyn[6:], _norm(dyn[:6])
-        relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
-        info = {}
-        if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
-            E = np.hstack([robot.M[:6], -Jc[:, :6].T])
-            report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:6])
-            info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
-        residuals: dict[str, np.ndarray] = {}
-        level_sq: list[float] = []
-        for level in rows:
-            level = level_rows(level, nv)
-            res = level.A @ qdd - level.b
-            k, sq = 0, 0.0
-            for r in level:
-                dk = r.b.shape[0]
-                rk = res[k : k + dk]
-                residuals[r.name] = rk
-                sq += r.weight * float(rk @ rk)
-                k += dk
-            level_sq.append(sq)
-        level_res = (
-            [math.sqrt(sq) for sq in level_sq] if self.prioritized else [math.sqrt(sum(level_sq))]
-        )
-        # margins once: the largest violation, and the active rows only when some row is near
-        # a bound (same values as ineq.max_violation / ineq.active)
-        max_violation, active = 0.0, []
-        if ineq.n_rows:
-            if cx is None:
-                cx = ineq.times(x)
-            m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
-            smallest = min(float(m_lo.min()), float(m_hi.min()))
-            max_violation = max(0.0, -smallest)
-            # the exact per-row test only when some margin is under tol × (a bound of ‖C[i]‖)
-            if smallest <= self.active_tol * ineq.row_norm_bound():
-                thr = self.active_tol * ineq.row_norm
-                if bool((m_lo <= thr).any() or (m_hi <= thr).any()):
-                    active = ineq.active(x, self.active_tol)
-        cas.timings["total"] = time.perf_counter() - t_start
-        return QPResult(
-            qdd=qdd,
-            tau=tau,
-            f=f,
-            forces=forces,
-            u=u,
-            status=cas.status,
-            fallback=cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET),
-            iterations=cas.iterations,
-            active=active,
-            relaxed=relaxed,
-            max_violation=max_violation,
-            residuals=residuals,
-            level_residuals=level_res,
-            gauss_cost=float(d @ u),
-            base_residual=base_norm,
-            dynamics_residual=base_norm,
-            stages=cas.stages,
-            inequalities=ineq,
-            backend=self.backend.name,
-            timings=dict(cas.timings),
-            x=x.copy(),
-            counters=self._clock.counters(),
-            info=info,
-        )
-
-    def _closed_form(self, robot, stack, rows, ineq, cas, t_start, status=CLOSED_FORM) -> QPResult:
-        """The closed form, flagged (``status`` ``"closed_form"`` or ``"budget"``).
-
-        Its τ is clipped to the torque limits when they are enforced (the limits it was given
-        are never exceeded by the command), which then leaves a base residual the result
-        reports.
-        """
-        g = GaussSolver(prioritized=self.prioritized, rcond=self.rcond).solve(robot, stack, rows)
-        x = np.concatenate([g.qdd, g.f])
-        nv = robot.nv
-        contact_rows = [r for level in rows for r in level if r.is_contact]
-        Jc = contact_jacobian(contact_rows, nv)
-        cas.status = status
-        self.reset()
-        res = self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start)
-        if self.limits.torque:
-            res = replace(res, tau=np.clip(res.tau, robot.tau_min, robot.tau_max))
-        return res
+        self._x_prev, self._x_key = x.copy(), tick.key
+        return self._result(robot, rows, tick.contact_rows, tick.Jc, ineq, cas, x, t_start)
 
 
 class HQPSolver(QPSolver):
@@ -473,26 +397,3 @@ class HQPSolver(QPSolver):
 
     name = "hqp"
     prioritized = True
-
-
-def _positive(what: str, value) -> float:
-    v = check_gain(what, value)
-    if v <= 0.0:
-        raise InvalidParameterError(f"{what} must be > 0, got {value!r}")
-    return v
-
-
-def _rescue_backend(rescue, primary: str, eps: float, max_iter: int):
-    """The retry backend: None, a name, a sequence of names (tried in turn), or "auto"."""
-    if rescue is None:
-        return None
-    if rescue == "auto":
-        import qpsolvers
-
-        rescue = [n for n in ("daqp", "quadprog") if n in qpsolvers.available_solvers]
-    names = [rescue] if isinstance(rescue, str) else list(rescue)
-    names = [n for n in names if n != primary]
-    if not names:
-        return None
-    backends = [make_backend(n, eps, max_iter, None) for n in names]
-    return backends[0] if len(backends) == 1 else ChainBackend(backends)

@@ -1,0 +1,143 @@
+"""The typed result of one tick of the QP twin: τ, forces, residuals, margins, fallbacks."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from wbc.level_rows import level_rows
+from wbc.solvers.gauss import GaussSolver, contact_jacobian
+from wbc.solvers.limits import ConstraintStatus, Inequalities, LimitConfig
+from wbc.solvers.linalg import frobenius as _norm
+from wbc.solvers.qp.backends import Backend
+from wbc.solvers.qp.budget import Clock
+from wbc.solvers.qp.elastic import conflicting_rows
+from wbc.solvers.qp.result import BUDGET, CLOSED_FORM, PARTIAL, RELAXED, QPResult
+from wbc.solvers.qp.rows import Cascade
+
+
+class ResultBuilder:
+    """Part of :class:`wbc.solvers.qp.solver.QPSolver`: the tick's :class:`QPResult`."""
+
+    prioritized: bool
+    rcond: float
+    feas_tol: float
+    active_tol: float
+    limits: LimitConfig
+    backend: Backend
+    _clock: Clock
+    #: Forget the warm start (``QPSolver.reset``).
+    reset: Callable[[], None]
+
+    def _result(
+        self, robot, rows, contact_rows, Jc, ineq, cas: Cascade, x, t_start, cx=None
+    ) -> QPResult:
+        """The result of the point x = (q̈, f) the cascade ``cas`` reached (``cx`` = C x)."""
+        nv = robot.nv
+        qdd, f = x[:nv].copy(), x[nv:].copy()
+        forces, k = {}, 0
+        for r in contact_rows:
+            forces[r.name] = f[k : k + r.dim]
+            k += r.dim
+        u = robot.mass_times(qdd) + robot.h  # M (q̈ − a), a = −M⁻¹h
+        d = qdd - robot.a_free
+        # M q̈ + h − J_cᵀ f: its actuated rows are τ, its base rows what the contacts leave over
+        # (so the dynamics residual ‖M q̈ + h − S τ − J_cᵀ f‖ is the base residual)
+        dyn = u - Jc.T @ f
+        tau, base_norm = dyn[6:], _norm(dyn[:6])
+        relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
+        info = {}
+        if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
+            E = np.hstack([robot.M[:6], -Jc[:, :6].T])
+            report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:6])
+            info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
+        residuals, level_res = self._level_residuals(rows, qdd, nv)
+        max_violation, active = self._margins(ineq, x, cx)
+        cas.timings["total"] = time.perf_counter() - t_start
+        return QPResult(
+            qdd=qdd,
+            tau=tau,
+            f=f,
+            forces=forces,
+            u=u,
+            status=cas.status,
+            fallback=cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET),
+            iterations=cas.iterations,
+            active=active,
+            relaxed=relaxed,
+            max_violation=max_violation,
+            residuals=residuals,
+            level_residuals=level_res,
+            gauss_cost=float(d @ u),
+            base_residual=base_norm,
+            dynamics_residual=base_norm,
+            stages=cas.stages,
+            inequalities=ineq,
+            backend=self.backend.name,
+            timings=dict(cas.timings),
+            x=x.copy(),
+            counters=self._clock.counters(),
+            info=info,
+        )
+
+    def _level_residuals(self, rows, qdd: np.ndarray, nv: int):
+        """Per-task residual vectors A q̈ − b, and the weighted residual norm of each level (one
+        value for the weighted QP)."""
+        residuals: dict[str, np.ndarray] = {}
+        level_sq: list[float] = []
+        for level in rows:
+            level = level_rows(level, nv)
+            res = level.A @ qdd - level.b
+            k, sq = 0, 0.0
+            for r in level:
+                dk = r.b.shape[0]
+                rk = res[k : k + dk]
+                residuals[r.name] = rk
+                sq += r.weight * float(rk @ rk)
+                k += dk
+            level_sq.append(sq)
+        if self.prioritized:
+            return residuals, [math.sqrt(sq) for sq in level_sq]
+        return residuals, [math.sqrt(sum(level_sq))]
+
+    def _margins(self, ineq: Inequalities, x: np.ndarray, cx) -> tuple[float, list]:
+        """The largest row violation and the active rows (the same values as
+        ``ineq.max_violation`` / ``ineq.active``), the per-row test only when some row is near
+        a bound."""
+        max_violation, active = 0.0, list[ConstraintStatus]()
+        if not ineq.n_rows:
+            return max_violation, active
+        if cx is None:
+            cx = ineq.times(x)
+        m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
+        smallest = min(float(m_lo.min()), float(m_hi.min()))
+        max_violation = max(0.0, -smallest)
+        # the exact per-row test only when some margin is under tol × (a bound of ‖C[i]‖)
+        if smallest <= self.active_tol * ineq.row_norm_bound():
+            thr = self.active_tol * ineq.row_norm
+            if bool((m_lo <= thr).any() or (m_hi <= thr).any()):
+                active = ineq.active(x, self.active_tol)
+        return max_violation, active
+
+    def _closed_form(self, robot, stack, rows, ineq, cas, t_start, status=CLOSED_FORM) -> QPResult:
+        """The closed form, flagged (``status`` ``"closed_form"`` or ``"budget"``).
+
+        Its τ is clipped to the torque limits when they are enforced (the limits it was given
+        are never exceeded by the command), which then leaves a base residual the result
+        reports.
+        """
+        g = GaussSolver(prioritized=self.prioritized, rcond=self.rcond).solve(robot, stack, rows)
+        x = np.concatenate([g.qdd, g.f])
+        nv = robot.nv
+        contact_rows = [r for level in rows for r in level if r.is_contact]
+        Jc = contact_jacobian(contact_rows, nv)
+        cas.status = status
+        self.reset()
+        res = self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start)
+        if self.limits.torque:
+            res = replace(res, tau=np.clip(res.tau, robot.tau_min, robot.tau_max))
+        return res
