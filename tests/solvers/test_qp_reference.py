@@ -27,6 +27,9 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 SOLES = ("l_sole", "r_sole")
 KINDS = ("torque", "friction", "both", "joint")
 COST_TOL = 1e-6
+#: Room of every limit row in each level of the reference (unit-norm rows; see
+#: :func:`lexicographic_reference`).
+ROOM = 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +111,15 @@ def lexicographic_reference(blocks, E, e, C, lower, upper, nv, solver="daqp"):
     Level k: minimize ‖A_k q̈ − b_k‖² over x = (q̈, f) subject to E x = e, lower ≤ C x ≤ upper,
     and A_j q̈ = A_j q̈_j* for the levels above (their optimal residual vector is unique). The
     equalities are eliminated (x = x_k + N w, N an orthonormal null-space basis by SVD), so the
-    QP in w has inequality rows only.
+    QP in w has inequality rows only. Each level gets ``ROOM`` on every row beyond the point it
+    starts from (so that w = 0 is strictly feasible: a level without interior is rejected by
+    daqp and quadprog alike). The room must stay small: on the hierarchies with friction
+    cones, a lower level's optimal cost moves by 1e-5 (relative) between a room of 1e-7 and
+    of 1e-11 on the rows, converging to the exact value (proxqp: 42752.018 → 42752.464 →
+    42752.468 for Talos seed 1 "both"). Each level's point is then polished on its active set
+    (:func:`_polished`), and the level keeps the lower cost of ``solver`` and quadprog (daqp
+    alone stops 4e-6 above the optimum on Talos seed 1 "friction", where quadprog and proxqp
+    agree to 2e-7): a lower reference cost only makes the comparison stricter.
     """
     n = C.shape[1]
     fin_u, fin_l = np.isfinite(upper), np.isfinite(lower)
@@ -116,6 +127,8 @@ def lexicographic_reference(blocks, E, e, C, lower, upper, nv, solver="daqp"):
     h = np.concatenate([upper[fin_u], -lower[fin_l]])
     x, *_ = np.linalg.lstsq(E, e, rcond=None)
     N = _null_basis(E)
+    # room per row, ROOM in the units of a unit-norm row (see the docstring)
+    room = ROOM * np.maximum(1.0, np.linalg.norm(G, axis=1))
     costs = []
     opts = {"eps_prox": 1e-6, "primal_tol": 1e-12, "dual_tol": 1e-12, "iter_limit": 100000}
     for A, b in blocks:
@@ -123,29 +136,69 @@ def lexicographic_reference(blocks, E, e, C, lower, upper, nv, solver="daqp"):
         B = Ax @ N
         P = 2.0 * B.T @ B
         qv = 2.0 * B.T @ (Ax @ x - b)
-        w = None
+        best = None
         for name in (solver, "quadprog"):
-            # quadprog wants a definite Hessian: a 1e-9 proximal term (second choice only)
+            # quadprog wants a definite Hessian: a 1e-9 proximal term
             Pk = P + 1e-9 * np.eye(P.shape[0]) if name == "quadprog" else P
             w = qpsolvers.solve_qp(
                 0.5 * (Pk + Pk.T),
                 qv,
                 G @ N,
-                h - G @ x + 1e-7,
+                _start_room(h - G @ x, room),
                 solver=name,
                 **(opts if name == "daqp" else {}),
             )
-            if w is not None:
-                break
-        assert w is not None, f"reference QP failed ({solver})"
-        x = x + N @ w
-        r = Ax @ x - b
-        if np.linalg.norm(r) <= 1e-6 * max(1.0, np.linalg.norm(b)):
-            # a level met up to the backend's accuracy is met exactly (the least correction)
-            x = x + N @ np.linalg.lstsq(B, -r, rcond=1e-12)[0]
+            if w is None:
+                continue
+            xk = _polished(x, N, w, Ax, b, G, h)
+            cost = float(np.sum((A @ xk[:nv] - b) ** 2))
+            if best is None or cost < best[0]:
+                best = (cost, xk)
+        assert best is not None, f"reference QP failed ({solver})"
+        x = best[1]
         costs.append(float(np.sum((A @ x[:nv] - b) ** 2)))
         N = N @ _null_basis(B)
     return costs, x[:nv]
+
+
+def _start_room(margin, room):
+    """Bounds of a level's QP on G N w: the rows' margins at its start point plus ``room``; a
+    row the start point violates by less than 10 × ``room`` (what the level above may have
+    left) counts as met, so that w = 0 is strictly feasible."""
+    return np.where(margin >= -10.0 * room, np.maximum(margin, 0.0), margin) + room
+
+
+def _polished(x, N, w, Ax, b, G, h, rounds=10):
+    """x + N w polished on its active set: the exact least-squares point of the level with the
+    rows at their bound held there, when it is feasible and no worse (else the backend's point).
+
+    A backend stops at its own accuracy: a level cost of 1e-8 instead of 0, which the levels
+    below then trade against (by up to 1e-4 of their cost on these cases). The rows the
+    backend left within 1e-9 of their bound are held; a row the exact point then violates joins
+    them (at most ``rounds`` times). The polished point is exact to round-off when that set is
+    the optimal one, and it is only kept when it meets every row (to 1e-9, relative) at no
+    larger level cost, so it can only make the reference stricter; it also gives the next level
+    a start point that meets the rows, where the backend's left them violated by up to its
+    room (a next level without interior, which daqp and quadprog both reject).
+    """
+    xb = x + N @ w
+    scale = np.maximum(1.0, np.abs(h))
+    cost_b = float(np.sum((Ax @ xb - b) ** 2))
+    act = G @ xb - h >= -1e-9 * scale
+    for _ in range(rounds):
+        # x + N u with Ax (x + N u) = b in the least-squares sense, the held rows at their bound
+        K = np.vstack([Ax @ N, G[act] @ N])
+        rhs = np.concatenate([b - Ax @ x, h[act] - G[act] @ x])
+        xp = x + N @ np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
+        over = (G @ xp - h) / scale
+        if float(np.max(over, initial=0.0)) <= 1e-9:
+            # the backend's cost may be lower by what its room buys (1e-8 relative
+            # margin, far under COST_TOL)
+            if float(np.sum((Ax @ xp - b) ** 2)) <= cost_b * (1.0 + 1e-8) + 1e-12:
+                return xp
+            return xb
+        act |= over > 1e-9
+    return xb
 
 
 def _null_basis(B, rtol=1e-10):
@@ -222,57 +275,23 @@ SLOW_CASES = [
 ]
 
 
-#: Cases that do not match yet (the cascade fails to certify a stage, or the reference QP
-#: fails): kept as strict expected failures so that a fix shows up as an unexpected pass.
-KNOWN_GAPS = {
-    ("talos", 1, "torque", False),
-    ("talos", 1, "torque", True),
-    ("talos", 1, "friction", True),
-    ("talos", 1, "both", True),
-    ("talos", 0, "joint", True),
-    ("talos", 1, "joint", True),
-    ("g1", 1, "both", True),
-    ("hubo2plus", 1, "both", True),
-}
-
-
-#: The same for the slow sweep (measured: 35 of its 216 cases).
+#: Sweep cases that do not match yet (a stage that does not certify, or level costs that differ
+#: from the reference's; measured: 13 of the 216): kept as strict expected failures so that a
+#: fix shows up as an unexpected pass. Every default case matches.
 KNOWN_SWEEP_GAPS = {
-    ("g1", 10, "both", True),
-    ("g1", 2, "both", True),
-    ("g1", 2, "friction", True),
-    ("g1", 3, "both", True),
     ("g1", 4, "both", True),
-    ("g1", 4, "friction", True),
-    ("g1", 5, "both", True),
-    ("g1", 6, "both", True),
-    ("g1", 6, "friction", True),
     ("g1", 7, "both", True),
     ("g1", 7, "friction", True),
-    ("g1", 9, "both", True),
     ("hubo2plus", 3, "both", True),
     ("hubo2plus", 3, "friction", True),
     ("hubo2plus", 4, "friction", True),
     ("hubo2plus", 5, "both", True),
-    ("hubo2plus", 5, "friction", True),
-    ("hubo2plus", 6, "torque", True),
-    ("hubo2plus", 7, "both", True),
     ("hubo2plus", 7, "friction", True),
-    ("talos", 10, "both", True),
-    ("talos", 10, "joint", True),
-    ("talos", 10, "torque", True),
-    ("talos", 2, "both", True),
-    ("talos", 3, "joint", True),
     ("talos", 4, "both", True),
-    ("talos", 4, "joint", True),
-    ("talos", 5, "joint", True),
-    ("talos", 7, "both", True),
-    ("talos", 7, "joint", True),
-    ("talos", 8, "friction", True),
-    ("talos", 8, "joint", True),
     ("talos", 9, "both", True),
     ("talos", 9, "joint", True),
     ("talos", 9, "torque", True),
+    ("talos", 10, "both", True),
 }
 
 
@@ -285,7 +304,7 @@ def _marked(cases, gaps):
     ]
 
 
-@pytest.mark.parametrize(("name", "seed", "kind", "prio"), _marked(CASES, KNOWN_GAPS))
+@pytest.mark.parametrize(("name", "seed", "kind", "prio"), CASES)
 def test_binding_cases_match_the_reference(fleet, name, seed, kind, prio):
     check_case(fleet[name], seed, kind, prio)
 
@@ -298,10 +317,8 @@ def test_binding_cases_match_the_reference_sweep(fleet, name, seed, kind, prio):
 
 def test_most_default_cases_bind(fleet):
     """The default cases exercise binding limits (torque limits bind by construction)."""
-    binding = sum(
-        check_case(fleet[n], s, k, p)[0] for n, s, k, p in CASES if (n, s, k, p) not in KNOWN_GAPS
-    )
-    assert binding >= 0.6 * (len(CASES) - len(KNOWN_GAPS))
+    binding = sum(check_case(fleet[n], s, k, p)[0] for n, s, k, p in CASES)
+    assert binding >= 0.6 * len(CASES)
 
 
 @pytest.mark.parametrize("backend", ["daqp", "quadprog"])

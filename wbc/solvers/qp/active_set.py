@@ -244,7 +244,11 @@ def primal_active_set(
     optimum a row whose multiplier has the wrong sign leaves it; a direction of zero curvature
     along which the objective still decreases (a semi-definite stage) is followed until a row
     blocks it. The objective never increases, so the iterations do not cycle on a
-    non-degenerate stage; ties go to the lowest row index (deterministic).
+    non-degenerate stage; ties go to the lowest row index (deterministic). A full step that no
+    row blocks lands on the working set's optimum by construction, so the optimality test runs
+    there at once: re-solving on an ill-conditioned semi-definite stage moves the point by
+    round-off (1e-8 on a point of norm 1e3 is typical), which a "zero step" test alone never
+    accepts.
 
     Returns:
         The certified point, or None (no certificate within ``max_steps``).
@@ -252,6 +256,7 @@ def primal_active_set(
     cy = C @ y
     upper = (hi - cy) <= GUESS_NEAR
     lower = ((cy - lo) <= GUESS_NEAR) & ~upper
+    full = False  # the last step reached the working set's optimum unblocked
     for k in range(max_steps):
         if time.perf_counter() > deadline:
             return None
@@ -260,7 +265,7 @@ def primal_active_set(
             return None
         step = yp - y
         reach = 1.0
-        if float(np.abs(step).max(initial=0.0)) <= 1e-12 * max(
+        if full or float(np.abs(step).max(initial=0.0)) <= 1e-12 * max(
             1.0, float(np.abs(y).max(initial=0.0))
         ):
             # at the working set's optimum: certified, a row leaves, or a flat descent
@@ -269,12 +274,14 @@ def primal_active_set(
                 return at
             if isinstance(at, int):
                 upper[at] = lower[at] = False
+                full = False
                 continue
             step, reach = at, np.inf
         moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower)
         if moved is None:
             return None
-        y = moved
+        y, blocked = moved
+        full = not blocked and reach == 1.0
     return None
 
 
@@ -298,10 +305,10 @@ def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
     return step
 
 
-def _ratio_step(C, lo, hi, y, step, reach, upper, lower) -> np.ndarray | None:
+def _ratio_step(C, lo, hi, y, step, reach, upper, lower) -> tuple[np.ndarray, bool] | None:
     """Move y along ``step`` up to ``reach`` (a multiple of it) or until a free row blocks; the
-    blocking row joins the working set (``upper``/``lower``, updated in place). None when the
-    step is unbounded."""
+    blocking row joins the working set (``upper``/``lower``, updated in place). Returns (the new
+    point, whether a row blocked), None when the step is unbounded."""
     m = C.shape[0]
     cs = C @ step
     cy = C @ y
@@ -314,12 +321,13 @@ def _ratio_step(C, lo, hi, y, step, reach, upper, lower) -> np.ndarray | None:
     if not np.isfinite(alpha):
         return None  # unbounded along the step: the stage is not bounded below
     y = y + alpha * step
-    if m and float(t[i]) <= reach:
+    blocked = bool(m and float(t[i]) <= reach)
+    if blocked:
         if t_hi[i] <= t_lo[i]:
             upper[i] = True
         else:
             lower[i] = True
-    return y
+    return y, blocked
 
 
 def _violation(cx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:

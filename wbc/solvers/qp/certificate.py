@@ -64,9 +64,10 @@ class KKTCertificate:
         corrections: Active-set corrections made to reach this point.
         active: Number of rows in the certified active set.
         gap: Decrease of the objective still available on the active set's face (relative to
-            max(1, |objective|)); infinite when a direction of zero curvature still descends.
-            The stationarity residual alone cannot see that on a semi-definite stage: a
-            residual of 1e-9 along a curvature of 1e-18 is worth a decrease of order 1.
+            max(1, |objective|)); a direction of zero curvature is charged as if its curvature
+            were ``FLAT_RCOND`` of the largest (:func:`face_gap`). The stationarity residual
+            alone cannot see that on a semi-definite stage: a residual of 1e-9 along a
+            curvature of 1e-18 is worth a decrease of order 1.
     """
 
     primal: float
@@ -150,8 +151,13 @@ def face_gap(H: np.ndarray, g: np.ndarray, C: np.ndarray, held: np.ndarray, y: n
 
     With N an orthonormal basis of null(C_held) and P = Nᵀ H N = V Λ Vᵀ, the gradient
     r = Nᵀ (H y + g) buys ½ Σ (v_iᵀ r)² / λ_i along the curved directions, and an unbounded
-    decrease along a flat one (λ_i ≤ ``FLAT_RCOND`` max λ) where v_iᵀ r ≠ 0. Returned relative
-    to max(1, |½ yᵀ H y + gᵀ y|); ``inf`` for a descending flat direction.
+    decrease along a flat one (λ_i ≤ ``FLAT_RCOND`` max λ) where v_iᵀ r ≠ 0. A flat direction is
+    charged as if its curvature were ``FLAT_RCOND`` max λ: its gradient must then be below
+    ~1.4e-11 √(max λ) to pass ``GAP_TOL``. Every stage of the cascade is a least-squares one
+    (H = AᵀA, g = Aᵀc), so g has no component along null(H) but round-off (1e-13 is typical),
+    which an exact "zero gradient on flat directions" test rejects for ever, while a residual
+    of 1e-9 along a curvature of 1e-18 still fails. Returned relative to
+    max(1, |½ yᵀ H y + gᵀ y|).
     """
     n = y.shape[0]
     if n == 0:
@@ -169,11 +175,9 @@ def face_gap(H: np.ndarray, g: np.ndarray, C: np.ndarray, held: np.ndarray, y: n
     top = max(float(lam.max(initial=0.0)), 1e-300)
     flat = lam <= FLAT_RCOND * top
     fval = max(1.0, abs(float(0.5 * y @ (H @ y) + g @ y)))
-    gscale = max(_inf_norm(g), _inf_norm(H @ y), 1e-12)
-    if flat.any() and float(np.abs(r[flat]).max()) > 1e-12 * gscale:
-        return float("inf")
-    curved = ~flat
-    return float(0.5 * np.sum(r[curved] ** 2 / lam[curved])) / fval
+    # a flat direction is charged the curvature of the flattest curved one it could be
+    curv = np.where(flat, FLAT_RCOND * top, lam)
+    return float(0.5 * np.sum(r**2 / curv)) / fval
 
 
 def _inf_norm(a: np.ndarray) -> float:

@@ -14,7 +14,13 @@ from wbc.solvers.qp.backends import Attempt, Backend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate, certify
 from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
-from wbc.solvers.qp.rows import Cascade, drop_constant_rows, pinned_rows, stage_bounds
+from wbc.solvers.qp.rows import (
+    Cascade,
+    drop_constant_rows,
+    pinned_rows,
+    stage_bounds,
+    stage_range,
+)
 
 #: The retry paths of one stage, in order (see ``QPSolver._run``).
 _PATHS = ("kkt_first", "backend", "rescue", "start", "face", "cold", "elastic")
@@ -150,6 +156,14 @@ class StagePaths:
         lo, hi = stage_bounds(cas, cx)
         CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
         y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
+        # a feasible stage is solved on the directions it sees (y = R w); the elastic path
+        # (no feasible point yet) needs the whole basis
+        R = stage_range(H, g, CZ, lo, hi) if cas.feasible else None
+        if R is not None:
+            if R.shape[1] == 0:  # the stage sees no direction: y = 0 is its optimum
+                return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
+            H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
+            y0 = None if y0 is None else R.T @ y0
         trace = _Trace()
         acc: _Accepted | None = None
         for path in _PATHS:
@@ -172,7 +186,8 @@ class StagePaths:
             if trace.z is not None:
                 self._duals[key] = trace.z
             status = trace.status or trace.path
-            return acc.y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
+            y = acc.y if R is None else R @ acc.y
+            return y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
         if trace.path != "budget":
             # keep the best solution of the stages above (feasible, or the elastic point);
             # an infeasible first stage is detected here (the place for a diagnosis)

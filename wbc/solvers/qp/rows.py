@@ -22,6 +22,10 @@ CONSTANT_ROW = 1e-12
 #: Room given to every (unit-norm) row in each stage (see ``_stage_bounds``).
 BOUND_SLACK = 2e-9
 
+#: Directions of a stage that its Hessian, its linear term and its bounded rows all see below
+#: this (relative to max(1, the largest singular value of [H; gᵀ; C])) are left out of it.
+STAGE_RANGE_TOL = 1e-10
+
 
 @dataclass
 class Cascade:
@@ -108,6 +112,28 @@ def pinned_rows(CZ: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | 
     out = np.zeros(CZ.shape[0], dtype=bool)
     out[idx[pinned]] = True
     return out
+
+
+def stage_range(H: np.ndarray, g: np.ndarray, CZ: np.ndarray, lo, hi) -> np.ndarray | None:
+    """Orthonormal basis of the directions a stage sees, or None when it sees all of them.
+
+    A direction d with ‖H d‖, |gᵀ d| and ‖C d‖ (bounded rows) all at round-off level (singular
+    values of [H; gᵀ; C] under ``STAGE_RANGE_TOL``) changes neither the stage's objective nor
+    its rows: it belongs to the later stages. Left in, its round-off coefficients (1e-13 is
+    typical after a few null-space products) become spurious constraints along which an
+    active-set step can run off to 1e20. The stage is solved on the others (y = R w), which
+    keeps y's component along the left-out directions at zero, as the least-norm choice would.
+    """
+    p = H.shape[0]
+    bounded = np.isfinite(lo) | np.isfinite(hi)
+    S = np.vstack([H, g[None, :], CZ[bounded]])
+    _, sv, Vt = np.linalg.svd(S, full_matrices=False)
+    if sv.size == 0:
+        return None
+    r = int(np.count_nonzero(sv > STAGE_RANGE_TOL * max(1.0, float(sv[0]))))
+    if r >= p:
+        return None
+    return Vt[:r].T.copy()
 
 
 def drop_constant_rows(cas: Cascade, CZ, lo, hi):
