@@ -186,10 +186,13 @@ def _polished(x, N, w, Ax, b, G, h, rounds=10):
     cost_b = float(np.sum((Ax @ xb - b) ** 2))
     act = G @ xb - h >= -1e-9 * scale
     for _ in range(rounds):
-        # x + N u with Ax (x + N u) = b in the least-squares sense, the held rows at their bound
-        K = np.vstack([Ax @ N, G[act] @ N])
-        rhs = np.concatenate([b - Ax @ x, h[act] - G[act] @ x])
-        xp = x + N @ np.linalg.lstsq(K, rhs, rcond=1e-12)[0]
+        # x + N u: the held rows at their bound exactly, Ax (x + N u) = b in the least-squares
+        # sense on the rest (null-space method)
+        GA = G[act] @ N
+        u = np.linalg.lstsq(GA, h[act] - G[act] @ x, rcond=1e-12)[0]
+        F = N @ _null_basis(GA)
+        xp = x + N @ u
+        xp = xp + F @ np.linalg.lstsq(Ax @ F, b - Ax @ xp, rcond=1e-12)[0]
         over = (G @ xp - h) / scale
         if float(np.max(over, initial=0.0)) <= 1e-9:
             # the backend's cost may be lower by what its room buys (1e-8 relative
@@ -275,42 +278,13 @@ SLOW_CASES = [
 ]
 
 
-#: Sweep cases that do not match yet (a stage that does not certify, or level costs that differ
-#: from the reference's; measured: 13 of the 216): kept as strict expected failures so that a
-#: fix shows up as an unexpected pass. Every default case matches.
-KNOWN_SWEEP_GAPS = {
-    ("g1", 4, "both", True),
-    ("g1", 7, "both", True),
-    ("g1", 7, "friction", True),
-    ("hubo2plus", 3, "both", True),
-    ("hubo2plus", 3, "friction", True),
-    ("hubo2plus", 4, "friction", True),
-    ("hubo2plus", 5, "both", True),
-    ("hubo2plus", 7, "friction", True),
-    ("talos", 4, "both", True),
-    ("talos", 9, "both", True),
-    ("talos", 9, "joint", True),
-    ("talos", 9, "torque", True),
-    ("talos", 10, "both", True),
-}
-
-
-def _marked(cases, gaps):
-    return [
-        pytest.param(*c, marks=pytest.mark.xfail(strict=True, reason="known gap"))
-        if c in gaps
-        else c
-        for c in cases
-    ]
-
-
 @pytest.mark.parametrize(("name", "seed", "kind", "prio"), CASES)
 def test_binding_cases_match_the_reference(fleet, name, seed, kind, prio):
     check_case(fleet[name], seed, kind, prio)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "seed", "kind", "prio"), _marked(SLOW_CASES, KNOWN_SWEEP_GAPS))
+@pytest.mark.parametrize(("name", "seed", "kind", "prio"), SLOW_CASES)
 def test_binding_cases_match_the_reference_sweep(fleet, name, seed, kind, prio):
     check_case(fleet[name], seed, kind, prio)
 

@@ -19,6 +19,7 @@ from wbc.solvers.qp.certificate import (
     DUAL_TOL,
     KKT_RCOND,
     PRIMAL_TOL,
+    STATIONARITY_TOL,
     KKTCertificate,
     certify,
 )
@@ -257,6 +258,7 @@ def primal_active_set(
     upper = (hi - cy) <= GUESS_NEAR
     lower = ((cy - lo) <= GUESS_NEAR) & ~upper
     full = False  # the last step reached the working set's optimum unblocked
+    dropped = -1  # the row that just left the set: it cannot block the step that follows
     for k in range(max_steps):
         if time.perf_counter() > deadline:
             return None
@@ -274,25 +276,43 @@ def primal_active_set(
                 return at
             if isinstance(at, int):
                 upper[at] = lower[at] = False
-                full = False
+                full, dropped = False, at
                 continue
-            step, reach = at, np.inf
-        moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower)
+            step, reach = at if isinstance(at, tuple) else (at, np.inf)
+        moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower, dropped)
+        dropped = -1
         if moved is None:
             return None
         y, blocked = moved
         full = not blocked and reach == 1.0
+        if reach != 1.0:
+            # a descent step off the working set's optimum: the held rows it left go free
+            cy = C @ y
+            upper &= (hi - cy) <= GUESS_NEAR
+            lower &= (cy - lo) <= GUESS_NEAR
     return None
 
 
 def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
-    """At the optimum of the working set: the certified point, the index of a row to leave the
-    set (wrong multiplier sign), a zero-curvature descent direction, or None (stuck)."""
+    """At the optimum of the working set: the certified point, a descent step and its length
+    (a degenerate set), the index of a row to leave the set (wrong multiplier sign), a
+    zero-curvature descent direction, or None (stuck)."""
     m = C.shape[0]
     zn = signed_multipliers(H, g, C, upper, lower, y)
     cert = certify(H, g, C, lo, hi, y, zn, k)
     if cert.passed:
         return CertifiedPoint(y, zn, upper.copy(), lower.copy(), cert)
+    held = upper | lower
+    if held.sum() > _rank(C[held]):
+        # a degenerate vertex (dependent held rows): dropping one row on the sign of the
+        # least-squares multipliers can cycle (drop it, step, meet it again). The residual of
+        # the non-negative multipliers is a descent direction that no held row blocks: follow
+        # it, up to the minimum along it
+        r = -(H @ y + g + C.T @ zn)
+        rr = float(r @ r)
+        if rr > (STATIONARITY_TOL * max(_inf(g), _inf(H @ y), 1e-12)) ** 2:
+            curv = float(r @ (H @ r))
+            return r, (rr / curv if curv > 1e-14 * rr else np.inf)
     wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
     j = int(np.argmax(wrong)) if m else 0
     scale = max(1.0, float(np.abs(zp).max(initial=0.0)))
@@ -305,14 +325,20 @@ def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
     return step
 
 
-def _ratio_step(C, lo, hi, y, step, reach, upper, lower) -> tuple[np.ndarray, bool] | None:
+def _ratio_step(
+    C, lo, hi, y, step, reach, upper, lower, dropped: int = -1
+) -> tuple[np.ndarray, bool] | None:
     """Move y along ``step`` up to ``reach`` (a multiple of it) or until a free row blocks; the
-    blocking row joins the working set (``upper``/``lower``, updated in place). Returns (the new
-    point, whether a row blocked), None when the step is unbounded."""
+    blocking row joins the working set (``upper``/``lower``, updated in place). The row
+    ``dropped`` that just left the set does not block (the step moves it off its bound up to
+    round-off; letting it block at once cycles). Returns (the new point, whether a row
+    blocked), None when the step is unbounded."""
     m = C.shape[0]
     cs = C @ step
     cy = C @ y
     free = ~(upper | lower)
+    if dropped >= 0:
+        free[dropped] = False
     t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
     t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
     t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
@@ -328,6 +354,18 @@ def _ratio_step(C, lo, hi, y, step, reach, upper, lower) -> tuple[np.ndarray, bo
         else:
             lower[i] = True
     return y, blocked
+
+
+def _rank(A: np.ndarray) -> int:
+    """Numerical rank of A (``KKT_RCOND``, relative to its largest singular value)."""
+    if A.shape[0] == 0:
+        return 0
+    sv = np.linalg.svd(A, compute_uv=False)
+    return int(np.count_nonzero(sv > KKT_RCOND * float(sv[0]))) if sv.size else 0
+
+
+def _inf(a: np.ndarray) -> float:
+    return float(np.abs(a).max(initial=0.0))
 
 
 def _violation(cx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:

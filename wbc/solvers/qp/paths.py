@@ -10,7 +10,7 @@ import numpy as np
 
 from wbc.solvers.linalg import null_space
 from wbc.solvers.qp.active_set import correct_active_set, solve_on_active_set
-from wbc.solvers.qp.backends import Attempt, Backend
+from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate, certify
 from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
@@ -70,6 +70,11 @@ def _strict(lam: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
     if float(np.abs(grad).max(initial=0.0)) <= STRICT_GRAD * scale or big == 0.0:
         return np.zeros(lam.shape[0], dtype=bool)
     return np.abs(lam) > STRICT_DUAL * big
+
+
+def _each(backend) -> list:
+    """The backends of a rescue chain, one by one (a single backend as a list of one)."""
+    return list(backend.backends) if isinstance(backend, ChainBackend) else [backend]
 
 
 class StagePaths:
@@ -210,9 +215,17 @@ class StagePaths:
                 return None
             if not np.all(np.isfinite(first.y)):
                 return None
-            b = self._call(self.rescue, key, H, g, CZ, lo, hi, first.y, None, False)
-            trace.note(b)
-            return self._verified(b, H, g, CZ, lo, hi)
+            # each rescue backend in turn, until one's point certifies (an active-set backend
+            # that reports success may still stop on a degenerate vertex the next one avoids)
+            for backend in _each(self.rescue):
+                if self._clock.expired():
+                    return None
+                b = self._call(backend, key, H, g, CZ, lo, hi, first.y, None, False)
+                trace.note(b)
+                acc = self._verified(b, H, g, CZ, lo, hi)
+                if acc is not None:
+                    return acc
+            return None
         if path == "start":
             if not cas.feasible:
                 return None
@@ -221,12 +234,19 @@ class StagePaths:
         if path == "face":
             return self._face(cas, key, H, g, CZ, lo, hi, trace)
         if path == "cold":
-            if self.rescue is not None:
-                a = self._call(self.rescue, key, H, g, CZ, lo, hi, None, None, False)
-            else:
+            if self.rescue is None:
                 a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
-            trace.note(a)
-            return self._verified(a, H, g, CZ, lo, hi)
+                trace.note(a)
+                return self._verified(a, H, g, CZ, lo, hi)
+            for backend in _each(self.rescue):
+                if self._clock.expired():
+                    return None
+                a = self._call(backend, key, H, g, CZ, lo, hi, None, None, False)
+                trace.note(a)
+                acc = self._verified(a, H, g, CZ, lo, hi)
+                if acc is not None:
+                    return acc
+            return None
         if path == "elastic":
             return self._after_elastic(cas, key, H, g, CZ, trace)
         raise ValueError(f"unknown stage path {path!r}")
