@@ -254,11 +254,11 @@ def test_waist_tilt_ticks_keep_the_budget(hubo):
         v = v_next
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 3 of 45 binding ticks end partial")
-def test_waist_tilt_ticks_certify_without_budget(hubo):
+def test_waist_tilt_ticks_certify_without_budget():
     """Without a budget, the same ticks all certify (no fallback): the fallback rate on these
-    binding ticks is below 0.1 %."""
-    robot = hubo
+    binding ticks is below 0.1 %. A fresh robot, so that the outcome does not depend on what the
+    tests before did with the module's one."""
+    robot = robots.load("hubo2plus")
     q, v = robot.q_standing.copy(), np.zeros(robot.nv)
     robot.update(q, v)
     stack = waist_tilt_stack(robot)

@@ -258,7 +258,8 @@ def primal_active_set(
     upper = (hi - cy) <= GUESS_NEAR
     lower = ((cy - lo) <= GUESS_NEAR) & ~upper
     full = False  # the last step reached the working set's optimum unblocked
-    dropped = -1  # the row that just left the set: it cannot block the step that follows
+    dropped = None  # rows that just left the set: they cannot block the step that follows
+    stalled = 0  # steps in a row that left the objective where it was
     for k in range(max_steps):
         if time.perf_counter() > deadline:
             return None
@@ -271,19 +272,23 @@ def primal_active_set(
             1.0, float(np.abs(y).max(initial=0.0))
         ):
             # at the working set's optimum: certified, a row leaves, or a flat descent
-            at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k)
+            at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled >= 3)
             if at is None or isinstance(at, CertifiedPoint):
                 return at
-            if isinstance(at, int):
+            if isinstance(at, int) or (isinstance(at, np.ndarray) and at.dtype == bool):
+                # a row (an index) or rows (a mask) leave the set
                 upper[at] = lower[at] = False
-                full, dropped = False, at
+                full, dropped, stalled = False, at, 0
                 continue
             step, reach = at if isinstance(at, tuple) else (at, np.inf)
         moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower, dropped)
-        dropped = -1
+        dropped = None
         if moved is None:
             return None
+        f0 = float(0.5 * y @ (H @ y) + g @ y)
         y, blocked = moved
+        f1 = float(0.5 * y @ (H @ y) + g @ y)
+        stalled = stalled + 1 if f0 - f1 <= 1e-12 * max(1.0, abs(f0)) else 0
         full = not blocked and reach == 1.0
         if reach != 1.0:
             # a descent step off the working set's optimum: the held rows it left go free
@@ -293,7 +298,7 @@ def primal_active_set(
     return None
 
 
-def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
+def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled=False):
     """At the optimum of the working set: the certified point, a descent step and its length
     (a degenerate set), the index of a row to leave the set (wrong multiplier sign), a
     zero-curvature descent direction, or None (stuck)."""
@@ -311,6 +316,14 @@ def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
         r = -(H @ y + g + C.T @ zn)
         rr = float(r @ r)
         if rr > (STATIONARITY_TOL * max(_inf(g), _inf(H @ y), 1e-12)) ** 2:
+            if stalled:
+                # steps along it no longer decrease the objective (a zigzag on an
+                # ill-conditioned face): the held rows without a multiplier that it moves
+                # inwards leave the set together, and the next step is a working-set one
+                inward = np.where(upper, C @ r, -(C @ r)) < -1e-9 * math.sqrt(rr)
+                release = held & (zn == 0.0) & inward
+                if release.any():
+                    return release
             curv = float(r @ (H @ r))
             return r, (rr / curv if curv > 1e-14 * rr else np.inf)
     wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
@@ -326,18 +339,18 @@ def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k):
 
 
 def _ratio_step(
-    C, lo, hi, y, step, reach, upper, lower, dropped: int = -1
+    C, lo, hi, y, step, reach, upper, lower, dropped=None
 ) -> tuple[np.ndarray, bool] | None:
     """Move y along ``step`` up to ``reach`` (a multiple of it) or until a free row blocks; the
-    blocking row joins the working set (``upper``/``lower``, updated in place). The row
-    ``dropped`` that just left the set does not block (the step moves it off its bound up to
-    round-off; letting it block at once cycles). Returns (the new point, whether a row
-    blocked), None when the step is unbounded."""
+    blocking row joins the working set (``upper``/``lower``, updated in place). The rows
+    ``dropped`` (an index or a mask) that just left the set do not block (the step moves them
+    off their bound up to round-off; letting them block at once cycles). Returns (the new
+    point, whether a row blocked), None when the step is unbounded."""
     m = C.shape[0]
     cs = C @ step
     cy = C @ y
     free = ~(upper | lower)
-    if dropped >= 0:
+    if dropped is not None:
         free[dropped] = False
     t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
     t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)

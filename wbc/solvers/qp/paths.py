@@ -258,7 +258,7 @@ class StagePaths:
             return None
         self._clock.calls += 1  # the linear program
         eq = pinned_rows(CZ, lo, hi)
-        if eq is None:
+        if eq is None or self._clock.expired():  # the linear program may use up the budget
             return None
         _, N, _ = null_space(CZ[eq], self.rcond)
         Hr, gr, CZr = N.T @ H @ N, N.T @ g, CZ @ N
@@ -362,8 +362,10 @@ class StagePaths:
         a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
         iterations = a.iterations
         ya = finite(a)
-        if self.rescue is not None and (
-            ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol
+        if (
+            self.rescue is not None
+            and not self._clock.expired()
+            and (ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol)
         ):
             # a small violation may be the main backend's accuracy, not an infeasibility: an
             # active-set backend settles it exactly
