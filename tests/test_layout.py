@@ -120,20 +120,7 @@ def test_public_names_from_their_earlier_paths():
 MAX_FUNCTION_LINES = 60
 
 #: Functions over the limit, kept for now: (module, qualified name) → reason.
-LONG_FUNCTIONS = {
-    ("wbc.solvers.qp.shortcut", "UnconstrainedShortcut._unconstrained_joint_space"): (
-        "QP solver internals, maintained with the qp package"
-    ),
-    ("wbc.solvers.qp.shortcut", "UnconstrainedShortcut._unconstrained_full"): (
-        "QP solver internals, maintained with the qp package"
-    ),
-    ("wbc.solvers.qp.solver", "QPSolver.solve"): "the QP entry, maintained with the qp package",
-    ("wbc.solvers.qp.solver", "QPSolver._result"): "the QP entry, maintained with the qp package",
-    ("wbc.solvers.qp.active_set", "primal_active_set"): (
-        "QP internals, maintained with the qp package"
-    ),
-    ("wbc.solvers.qp.paths", "StagePaths._elastic"): "QP internals, maintained with the qp package",
-}
+LONG_FUNCTIONS: dict[tuple[str, str], str] = {}
 
 
 def _function_lengths(source: str) -> dict[str, int]:

@@ -19,6 +19,7 @@ from wbc.solvers.qp.certificate import (
     DUAL_TOL,
     KKT_RCOND,
     PRIMAL_TOL,
+    STATIONARITY_TOL,
     KKTCertificate,
     certify,
 )
@@ -244,15 +245,17 @@ def primal_active_set(
     optimum a row whose multiplier has the wrong sign leaves it; a direction of zero curvature
     along which the objective still decreases (a semi-definite stage) is followed until a row
     blocks it. The objective never increases, so the iterations do not cycle on a
-    non-degenerate stage; ties go to the lowest row index (deterministic).
+    non-degenerate stage; ties go to the lowest row index (deterministic). A full step that no
+    row blocks lands on the working set's optimum, so the optimality test runs there at once
+    (re-solving on an ill-conditioned semi-definite stage moves it by round-off, 1e-8 at 1e3).
 
     Returns:
         The certified point, or None (no certificate within ``max_steps``).
     """
-    m = C.shape[0]
-    cy = C @ y
-    upper = (hi - cy) <= GUESS_NEAR
-    lower = ((cy - lo) <= GUESS_NEAR) & ~upper
+    upper, lower = _near_bounds(C, lo, hi, y)
+    full = False  # the last step reached the working set's optimum unblocked
+    dropped = None  # rows that just left the set: they cannot block the step that follows
+    stalled = 0  # steps in a row that left the objective where it was
     for k in range(max_steps):
         if time.perf_counter() > deadline:
             return None
@@ -260,45 +263,141 @@ def primal_active_set(
         if not np.all(np.isfinite(yp)):
             return None
         step = yp - y
-        if float(np.abs(step).max(initial=0.0)) <= 1e-12 * max(
-            1.0, float(np.abs(y).max(initial=0.0))
-        ):
-            zn = signed_multipliers(H, g, C, upper, lower, y)
-            cert = certify(H, g, C, lo, hi, y, zn, k)
-            if cert.passed:
-                return CertifiedPoint(y, zn, upper.copy(), lower.copy(), cert)
-            wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
-            j = int(np.argmax(wrong)) if m else 0
-            scale = max(1.0, float(np.abs(zp).max(initial=0.0)))
-            if m and wrong[j] > DUAL_TOL * scale:
-                upper[j] = lower[j] = False
+        reach = 1.0
+        if full or _negligible(step, y):
+            # at the working set's optimum: certified, a row leaves, or a flat descent
+            at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled >= 3)
+            if at is None or isinstance(at, CertifiedPoint):
+                return at
+            if isinstance(at, int) or (isinstance(at, np.ndarray) and at.dtype == bool):
+                # a row (an index) or rows (a mask) leave the set
+                upper[at] = lower[at] = False
+                full, dropped, stalled = False, at, 0
                 continue
-            # stationarity fails on a consistent set: a zero-curvature descent direction
-            step = -(H @ y + g + C.T @ zp)
-            if float(np.abs(H @ step).max(initial=0.0)) > 1e-9 * float(
-                np.abs(step).max(initial=1.0)
-            ):
-                return None
-            reach = np.inf
-        else:
-            reach = 1.0
-        cs = C @ step
-        cy = C @ y
-        free = ~(upper | lower)
-        t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
-        t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
-        t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
-        i = int(np.argmin(t)) if m else 0
-        alpha = min(reach, float(t[i])) if m else reach
-        if not np.isfinite(alpha):
-            return None  # unbounded along the step: the stage is not bounded below
-        y = y + alpha * step
-        if m and float(t[i]) <= reach:
-            if t_hi[i] <= t_lo[i]:
-                upper[i] = True
-            else:
-                lower[i] = True
+            step, reach = at if isinstance(at, tuple) else (at, np.inf)
+        moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower, dropped)
+        if moved is None:
+            return None
+        dropped = None
+        f0 = _objective(H, g, y)
+        y, blocked = moved
+        f1 = _objective(H, g, y)
+        stalled = stalled + 1 if f0 - f1 <= 1e-12 * max(1.0, abs(f0)) else 0
+        full = not blocked and reach == 1.0
+        if reach != 1.0:  # a descent step off the working set's optimum
+            _release_left(C, lo, hi, y, upper, lower)
     return None
+
+
+def _release_left(C, lo, hi, y, upper: np.ndarray, lower: np.ndarray) -> None:
+    """Free the held rows (in place) that a step left: those no longer within
+    :data:`GUESS_NEAR` of the bound they were held at."""
+    cy = C @ y
+    upper &= (hi - cy) <= GUESS_NEAR
+    lower &= (cy - lo) <= GUESS_NEAR
+
+
+def _near_bounds(C, lo, hi, y) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the rows within :data:`GUESS_NEAR` of their upper bound, and of those within it
+    of their lower bound only, at y."""
+    cy = C @ y
+    upper = (hi - cy) <= GUESS_NEAR
+    return upper, ((cy - lo) <= GUESS_NEAR) & ~upper
+
+
+def _negligible(step: np.ndarray, y: np.ndarray) -> bool:
+    """Whether a step is round-off against the point y (1e-12 of its largest entry, or of 1)."""
+    return float(np.abs(step).max(initial=0.0)) <= 1e-12 * max(
+        1.0, float(np.abs(y).max(initial=0.0))
+    )
+
+
+def _objective(H: np.ndarray, g: np.ndarray, y: np.ndarray) -> float:
+    """The stage's objective ½ yᵀ H y + gᵀ y."""
+    return float(0.5 * y @ (H @ y) + g @ y)
+
+
+def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled=False):
+    """At the optimum of the working set: the certified point, a descent step and its length
+    (a degenerate set), the index of a row to leave the set (wrong multiplier sign), a
+    zero-curvature descent direction, or None (stuck)."""
+    m = C.shape[0]
+    zn = signed_multipliers(H, g, C, upper, lower, y)
+    cert = certify(H, g, C, lo, hi, y, zn, k)
+    if cert.passed:
+        return CertifiedPoint(y, zn, upper.copy(), lower.copy(), cert)
+    held = upper | lower
+    if held.sum() > _rank(C[held]):
+        # a degenerate vertex (dependent held rows): dropping one row on the sign of the
+        # least-squares multipliers can cycle (drop it, step, meet it again). The residual of
+        # the non-negative multipliers is a descent direction that no held row blocks: follow
+        # it, up to the minimum along it
+        r = -(H @ y + g + C.T @ zn)
+        rr = float(r @ r)
+        if rr > (STATIONARITY_TOL * max(_inf(g), _inf(H @ y), 1e-12)) ** 2:
+            if stalled:
+                # steps along it no longer decrease the objective (a zigzag on an
+                # ill-conditioned face): the held rows without a multiplier that it moves
+                # inwards leave the set together, and the next step is a working-set one
+                inward = np.where(upper, C @ r, -(C @ r)) < -1e-9 * math.sqrt(rr)
+                release = held & (zn == 0.0) & inward
+                if release.any():
+                    return release
+            curv = float(r @ (H @ r))
+            return r, (rr / curv if curv > 1e-14 * rr else np.inf)
+    wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
+    j = int(np.argmax(wrong)) if m else 0
+    scale = max(1.0, float(np.abs(zp).max(initial=0.0)))
+    if m and wrong[j] > DUAL_TOL * scale:
+        return j
+    # stationarity fails on a consistent set: a zero-curvature descent direction
+    step = -(H @ y + g + C.T @ zp)
+    if float(np.abs(H @ step).max(initial=0.0)) > 1e-9 * float(np.abs(step).max(initial=1.0)):
+        return None
+    return step
+
+
+def _ratio_step(
+    C, lo, hi, y, step, reach, upper, lower, dropped=None
+) -> tuple[np.ndarray, bool] | None:
+    """Move y along ``step`` up to ``reach`` (a multiple of it) or until a free row blocks; the
+    blocking row joins the working set (``upper``/``lower``, updated in place). The rows
+    ``dropped`` (an index or a mask) that just left the set do not block (the step moves them
+    off their bound up to round-off; letting them block at once cycles). Returns (the new
+    point, whether a row blocked), None when the step is unbounded."""
+    m = C.shape[0]
+    cs = C @ step
+    cy = C @ y
+    free = ~(upper | lower)
+    if dropped is not None:
+        free[dropped] = False
+    t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
+    t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
+    t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
+    i = int(np.argmin(t)) if m else 0
+    alpha = min(reach, float(t[i])) if m else reach
+    if not np.isfinite(alpha):
+        return None  # unbounded along the step: the stage is not bounded below
+    y = y + alpha * step
+    blocked = bool(m and float(t[i]) <= reach)
+    if blocked:
+        if t_hi[i] <= t_lo[i]:
+            upper[i] = True
+        else:
+            lower[i] = True
+    return y, blocked
+
+
+def _rank(A: np.ndarray) -> int:
+    """Numerical rank of A (``KKT_RCOND``, relative to its largest singular value)."""
+    if A.shape[0] == 0:
+        return 0
+    sv = np.linalg.svd(A, compute_uv=False)
+    return int(np.count_nonzero(sv > KKT_RCOND * float(sv[0]))) if sv.size else 0
+
+
+def _inf(a: np.ndarray) -> float:
+    return float(np.abs(a).max(initial=0.0))
 
 
 def _violation(cx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:

@@ -75,7 +75,8 @@ class Clock:
         budget: Time budget (s); ``math.inf`` for none.
         start: ``time.perf_counter()`` at the start of the solve.
         calls: Backend calls (and linear programs) made.
-        late_calls: Calls started after the deadline (0 when the budget is kept).
+        late_calls: Calls started after the deadline: none starts then (a call past it fails
+            at once instead), so this stays 0; kept in the counters as the check of that rule.
         corrections: Active-set corrections of the certificate step.
         ran_out: Whether the budget ran out during the solve.
     """

@@ -10,11 +10,17 @@ import numpy as np
 
 from wbc.solvers.linalg import null_space
 from wbc.solvers.qp.active_set import correct_active_set, solve_on_active_set
-from wbc.solvers.qp.backends import Attempt, Backend
+from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate, certify
 from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
-from wbc.solvers.qp.rows import Cascade, drop_constant_rows, pinned_rows, stage_bounds
+from wbc.solvers.qp.rows import (
+    Cascade,
+    drop_constant_rows,
+    pinned_rows,
+    stage_bounds,
+    stage_range,
+)
 
 #: The retry paths of one stage, in order (see ``QPSolver._run``).
 _PATHS = ("kkt_first", "backend", "rescue", "start", "face", "cold", "elastic")
@@ -66,6 +72,11 @@ def _strict(lam: np.ndarray, grad: np.ndarray, scale: float) -> np.ndarray:
     return np.abs(lam) > STRICT_DUAL * big
 
 
+def _each(backend) -> list:
+    """The backends of a rescue chain, one by one (a single backend as a list of one)."""
+    return list(backend.backends) if isinstance(backend, ChainBackend) else [backend]
+
+
 class StagePaths:
     """Part of :class:`wbc.solvers.qp.solver.QPSolver`: one stage's paths and certificate."""
 
@@ -82,10 +93,11 @@ class StagePaths:
     _stack_skip: int
 
     def _call(self, backend, key, H, g, C, lo, hi, y0, z0, retry) -> Attempt:
-        """One backend call, counted (and counted as late when it starts past the deadline)."""
-        self._clock.calls += 1
+        """One backend call, counted; past the deadline none starts (a failed attempt instead,
+        status ``"time budget"``), so a tick ends within the budget plus one call."""
         if self._clock.expired():
-            self._clock.late_calls += 1
+            return Attempt(None, None, "time budget", 0, False)
+        self._clock.calls += 1
         backend.deadline = self._clock.deadline
         return backend.solve(key, H, g, C, lo, hi, y0, z0, retry)
 
@@ -150,6 +162,14 @@ class StagePaths:
         lo, hi = stage_bounds(cas, cx)
         CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
         y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
+        # a feasible stage is solved on the directions it sees (y = R w); the elastic path
+        # (no feasible point yet) needs the whole basis
+        R = stage_range(H, g, CZ, lo, hi) if cas.feasible else None
+        if R is not None:
+            if R.shape[1] == 0:  # the stage sees no direction: y = 0 is its optimum
+                return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
+            H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
+            y0 = None if y0 is None else R.T @ y0
         trace = _Trace()
         acc: _Accepted | None = None
         for path in _PATHS:
@@ -172,7 +192,8 @@ class StagePaths:
             if trace.z is not None:
                 self._duals[key] = trace.z
             status = trace.status or trace.path
-            return acc.y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
+            y = acc.y if R is None else R @ acc.y
+            return y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
         if trace.path != "budget":
             # keep the best solution of the stages above (feasible, or the elastic point);
             # an infeasible first stage is detected here (the place for a diagnosis)
@@ -195,9 +216,17 @@ class StagePaths:
                 return None
             if not np.all(np.isfinite(first.y)):
                 return None
-            b = self._call(self.rescue, key, H, g, CZ, lo, hi, first.y, None, False)
-            trace.note(b)
-            return self._verified(b, H, g, CZ, lo, hi)
+            # each rescue backend in turn, until one's point certifies (an active-set backend
+            # that reports success may still stop on a degenerate vertex the next one avoids)
+            for backend in _each(self.rescue):
+                if self._clock.expired():
+                    return None
+                b = self._call(backend, key, H, g, CZ, lo, hi, first.y, None, False)
+                trace.note(b)
+                acc = self._verified(b, H, g, CZ, lo, hi)
+                if acc is not None:
+                    return acc
+            return None
         if path == "start":
             if not cas.feasible:
                 return None
@@ -206,12 +235,19 @@ class StagePaths:
         if path == "face":
             return self._face(cas, key, H, g, CZ, lo, hi, trace)
         if path == "cold":
-            if self.rescue is not None:
-                a = self._call(self.rescue, key, H, g, CZ, lo, hi, None, None, False)
-            else:
+            if self.rescue is None:
                 a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
-            trace.note(a)
-            return self._verified(a, H, g, CZ, lo, hi)
+                trace.note(a)
+                return self._verified(a, H, g, CZ, lo, hi)
+            for backend in _each(self.rescue):
+                if self._clock.expired():
+                    return None
+                a = self._call(backend, key, H, g, CZ, lo, hi, None, None, False)
+                trace.note(a)
+                acc = self._verified(a, H, g, CZ, lo, hi)
+                if acc is not None:
+                    return acc
+            return None
         if path == "elastic":
             return self._after_elastic(cas, key, H, g, CZ, trace)
         raise ValueError(f"unknown stage path {path!r}")
@@ -219,11 +255,11 @@ class StagePaths:
     def _face(self, cas, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
         """Rows the feasible set pins at their bound (a linear program finds them) make a sliver
         that defeats the backends: solve again within their face."""
-        if not cas.feasible:
+        if not cas.feasible or self._clock.expired():
             return None
         self._clock.calls += 1  # the linear program
         eq = pinned_rows(CZ, lo, hi)
-        if eq is None:
+        if eq is None or self._clock.expired():  # the linear program may use up the budget
             return None
         _, N, _ = null_space(CZ[eq], self.rcond)
         Hr, gr, CZr = N.T @ H @ N, N.T @ g, CZ @ N
@@ -280,19 +316,8 @@ class StagePaths:
         H[p:, p:] = np.eye(m)
         g = np.zeros(p + m)
         CE = np.hstack([cas.Cn @ Z, np.eye(m)])
-        a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
-        cas.iterations += a.iterations
-        ya = a.y if (a.ok and a.y is not None and bool(np.all(np.isfinite(a.y)))) else None
-        if self.rescue is not None and (
-            ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol
-        ):
-            # a small violation may be the main backend's accuracy, not an infeasibility: an
-            # active-set backend settles it exactly
-            b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
-            cas.iterations += b.iterations
-            yb = b.y if (b.ok and b.y is not None and bool(np.all(np.isfinite(b.y)))) else None
-            if yb is not None and (ya is None or yb[p:] @ yb[p:] <= ya[p:] @ ya[p:]):
-                a, ya = b, yb
+        a, ya, iterations = self._elastic_point(H, g, CE, lo, hi, p)
+        cas.iterations += iterations
         ok = ya is not None
         cost = float(ya[p:] @ ya[p:]) if ya is not None else float("nan")
         cas.stages.append(
@@ -325,3 +350,29 @@ class StagePaths:
                 cas.status = worse(cas.status, RELAXED)
         cas.feasible = True
         return y
+
+    def _elastic_point(self, H, g, CE, lo, hi, p: int):
+        """The elastic QP by the main backend, then by the rescue backend when the main one
+        failed or left a violation above ``feas_tol``: (accepted attempt, its finite point or
+        None, backend iterations of both)."""
+
+        def finite(att: Attempt) -> np.ndarray | None:
+            ok = att.ok and att.y is not None and bool(np.all(np.isfinite(att.y)))
+            return att.y if ok else None
+
+        a = self._call(self.backend, "elastic", H, g, CE, lo, hi, None, None, True)
+        iterations = a.iterations
+        ya = finite(a)
+        if (
+            self.rescue is not None
+            and not self._clock.expired()
+            and (ya is None or np.abs(ya[p:]).max(initial=0.0) > self.feas_tol)
+        ):
+            # a small violation may be the main backend's accuracy, not an infeasibility: an
+            # active-set backend settles it exactly
+            b = self._call(self.rescue, "elastic", H, g, CE, lo, hi, None, None, False)
+            iterations += b.iterations
+            yb = finite(b)
+            if yb is not None and (ya is None or yb[p:] @ yb[p:] <= ya[p:] @ ya[p:]):
+                a, ya = b, yb
+        return a, ya, iterations
