@@ -40,8 +40,8 @@ and multipliers, the stage is solved exactly on it (an equality-constrained QP),
 corrected until the KKT certificate passes (primal feasibility, stationarity, dual feasibility,
 complementarity, and no objective decrease left on the active face). A backend that stops early on
 an ill-conditioned stage — a flat valley where its own residuals look small — returns a point with
-a few rows missing from or extra in its active set; accepting such a point was what made the
-twin report "solved" at costs up to 22 % above the optimum. The certified point is exact to
+a few rows missing from or extra in its active set; accepted on its status, such a point
+reports "solved" at costs up to 22 % above the optimum. The certified point is exact to
 round-off, so the QP agrees with the closed form to 1e-13 rather than to the backend's tolerance.
 
 **Unconstrained first** (``unconstrained_first=True``, default). Before any backend call the
