@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "collision.hpp"
 #include "gauss.hpp"
 #include "rows.hpp"
 
@@ -232,6 +233,74 @@ Eigen::Vector3d log3(const Eigen::Matrix3d& R) {
     return out;
 }
 
+void check_positive(const char* what, double value, bool zero_ok) {
+    if (std::isfinite(value) && (zero_ok ? value >= 0.0 : value > 0.0)) return;
+    raise_error("InvalidParameterError",
+                nb::make_tuple(std::string(what) + (zero_ok ? " must be finite and >= 0, got "
+                                                            : " must be finite and > 0, got ") +
+                               std::to_string(value)));
+}
+
+void check_index(const char* what, int value, int size) {
+    if (value >= 0 && value < size) return;
+    raise_error("InvalidParameterError",
+                nb::make_tuple(std::string(what) + " index " + std::to_string(value) +
+                               " outside 0.." + std::to_string(size - 1)));
+}
+
+wbc_kernel::CollisionKernel* make_collision_kernel(const Eigen::MatrixXd& ends,
+                                                   const std::vector<int>& body_joint,
+                                                   const std::vector<int>& pair_a,
+                                                   const std::vector<int>& pair_b,
+                                                   const Eigen::VectorXd& radius_sum,
+                                                   const Eigen::MatrixXd& masks, int n_joints) {
+    const Eigen::Index nb_ = ends.rows(), np_ = static_cast<Eigen::Index>(pair_a.size());
+    check_shape("ends", ends.rows(), ends.cols(), nb_, 6, true);
+    check_shape("body_joint", static_cast<Eigen::Index>(body_joint.size()), 1, nb_, 1, false);
+    check_shape("pair_b", static_cast<Eigen::Index>(pair_b.size()), 1, np_, 1, false);
+    check_shape("radius_sum", radius_sum.rows(), 1, np_, 1, false);
+    check_shape("masks", masks.rows(), masks.cols(), nb_, masks.cols(), true);
+    check_finite("ends", ends);
+    check_finite("radius_sum", radius_sum);
+    for (int j : body_joint) check_index("body_joint", j, n_joints);
+    for (Eigen::Index k = 0; k < np_; ++k) {
+        check_index("pair body", pair_a[static_cast<size_t>(k)], static_cast<int>(nb_));
+        check_index("pair body", pair_b[static_cast<size_t>(k)], static_cast<int>(nb_));
+    }
+    return new wbc_kernel::CollisionKernel(ends, body_joint, pair_a, pair_b, radius_sum, masks,
+                                           n_joints);
+}
+
+Eigen::Index collision_rows(wbc_kernel::CollisionKernel& self, const wbc_kernel::InMat& H,
+                            const wbc_kernel::InMat& J, const wbc_kernel::InMat& dJ,
+                            const wbc_kernel::InVec& v, double margin, double influence,
+                            double kp, double kd, double deceleration,
+                            Eigen::Ref<Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>> keep,
+                            wbc_kernel::OutMat Jd, wbc_kernel::OutMat values) {
+    const Eigen::Index nv = self.nv(), P = self.n_pairs();
+    check_shape("H", H.rows(), H.cols(), 4 * self.n_joints(), 4, true);
+    check_shape("J", J.rows(), J.cols(), 6, nv, true);
+    check_shape("dJ", dJ.rows(), dJ.cols(), 6, nv, true);
+    check_shape("v", v.rows(), 1, nv, 1, false);
+    check_shape("keep", keep.rows(), 1, P, 1, false);
+    check_shape("Jd", Jd.rows(), Jd.cols(), P, nv, true);
+    check_shape("values", values.rows(), values.cols(), P, 4, true);
+    check_finite("H", H);
+    check_finite("J", J);
+    check_finite("dJ", dJ);
+    check_finite("v", v);
+    if (!std::isfinite(margin)) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("margin must be finite, got " + std::to_string(margin)));
+    }
+    check_positive("influence", influence, false);
+    check_positive("kp", kp, true);
+    check_positive("kd", kd, true);
+    check_positive("deceleration", deceleration, false);
+    wbc_kernel::CollisionOutputs out{keep, Jd, values};
+    return self.rows({H, J, dJ, v}, {margin, influence, kp, kd, deceleration}, out);
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -258,6 +327,20 @@ NB_MODULE(_kernel, m) {
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
           "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
           "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");
+    nb::class_<wbc_kernel::CollisionKernel>(m, "CollisionKernel")
+        .def(nb::new_(&make_collision_kernel), "ends"_a, "body_joint"_a, "pair_a"_a,
+             "pair_b"_a, "radius_sum"_a, "masks"_a, "n_joints"_a,
+             "Capsule and sphere bodies (segment ends n_bodies x 6 in the parent joint's frame, "
+             "m), the row of each body's joint in H, the pairs, r1 + r2 per pair and the "
+             "bodies' joint-support masks (n_bodies x nv).")
+        .def_prop_ro("n_pairs", &wbc_kernel::CollisionKernel::n_pairs, "Number of pairs.")
+        .def("rows", &collision_rows, "H"_a, "J"_a, "dJ"_a, "v"_a, "margin"_a, "influence"_a,
+             "kp"_a, "kd"_a, "deceleration"_a, "keep"_a.noconvert(), "Jd"_a.noconvert(),
+             "values"_a.noconvert(),
+             "One tick: every pair's distance, rate and damper bound from the joint placements "
+             "H (4 n_joints x 4), the world joint Jacobian J and its time variation dJ (6 x nv) "
+             "and v; writes the engaged pairs' indices, J_d rows and (d, rate, lower, drift) at "
+             "the top of keep, Jd and values. Returns the number of rows.");
     nb::class_<wbc_kernel::GaussKernel>(m, "GaussKernel")
         .def(nb::init<>())
         .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,

@@ -88,3 +88,32 @@ def pose_rows(
     n: int,
 ) -> bool: ...
 def log3(R: npt.ArrayLike) -> np.ndarray: ...
+
+class CollisionKernel:
+    def __init__(
+        self,
+        ends: npt.ArrayLike,
+        body_joint: list[int],
+        pair_a: list[int],
+        pair_b: list[int],
+        radius_sum: npt.ArrayLike,
+        masks: npt.ArrayLike,
+        n_joints: int,
+    ) -> None: ...
+    @property
+    def n_pairs(self) -> int: ...
+    def rows(
+        self,
+        H: npt.ArrayLike,
+        J: npt.ArrayLike,
+        dJ: npt.ArrayLike,
+        v: npt.ArrayLike,
+        margin: float,
+        influence: float,
+        kp: float,
+        kd: float,
+        deceleration: float,
+        keep: np.ndarray,
+        Jd: np.ndarray,
+        values: np.ndarray,
+    ) -> int: ...

@@ -18,6 +18,11 @@ call; other shapes go through pinocchio's coal integration (``pin.computeDistanc
 bounding-sphere screening. Point velocities, drifts and Jacobian rows of all pairs are formed
 together from pinocchio's world-frame joint Jacobian and its time variation (``data.J``,
 ``data.dJ``) masked by each body's joint support: no loop over the pairs.
+
+Engines: for capsules and spheres the whole tick (segment distances, witness points, rates, the
+damper bound and the rows) runs by default as one call of the compiled kernel
+(``wbc._kernel.CollisionKernel``) on preallocated buffers; ``engine="python"`` keeps the numpy
+implementation of this module, the reference the kernel is tested against.
 """
 
 from __future__ import annotations
@@ -29,11 +34,19 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+try:  # the compiled rows (the numpy code stays the reference)
+    from wbc import _kernel
+except ImportError:  # a source tree used without building the kernel
+    _kernel = None  # type: ignore[assignment]
 from wbc.errors import InvalidParameterError
 from wbc.solvers.limits.collision_damper import damper_bound
-from wbc.solvers.limits.segments import SegmentLengths, closest_points, cross
+from wbc.solvers.limits.collision_motion import kept_rows, pair_motion
+from wbc.solvers.limits.segments import SegmentLengths, closest_points
 
-__all__ = ["CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
+__all__ = ["ENGINES", "CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
+
+#: The implementations of the capsule and sphere rows (``SelfCollisionModel(engine=...)``).
+ENGINES = ("kernel", "python")
 
 
 def _inner_radius(shape) -> float:
@@ -87,9 +100,11 @@ class SelfCollisionModel:
         pairs: Pairs of body names to check; default: every pair of bodies on different
             joints, minus ``disabled``.
         disabled: Pairs of body names never checked (e.g. an SRDF's disabled pairs).
+        engine: ``"kernel"`` (default): capsule and sphere rows in one compiled call per tick;
+            ``"python"``: the numpy reference. Other shapes always go through coal.
 
     Raises:
-        InvalidParameterError: An unknown body name, or no pair left.
+        InvalidParameterError: An unknown body name, an unknown engine, or no pair left.
     """
 
     def __init__(
@@ -98,7 +113,13 @@ class SelfCollisionModel:
         geometry: pin.GeometryModel,
         pairs: Iterable[tuple[str, str]] | None = None,
         disabled: Iterable[tuple[str, str]] = (),
+        engine: str = "kernel",
     ):
+        if engine not in ENGINES:
+            raise InvalidParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
+        #: ``"kernel"`` or ``"python"`` (class docstring); ``"python"`` when the package was
+        #: used without building its kernel.
+        self.engine = engine if _kernel is not None else "python"
         self.model = model
         self.geometry = geometry
         objects = list(geometry.geometryObjects)
@@ -125,9 +146,68 @@ class SelfCollisionModel:
         self._joints, self._body_joint = np.unique(self.parent_joints, return_inverse=True)
         self.masks = _support_masks(model, self.parent_joints)
         self._radius_sum = self.radii[self.pairs[:, 0]] + self.radii[self.pairs[:, 1]]
+        use_kernel = self._segments is not None and self.engine == "kernel"
+        self._kernel = self._make_kernel() if use_kernel else None
         #: Distance queries (coal calls) and candidate pairs seen, summed over all ticks.
         self.queries = 0
         self.candidates = 0
+
+    def _make_kernel(self) -> _kernel.CollisionKernel:
+        """The compiled twin of :meth:`core_points` and the rows, with its output buffers."""
+        assert self._segments is not None
+        ends = np.hstack([self._segments[:, :3, 0], self._segments[:, :3, 1]])
+        kernel = _kernel.CollisionKernel(
+            np.ascontiguousarray(ends),
+            self._body_joint.tolist(),
+            self.pairs[:, 0].tolist(),
+            self.pairs[:, 1].tolist(),
+            self._radius_sum,
+            self.masks,
+            len(self._joints),
+        )
+        P = self.n_pairs
+        self._keep = np.zeros(P, dtype=np.int64)
+        self._Jd = np.zeros((P, self.model.nv))
+        self._values = np.zeros((P, 4))
+        # (pinocchio data, its joint placements of the bodies' joints), refreshed per data object
+        self._placements: tuple[object, list] = (None, [])
+        return kernel
+
+    def kernel_rows(
+        self, robot, margin: float, influence: float, kp: float, kd: float, deceleration: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One compiled call: (kept pair indices (k,), J_d (k×nv), columns (k×4)) at the state.
+
+        The columns are the distance d (m), the rate ḋ (m/s), the bound on J_d q̈ (m/s²) and the
+        drift γ_d (m/s²) of each engaged pair; parameters as :func:`collision_rows`. The arrays
+        are fresh copies.
+
+        Raises:
+            ShapeError: A joint Jacobian or velocity of the wrong shape.
+            NonFiniteError: NaN or infinity in the placements, Jacobians or velocities.
+            InvalidParameterError: A damper parameter out of range.
+        """
+        assert self._kernel is not None
+        data = robot.data
+        if self._placements[0] is not data:  # live views of the bodies' joint placements
+            oMi = data.oMi
+            self._placements = (data, [oMi[j] for j in self._joints.tolist()])
+        H = np.array([M.homogeneous for M in self._placements[1]])
+        k = self._kernel.rows(
+            H.reshape(-1, 4),
+            data.J,
+            data.dJ,
+            robot.v,
+            margin,
+            influence,
+            kp,
+            kd,
+            deceleration,
+            self._keep,
+            self._Jd,
+            self._values,
+        )
+        return self._keep[:k].copy(), self._Jd[:k].copy(), self._values[:k].copy()
 
     @property
     def n_pairs(self) -> int:
@@ -242,58 +322,6 @@ class CollisionRows:
     seconds: float = 0.0
 
 
-@dataclass
-class _PairMotion:
-    """Witness points of pairs and how they move (2k rows: first points, then second points)."""
-
-    ends: np.ndarray  # body of each point (2k,)
-    pts: np.ndarray  # inner points c (2k×3), world, m
-    motion: np.ndarray  # (v, ω, a, α) of each point's body (2k×12), world frame of data.J
-    pd: np.ndarray  # ċ (2k×3), m/s
-    rate: np.ndarray  # ḋ (k,), m/s
-
-
-def _pair_motion(robot, scm, idx, c1, c2, n) -> _PairMotion:
-    """Velocities of the witness points and the pairs' rates ḋ = nᵀ(ċ₂ − ċ₁).
-
-    A body's world spatial velocity and drift (v, ω), (a, α) are ``data.J`` and ``data.dJ`` times
-    its joints' velocities; a point p on it moves at ṗ = v + ω × p.
-    """
-    data = robot.data
-    mv = scm.masks * robot.v  # each body's joint velocities (n_bodies×nv)
-    bodies = mv @ np.vstack([data.J, data.dJ]).T  # n_bodies×12
-    ends = np.concatenate([scm.pairs[idx, 0], scm.pairs[idx, 1]])
-    motion = bodies[ends]
-    pts = np.vstack([c1, c2])
-    pd = motion[:, :3] + cross(motion[:, 3:6], pts)
-    k = len(idx)
-    rate = np.vecdot(n, pd[k:] - pd[:k])
-    return _PairMotion(ends, pts, motion, pd, rate)
-
-
-def _kept_rows(robot, scm, pm: _PairMotion, keep, n, core) -> tuple[np.ndarray, np.ndarray]:
-    """(J_d (k×nv), γ_d (k,)) of the pairs ``keep`` (indices into the pairs of ``pm``).
-
-    nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support; with W = (n, p × n),
-    nᵀ p̈ = Wᵀ (a, α) + nᵀ (ω × ṗ) at q̈ = 0; the normal turning adds ‖ḋ_⊥‖² / (core distance).
-    """
-    k_all = pm.rate.shape[0]
-    both = np.concatenate([keep, keep + k_all])
-    pts, motion, pd = pm.pts[both], pm.motion[both], pm.pd[both]
-    nk = n[keep]
-    nn = np.vstack([nk, nk])
-    W = np.hstack([nn, cross(pts, nn)])
-    rows = (W @ robot.data.J) * scm.masks[pm.ends[both]]
-    k = keep.shape[0]
-    acc = np.vecdot(W, motion[:, 6:]) + np.vecdot(nn, cross(motion[:, 3:6], pd))
-    vrel = pd[k:] - pd[:k]
-    rate = pm.rate[keep]
-    tangential2 = np.vecdot(vrel, vrel) - rate * rate
-    ck = core[keep]
-    curvature = np.where(ck > 1e-9, tangential2 / np.maximum(ck, 1e-9), 0.0)
-    return rows[k:] - rows[:k], acc[k:] - acc[:k] + curvature
-
-
 def collision_rows(
     robot,
     scm: SelfCollisionModel,
@@ -316,17 +344,25 @@ def collision_rows(
         deceleration: a_b, the braking deceleration of the approach-speed limit (m/s²).
     """
     t0 = time.perf_counter()
+    if scm._kernel is not None:
+        keep, J, cols = scm.kernel_rows(robot, margin, influence, kp, kd, deceleration)
+        scm.candidates += scm.n_pairs
+        labels = tuple(scm.labels[i] for i in keep.tolist())
+        seconds = time.perf_counter() - t0
+        return CollisionRows(
+            labels, J, cols[:, 2], cols[:, 3], cols[:, 0], cols[:, 1], 0, scm.n_pairs, seconds
+        )
     queries = scm.queries
     if scm.segment_bodies:
         d, c1, c2, n = scm.core_points(robot)
         idx = np.arange(scm.n_pairs)
     else:  # coal: only pairs that may be within reach of a fast approach
         idx, d, c1, c2, n = scm.coal_points(robot, margin + 4.0 * influence)
-    pm = _pair_motion(robot, scm, idx, c1, c2, n)
+    pm = pair_motion(robot, scm, idx, c1, c2, n)
     bound = damper_bound(d, pm.rate, margin, influence, kp, kd, deceleration)
     keep = np.flatnonzero(bound > -np.inf)
     core = d + scm._radius_sum[idx]
-    J, drift = _kept_rows(robot, scm, pm, keep, n, core)
+    J, drift = kept_rows(robot, scm, pm, keep, n, core)
     scm.candidates += scm.n_pairs
     labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0

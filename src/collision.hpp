@@ -1,0 +1,65 @@
+// Self-collision rows of capsule and sphere bodies, compiled: the twin of collision_rows in
+// wbc/solvers/limits/self_collision.py (numpy), which stays the reference.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <vector>
+
+#include "rows.hpp"
+
+namespace wbc_kernel {
+
+// The damper's parameters (collision_damper.py): margin d_m and influence δ (m), k_p (1/s²),
+// k_d (1/s) and the braking deceleration a_b (m/s²).
+struct DamperParams {
+    double margin, influence, kp, kd, deceleration;
+};
+
+// The per-tick inputs: joint placements H (4·n_joints × 4, row-major, one homogeneous matrix
+// per joint), the world joint Jacobian J and its time variation dJ (6 × nv), joint velocities v.
+struct CollisionInputs {
+    InMat H, J, dJ;
+    InVec v;
+};
+
+// Outputs of the kept rows, compacted at the top of each buffer: pair indices, J_d (rows × nv)
+// and the columns (distance d, rate ḋ, lower bound b − γ_d, drift γ_d) per row.
+struct CollisionOutputs {
+    Eigen::Ref<Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>> keep;
+    OutMat Jd;
+    OutMat values;
+};
+
+class CollisionKernel {
+public:
+    // ends: n_bodies × 6 (segment start, end in the parent joint's frame, m); body_joint: row of
+    // each body's joint in H; pairs: n_pairs × 2 body indices; radius_sum: r₁ + r₂ per pair;
+    // masks: n_bodies × nv, non-zero on the velocity indices that move each body.
+    CollisionKernel(const Eigen::MatrixXd& ends, const std::vector<int>& body_joint,
+                    const std::vector<int>& pair_a, const std::vector<int>& pair_b,
+                    const Eigen::VectorXd& radius_sum, const Eigen::MatrixXd& masks,
+                    int n_joints);
+
+    // Every pair's distance, rate and bound, and the rows of the pairs that engage. Returns
+    // the number of rows written. Shapes and values are checked by the caller.
+    Eigen::Index rows(const CollisionInputs& in, const DamperParams& p, CollisionOutputs& out);
+
+    Eigen::Index n_bodies() const { return static_cast<Eigen::Index>(ends_.rows()); }
+    Eigen::Index n_pairs() const { return static_cast<Eigen::Index>(pair_a_.size()); }
+    Eigen::Index nv() const { return nv_; }
+    int n_joints() const { return n_joints_; }
+
+private:
+    Eigen::MatrixXd ends_;
+    std::vector<int> body_joint_, pair_a_, pair_b_;
+    Eigen::VectorXd radius_sum_, inv_a_, inv_e_, e_, ae_;
+    std::vector<std::vector<int>> support_;
+    Eigen::Index nv_;
+    int n_joints_;
+    // per-tick work space
+    Eigen::Matrix<double, 3, Eigen::Dynamic> start_, axis_;
+    Eigen::Matrix<double, 12, Eigen::Dynamic> motion_;
+};
+
+}  // namespace wbc_kernel
