@@ -182,3 +182,25 @@ def test_kernel_rejects_bad_parameters(kernel_call, index, value):
     else:
         with pytest.raises(InvalidParameterError):
             call(good, tuple(params))
+
+
+def test_kernel_follows_a_new_pinocchio_data():
+    """A robot whose data is rebuilt (a frame added) gets rows at its new data's placements."""
+    robot = robots.load("hubo2plus", geometry=False)
+    fast = robots.attach_self_collision(robot)
+    pairs = [tuple(label.split("|")) for label in fast.labels]
+    ref = SelfCollisionModel(robot.model, fast.geometry, pairs=pairs, engine="python")
+    rng = np.random.default_rng(2)
+    q, v, _ = random_state(robot, rng, spread=1.2)
+    robot.update(q, v)
+    first = collision_rows(robot, fast, *PARAMS[0])
+    old_data = robot.data
+    robot.add_frame("probe", robot.model.frames[1].name)
+    assert robot.data is not old_data
+    q, v, _ = random_state(robot, rng, spread=1.2)
+    robot.update(q, v)
+    a, b = collision_rows(robot, fast, *PARAMS[0]), collision_rows(robot, ref, *PARAMS[0])
+    assert a.labels == b.labels
+    _close(a.distance, b.distance, "distance")
+    _close(a.J, b.J, "J")
+    assert not np.allclose(a.distance, first.distance)  # the new state, not the old data's
