@@ -69,10 +69,8 @@ CollisionKernel::CollisionKernel(const Eigen::MatrixXd& ends, const std::vector<
     motion_.resize(12, ends_.rows());
 }
 
-Eigen::Index CollisionKernel::rows(const CollisionInputs& in, const DamperParams& p,
-                                   CollisionOutputs& out) {
+void CollisionKernel::place_bodies(const CollisionInputs& in) {
     using V3 = Eigen::Vector3d;
-    // the bodies' segments in the world and their spatial velocities and drifts (v, ω, a, α)
     for (Eigen::Index b = 0; b < n_bodies(); ++b) {
         const Eigen::Index r = 4 * body_joint_[static_cast<size_t>(b)];
         const Eigen::Matrix3d R = in.H.block<3, 3>(r, 0);
@@ -88,6 +86,12 @@ Eigen::Index CollisionKernel::rows(const CollisionInputs& in, const DamperParams
         }
         motion_.col(b) = m;
     }
+}
+
+Eigen::Index CollisionKernel::rows(const CollisionInputs& in, const DamperParams& p,
+                                   CollisionOutputs& out) {
+    using V3 = Eigen::Vector3d;
+    place_bodies(in);
     Eigen::Index k_out = 0;
     for (Eigen::Index k = 0; k < n_pairs(); ++k) {
         const int ba = pair_a_[static_cast<size_t>(k)], bb = pair_b_[static_cast<size_t>(k)];

@@ -51,6 +51,9 @@ public:
     int n_joints() const { return n_joints_; }
 
 private:
+    // the bodies' segments in the world and their spatial velocities and drifts (v, ω, a, α)
+    void place_bodies(const CollisionInputs& in);
+
     Eigen::MatrixXd ends_;
     std::vector<int> body_joint_, pair_a_, pair_b_;
     Eigen::VectorXd radius_sum_, inv_a_, inv_e_, e_, ae_;
