@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wbc.solvers.linalg import null_space
+from wbc.solvers.linalg import least_squares, null_space
 from wbc.solvers.qp.active_set import correct_active_set, solve_on_active_set
 from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
-from wbc.solvers.qp.certificate import KKTCertificate, certify
+from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify
 from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
 from wbc.solvers.qp.rows import (
     Cascade,
@@ -23,7 +23,19 @@ from wbc.solvers.qp.rows import (
 )
 
 #: The retry paths of one stage, in order (see ``QPSolver._run``).
-_PATHS = ("kkt_first", "backend", "rescue", "start", "face", "cold", "elastic")
+_PATHS = (
+    "unconstrained",
+    "kkt_first",
+    "backend",
+    "rescue",
+    "start",
+    "face",
+    "cold",
+    "elastic",
+)
+
+#: The paths whose certified point makes the stage ``solved`` (the others: solved after retry).
+_FIRST_TRY = ("unconstrained", "kkt_first", "backend")
 
 #: A row is taken as strictly active when the stage's objective gradient at its solution is
 #: above STRICT_GRAD × max(1, ‖g‖∞) (the limits do push back) and the row's multiplier is
@@ -56,6 +68,7 @@ class _Trace:
     path: str = ""
     z: np.ndarray | None = None
     first: Attempt | None = None
+    free: np.ndarray | None = None
 
     def note(self, a: Attempt) -> None:
         """Count an attempt and keep its status (and its multipliers when it succeeded)."""
@@ -128,31 +141,51 @@ class StagePaths:
         """
         return self._certified(H, g, CZ, lo, hi, a.y, a.z)
 
+    def _free_optimum(self, H, g, CZ, lo, hi, free) -> _Accepted | None:
+        """The stage's unconstrained optimum, when it meets every row: certified with zero
+        multipliers (then it is the stage's optimum), no backend call.
+
+        ``free`` is that optimum when the caller has it from the closed-form level kernel
+        (:func:`wbc.solvers.linalg.solve_level_qr`), else it is the minimum-norm solution of
+        H y = −g.
+        """
+        y = least_squares(H, -g, KKT_RCOND) if free is None else free
+        if not np.all(np.isfinite(y)):
+            return None
+        cy = CZ @ y
+        if bool((cy < lo).any() or (cy > hi).any()):
+            return None  # a limit binds: the stage needs the constrained paths
+        z = np.zeros(CZ.shape[0])
+        cert = certify(H, g, CZ, lo, hi, y, z)
+        if not cert.passed:
+            return None
+        none = np.zeros(CZ.shape[0], dtype=bool)
+        return _Accepted(y, none, (none, none.copy()), cert)
+
     def _kkt_first(self, key, H, g, CZ, lo, hi, y0) -> _Accepted | None:
-        """The previous tick's active set (then none), certified, before any backend call."""
-        y = np.zeros(H.shape[0]) if y0 is None else y0
+        """The previous tick's active set, certified, before any backend call (an empty one is
+        the ``unconstrained`` path's)."""
         prev = self._masks.get(key)
-        tries = []
-        if prev is not None and prev[0].shape == lo.shape:
-            tries.append(prev)
-        none = np.zeros(lo.shape[0], dtype=bool)
-        tries.append((none, none))
-        for up, low in tries:
-            yp, zp = solve_on_active_set(H, g, CZ, lo, hi, up, low, y)
-            if certify(H, g, CZ, lo, hi, yp, zp).passed:
-                return self._certified(H, g, CZ, lo, hi, yp, zp)
+        if prev is None or prev[0].shape != lo.shape or not (prev[0] | prev[1]).any():
+            return None
+        y = np.zeros(H.shape[0]) if y0 is None else y0
+        yp, zp = solve_on_active_set(H, g, CZ, lo, hi, prev[0], prev[1], y)
+        if certify(H, g, CZ, lo, hi, yp, zp).passed:
+            return self._certified(H, g, CZ, lo, hi, yp, zp)
         return None
 
-    def _run(self, cas: Cascade, key: str, H, g, x_warm):
+    def _run(self, cas: Cascade, key: str, H, g, x_warm, free: np.ndarray | None = None):
         """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,
-        path, certificate) and updates cas.
+        path, certificate) and updates cas. ``free``: the stage's unconstrained optimum in y
+        when the caller has it (else computed here).
 
         The paths, in order, each certified (:mod:`wbc.solvers.qp.certificate`) before it is
-        accepted: the previous tick's active set (``kkt_first``), the main backend warm-started
-        (``backend``), the rescue backend from that point (``rescue``), the active-set
+        accepted: the stage's unconstrained optimum when it meets every row
+        (``unconstrained``), the previous tick's active set (``kkt_first``), the main backend
+        warm-started (``backend``), the rescue backend from that point (``rescue``), the active-set
         correction from the feasible start y = 0 (``start``), the face of the rows the feasible
         set pins (``face``), a cold solve (``cold``) and, with no feasible point known, the
-        elastic stage (``elastic``). The first two give ``solved``, the others
+        elastic stage (``elastic``). The first three give ``solved``, the others
         ``solved_after_retry``. Before every path the time budget is checked; once it is spent
         the stage keeps its start point and the result says ``budget``.
         """
@@ -170,7 +203,8 @@ class StagePaths:
                 return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
             H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
             y0 = None if y0 is None else R.T @ y0
-        trace = _Trace()
+            free = None if free is None else R.T @ free
+        trace = _Trace(free=free)
         acc: _Accepted | None = None
         for path in _PATHS:
             if self._clock.expired():
@@ -181,11 +215,11 @@ class StagePaths:
             if acc is not None:
                 trace.path = path
                 break
-            if path not in ("kkt_first", "backend"):
+            if path not in _FIRST_TRY:
                 trace.retries += 1
         cas.iterations += trace.iterations
         if acc is not None:
-            if trace.path not in ("kkt_first", "backend"):
+            if trace.path not in _FIRST_TRY:
                 cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
             cas.feasible = True
             self._masks[key] = acc.masks
@@ -203,6 +237,11 @@ class StagePaths:
 
     def _path(self, path, cas, key, H, g, CZ, lo, hi, y0, trace) -> _Accepted | None:
         """One retry path of :meth:`_run` (None when it does not apply or does not certify)."""
+        if path == "unconstrained":
+            acc = self._free_optimum(H, g, CZ, lo, hi, trace.free)
+            if acc is not None:
+                trace.status = "unconstrained"
+            return acc
         if path == "kkt_first":
             return self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
         if path == "backend":

@@ -36,10 +36,10 @@ class StageInfo:
         rank: Rank of the stage's rows in the remaining null space.
         objective: Level residual ‖A_k q̈ − b_k‖ (weighted), Gauss cost, or ‖f‖² weighted.
         fixed: Strictly active inequality rows kept as equalities from this stage on.
-        path: Which path produced the accepted point: ``"kkt_first"``, ``"backend"``,
-            ``"rescue"``, ``"start"``, ``"face"``, ``"cold"``, ``"elastic"``; ``"budget"`` when
-            the time budget ran out first, ``"failed"`` when none certified, ``""`` when no
-            backend stage ran.
+        path: Which path produced the accepted point: ``"unconstrained"``, ``"kkt_first"``,
+            ``"backend"``, ``"rescue"``, ``"start"``, ``"face"``, ``"cold"``, ``"elastic"``;
+            ``"budget"`` when the time budget ran out first, ``"failed"`` when none certified,
+            ``""`` when no backend stage ran.
         certificate: The KKT certificate of the accepted point (None when no backend stage
             ran: skipped or unconstrained).
     """

@@ -59,7 +59,9 @@ ticks where some limit binds run the backend; on the others the stage statuses r
 **Statuses, retry and fallback** (never NaN, never silent). Each stage tries its paths in order
 (``StageInfo.path`` says which one produced the answer) and accepts the first certified point:
 
-* ``kkt_first`` (with ``kkt_first=True``): the previous tick's active set, no backend call;
+* ``unconstrained``: the stage's unconstrained optimum (the closed form's level kernel), when
+  it meets every row; no backend call (a stage no binding limit touches);
+* ``kkt_first`` (``kkt_first=True``, default): the previous tick's active set, no backend call;
 * ``backend``: the main backend, warm-started;
 * ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
   from the main backend's point;
@@ -170,9 +172,9 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         feas_tol: Largest accepted row violation of a stage's point (unit-norm rows).
         active_tol: A row is reported active when its margin ≤ active_tol × ‖C_i‖.
         kkt_first: Before calling the backend, try the KKT point of the previous tick's active
-            set (then of no active row); when it verifies, the backend is not called. Exact
-            (a verified KKT point is the optimum) and much faster, but then the backend only
-            runs when the active set changes; off by default so that the twin exercises it.
+            set; when its certificate passes, the backend is not called. Exact (a certified KKT
+            point is the stage's optimum): the backend then runs only when the active set
+            changes. False calls the backend on every stage a limit binds.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
@@ -206,7 +208,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         warm_start: bool = True,
         feas_tol: float = 1e-8,
         active_tol: float = 1e-6,
-        kkt_first: bool = False,
+        kkt_first: bool = True,
         unconstrained_first: bool = True,
         rescue: str | tuple[str, ...] | None = "auto",
         solver_options: dict | None = None,

@@ -10,7 +10,7 @@ import numpy as np
 
 from wbc.solvers.gauss import stack_rows
 from wbc.solvers.linalg import frobenius as _norm
-from wbc.solvers.linalg import null_space
+from wbc.solvers.linalg import null_space, solve_level_qr
 from wbc.solvers.qp.certificate import KKTCertificate
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade
@@ -45,7 +45,10 @@ class CascadeStages:
             scale = 1.0 / (lead * lead)
             H = (B.T @ B) * scale
             g = -(B.T @ r_vec) * scale
-            y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm)
+            # the level's unconstrained optimum from the closed form's kernel (on B, not on
+            # H = BᵀB, whose condition number is squared): no backend call when it meets the rows
+            free = solve_level_qr(B, r_vec, tol).w
+            y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm, free)
             cas.x = cas.x + Z @ y
         fixed = self._restrict(cas, Z @ N, strict)
         res = float(np.linalg.norm(A @ cas.x[:nv] - b))
