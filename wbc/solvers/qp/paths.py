@@ -238,6 +238,8 @@ class StagePaths:
     def _path(self, path, cas, key, H, g, CZ, lo, hi, y0, trace) -> _Accepted | None:
         """One retry path of :meth:`_run` (None when it does not apply or does not certify)."""
         if path == "unconstrained":
+            if not self.kkt_first:
+                return None
             acc = self._free_optimum(H, g, CZ, lo, hi, trace.free)
             if acc is not None:
                 trace.status = "unconstrained"

@@ -59,9 +59,9 @@ ticks where some limit binds run the backend; on the others the stage statuses r
 **Statuses, retry and fallback** (never NaN, never silent). Each stage tries its paths in order
 (``StageInfo.path`` says which one produced the answer) and accepts the first certified point:
 
-* ``unconstrained``: the stage's unconstrained optimum (the closed form's level kernel), when
-  it meets every row; no backend call (a stage no binding limit touches);
-* ``kkt_first`` (``kkt_first=True``, default): the previous tick's active set, no backend call;
+* ``unconstrained`` (with ``kkt_first=True``): the stage's unconstrained optimum (the closed
+  form's level kernel), when it meets every row; no backend call;
+* ``kkt_first`` (with ``kkt_first=True``): the previous tick's active set, no backend call;
 * ``backend``: the main backend, warm-started;
 * ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
   from the main backend's point;
@@ -171,10 +171,13 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         warm_start: Warm-start every stage from the previous tick's solution and duals.
         feas_tol: Largest accepted row violation of a stage's point (unit-norm rows).
         active_tol: A row is reported active when its margin ≤ active_tol × ‖C_i‖.
-        kkt_first: Before calling the backend, try the KKT point of the previous tick's active
-            set; when its certificate passes, the backend is not called. Exact (a certified KKT
-            point is the stage's optimum): the backend then runs only when the active set
-            changes. False calls the backend on every stage a limit binds.
+        kkt_first: Before calling the backend, try the stage's unconstrained optimum (when it
+            meets every row), then the KKT point of the previous tick's active set; when one's
+            certificate passes, the backend is not called. Exact (a certified KKT point is the
+            stage's optimum) and much cheaper: the backend then runs only on the stages a
+            binding limit touches, when their active set changes. Off by default: it moves each
+            stage to another point of its optimal set than the backend's, and on some closed-loop
+            runs the later stages of the cascade then fail to certify more often.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
@@ -208,7 +211,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         warm_start: bool = True,
         feas_tol: float = 1e-8,
         active_tol: float = 1e-6,
-        kkt_first: bool = True,
+        kkt_first: bool = False,
         unconstrained_first: bool = True,
         rescue: str | tuple[str, ...] | None = "auto",
         solver_options: dict | None = None,
