@@ -213,14 +213,15 @@ def _null_basis(B, rtol=1e-10):
     return Vt[r:].T.copy()
 
 
-def check_case(robot, seed, kind, prioritized, backend="proxsuite", reference=True):
-    """Solve one case with the project and the reference; returns (binding, result)."""
+def check_case(robot, seed, kind, prioritized, backend="proxsuite", reference=True, **options):
+    """Solve one case with the project and the reference; returns (binding, result).
+    ``options``: further solver arguments."""
     lo0, hi0 = robot.tau_min.copy(), robot.tau_max.copy()
     try:
         q, v, stack, limits, lo, hi = make_case(robot, seed, kind, prioritized)
         robot.set_torque_limits(lo, hi)
         cls = HQPSolver if prioritized else QPSolver
-        solver = cls(limits, solver=backend, time_budget=None)
+        solver = cls(limits, solver=backend, time_budget=None, **options)
         rows = stack.rows()
         res = solver.solve(robot, stack, rows)
         if not res.active:
@@ -287,6 +288,52 @@ def test_binding_cases_match_the_reference(fleet, name, seed, kind, prio):
 @pytest.mark.parametrize(("name", "seed", "kind", "prio"), SLOW_CASES)
 def test_binding_cases_match_the_reference_sweep(fleet, name, seed, kind, prio):
     check_case(fleet[name], seed, kind, prio)
+
+
+KKT_CASES = [c for c in CASES if c[0] != "g1" and c[2] in ("torque", "friction")]
+
+
+def _solve_thrice(robot, seed, kind, prio):
+    """(kkt_first off, kkt_first on, the same tick again with the same kkt_first solver)."""
+    lo0, hi0 = robot.tau_min.copy(), robot.tau_max.copy()
+    try:
+        _, _, stack, limits, lo, hi = make_case(robot, seed, kind, prio)
+        robot.set_torque_limits(lo, hi)
+        cls = HQPSolver if prio else QPSolver
+        off = cls(limits, time_budget=None).solve(robot, stack)
+        solver = cls(limits, time_budget=None, kkt_first=True)
+        return off, solver.solve(robot, stack), solver.solve(robot, stack)
+    finally:
+        robot.set_torque_limits(lo0, hi0)
+
+
+def test_kkt_first_matches_the_reference_with_fewer_backend_calls(fleet):
+    """With ``kkt_first=True`` the level costs still match the reference on every binding case;
+    the stages a binding limit leaves alone are certified from their unconstrained optimum
+    (path ``unconstrained``, no backend call), so the binding cases need fewer backend calls in
+    all; the same tick solved again needs fewer still (the previous active sets certify), every
+    accepted stage carries a passing certificate, and a ``solved`` repeat gives the same q̈."""
+    calls = {"off": 0, "first": 0, "again": 0}
+    free_stages = 0
+    for name, seed, kind, prio in KKT_CASES:
+        binding, _ = check_case(fleet[name], seed, kind, prio, kkt_first=True)
+        if not binding:
+            continue
+        off, first, again = _solve_thrice(fleet[name], seed, kind, prio)
+        calls["off"] += off.counters["backend_calls"]
+        calls["first"] += first.counters["backend_calls"]
+        calls["again"] += again.counters["backend_calls"]
+        free_stages += sum(st.path == "unconstrained" for st in first.stages)
+        assert all(st.certificate.passed for st in again.stages if st.certificate is not None)
+        assert again.status != "solved" or all(
+            st.certificate is not None for st in again.stages if st.path
+        )
+        if again.status == "solved":
+            scale = max(1.0, float(np.linalg.norm(first.qdd)))
+            assert float(np.linalg.norm(again.qdd - first.qdd)) <= 1e-8 * scale
+    assert free_stages >= 1
+    assert calls["first"] < calls["off"], calls
+    assert calls["again"] < calls["first"], calls
 
 
 def test_most_default_cases_bind(fleet):

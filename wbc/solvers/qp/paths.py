@@ -163,16 +163,17 @@ class StagePaths:
         return _Accepted(y, none, (none, none.copy()), cert)
 
     def _kkt_first(self, key, H, g, CZ, lo, hi, y0) -> _Accepted | None:
-        """The previous tick's active set, certified, before any backend call (an empty one is
-        the ``unconstrained`` path's)."""
+        """The KKT point of the previous tick's active set, corrected until certified, before any
+        backend call (an empty set is the ``unconstrained`` path's)."""
         prev = self._masks.get(key)
         if prev is None or prev[0].shape != lo.shape or not (prev[0] | prev[1]).any():
             return None
         y = np.zeros(H.shape[0]) if y0 is None else y0
         yp, zp = solve_on_active_set(H, g, CZ, lo, hi, prev[0], prev[1], y)
-        if certify(H, g, CZ, lo, hi, yp, zp).passed:
-            return self._certified(H, g, CZ, lo, hi, yp, zp)
-        return None
+        # the active-set corrections from there (a held row whose least-squares multiplier has
+        # the wrong sign at a degenerate vertex, a row the change of the tick moved past its
+        # bound): the certificate decides, as for a backend's point
+        return self._certified(H, g, CZ, lo, hi, yp, zp)
 
     def _run(self, cas: Cascade, key: str, H, g, x_warm, free: np.ndarray | None = None):
         """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,
