@@ -61,6 +61,11 @@ SHOULDERS = {
     "talos_full": ("arm_left_1_joint", "arm_right_1_joint"),
     "g1": ("left_shoulder_pitch_joint", "right_shoulder_pitch_joint"),
 }
+#: Rotation of the hands about the world y axis during the approach, per robot (rad, negative:
+#: the hand's downward axis turns forward). Hubo II+ and G1 reach the faces with the hands as
+#: they stand; Talos's grippers, pointing down, would need the torso pitch and the wrists
+#: beyond their limits to reach in front of the chest, so they turn to point forward.
+GRASP_PITCH = {"talos": -0.5 * np.pi, "talos_full": -0.5 * np.pi}
 SQUEEZE = 20.0
 GRASP_MU = 1.0
 #: Half sizes of a grasp's contact patch (m).
@@ -69,6 +74,8 @@ WAIST_DZ = -0.03
 GAINS = {"ects": 400.0, "com": 100.0, "waist": 400.0, "posture": 10.0, "contacts": 30.0}
 MODE = Mode.parallel()
 GRASP_NAMES = ("grasp_left", "grasp_right")
+#: Series of the internal force the rigid or MuJoCo simulator's grasps carry (N).
+SIM_INTERNAL = "simulated internal force (N)"
 BOX_FRAMES = ("box_left", "box_right")
 
 
@@ -110,13 +117,19 @@ def _tools(robot: Robot) -> tuple[pin.SE3, pin.SE3]:
     return pin.SE3(R_l.T, np.zeros(3)), pin.SE3(R_r.T, np.zeros(3))
 
 
+def grasp_rotation(robot_name: str) -> np.ndarray:
+    """World orientation of the tool frames at the grasp (3×3): :data:`GRASP_PITCH` about y."""
+    return pin.utils.rotate("y", GRASP_PITCH.get(robot_name, 0.0))
+
+
 def _hand_grasp_frames(robot: Robot, ects: ECTSTask) -> tuple[str, str]:
     """Frames on the hands that coincide with the box's grasp frames once the tool frames reach
     the faces (tool frame rotated onto the face's normal), for the grasp constraints."""
     names = []
+    R_goal = grasp_rotation(robot.name)
     for tool, face in zip(ects.frames, BOX_FRAMES, strict=True):
-        # at the goal the tool frame is world-aligned at the face point, as the box is
-        local = pin.SE3(robot.frame_placement(face).rotation, np.zeros(3))
+        # at the goal the tool frame has the orientation R_goal at the face point
+        local = pin.SE3(R_goal.T @ robot.frame_placement(face).rotation, np.zeros(3))
         name = f"{face}.hand"
         robot.add_frame(name, tool, local)
         names.append(name)
@@ -221,7 +234,8 @@ def build(
     t_end = t1 + GRASP_RAMP + CARRY_DURATION + HOLD_DURATION
     lower = LowerBody.create(robot, com_duration=t1, waist_dz=WAIST_DZ * s, waist_duration=t_end)
     ects = ects_task(robot, _tools(robot))
-    goal = [pin.SE3(np.eye(3), robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
+    R_goal = grasp_rotation(robot.name)
+    goal = [pin.SE3(R_goal, robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
     reach = Reach(robot, ects, (goal[0], goal[1]), t1)
     support = ContactTask(
         robot, "box_bottom", kp=GAINS["contacts"], weight=WEIGHTS["feet"], name="table"
@@ -244,11 +258,12 @@ def build(
         contact_frames=list(FEET),
         # each contact's own coefficient: the feet's and the table's 0.6, the grasps' GRASP_MU
         friction=True,
-        parameters=_parameters(s, centre, zero_angular_momentum),
+        parameters=_parameters(s, centre, zero_angular_momentum, GRASP_PITCH.get(robot.name, 0.0)),
         objects=_objects(),
         object_poses=_object_poses(robot, centre),
         series={"grasp slip (m)": _slip(grasps, timeline)},
         command_series=_force_series(grasps),
+        sim_series={SIM_INTERNAL: lambda forces: internal_force(grasps, forces)},
         contact_events=_grasp_events(grasps, t1),
         sim_contacts=[*FEET, "box_bottom"],
     )
@@ -271,7 +286,7 @@ def _grasp_events(grasps: list[GraspTask], t: float) -> list[ContactEvent]:
     ]
 
 
-def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool) -> dict:
+def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool, pitch: float) -> dict:
     return {
         "scale": s,
         "box_mass_kg": BOX_MASS,
@@ -283,6 +298,7 @@ def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool) -> di
         "grasp_ramp_s": GRASP_RAMP,
         "squeeze_N": SQUEEZE,
         "grasp_mu": GRASP_MU,
+        "grasp_pitch_rad": pitch,
         "phase2": MODE.name,
         "gains": dict(GAINS),
         "zero_angular_momentum": bool(zero_angular_momentum),

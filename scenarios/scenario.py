@@ -114,6 +114,9 @@ class ScenarioSetup:
         command_series: Like ``series``, from the tick's scheduler command (its contact forces):
             per name, a function of the ``Command``.
         contact_events: Contact changes along the timeline, in time order.
+        sim_series: Like ``series``, from the dynamic simulator's contact wrenches of its
+            last step (``StepInfo.forces``: the soles', and the grasps' on the hands): per
+            name, a function of that dict; recorded with the rigid and MuJoCo simulators only.
         sim_contacts: The rigid simulator's initial world contacts; ``contact_frames`` when
             ``None`` (a scene that holds an object on a support adds the support).
     """
@@ -135,6 +138,7 @@ class ScenarioSetup:
     command_series: dict[str, Callable[[Any], float | np.ndarray]] = field(default_factory=dict)
     contact_events: list[ContactEvent] = field(default_factory=list)
     sim_contacts: list[str] | None = None
+    sim_series: dict[str, Callable[[dict], float | np.ndarray]] = field(default_factory=dict)
 
     def __post_init__(self):
         if not self.phases:

@@ -78,9 +78,12 @@ def closest_pair(cmd) -> tuple[str, float] | None:
     return None
 
 
-def scenario_series(setup, cmd: Command | None = None) -> dict[str, np.ndarray]:
-    """This tick's values of the scenario's own series (``ScenarioSetup.series``, and
-    ``command_series`` of the tick's command ``cmd`` when given), 1-D arrays.
+def scenario_series(
+    setup, cmd: Command | None = None, sim_forces: dict | None = None
+) -> dict[str, np.ndarray]:
+    """This tick's values of the scenario's own series (``ScenarioSetup.series``,
+    ``command_series`` of the tick's command ``cmd`` when given, and ``sim_series`` of a dynamic
+    simulator's last contact wrenches ``sim_forces`` when given), 1-D arrays.
 
     Raises:
         FloatingPointError: A series that is not finite.
@@ -89,6 +92,8 @@ def scenario_series(setup, cmd: Command | None = None) -> dict[str, np.ndarray]:
     calls = list(getattr(setup, "series", {}).items())
     if cmd is not None:
         calls += [(n, partial(f, cmd)) for n, f in getattr(setup, "command_series", {}).items()]
+    if sim_forces is not None:
+        calls += [(n, partial(f, sim_forces)) for n, f in getattr(setup, "sim_series", {}).items()]
     for name, f in calls:
         value = np.atleast_1d(np.asarray(f(), dtype=float)).copy()
         if not np.isfinite(value).all():
@@ -236,7 +241,9 @@ def _record(run: _Run, cmd: Command, t: float, tick: float, switch: bool, label:
     """
     setup, robot = run.setup, run.setup.robot
     errors = {name: f() for name, f in setup.tracked.items()}
-    series = scenario_series(setup, cmd)
+    last = run.simulator.last
+    sim_forces = None if run.sim == "kinematic" else (dict(last.forces) if last else {})
+    series = scenario_series(setup, cmd, sim_forces)
     drift, slip, lift = _feet_offsets(robot, run.feet0)
     run.contact_stats.add(slip, lift, run.simulator.last)
     base_z = float(robot.frame_placement("torso").translation[2])
@@ -253,12 +260,13 @@ def _record(run: _Run, cmd: Command, t: float, tick: float, switch: bool, label:
 
 
 def _apply_contact_event(event, sched: Scheduler, simulator, sim: str) -> None:
-    """Ask the scheduler for a scene's contact change; give the rigid simulator its new set."""
+    """Ask the scheduler for a scene's contact change; give the rigid and MuJoCo simulators
+    their new set (the rigid one's constraints, MuJoCo's welds)."""
     for name in event.remove:
         sched.remove_contact(name, event.transition)
     for task in event.add:
         sched.add_contact(task, event.level, event.transition)
-    if event.sim_contacts is not None and sim == "rigid":
+    if event.sim_contacts is not None and sim in ("rigid", "mujoco"):
         frames = list(event.sim_contacts)
         anchors = {k: M for k, M in simulator.anchors().items() if k in frames}
         simulator.set_contacts(frames, anchors, grasps=event.sim_grasps)

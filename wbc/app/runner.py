@@ -144,6 +144,9 @@ def _simulator(setup, sim: str, dt: float, sim_options: dict | None, disturbance
     if sim == "mujoco":
         extra_sim.setdefault("push", disturbances["push_obj"])
         extra_sim.setdefault("noise", disturbances["noise"])
+        grasps = {k: v for e in setup.contact_events for k, v in (e.sim_grasps or {}).items()}
+        if grasps:  # declared in the MuJoCo model, switched on by the contact events
+            extra_sim.setdefault("grasps", grasps)
     return make_simulator(
         sim,
         robot,

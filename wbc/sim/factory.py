@@ -2,7 +2,7 @@
 
 from collections.abc import Sequence
 
-from wbc.errors import InvalidParameterError, UnknownNameError
+from wbc.errors import UnknownNameError
 from wbc.sim.simulators import SIMULATORS, KinematicSimulator, RigidContactSimulator, Simulator
 
 
@@ -20,19 +20,12 @@ def make_simulator(
 
     Raises:
         UnknownNameError: Unknown kind; the message lists the valid ones.
-        InvalidParameterError: ``mujoco`` for a robot that holds a free body.
     """
     if kind == "kinematic":
         return KinematicSimulator(robot, dt, **options)
     if kind == "rigid":
         return RigidContactSimulator(robot, dt, contacts, **options)
     if kind == "mujoco":
-        if robot.n_unactuated != 6:
-            raise InvalidParameterError(
-                f"the MuJoCo simulator takes a robot with one floating base; robot "
-                f"{robot.name!r} holds a free body ({robot.n_unactuated} unactuated dofs): "
-                "use --sim kinematic or --sim rigid"
-            )
         from wbc.sim.mujoco_loop import MujocoSimulator  # needs the optional ``mujoco`` package
 
         return MujocoSimulator(robot, dt, contacts, **options)

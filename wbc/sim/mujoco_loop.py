@@ -37,6 +37,7 @@ from wbc.sim.mujoco_model import (
     MjcfOptions,
     load_mujoco_model,
 )
+from wbc.sim.mujoco_welds import HeldWelds, declared_welds
 from wbc.sim.simulators import Integrator, Simulator, StepInfo
 
 #: Duration of a ``--push`` (s).
@@ -142,6 +143,10 @@ class MujocoSimulator(Simulator):
         seed: Seed of the noise generator.
         loads: Held bodies turning about fixed axes (a wheel): while ``held`` their inertia
             and damping load the holding bodies (:mod:`wbc.sim.mujoco_loads`).
+        grasps: Grasps of a held free body the run may switch on (:meth:`set_contacts`), by
+            name → (hand frame, body frame): MuJoCo weld equalities, declared off. A contact
+            of ``contacts`` that is a frame of the held body (not a sole) is a weld of that
+            frame to the world, on from the start (:mod:`wbc.sim.mujoco_welds`).
 
     Raises:
         InvalidParameterError: Bad substeps, noise or physics options.
@@ -171,6 +176,7 @@ class MujocoSimulator(Simulator):
         noise: float = 0.0,
         seed: int = 0,
         loads: Sequence[AxisInertia] = (),
+        grasps: dict[str, tuple[str, str]] | None = None,
     ):
         import mujoco
 
@@ -192,13 +198,16 @@ class MujocoSimulator(Simulator):
             noslip_iterations=int(noslip_iterations),
             joint_limits=bool(joint_limits),
         )
-        self.mj_model = load_mujoco_model(robot, self.options)
+        names = list(robot.contacts) if contacts is None else list(contacts)
+        welds = declared_welds(robot, names, grasps)
+        self.mj_model = load_mujoco_model(robot, self.options, welds)
         self.mj_data = mujoco.MjData(self.mj_model)
         self.map = JointMap(robot, self.mj_model)
+        self.welds = HeldWelds(mujoco, self.mj_model, welds, self.map.held)
         self.push = push
         self.noise = float(noise)
         self._rng = np.random.default_rng(seed)
-        self.contact_frames = list(robot.contacts) if contacts is None else list(contacts)
+        self.contact_frames = [n for n in names if n not in self.welds.welds]
         self._foot_geoms = self._find_foot_geoms()
         self._sole_ids = {
             n: robot.frame_id(robot.contacts[n].frame if n in robot.contacts else n)
@@ -207,6 +216,7 @@ class MujocoSimulator(Simulator):
         self._push_body = self._find_push_body()
         self.loads = MujocoAxisLoads(mujoco, self.mj_model, robot, loads)
         self._write_state()
+        self.set_contacts(names)
 
     def _find_foot_geoms(self) -> dict[int, str]:
         """MuJoCo geom id → contact name of each reported contact's foot box.
@@ -243,9 +253,11 @@ class MujocoSimulator(Simulator):
         self._mj.mj_forward(self.mj_model, d)
 
     def reset(self, q=None, v=None, t: float = 0.0) -> None:
-        """Restart MuJoCo from (q, v) at time t."""
+        """Restart MuJoCo from (q, v) at time t; the active welds hold the frames there."""
         super().reset(q, v, t)
         self._write_state()
+        names, self.welds.active = self.welds.active, []
+        self.welds.set_active(self.mj_data, names, {}, self._pose)
 
     def _read_state(self) -> None:
         d = self.mj_data
@@ -266,10 +278,45 @@ class MujocoSimulator(Simulator):
         return q, v
 
     # ------------------------------------------------------------------ contacts
+    def _pose(self, frame: str) -> pin.SE3:
+        """World pose of a frame in the simulated state."""
+        pin.framesForwardKinematics(self.model, self.data, self.q)
+        return self.data.oMf[self.robot.frame_id(frame)].copy()
+
+    def set_contacts(
+        self,
+        frames: Sequence[str],
+        anchors: dict[str, pin.SE3] | None = None,
+        grasps: dict[str, tuple[str, str]] | None = None,
+    ) -> None:
+        """Follow the scene's contact set: switch on the welds it names, the others off.
+
+        The soles' contacts stay MuJoCo's own (unilateral, with friction); a world hold among
+        ``frames`` and each grasp of ``grasps`` is its declared weld, holding the frames where
+        they are now (a world hold at its ``anchors`` pose when given).
+
+        Args:
+            frames: Contact names (soles and world holds).
+            anchors: World pose per world hold.
+            grasps: Grasps by name → (hand frame, body frame), all declared at construction.
+
+        Raises:
+            InvalidParameterError: A weld not declared at construction.
+        """
+        on = [n for n in frames if n not in self.robot.contacts] + list(grasps or {})
+        self.welds.set_active(self.mj_data, on, dict(anchors or {}), self._pose)
+        self._mj.mj_forward(self.mj_model, self.mj_data)
+
+    def anchors(self) -> dict[str, pin.SE3]:
+        """World poses the active world holds keep their frames at."""
+        return self.welds.anchors()
+
     def contact_forces(self) -> dict[str, np.ndarray]:
         """Per contact: [force (N); torque (N·m) at the sole frame origin] on the foot, world axes.
 
         Summed over MuJoCo's active contact points of that foot box (zero when it is in the air).
+        Each active weld too: a grasp's wrench on the hand at the hand frame, a world hold's on
+        the held body at its frame.
         """
         mj, d = self._mj, self.mj_data
         pin.framesForwardKinematics(self.model, self.data, self.q)
@@ -288,6 +335,7 @@ class MujocoSimulator(Simulator):
             p = self.data.oMf[self._sole_ids[name]].translation
             out[name][:3] += force
             out[name][3:] += np.cross(np.asarray(c.pos) - p, force)
+        out.update(self.welds.wrenches(d, self._pose))
         return out
 
     # ------------------------------------------------------------------ stepping
@@ -331,6 +379,6 @@ class MujocoSimulator(Simulator):
         if qc is not None:
             diff = float(np.linalg.norm(qdd - qc) / max(float(np.linalg.norm(qc)), 1.0))
         forces = self.contact_forces()
-        fmin = min((float(f[2]) for f in forces.values()), default=None)
+        fmin = min((float(forces[n][2]) for n in self.contact_frames), default=None)
         self.last = StepInfo(qdd, forces, diff, fmin)
         return self.measured()

@@ -27,6 +27,7 @@ Conventions mapped by :class:`JointMap`:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal, get_args
 from xml.sax.saxutils import quoteattr
@@ -36,6 +37,14 @@ import pinocchio as pin
 
 from wbc.errors import InvalidParameterError, ModelError, check_duration, check_positive
 from wbc.robot import ContactSpec
+from wbc.sim.mujoco_held import (
+    HeldBodyMap,
+    Weld,
+    held_body_lines,
+    held_joint,
+    weld_lines,
+    weld_sites,
+)
 
 #: Half thickness of the foot collision boxes (m).
 FOOT_HALF_THICKNESS = 0.01
@@ -105,12 +114,15 @@ class MjcfOptions:
             )
 
 
-def build_mjcf(robot, options: MjcfOptions | None = None) -> str:
+def build_mjcf(robot, options: MjcfOptions | None = None, welds: Sequence[Weld] = ()) -> str:
     """The MJCF text of a robot.
 
     Args:
-        robot: A :class:`wbc.robot.Robot` (free-flyer root, revolute joints).
+        robot: A :class:`wbc.robot.Robot` (free-flyer root, revolute joints, and at most one
+            held free body of :mod:`wbc.free_body`, written as a world body: see
+            :mod:`wbc.sim.mujoco_held`).
         options: Physics options; defaults of :class:`MjcfOptions`.
+        welds: Weld equalities to declare (inactive) with their sites.
 
     Returns:
         The MJCF document. Bodies are named after the pinocchio joints (the root body ``base``),
@@ -119,21 +131,25 @@ def build_mjcf(robot, options: MjcfOptions | None = None) -> str:
     Raises:
         ModelError: A joint type other than free-flyer/revolute.
     """
-    return _MjcfWriter(robot, options or MjcfOptions()).document()
+    return _MjcfWriter(robot, options or MjcfOptions(), list(welds)).document()
 
 
 class _MjcfWriter:
     """Writes one robot's MJCF: the body tree, its inertias, link and foot geoms, the motors."""
 
-    def __init__(self, robot, opt: MjcfOptions):
+    def __init__(self, robot, opt: MjcfOptions, welds: list[Weld]):
         self.robot = robot
+        self.welds = welds
+        self.sites = weld_sites(robot, welds)
         self.opt = opt
         model = self.model = robot.model
         mu = opt.friction
         self.mu = max((c.mu for c in robot.contacts.values()), default=0.6) if mu is None else mu
         self.children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+        self.held = held_joint(model)
         for j in range(2, model.njoints):
-            self.children[model.parents[j]].append(j)
+            if j != self.held:
+                self.children[model.parents[j]].append(j)
         self.feet: dict[int, list[tuple[str, ContactSpec, pin.SE3]]] = {}
         for name, spec in robot.contacts.items():
             if spec.kind != "6d":
@@ -205,6 +221,7 @@ class _MjcfWriter:
         lines.append(f"{pad}  {self.hinge(j)}")
         lines.append(f"{pad}  {self.inertial(j)}")
         lines += [f"{pad}  {g}" for g in self.geoms(j)]
+        lines += [f"{pad}  {s}" for s in self.sites.get(self.model.names[j], [])]
         for c in self.children[j]:
             lines += self.body(c, depth + 1)
         lines.append(f"{pad}</body>")
@@ -222,10 +239,15 @@ class _MjcfWriter:
             '      <freejoint name="root"/>',
             f"      {self.inertial(1)}",
             *[f"      {g}" for g in self.geoms(1)],
+            *[f"      {s}" for s in self.sites.get("base", [])],
         ]
         for c in self.children[1]:
             world += self.body(c, 3)
         world.append("    </body>")
+        world += [f"    {s}" for s in self.sites.get("world", [])]
+        if self.held is not None:
+            sites = self.sites.get(self.model.names[self.held], [])
+            world += held_body_lines(self.model, self.held, self.inertial(self.held), sites)
         return world
 
     def motors(self) -> list[str]:
@@ -258,6 +280,7 @@ class _MjcfWriter:
                 "  <actuator>",
                 *self.motors(),
                 "  </actuator>",
+                *weld_lines(self.welds, self.solref, self.solimp),
                 "</mujoco>",
             ]
         )
@@ -286,10 +309,16 @@ class JointMap:
         # pin q[0:7] = p, (x, y, z, w); mujoco qpos = p, (w, x, y, z).
         self.qpos_index[:7] = [qa, qa + 1, qa + 2, qa + 4, qa + 5, qa + 6, qa + 3]
         self.dof_index[:6] = np.arange(da, da + 6)
+        self.held: HeldBodyMap | None = None
+        held = held_joint(model)
         for j in range(2, model.njoints):
             jid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, model.names[j])
             if jid < 0:
                 raise ModelError(f"joint {model.names[j]!r} is not in the MuJoCo model")
+            if j == held:  # its pose and twist converted by HeldBodyMap, the indices its own
+                self.held = HeldBodyMap(model, mj_model.jnt_qposadr[jid], mj_model.jnt_dofadr[jid])
+                self.held.index(self.qpos_index, self.dof_index)
+                continue
             self.qpos_index[model.joints[j].idx_q] = mj_model.jnt_qposadr[jid]
             self.dof_index[model.joints[j].idx_v] = mj_model.jnt_dofadr[jid]
         self.ctrl_index = np.zeros(robot.na, dtype=int)
@@ -300,11 +329,16 @@ class JointMap:
         """MuJoCo qpos of a pinocchio configuration q (nq,)."""
         out = np.zeros(self.nq)
         out[self.qpos_index] = q
+        if self.held is not None:
+            self.held.write(q, np.zeros(self.nv), out, np.zeros(self.nv))
         return out
 
     def q(self, qpos: np.ndarray) -> np.ndarray:
         """Pinocchio configuration of a MuJoCo qpos."""
-        return np.asarray(qpos)[self.qpos_index].copy()
+        q = np.asarray(qpos)[self.qpos_index].copy()
+        if self.held is not None:
+            self.held.read(qpos, np.zeros(self.nv), q, np.zeros(self.nv))
+        return q
 
     def qvel(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """MuJoCo qvel of a pinocchio velocity v at configuration q (base linear part rotated)."""
@@ -313,6 +347,8 @@ class JointMap:
         w[:3] = R @ w[:3]
         out = np.zeros(self.nv)
         out[self.dof_index] = w
+        if self.held is not None:
+            self.held.write(q, v, np.zeros(self.nq), out)
         return out
 
     def v(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
@@ -321,6 +357,8 @@ class JointMap:
         R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         out = np.asarray(qvel)[self.dof_index].copy()
         out[:3] = R.T @ out[:3]
+        if self.held is not None:
+            self.held.read(qpos, qvel, q.copy(), out)
         return out
 
     def to_pin(self, x: np.ndarray) -> np.ndarray:
@@ -347,7 +385,7 @@ def base_velocity_map(q: np.ndarray, v: np.ndarray, nv: int) -> tuple[np.ndarray
     return T, Tdv
 
 
-def load_mujoco_model(robot, options: MjcfOptions | None = None):
+def load_mujoco_model(robot, options: MjcfOptions | None = None, welds: Sequence[Weld] = ()):
     """``mujoco.MjModel`` of a robot (see :func:`build_mjcf`).
 
     Raises:
@@ -357,7 +395,7 @@ def load_mujoco_model(robot, options: MjcfOptions | None = None):
         import mujoco
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ModelError("MuJoCo is not installed; pip install 'ects-wbc[sim]'") from exc
-    xml = build_mjcf(robot, options)
+    xml = build_mjcf(robot, options, welds)
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
