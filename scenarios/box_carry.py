@@ -9,14 +9,14 @@ unknowns of the closed form and of the QP like the feet's forces.
 Timeline (Ts = 1 ms):
 
 - **approach, 0–1 s, orthogonal**: each hand's grasp point goes to its face of the box (the hand
-  keeps its orientation); the box rests on the table.
+  keeps its orientation, or turns by :data:`GRASP_PITCH`); the box rests on the table.
 - **parallel, 1–3 s** (α = ½, β = 1): at 1 s the grasps come in and the table contact goes out,
   both ramped over 0.2 s (the box's weight passes from the table to the hands); from 1.2 s the
   absolute variable (the box centre) lifts by 10 cm and moves 10 cm forward in 1.5 s (minimum
   jerk), the relative pose held; then the box is held still.
 
-On Talos the approach keeps the grippers pointing down and drives the torso pitch and the wrists
-beyond their limits: the scene builds there but does not hold its bounds (see the docs page).
+On Talos the hands turn during the approach (:data:`GRASP_PITCH`): grippers pointing down in front
+of the chest would drive the torso pitch and the wrists beyond their limits.
 
 The QP draws each grasp's normal force to the squeeze set value (20 N, ramped up with the grasp):
 the internal force of the grasp, inside the grasps' friction limits (μ = 1, 8 × 6 cm contact
@@ -112,7 +112,8 @@ def holding_robot(robot: Robot, s: float) -> tuple[Robot, np.ndarray, np.ndarray
 def _tools(robot: Robot) -> tuple[pin.SE3, pin.SE3]:
     """Tool frames on the hands: at the hand frame's origin, aligned with the world at the start
     (as the box is), so the ECTS absolute orientation (the slerp of the two) is well defined and
-    the hands keep their orientation while their tool frames reach the faces."""
+    the hands keep their orientation (or both turn by the same :func:`grasp_rotation`) while
+    their tool frames reach the faces."""
     R_l, R_r = (robot.frame_placement(h).rotation for h in ("l_hand", "r_hand"))
     return pin.SE3(R_l.T, np.zeros(3)), pin.SE3(R_r.T, np.zeros(3))
 

@@ -9,7 +9,7 @@ from checks import check_scene, phase_mask
 import robots
 import scenarios
 from scenarios import box_carry
-from scenarios.box_carry import CARRY, LIFT, SQUEEZE, build
+from scenarios.box_carry import CARRY, LIFT, SIM_INTERNAL, SQUEEZE, build
 from wbc.app.runner import run_setup
 from wbc.errors import InvalidModeError
 
@@ -47,6 +47,47 @@ def test_box_carry_on_hubo(hubo, sim):
     # the grasp wrenches carry the box's weight (2 kg) between them at rest at the end
     wrenches = series["grasp_left wrench (N, N·m)"][-1] + series["grasp_right wrench (N, N·m)"][-1]
     assert wrenches[2] == pytest.approx(-box_carry.BOX_MASS * 9.81, rel=0.02)
+
+
+def _held(result, after: float = 0.0) -> np.ndarray:
+    """Ticks of the coordinated phase from ``after`` s past the end of the grasp's ramp (the
+    simulated series lag one tick: the step before is still on the ramp)."""
+    rec = result.recorder
+    t = np.array([s.t for s in rec.samples])
+    start = box_carry.APPROACH_DURATION + box_carry.GRASP_RAMP + after
+    return phase_mask(rec, {"parallel"}) & (t >= start)
+
+
+@pytest.mark.slow  # ≈ 3 min: 3000 ticks of the HQP and MuJoCo physics
+@pytest.mark.parametrize("name", ["hubo2plus", "talos"])
+def test_box_carry_in_mujoco(name):
+    pytest.importorskip("mujoco")
+    setup = build(name)
+    box0 = setup.robot.frame_placement("box").translation.copy()
+    result = run_setup(setup, solver="hqp", sim="mujoco")
+    assert result.summary["fell"] is False
+    series, held = result.recorder.series(), _held(result)
+    # MuJoCo's welds hold the hands on the box: grasp points and faces' points within 1 mm
+    assert np.abs(series[SLIP][held]).max() <= 1e-3
+    # the squeeze the welds carry follows the QP's 20 N set value within 10 %
+    np.testing.assert_allclose(series[SIM_INTERNAL][_held(result, 2e-3), 0], SQUEEZE, rtol=0.1)
+    # the box went up and forward by the commanded 10 cm each (within 2 mm)
+    moved = setup.robot.frame_placement("box").translation - box0
+    np.testing.assert_allclose(moved, [CARRY, 0.0, LIFT], atol=2e-3)
+    assert result.summary["contact"]["time_in_contact_fraction"] == 1.0
+
+
+@pytest.mark.slow  # ≈ 2 min: 3000 ticks with the closed form and the HQP
+def test_box_carry_on_talos_holds_its_bounds():
+    setup = build("talos")
+    assert setup.parameters["grasp_pitch_rad"] == pytest.approx(-0.5 * np.pi)
+    result = run_setup(setup, solver="both", sim="rigid")
+    check_scene(result, {"parallel"})
+    series, held = result.recorder.series(), _held(result)
+    np.testing.assert_allclose(series[INTERNAL][held, 0], SQUEEZE, atol=1e-6)
+    lagged = _held(result, after=2e-3)
+    np.testing.assert_allclose(series[SIM_INTERNAL][lagged, 0], SQUEEZE, rtol=1e-3)
+    assert np.abs(series[SLIP][held]).max() <= 1e-4
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
