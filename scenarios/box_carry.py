@@ -9,14 +9,14 @@ unknowns of the closed form and of the QP like the feet's forces.
 Timeline (Ts = 1 ms):
 
 - **approach, 0–1 s, orthogonal**: each hand's grasp point goes to its face of the box (the hand
-  keeps its orientation, or turns by :data:`GRASP_PITCH`); the box rests on the table.
+  keeps its orientation); the box rests on the table.
 - **parallel, 1–3 s** (α = ½, β = 1): at 1 s the grasps come in and the table contact goes out,
   both ramped over 0.2 s (the box's weight passes from the table to the hands); from 1.2 s the
   absolute variable (the box centre) lifts by 10 cm and moves 10 cm forward in 1.5 s (minimum
   jerk), the relative pose held; then the box is held still.
 
-On Talos the hands turn during the approach (:data:`GRASP_PITCH`): grippers pointing down in front
-of the chest would drive the torso pitch and the wrists beyond their limits.
+On Talos the approach keeps the grippers pointing down and drives the torso pitch and the wrists
+beyond their limits: the scene builds there but does not hold its bounds (see the docs page).
 
 The QP draws each grasp's normal force to the squeeze set value (20 N, ramped up with the grasp):
 the internal force of the grasp, inside the grasps' friction limits (μ = 1, 8 × 6 cm contact
@@ -61,11 +61,6 @@ SHOULDERS = {
     "talos_full": ("arm_left_1_joint", "arm_right_1_joint"),
     "g1": ("left_shoulder_pitch_joint", "right_shoulder_pitch_joint"),
 }
-#: Rotation of the hands about the world y axis during the approach, per robot (rad, negative:
-#: the hand's downward axis turns forward). Hubo II+ and G1 reach the faces with the hands as
-#: they stand; Talos's grippers, pointing down, would need the torso pitch and the wrists
-#: beyond their limits to reach in front of the chest, so they turn to point forward.
-GRASP_PITCH = {"talos": -0.5 * np.pi, "talos_full": -0.5 * np.pi}
 SQUEEZE = 20.0
 GRASP_MU = 1.0
 #: Half sizes of a grasp's contact patch (m).
@@ -112,25 +107,18 @@ def holding_robot(robot: Robot, s: float) -> tuple[Robot, np.ndarray, np.ndarray
 def _tools(robot: Robot) -> tuple[pin.SE3, pin.SE3]:
     """Tool frames on the hands: at the hand frame's origin, aligned with the world at the start
     (as the box is), so the ECTS absolute orientation (the slerp of the two) is well defined and
-    the hands keep their orientation (or both turn by the same :func:`grasp_rotation`) while
-    their tool frames reach the faces."""
+    the hands keep their orientation while their tool frames reach the faces."""
     R_l, R_r = (robot.frame_placement(h).rotation for h in ("l_hand", "r_hand"))
     return pin.SE3(R_l.T, np.zeros(3)), pin.SE3(R_r.T, np.zeros(3))
-
-
-def grasp_rotation(robot_name: str) -> np.ndarray:
-    """World orientation of the tool frames at the grasp (3×3): :data:`GRASP_PITCH` about y."""
-    return pin.utils.rotate("y", GRASP_PITCH.get(robot_name, 0.0))
 
 
 def _hand_grasp_frames(robot: Robot, ects: ECTSTask) -> tuple[str, str]:
     """Frames on the hands that coincide with the box's grasp frames once the tool frames reach
     the faces (tool frame rotated onto the face's normal), for the grasp constraints."""
     names = []
-    R_goal = grasp_rotation(robot.name)
     for tool, face in zip(ects.frames, BOX_FRAMES, strict=True):
-        # at the goal the tool frame has the orientation R_goal at the face point
-        local = pin.SE3(R_goal.T @ robot.frame_placement(face).rotation, np.zeros(3))
+        # at the goal the tool frame is world-aligned at the face point, as the box is
+        local = pin.SE3(robot.frame_placement(face).rotation, np.zeros(3))
         name = f"{face}.hand"
         robot.add_frame(name, tool, local)
         names.append(name)
@@ -235,8 +223,7 @@ def build(
     t_end = t1 + GRASP_RAMP + CARRY_DURATION + HOLD_DURATION
     lower = LowerBody.create(robot, com_duration=t1, waist_dz=WAIST_DZ * s, waist_duration=t_end)
     ects = ects_task(robot, _tools(robot))
-    R_goal = grasp_rotation(robot.name)
-    goal = [pin.SE3(R_goal, robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
+    goal = [pin.SE3(np.eye(3), robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
     reach = Reach(robot, ects, (goal[0], goal[1]), t1)
     support = ContactTask(
         robot, "box_bottom", kp=GAINS["contacts"], weight=WEIGHTS["feet"], name="table"
@@ -259,7 +246,7 @@ def build(
         contact_frames=list(FEET),
         # each contact's own coefficient: the feet's and the table's 0.6, the grasps' GRASP_MU
         friction=True,
-        parameters=_parameters(s, centre, zero_angular_momentum, GRASP_PITCH.get(robot.name, 0.0)),
+        parameters=_parameters(s, centre, zero_angular_momentum),
         objects=_objects(),
         object_poses=_object_poses(robot, centre),
         series={"grasp slip (m)": _slip(grasps, timeline)},
@@ -287,7 +274,7 @@ def _grasp_events(grasps: list[GraspTask], t: float) -> list[ContactEvent]:
     ]
 
 
-def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool, pitch: float) -> dict:
+def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool) -> dict:
     return {
         "scale": s,
         "box_mass_kg": BOX_MASS,
@@ -299,7 +286,6 @@ def _parameters(s: float, centre: np.ndarray, zero_angular_momentum: bool, pitch
         "grasp_ramp_s": GRASP_RAMP,
         "squeeze_N": SQUEEZE,
         "grasp_mu": GRASP_MU,
-        "grasp_pitch_rad": pitch,
         "phase2": MODE.name,
         "gains": dict(GAINS),
         "zero_angular_momentum": bool(zero_angular_momentum),

@@ -248,7 +248,6 @@ def test_every_key_of_a_box_carry_run_in_mujoco_is_documented(tmp_path):
     args = ["run", "box-carry", "--sim", "mujoco", "--duration", "0.01", "--no-files"]
     summary = run_json(tmp_path, *args)
     assert "simulated internal force (N)" in summary["series"]
-    assert "grasp_pitch_rad" in summary["parameters"]
     assert_documented(summary)
 
 

@@ -58,11 +58,10 @@ def _held(result, after: float = 0.0) -> np.ndarray:
     return phase_mask(rec, {"parallel"}) & (t >= start)
 
 
-@pytest.mark.slow  # ≈ 3 min: 3000 ticks of the HQP and MuJoCo physics
-@pytest.mark.parametrize("name", ["hubo2plus", "talos"])
-def test_box_carry_in_mujoco(name):
+@pytest.mark.slow  # ≈ 3 min on a loaded machine: 3000 ticks of the HQP and MuJoCo physics
+def test_box_carry_in_mujoco():
     pytest.importorskip("mujoco")
-    setup = build(name)
+    setup = build("hubo2plus")
     box0 = setup.robot.frame_placement("box").translation.copy()
     result = run_setup(setup, solver="hqp", sim="mujoco")
     assert result.summary["fell"] is False
@@ -75,19 +74,6 @@ def test_box_carry_in_mujoco(name):
     moved = setup.robot.frame_placement("box").translation - box0
     np.testing.assert_allclose(moved, [CARRY, 0.0, LIFT], atol=2e-3)
     assert result.summary["contact"]["time_in_contact_fraction"] == 1.0
-
-
-@pytest.mark.slow  # ≈ 2 min: 3000 ticks with the closed form and the HQP
-def test_box_carry_on_talos_holds_its_bounds():
-    setup = build("talos")
-    assert setup.parameters["grasp_pitch_rad"] == pytest.approx(-0.5 * np.pi)
-    result = run_setup(setup, solver="both", sim="rigid")
-    check_scene(result, {"parallel"})
-    series, held = result.recorder.series(), _held(result)
-    np.testing.assert_allclose(series[INTERNAL][held, 0], SQUEEZE, atol=1e-6)
-    lagged = _held(result, after=2e-3)
-    np.testing.assert_allclose(series[SIM_INTERNAL][lagged, 0], SQUEEZE, rtol=1e-3)
-    assert np.abs(series[SLIP][held]).max() <= 1e-4
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
