@@ -141,13 +141,16 @@ def test_agreement_names_the_squeeze_as_the_reason_the_forces_differ():
         assert t.normal_force(cmd.forces[t.name]) == pytest.approx(20.0, abs=1e-6)
 
 
-def test_mujoco_refuses_a_robot_with_a_free_body():
-    from wbc.errors import InvalidParameterError
+def test_mujoco_takes_a_robot_with_a_free_body():
+    mujoco = pytest.importorskip("mujoco")
     from wbc.sim import make_simulator
 
     _, rb, _ = held_box()
-    with pytest.raises(InvalidParameterError, match="free body"):
-        make_simulator("mujoco", rb, dt=1e-3)
+    sim = make_simulator("mujoco", rb, dt=1e-3)
+    # the body is a MuJoCo body of its own with its free joint: the same dofs and mass
+    assert sim.mj_model.nv == rb.nv
+    bid = mujoco.mj_name2id(sim.mj_model, mujoco.mjtObj.mjOBJ_BODY, rb.model.names[2])
+    assert sim.mj_model.body_mass[bid] == pytest.approx(rb.model.inertias[2].mass)
 
 
 def test_a_second_free_body_and_a_taken_name_are_refused():

@@ -5,7 +5,10 @@ export of :mod:`wbc.sim.mujoco_model`: τ (N·m) is written to the torque motors
 and held (zero-order hold) over ``substeps`` MuJoCo steps of dt / substeps each; the state is then
 read back from MuJoCo and converted to pinocchio's conventions (base quaternion x, y, z, w; base
 linear velocity in the base frame). Contacts are MuJoCo's own: unilateral, soft, with Coulomb
-friction on the foot boxes — the controller's declared contacts are only what it assumes.
+friction on the foot boxes — the controller's declared contacts are only what it assumes. A held
+free body (:mod:`wbc.free_body`) is a MuJoCo body of its own, held by weld equalities that the
+scene's contact events switch on and off (:meth:`MujocoSimulator.set_contacts`,
+:mod:`wbc.sim.mujoco_welds`).
 
 Disturbances: a :class:`Push` (a horizontal force on the torso body for a while) and Gaussian
 measurement noise on the returned (q, v) (the simulator's own ``q``, ``v`` stay the true state).
