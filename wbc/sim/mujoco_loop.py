@@ -207,9 +207,7 @@ class MujocoSimulator(Simulator):
         self.mj_data = mujoco.MjData(self.mj_model)
         self.map = JointMap(robot, self.mj_model)
         self.welds = HeldWelds(mujoco, self.mj_model, welds, self.map.held)
-        self.push = push
-        self.noise = float(noise)
-        self._rng = np.random.default_rng(seed)
+        self.push, self.noise, self._rng = push, float(noise), np.random.default_rng(seed)
         self.contact_frames = [n for n in names if n not in self.welds.welds]
         self._foot_geoms = self._find_foot_geoms()
         self._sole_ids = {
