@@ -69,6 +69,8 @@ WAIST_DZ = -0.03
 GAINS = {"ects": 400.0, "com": 100.0, "waist": 400.0, "posture": 10.0, "contacts": 30.0}
 MODE = Mode.parallel()
 GRASP_NAMES = ("grasp_left", "grasp_right")
+#: Series of the internal force the rigid or MuJoCo simulator's grasps carry (N).
+SIM_INTERNAL = "simulated internal force (N)"
 BOX_FRAMES = ("box_left", "box_right")
 
 
@@ -249,6 +251,7 @@ def build(
         object_poses=_object_poses(robot, centre),
         series={"grasp slip (m)": _slip(grasps, timeline)},
         command_series=_force_series(grasps),
+        sim_series={SIM_INTERNAL: lambda forces: internal_force(grasps, forces)},
         contact_events=_grasp_events(grasps, t1),
         sim_contacts=[*FEET, "box_bottom"],
     )
