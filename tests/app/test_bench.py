@@ -83,3 +83,53 @@ def test_bound_cases_bind_on_most_ticks(name, config):
         v = v_next
     assert binding >= 0.8 * ticks
     assert calls >= binding
+
+
+def test_scale_writes_the_plot_and_the_documented_json_keys(tmp_path):
+    """A tiny ``--scale`` (2 ticks per point): every sweep, point and solver is in the JSON,
+    with the sizes the sweeps are built for, and every key is named in the JSON page."""
+    from pathlib import Path
+
+    plot, path = tmp_path / "scale.png", tmp_path / "scale.json"
+    args = ["bench", "--scale", "--ticks", "2", "--plot", str(plot), "--json", str(path)]
+    assert main([*args, "--quiet"]) == 0
+    assert plot.stat().st_size > 0
+    out = json.loads(path.read_text())
+    assert set(out) >= {"scale", "machine", "versions"}
+    data = out["scale"]
+    assert set(data) == {"nv", "tasks", "chains", "ticks", "block"} and data["ticks"] == 2
+    assert set(data["nv"]) == {"hubo2plus", "g1", "talos", "talos_full"}
+    assert [data["chains"][k]["nv"] for k in sorted(data["chains"])] == [38, 50, 62, 74, 86, 98]
+    assert [data["tasks"][k]["rows"] for k in ("0", "2", "4", "8")] == [59, 71, 83, 107]
+    keys = {"nv", "rows", "tick_us", "p99_us", "cpu_us", "backend_calls_per_tick"}
+    for sweep in ("nv", "tasks", "chains"):
+        for point in data[sweep].values():
+            assert set(point) == keys
+            for stat in ("tick_us", "p99_us", "cpu_us"):
+                assert set(point[stat]) == {"gauss", "qp", "hqp"}
+                assert all(v > 0.0 for v in point[stat].values())
+            assert set(point["backend_calls_per_tick"]) == {"qp", "hqp"}
+    page = (Path(__file__).parents[2] / "docs" / "json.md").read_text(encoding="utf-8")
+    for key in data:
+        assert f"`scale.{key}`" in page, key
+    for key in keys:
+        assert f"`<point>.{key}`" in page, key
+
+
+@pytest.mark.parametrize("case", ["tasks", "chains"])
+def test_scale_sweeps_grow_without_binding(case):
+    """The largest point of the task and chain sweeps keeps every solver on its closed-form
+    path: the QPs' unconstrained shortcut holds (no backend call) and q̈ stays physical. Extra
+    frame tasks that fight the hands or drive a gripper's finger joint fail this (q̈ of 10⁴
+    rad/s² within the first ticks, torque limits binding, the constrained cascade running)."""
+    from wbc.app.bench_cases import _chains, _standing_hands
+    from wbc.app.bench_loop import ClosedLoop
+
+    for config in ("qp", "hqp"):
+        built = _standing_hands("talos", extra_tasks=8) if case == "tasks" else _chains(5)
+        loop = ClosedLoop(built, config)
+        loop.run(25)
+        assert sum(loop.backend_calls) == 0, config
+        # the start transient peaks near 50 rad/s² (the references start moving at 9 cm/s);
+        # 100 leaves a margin of 2, a scene that drives a weak direction reaches 10⁴
+        assert loop.qdd_max < 100.0, config

@@ -34,20 +34,22 @@ Cases:
 
 from __future__ import annotations
 
-import time
 from importlib import metadata
 
 import numpy as np
-import pinocchio as pin
 
-from wbc.app.bench_cases import CASES, BenchCase, _standing_hands
+from wbc.app.bench_cases import CASES, BenchCase
 from wbc.app.bench_cases import FRICTION as FRICTION
 from wbc.app.bench_cases import FRICTION_BOUND_MU as FRICTION_BOUND_MU
 from wbc.app.bench_cases import TORQUE_BOUND_FRACTION as TORQUE_BOUND_FRACTION
+from wbc.app.bench_loop import ClosedLoop
+from wbc.app.bench_scale import SCALE_CHAINS as SCALE_CHAINS
+from wbc.app.bench_scale import SCALE_ROBOTS as SCALE_ROBOTS
+from wbc.app.bench_scale import SCALE_TASKS as SCALE_TASKS
+from wbc.app.bench_scale import scale as scale
+from wbc.app.bench_scale import write_scale_plot as write_scale_plot
 from wbc.app.peers.machine import machine_info as peer_machine_info
 from wbc.errors import InvalidParameterError, UnknownNameError
-from wbc.scheduler import Scheduler
-from wbc.solvers.qp import QPResult
 
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
@@ -56,69 +58,14 @@ def _stats(samples_s: list[float]) -> dict[str, float]:
 
 
 def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> dict:
-    """Run one solver configuration of a case for ``ticks`` ticks.
+    """Run one solver configuration of a case for ``ticks`` ticks (:class:`ClosedLoop`).
 
     Returns:
         ``{"stages": {stage: [seconds per tick]}, "rows": int, "qp_size": dict | None}``.
     """
-    solvers, which = case.configs[config]
-    stack = case.weighted if which == "weighted" else case.leveled
-    robot = case.robot
-    sched = Scheduler(
-        robot, stack, solvers=solvers, torque_limits=True, friction=True, **case.options
-    )
-    q, v = case.q0.copy(), np.zeros(robot.nv)
-    robot.update(q, v)
-    from tasks import ContactTask
-
-    for task in stack:
-        if isinstance(task, ContactTask):
-            task.reset_reference()
-    stages: dict[str, list[float]] = {}
-    ref_time = [0.0]
-    qp_size = None
-    n_rows = 0
-    for k in range(ticks):
-        t = k * dt
-
-        def prepare(t=t):
-            t0 = time.perf_counter()
-            case.reference(t)
-            ref_time[0] = time.perf_counter() - t0
-
-        cmd = sched.step(q, v, t, prepare=prepare)
-        timings = dict(cmd.timings)
-        timings["update"] -= ref_time[0]  # the prepare hook runs inside the update stage
-        timings["reference"] = ref_time[0]
-        timings["tick"] = timings["total"]
-        for key, value in timings.items():
-            stages.setdefault(key, []).append(value)
-        _collision_stage(cmd, stages)
-        if k == 0:
-            n_rows = sum(r.dim for level in stack.rows() for r in level)
-            for res in cmd.results.values():
-                ineq = getattr(res, "inequalities", None)
-                if ineq is not None and isinstance(res, QPResult):
-                    qp_size = {
-                        "variables": int(res.x.shape[0]),
-                        "equalities": 6,
-                        "inequalities": int(ineq.n_rows),
-                    }
-        v_next = v + cmd.qdd * dt
-        q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
-        v = v_next
-    return {"stages": stages, "rows": n_rows, "qp_size": qp_size}
-
-
-def _collision_stage(cmd, stages: dict[str, list[float]]) -> None:
-    """Add the tick's self-collision cost (s) and counts to the stages, when the QP has them."""
-    for res in cmd.results.values():
-        rows = getattr(getattr(res, "inequalities", None), "collisions", None)
-        if rows is not None:
-            stages.setdefault("self_collision", []).append(rows.seconds)
-            stages.setdefault("collision_queries", []).append(float(rows.queries))
-            stages.setdefault("collision_rows", []).append(float(len(rows.labels)))
-            stages.setdefault("collision_candidates", []).append(float(rows.candidates))
+    loop = ClosedLoop(case, config, dt)
+    loop.run(ticks)
+    return {"stages": loop.stages, "rows": loop.rows, "qp_size": loop.qp_size}
 
 
 def run_case(name: str, ticks: int = 2000, repeats: int = 1) -> dict:
@@ -276,71 +223,3 @@ def print_comparison(vs: dict, console) -> None:
                 cells.append("—")
         table.add_row(name, f"{c['theirs_us']:.0f}", *cells)
     console.print(table)
-
-
-SCALE_ROBOTS = ("hubo2plus", "g1", "talos", "talos_full")
-SCALE_TASKS = (0, 2, 4, 8)
-
-
-def scale(ticks: int = 500) -> dict:
-    """How the tick grows with nv (our robots, and Talos with hands, nv = 50) and with the number
-    of tasks (extra 6D frame tasks on Talos), for the closed form, the QP and the HQP.
-
-    Returns:
-        ``{"nv": {robot: {"nv", "rows", "tick_us": {config: median}}}, "tasks": {n: {...}}}``.
-    """
-    if ticks < 1:
-        raise InvalidParameterError(f"the scale sweep needs ticks >= 1, got {ticks}")
-    from threadpoolctl import threadpool_limits
-
-    def measure(case: BenchCase) -> dict:
-        ticks_us = {}
-        for config in ("gauss", "qp", "hqp"):
-            out = run_config(case, config, ticks)
-            ticks_us[config] = float(np.median(out["stages"]["tick"]) * 1e6)
-        return {"nv": int(case.robot.nv), "rows": int(out["rows"]), "tick_us": ticks_us}
-
-    result: dict = {"nv": {}, "tasks": {}}
-    with threadpool_limits(limits=1):
-        for name in SCALE_ROBOTS:
-            result["nv"][name] = measure(_standing_hands(name))
-        for n in SCALE_TASKS:
-            result["tasks"][str(n)] = measure(_standing_hands("talos", extra_tasks=n))
-    return result
-
-
-def write_scale_plot(data: dict, path) -> str:
-    """Plot :func:`scale`'s result (tick vs nv, tick vs task count) into a PNG."""
-    from pathlib import Path
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
-    configs = ("gauss", "qp", "hqp")
-    nv = sorted(data["nv"].values(), key=lambda d: d["nv"])
-    for config in configs:
-        ax1.plot([d["nv"] for d in nv], [d["tick_us"][config] for d in nv], "o-", label=config)
-    ax1.set_xlabel("nv (hubo2plus, g1, talos, talos_full)")
-    ax1.set_ylabel("median tick (µs)")
-    tasks = sorted(data["tasks"].items(), key=lambda kv: int(kv[0]))
-    for config in configs:
-        ax2.plot(
-            [d["rows"] for _, d in tasks],
-            [d["tick_us"][config] for _, d in tasks],
-            "o-",
-            label=config,
-        )
-    ax2.set_xlabel("task rows (Talos + 0, 2, 4, 8 extra 6D frame tasks)")
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
-        ax.legend()
-        ax.set_ylim(bottom=0)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return str(out)

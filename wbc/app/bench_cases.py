@@ -52,13 +52,62 @@ def _standing_hands(
     Args:
         robot_name: Robot to load.
         ects: One ECTS task (parallel mode) on both hands instead of a frame task per hand.
-        extra_tasks: Extra frame tasks on other bodies (the task-count sweep).
+        extra_tasks: Extra frame tasks holding other bodies still (the task-count sweep,
+            :func:`_extra_frames`).
         mu: Friction coefficient of the soles.
     """
     import robots
-    from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 
     robot = robots.load(robot_name, geometry=False)
+    return _standing_case(
+        robot, f"{robot_name}-{'ects' if ects else 'standing-hands'}", ects, extra_tasks, mu
+    )
+
+
+def _chains(chains: int) -> BenchCase:
+    """Talos with ``chains`` extra serial chains (:mod:`robots.synthetic`, nv = 38 + 12 per
+    chain) standing with its hands bobbing; each chain's tip frame task bobs too (a 3 cm sine,
+    alternating phase), so the task rows grow with nv (6 per chain, plus the posture's 12)."""
+    from robots.synthetic import chain_frames, talos_with_chains
+    from tasks import FrameTask
+
+    robot = talos_with_chains(chains)
+    tips = [FrameTask(robot, frame, kp=100.0) for frame in chain_frames(chains)]
+    case = _standing_case(robot, f"talos-chains-{chains}", extra=list(tips))
+    hands = case.reference
+    held = [
+        (task, robot.frame_placement(task.frame).copy(), 1.0 if k % 2 else -1.0)
+        for k, task in enumerate(tips)
+    ]
+
+    def move(t: float) -> None:
+        hands(t)
+        for task, start, sign in held:
+            task.set_reference(*_vertical(start, t, sign))
+
+    case.reference = move
+    return case
+
+
+def _standing_case(
+    robot: Robot,
+    name: str,
+    ects: bool = False,
+    extra_tasks: int = 0,
+    mu: float = FRICTION,
+    extra: list[Task] | None = None,
+) -> BenchCase:
+    """The standing-hands case on a loaded robot (:func:`_standing_hands`).
+
+    The HQP's levels are [contacts] > [CoM, hands, ``extra``] > [held extra frames, posture]:
+    the held frames are soft targets beside the posture. In the middle level a torso or base
+    hold would leave the CoM only weak directions (the pelvis' rotation under a held torso, the
+    elbows' swivel, the head and the grippers' small lever on the CoM) and strict priority would
+    amplify any hold/CoM conflict through them into accelerations of 10⁴ rad/s²; beside the
+    posture every joint is regularized.
+    """
+    from tasks import CoMTask, ContactTask, FrameTask, PostureTask
+
     q0 = robot.q_standing.copy()
     robot.update(q0, np.zeros(robot.nv))
     feet = [ContactTask(robot, s, mu=mu) for s in ("l_sole", "r_sole")]
@@ -67,14 +116,15 @@ def _standing_hands(
     hands, move = _ects_hands(robot) if ects else _frame_hands(robot)
     for f in feet:
         f.set_weight(1e3)
-    extra: list[Task] = [
+    held: list[Task] = [
         FrameTask(robot, frame, kp=50.0, weight=0.1, name=f"extra_{i}")
         for i, frame in enumerate(_extra_frames(robot, extra_tasks))
     ]
-    level: list[Task] = [*feet, com, *hands, *extra, posture]
-    levels: list[list[Task]] = [[*feet], [com, *hands, *extra], [posture]]
+    middle: list[Task] = [com, *hands, *(extra or [])]
+    level: list[Task] = [*feet, *middle, *held, posture]
+    levels: list[list[Task]] = [[*feet], middle, [*held, posture]]
     return BenchCase(
-        name=f"{robot_name}-{'ects' if ects else 'standing-hands'}",
+        name=name,
         robot=robot,
         weighted=Stack([level]),
         leveled=Stack(levels),
@@ -216,10 +266,29 @@ def _friction_bound() -> BenchCase:
     return case
 
 
+#: The bodies the task-count sweep holds still on Talos, in the order they are added: the
+#: torso, the head and the legs. Holding them agrees with the moving hands (the arms alone move
+#: them), so more tasks add rows without making a target unreachable. Frames on the arms would
+#: fight the hand tasks, and frames on a gripper would drive its one finger joint.
+TALOS_EXTRA_FRAMES = (
+    "torso_2_link",
+    "head_2_link",
+    "leg_left_4_link",
+    "leg_right_4_link",
+    "base_link",
+    "leg_left_2_link",
+    "leg_right_2_link",
+    "head_1_link",
+)
+
+
 def _extra_frames(robot, n: int) -> list[str]:
-    """n distinct body frames spread over the robot (for the task-count sweep)."""
+    """n distinct body frames to hold still (the task-count sweep): ``TALOS_EXTRA_FRAMES`` on
+    Talos, else body frames spread over the robot."""
     import pinocchio as pin
 
+    if robot.name == "talos" and n <= len(TALOS_EXTRA_FRAMES):
+        return list(TALOS_EXTRA_FRAMES[:n])
     bodies = [f.name for f in robot.model.frames if f.type == pin.FrameType.BODY]
     if n > len(bodies):
         raise InvalidParameterError(f"at most {len(bodies)} extra tasks on {robot.name}")

@@ -66,7 +66,7 @@ def bench_command(args: argparse.Namespace) -> int:
         return 0
     names = check_bench_arguments(args)
     if args.scale:
-        data = bench.scale(ticks=min(args.ticks, 500))
+        data = bench.scale(ticks=args.ticks)
         with atomic_path(args.plot) as tmp:
             bench.write_scale_plot(data, tmp)
         if not args.quiet:

@@ -125,7 +125,12 @@ def scale_table(data: dict) -> Table:
     table = Table(title="median tick (µs) vs size", title_justify="left")
     for col in ("sweep", "nv", "task rows", "gauss (µs)", "qp (µs)", "hqp (µs)"):
         table.add_column(col, justify="right" if col != "sweep" else "left")
-    for kind, entries in (("robot", data["nv"]), ("extra tasks", data["tasks"])):
+    sweeps = (
+        ("robot", data["nv"]),
+        ("talos + chains", data.get("chains", {})),
+        ("talos + extra tasks", data["tasks"]),
+    )
+    for kind, entries in sweeps:
         for key, d in entries.items():
             t = d["tick_us"]
             table.add_row(
