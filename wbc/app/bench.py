@@ -10,6 +10,9 @@ Stages (µs): ``reference`` (setting the moving references), ``update`` (one pin
 ``tick_qp``, ``tick_hqp`` (reference + scheduler step with that solver alone) and ``tick_both``
 (the default pairing: closed form and its QP twin, with the agreement report).
 
+The closed loop of one configuration is :class:`wbc.app.bench_loop.ClosedLoop`; the ``--scale``
+sweeps (tick against nv and against the task rows, interleaved) are in :mod:`wbc.app.bench_scale`.
+
 Cases:
 
 - ``talos-standing-hands``: Talos (nv = 38) standing, two 6D foot contacts with friction
