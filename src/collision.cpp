@@ -1,6 +1,7 @@
 #include "collision.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -67,14 +68,18 @@ CollisionKernel::CollisionKernel(const Eigen::MatrixXd& ends, const std::vector<
     start_.resize(3, ends_.rows());
     axis_.resize(3, ends_.rows());
     motion_.resize(12, ends_.rows());
+    witness_.resize(9, P);
+    scalars_.resize(3, P);
+    engaged_.reserve(static_cast<size_t>(P));
 }
 
 void CollisionKernel::place_bodies(const CollisionInputs& in) {
     using V3 = Eigen::Vector3d;
     for (Eigen::Index b = 0; b < n_bodies(); ++b) {
-        const Eigen::Index r = 4 * body_joint_[static_cast<size_t>(b)];
-        const Eigen::Matrix3d R = in.H.block<3, 3>(r, 0);
-        const V3 t = in.H.block<3, 1>(r, 3);
+        const auto row = in.placements.row(body_joint_[static_cast<size_t>(b)]);
+        Eigen::Matrix3d R;
+        for (int c = 0; c < 3; ++c) R.col(c) = row.segment<3>(3 * c).transpose();
+        const V3 t = row.segment<3>(9).transpose();
         const V3 s0 = R * ends_.row(b).head<3>().transpose() + t;
         const V3 s1 = R * ends_.row(b).tail<3>().transpose() + t;
         start_.col(b) = s0;
@@ -88,11 +93,9 @@ void CollisionKernel::place_bodies(const CollisionInputs& in) {
     }
 }
 
-Eigen::Index CollisionKernel::rows(const CollisionInputs& in, const DamperParams& p,
-                                   CollisionOutputs& out) {
+void CollisionKernel::distances(const DamperParams& p) {
     using V3 = Eigen::Vector3d;
-    place_bodies(in);
-    Eigen::Index k_out = 0;
+    engaged_.clear();
     for (Eigen::Index k = 0; k < n_pairs(); ++k) {
         const int ba = pair_a_[static_cast<size_t>(k)], bb = pair_b_[static_cast<size_t>(k)];
         const V3 a0 = start_.col(ba), d1 = axis_.col(ba), b0 = start_.col(bb), d2 = axis_.col(bb);
@@ -113,33 +116,62 @@ Eigen::Index CollisionKernel::rows(const CollisionInputs& in, const DamperParams
         const auto ma = motion_.col(ba), mb = motion_.col(bb);
         const V3 pd1 = ma.head<3>() + ma.segment<3>(3).cross(c1);
         const V3 pd2 = mb.head<3>() + mb.segment<3>(3).cross(c2);
-        const V3 vrel = pd2 - pd1;
-        const double rate = n.dot(vrel);
+        const double rate = n.dot(pd2 - pd1);
         const double bound = damper_bound(d, rate, p);
-        if (!(bound > -std::numeric_limits<double>::infinity())) continue;
-        // rows: nᵀ J_lin + (c × n)ᵀ J_ang on each body's support, second minus first
-        const V3 w1 = c1.cross(n), w2 = c2.cross(n);
-        auto row = out.Jd.row(k_out);
-        row.setZero();
-        for (int col : support_[static_cast<size_t>(bb)]) {
-            row(col) += n.dot(in.J.col(col).head<3>()) + w2.dot(in.J.col(col).tail<3>());
-        }
-        for (int col : support_[static_cast<size_t>(ba)]) {
-            row(col) -= n.dot(in.J.col(col).head<3>()) + w1.dot(in.J.col(col).tail<3>());
-        }
-        const double acc1 = n.dot(ma.segment<3>(6)) + w1.dot(ma.segment<3>(9)) +
-                            n.dot(ma.segment<3>(3).cross(pd1));
-        const double acc2 = n.dot(mb.segment<3>(6)) + w2.dot(mb.segment<3>(9)) +
-                            n.dot(mb.segment<3>(3).cross(pd2));
-        const double core_k = d + radius_sum_(k);
-        const double tangential2 = vrel.dot(vrel) - rate * rate;
-        const double curvature = core_k > 1e-9 ? tangential2 / std::max(core_k, 1e-9) : 0.0;
-        const double drift = acc2 - acc1 + curvature;
-        out.keep(k_out) = k;
-        out.values.row(k_out) << d, rate, bound - drift, drift;
-        ++k_out;
+        witness_.col(k) << c1, c2, n;
+        scalars_.col(k) << d, rate, bound;
+        if (bound > -std::numeric_limits<double>::infinity()) engaged_.push_back(k);
     }
-    return k_out;
+}
+
+void CollisionKernel::write_row(const CollisionInputs& in, Eigen::Index k, Eigen::Index r,
+                                CollisionOutputs& out) const {
+    using V3 = Eigen::Vector3d;
+    const int ba = pair_a_[static_cast<size_t>(k)], bb = pair_b_[static_cast<size_t>(k)];
+    const V3 c1 = witness_.col(k).head<3>(), c2 = witness_.col(k).segment<3>(3);
+    const V3 n = witness_.col(k).tail<3>();
+    const double d = scalars_(0, k), rate = scalars_(1, k), bound = scalars_(2, k);
+    const auto ma = motion_.col(ba), mb = motion_.col(bb);
+    const V3 pd1 = ma.head<3>() + ma.segment<3>(3).cross(c1);
+    const V3 pd2 = mb.head<3>() + mb.segment<3>(3).cross(c2);
+    const V3 vrel = pd2 - pd1;
+    // rows: nᵀ J_lin + (c × n)ᵀ J_ang on each body's support, second minus first
+    const V3 w1 = c1.cross(n), w2 = c2.cross(n);
+    auto row = out.Jd.row(r);
+    row.setZero();
+    for (int col : support_[static_cast<size_t>(bb)]) {
+        row(col) += n.dot(in.J.col(col).head<3>()) + w2.dot(in.J.col(col).tail<3>());
+    }
+    for (int col : support_[static_cast<size_t>(ba)]) {
+        row(col) -= n.dot(in.J.col(col).head<3>()) + w1.dot(in.J.col(col).tail<3>());
+    }
+    const double acc1 = n.dot(ma.segment<3>(6)) + w1.dot(ma.segment<3>(9)) +
+                        n.dot(ma.segment<3>(3).cross(pd1));
+    const double acc2 = n.dot(mb.segment<3>(6)) + w2.dot(mb.segment<3>(9)) +
+                        n.dot(mb.segment<3>(3).cross(pd2));
+    const double core_k = d + radius_sum_(k);
+    const double tangential2 = vrel.dot(vrel) - rate * rate;
+    const double curvature = core_k > 1e-9 ? tangential2 / std::max(core_k, 1e-9) : 0.0;
+    const double drift = acc2 - acc1 + curvature;
+    out.keep(r) = k;
+    out.values.row(r) << d, rate, bound - drift, drift;
+}
+
+Eigen::Index CollisionKernel::rows(const CollisionInputs& in, const DamperParams& p,
+                                   CollisionOutputs& out) {
+    using Clock = std::chrono::steady_clock;
+    const auto t0 = Clock::now();
+    place_bodies(in);
+    distances(p);
+    const auto t1 = Clock::now();
+    const auto n_rows = static_cast<Eigen::Index>(engaged_.size());
+    for (Eigen::Index r = 0; r < n_rows; ++r) {
+        write_row(in, engaged_[static_cast<size_t>(r)], r, out);
+    }
+    const auto t2 = Clock::now();
+    times_.distances = std::chrono::duration<double>(t1 - t0).count();
+    times_.rows = std::chrono::duration<double>(t2 - t1).count();
+    return n_rows;
 }
 
 }  // namespace wbc_kernel

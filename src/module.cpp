@@ -271,21 +271,22 @@ wbc_kernel::CollisionKernel* make_collision_kernel(const Eigen::MatrixXd& ends,
                                            n_joints);
 }
 
-Eigen::Index collision_rows(wbc_kernel::CollisionKernel& self, const wbc_kernel::InMat& H,
+Eigen::Index collision_rows(wbc_kernel::CollisionKernel& self,
+                            const wbc_kernel::InMat& placements,
                             const wbc_kernel::InMat& J, const wbc_kernel::InMat& dJ,
                             const wbc_kernel::InVec& v, double margin, double influence,
                             double kp, double kd, double deceleration,
                             Eigen::Ref<Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>> keep,
                             wbc_kernel::OutMat Jd, wbc_kernel::OutMat values) {
     const Eigen::Index nv = self.nv(), P = self.n_pairs();
-    check_shape("H", H.rows(), H.cols(), 4 * self.n_joints(), 4, true);
+    check_shape("placements", placements.rows(), placements.cols(), self.n_joints(), 12, true);
     check_shape("J", J.rows(), J.cols(), 6, nv, true);
     check_shape("dJ", dJ.rows(), dJ.cols(), 6, nv, true);
     check_shape("v", v.rows(), 1, nv, 1, false);
     check_shape("keep", keep.rows(), 1, P, 1, false);
     check_shape("Jd", Jd.rows(), Jd.cols(), P, nv, true);
     check_shape("values", values.rows(), values.cols(), P, 4, true);
-    check_finite("H", H);
+    check_finite("placements", placements);
     check_finite("J", J);
     check_finite("dJ", dJ);
     check_finite("v", v);
@@ -298,7 +299,7 @@ Eigen::Index collision_rows(wbc_kernel::CollisionKernel& self, const wbc_kernel:
     check_positive("kd", kd, true);
     check_positive("deceleration", deceleration, false);
     wbc_kernel::CollisionOutputs out{keep, Jd, values};
-    return self.rows({H, J, dJ, v}, {margin, influence, kp, kd, deceleration}, out);
+    return self.rows({placements, J, dJ, v}, {margin, influence, kp, kd, deceleration}, out);
 }
 
 }  // namespace
@@ -331,16 +332,24 @@ NB_MODULE(_kernel, m) {
         .def(nb::new_(&make_collision_kernel), "ends"_a, "body_joint"_a, "pair_a"_a,
              "pair_b"_a, "radius_sum"_a, "masks"_a, "n_joints"_a,
              "Capsule and sphere bodies (segment ends n_bodies x 6 in the parent joint's frame, "
-             "m), the row of each body's joint in H, the pairs, r1 + r2 per pair and the "
-             "bodies' joint-support masks (n_bodies x nv).")
+             "m), the row of each body's joint in the placements, the pairs, r1 + r2 per pair "
+             "and the bodies' joint-support masks (n_bodies x nv).")
         .def_prop_ro("n_pairs", &wbc_kernel::CollisionKernel::n_pairs, "Number of pairs.")
-        .def("rows", &collision_rows, "H"_a, "J"_a, "dJ"_a, "v"_a, "margin"_a, "influence"_a,
-             "kp"_a, "kd"_a, "deceleration"_a, "keep"_a.noconvert(), "Jd"_a.noconvert(),
-             "values"_a.noconvert(),
+        .def_prop_ro(
+            "seconds",
+            [](const wbc_kernel::CollisionKernel& k) {
+                return nb::make_tuple(k.times().distances, k.times().rows);
+            },
+            "Wall time of the last rows call (s): (the bodies' placements and every pair's "
+            "distance, rate and engagement test; the rows of the engaged pairs).")
+        .def("rows", &collision_rows, "placements"_a, "J"_a, "dJ"_a, "v"_a, "margin"_a,
+             "influence"_a, "kp"_a, "kd"_a, "deceleration"_a, "keep"_a.noconvert(),
+             "Jd"_a.noconvert(), "values"_a.noconvert(),
              "One tick: every pair's distance, rate and damper bound from the joint placements "
-             "H (4 n_joints x 4), the world joint Jacobian J and its time variation dJ (6 x nv) "
-             "and v; writes the engaged pairs' indices, J_d rows and (d, rate, lower, drift) at "
-             "the top of keep, Jd and values. Returns the number of rows.");
+             "(n_joints x 12: each joint's rotation, column-major, then its position; any "
+             "strides), the world joint Jacobian J and its time variation dJ (6 x nv) and v; "
+             "writes the engaged pairs' indices, J_d rows and (d, rate, lower, drift) at the "
+             "top of keep, Jd and values. Returns the number of rows.");
     nb::class_<wbc_kernel::GaussKernel>(m, "GaussKernel")
         .def(nb::init<>())
         .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,

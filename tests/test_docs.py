@@ -262,7 +262,10 @@ def test_every_key_of_a_mujoco_run_with_a_push_is_documented(tmp_path):
 
 
 def test_every_key_of_wbc_bench_json_is_documented(tmp_path):
-    results = run_json(tmp_path, "bench", "--cases", "hubo2plus-scissors", "--ticks", "5")
+    results = run_json(
+        tmp_path, "bench", "--cases", "hubo2plus-scissors", "talos-hands-cross", "--ticks", "5"
+    )
+    assert "collision" in results["cases"]["talos-hands-cross"]
     assert_documented(results)
 
 

@@ -41,10 +41,14 @@ def test_self_collision_case_reports_its_stage_and_counts():
     assert 0.0 < st["median"] <= st["p99"]
     counts = result["collision"]
     assert counts["candidate_pairs"] == 26
-    # capsules: every pair's distance from the vectorized segment computation, no coal query
-    assert counts["mean_queries_per_tick"] == 0
+    # capsules: every pair's distance from the segment computation each tick, no coal query
+    assert counts["mean_queries_per_tick"] == counts["candidate_pairs"]
+    assert counts["mean_coal_queries_per_tick"] == 0
     assert 0 < counts["mean_rows_per_tick"] < counts["candidate_pairs"]
     assert counts["stage_us_per_tick"] == pytest.approx(st["median"])
+    for part, stage in (("distance", "self_collision_distances"), ("rows", "self_collision_rows")):
+        assert counts[f"{part}_us_per_tick"] == pytest.approx(result["stages_us"][stage]["median"])
+        assert 0.0 < counts[f"{part}_us_per_tick"] <= st["p99"]
 
 
 def test_unknown_case():

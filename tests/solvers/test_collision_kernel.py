@@ -120,21 +120,24 @@ def kernel_call():
     scm = robots.attach_self_collision(robot)
     q, v, _ = random_state(robot, np.random.default_rng(0))
     robot.update(q, v)
-    joints = np.unique(scm.parent_joints).tolist()
-    H = np.array([robot.data.oMi[j].homogeneous for j in joints]).reshape(-1, 4)
-    good = {"H": H, "J": robot.data.J.copy(), "dJ": robot.data.dJ.copy(), "v": v.copy()}
+    placements = np.array(
+        [np.concatenate([M.rotation.reshape(-1, order="F"), M.translation]) for M in robot.data.oMi]
+    )
+    good = {"placements": placements, "J": robot.data.J.copy(), "dJ": robot.data.dJ.copy()}
+    good["v"] = v.copy()
 
     def call(args: dict, params=PARAMS[1]):
         return scm._kernel.rows(
-            args["H"], args["J"], args["dJ"], args["v"], *params, scm._keep, scm._Jd, scm._values
-        )
+            args["placements"], args["J"], args["dJ"], args["v"], *params,
+            scm._keep, scm._Jd, scm._values,
+        )  # fmt: skip
 
     return call, good
 
 
 @settings(derandomize=True, deadline=None, max_examples=60)
 @given(
-    which=st.sampled_from(["H", "J", "dJ", "v"]),
+    which=st.sampled_from(["placements", "J", "dJ", "v"]),
     bad=st.sampled_from([np.nan, np.inf, -np.inf]),
     where=st.floats(0.0, 1.0, exclude_max=True),
 )
@@ -150,7 +153,7 @@ def test_kernel_rejects_non_finite_input(kernel_call, which, bad, where):
 
 @settings(derandomize=True, deadline=None, max_examples=60)
 @given(
-    which=st.sampled_from(["H", "J", "dJ", "v"]),
+    which=st.sampled_from(["placements", "J", "dJ", "v"]),
     axis=st.integers(0, 1),
     delta=st.sampled_from([-1, 1, 3]),
 )

@@ -28,8 +28,11 @@ Cases:
 - ``talos-hands-cross``: the ``hands-cross`` scene on Talos (hands commanded through each other
   in front of the torso) with self-collision avoidance on (HQP). Its extra stage
   ``self_collision`` is the distances of all pairs, the engagement test and the damper rows of
-  a tick; ``collision`` reports the candidate pairs, the mean coal distance queries (0 with
-  capsules) and rows per tick, and the stage's median cost per tick (µs).
+  a tick, split into ``self_collision_distances`` (reading the bodies' placements, every pair's
+  distance, rate and engagement test) and ``self_collision_rows`` (the engaged pairs' rows);
+  ``collision`` reports the candidate pairs, the mean pair distances computed per tick (every
+  candidate with capsules) and coal queries among them (0 with capsules), the rows per tick,
+  and the stages' median costs per tick (µs).
 """
 
 from __future__ import annotations
@@ -48,6 +51,9 @@ from wbc.app.peers.machine import machine_info as peer_machine_info
 from wbc.errors import InvalidParameterError, UnknownNameError
 from wbc.scheduler import Scheduler
 from wbc.solvers.qp import QPResult
+
+#: Stages every configuration runs (besides ``self_collision*`` in the self-collision case).
+SHARED_STAGES = ("update", "rows", "reference")
 
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
@@ -116,7 +122,10 @@ def _collision_stage(cmd, stages: dict[str, list[float]]) -> None:
         rows = getattr(getattr(res, "inequalities", None), "collisions", None)
         if rows is not None:
             stages.setdefault("self_collision", []).append(rows.seconds)
-            stages.setdefault("collision_queries", []).append(float(rows.queries))
+            stages.setdefault("self_collision_distances", []).append(rows.distance_seconds)
+            stages.setdefault("self_collision_rows", []).append(rows.rows_seconds)
+            stages.setdefault("collision_queries", []).append(float(rows.pair_distances))
+            stages.setdefault("collision_coal_queries", []).append(float(rows.queries))
             stages.setdefault("collision_rows", []).append(float(len(rows.labels)))
             stages.setdefault("collision_candidates", []).append(float(rows.candidates))
 
@@ -150,7 +159,7 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
             for stage, values in out["stages"].items():
                 if stage == "tick":
                     collected.setdefault(f"tick_{config}", []).extend(values)
-                elif stage in ("update", "rows", "reference", "self_collision") or stage == config:
+                elif stage in SHARED_STAGES or stage == config or stage.startswith("self_"):
                     collected.setdefault(stage, []).extend(values)
                 elif stage.startswith("collision_"):
                     counts.setdefault(stage[len("collision_") :], []).extend(values)
@@ -172,8 +181,11 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
         out["collision"] = {
             "candidate_pairs": int(max(counts["candidates"])),
             "mean_queries_per_tick": float(np.mean(counts["queries"])),
+            "mean_coal_queries_per_tick": float(np.mean(counts["coal_queries"])),
             "mean_rows_per_tick": float(np.mean(counts["rows"])),
             "stage_us_per_tick": stages_us["self_collision"]["median"],
+            "distance_us_per_tick": stages_us["self_collision_distances"]["median"],
+            "rows_us_per_tick": stages_us["self_collision_rows"]["median"],
         }
     return out
 

@@ -41,6 +41,7 @@ except ImportError:  # a source tree used without building the kernel
 from wbc.errors import InvalidParameterError
 from wbc.solvers.limits.collision_damper import damper_bound
 from wbc.solvers.limits.collision_motion import kept_rows, pair_motion
+from wbc.solvers.limits.joint_placements import JointPlacements
 from wbc.solvers.limits.segments import SegmentLengths, closest_points
 
 __all__ = ["ENGINES", "CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
@@ -158,19 +159,19 @@ class SelfCollisionModel:
         ends = np.hstack([self._segments[:, :3, 0], self._segments[:, :3, 1]])
         kernel = _kernel.CollisionKernel(
             np.ascontiguousarray(ends),
-            self._body_joint.tolist(),
+            self.parent_joints.tolist(),
             self.pairs[:, 0].tolist(),
             self.pairs[:, 1].tolist(),
             self._radius_sum,
             self.masks,
-            len(self._joints),
+            self.model.njoints,
         )
         P = self.n_pairs
         self._keep = np.zeros(P, dtype=np.int64)
         self._Jd = np.zeros((P, self.model.nv))
         self._values = np.zeros((P, 4))
-        # (pinocchio data, its joint placements of the bodies' joints), refreshed per data object
-        self._placements: tuple[object, list] = (None, [])
+        #: The joint placements the kernel reads (in place in pinocchio's data when possible).
+        self.placements = JointPlacements(self._joints)
         return kernel
 
     def kernel_rows(
@@ -189,12 +190,8 @@ class SelfCollisionModel:
         """
         assert self._kernel is not None
         data = robot.data
-        if self._placements[0] is not data:  # live views of the bodies' joint placements
-            oMi = data.oMi
-            self._placements = (data, [oMi[j] for j in self._joints.tolist()])
-        H = np.array([M.homogeneous for M in self._placements[1]])
         k = self._kernel.rows(
-            H.reshape(-1, 4),
+            self.placements.rows(data),
             data.J,
             data.dJ,
             robot.v,
@@ -309,6 +306,12 @@ class CollisionRows:
         queries: Coal distance queries run this tick (0 for capsules and spheres).
         candidates: Candidate pairs checked this tick.
         seconds: Wall time of the distances, the engagement test and the rows (s).
+        pair_distances: Pair distances computed this tick, by either method: every candidate
+            pair for capsules and spheres, the pairs that pass the bounding-sphere screening
+            (the coal queries) otherwise.
+        distance_seconds: The part of ``seconds`` spent on the distances: reading the bodies'
+            placements, every pair's distance, rate and engagement test (s).
+        rows_seconds: The rest: the Jacobian rows and drifts of the engaged pairs (s).
     """
 
     labels: tuple[str, ...]
@@ -320,6 +323,9 @@ class CollisionRows:
     queries: int
     candidates: int
     seconds: float = 0.0
+    pair_distances: int = 0
+    distance_seconds: float = 0.0
+    rows_seconds: float = 0.0
 
 
 def collision_rows(
@@ -346,12 +352,15 @@ def collision_rows(
     t0 = time.perf_counter()
     if scm._kernel is not None:
         keep, J, cols = scm.kernel_rows(robot, margin, influence, kp, kd, deceleration)
+        t_rows = scm._kernel.seconds[1]
+        t_dist = time.perf_counter() - t0 - t_rows
         scm.candidates += scm.n_pairs
         labels = tuple(scm.labels[i] for i in keep.tolist())
         seconds = time.perf_counter() - t0
         return CollisionRows(
-            labels, J, cols[:, 2], cols[:, 3], cols[:, 0], cols[:, 1], 0, scm.n_pairs, seconds
-        )
+            labels, J, cols[:, 2], cols[:, 3], cols[:, 0], cols[:, 1], 0, scm.n_pairs, seconds,
+            scm.n_pairs, t_dist, seconds - t_dist,
+        )  # fmt: skip
     queries = scm.queries
     if scm.segment_bodies:
         d, c1, c2, n = scm.core_points(robot)
@@ -361,19 +370,13 @@ def collision_rows(
     pm = pair_motion(robot, scm, idx, c1, c2, n)
     bound = damper_bound(d, pm.rate, margin, influence, kp, kd, deceleration)
     keep = np.flatnonzero(bound > -np.inf)
+    t_dist = time.perf_counter() - t0
     core = d + scm._radius_sum[idx]
     J, drift = kept_rows(robot, scm, pm, keep, n, core)
     scm.candidates += scm.n_pairs
     labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0
     return CollisionRows(
-        labels,
-        J,
-        bound[keep] - drift,
-        drift,
-        d[keep],
-        pm.rate[keep],
-        scm.queries - queries,
-        scm.n_pairs,
-        seconds,
-    )
+        labels, J, bound[keep] - drift, drift, d[keep], pm.rate[keep], scm.queries - queries,
+        scm.n_pairs, seconds, len(idx), t_dist, seconds - t_dist,
+    )  # fmt: skip
