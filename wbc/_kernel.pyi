@@ -102,9 +102,11 @@ class CollisionKernel:
     ) -> None: ...
     @property
     def n_pairs(self) -> int: ...
+    @property
+    def seconds(self) -> tuple[float, float]: ...
     def rows(
         self,
-        H: npt.ArrayLike,
+        placements: npt.ArrayLike,
         J: npt.ArrayLike,
         dJ: npt.ArrayLike,
         v: npt.ArrayLike,
