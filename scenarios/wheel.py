@@ -185,15 +185,15 @@ class WheelTimeline:
         """The wheel's generalized force −J_θᵀ τ_w on the robot, τ_w = I θ̈ + d θ̇ with θ̈ the
         commanded acceleration about the axis (rows 3:6 of the ECTS task are ω̇_a).
 
-        Once per robot update: the force adds to the tick's h (the turn's hook runs once per
-        tick, after the update and before the rows are collected)."""
+        The force is the robot's named load ``"wheel"`` of the tick: a second call before the
+        next update replaces it instead of adding it again."""
         axis = self.wheel.axis
         terms = self.ects.terms()
         theta_dd = float(axis @ self.ects.attractor(terms)[3:6])
         rate = float(axis @ terms.velocity[3:6])
         self.torque = self.wheel.torque(theta_dd, rate)
         j = axis @ terms.jacobian[3:6]
-        self.robot.add_generalized_force(-self.torque * j)
+        self.robot.add_generalized_force(-self.torque * j, name="wheel")
 
     def angles(self) -> np.ndarray:
         """[wheel angle, its reference] (rad): the absolute frame's turn about the axis."""

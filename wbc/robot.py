@@ -64,6 +64,7 @@ class _TickCache:
     a_free: np.ndarray | None = None
     M: np.ndarray | None = None
     U: np.ndarray | None = None
+    loads: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Robot:
@@ -369,27 +370,45 @@ class Robot:
         self.q, self.v = q, v
         cache = self._cache
         cache.frames.clear()
+        cache.loads.clear()
         cache.a_free = cache.M = cache.U = None
         self._ticks += 1
         return self
 
-    def add_generalized_force(self, f) -> None:
+    def add_generalized_force(self, f, name: str | None = None) -> None:
         """Add a known generalized force acting on the robot at this tick, until the next update.
 
         For the load of an object the robot holds (a wheel turned through a grasp, say): with
         the force F (nv,) the dynamics become M q̈ + h = Sᵀτ + J_cᵀ f + F, so h ← h − F, and every
         solver reading ``h`` (and a = −M⁻¹h) produces the torques that also carry F.
 
+        A named load is set, not accumulated: a second call with the same name in one tick
+        replaces the first one's force (a hook that may run twice per update cannot count its
+        load twice). Unnamed forces add up. Every load ends at the next :meth:`update`.
+
         Args:
             f: Generalized force F (nv,): N and N·m on the base rows (base frame), N·m on the
                 joints; ``J_frameᵀ w`` for a wrench w on a frame.
+            name: The load's name (``"wheel"``, say), or None for a force that adds to the
+                others.
 
         Raises:
             ShapeError, NonFiniteError: F is not a finite (nv,) vector.
         """
         F = check_finite_array("generalized force", f, (self.nv,))
-        self.h = self.h - F
+        loads = self._cache.loads
+        if name is None:
+            self.h = self.h - F
+        else:
+            previous = loads.get(name)
+            self.h = self.h - F if previous is None else self.h + previous - F
+            loads[name] = F.copy()
         self._cache.a_free = None
+
+    @property
+    def loads(self) -> dict[str, np.ndarray]:
+        """The named generalized forces of this tick (:meth:`add_generalized_force`), a copy."""
+        return {k: F.copy() for k, F in self._cache.loads.items()}
 
     @property
     def L(self) -> np.ndarray:

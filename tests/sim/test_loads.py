@@ -107,3 +107,43 @@ def test_a_generalized_force_enters_the_nonlinear_effects(hubo):
         hubo.add_generalized_force(np.ones(3))
     hubo.update(q, v)
     np.testing.assert_array_equal(hubo.h, h)  # until the next update only
+
+
+def test_a_named_load_is_replaced_not_added_twice(hubo):
+    q, v = moving_state(hubo)
+    hubo.update(q, v)
+    h, a = hubo.h.copy(), hubo.a_free.copy()
+    F = np.linspace(-1.0, 1.0, hubo.nv)
+    G = np.linspace(2.0, -0.5, hubo.nv)
+    hubo.add_generalized_force(F, name="wheel")
+    hubo.add_generalized_force(F, name="wheel")  # a hook run twice: still one load
+    np.testing.assert_allclose(hubo.h, h - F, atol=1e-12)
+    hubo.add_generalized_force(G, name="wheel")  # a new value replaces it
+    hubo.add_generalized_force(F)  # unnamed forces add up
+    hubo.add_generalized_force(F)
+    np.testing.assert_allclose(hubo.h, h - G - 2 * F, atol=1e-12)
+    np.testing.assert_allclose(hubo.M @ (hubo.a_free - a), G + 2 * F, atol=1e-9)
+    assert set(hubo.loads) == {"wheel"}
+    np.testing.assert_array_equal(hubo.loads["wheel"], G)
+    hubo.update(q, v)
+    assert hubo.loads == {}
+    np.testing.assert_array_equal(hubo.h, h)
+
+
+def test_the_wheel_load_counts_once_when_its_hook_runs_twice():
+    """The wheel scene's load hook run twice in one tick leaves h as after one run."""
+    from scenarios.wheel import APPROACH_DURATION, build_with_timeline
+
+    setup, timeline = build_with_timeline("hubo2plus")
+    robot = setup.robot
+    robot.update(setup.q0, np.zeros(robot.nv))
+    h0 = robot.h.copy()
+    t = APPROACH_DURATION
+    timeline.turn_enter(t)
+    timeline.turn_update(t + 0.3)  # mid-turn: the commanded wheel acceleration is not zero
+    once = robot.h.copy()
+    timeline.add_load()
+    np.testing.assert_array_equal(robot.h, once)
+    assert set(robot.loads) == {"wheel"}
+    # the wheel's inertia and damping act: the load is not zero
+    assert np.linalg.norm(once - h0) > 0.0
