@@ -4,8 +4,9 @@ A self-collision scene (``wbc run hands-cross --self-collision``). Timeline:
 
 - **cross, 0–1 s**: minimum-jerk hand targets from the standing pose to a point in front of the
   chest, each hand aimed at the other side: the left target at −y, the right at +y (half spacing
-  ``CROSS_HALF_SPACING``·s, s the robot's CoM height over Hubo II+'s). Without self-collision
-  avoidance the hands pass through each other.
+  ``CROSS_HALF_SPACING``·s, s the robot's CoM height over Hubo II+'s; ``CROSSING`` holds the
+  robots with another point and spacing). Without self-collision avoidance the hands pass
+  through each other.
 - **hold, 1–1.2 s**: the crossed targets hold.
 - **separate, 1.2–2 s**: minimum-jerk targets to the sides they came from (left at +y, right at
   −y): the hands are free again and the tasks converge.
@@ -35,6 +36,12 @@ HUBO_COM_HEIGHT = 0.607
 CROSS_FROM_HANDS = np.array([0.12, 0.0, 0.05])
 #: Half distance between the crossed targets (m, × s).
 CROSS_HALF_SPACING = 0.08
+#: Robots whose crossing point and half spacing differ from the defaults (m, × s). G1: farther
+#: ahead and higher, closer together. Its torso capsule is wide (14 cm radius for a 15 cm deep
+#: torso) and its wrists hang 5 cm from it: on the way to the default point a forearm passes
+#: 6.5 cm deep into the torso capsule (rows off), and with the rows on, the waist and legs that
+#: move to keep the torso away wind up until the state diverges.
+CROSSING = {"g1": (np.array([0.22, 0.0, 0.12]), 0.06)}
 CROSS_END = 1.0
 HOLD_END = 1.2
 SEPARATE_END = 2.0
@@ -54,8 +61,9 @@ def _targets(robot) -> tuple[float, dict[str, np.ndarray], dict[str, np.ndarray]
     s = float(robot.com[2]) / HUBO_COM_HEIGHT
     p_l = robot.frame_placement("l_hand").translation.copy()
     p_r = robot.frame_placement("r_hand").translation.copy()
-    centre = 0.5 * (p_l + p_r) + s * CROSS_FROM_HANDS
-    side = np.array([0.0, s * CROSS_HALF_SPACING, 0.0])
+    offset, half = CROSSING.get(robot.name, (CROSS_FROM_HANDS, CROSS_HALF_SPACING))
+    centre = 0.5 * (p_l + p_r) + s * offset
+    side = np.array([0.0, s * half, 0.0])
     return s, {"l": centre - side, "r": centre + side}, {"l": centre + side, "r": centre - side}
 
 

@@ -84,10 +84,11 @@ def _engagement_jumps(run: dict) -> tuple[float, float]:
 ALLOWED = {
     "talos": {"solved", "solved_after_retry"},
     "hubo2plus": {"solved", "solved_after_retry", "partial"},
+    "g1": {"solved", "solved_after_retry"},
 }
 
 
-@pytest.mark.parametrize("name", ["hubo2plus", "talos"])
+@pytest.mark.parametrize("name", ["hubo2plus", "talos", "g1"])
 def test_self_collision_keeps_the_margin_and_the_tasks_resume(name):
     on = _run(name, self_collision=True)
     assert on["d_min"] >= MARGIN - 1e-3

@@ -134,6 +134,19 @@ def _add_run_parser(sub) -> None:
         help="keep the robot's collision capsules 2 cm apart (QP inequality rows)",
     )
     p.add_argument(
+        "--joint-limits",
+        action="store_true",
+        help="keep every one-dof joint within its position and velocity limits by maximum "
+        "braking at --joint-acceleration (QP bounds on q̈, horizon --dt)",
+    )
+    p.add_argument(
+        "--joint-acceleration",
+        type=float,
+        default=30.0,
+        metavar="RAD_S2",
+        help="the joints' braking acceleration with --joint-limits (rad/s², > 0)",
+    )
+    p.add_argument(
         "--zero-angular-momentum",
         action="store_true",
         help="regulate the angular momentum about the CoM to zero (scenes that offer it: "

@@ -169,6 +169,12 @@ def _run_with_progress(args: argparse.Namespace, setup, console):
 
         robots.attach_self_collision(setup.robot)
         scheduler_options["self_collision"] = True
+    if args.joint_limits:
+        scheduler_options |= {
+            "joint_limits": True,
+            "horizon": args.dt,
+            "joint_acceleration": args.joint_acceleration,
+        }
     with Progress(*columns, console=console, transient=True, disable=args.quiet) as progress:
         bar = progress.add_task(f"{args.scenario} on {setup.robot.name}", total=1)
 
