@@ -6,6 +6,7 @@ One module per limit kind, each giving named rows; :class:`LimitBuilder` assembl
 - :mod:`~wbc.solvers.limits.contact_cones`: friction pyramids, contact wrench cones.
 - :mod:`~wbc.solvers.limits.joint_limits`: joint position/velocity/acceleration limits as q̈ bounds.
 - :mod:`~wbc.solvers.limits.self_collision`: distance dampers between collision bodies.
+- :mod:`~wbc.solvers.limits.joint_placements`: the joints' placements, read in place.
 - :mod:`~wbc.solvers.limits.inequalities`: the rows of a tick and their status at a solution.
 - :mod:`~wbc.solvers.limits.builder`: the assembly, with the torque rows.
 """
@@ -21,6 +22,7 @@ from wbc.solvers.limits.contact_cones import (
 )
 from wbc.solvers.limits.inequalities import ConstraintStatus, Inequalities, RowBlocks
 from wbc.solvers.limits.joint_limits import joint_acceleration_bounds, viable_acceleration_bounds
+from wbc.solvers.limits.joint_placements import JointPlacements
 from wbc.solvers.limits.self_collision import (
     CollisionRows,
     SelfCollisionModel,
@@ -36,6 +38,7 @@ __all__ = [
     "ContactForceBounds",
     "ContactInfo",
     "Inequalities",
+    "JointPlacements",
     "LimitBuilder",
     "LimitConfig",
     "RowBlocks",
