@@ -326,3 +326,30 @@ def test_bench_setup_names_the_peer_folder_and_sets_it_up(tmp_path, monkeypatch,
     out = " ".join(capsys.readouterr().out.split())
     assert f"setting up placo in {tmp_path / 'placo'}" in out and "placo is ready" in out
     assert done == ["placo"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "acceleration"), [([], 30.0), (["--joint-acceleration", "12"], 12.0)]
+)
+def test_run_with_joint_limits_bounds_the_qp_by_maximum_braking(monkeypatch, extra, acceleration):
+    from wbc.app import runner
+
+    seen: list[dict] = []
+    real = runner.Scheduler
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "Scheduler", recording)
+    argv = ["run", "scissors", "--joint-limits", "--dt", "0.002", "--duration", "0.004"]
+    assert main([*argv, *extra, "--no-files", "--quiet"]) == 0
+    (options,) = seen
+    assert options["joint_limits"] is True and options["horizon"] == 0.002
+    assert options["joint_acceleration"] == acceleration
+
+
+def test_run_refuses_a_joint_acceleration_that_is_not_positive(capsys):
+    argv = ["run", "scissors", "--joint-limits", "--joint-acceleration", "0", "--no-files"]
+    assert main([*argv, "--quiet"]) == 2
+    assert "joint acceleration limit must be finite and > 0, got 0.0" in capsys.readouterr().err
