@@ -21,8 +21,10 @@ together from pinocchio's world-frame joint Jacobian and its time variation (``d
 
 Engines: for capsules and spheres the whole tick (segment distances, witness points, rates, the
 damper bound and the rows) runs by default as one call of the compiled kernel
-(``wbc._kernel.CollisionKernel``) on preallocated buffers; ``engine="python"`` keeps the numpy
-implementation of this module, the reference the kernel is tested against.
+(``wbc._kernel.CollisionKernel``) on preallocated buffers, the joint placements read in place
+in pinocchio's data (:class:`~wbc.solvers.limits.joint_placements.JointPlacements`);
+``engine="python"`` keeps the numpy implementation of this module, the reference the kernel is
+tested against.
 """
 
 from __future__ import annotations
@@ -188,9 +190,16 @@ class SelfCollisionModel:
             NonFiniteError: NaN or infinity in the placements, Jacobians or velocities.
             InvalidParameterError: A damper parameter out of range.
         """
+        k = self._kernel_call(robot, margin, influence, kp, kd, deceleration)
+        return self._keep[:k].copy(), self._Jd[:k].copy(), self._values[:k].copy()
+
+    def _kernel_call(
+        self, robot, margin: float, influence: float, kp: float, kd: float, deceleration: float
+    ) -> int:
+        """:meth:`kernel_rows` into the model's buffers; returns the number of rows."""
         assert self._kernel is not None
         data = robot.data
-        k = self._kernel.rows(
+        return self._kernel.rows(
             self.placements.rows(data),
             data.J,
             data.dJ,
@@ -204,7 +213,6 @@ class SelfCollisionModel:
             self._Jd,
             self._values,
         )
-        return self._keep[:k].copy(), self._Jd[:k].copy(), self._values[:k].copy()
 
     @property
     def n_pairs(self) -> int:
@@ -351,11 +359,11 @@ def collision_rows(
     """
     t0 = time.perf_counter()
     if scm._kernel is not None:
-        keep, J, cols = scm.kernel_rows(robot, margin, influence, kp, kd, deceleration)
-        t_rows = scm._kernel.seconds[1]
-        t_dist = time.perf_counter() - t0 - t_rows
+        k = scm._kernel_call(robot, margin, influence, kp, kd, deceleration)
+        t_dist = time.perf_counter() - t0 - scm._kernel.seconds[1]
+        J, cols = scm._Jd[:k].copy(), scm._values[:k].copy()
         scm.candidates += scm.n_pairs
-        labels = tuple(scm.labels[i] for i in keep.tolist())
+        labels = tuple(scm.labels[i] for i in scm._keep[:k].tolist())
         seconds = time.perf_counter() - t0
         return CollisionRows(
             labels, J, cols[:, 2], cols[:, 3], cols[:, 0], cols[:, 1], 0, scm.n_pairs, seconds,
