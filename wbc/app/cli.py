@@ -128,6 +128,27 @@ def _add_run_parser(sub) -> None:
         help="mode of the coordinated phase: parallel | blended:<alpha> | serial:left | "
         "serial:right; default: the scene's own (see 'wbc list'; scissors: parallel)",
     )
+    _add_limit_options(p)
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="run time (s); default: the scenario's timeline",
+    )
+    p.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS", help="control period (s)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run even if dt is too large for the stiffest task gain (dt·√K_p ≥ 1)",
+    )
+    _add_disturbance_options(p)
+    _add_run_output_options(p)
+    p.set_defaults(func=_cmd_run, subparser=p)
+
+
+def _add_limit_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``wbc run`` that add limits or tasks to the scene's controller."""
     p.add_argument(
         "--self-collision",
         action="store_true",
@@ -152,22 +173,6 @@ def _add_run_parser(sub) -> None:
         help="regulate the angular momentum about the CoM to zero (scenes that offer it: "
         "scissors, box-carry)",
     )
-    p.add_argument(
-        "--duration",
-        type=float,
-        default=None,
-        metavar="SECONDS",
-        help="run time (s); default: the scenario's timeline",
-    )
-    p.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS", help="control period (s)")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="run even if dt is too large for the stiffest task gain (dt·√K_p ≥ 1)",
-    )
-    _add_disturbance_options(p)
-    _add_run_output_options(p)
-    p.set_defaults(func=_cmd_run, subparser=p)
 
 
 def _add_disturbance_options(p: argparse.ArgumentParser) -> None:
