@@ -115,6 +115,9 @@ def _collision_stage(cmd, stages: dict[str, list[float]]) -> None:
         rows = getattr(getattr(res, "inequalities", None), "collisions", None)
         if rows is not None:
             stages.setdefault("self_collision", []).append(rows.seconds)
-            stages.setdefault("collision_queries", []).append(float(rows.queries))
+            stages.setdefault("self_collision_distances", []).append(rows.distance_seconds)
+            stages.setdefault("self_collision_rows", []).append(rows.rows_seconds)
+            stages.setdefault("collision_queries", []).append(float(rows.pair_distances))
+            stages.setdefault("collision_coal_queries", []).append(float(rows.queries))
             stages.setdefault("collision_rows", []).append(float(len(rows.labels)))
             stages.setdefault("collision_candidates", []).append(float(rows.candidates))

@@ -128,17 +128,7 @@ def _add_run_parser(sub) -> None:
         help="mode of the coordinated phase: parallel | blended:<alpha> | serial:left | "
         "serial:right; default: the scene's own (see 'wbc list'; scissors: parallel)",
     )
-    p.add_argument(
-        "--self-collision",
-        action="store_true",
-        help="keep the robot's collision capsules 2 cm apart (QP inequality rows)",
-    )
-    p.add_argument(
-        "--zero-angular-momentum",
-        action="store_true",
-        help="regulate the angular momentum about the CoM to zero (scenes that offer it: "
-        "scissors, box-carry)",
-    )
+    _add_limit_options(p)
     p.add_argument(
         "--duration",
         type=float,
@@ -155,6 +145,34 @@ def _add_run_parser(sub) -> None:
     _add_disturbance_options(p)
     _add_run_output_options(p)
     p.set_defaults(func=_cmd_run, subparser=p)
+
+
+def _add_limit_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``wbc run`` that add limits or tasks to the scene's controller."""
+    p.add_argument(
+        "--self-collision",
+        action="store_true",
+        help="keep the robot's collision capsules 2 cm apart (QP inequality rows)",
+    )
+    p.add_argument(
+        "--joint-limits",
+        action="store_true",
+        help="keep every one-dof joint within its position and velocity limits by maximum "
+        "braking at --joint-acceleration (QP bounds on q̈, horizon --dt)",
+    )
+    p.add_argument(
+        "--joint-acceleration",
+        type=float,
+        default=30.0,
+        metavar="RAD_S2",
+        help="the joints' braking acceleration with --joint-limits (rad/s², > 0)",
+    )
+    p.add_argument(
+        "--zero-angular-momentum",
+        action="store_true",
+        help="regulate the angular momentum about the CoM to zero (scenes that offer it: "
+        "scissors, box-carry)",
+    )
 
 
 def _add_disturbance_options(p: argparse.ArgumentParser) -> None:

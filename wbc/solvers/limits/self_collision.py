@@ -21,8 +21,10 @@ together from pinocchio's world-frame joint Jacobian and its time variation (``d
 
 Engines: for capsules and spheres the whole tick (segment distances, witness points, rates, the
 damper bound and the rows) runs by default as one call of the compiled kernel
-(``wbc._kernel.CollisionKernel``) on preallocated buffers; ``engine="python"`` keeps the numpy
-implementation of this module, the reference the kernel is tested against.
+(``wbc._kernel.CollisionKernel``) on preallocated buffers, the joint placements read in place
+in pinocchio's data (:class:`~wbc.solvers.limits.joint_placements.JointPlacements`);
+``engine="python"`` keeps the numpy implementation of this module, the reference the kernel is
+tested against.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ except ImportError:  # a source tree used without building the kernel
 from wbc.errors import InvalidParameterError
 from wbc.solvers.limits.collision_damper import damper_bound
 from wbc.solvers.limits.collision_motion import kept_rows, pair_motion
+from wbc.solvers.limits.joint_placements import JointPlacements
 from wbc.solvers.limits.segments import SegmentLengths, closest_points
 
 __all__ = ["ENGINES", "CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
@@ -158,19 +161,19 @@ class SelfCollisionModel:
         ends = np.hstack([self._segments[:, :3, 0], self._segments[:, :3, 1]])
         kernel = _kernel.CollisionKernel(
             np.ascontiguousarray(ends),
-            self._body_joint.tolist(),
+            self.parent_joints.tolist(),
             self.pairs[:, 0].tolist(),
             self.pairs[:, 1].tolist(),
             self._radius_sum,
             self.masks,
-            len(self._joints),
+            self.model.njoints,
         )
         P = self.n_pairs
         self._keep = np.zeros(P, dtype=np.int64)
         self._Jd = np.zeros((P, self.model.nv))
         self._values = np.zeros((P, 4))
-        # (pinocchio data, its joint placements of the bodies' joints), refreshed per data object
-        self._placements: tuple[object, list] = (None, [])
+        #: The joint placements the kernel reads (in place in pinocchio's data when possible).
+        self.placements = JointPlacements(self._joints)
         return kernel
 
     def kernel_rows(
@@ -187,14 +190,17 @@ class SelfCollisionModel:
             NonFiniteError: NaN or infinity in the placements, Jacobians or velocities.
             InvalidParameterError: A damper parameter out of range.
         """
+        k = self._kernel_call(robot, margin, influence, kp, kd, deceleration)
+        return self._keep[:k].copy(), self._Jd[:k].copy(), self._values[:k].copy()
+
+    def _kernel_call(
+        self, robot, margin: float, influence: float, kp: float, kd: float, deceleration: float
+    ) -> int:
+        """:meth:`kernel_rows` into the model's buffers; returns the number of rows."""
         assert self._kernel is not None
         data = robot.data
-        if self._placements[0] is not data:  # live views of the bodies' joint placements
-            oMi = data.oMi
-            self._placements = (data, [oMi[j] for j in self._joints.tolist()])
-        H = np.array([M.homogeneous for M in self._placements[1]])
-        k = self._kernel.rows(
-            H.reshape(-1, 4),
+        return self._kernel.rows(
+            self.placements.rows(data),
             data.J,
             data.dJ,
             robot.v,
@@ -207,7 +213,6 @@ class SelfCollisionModel:
             self._Jd,
             self._values,
         )
-        return self._keep[:k].copy(), self._Jd[:k].copy(), self._values[:k].copy()
 
     @property
     def n_pairs(self) -> int:
@@ -309,6 +314,12 @@ class CollisionRows:
         queries: Coal distance queries run this tick (0 for capsules and spheres).
         candidates: Candidate pairs checked this tick.
         seconds: Wall time of the distances, the engagement test and the rows (s).
+        pair_distances: Pair distances computed this tick, by either method: every candidate
+            pair for capsules and spheres, the pairs that pass the bounding-sphere screening
+            (the coal queries) otherwise.
+        distance_seconds: The part of ``seconds`` spent on the distances: reading the bodies'
+            placements, every pair's distance, rate and engagement test (s).
+        rows_seconds: The rest: the Jacobian rows and drifts of the engaged pairs (s).
     """
 
     labels: tuple[str, ...]
@@ -320,6 +331,9 @@ class CollisionRows:
     queries: int
     candidates: int
     seconds: float = 0.0
+    pair_distances: int = 0
+    distance_seconds: float = 0.0
+    rows_seconds: float = 0.0
 
 
 def collision_rows(
@@ -345,13 +359,16 @@ def collision_rows(
     """
     t0 = time.perf_counter()
     if scm._kernel is not None:
-        keep, J, cols = scm.kernel_rows(robot, margin, influence, kp, kd, deceleration)
+        k = scm._kernel_call(robot, margin, influence, kp, kd, deceleration)
+        t_dist = time.perf_counter() - t0 - scm._kernel.seconds[1]
+        J, cols = scm._Jd[:k].copy(), scm._values[:k].copy()
         scm.candidates += scm.n_pairs
-        labels = tuple(scm.labels[i] for i in keep.tolist())
+        labels = tuple(scm.labels[i] for i in scm._keep[:k].tolist())
         seconds = time.perf_counter() - t0
         return CollisionRows(
-            labels, J, cols[:, 2], cols[:, 3], cols[:, 0], cols[:, 1], 0, scm.n_pairs, seconds
-        )
+            labels, J, cols[:, 2], cols[:, 3], cols[:, 0], cols[:, 1], 0, scm.n_pairs, seconds,
+            scm.n_pairs, t_dist, seconds - t_dist,
+        )  # fmt: skip
     queries = scm.queries
     if scm.segment_bodies:
         d, c1, c2, n = scm.core_points(robot)
@@ -361,19 +378,13 @@ def collision_rows(
     pm = pair_motion(robot, scm, idx, c1, c2, n)
     bound = damper_bound(d, pm.rate, margin, influence, kp, kd, deceleration)
     keep = np.flatnonzero(bound > -np.inf)
+    t_dist = time.perf_counter() - t0
     core = d + scm._radius_sum[idx]
     J, drift = kept_rows(robot, scm, pm, keep, n, core)
     scm.candidates += scm.n_pairs
     labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0
     return CollisionRows(
-        labels,
-        J,
-        bound[keep] - drift,
-        drift,
-        d[keep],
-        pm.rate[keep],
-        scm.queries - queries,
-        scm.n_pairs,
-        seconds,
-    )
+        labels, J, bound[keep] - drift, drift, d[keep], pm.rate[keep], scm.queries - queries,
+        scm.n_pairs, seconds, len(idx), t_dist, seconds - t_dist,
+    )  # fmt: skip
