@@ -18,17 +18,18 @@ void set_diag(Mat& d, int k, double rows, double rank, double smin, double sall,
     d(k, 6) = null_dim;
 }
 
-// Whether B (m × n, m ≥ n) has all n singular values above rcond × σ_max, decided from the
-// eigenvalues of the small Gram matrix BᵀB (λ = σ²) with a margin that covers their round-off
-// (absolute error ≲ m ε ‖B‖²): false means "not sure", and the SVD decides.
-bool surely_full_column_rank(const Mat& B, double rcond) {
-    const Mat G = B.transpose() * B;
-    Eigen::SelfAdjointEigenSolver<Mat> eig(G, Eigen::EigenvaluesOnly);
-    if (eig.info() != Eigen::Success || G.rows() == 0) return false;
-    const double lmin = eig.eigenvalues()(0), lmax = eig.eigenvalues()(G.rows() - 1);
-    if (!(lmax > 0.0) || !std::isfinite(lmax)) return false;
-    const double margin = 1e3 * static_cast<double>(B.rows()) * 2.2e-16 * lmax;
-    return lmin > 4.0 * rcond * rcond * lmax + margin;
+// Whether Jb (m × n, m ≥ n) has all n singular values above rcond × σ_max, decided from its Gram
+// matrix G = JbᵀJb (λ = σ²): G − c I is positive definite (a Cholesky factorization succeeds)
+// with c = 4 rcond² trace(G) plus a margin that covers the round-off of G (absolute error
+// ≲ m ε ‖Jb‖²); trace(G) ≥ λ_max, so success means λ_min > 4 rcond² λ_max: false means "not
+// sure", and the SVD decides.
+bool surely_full_column_rank(const Mat& G, Eigen::Index m, double rcond) {
+    const double tr = G.trace();
+    if (G.rows() == 0 || !(tr > 0.0) || !std::isfinite(tr)) return false;
+    const double margin = 1e3 * static_cast<double>(m) * 2.2e-16 * tr;
+    Mat S = G;
+    S.diagonal().array() -= 4.0 * rcond * rcond * tr + margin;
+    return cholesky_lower(S);
 }
 
 }  // namespace
@@ -40,13 +41,15 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
     const Eigen::Index nv = M.rows();
     nu_ = opt.n_unactuated;
     ++ticks_;
-    llt_.compute(M);  // reads the upper triangle
-    if (llt_.info() != Eigen::Success) {
+    L_ = M.transpose();  // M's upper triangle into the lower one, which the factor reads
+    if (!cholesky_lower(L_)) {
         throw std::runtime_error("mass matrix is not positive definite (Cholesky failed)");
     }
-    Msym_ = M.selfadjointView<Eigen::Upper>();
+    L_.triangularView<Eigen::StrictlyUpper>().setZero();
     h_ = h;
-    a_ = -llt_.solve(h);
+    a_ = h;
+    cholesky_solve_in_place(L_, a_);
+    a_ = -a_;
     if (!a_.allFinite()) {
         throw std::runtime_error("mass matrix is not positive definite (M⁻¹h not finite)");
     }
@@ -55,7 +58,7 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
     out.stack_considered = false;
     const bool base_rows = unreachable_base_directions(Jc, opt.rcond);
     out.base_constraint_rows = base_rows ? static_cast<int>(N_.cols()) : 0;
-    out.tall_path = !base_rows && !opt.use_svd && tall_first_level(A, b, rows, opt, out);
+    out.tall_path = !base_rows && !opt.use_svd && tall_first_level(M, A, b, rows, opt, out);
     if (!out.tall_path) recursion(A, b, rows, base_rows, opt, out);
     split_contact_forces(Jc, out);
     out.tau = out.u.tail(nv - nu_) - Jc.rightCols(nv - nu_).transpose() * out.f;
@@ -63,7 +66,7 @@ void GaussKernel::solve(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const V
         // u is M q̈ + h itself, so the dynamics residual is the split's.
         out.dynamics_residual = out.split_residual;
     } else {
-        Vec res = Msym_ * out.qdd + h_ - Jc.transpose() * out.f;
+        Vec res = M.selfadjointView<Eigen::Upper>() * out.qdd + h_ - Jc.transpose() * out.f;
         res.tail(nv - nu_) -= out.tau;
         out.dynamics_residual = res.norm();
     }
@@ -75,9 +78,13 @@ bool GaussKernel::unreachable_base_directions(const Eigen::Ref<const MatR>& Jc, 
         N_ = Mat::Identity(nu_, nu_);
         return true;
     }
-    Mat Jb = Jc.leftCols(nu_);
-    if (nc >= Jb.cols() && surely_full_column_rank(Jb, rcond)) return false;
-    Eigen::JacobiSVD<Mat> svd(Jb, Eigen::ComputeFullV);
+    const auto Jb = Jc.leftCols(nu_);
+    have_Gb_ = nc >= nu_;
+    if (have_Gb_) {
+        Gb_.noalias() = Jb.transpose() * Jb;
+        if (surely_full_column_rank(Gb_, nc, rcond)) return false;
+    }
+    Eigen::JacobiSVD<Mat> svd(Mat(Jb), Eigen::ComputeFullV);
     const Vec& s = svd.singularValues();
     const double thr = rcond * std::max(s(0), kTiny);
     int rank = 0;
@@ -99,17 +106,18 @@ void GaussKernel::base_feasible_basis() {
     z_free_ = false;
 }
 
-bool GaussKernel::tall_first_level(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
+bool GaussKernel::tall_first_level(const Eigen::Ref<const Mat>& M,
+                                   const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
                                    const std::vector<int>& rows, const Options& opt,
                                    Result& out) {
     const Eigen::Index nv = A.cols();
     const int m0 = rows.empty() ? 0 : rows[0];
     if (m0 < nv) return false;
-    Mat A0 = A.topRows(m0);
+    const Eigen::Ref<const MatR> A0 = A.topRows(m0);
     const double tol = opt.rcond * std::max(A0.norm(), kTiny);
     if (!solve_level_tall(A0, b.head(m0), tol, opt.exact_sigma, sol_)) return false;
     out.qdd = sol_.w;
-    out.u = Msym_ * out.qdd + h_;  // M (q̈ − a) with a = −M⁻¹h
+    out.u = M.selfadjointView<Eigen::Upper>() * out.qdd + h_;  // M (q̈ − a), a = −M⁻¹h
     out.gauss_cost = (out.qdd - a_).dot(out.u);
     set_diag(out.diagnostics, 0, m0, static_cast<double>(nv), sol_.sigma_min, sol_.sigma_min_all,
              0, sol_.residual_norm, 0);
@@ -157,7 +165,6 @@ void GaussKernel::recursion(const Eigen::Ref<const MatR>& A, const Eigen::Ref<co
                             const std::vector<int>& rows, bool base_rows, const Options& opt,
                             Result& out) {
     const Eigen::Index nv = A.cols();
-    L_ = llt_.matrixL();  // the dense factor only where the recursion needs it
     // All levels at once: Â = A L⁻ᵀ (one triangular solve), r = b − A a.
     Ahat_ = L_.triangularView<Eigen::Lower>().solve(A.transpose()).transpose();
     r_ = b - A * a_;
@@ -220,8 +227,10 @@ void GaussKernel::split_contact_forces(const Eigen::Ref<const MatR>& Jc, Result&
     Mat JbT = Jc.leftCols(nu_).transpose();  // nu × nc
     bool done = false;
     if (nc >= nu_) {
-        // Full row rank: f = J_b (J_bᵀ J_b)⁻¹ u_b through the nu × nu normal matrix.
-        Mat G = JbT * JbT.transpose();
+        // Full row rank: f = J_b (J_bᵀ J_b)⁻¹ u_b through the nu × nu normal matrix (formed once
+        // per tick, by the base-rank test).
+        if (!have_Gb_) Gb_.noalias() = JbT * JbT.transpose();
+        const Mat& G = Gb_;
         Eigen::LLT<Mat> llt(G);
         if (llt.info() == Eigen::Success) {
             const Mat Lg = llt.matrixL();

@@ -12,8 +12,6 @@
 
 namespace wbc_kernel {
 
-using MatR = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
 struct Options {
     double rcond = 1e-9;
     double damping = 0.0;
@@ -50,8 +48,9 @@ public:
     long ticks() const { return ticks_; }
 
 private:
-    bool tall_first_level(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
-                          const std::vector<int>& rows, const Options& opt, Result& out);
+    bool tall_first_level(const Eigen::Ref<const Mat>& M, const Eigen::Ref<const MatR>& A,
+                          const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
+                          const Options& opt, Result& out);
     void recursion(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
                    const std::vector<int>& rows, bool base_rows, const Options& opt,
                    Result& out);
@@ -60,9 +59,9 @@ private:
     void base_feasible_basis();
     void split_contact_forces(const Eigen::Ref<const MatR>& Jc, Result& out);
 
-    Eigen::LLT<Mat, Eigen::Upper> llt_;
-    Mat Msym_;     // M with both triangles (nv × nv)
-    Mat L_;        // lower Cholesky factor
+    Mat L_;        // lower Cholesky factor of M (strict upper triangle zero)
+    Mat Gb_;       // Jbᵀ Jb of the contacts' base columns (nu × nu), when nc ≥ nu
+    bool have_Gb_ = false;
     Vec a_;        // unconstrained acceleration −M⁻¹h
     Vec h_;
     Mat Ahat_;     // A L⁻ᵀ (m × nv)

@@ -9,9 +9,10 @@ namespace {
 
 // G = BᵀB (its lower triangle) and Bᵀe. A row with a single nonzero entry (a joint-space task's
 // row) adds to one diagonal entry; the other rows go through one symmetric rank-k update (half
-// the products of a general one).
-void normal_equations(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, Mat& G,
-                      Vec& Bte) {
+// the products of a general one). B may be row- or column-major (the stacked rows of a level are
+// row-major: read in place, no copy).
+template <class MatB>
+void normal_equations(const MatB& B, const Eigen::Ref<const Vec>& e, Mat& G, Vec& Bte) {
     const Eigen::Index m = B.rows(), p = B.cols();
     G.setZero(p, p);
     Bte.setZero(p);
@@ -50,24 +51,22 @@ void normal_equations(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec
 
 // Normal-equation solve of a tall level; false when BᵀB is not safely positive definite.
 // σ_min(B) is reported as √(1/‖G⁻¹‖₁), ‖G⁻¹‖₁ estimated (Hager–Higham), G = BᵀB.
-bool tall_normal(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
-                 LevelSolution& out) {
+template <class MatB>
+bool tall_normal(const MatB& B, const Eigen::Ref<const Vec>& e, double tol, LevelSolution& out) {
     const Eigen::Index p = B.cols();
     Mat G;
-    Vec Bte;
+    Vec Bte, y, z;
     normal_equations(B, e, G, Bte);
     const double anorm = G.trace();
-    Eigen::LLT<Mat, Eigen::Lower> llt(G);
-    if (llt.info() != Eigen::Success || !(anorm > 0.0)) return false;
-    const double l1 = G.selfadjointView<Eigen::Lower>().toDenseMatrix().cwiseAbs().colwise().sum().maxCoeff();
-    const double rc_eigen = llt.rcond();  // 1 / (‖G‖₁ · est ‖G⁻¹‖₁)
-    if (!(rc_eigen > 0.0) || !(l1 > 0.0)) return false;
-    const double inv_norm = 1.0 / (rc_eigen * l1);
+    if (!(anorm > 0.0) || !cholesky_lower(G)) return false;
+    const double inv_norm = inverse_l1_estimate(G, Bte.size(), y, z);  // est ‖G⁻¹‖₁
+    if (!(inv_norm > 0.0) || !std::isfinite(inv_norm)) return false;
     const double rc = 1.0 / (anorm * inv_norm);  // with trace(G) as the norm bound
     if (!(rc * kNormalEquationsMaxCond >= 1.0)) return false;
     const double sigma_min = std::sqrt(rc * anorm);
     if (sigma_min <= tol) return false;
-    out.w = llt.solve(Bte);
+    cholesky_solve_in_place(G, Bte);
+    out.w = Bte;
     if (!out.w.allFinite()) return false;
     out.null_basis.resize(p, 0);
     out.rank = static_cast<int>(p);
@@ -84,12 +83,11 @@ double smallest_singular_value(const Eigen::Ref<const Mat>& R) {
     return s.size() ? s(s.size() - 1) : 0.0;
 }
 
-}  // namespace
-
-bool solve_level_tall(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
-                      bool exact_sigma, LevelSolution& out) {
+// Pivoted-QR solve of a tall level: B P = Q R, w = P R⁻¹ (Qᵀe)[:p]; false when column-rank
+// deficient under tol.
+bool tall_qr(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
+             bool exact_sigma, LevelSolution& out) {
     const Eigen::Index m = B.rows(), p = B.cols();
-    if (!exact_sigma && tall_normal(B, e, tol, out)) return true;
     Eigen::ColPivHouseholderQR<Mat> qr(B);
     const Mat& QR = qr.matrixQR();
     const double dlast = p ? std::abs(QR(p - 1, p - 1)) : 0.0;
@@ -106,6 +104,63 @@ bool solve_level_tall(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec
     out.truncated = 0;
     out.residual_norm = qte.tail(m - p).norm();
     return true;
+}
+
+
+}  // namespace
+
+bool cholesky_lower(Mat& G) {
+    // Unblocked: at the sizes of a tick (n ≲ 100) the blocked factorization costs more.
+    return Eigen::internal::llt_inplace<double, Eigen::Lower>::unblocked(G) == -1;
+}
+
+void cholesky_solve_in_place(const Mat& L, Vec& x) {
+    L.triangularView<Eigen::Lower>().solveInPlace(x);
+    L.triangularView<Eigen::Lower>().adjoint().solveInPlace(x);
+}
+
+double inverse_l1_estimate(const Mat& L, Eigen::Index n, Vec& x, Vec& z) {
+    // Hager's method as LAPACK's lacn2 runs it (G is symmetric, so Gᵀ solves are G solves):
+    // x = 1/n, then at most 5 steps to a unit vector e_j, and Higham's alternating-sign vector
+    // as a safeguard. Each solve is two triangular solves with L.
+    if (n == 0) return 0.0;
+    x.setConstant(n, 1.0 / static_cast<double>(n));
+    cholesky_solve_in_place(L, x);
+    double est = x.lpNorm<1>();
+    Eigen::Index j_last = -1;
+    for (int iter = 0; iter < 5; ++iter) {
+        z = x.unaryExpr([](double v) { return v >= 0.0 ? 1.0 : -1.0; });
+        cholesky_solve_in_place(L, z);
+        Eigen::Index j = 0;
+        const double zmax = z.cwiseAbs().maxCoeff(&j);
+        const double ztx = iter == 0 ? z.sum() / static_cast<double>(n) : z(j_last);
+        if (zmax <= ztx || j == j_last) break;
+        x.setZero(n);
+        x(j) = 1.0;
+        cholesky_solve_in_place(L, x);
+        const double next = x.lpNorm<1>();
+        if (next <= est) break;
+        est = next;
+        j_last = j;
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+        const double mag = 1.0 + static_cast<double>(i) / static_cast<double>(std::max<Eigen::Index>(n - 1, 1));
+        x(i) = i % 2 ? -mag : mag;
+    }
+    cholesky_solve_in_place(L, x);
+    return std::max(est, 2.0 * x.lpNorm<1>() / (3.0 * static_cast<double>(n)));
+}
+
+bool solve_level_tall(const Eigen::Ref<const MatR>& B, const Eigen::Ref<const Vec>& e,
+                      double tol, bool exact_sigma, LevelSolution& out) {
+    if (!exact_sigma && tall_normal(B, e, tol, out)) return true;
+    return tall_qr(Mat(B), e, tol, exact_sigma, out);  // on a column-major copy
+}
+
+bool solve_level_tall(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
+                      bool exact_sigma, LevelSolution& out) {
+    if (!exact_sigma && tall_normal(B, e, tol, out)) return true;
+    return tall_qr(B, e, tol, exact_sigma, out);
 }
 
 void solve_level_qr(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,

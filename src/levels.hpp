@@ -10,6 +10,7 @@ namespace wbc_kernel {
 
 using Mat = Eigen::MatrixXd;
 using Vec = Eigen::VectorXd;
+using MatR = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 constexpr double kTiny = std::numeric_limits<double>::min();
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -27,10 +28,25 @@ struct LevelSolution {
     double residual_norm = kNaN;  // ‖B w − e‖ when the kernel has it for free
 };
 
+// In-place Cholesky factor G = L Lᵀ of a small symmetric positive definite matrix: reads the lower
+// triangle of G and leaves L there (the strict upper triangle is left as it was). False when G is
+// not positive definite.
+bool cholesky_lower(Mat& G);
+
+// x ← (L Lᵀ)⁻¹ x with L the lower triangle of a factor from cholesky_lower.
+void cholesky_solve_in_place(const Mat& L, Vec& x);
+
+// An estimate of ‖G⁻¹‖₁ (a lower bound, usually exact) for G = L Lᵀ of size n, Hager–Higham's
+// method as LAPACK's pocon runs it; x and z are work vectors.
+double inverse_l1_estimate(const Mat& L, Eigen::Index n, Vec& x, Vec& z);
+
 // Overdetermined level of full column rank (m ≥ p). Returns false when B is column-rank
 // deficient under tol (the general kernel then takes it).
 bool solve_level_tall(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
                       bool exact_sigma, LevelSolution& out);
+// The same on row-major rows (a level's stacked rows, read in place).
+bool solve_level_tall(const Eigen::Ref<const MatR>& B, const Eigen::Ref<const Vec>& e,
+                      double tol, bool exact_sigma, LevelSolution& out);
 
 // Pivoted-QR kernel on Bᵀ (rank-revealing, default).
 void solve_level_qr(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
