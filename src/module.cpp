@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "collision.hpp"
@@ -66,11 +67,37 @@ void check_parameter(const char* what, double value, double hi, bool hi_open) {
                                std::to_string(value)));
 }
 
-nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
-                const Eigen::Ref<const Vec>& h, const Eigen::Ref<const MatR>& A,
-                const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
-                const Eigen::Ref<const MatR>& Jc, double rcond, double damping, bool use_svd,
-                bool exact_sigma, bool try_stack, int n_unactuated) {
+// A vector or matrix handed to Python as a NumPy array without a copy: the array owns it.
+template <class T>
+nb::object to_numpy(T&& x) {
+    using D = std::decay_t<T>;
+    auto* p = new D(std::move(x));
+    nb::capsule owner(p, [](void* ptr) noexcept { delete static_cast<D*>(ptr); });
+    if constexpr (D::ColsAtCompileTime == 1) {
+        const size_t shape[1] = {static_cast<size_t>(p->size())};
+        return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(p->data(), 1, shape, owner));
+    } else {
+        const size_t shape[2] = {static_cast<size_t>(p->rows()), static_cast<size_t>(p->cols())};
+        const int64_t strides[2] = {1, static_cast<int64_t>(p->rows())};  // column-major
+        return nb::cast(
+            nb::ndarray<nb::numpy, double, nb::ndim<2>>(p->data(), 2, shape, owner, strides));
+    }
+}
+
+nb::tuple result_tuple(wbc_kernel::Result& out) {
+    return nb::make_tuple(to_numpy(std::move(out.qdd)), to_numpy(std::move(out.u)),
+                          to_numpy(std::move(out.tau)), to_numpy(std::move(out.f)),
+                          to_numpy(std::move(out.diagnostics)), out.gauss_cost,
+                          out.split_residual, out.dynamics_residual, out.base_constraint_rows,
+                          out.tall_path, out.stack_considered, out.stack_deficient);
+}
+
+// Checks every argument, then solves; raises the wbc.errors exception of a bad one.
+void solve_checked(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
+                   const Eigen::Ref<const Vec>& h, const Eigen::Ref<const MatR>& A,
+                   const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
+                   const Eigen::Ref<const MatR>& Jc, double rcond, double damping, bool use_svd,
+                   bool exact_sigma, bool try_stack, int n_unactuated, wbc_kernel::Result& out) {
     const Eigen::Index nv = M.rows();
     if (n_unactuated < 6 || n_unactuated % 6 != 0) {
         raise_error("InvalidParameterError",
@@ -112,7 +139,6 @@ nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
     opt.exact_sigma = exact_sigma;
     opt.try_stack = try_stack;
     opt.n_unactuated = n_unactuated;
-    wbc_kernel::Result out;
     {
         nb::gil_scoped_release release;
         try {
@@ -123,10 +149,17 @@ nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
             throw nb::python_error();
         }
     }
-    return nb::make_tuple(std::move(out.qdd), std::move(out.u), std::move(out.tau),
-                          std::move(out.f), std::move(out.diagnostics), out.gauss_cost,
-                          out.split_residual, out.dynamics_residual, out.base_constraint_rows,
-                          out.tall_path, out.stack_considered, out.stack_deficient);
+}
+
+nb::tuple solve(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat>& M,
+                const Eigen::Ref<const Vec>& h, const Eigen::Ref<const MatR>& A,
+                const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
+                const Eigen::Ref<const MatR>& Jc, double rcond, double damping, bool use_svd,
+                bool exact_sigma, bool try_stack, int n_unactuated) {
+    wbc_kernel::Result out;
+    solve_checked(self, M, h, A, b, rows, Jc, rcond, damping, use_svd, exact_sigma, try_stack,
+                  n_unactuated, out);
+    return result_tuple(out);
 }
 
 // One tick from the levels as the stack collects them: unweighted rows per level, √weight per
@@ -195,17 +228,18 @@ nb::tuple solve_levels(wbc_kernel::GaussKernel& self, const Eigen::Ref<const Mat
         while (r >= As[k].rows()) r -= As[k++].rows();
         Jc.row(i) = As[k].row(r);
     }
-    nb::tuple out = solve(self, M, h, A, b, rows, Jc, rcond, damping, use_svd, exact_sigma,
-                          try_stack, n_unactuated);
-    const Vec qdd = nb::cast<Vec>(out[0]);
+    wbc_kernel::Result out;
+    solve_checked(self, M, h, A, b, rows, Jc, rcond, damping, use_svd, exact_sigma, try_stack,
+                  n_unactuated, out);
     Vec residual(m);
     start = 0;
     for (size_t k = 0; k < As.size(); ++k) {
         const Eigen::Index mk = As[k].rows();
-        residual.segment(start, mk) = As[k] * qdd - bs[k];
+        residual.segment(start, mk) = As[k] * out.qdd - bs[k];
         start += mk;
     }
-    return nb::make_tuple(out, std::move(residual));
+    nb::object res = to_numpy(std::move(residual));
+    return nb::make_tuple(result_tuple(out), res);
 }
 
 bool pd_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat& J,

@@ -4,17 +4,60 @@ A :class:`LevelRows` is the list of the level's :class:`~wbc.task.TaskRows` (who
 are views of the stacked arrays) together with the stacked arrays themselves, so that solvers
 take the level as one matrix instead of stacking it again. Buffers are fresh every tick (an
 allocation costs less than a copy), so rows kept from an earlier tick are never overwritten.
+
+What a solver needs beyond the rows themselves, √weight per row and which rows hold a contact,
+depends only on the level's layout (each task's row count, weight and contact flag): it is built
+once per layout and shared, read-only, by every tick with that layout (:func:`level_layout`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
 from wbc.errors import TaskError, WBCError
 from wbc.task import Task, TaskRows
+
+
+class LevelLayout(NamedTuple):
+    """What a level's layout fixes for the solvers (read-only arrays, shared between ticks).
+
+    Attributes:
+        sqrt_weights: √weight per row (m,).
+        contact_rows: Indices of the rows that hold a contact, in order (int64).
+    """
+
+    sqrt_weights: np.ndarray
+    contact_rows: np.ndarray
+
+
+#: The layouts kept (a stack has a few; contact ramps and weight schedules add some).
+LAYOUT_CACHE_SIZE = 512
+
+
+@lru_cache(maxsize=LAYOUT_CACHE_SIZE)
+def level_layout(layout: tuple[tuple[int, float, bool], ...]) -> LevelLayout:
+    """√weight per row and the contact rows of a level, from (rows, weight, is_contact) per task.
+
+    Cached: the arrays returned are read-only and shared by every level of that layout.
+    """
+    m = sum(d for d, _, _ in layout)
+    sw = np.empty(m)
+    contact: list[int] = []
+    k = 0
+    for d, w, is_contact in layout:
+        sw[k : k + d] = math.sqrt(w)
+        if is_contact:
+            contact.extend(range(k, k + d))
+        k += d
+    rows = np.array(contact, dtype=np.int64)
+    sw.flags.writeable = False
+    rows.flags.writeable = False
+    return LevelLayout(sw, rows)
 
 
 class LevelRows(list):
@@ -25,21 +68,29 @@ class LevelRows(list):
         b: Stacked right-hand sides (m,), unweighted.
     """
 
-    def __init__(self, rows: Sequence[TaskRows], A: np.ndarray, b: np.ndarray):
+    def __init__(
+        self,
+        rows: Sequence[TaskRows],
+        A: np.ndarray,
+        b: np.ndarray,
+        layout: LevelLayout | None = None,
+    ):
         super().__init__(rows)
         self.A = A
         self.b = b
+        self._layout = layout
         self._weighted: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def layout(self) -> LevelLayout:
+        """√weight per row and the contact rows (:func:`level_layout`), read-only."""
+        if self._layout is None:
+            self._layout = level_layout(tuple((r.dim, r.weight, r.is_contact) for r in self))
+        return self._layout
 
     def sqrt_weights(self) -> np.ndarray:
         """√weight per row (m,)."""
-        sw = np.empty(self.b.shape[0])
-        k = 0
-        for r in self:
-            d = r.b.shape[0]
-            sw[k : k + d] = math.sqrt(r.weight)
-            k += d
-        return sw
+        return self.layout.sqrt_weights.copy()
 
     def weighted(self) -> tuple[np.ndarray, np.ndarray]:
         """(√W A (m×nv), √W b (m,)), computed once."""
@@ -97,11 +148,13 @@ def collect_level(
     b = np.empty(m)
     failed: list[int] = []
     views: list[TaskRows] = []
+    layout: list[tuple[int, float, bool]] = []
     k = 0
     for i, t in enumerate(tasks):
-        d = t.dim
+        d, w, c = t.dim, t.weight, t.is_contact
         Ak, bk = A[k : k + d], b[k : k + d]
-        views.append(TaskRows(t.name, Ak, bk, t.weight, t.is_contact))
+        views.append(TaskRows(t.name, Ak, bk, w, c))
+        layout.append((d, w, c))
         try:
             t.write_rows(Ak, bk)
         except WBCError:
@@ -116,7 +169,7 @@ def collect_level(
     # (or an overflow) needs the per-task check.
     if failed or not math.isfinite(float(A.sum()) + float(b.sum())):
         return _without_failed(tasks, A, b, failed, on_failure)
-    return LevelRows(views, A, b)
+    return LevelRows(views, A, b, level_layout(tuple(layout)))
 
 
 def _without_failed(tasks, A, b, failed, on_failure) -> LevelRows:

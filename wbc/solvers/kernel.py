@@ -10,7 +10,6 @@ a non-finite entry or a parameter out of range raises a :mod:`wbc.errors` except
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -28,6 +27,8 @@ except ImportError as exc:  # the package was not built (a source tree used with
         "the compiled kernel wbc._kernel is missing: install the package with "
         "`python -m pip install -e .` (it builds the kernel), or use GaussSolver(engine='python')"
     ) from exc
+
+_NO_ROWS = np.empty(0, dtype=np.int64)
 
 #: Names of the columns of :attr:`KernelOutput.diagnostics`.
 DIAGNOSTIC_COLUMNS: tuple[str, ...] = tuple(_kernel.DIAGNOSTIC_COLUMNS)
@@ -84,25 +85,28 @@ def _level_arrays(
     levels: Sequence[LevelRows],
 ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], np.ndarray]:
     """Per level its rows A, b (C-contiguous float64) and √weight per row, and the indices of
-    the contact rows among all rows (int64), for :meth:`CompiledGauss.solve_levels`."""
+    the contact rows among all rows (int64), for :meth:`CompiledGauss.solve_levels`.
+
+    The weights and contact rows come from each level's cached layout
+    (:attr:`~wbc.level_rows.LevelRows.layout`)."""
     As: list[np.ndarray] = []
     bs: list[np.ndarray] = []
     sws: list[np.ndarray] = []
-    contact: list[int] = []
+    contacts: list[np.ndarray] = []
     k = 0
     for level in levels:
-        sw = np.empty(level.b.shape[0])
-        start = k
-        for r in level:
-            d = r.b.shape[0]
-            sw[k - start : k - start + d] = math.sqrt(r.weight)
-            if r.is_contact:
-                contact.extend(range(k, k + d))
-            k += d
+        layout = level.layout
         As.append(_c_array("A", level.A, 2))
         bs.append(_c_array("b", level.b, 1))
-        sws.append(sw)
-    return As, bs, sws, np.array(contact, dtype=np.int64)
+        sws.append(layout.sqrt_weights)
+        if layout.contact_rows.shape[0]:
+            contacts.append(layout.contact_rows + k if k else layout.contact_rows)
+        k += level.b.shape[0]
+    if len(contacts) == 1:
+        return As, bs, sws, contacts[0]
+    if not contacts:
+        return As, bs, sws, _NO_ROWS
+    return As, bs, sws, np.concatenate(contacts)
 
 
 def _c_array(what: str, x: object, ndim: int) -> np.ndarray:
