@@ -64,6 +64,12 @@ def as_vector(x, dim: int, what: str) -> np.ndarray:
     """A finite float vector of length ``dim`` (None gives zeros)."""
     if x is None:
         return np.zeros(dim)
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (dim,):
+        # Fast path (references are set every tick): a finite sum of the copy's entries means
+        # finite entries (NaN and ±inf propagate); an overflowing sum takes the full check.
+        out = x.copy()
+        if math.isfinite(sum(out.tolist())):
+            return out
     if isinstance(x, pin.Motion):
         x = x.vector
     return np.array(check_finite_array(what, x, (dim,)))

@@ -102,3 +102,25 @@ def test_rows_given_one_by_one_are_stacked(talos, level):
     merged = one_level([separate[:2], separate[2:]], talos.nv)
     np.testing.assert_array_equal(merged.b, stacked.b)
     assert [r.name for r in merged] == [t.name for t in level]
+
+
+def test_layout_is_built_once_and_follows_weights_and_contacts(talos, level):
+    from wbc.level_rows import level_layout
+
+    _moving(talos, 4)
+    first = collect_level(level, talos.nv)
+    second = collect_level(level, talos.nv)
+    assert first.layout is second.layout  # one layout for every tick that has it
+    sw = np.concatenate([np.full(t.dim, np.sqrt(t.weight)) for t in level])
+    np.testing.assert_array_equal(first.layout.sqrt_weights, sw)
+    np.testing.assert_array_equal(first.layout.contact_rows, np.arange(6))
+    with pytest.raises(ValueError):
+        first.layout.sqrt_weights[0] = 1.0  # shared: read-only
+    level[1].set_weight(7.0)
+    third = collect_level(level, talos.nv)
+    assert third.layout is not first.layout
+    assert third.layout.sqrt_weights[6] == pytest.approx(np.sqrt(7.0), rel=1e-15)
+    # rows stacked one by one get the same layout as the collected ones
+    stacked = level_rows(list(third), talos.nv)
+    assert stacked.layout is third.layout
+    assert level_layout(((3, 4.0, True),)).contact_rows.tolist() == [0, 1, 2]

@@ -117,3 +117,21 @@ def test_state_bounds_are_refused_naming_the_entry(talos):
     talos.update(q, edge)
     assert np.all(np.isfinite(talos.h))
     talos.update(q, v)
+
+
+def test_frame_twist_and_drift_equal_pinocchio(any_robot):
+    robot = any_robot
+    q, v, _ = random_state(robot, np.random.default_rng(3))
+    robot.update(q, v)
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q, v, np.zeros(robot.nv))
+    pin.updateFramePlacements(robot.model, data)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for frame in list(robot.contacts)[:2]:
+        fid = robot.frame_id(frame)
+        _, twist, drift = robot.frame_terms(fid)
+        ref_twist = pin.getFrameVelocity(robot.model, data, fid, lwa).vector
+        ref_drift = pin.getFrameClassicalAcceleration(robot.model, data, fid, lwa).vector
+        # J q̇ and pinocchio's twist differ by round-off only (|v| ≲ 3 here: 1e-12 margin)
+        np.testing.assert_allclose(twist, ref_twist, rtol=0, atol=1e-12 * max(1.0, abs(v).max()))
+        np.testing.assert_allclose(drift, ref_drift, rtol=0, atol=1e-10)

@@ -253,3 +253,26 @@ def test_masks_of_booleans_and_zeros_and_ones_are_kept(talos):
     b = FrameTask(talos, "r_hand", mask=np.array([True, True, True, False, False, False]))
     np.testing.assert_array_equal(a.mask, b.mask)
     assert a.dim == 3
+
+
+@pytest.mark.parametrize(
+    "x, ok",
+    [
+        (np.arange(6.0), True),
+        (np.full(6, 1e308), True),  # the sum overflows; the entries are finite
+        (np.array([0.0, 1.0, np.nan, 0.0, 0.0, 0.0]), False),
+        (np.array([np.inf, -np.inf, 0.0, 0.0, 0.0, 0.0]), False),
+        (np.array([0.0, 0.0, 0.0, 0.0, 0.0, -np.inf]), False),
+    ],
+)
+def test_reference_vectors_are_copied_and_checked(x, ok):
+    from wbc.errors import NonFiniteError
+    from wbc.reference import as_vector
+
+    if not ok:
+        with pytest.raises(NonFiniteError):
+            as_vector(x, 6, "reference twist")
+        return
+    out = as_vector(x, 6, "reference twist")
+    np.testing.assert_array_equal(out, x)
+    assert not np.shares_memory(out, x)  # the caller may change its array afterwards

@@ -504,3 +504,23 @@ def test_solver_with_the_kernel_pickles_and_copies(talos):
         assert other.engine == "kernel" and other.rcond == 1e-8
         assert other._compiled is not None and other._compiled is not solver._compiled
         np.testing.assert_array_equal(other.solve(talos, stack).qdd, expected.qdd)
+
+
+def test_results_of_a_tick_are_kept_by_the_next(talos):
+    # The kernel hands its buffers over to NumPy: a later solve never writes into them.
+    robot = talos
+    stack = random_stack(robot, np.random.default_rng(5), 2, "feasible")
+    solver = GaussSolver(engine="kernel")
+    q, v, _ = random_state(robot, np.random.default_rng(6))
+    robot.update(q, v)
+    first = solver.solve(robot, stack)
+    kept = {k: getattr(first, k).copy() for k in ("qdd", "u", "tau", "f")}
+    residuals = {k: r.copy() for k, r in first.residuals.items()}
+    q2, v2, _ = random_state(robot, np.random.default_rng(7))
+    robot.update(q2, v2)
+    second = solver.solve(robot, stack)
+    for k, x in kept.items():
+        np.testing.assert_array_equal(getattr(first, k), x)
+        assert not np.shares_memory(getattr(second, k), x)
+    for k, r in residuals.items():
+        np.testing.assert_array_equal(first.residuals[k], r)
