@@ -427,17 +427,16 @@ class Robot:
     def frame_terms(self, frame: str | int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(J, twist, drift) of a frame, computed together once per tick.
 
-        J is ``J_local_world_aligned`` (6×nv), the twist [ṗ_world; ω_world] = J q̇ (6,) and the
-        drift J̇q̇ (6,) the classical acceleration [p̈_world; ω̇_world] at q̈ = 0.
+        J is ``J_local_world_aligned`` (6×nv), the twist [ṗ_world; ω_world] (6,) and the drift
+        J̇q̇ (6,) the classical acceleration [p̈_world; ω̇_world] at q̈ = 0.
         """
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
         terms = self._cache.frames.get(fid)
         if terms is None:
             model, data = self.model, self.data
-            J = pin.getFrameJacobian(model, data, fid, LWA)
             terms = (
-                J,
-                J @ self.v,  # the frame twist, one product instead of another pinocchio call
+                pin.getFrameJacobian(model, data, fid, LWA),
+                pin.getFrameVelocity(model, data, fid, LWA).vector.copy(),
                 pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.copy(),
             )
             self._cache.frames[fid] = terms

@@ -132,6 +132,6 @@ def test_frame_twist_and_drift_equal_pinocchio(any_robot):
         _, twist, drift = robot.frame_terms(fid)
         ref_twist = pin.getFrameVelocity(robot.model, data, fid, lwa).vector
         ref_drift = pin.getFrameClassicalAcceleration(robot.model, data, fid, lwa).vector
-        # J q̇ and pinocchio's twist differ by round-off only (|v| ≲ 3 here: 1e-12 margin)
+        # the tick's cached terms against a separate forward pass (round-off margins)
         np.testing.assert_allclose(twist, ref_twist, rtol=0, atol=1e-12 * max(1.0, abs(v).max()))
         np.testing.assert_allclose(drift, ref_drift, rtol=0, atol=1e-10)
