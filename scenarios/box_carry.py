@@ -15,8 +15,9 @@ Timeline (Ts = 1 ms):
   absolute variable (the box centre) lifts by 10 cm and moves 10 cm forward in 1.5 s (minimum
   jerk), the relative pose held; then the box is held still.
 
-On Talos the approach keeps the grippers pointing down and drives the torso pitch and the wrists
-beyond their limits: the scene builds there but does not hold its bounds (see the docs page).
+Where the box stands and how the hands take it is each robot's own (:mod:`scenarios.box_grasp`):
+Hubo II+ and G1 keep their hands' standing orientation; Talos turns its grippers forward, the
+fingers closing across the faces, and its posture reference is a configuration near the grasp.
 
 The QP draws each grasp's normal force to the squeeze set value (20 N, ramped up with the grasp):
 the internal force of the grasp, inside the grasps' friction limits (μ = 1, 8 × 6 cm contact
@@ -34,6 +35,13 @@ import pinocchio as pin
 
 import robots
 from scenarios.bimanual import Reach, absolute_path, coordinated_mode, ects_task, switch_and_hold
+from scenarios.box_grasp import (
+    BOX_FROM_SHOULDERS,
+    SHOULDERS,
+    box_grasp,
+    posture_reference,
+    tool_frames,
+)
 from scenarios.lower_body import FEET, WEIGHTS, LowerBody, ects_tracked, standing
 from scenarios.objects import SceneObject
 from scenarios.scenario import ContactEvent, Phase, ScenarioSetup
@@ -51,16 +59,6 @@ BOX_MASS = 2.0
 BOX_SIZE = (0.20, 0.30, 0.20)
 LIFT = 0.10
 CARRY = 0.10
-#: Box centre from the midpoint of the shoulders (m, times the scale): in front of the chest,
-#: the elbows bent, so that the carry stays well inside the arms' reach.
-BOX_FROM_SHOULDERS = np.array([0.22, 0.0, -0.20])
-#: The first arm joint of each robot (left, right): the shoulders.
-SHOULDERS = {
-    "hubo2plus": ("LSP", "RSP"),
-    "talos": ("arm_left_1_joint", "arm_right_1_joint"),
-    "talos_full": ("arm_left_1_joint", "arm_right_1_joint"),
-    "g1": ("left_shoulder_pitch_joint", "right_shoulder_pitch_joint"),
-}
 SQUEEZE = 20.0
 GRASP_MU = 1.0
 #: Half sizes of a grasp's contact patch (m).
@@ -97,19 +95,11 @@ def holding_robot(robot: Robot, s: float) -> tuple[Robot, np.ndarray, np.ndarray
             f"box-carry knows the shoulders of {sorted(SHOULDERS)}, not of robot {robot.name!r}"
         )
     shoulders = [robot.frame_placement(n).translation for n in names]
-    centre = 0.5 * (shoulders[0] + shoulders[1]) + s * BOX_FROM_SHOULDERS
+    centre = 0.5 * (shoulders[0] + shoulders[1]) + s * box_grasp(robot).box_from_shoulders
     held = with_free_body(robot, box_body())
     q0 = body_configuration(held, held.q_standing, pin.SE3(np.eye(3), centre))
     held.update(q0, np.zeros(held.nv))
     return held, q0, centre
-
-
-def _tools(robot: Robot) -> tuple[pin.SE3, pin.SE3]:
-    """Tool frames on the hands: at the hand frame's origin, aligned with the world at the start
-    (as the box is), so the ECTS absolute orientation (the slerp of the two) is well defined and
-    the hands keep their orientation while their tool frames reach the faces."""
-    R_l, R_r = (robot.frame_placement(h).rotation for h in ("l_hand", "r_hand"))
-    return pin.SE3(R_l.T, np.zeros(3)), pin.SE3(R_r.T, np.zeros(3))
 
 
 def _hand_grasp_frames(robot: Robot, ects: ECTSTask) -> tuple[str, str]:
@@ -222,7 +212,9 @@ def build(
     t1 = APPROACH_DURATION
     t_end = t1 + GRASP_RAMP + CARRY_DURATION + HOLD_DURATION
     lower = LowerBody.create(robot, com_duration=t1, waist_dz=WAIST_DZ * s, waist_duration=t_end)
-    ects = ects_task(robot, _tools(robot))
+    grasp = box_grasp(base)
+    ects = ects_task(robot, tool_frames(robot, grasp))
+    lower.posture.set_reference(posture_reference(robot, grasp, q0))
     goal = [pin.SE3(np.eye(3), robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
     reach = Reach(robot, ects, (goal[0], goal[1]), t1)
     support = ContactTask(
@@ -363,4 +355,4 @@ def _register() -> None:
 _register()
 
 
-__all__ = ["build", "internal_force"]
+__all__ = ["BOX_FROM_SHOULDERS", "build", "internal_force"]
