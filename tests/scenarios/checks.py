@@ -1,8 +1,16 @@
-"""Thresholds every scene of the library meets on Hubo II+ (kinematic and rigid simulators)."""
+"""Thresholds every scene of the library meets on Hubo II+ (kinematic and rigid simulators), and
+the fixtures and checks the scenes' test modules share."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+import pytest
+from conftest import fresh_robot
+
+from scenarios.scenario import ScenarioSetup
+from wbc.app.runner import run_setup
 
 #: Worst tracking error in every coordinated phase (m, rad).
 COORDINATED_POSITION_M = 1e-4
@@ -46,3 +54,43 @@ def check_scene(result, coordinated: set[str]) -> None:
     assert ag["max_rel_qdd_diff_inactive"] <= AGREEMENT_REL_QDD, ag
     tq = s["torque"]
     assert tq["max_jump_at_switch_Nm"] <= tq["max_jump_elsewhere_Nm"], tq
+
+
+def hubo_run_fixture(build: Callable[..., ScenarioSetup]):
+    """A module-scoped fixture ``hubo_run``: (setup, result) of a scene's full run on Hubo II+,
+    closed form and HQP compared, once per simulator (kinematic, rigid).
+
+    Use as ``hubo_run = hubo_run_fixture(build)`` in a scene's test module.
+    """
+
+    @pytest.fixture(scope="module", params=["kinematic", "rigid"])
+    def hubo_run(request):
+        setup = build("hubo2plus", robot=fresh_robot("hubo2plus"))
+        return setup, run_setup(setup, solver="both", sim=request.param)
+
+    return hubo_run
+
+
+def library_bounds_test(coordinated: set[str]):
+    """The test that a scene's ``hubo_run`` meets :func:`check_scene` in its coordinated phases.
+
+    Use as ``test_meets_the_library_bounds = library_bounds_test(COORDINATED)``.
+    """
+
+    def test_meets_the_library_bounds(hubo_run):
+        check_scene(hubo_run[1], coordinated)
+
+    return test_meets_the_library_bounds
+
+
+def check_short_run(build: Callable[..., ScenarioSetup], name: str, duration: float = 0.3) -> dict:
+    """Run a scene on robot ``name`` for ``duration`` s (kinematic, both solvers): it does not
+    fall, the feet hold within 1 µm and the two solvers agree; returns the summary."""
+    result = run_setup(
+        build(name, robot=fresh_robot(name)), solver="both", sim="kinematic", duration=duration
+    )
+    s = result.summary
+    assert s["fell"] is False
+    assert s["feet_max_drift_m"] <= FEET_DRIFT_M
+    assert s["agreement"]["max_rel_qdd_diff_inactive"] <= AGREEMENT_REL_QDD
+    return s

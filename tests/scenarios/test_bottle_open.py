@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from checks import COORDINATED_ORIENTATION_RAD, COORDINATED_POSITION_M, check_scene, phase_mask
+from checks import (
+    COORDINATED_ORIENTATION_RAD,
+    COORDINATED_POSITION_M,
+    check_short_run,
+    hubo_run_fixture,
+    library_bounds_test,
+    phase_mask,
+)
 from conftest import fresh_robot
 
 from scenarios.bottle_open import BOTTLE_MASS, CAP_TURN, LIFT, build
 from tasks import ECTSTask
-from wbc.app.runner import run_setup
 from wbc.errors import InvalidModeError
 from wbc.payload import payload_masses
 
@@ -19,14 +25,8 @@ LIFTED = "bottle lift (m)"
 COORDINATED = {"serial(left)"}
 
 
-@pytest.fixture(scope="module", params=["kinematic", "rigid"])
-def hubo_run(request):
-    setup = build("hubo2plus", robot=fresh_robot("hubo2plus"))
-    return setup, run_setup(setup, solver="both", sim=request.param)
-
-
-def test_meets_the_library_bounds(hubo_run):
-    check_scene(hubo_run[1], COORDINATED)
+hubo_run = hubo_run_fixture(build)
+test_meets_the_library_bounds = library_bounds_test(COORDINATED)
 
 
 def test_cap_turns_90_degrees_relative_to_the_bottle_while_it_lifts_5_cm(hubo_run):
@@ -64,14 +64,7 @@ def test_building_twice_on_one_robot_adds_the_bottle_once():
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
 def test_short_run_on_other_robots(name):
-    result = run_setup(
-        build(name, robot=fresh_robot(name)), solver="both", sim="kinematic", duration=0.3
-    )
-    s = result.summary
-    assert s["fell"] is False
-    assert s["feet_max_drift_m"] <= 1e-6
-    assert s["agreement"]["max_rel_qdd_diff_inactive"] <= 1e-6
-    assert s["parameters"]["scale"] > 1.0
+    assert check_short_run(build, name)["parameters"]["scale"] > 1.0
 
 
 def test_only_serial_left():

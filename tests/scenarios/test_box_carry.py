@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from checks import check_scene, phase_mask
+from conftest import fresh_robot
 
-import robots
 import scenarios
 from scenarios import box_carry
 from scenarios.box_carry import CARRY, LIFT, SIM_INTERNAL, SQUEEZE, build
@@ -17,36 +18,54 @@ INTERNAL = "internal force (N)"
 SLIP = "grasp slip (m)"
 
 
-@pytest.fixture(scope="module")
-def hubo():
-    return robots.load("hubo2plus", geometry=False)
-
-
-@pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
-@pytest.mark.parametrize("sim", ["kinematic", "rigid"])
-def test_box_carry_on_hubo(hubo, sim):
-    setup = build("hubo2plus", robot=hubo)
+def _carry_bounds(name: str, sim: str) -> dict:
+    """Run box-carry on a robot (both solvers) and check the library's and the scene's bounds;
+    returns the summary."""
+    setup = build(name, robot=fresh_robot(name))
     box0 = setup.robot.frame_placement("box").copy()
     result = run_setup(setup, solver="both", sim=sim)
     check_scene(result, {"parallel"})
-    rec = result.recorder
-    series = rec.series()
-    t = np.array([s.t for s in rec.samples])
-    held = phase_mask(rec, {"parallel"}) & (t >= box_carry.APPROACH_DURATION + box_carry.GRASP_RAMP)
+    series = result.recorder.series()
+    held = _held(result)
     # the QP's force choice holds the squeeze at its set value once the table has let go (the
-    # friction limits leave room: 10 N of weight per hand needs 14 N of normal force at μ = 1)
+    # friction limits leave room: 10 N of weight per hand needs 10 N of friction, μ = 1 × 20 N)
     np.testing.assert_allclose(series[INTERNAL][held, 0], SQUEEZE, atol=1e-6)
     # the hands stay on the box: the grasp points and the faces' points within 0.1 mm
     assert np.abs(series[SLIP][held]).max() <= 1e-4
     # the box went up and forward by the commanded 10 cm each (within 1 mm of tracking)
     moved = setup.robot.frame_placement("box").translation - box0.translation
     np.testing.assert_allclose(moved, [CARRY, 0.0, LIFT], atol=1e-3)
-    if sim == "rigid":  # the feet (not the grasps, which pull down on the hands) stay loaded
-        assert result.summary["contact"]["time_in_contact_fraction"] == 1.0
-        assert result.summary["contact"]["min_normal_force_N"] > 0.0
     # the grasp wrenches carry the box's weight (2 kg) between them at rest at the end
     wrenches = series["grasp_left wrench (N, N·m)"][-1] + series["grasp_right wrench (N, N·m)"][-1]
     assert wrenches[2] == pytest.approx(-box_carry.BOX_MASS * 9.81, rel=0.02)
+    return result.summary
+
+
+@pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
+@pytest.mark.parametrize("sim", ["kinematic", "rigid"])
+def test_box_carry_on_hubo(sim):
+    summary = _carry_bounds("hubo2plus", sim)
+    if sim == "rigid":  # the feet (not the grasps, which pull down on the hands) stay loaded
+        assert summary["contact"]["time_in_contact_fraction"] == 1.0
+        assert summary["contact"]["min_normal_force_N"] > 0.0
+
+
+@pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
+@pytest.mark.parametrize("sim", ["kinematic", "rigid"])
+def test_box_carry_on_talos(sim):
+    summary = _carry_bounds("talos", sim)
+    if sim == "rigid":
+        # the feet stay loaded; the table lets go of the box carrying (numerically) nothing: on
+        # the two ticks between the end of its ramp and its removal from the rigid simulator
+        # its force is within 1 mN of zero, of either sign
+        contact = summary["contact"]
+        assert contact["min_normal_force_N"] >= -1e-3
+        assert contact["time_in_contact_fraction"] >= 1.0 - 2.0 / summary["ticks"]
+    # the arms stay inside their joint limits: no tick with an active limit outside the
+    # coordinated phase (there, the closed form's minimum-norm grasp forces leave the cones)
+    agreement = summary["agreement"]
+    ticks_held = summary["ticks"] - round(box_carry.APPROACH_DURATION / summary["dt"])
+    assert agreement["ticks_limits_active"] <= ticks_held
 
 
 def _held(result, after: float = 0.0) -> np.ndarray:
@@ -58,12 +77,13 @@ def _held(result, after: float = 0.0) -> np.ndarray:
     return phase_mask(rec, {"parallel"}) & (t >= start)
 
 
-@pytest.mark.slow  # ≈ 3 min on a loaded machine: 3000 ticks of the HQP and MuJoCo physics
-def test_box_carry_in_mujoco():
+def _mujoco_carry(name: str, duration: float | None = None):
+    """box-carry in MuJoCo with the HQP: the hands on the box, the squeeze at its set value,
+    the box moved by the commanded lift and carry; returns the result."""
     pytest.importorskip("mujoco")
-    setup = build("hubo2plus")
+    setup = build(name, robot=fresh_robot(name))
     box0 = setup.robot.frame_placement("box").translation.copy()
-    result = run_setup(setup, solver="hqp", sim="mujoco")
+    result = run_setup(setup, solver="hqp", sim="mujoco", duration=duration)
     assert result.summary["fell"] is False
     series, held = result.recorder.series(), _held(result)
     # MuJoCo's welds hold the hands on the box: grasp points and faces' points within 1 mm
@@ -74,6 +94,20 @@ def test_box_carry_in_mujoco():
     moved = setup.robot.frame_placement("box").translation - box0
     np.testing.assert_allclose(moved, [CARRY, 0.0, LIFT], atol=2e-3)
     assert result.summary["contact"]["time_in_contact_fraction"] == 1.0
+    return result
+
+
+@pytest.mark.slow  # ≈ 3 min on a loaded machine: 3000 ticks of the HQP and MuJoCo physics
+def test_box_carry_in_mujoco():
+    _mujoco_carry("hubo2plus")
+
+
+def test_talos_carries_the_box_in_mujoco():
+    """Talos in MuJoCo, the box a free body held by the two grasp welds, up to the end of the
+    lift and carry (2.7 s, ≈ 1 min): no slip beyond 1 mm, the squeeze within 10 % of 20 N."""
+    end = box_carry.APPROACH_DURATION + box_carry.GRASP_RAMP + box_carry.CARRY_DURATION
+    result = _mujoco_carry("talos", duration=end)
+    assert result.summary["ticks"] == round(end / result.summary["dt"])
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
@@ -109,3 +143,28 @@ def test_zero_angular_momentum_option_reaches_the_scene(tmp_path):
     assert summary["momentum"]["max_angular_Nms"] is not None
     # a scene without the option refuses it (exit code 2, nothing run)
     assert main(["run", "cutter", "--zero-angular-momentum", "--no-files", "--quiet"]) == 2
+
+
+def test_talos_posture_reference_is_near_the_grasp_inside_the_limits():
+    """Talos's posture reference puts its grasp points within 1 cm of the box's faces, the
+    grippers turned to within 0.02 rad of the grasp orientation, and every arm joint at least
+    10 % of its range from its limits (the run starts from the standing posture, which the
+    reference replaces for the arms only)."""
+    setup = build("talos", robot=fresh_robot("talos"))
+    robot = setup.robot
+    posture = next(t for t in setup.stack if t.name == "posture")
+    ects = next(t for t in setup.stack if t.name == "ects")
+    q = posture.reference_q
+    robot.update(q, np.zeros(robot.nv))
+    for tool, face in zip(ects.frames, ("box_left", "box_right"), strict=True):
+        M, F = robot.frame_placement(tool), robot.frame_placement(face)
+        assert np.linalg.norm(M.translation - F.translation) <= 0.01
+        # at the goal the tool frame is aligned with the box (with the world)
+        R_box = robot.frame_placement("box").rotation
+        assert np.linalg.norm(pin.log3(M.rotation @ R_box.T)) <= 0.02
+    model = robot.model
+    for j in range(1, model.njoints):
+        if model.names[j].startswith("arm_"):
+            i = model.joints[j].idx_q
+            lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
+            assert min(q[i] - lo, hi - q[i]) >= 0.1 * (hi - lo), model.names[j]

@@ -6,13 +6,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from checks import COORDINATED_ORIENTATION_RAD, COORDINATED_POSITION_M, check_scene, phase_mask
-from conftest import fresh_robot
+from checks import (
+    COORDINATED_ORIENTATION_RAD,
+    COORDINATED_POSITION_M,
+    check_short_run,
+    hubo_run_fixture,
+    library_bounds_test,
+    phase_mask,
+)
 
 from scenarios.held import angle_about
 from scenarios.pour import ALPHA, BOTTLE_MASS, CUP_MASS, TILT, TILT_AXIS, build
 from tasks import ECTSTask
-from wbc.app.runner import run_setup
 from wbc.errors import InvalidModeError
 from wbc.payload import payload_masses
 
@@ -22,14 +27,8 @@ SHARE = "right-arm share of the relative rotation"
 COORDINATED = {"blended(0.7)"}
 
 
-@pytest.fixture(scope="module", params=["kinematic", "rigid"])
-def hubo_run(request):
-    setup = build("hubo2plus", robot=fresh_robot("hubo2plus"))
-    return setup, run_setup(setup, solver="both", sim=request.param)
-
-
-def test_meets_the_library_bounds(hubo_run):
-    check_scene(hubo_run[1], COORDINATED)
+hubo_run = hubo_run_fixture(build)
+test_meets_the_library_bounds = library_bounds_test(COORDINATED)
 
 
 def test_relative_tilt_of_60_degrees_shared_70_30(hubo_run):
@@ -76,13 +75,7 @@ def test_cup_and_bottle_are_in_the_hands_bodies(hubo_run):
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
 def test_short_run_on_other_robots(name):
-    result = run_setup(
-        build(name, robot=fresh_robot(name)), solver="both", sim="kinematic", duration=0.3
-    )
-    s = result.summary
-    assert s["fell"] is False
-    assert s["feet_max_drift_m"] <= 1e-6
-    assert s["agreement"]["max_rel_qdd_diff_inactive"] <= 1e-6
+    check_short_run(build, name)
 
 
 def test_only_blended_07():
