@@ -69,6 +69,8 @@ class Reach:
         ects: The scene's ECTS task.
         goals: Goal poses (tool 1, tool 2) in the world.
         duration: Length of the reach (s).
+        profile: Time scaling of the paths (``"min_jerk"``, or ``"min_snap"``: zero jerk at both
+            ends, for a reach that ends at a mode switch without a kink in the torques).
         paths: The two tool paths (set when the reach starts).
     """
 
@@ -76,6 +78,7 @@ class Reach:
     ects: ECTSTask
     goals: tuple[pin.SE3, pin.SE3]
     duration: float
+    profile: str = "min_jerk"
     paths: list[MinJerkPose] = field(default_factory=list)
 
     def enter(self, t: float) -> None:
@@ -83,7 +86,11 @@ class Reach:
         self.ects.set_mode(Mode.orthogonal(), t=t)
         self.paths = [
             MinJerkPose.between(
-                self.robot.frame_placement(frame), goal, duration=self.duration, t0=t
+                self.robot.frame_placement(frame),
+                goal,
+                duration=self.duration,
+                t0=t,
+                profile=self.profile,
             )
             for frame, goal in zip(self.ects.frames, self.goals, strict=True)
         ]

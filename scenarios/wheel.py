@@ -247,7 +247,10 @@ def build_with_timeline(
     wheel = AxisInertia(
         tuple(robot.frame_id(f) for f in ects.frames), geometry.axis, INERTIA, DAMPING
     )
-    reach = Reach(robot, ects, (geometry.frame, geometry.frame), APPROACH_DURATION)
+    # the reach ends at the switch: at rest, and with zero jerk so the torques bend smoothly
+    reach = Reach(
+        robot, ects, (geometry.frame, geometry.frame), APPROACH_DURATION, profile="min_snap"
+    )
     timeline = WheelTimeline(robot, ects, lower, geometry, wheel, reach)
     objects, object_poses = wheel_objects(robot, timeline)
     setup = ScenarioSetup(

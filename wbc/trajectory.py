@@ -2,7 +2,10 @@
 
 Time scaling: the quintic s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, τ = (t − t0)/T, which starts and ends at rest
 with zero acceleration (minimum jerk for a rest-to-rest motion). Before t0 a trajectory holds its
-start, after t0 + T its goal, both with zero velocity and acceleration.
+start, after t0 + T its goal, both with zero velocity and acceleration. A pose trajectory may use
+the septic s(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷ instead (``profile="min_snap"``): zero jerk at both
+ends as well, so the torques that follow it change without a kink where it starts and ends (its
+largest jerk, 52.5/T³ mid-way, is below the quintic's 60/T³ at its ends).
 
 Poses move from a start pose M0 by a displacement Δ (m, world axes) and a rotation θ (rad) about a
 unit axis a (world axes), optionally about a pivot point c (world). The goal is
@@ -44,6 +47,8 @@ from wbc.reference import as_se3
 
 #: Paths a pose trajectory can follow.
 PATHS = ("pivot", "screw")
+#: Time scalings of a pose trajectory.
+PROFILES = ("min_jerk", "min_snap")
 
 #: Smallest axis norm accepted for a non-zero rotation.
 _AXIS_TOLERANCE = 1e-9
@@ -69,6 +74,30 @@ def min_jerk(t: float, duration: float, t0: float = 0.0) -> tuple[float, float, 
     s = t2 * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
     sd = t2 * (30.0 + tau * (-60.0 + 30.0 * tau)) / duration
     sdd = tau * (60.0 + tau * (-180.0 + 120.0 * tau)) / (duration * duration)
+    return s, sd, sdd
+
+
+def min_snap(t: float, duration: float, t0: float = 0.0) -> tuple[float, float, float]:
+    """Septic time scaling s(t) (zero rate, acceleration and jerk at both ends) and its
+    derivatives, clamped outside [t0, t0 + duration].
+
+    Args:
+        t: Time (s).
+        duration: Duration T > 0 (s).
+        t0: Start time (s).
+
+    Returns:
+        (s, ṡ (1/s), s̈ (1/s²)); s goes from 0 to 1.
+    """
+    tau = (t - t0) / duration
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0
+    t2 = tau * tau
+    s = t2 * t2 * (35.0 + tau * (-84.0 + tau * (70.0 - 20.0 * tau)))
+    sd = t2 * tau * (140.0 + tau * (-420.0 + tau * (420.0 - 140.0 * tau))) / duration
+    sdd = t2 * (420.0 + tau * (-1680.0 + tau * (2100.0 - 840.0 * tau))) / (duration * duration)
     return s, sd, sdd
 
 
@@ -162,10 +191,12 @@ class MinJerkPose:
         duration: Duration T > 0 (s).
         t0: Start time (s).
         path: ``"pivot"`` (rotation about the moving pivot) or ``"screw"`` (constant twist).
+        profile: Time scaling, ``"min_jerk"`` (quintic) or ``"min_snap"`` (septic, zero jerk at
+            both ends).
 
     Raises:
-        InvalidParameterError: Bad duration, unknown path, zero axis with θ ≠ 0, or a screw path
-            with |θ| ≥ π.
+        InvalidParameterError: Bad duration, unknown path or profile, zero axis with θ ≠ 0, or
+            a screw path with |θ| ≥ π.
         InputError: A start pose that is not in SE(3), non-finite vectors.
     """
 
@@ -180,7 +211,14 @@ class MinJerkPose:
         duration: float,
         t0: float = 0.0,
         path: str = "pivot",
+        profile: str = "min_jerk",
     ):
+        if profile not in PROFILES:
+            raise InvalidParameterError(
+                f"unknown profile {profile!r}; valid profiles: {list(PROFILES)}"
+            )
+        self.profile = profile
+        self._scaling = min_jerk if profile == "min_jerk" else min_snap
         self.start = as_se3(start, "start pose")
         self.delta = check_finite_array("displacement", displacement, (3,)).copy()
         theta = check_time("rotation angle", angle)
@@ -214,7 +252,14 @@ class MinJerkPose:
 
     @classmethod
     def between(
-        cls, start, goal, *, duration: float, t0: float = 0.0, path: str = "pivot"
+        cls,
+        start,
+        goal,
+        *,
+        duration: float,
+        t0: float = 0.0,
+        path: str = "pivot",
+        profile: str = "min_jerk",
     ) -> MinJerkPose:
         """From one pose to another: Δ = p1 − p0, θa = Log(R1 R0ᵀ) (|θ| ≤ π), pivot = p0.
 
@@ -224,6 +269,7 @@ class MinJerkPose:
             duration: Duration T > 0 (s).
             t0: Start time (s).
             path: ``"pivot"`` (straight line of the origin, rotation slerped) or ``"screw"``.
+            profile: Time scaling, ``"min_jerk"`` or ``"min_snap"``.
         """
         M0, M1 = as_se3(start, "start pose"), as_se3(goal, "goal pose")
         phi = pin.log3(M1.rotation @ M0.rotation.T)
@@ -232,7 +278,14 @@ class MinJerkPose:
         if path == "screw" and theta >= np.pi - 1e-12:
             theta = np.nextafter(np.pi, 0.0)
         return cls(
-            M0, M1.translation - M0.translation, theta, axis, duration=duration, t0=t0, path=path
+            M0,
+            M1.translation - M0.translation,
+            theta,
+            axis,
+            duration=duration,
+            t0=t0,
+            path=path,
+            profile=profile,
         )
 
     @property
@@ -242,7 +295,7 @@ class MinJerkPose:
 
     def sample(self, t: float) -> PoseSample:
         """Pose, twist and acceleration at time t (s), ``LOCAL_WORLD_ALIGNED``."""
-        s, sd, sdd = min_jerk(check_time("sample time", t, InputError), self.duration, self.t0)
+        s, sd, sdd = self._scaling(check_time("sample time", t, InputError), self.duration, self.t0)
         if self.path == "pivot":
             return self._sample_pivot(s, sd, sdd)
         return self._sample_screw(s, sd, sdd)

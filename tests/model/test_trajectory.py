@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wbc.errors import InputError, InvalidParameterError, ShapeError
-from wbc.trajectory import MinJerkPoint, MinJerkPose, min_jerk
+from wbc.trajectory import MinJerkPoint, MinJerkPose, min_jerk, min_snap
 
 H = 1e-5  # central-difference step (s)
 FD_TOL = 1e-6  # relative
@@ -51,6 +51,39 @@ def test_min_jerk_scaling():
         fd_s = (min_jerk(t + 0.5 + H, 2.0, 0.5)[0] - min_jerk(t + 0.5 - H, 2.0, 0.5)[0]) / (2 * H)
         fd_sd = (min_jerk(t + 0.5 + H, 2.0, 0.5)[1] - min_jerk(t + 0.5 - H, 2.0, 0.5)[1]) / (2 * H)
         assert abs(fd_s - sd) < 1e-8 and abs(fd_sd - sdd) < 1e-7
+
+
+def test_min_snap_scaling_ends_with_zero_jerk():
+    """The septic scaling: its derivatives by central differences, the end values, and its
+    jerk (the difference of s̈) vanishing at both ends, peaking at 52.5/T³ mid-way."""
+    T, t0 = 2.0, 0.5
+    assert min_snap(t0, T, t0) == (0.0, 0.0, 0.0) and min_snap(t0 + T, T, t0) == (1.0, 0.0, 0.0)
+    assert min_snap(t0 + 0.5 * T, T, t0)[0] == pytest.approx(0.5)
+    for t in (0.1, 0.7, 1.3, 1.9):
+        _, sd, sdd = min_snap(t + t0, T, t0)
+        fd_s = (min_snap(t + t0 + H, T, t0)[0] - min_snap(t + t0 - H, T, t0)[0]) / (2 * H)
+        fd_sd = (min_snap(t + t0 + H, T, t0)[1] - min_snap(t + t0 - H, T, t0)[1]) / (2 * H)
+        assert abs(fd_s - sd) < 1e-8 and abs(fd_sd - sdd) < 1e-7
+
+    def jerk(t: float) -> float:
+        return (min_snap(t + H, T, t0)[2] - min_snap(t - H, T, t0)[2]) / (2 * H)
+
+    # 2H from either end the jerk is 840 τ/T³ ≈ 1.05e-3 1/s³ (τ = 1e-5); the quintic's 7.5 there
+    for t in (t0 + 2 * H, t0 + T - 2 * H):
+        assert abs(jerk(t)) < 2e-3
+    assert jerk(t0 + 0.5 * T) == pytest.approx(-52.5 / T**3, rel=1e-6)
+
+
+def test_pose_profile_min_snap_reaches_the_same_goal():
+    M0 = start_pose()
+    kw = dict(duration=1.0, t0=0.5)
+    jerk = MinJerkPose(M0, [0.05, -0.02, 0.1], 0.7, [0.2, 0.3, 1.0], **kw)
+    snap = MinJerkPose(M0, [0.05, -0.02, 0.1], 0.7, [0.2, 0.3, 1.0], profile="min_snap", **kw)
+    assert se3_dist(snap.goal, jerk.goal) < 1e-15
+    assert se3_dist(snap.sample(1.0).pose, jerk.sample(1.0).pose) < 1e-15  # s = ½ at mid-way
+    assert se3_dist(snap.sample(0.7).pose, jerk.sample(0.7).pose) > 1e-4  # but another timing
+    with pytest.raises(InvalidParameterError, match="min_snap"):
+        MinJerkPose(M0, duration=1.0, profile="cubic")
 
 
 # ---------------------------------------------------------------------------- points

@@ -109,7 +109,8 @@ def test_a_controller_ignoring_the_wheel_loses_it_in_the_rigid_simulation(hubo):
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
 def test_the_tilted_wheel_is_reachable(name):
-    """Every robot reaches its grips in the approach and turns the wheel (a short smoke run)."""
+    """Every robot reaches its grips in the approach and turns the wheel, the torques without a
+    step at the mode switch larger than the largest elsewhere (Hubo II+: ``check_scene``)."""
     robot = robots.load(name, geometry=False)
     result = run_setup(build(name, robot=robot), solver="gauss", sim="kinematic")
     s = result.summary
@@ -119,6 +120,10 @@ def test_the_tilted_wheel_is_reachable(name):
     series = rec.series()
     assert np.abs(series[ANGLE][turn, 0] - series[ANGLE][turn, 1]).max() <= 1e-3
     assert np.abs(series[RELATIVE][turn]).max() <= 1e-3
+    # the reach ends at the switch with zero jerk: no torque step there larger than elsewhere
+    # (Talos: 0.03 N·m at the switch, 0.30 elsewhere; the minimum-jerk reach gave 0.318 / 0.315)
+    tq = s["torque"]
+    assert tq["max_jump_at_switch_Nm"] <= tq["max_jump_elsewhere_Nm"], tq
 
 
 def test_geometry_is_a_tilted_wheel_of_the_stated_size(hubo):
