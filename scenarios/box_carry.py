@@ -8,8 +8,8 @@ unknowns of the closed form and of the QP like the feet's forces.
 
 Timeline (Ts = 1 ms):
 
-- **approach, 0–1 s, orthogonal**: each hand's grasp point goes to its face of the box (the hand
-  keeps its orientation); the box rests on the table.
+- **approach, 0–1 s, orthogonal**: each hand's grasp point goes to its face of the box, the hand
+  to its grasp orientation (:mod:`scenarios.box_grasp`); the box rests on the table.
 - **parallel, 1–3 s** (α = ½, β = 1): at 1 s the grasps come in and the table contact goes out,
   both ramped over 0.2 s (the box's weight passes from the table to the hands); from 1.2 s the
   absolute variable (the box centre) lifts by 10 cm and moves 10 cm forward in 1.5 s (minimum
