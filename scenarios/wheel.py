@@ -10,7 +10,8 @@ Timeline (Ts = 1 ms):
 
 - **approach, 0–1 s, orthogonal**: each hand goes to its grip on the rim (left at 9 o'clock,
   right at 3 o'clock, seen from the robot), keeping its standing orientation; both tool points
-  go to the centre with the wheel frame's orientation.
+  go to the centre with the wheel frame's orientation, on a septic timing (``min_snap``: zero
+  jerk at both ends, so the torques bend into the switch without a kink).
 - **turn, 1–2.5 s, parallel** (α = ½, β = 1): the hands close on the wheel; the absolute frame
   (the wheel frame) turns 45° about the tilted axis through the centre on a minimum-jerk timing
   (a left turn: the left hand goes down

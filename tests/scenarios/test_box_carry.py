@@ -52,8 +52,9 @@ def test_box_carry_on_hubo(sim):
 
 @pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
 @pytest.mark.parametrize("sim", ["kinematic", "rigid"])
-def test_box_carry_on_talos(sim):
-    summary = _carry_bounds("talos", sim)
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_box_carry_on_talos_and_g1(name, sim):
+    summary = _carry_bounds(name, sim)
     if sim == "rigid":
         # the feet stay loaded; the table lets go of the box carrying (numerically) nothing: on
         # the two ticks between the end of its ramp and its removal from the rigid simulator
@@ -101,6 +102,11 @@ def _mujoco_carry(name: str, duration: float | None = None):
 @pytest.mark.slow  # ≈ 3 min on a loaded machine: 3000 ticks of the HQP and MuJoCo physics
 def test_box_carry_in_mujoco():
     _mujoco_carry("hubo2plus")
+
+
+@pytest.mark.slow  # ≈ 1–3 min: 3000 ticks of the HQP and MuJoCo physics
+def test_g1_carries_the_box_in_mujoco():
+    _mujoco_carry("g1")
 
 
 def test_talos_carries_the_box_in_mujoco():
