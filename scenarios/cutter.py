@@ -17,7 +17,8 @@ Timeline (Ts = 1 ms):
   (the blade already points along the line), so it never slips sideways, not even in the air.
 - **serial:left, 1–2.5 s**: the left hand is the reference and holds the sheet; the contact point
   follows a quarter circle of radius r·s on the table, the blade turning with the line's
-  tangent (90° in all: from the robot's left, +y, to its back, −x), on a minimum-jerk timing.
+  tangent (90° in all, a right turn: from the robot's right, −y, to its back, −x; the contact
+  point moves r·s back and r·s out beside the body), on a minimum-jerk timing.
 
 Stack: [feet, no side slip, contact on the table] > [CoM xy, waist, ECTS] > [posture]. The
 contact height is a holonomic task at the highest priority whose reference follows the approach
@@ -55,12 +56,13 @@ TOOL_BELOW_HAND = 0.06
 #: How far the tool points go down onto the table in the approach (m, s = 1).
 TABLE_BELOW_TOOLS = 0.04
 #: Heading of the line at its start (rad about world z; 0 is +x, π/2 is +y, to the robot's
-#: left). The blade is held across the right hand at this heading, and the line turns left
-#: about a centre behind the blade (towards the shoulder), so the arm mostly swings about its
-#: shoulder's vertical axis.
-START_HEADING = 0.5 * np.pi
+#: left). The blade is held across the right hand pointing away from the body (−y), and the
+#: line turns right about a centre behind the blade, so the hand moves back and out beside the
+#: body while the blade turns to point backwards: the arm stays well inside its workspace
+#: (turning left, inwards in front of the chest, it cannot keep the blade upright past 55°).
+START_HEADING = -0.5 * np.pi
 #: +1: the line turns left (counter-clockwise seen from above); −1: right.
-TURN = 1.0
+TURN = -1.0
 WAIST_DZ = -0.03
 #: Rate (1/s) at which a side-slip velocity left by the integration decays.
 SLIP_GAIN = 800.0
@@ -236,7 +238,8 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
     ects = ects_task(robot, geometry.tools)
     no_slip, height = _tasks(robot, ects)
     goals = (pin.SE3(np.eye(3), geometry.sheet), geometry.start_pose)
-    reach = Reach(robot, ects, goals, APPROACH_DURATION)
+    # the reach ends at the switch at rest and with zero jerk: no kink of the torques there
+    reach = Reach(robot, ects, goals, APPROACH_DURATION, profile="min_snap")
     timeline = CutterTimeline(robot, ects, height, lower, geometry, reach)
     stack = lower.stack([ects], constraints=[no_slip, height])
     phases = [

@@ -1,8 +1,8 @@
 """Every scene of the library on every robot, as ``wbc run NAME --robot ROBOT --sim SIM`` runs it
 (closed form and HQP compared, the whole timeline): the QP certifies every tick (no fallback,
 no disagreement), every torque is finite, the robot stands and the tasks track within the
-paper's bounds (Park & Lee 2015: 1.89 mm, 1e-3 rad). The cutter on Hubo II+ and Talos is an
-expected failure, the scene's documented limit.
+paper's bounds (Park & Lee 2015: 1.89 mm, 1e-3 rad). The cutter on Talos is an expected
+failure, the scene's documented limit.
 
 Slow: 42 runs of 2–4 s of simulated time each (≈ 30 min on a loaded machine); run with
 ``pytest -m slow tests/scenarios/test_every_scene.py``.
@@ -37,12 +37,12 @@ ORIENTATION_RAD = 1e-3
 #: hands-cross, which drives the hands through each other, moves them by 30 µm in the rigid
 #: simulator.
 FEET_DRIFT_M = 1e-4
-#: The cutter's known limit (docs/scenarios/cutter.md): past about 55° of its quarter circle
-#: the right arm of Hubo II+ and of Talos cannot keep the blade upright on the line.
+#: The cutter's known limit on Talos (docs/scenarios/cutter.md): in its approach torque limits
+#: bind and the QP falls back on some ticks.
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
-    reason="cutter: the right arm cannot keep the blade upright past about 55° of the turn on "
-    "Hubo II+ and Talos (torque limits bind, the QP falls back on some ticks)",
+    reason="cutter on Talos: torque limits bind in the approach and the QP falls back on some "
+    "ticks (docs/scenarios/cutter.md, known limit)",
 )
 
 
@@ -50,7 +50,7 @@ def _cases() -> list:
     cases = []
     for scene in SCENES:
         for robot in ROBOTS:
-            marks = [CUTTER_LIMIT] if scene == "cutter" and robot != "g1" else []
+            marks = [CUTTER_LIMIT] if (scene, robot) == ("cutter", "talos") else []
             cases.append(pytest.param(scene, robot, marks=marks, id=f"{scene}-{robot}"))
     return cases
 
