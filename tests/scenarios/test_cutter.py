@@ -39,10 +39,10 @@ def test_cutter_scores_the_quarter_circle_on_hubo(hubo, sim):
     velocity level, within 10 µm/s and the contact on the table within 10 µm in the cut (both
     3–9e-6 measured), the blade on its line within 0.5 mm (12 µm measured)."""
     result = run_setup(build("hubo2plus", robot=hubo), solver="both", sim=sim)
-    check_scene(result, {"serial:left"})
+    check_scene(result, {"serial(left)"})
     rec = result.recorder
     series = rec.series()
-    cut = phase_mask(rec, {"serial:left"})
+    cut = phase_mask(rec, {"serial(left)"})
     assert np.abs(series[SLIP][~cut]).max() <= 1e-6  # the approach: a vertical drop
     assert np.abs(series[SLIP][cut]).max() <= 1e-5
     assert np.abs(series[HEIGHT][cut]).max() <= 1e-5
