@@ -212,9 +212,8 @@ def build(
     t1 = APPROACH_DURATION
     t_end = t1 + GRASP_RAMP + CARRY_DURATION + HOLD_DURATION
     lower = LowerBody.create(robot, com_duration=t1, waist_dz=WAIST_DZ * s, waist_duration=t_end)
-    grasp = box_grasp(base)
-    ects = ects_task(robot, tool_frames(robot, grasp))
-    lower.posture.set_reference(posture_reference(robot, grasp, q0))
+    ects = ects_task(robot, tool_frames(robot, box_grasp(base)))
+    lower.posture.set_reference(posture_reference(robot, box_grasp(base), q0))
     goal = [pin.SE3(np.eye(3), robot.frame_placement(f).translation.copy()) for f in BOX_FRAMES]
     reach = Reach(robot, ects, (goal[0], goal[1]), t1)
     support = ContactTask(
