@@ -163,7 +163,10 @@ def correct_active_set(
     row whose multiplier has the worst sign leaves it; ties go to the lowest row index, so the
     path is deterministic. A backend that stopped early on an ill-conditioned stage (a flat
     valley where its residuals look small) leaves a few rows missing or extra: the corrections
-    repair that, and the certificate, not the backend's status, decides.
+    repair that, and the certificate, not the backend's status, decides. When these
+    corrections fail at a feasible point on a degenerate vertex (dependent rows near their
+    bound), :func:`wbc.solvers.qp.degenerate.resolve_degenerate_vertex` tries the
+    well-conditioned subsets of those rows in a fixed order; then primal active-set steps.
 
     Args:
         H, g, C, lo, hi: The stage (module docstring).
@@ -180,7 +183,11 @@ def correct_active_set(
         return None
     out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline)
     if out is None and _violation(C @ y, lo, hi) <= PRIMAL_TOL:
-        out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
+        from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
+
+        out = resolve_degenerate_vertex(H, g, C, lo, hi, y, deadline)
+        if out is None:
+            out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
     return out
 
 
