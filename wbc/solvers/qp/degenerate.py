@@ -42,7 +42,10 @@ NEAR = 1e-6
 WELL_CONDITIONED = 1e-6
 
 #: More candidate rows than this and the enumeration is not tried (it grows as 2^rows).
-MAX_ROWS = 12
+MAX_ROWS = 10
+
+#: At most this many subsets are solved (the first ones of the order), whatever the rows.
+MAX_SUBSETS = 128
 
 #: A certificate "with a margin": every residual under this fraction of its tolerance.
 MARGIN = 0.1
@@ -70,11 +73,16 @@ def near_rows(
     return near, m_hi[near] <= m_lo[near]
 
 
-def _well_conditioned(Cs: np.ndarray) -> bool:
+def _rank(Cs: np.ndarray) -> int:
+    """Rank of Cs, counting singular values above :data:`WELL_CONDITIONED` of the largest."""
     if Cs.shape[0] == 0:
-        return True
+        return 0
     sv = np.linalg.svd(Cs, compute_uv=False)
-    return bool(sv.size == Cs.shape[0] and sv[-1] > WELL_CONDITIONED * sv[0])
+    return int(np.count_nonzero(sv > WELL_CONDITIONED * sv[0]))
+
+
+def _well_conditioned(Cs: np.ndarray) -> bool:
+    return _rank(Cs) == Cs.shape[0]
 
 
 def resolve_degenerate_vertex(
@@ -93,6 +101,9 @@ def resolve_degenerate_vertex(
         y: A feasible point at (or near) the vertex (n,).
         deadline: ``time.perf_counter()`` value after which no further subset is tried.
 
+    Subsets larger than the rank of the candidate rows are never well-conditioned and are not
+    formed; at most :data:`MAX_SUBSETS` subsets are solved.
+
     Returns:
         A :class:`wbc.solvers.qp.active_set.CertifiedPoint`, or None (no candidate rows, too
         many of them, independent ones (not a degenerate vertex), or no subset certifies).
@@ -101,16 +112,19 @@ def resolve_degenerate_vertex(
 
     n, m = y.shape[0], C.shape[0]
     near, at_hi = near_rows(C, lo, hi, y)
-    if n == 0 or near.size == 0 or near.size > MAX_ROWS or _well_conditioned(C[near]):
-        return None  # no vertex, too many rows, or independent rows (not degenerate)
+    if n == 0 or near.size == 0 or near.size > MAX_ROWS:
+        return None  # no vertex, or too many rows
+    rank = _rank(C[near])
+    if rank == near.size:
+        return None  # independent rows: not a degenerate vertex
     first = None
     tried = 0
-    for size in range(1, min(near.size, n) + 1):
+    for size in range(1, min(rank, n) + 1):
         for pick in itertools.combinations(range(near.size), size):
             idx = near[list(pick)]
             if not _well_conditioned(C[idx]):
                 continue
-            if tried and time.perf_counter() > deadline:
+            if tried >= MAX_SUBSETS or (tried and time.perf_counter() > deadline):
                 return first
             tried += 1
             upper = np.zeros(m, dtype=bool)
