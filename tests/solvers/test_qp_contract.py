@@ -83,7 +83,20 @@ def bind_torques(robot, stack, prioritized):
         (3, False),
         (0, True),
         (2, True),
-        pytest.param(3, True, marks=pytest.mark.xfail(strict=True, reason="known gap")),
+        pytest.param(
+            3,
+            True,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason=(
+                    "ill-conditioned posture level: with the 7 active torque rows held, one "
+                    "direction left to the posture has a singular value of 8.2e-10, above the "
+                    "closed form's threshold 5.7e-10, and the re-solve steps 3.8e9 along it; the "
+                    "QP's stage takes it as flat and its force stage moves a row (3.5e-5 off its "
+                    "bound) that bounded it. Truncated, the re-solve is 1.4e-8 from the QP"
+                ),
+            ),
+        ),
     ],
 )
 def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
@@ -254,32 +267,97 @@ def test_waist_tilt_ticks_keep_the_budget(hubo):
         v = v_next
 
 
-def test_waist_tilt_ticks_certify_without_budget():
-    """Without a budget, the same ticks certify but for at most one, which is warned: the force
-    stage of tick 34 sits on a degenerate vertex of the friction rows (more rows than unknowns
-    meeting at 0), where the active-set correction can cycle; whether the warm-started backend
-    lands on a certifiable point there depends on round-off of the order of 1e-15 (the memory
-    layout of the process). A fresh robot, so that the outcome does not depend on what the
-    tests before did with the module's one."""
+_WAIST_CHILD = textwrap.dedent(
+    """
+    import json, sys
+    import numpy as np
+    import pinocchio as pin
+    sys.path[:0] = [{tests!r}, {helpers!r}]
+    import robots
+    from test_qp_contract import waist_tilt_stack
+    from wbc import HQPSolver, LimitConfig, Scheduler
     robot = robots.load("hubo2plus")
     q, v = robot.q_standing.copy(), np.zeros(robot.nv)
     robot.update(q, v)
     stack = waist_tilt_stack(robot)
-    qp = HQPSolver(LimitConfig(torque=True, friction=1.0, joint_limits=True), time_budget=None)
-    sched = Scheduler(robot, stack, solvers=(qp,))
-    dt, binding, fallbacks = 1e-3, 0, 0
-    for k in range(60):
+    limits = LimitConfig(torque=True, friction=1.0, joint_limits=True)
+    sched = Scheduler(robot, stack, solvers=(HQPSolver(limits, time_budget=None),))
+    junk = [object() for _ in range({junk})]
+    dt, out = 1e-3, {{"status": [], "active": [], "qdd": []}}
+    for k in range({ticks}):
         cmd = sched.step(q, v, k * dt)
         res = cmd.results["hqp"]
-        binding += bool(res.active)
-        fallbacks += res.fallback
-        if res.fallback:
-            assert cmd.warnings
+        out["status"].append(res.status)
+        out["active"].append(bool(res.active))
+        out["qdd"].append(cmd.qdd.tolist())
         v_next = v + cmd.qdd * dt
         q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
         v = v_next
-    assert binding >= 30
-    assert fallbacks <= 1
+    print(json.dumps(out))
+    """
+)
+
+#: Fallback statuses of a QP result.
+FALLBACKS = ("partial", "closed_form", "relaxed", "budget")
+
+
+def run_children(template: str, runs: tuple[tuple[str, int], ...], **fmt) -> list[dict]:
+    """Run the child script ``template`` once per (PYTHONHASHSEED, junk objects), concurrently;
+    the JSON line each printed last."""
+    procs = []
+    for seed, junk in runs:
+        env = dict(os.environ, PYTHONHASHSEED=seed, OPENBLAS_NUM_THREADS="1")
+        code = template.format(
+            tests=str(ROOT / "tests" / "solvers"), helpers=str(ROOT / "tests"), junk=junk, **fmt
+        )
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-c", code],
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
+    outs = []
+    for proc in procs:
+        stdout, stderr = proc.communicate()
+        assert proc.returncode == 0, stderr
+        outs.append(json.loads(stdout.strip().splitlines()[-1]))
+    return outs
+
+
+#: Ticks of the waist-tilt runs, and the leading ones that must match across processes.
+WAIST_TICKS = 60
+WAIST_SAME = 20
+
+
+def test_waist_tilt_ticks_certify_in_fresh_processes():
+    """Without a budget, every one of 60 ticks of the waist-tilt stack certifies (no fallback),
+    in three processes with different ``PYTHONHASHSEED`` and allocations. The force stage of
+    tick 34 sits on a degenerate vertex of the friction rows (six rows, of rank three to 1e-11,
+    meeting in four unknowns), where whether the active-set correction certified used to
+    depend on round-off of the backend's point of the order of 1e-15.
+
+    The first 20 ticks also give the same status and q̈ to 1e-12 in every process (measured:
+    5e-13 at most). Later ticks are certified in every process but not identical: an
+    ill-conditioned level's backend point lands on different certified active sets (all within
+    the certificate's tolerances), which moves q̈ by up to 5e-10 and the path (``solved`` or
+    ``solved_after_retry``) of a few ticks.
+    """
+    runs = (("0", 0), ("2", 1000), ("4", 77))
+    outs = run_children(_WAIST_CHILD, runs, ticks=WAIST_TICKS)
+    for (seed, _), out in zip(runs, outs, strict=True):
+        assert sum(out["active"]) >= 30, seed
+        bad = [k for k, st in enumerate(out["status"]) if st in FALLBACKS]
+        assert bad == [], (seed, bad, [out["status"][k] for k in bad])
+    ref = np.array(outs[0]["qdd"][:WAIST_SAME])
+    for out in outs[1:]:
+        assert out["status"][:WAIST_SAME] == outs[0]["status"][:WAIST_SAME]
+        qdd = np.array(out["qdd"][:WAIST_SAME])
+        rel = np.linalg.norm(qdd - ref, axis=1) / np.maximum(1.0, np.linalg.norm(ref, axis=1))
+        assert rel.max() <= 1e-12, (int(rel.argmax()), float(rel.max()))
 
 
 _CHILD = textwrap.dedent(
