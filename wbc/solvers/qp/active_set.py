@@ -1,122 +1,42 @@
 """Active-set corrections: from a backend's approximate answer to a stage's exact KKT point.
 
-The stage is solved exactly on a guessed active set (an equality-constrained QP), the set is
-corrected until the certificate of :mod:`wbc.solvers.qp.certificate` passes, and if that fails
-primal active-set steps (with a ratio test) are taken from the backend's feasible point.
+The stage is solved exactly on a guessed active set (an equality-constrained QP,
+:mod:`wbc.solvers.qp.equality`), the set is corrected until the certificate of
+:mod:`wbc.solvers.qp.certificate` passes, and if that fails at a feasible point, a degenerate
+vertex there is resolved (:mod:`wbc.solvers.qp.degenerate`) or primal active-set steps (with a
+ratio test) are taken from it.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import nnls
 
-from wbc.solvers.linalg import least_squares, null_space
 from wbc.solvers.qp.certificate import (
     DUAL_TOL,
     KKT_RCOND,
     PRIMAL_TOL,
     STATIONARITY_TOL,
-    KKTCertificate,
     certify,
 )
+from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
+from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
+
+__all__ = [
+    "CertifiedPoint",
+    "correct_active_set",
+    "guess_active_set",
+    "primal_active_set",
+    "signed_multipliers",
+    "solve_on_active_set",
+]
 
 #: Rows within this margin of a bound start in the guessed active set (with a matching
 #: multiplier sign up to the wider margin).
 GUESS_NEAR = 1e-7
 GUESS_WIDE = 1e-4
-
-
-@dataclass(frozen=True)
-class CertifiedPoint:
-    """A stage point with its multipliers, active set and certificate.
-
-    Attributes:
-        y: The point (n,).
-        z: Multipliers of every row (m,), zero off the active set.
-        upper: Rows held at their upper bound.
-        lower: Rows held at their lower bound.
-        certificate: Its KKT residuals.
-    """
-
-    y: np.ndarray
-    z: np.ndarray
-    upper: np.ndarray
-    lower: np.ndarray
-    certificate: KKTCertificate
-
-
-def solve_on_active_set(
-    H: np.ndarray,
-    g: np.ndarray,
-    C: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    upper: np.ndarray,
-    lower: np.ndarray,
-    y: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Exact KKT point with the rows ``upper``/``lower`` held at their bounds, nearest ``y``.
-
-    Null-space method: Δ = Δ_p + N w with C_A Δ_p = b_A − C_A y (least norm), N spanning
-    null(C_A) and w the least-norm solution of the projected stationarity, so that directions
-    the objective does not see (a semi-definite H) stay where ``y`` put them. The multipliers
-    are the least-squares solution of C_Aᵀ λ = −(H y' + g).
-
-    Returns:
-        (y', z) with z (m,) zero off the active set (positive on upper rows' pushes).
-    """
-    act = upper | lower
-    r0 = -(H @ y + g)
-    z = np.zeros(C.shape[0])
-    if y.shape[0] == 0:
-        return y.copy(), z
-    if not act.any():
-        return y + least_squares(H, r0, KKT_RCOND), z
-    CA = C[act]
-    r1 = np.where(upper, hi, lo)[act] - CA @ y
-    dp = least_squares(CA, r1, KKT_RCOND)
-    _, N, _ = null_space(CA, KKT_RCOND * max(float(np.abs(CA).max()), 1e-300))
-    if N.shape[1]:
-        w = least_squares(N.T @ H @ N, N.T @ (r0 - H @ dp), KKT_RCOND)
-        delta = dp + N @ w
-    else:
-        delta = dp
-    yp = y + delta
-    z[act] = least_squares(CA.T, -(H @ yp + g), KKT_RCOND)
-    return yp, z
-
-
-def signed_multipliers(
-    H: np.ndarray,
-    g: np.ndarray,
-    C: np.ndarray,
-    upper: np.ndarray,
-    lower: np.ndarray,
-    y: np.ndarray,
-) -> np.ndarray:
-    """Multipliers of the held rows with the sign of their side, by non-negative least squares.
-
-    At a degenerate vertex (more held rows than the stage has directions) the multipliers are
-    not unique and the least-norm ones may have a wrong sign while valid ones exist; NNLS
-    (``scipy.optimize.nnls``) on the sign-flipped rows finds valid ones when they exist, and
-    the stationarity residual says when they do not.
-    """
-    z = np.zeros(C.shape[0])
-    act = upper | lower
-    if not act.any() or y.shape[0] == 0:
-        return z
-    sign = np.where(upper, 1.0, -1.0)[act]
-    A = (sign[:, None] * C[act]).T
-    try:
-        w, _ = nnls(A, -(H @ y + g), maxiter=50 * A.shape[1])
-    except RuntimeError:
-        return z
-    z[act] = sign * w
-    return z
 
 
 def guess_active_set(
@@ -160,10 +80,11 @@ def correct_active_set(
     Starting from :func:`guess_active_set`, each step solves the stage on the current active
     set exactly (:func:`solve_on_active_set`) and certifies it. While the certificate fails, the
     most violated row joins the set (on its violated side) or, the point being feasible, the
-    row whose multiplier has the worst sign leaves it; ties go to the lowest row index, so the
-    path is deterministic. A backend that stopped early on an ill-conditioned stage (a flat
-    valley where its residuals look small) leaves a few rows missing or extra: the corrections
-    repair that, and the certificate, not the backend's status, decides. When these
+    row whose multiplier has the worst sign leaves it; ties within 1e-12 (round-off) go to the
+    lowest row index (Bland's rule), so the path is deterministic. A backend that stopped early
+    on an ill-conditioned stage (a flat valley where its residuals look small) leaves a few rows
+    missing or extra: the corrections repair that, and the certificate, not the backend's
+    status, decides. When these
     corrections fail at a feasible point on a degenerate vertex (dependent rows near their
     bound), :func:`wbc.solvers.qp.degenerate.resolve_degenerate_vertex` tries the
     well-conditioned subsets of those rows in a fixed order; then primal active-set steps.
@@ -183,8 +104,6 @@ def correct_active_set(
         return None
     out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline)
     if out is None and _violation(C @ y, lo, hi) <= PRIMAL_TOL:
-        from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
-
         out = resolve_degenerate_vertex(H, g, C, lo, hi, y, deadline)
         if out is None:
             out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
@@ -218,7 +137,7 @@ def _guessed_set_corrections(
         cy = C @ yp
         v_hi, v_lo = cy - hi, lo - cy
         worst = np.maximum(v_hi, v_lo)
-        i = int(np.argmax(worst)) if worst.size else 0
+        i = _first_max(worst) if worst.size else 0
         if worst.size and worst[i] > PRIMAL_TOL:
             if v_hi[i] >= v_lo[i]:
                 upper[i], lower[i] = True, False
@@ -228,7 +147,7 @@ def _guessed_set_corrections(
         # feasible: drop the row whose multiplier has the worst sign (z must push the row
         # away from the bound it is held at)
         wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
-        j = int(np.argmax(wrong)) if wrong.size else 0
+        j = _first_max(wrong) if wrong.size else 0
         if not wrong.size or wrong[j] <= 0.0:
             return None  # stationarity or complementarity fails on a consistent set
         upper[j] = lower[j] = False
@@ -252,9 +171,10 @@ def primal_active_set(
     optimum a row whose multiplier has the wrong sign leaves it; a direction of zero curvature
     along which the objective still decreases (a semi-definite stage) is followed until a row
     blocks it. The objective never increases, so the iterations do not cycle on a
-    non-degenerate stage; ties go to the lowest row index (deterministic). A full step that no
-    row blocks lands on the working set's optimum, so the optimality test runs there at once
-    (re-solving on an ill-conditioned semi-definite stage moves it by round-off, 1e-8 at 1e3).
+    non-degenerate stage; ties within 1e-12 go to the lowest row index (deterministic). A full
+    step that no row blocks lands on the working set's optimum, so the optimality test runs
+    there at once (re-solving on an ill-conditioned semi-definite stage moves it by round-off,
+    1e-8 at 1e3).
 
     Returns:
         The certified point, or None (no certificate within ``max_steps``).
@@ -353,7 +273,7 @@ def _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled=False):
             curv = float(r @ (H @ r))
             return r, (rr / curv if curv > 1e-14 * rr else np.inf)
     wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
-    j = int(np.argmax(wrong)) if m else 0
+    j = _first_max(wrong) if m else 0
     scale = max(1.0, float(np.abs(zp).max(initial=0.0)))
     if m and wrong[j] > DUAL_TOL * scale:
         return j
@@ -381,7 +301,7 @@ def _ratio_step(
     t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
     t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
     t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
-    i = int(np.argmin(t)) if m else 0
+    i = _first_max(-t) if m else 0
     alpha = min(reach, float(t[i])) if m else reach
     if not np.isfinite(alpha):
         return None  # unbounded along the step: the stage is not bounded below
@@ -393,6 +313,20 @@ def _ratio_step(
         else:
             lower[i] = True
     return y, blocked
+
+
+#: Values within this fraction of the largest (or of 1, when it is smaller) tie.
+TIE = 1e-12
+
+
+def _first_max(a: np.ndarray) -> int:
+    """The smallest index whose value ties with the largest (within :data:`TIE`): round-off
+    between two candidate rows of a degenerate vertex then cannot pick a different row.
+    Infinite maxima tie only with themselves."""
+    top = float(np.max(a))
+    if not np.isfinite(top):
+        return int(np.argmax(a))
+    return int(np.flatnonzero(a >= top - TIE * max(1.0, abs(top)))[0])
 
 
 def _rank(A: np.ndarray) -> int:

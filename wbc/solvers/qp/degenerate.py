@@ -33,6 +33,7 @@ from wbc.solvers.qp.certificate import (
     KKTCertificate,
     certify,
 )
+from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 
 #: Rows within this distance of a bound (unit-norm rows) are candidates for the held set.
 NEAR = 1e-6
@@ -93,7 +94,7 @@ def resolve_degenerate_vertex(
     hi: np.ndarray,
     y: np.ndarray,
     deadline: float = math.inf,
-):
+) -> CertifiedPoint | None:
     """The certified point of a well-conditioned subset of the rows near their bound at y.
 
     Args:
@@ -105,11 +106,9 @@ def resolve_degenerate_vertex(
     formed; at most :data:`MAX_SUBSETS` subsets are solved.
 
     Returns:
-        A :class:`wbc.solvers.qp.active_set.CertifiedPoint`, or None (no candidate rows, too
+        A :class:`wbc.solvers.qp.equality.CertifiedPoint`, or None (no candidate rows, too
         many of them, independent ones (not a degenerate vertex), or no subset certifies).
     """
-    from wbc.solvers.qp.active_set import CertifiedPoint, signed_multipliers, solve_on_active_set
-
     n, m = y.shape[0], C.shape[0]
     near, at_hi = near_rows(C, lo, hi, y)
     if n == 0 or near.size == 0 or near.size > MAX_ROWS:
