@@ -6,14 +6,15 @@ of the held block sits near the rank threshold of the equality-constrained solve
 round-off decides whether the solve moves the point by 1e-9 or by 1e2 along that sliver. The
 corrections then cycle or stop, depending on the last digits of the backend's point.
 
-:func:`resolve_degenerate_vertex` removes that dependence. It holds only *well-conditioned*
-subsets of the rows near their bound (smallest singular value above ``WELL_CONDITIONED`` of the
-largest, far from any rank threshold), tries them in a fixed order (fewer rows first, then
-lexicographically by row index: the smallest-index rule) and takes the first whose point is
-certified with a margin (every residual under ``MARGIN`` of its tolerance); when none has that
-margin, the first certified one in the same order. Every decision thus sits far from a
-threshold: which rows are near (margins of 1e-9 against ``NEAR``), which subsets are
-well-conditioned (1e-1 against 1e-11 on such vertices), which points certify (a margin of 10).
+:func:`resolve_degenerate_vertex` removes that dependence. It first holds every row near its
+bound on the *well-conditioned* span of those rows (singular values above ``WELL_CONDITIONED``
+of the largest, far from any rank threshold), then well-conditioned subsets of them in a fixed
+order (fewer rows first, then lexicographically by row index: the smallest-index rule), and
+takes the first whose point is certified with a margin (every residual under ``MARGIN`` of its
+tolerance); when none has that margin, the first certified one in the same order. Every
+decision thus sits far from a threshold: which rows are near (margins of 1e-9 against
+``NEAR``), which sets are well-conditioned (1e-1 against 1e-11 on such vertices), which points
+certify (a margin of 10).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -28,6 +30,7 @@ from wbc.solvers.qp.certificate import (
     COMPLEMENTARITY_TOL,
     DUAL_TOL,
     GAP_TOL,
+    KKT_RCOND,
     PRIMAL_TOL,
     STATIONARITY_TOL,
     KKTCertificate,
@@ -86,6 +89,35 @@ def _well_conditioned(Cs: np.ndarray) -> bool:
     return _rank(Cs) == Cs.shape[0]
 
 
+def _candidates(C: np.ndarray, near: np.ndarray, rank: int, n: int) -> Iterator[np.ndarray]:
+    """The held sets tried, in order: every near row (held on its well-conditioned span), then
+    the well-conditioned subsets, fewer rows first, then by smallest indices."""
+    yield near
+    for size in range(1, min(rank, n) + 1):
+        for pick in itertools.combinations(range(near.size), size):
+            idx = near[list(pick)]
+            if _well_conditioned(C[idx]):
+                yield idx
+
+
+def _try(H, g, C, lo, hi, y, held, at_hi, rcond: float, k: int) -> CertifiedPoint | None:
+    """The certified point with the rows ``held`` (``at_hi``: at their upper bound) held, or
+    None. Infeasible points are rejected before the certificate (the cheap test)."""
+    m = C.shape[0]
+    upper = np.zeros(m, dtype=bool)
+    lower = np.zeros(m, dtype=bool)
+    upper[held], lower[held] = at_hi, ~at_hi
+    yp, zp = solve_on_active_set(H, g, C, lo, hi, upper, lower, y, rcond)
+    cy = C @ yp
+    if not np.all(np.isfinite(yp)) or (cy < lo - PRIMAL_TOL).any() or (cy > hi + PRIMAL_TOL).any():
+        return None
+    cert = certify(H, g, C, lo, hi, yp, zp, k)
+    if not cert.passed:
+        zp = signed_multipliers(H, g, C, upper, lower, yp)
+        cert = certify(H, g, C, lo, hi, yp, zp, k)
+    return CertifiedPoint(yp, zp, upper, lower, cert) if cert.passed else None
+
+
 def resolve_degenerate_vertex(
     H: np.ndarray,
     g: np.ndarray,
@@ -95,59 +127,39 @@ def resolve_degenerate_vertex(
     y: np.ndarray,
     deadline: float = math.inf,
 ) -> CertifiedPoint | None:
-    """The certified point of a well-conditioned subset of the rows near their bound at y.
+    """The certified point of the rows near their bound at y, held on a well-conditioned span.
+
+    First every near row is held, with the rank of the held block decided at
+    :data:`WELL_CONDITIONED` (so the sliver of a nearly dependent block is not held); then each
+    well-conditioned subset of them, in the order of the module docstring. Subsets larger than
+    the rank of the near rows are never well-conditioned and are not formed; at most
+    :data:`MAX_SUBSETS` sets are solved.
 
     Args:
         H, g, C, lo, hi: The stage (:mod:`wbc.solvers.qp.certificate`).
         y: A feasible point at (or near) the vertex (n,).
-        deadline: ``time.perf_counter()`` value after which no further subset is tried.
-
-    Subsets larger than the rank of the candidate rows are never well-conditioned and are not
-    formed; at most :data:`MAX_SUBSETS` subsets are solved.
+        deadline: ``time.perf_counter()`` value after which no further set is tried.
 
     Returns:
         A :class:`wbc.solvers.qp.equality.CertifiedPoint`, or None (no candidate rows, too
-        many of them, independent ones (not a degenerate vertex), or no subset certifies).
+        many of them, independent ones (not a degenerate vertex), or no set certifies).
     """
-    n, m = y.shape[0], C.shape[0]
+    n = y.shape[0]
     near, at_hi = near_rows(C, lo, hi, y)
     if n == 0 or near.size == 0 or near.size > MAX_ROWS:
         return None  # no vertex, or too many rows
     rank = _rank(C[near])
     if rank == near.size:
         return None  # independent rows: not a degenerate vertex
+    side = dict(zip(near.tolist(), at_hi.tolist(), strict=True))
     first = None
-    tried = 0
-    for size in range(1, min(rank, n) + 1):
-        for pick in itertools.combinations(range(near.size), size):
-            idx = near[list(pick)]
-            if not _well_conditioned(C[idx]):
-                continue
-            if tried >= MAX_SUBSETS or (tried and time.perf_counter() > deadline):
-                return first
-            tried += 1
-            upper = np.zeros(m, dtype=bool)
-            lower = np.zeros(m, dtype=bool)
-            upper[idx] = at_hi[list(pick)]
-            lower[idx] = ~at_hi[list(pick)]
-            yp, zp = solve_on_active_set(H, g, C, lo, hi, upper, lower, y)
-            cy = C @ yp
-            if (
-                not np.all(np.isfinite(yp))
-                or (cy < lo - PRIMAL_TOL).any()
-                or (cy > hi + PRIMAL_TOL).any()
-            ):
-                continue  # infeasible: not the vertex's point (checked before the certificate)
-            cert = certify(H, g, C, lo, hi, yp, zp, tried)
-            if not cert.passed:
-                zn = signed_multipliers(H, g, C, upper, lower, yp)
-                cert_n = certify(H, g, C, lo, hi, yp, zn, tried)
-                if cert_n.passed:
-                    cert, zp = cert_n, zn
-            if not cert.passed:
-                continue
-            point = CertifiedPoint(yp, zp, upper, lower, cert)
-            if with_margin(cert):
-                return point
-            first = first or point
+    for k, held in enumerate(_candidates(C, near, rank, n)):
+        if k >= MAX_SUBSETS or (k and time.perf_counter() > deadline):
+            break
+        rcond = WELL_CONDITIONED if k == 0 else KKT_RCOND
+        sides = np.array([side[i] for i in held.tolist()], dtype=bool)
+        point = _try(H, g, C, lo, hi, y, held, sides, rcond, k + 1)
+        if point is not None and with_margin(point.certificate):
+            return point
+        first = first or point
     return first

@@ -43,13 +43,19 @@ def solve_on_active_set(
     upper: np.ndarray,
     lower: np.ndarray,
     y: np.ndarray,
+    rcond: float = KKT_RCOND,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact KKT point with the rows ``upper``/``lower`` held at their bounds, nearest ``y``.
 
     Null-space method: Δ = Δ_p + N w with C_A Δ_p = b_A − C_A y (least norm), N spanning
     null(C_A) and w the least-norm solution of the projected stationarity, so that directions
-    the objective does not see (a semi-definite H) stay where ``y`` put them. The multipliers
+    the objective does not see (a semi-definite H; curvature under ``KKT_RCOND`` of H's
+    largest entry) stay where ``y`` put them. The multipliers
     are the least-squares solution of C_Aᵀ λ = −(H y' + g).
+
+    ``rcond`` is the relative rank threshold of the held rows C_A (``KKT_RCOND`` by default);
+    a larger one holds only their well-conditioned span (the held rows of a degenerate vertex
+    are dependent up to a sliver that the default threshold may or may not keep).
 
     Returns:
         (y', z) with z (m,) zero off the active set (positive on upper rows' pushes).
@@ -63,13 +69,19 @@ def solve_on_active_set(
         return y + least_squares(H, r0, KKT_RCOND), z
     CA = C[act]
     r1 = np.where(upper, hi, lo)[act] - CA @ y
-    dp = least_squares(CA, r1, KKT_RCOND)
-    _, N, _ = null_space(CA, KKT_RCOND * max(float(np.abs(CA).max()), 1e-300))
+    dp = least_squares(CA, r1, rcond)
+    _, N, _ = null_space(CA, rcond * max(float(np.abs(CA).max()), 1e-300))
+    delta = dp
     if N.shape[1]:
-        w = least_squares(N.T @ H @ N, N.T @ (r0 - H @ dp), KKT_RCOND)
-        delta = dp + N @ w
-    else:
-        delta = dp
+        P = N.T @ H @ N
+        # the rank threshold of the projected Hessian is relative to H: on a face that the held
+        # rows make flat, P is all round-off (1e-16 of H) and a threshold relative to P itself
+        # would take that round-off as curvature and step 1e16 times the gradient along it
+        top = float(np.abs(P).max(initial=0.0))
+        floor = KKT_RCOND * float(np.abs(H).max(initial=0.0))
+        if top > floor:
+            w = least_squares(P, N.T @ (r0 - H @ dp), max(KKT_RCOND, floor / top))
+            delta = dp + N @ w
     yp = y + delta
     z[act] = least_squares(CA.T, -(H @ yp + g), KKT_RCOND)
     return yp, z
