@@ -90,3 +90,17 @@ def test_independent_rows_are_not_a_degenerate_vertex():
     H, g = np.eye(3), -np.ones(3)
     C, lo, hi = np.eye(3), np.full(3, -np.inf), np.zeros(3)
     assert resolve_degenerate_vertex(H, g, C, lo, hi, np.zeros(3)) is None
+
+
+def test_a_round_off_row_near_its_bound_keeps_the_backends_optimum():
+    """A row whose coefficients in the stage are round-off (norm 4e-12, just above what counts
+    as constant) within 3e-9 of its bound: holding it would move y by 1e3; the backend's
+    unconstrained optimum, which leaves it free, is certified and kept."""
+    p = np.array([0.3, -0.2, 0.1])
+    H, g = np.eye(3), -p
+    C = np.vstack([[4e-12, 0.0, 0.0], np.eye(3)])
+    lo = np.array([-20.0, -1.0, -1.0, -1.0])
+    hi = np.array([4e-12 * p[0] + 3e-9, 1.0, 1.0, 1.0])
+    pt = correct_active_set(H, g, C, lo, hi, p.copy(), np.zeros(4))
+    assert pt is not None and pt.certificate.passed
+    assert np.abs(pt.y - p).max() <= 1e-12

@@ -87,7 +87,8 @@ def correct_active_set(
     status, decides. When these
     corrections fail at a feasible point on a degenerate vertex (dependent rows near their
     bound), :func:`wbc.solvers.qp.degenerate.resolve_degenerate_vertex` tries the
-    well-conditioned subsets of those rows in a fixed order; then primal active-set steps.
+    well-conditioned subsets of those rows in a fixed order; then primal active-set steps; and
+    last the backend's own point, when its certificate passes as it is.
 
     Args:
         H, g, C, lo, hi: The stage (module docstring).
@@ -107,7 +108,22 @@ def correct_active_set(
         out = resolve_degenerate_vertex(H, g, C, lo, hi, y, deadline)
         if out is None:
             out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
+    if out is None:
+        out = _as_given(H, g, C, lo, hi, y, z)
     return out
+
+
+def _as_given(H, g, C, lo, hi, y, z) -> CertifiedPoint | None:
+    """The backend's own (y, z) when its certificate passes (zero multipliers when it gave
+    none): the last resort when every correction failed. A row whose coefficients in the stage
+    are round-off (a norm of 1e-12, just above what counts as constant) sits within a guess
+    margin of its bound; holding it moves y by margin / norm (1e2 and more), while the
+    backend's point, which leaves it free, is the optimum."""
+    zz = np.zeros(C.shape[0]) if z is None or z.shape != lo.shape else z
+    cert = certify(H, g, C, lo, hi, y, zz)
+    if not cert.passed:
+        return None
+    return CertifiedPoint(y.copy(), zz.copy(), zz > 0.0, zz < 0.0, cert)
 
 
 def _guessed_set_corrections(
