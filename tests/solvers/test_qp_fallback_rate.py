@@ -209,7 +209,7 @@ def scenario_run(name: str, robot_name: str, duration: float) -> Tally:
     strict=True,
     reason=(
         "Talos scenarios still end some binding ticks partial (measured 0.5 s each: cutter 12 "
-        "of 499, hands-cross 27 of 248, 1 each in bottle-open, box-carry, scissors-loop): "
+        "of 499, hands-cross 16 of 248, 1 each in bottle-open and scissors-loop): "
         "mostly the posture level, on a face left flat to round-off, where the certificate's "
         "face gap rejects gradients of 5e-11 along it"
     ),
