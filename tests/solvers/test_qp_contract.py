@@ -149,7 +149,9 @@ def test_nothing_active_agreement_with_the_fast_path_off(talos):
         stack = reaching_stack(talos, seed, True)
         rows = stack.rows()
         g = GaussSolver(prioritized=True).solve(talos, stack, rows)
-        solver = HQPSolver(LimitConfig(torque=True), unconstrained_first=False, time_budget=None)
+        solver = HQPSolver(
+            LimitConfig(torque=True), unconstrained_first=False, kkt_first=False, time_budget=None
+        )
         lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
         try:
             talos.set_torque_limits(10.0 * lo0, 10.0 * hi0)

@@ -300,7 +300,7 @@ def _solve_thrice(robot, seed, kind, prio):
         _, _, stack, limits, lo, hi = make_case(robot, seed, kind, prio)
         robot.set_torque_limits(lo, hi)
         cls = HQPSolver if prio else QPSolver
-        off = cls(limits, time_budget=None).solve(robot, stack)
+        off = cls(limits, time_budget=None, kkt_first=False).solve(robot, stack)
         solver = cls(limits, time_budget=None, kkt_first=True)
         return off, solver.solve(robot, stack), solver.solve(robot, stack)
     finally:

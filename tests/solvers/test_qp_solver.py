@@ -313,7 +313,7 @@ def test_false_infeasibility_is_retried(talos, rescue):
     rescue backend) and the answer is the undisturbed solver's; the status says so."""
     stack = standing_stack(talos)
     rows = stack.rows()
-    solver = HQPSolver(LimitConfig(torque=True), rescue=rescue)
+    solver = HQPSolver(LimitConfig(torque=True), rescue=rescue, kkt_first=False)
     solver.backend = _FlakyBackend(solver.backend, fail=1)
     res = solver.solve(talos, stack, rows)
     assert res.status == "solved_after_retry" and not res.fallback

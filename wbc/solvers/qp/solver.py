@@ -121,6 +121,7 @@ from wbc.solvers.qp.result import (
     SOLVED_AFTER_RETRY,
     QPResult,
     StageInfo,
+    worse,
 )
 from wbc.solvers.qp.rows import Cascade, base_rows, force_references, plain_infos_of, violation
 from wbc.solvers.qp.shortcut import UnconstrainedShortcut
@@ -175,9 +176,9 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             meets every row), then the KKT point of the previous tick's active set; when one's
             certificate passes, the backend is not called. Exact (a certified KKT point is the
             stage's optimum) and much cheaper: the backend then runs only on the stages a
-            binding limit touches, when their active set changes. Off by default: it moves each
-            stage to another point of its optimal set than the backend's, and on some closed-loop
-            runs the later stages of the cascade then fail to certify more often.
+            binding limit touches, when their active set changes. On by default. It may put a
+            stage at another point of its optimal set than the backend's; a tick where a later
+            stage then fails to certify is solved once more cold (:meth:`_constrained`).
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
@@ -211,7 +212,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         warm_start: bool = True,
         feas_tol: float = 1e-8,
         active_tol: float = 1e-6,
-        kkt_first: bool = False,
+        kkt_first: bool = True,
         unconstrained_first: bool = True,
         rescue: str | tuple[str, ...] | None = "auto",
         solver_options: dict | None = None,
@@ -358,13 +359,40 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         )
 
     def _constrained(self, robot, stack: Stack, tick: _Tick, t_tried: float) -> QPResult:
-        """The constrained cascade: the level stages, the Gauss stage, the force stage."""
+        """The constrained cascade, run once more cold when a stage failed after a warm one.
+
+        A stage solved on the ``unconstrained`` or ``kkt_first`` path, or by a backend
+        warm-started from the last tick, is exact, but it may sit at another point of its
+        optimal set than a cold backend's, and a later stage then starts from there: on a few
+        closed-loop ticks no path of that stage certifies from that start (``"partial"``; or
+        ``"closed_form"`` when the first level fails). The tick is then solved once more with
+        no warm start and every stage on the backend paths (the cascade of
+        ``kkt_first=False, warm_start=False``), within the same time budget, and the re-run
+        goes out unless it did worse (``"solved_after_retry"`` at best: the tick needed a
+        second cascade).
+        """
+        res = self._cascade(robot, stack, tick, t_tried, SOLVED)
+        if res.status not in (PARTIAL, CLOSED_FORM) or self._clock.expired():
+            return res
+        if not (self.kkt_first or self.warm_start):
+            return res  # already cold: the same cascade again would do the same
+        warm, self.kkt_first, self.warm_start = self.warm_start, False, False
+        try:
+            again = self._cascade(robot, stack, tick, t_tried, SOLVED_AFTER_RETRY)
+        finally:
+            self.kkt_first, self.warm_start = True, warm
+        # the re-run goes out unless it did worse
+        return res if worse(again.status, res.status) != res.status else again
+
+    def _cascade(self, robot, stack: Stack, tick: _Tick, t_tried: float, status: str) -> QPResult:
+        """One constrained cascade: the level stages, the Gauss stage, the force stage.
+        ``status``: the best status it can report."""
         rows, ineq, t_start, nv = tick.rows, tick.ineq, tick.t_start, robot.nv
         Cn, ln, un = ineq.normalized()
         # base rows of the dynamics: E x = e, E = [M_b, −(J_cᵀ)_b] (full row rank since M ≻ 0)
         nu = robot.n_unactuated
         x0, Z0 = base_rows(robot.M[:nu], tick.Jc, robot.h[:nu])
-        cas = Cascade(x=x0, Z=Z0, Cn=Cn, ln=ln, un=un, feasible=False)
+        cas = Cascade(x=x0, Z=Z0, Cn=Cn, ln=ln, un=un, feasible=False, status=status)
         cas.feasible = violation(Cn @ x0, ln, un) <= self.feas_tol
         x_warm = self._x_prev if (self.warm_start and tick.key == self._x_key) else None
         cas.timings["build"] = time.perf_counter() - t_start - t_tried
