@@ -14,6 +14,7 @@
 
 #include "collision.hpp"
 #include "gauss.hpp"
+#include "qp_stage.hpp"
 #include "rows.hpp"
 
 namespace nb = nanobind;
@@ -301,6 +302,75 @@ Eigen::Index collision_rows(wbc_kernel::CollisionKernel& self, const wbc_kernel:
     return self.rows({H, J, dJ, v}, {margin, influence, kp, kd, deceleration}, out);
 }
 
+// ------------------------------------------------------------------ QP stage on an active set
+using Mask = nb::ndarray<const std::int8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+// NaN anywhere in a bound vector (±inf is a valid bound).
+void check_not_nan(const char* what, const Eigen::Ref<const Vec>& x) {
+    std::vector<Eigen::Index> bad;
+    for (Eigen::Index i = 0; i < x.size(); ++i) {
+        if (std::isnan(x(i))) bad.push_back(i);
+    }
+    if (bad.empty()) return;
+    nb::list idx;
+    for (auto k : bad) idx.append(k);
+    raise_error("NonFiniteError", nb::make_tuple(what, idx));
+}
+
+// Shapes and finiteness of a stage (H n x n, g n, C m x n, lo and hi m, y n).
+void check_stage(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                 const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                 const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y) {
+    const Eigen::Index n = y.size(), m = C.rows();
+    check_shape("H", H.rows(), H.cols(), n, n, true);
+    check_shape("g", g.size(), 1, n, 1, false);
+    check_shape("C", C.rows(), C.cols(), m, n, true);
+    check_shape("lo", lo.size(), 1, m, 1, false);
+    check_shape("hi", hi.size(), 1, m, 1, false);
+    check_finite("H", H);
+    check_finite("g", g);
+    check_finite("C", C);
+    check_finite("y", y);
+    check_not_nan("lo", lo);
+    check_not_nan("hi", hi);
+}
+
+wbc_kernel::StageWorkspace& stage_workspace() {
+    static wbc_kernel::StageWorkspace ws;  // the GIL is held: one caller at a time
+    return ws;
+}
+
+nb::tuple qp_kkt_point(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                       const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                       const Eigen::Ref<const Vec>& hi, const Mask& side,
+                       const Eigen::Ref<const Vec>& y) {
+    check_stage(H, g, C, lo, hi, y);
+    check_shape("side", static_cast<Eigen::Index>(side.shape(0)), 1, C.rows(), 1, false);
+    const std::int8_t* s = side.data();
+    for (Eigen::Index i = 0; i < C.rows(); ++i) {
+        if (s[i] < -1 || s[i] > 1) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("side must hold -1 (lower), 0 (free) or +1 (upper), got " +
+                                       std::to_string(int(s[i])) + " at row " +
+                                       std::to_string(i)));
+        }
+    }
+    Vec yp, z;
+    stage_workspace().kkt_point(H, g, C, lo, hi, s, y, yp, z);
+    return nb::make_tuple(yp, z);
+}
+
+nb::tuple qp_certificate(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                         const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                         const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
+                         const Eigen::Ref<const Vec>& z) {
+    check_stage(H, g, C, lo, hi, y);
+    check_shape("z", z.size(), 1, C.rows(), 1, false);
+    check_finite("z", z);
+    const wbc_kernel::KKTResiduals r = stage_workspace().certify(H, g, C, lo, hi, y, z);
+    return nb::make_tuple(r.primal, r.stationarity, r.dual, r.complementarity, r.active, r.gap);
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -327,6 +397,13 @@ NB_MODULE(_kernel, m) {
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
           "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
           "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");
+    m.def("qp_kkt_point", &qp_kkt_point, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "side"_a, "y"_a,
+          "Exact KKT point of the stage min 1/2 y'Hy + g'y, lo <= C y <= hi with the rows "
+          "side = +1 held at hi and -1 at lo (int8), nearest y (null-space method, minimum-norm "
+          "solves). Returns (y', z), z zero off the held rows.");
+    m.def("qp_certificate", &qp_certificate, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "y"_a, "z"_a,
+          "KKT residuals of (y, z) for the stage: (primal, stationarity, dual, "
+          "complementarity, active rows, face gap), each relative to the data's scale.");
     nb::class_<wbc_kernel::CollisionKernel>(m, "CollisionKernel")
         .def(nb::new_(&make_collision_kernel), "ends"_a, "body_joint"_a, "pair_a"_a,
              "pair_b"_a, "radius_sum"_a, "masks"_a, "n_joints"_a,

@@ -117,3 +117,22 @@ class CollisionKernel:
         Jd: np.ndarray,
         values: np.ndarray,
     ) -> int: ...
+
+def qp_kkt_point(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    side: np.ndarray,
+    y: npt.ArrayLike,
+) -> tuple[np.ndarray, np.ndarray]: ...
+def qp_certificate(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike,
+) -> tuple[float, float, float, float, int, float]: ...

@@ -22,6 +22,8 @@ from wbc.solvers.qp.certificate import (
     STATIONARITY_TOL,
     KKTCertificate,
     certify,
+    kkt_engine,
+    kkt_point_kernel,
 )
 
 #: Rows within this margin of a bound start in the guessed active set (with a matching
@@ -69,6 +71,8 @@ def solve_on_active_set(
     Returns:
         (y', z) with z (m,) zero off the active set (positive on upper rows' pushes).
     """
+    if kkt_engine() == "kernel":  # the compiled twin of what follows
+        return kkt_point_kernel(H, g, C, lo, hi, upper, lower, y)
     act = upper | lower
     r0 = -(H @ y + g)
     z = np.zeros(C.shape[0])

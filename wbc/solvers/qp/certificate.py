@@ -26,7 +26,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wbc.errors import InvalidParameterError
 from wbc.solvers.linalg import null_space
+
+try:
+    from wbc import _kernel
+except ImportError:  # a source tree used without building the kernel: the numpy reference
+    _kernel = None  # type: ignore[assignment]
+
+#: Engines of the stage's KKT solve on an active set and of its certificate: the compiled
+#: kernel (``wbc._kernel``, default) or the numpy reference (same results to round-off).
+KKT_ENGINES = ("kernel", "python")
+_ENGINE = ["kernel" if _kernel is not None else "python"]
 
 #: Row violation tolerated by the certificate (unit-norm rows, so in the rows' own units).
 PRIMAL_TOL = 1e-8
@@ -90,6 +101,48 @@ class KKTCertificate:
         )
 
 
+def kkt_engine() -> str:
+    """The engine of :func:`certify` and of the active-set solves (:data:`KKT_ENGINES`)."""
+    return _ENGINE[0]
+
+
+def set_kkt_engine(name: str) -> str:
+    """Choose the engine of :func:`certify` and of the active-set solves; returns the old one.
+
+    Raises:
+        InvalidParameterError: Not one of :data:`KKT_ENGINES`, or ``"kernel"`` when the
+            compiled kernel is not built.
+    """
+    if name not in KKT_ENGINES:
+        raise InvalidParameterError(f"KKT engine must be one of {KKT_ENGINES}, got {name!r}")
+    if name == "kernel" and _kernel is None:
+        raise InvalidParameterError("the KKT engine 'kernel' needs the compiled wbc._kernel")
+    old, _ENGINE[0] = _ENGINE[0], name
+    return old
+
+
+def kkt_point_kernel(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    y: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled twin of :func:`wbc.solvers.qp.active_set.solve_on_active_set`: the exact
+    KKT point with the rows ``upper``/``lower`` (boolean masks, m) held at their bounds, nearest
+    y, and its multipliers (m,), zero off the held rows.
+
+    Raises:
+        ShapeError: An argument of the wrong shape.
+        NonFiniteError: NaN or ±inf in H, g, C or y, NaN in a bound.
+    """
+    side = np.asarray(upper, dtype=np.int8) - (np.asarray(lower, dtype=bool) & ~upper)
+    return _kernel.qp_kkt_point(H, g, C, lo, hi, side.astype(np.int8, copy=False), y)
+
+
 def certify(
     H: np.ndarray,
     g: np.ndarray,
@@ -100,7 +153,34 @@ def certify(
     z: np.ndarray,
     corrections: int = 0,
 ) -> KKTCertificate:
-    """The KKT residuals of (y, z) for the stage (H, g, C, lo, hi) (module docstring).
+    """The KKT residuals of (y, z) for the stage (H, g, C, lo, hi) (module docstring), by the
+    engine :func:`kkt_engine` (the compiled kernel, or :func:`certify_reference`).
+
+    Raises:
+        ShapeError: (kernel) An argument of the wrong shape.
+        NonFiniteError: (kernel) NaN or ±inf in H, g or C, NaN in a bound.
+    """
+    if _ENGINE[0] != "kernel":
+        return certify_reference(H, g, C, lo, hi, y, z, corrections)
+    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
+        inf = float("inf")
+        return KKTCertificate(inf, inf, inf, inf, corrections, 0)
+    primal, stat, dual, comp, active, gap = _kernel.qp_certificate(H, g, C, lo, hi, y, z)
+    return KKTCertificate(primal, stat, dual, comp, corrections, active, gap)
+
+
+def certify_reference(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    corrections: int = 0,
+) -> KKTCertificate:
+    """The KKT residuals of (y, z) for the stage (H, g, C, lo, hi) (module docstring): the
+    numpy reference of the compiled certificate.
 
     Args:
         H: Stage Hessian (n×n), symmetric positive semi-definite.

@@ -1,0 +1,150 @@
+// One stage of the QP twin on a given active set (see qp_stage.hpp).
+#include "qp_stage.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace wbc_kernel {
+
+namespace {
+
+double inf_norm(const Eigen::Ref<const VecS>& a) {
+    return a.size() ? a.cwiseAbs().maxCoeff() : 0.0;
+}
+
+}  // namespace
+
+VecS least_squares(const Eigen::Ref<const MatS>& A, const Eigen::Ref<const VecS>& b, double cond) {
+    const Eigen::Index m = A.rows(), n = A.cols();
+    if (m == 0 || n == 0) return VecS::Zero(n);
+    Eigen::CompleteOrthogonalDecomposition<MatS> cod(m, n);
+    cod.setThreshold(cond);
+    cod.compute(A);
+    return cod.solve(b);
+}
+
+MatS null_space(const Eigen::Ref<const MatS>& B, double tol) {
+    const Eigen::Index p = B.cols();
+    if (B.rows() == 0 || p == 0) return MatS::Identity(p, p);
+    Eigen::ColPivHouseholderQR<MatS> qr(B.transpose());
+    const Eigen::Index k = std::min(p, B.rows());
+    Eigen::Index rank = 0;
+    for (Eigen::Index i = 0; i < k; ++i) {
+        if (std::abs(qr.matrixQR()(i, i)) > tol) ++rank;
+    }
+    MatS Q = qr.householderQ() * MatS::Identity(p, p);
+    return Q.rightCols(p - rank);
+}
+
+double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                const Eigen::Ref<const MatS>& C_held, const Eigen::Ref<const VecS>& y) {
+    const Eigen::Index n = y.size();
+    if (n == 0) return 0.0;
+    const VecS grad = H * y + g;
+    MatS N;
+    if (C_held.rows()) {
+        const double top = std::max(C_held.cwiseAbs().maxCoeff(), 1e-300);
+        N = null_space(C_held, kKktRcond * top);
+    } else {
+        N = MatS::Identity(n, n);
+    }
+    if (N.cols() == 0) return 0.0;
+    MatS P = N.transpose() * H * N;
+    P = 0.5 * (P + P.transpose()).eval();
+    Eigen::SelfAdjointEigenSolver<MatS> eig(P);
+    const VecS& lam = eig.eigenvalues();
+    const VecS r = eig.eigenvectors().transpose() * (N.transpose() * grad);
+    const double top = std::max(std::max(lam.maxCoeff(), 0.0), 1e-300);
+    const double fval = std::max(1.0, std::abs(0.5 * y.dot(H * y) + g.dot(y)));
+    double sum = 0.0;
+    for (Eigen::Index i = 0; i < lam.size(); ++i) {
+        const double curv = lam(i) <= kFlatRcond * top ? kFlatRcond * top : lam(i);
+        sum += r(i) * r(i) / curv;
+    }
+    return 0.5 * sum / fval;
+}
+
+void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                               const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
+                               const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
+                               const Eigen::Ref<const VecS>& y, VecS& yp, VecS& z) {
+    const Eigen::Index n = y.size(), m = C.rows();
+    z.setZero(m);
+    if (n == 0) {
+        yp = y;
+        return;
+    }
+    r_ = -(H * y + g);
+    Eigen::Index k = 0;
+    for (Eigen::Index i = 0; i < m; ++i) k += side[i] != 0;
+    if (k == 0) {
+        yp = y + least_squares(H, r_, kKktRcond);
+        return;
+    }
+    CA_.resize(k, n);
+    VecS r1(k);
+    for (Eigen::Index i = 0, j = 0; i < m; ++i) {
+        if (side[i] == 0) continue;
+        CA_.row(j) = C.row(i);
+        r1(j) = (side[i] > 0 ? hi(i) : lo(i)) - C.row(i).dot(y);
+        ++j;
+    }
+    const VecS dp = least_squares(CA_, r1, kKktRcond);
+    const double top = std::max(CA_.cwiseAbs().maxCoeff(), 1e-300);
+    N_ = null_space(CA_, kKktRcond * top);
+    VecS delta = dp;
+    if (N_.cols()) {
+        P_ = N_.transpose() * H * N_;
+        const VecS rhs = N_.transpose() * (r_ - H * dp);
+        delta += N_ * least_squares(P_, rhs, kKktRcond);
+    }
+    yp = y + delta;
+    grad_ = -(H * yp + g);
+    const VecS za = least_squares(CA_.transpose(), grad_, kKktRcond);
+    for (Eigen::Index i = 0, j = 0; i < m; ++i) {
+        if (side[i] != 0) z(i) = za(j++);
+    }
+}
+
+KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
+                                     const Eigen::Ref<const VecS>& g,
+                                     const Eigen::Ref<const MatS>& C,
+                                     const Eigen::Ref<const VecS>& lo,
+                                     const Eigen::Ref<const VecS>& hi,
+                                     const Eigen::Ref<const VecS>& y,
+                                     const Eigen::Ref<const VecS>& z) {
+    const Eigen::Index m = C.rows();
+    KKTResiduals out;
+    const VecS cy = C * y;
+    const VecS Hy = H * y;
+    const VecS Cz = C.transpose() * z;
+    double primal = 0.0, comp = 0.0, bad = 0.0;
+    Eigen::Index held = 0;
+    for (Eigen::Index i = 0; i < m; ++i) {
+        const double m_lo = cy(i) - lo(i), m_hi = hi(i) - cy(i);
+        primal = std::max(primal, std::max(-m_lo, -m_hi));
+        const double zi = z(i);
+        if (zi != 0.0) ++held;
+        const double s = zi > 0.0 ? m_hi : (zi < 0.0 ? m_lo : 0.0);
+        if (std::isfinite(s)) comp = std::max(comp, std::abs(zi * std::max(s, 0.0)));
+        // a push from a side whose bound is infinite is the only wrong sign
+        if (zi > 0.0 && !std::isfinite(hi(i))) bad = std::max(bad, std::abs(zi));
+        if (zi < 0.0 && !std::isfinite(lo(i))) bad = std::max(bad, std::abs(zi));
+    }
+    out.primal = std::max(0.0, primal);
+    const double scale = std::max({inf_norm(g), inf_norm(Hy), inf_norm(Cz), 1e-12});
+    out.stationarity = inf_norm(Hy + g + Cz) / scale;
+    const double zs = std::max({inf_norm(z), inf_norm(g), 1e-12});
+    out.complementarity = comp / zs;
+    out.dual = bad / zs;
+    out.active = static_cast<int>(held);
+    CA_.resize(held, C.cols());
+    for (Eigen::Index i = 0, j = 0; i < m; ++i) {
+        if (z(i) != 0.0) CA_.row(j++) = C.row(i);
+    }
+    out.gap = face_gap(H, g, CA_, y);
+    return out;
+}
+
+}  // namespace wbc_kernel

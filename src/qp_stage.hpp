@@ -1,0 +1,62 @@
+// One stage of the QP twin on a given active set: the exact equality-constrained KKT point and
+// the KKT certificate residuals (the compiled twin of solve_on_active_set in
+// wbc/solvers/qp/active_set.py and certify_reference in wbc/solvers/qp/certificate.py).
+//
+// The stage is  minimize ½ yᵀ H y + gᵀ y  subject to  lo ≤ C y ≤ hi  (unit-norm rows of C).
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+
+namespace wbc_kernel {
+
+using MatS = Eigen::MatrixXd;
+using VecS = Eigen::VectorXd;
+
+//: Relative rank threshold of the equality-constrained solves (KKT_RCOND).
+constexpr double kKktRcond = 1e-11;
+//: Relative curvature under which a direction of the active face counts as flat (FLAT_RCOND).
+constexpr double kFlatRcond = 1e-12;
+
+struct KKTResiduals {
+    double primal = 0.0;
+    double stationarity = 0.0;
+    double dual = 0.0;
+    double complementarity = 0.0;
+    double gap = 0.0;
+    int active = 0;
+};
+
+// Reusable work space of the stage solves (sized on first use, kept between calls).
+class StageWorkspace {
+public:
+    // Exact KKT point with the rows side[i] = +1 held at hi, −1 at lo (0: free), nearest y:
+    // yp (n) and multipliers z (m), zero off the active set.
+    void kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                   const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
+                   const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
+                   const Eigen::Ref<const VecS>& y, VecS& yp, VecS& z);
+
+    // The certificate residuals of (y, z) (finite y and z).
+    KKTResiduals certify(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                         const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
+                         const Eigen::Ref<const VecS>& hi, const Eigen::Ref<const VecS>& y,
+                         const Eigen::Ref<const VecS>& z);
+
+private:
+    MatS CA_, N_, P_;
+    VecS r_, grad_;
+};
+
+// Minimum-norm least-squares solution of A x = b; pivots ≤ cond × the largest are dropped.
+VecS least_squares(const Eigen::Ref<const MatS>& A, const Eigen::Ref<const VecS>& b, double cond);
+
+// Orthonormal basis of null(B) from the pivoted QR of Bᵀ (|R_ii| > tol count as rank).
+MatS null_space(const Eigen::Ref<const MatS>& B, double tol);
+
+// Objective decrease still available at y on the face that keeps the rows `held` fixed,
+// relative to max(1, |objective|) (face_gap in wbc/solvers/qp/certificate.py).
+double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                const Eigen::Ref<const MatS>& C_held, const Eigen::Ref<const VecS>& y);
+
+}  // namespace wbc_kernel
