@@ -37,26 +37,24 @@ MatS null_space(const Eigen::Ref<const MatS>& B, double tol) {
     return Q.rightCols(p - rank);
 }
 
-double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
-                const Eigen::Ref<const MatS>& C_held, const Eigen::Ref<const VecS>& y) {
-    const Eigen::Index n = y.size();
-    if (n == 0) return 0.0;
+double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                   const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y) {
+    if (y.size() == 0 || N.cols() == 0) return 0.0;
     const VecS grad = H * y + g;
-    MatS N;
-    if (C_held.rows()) {
-        const double top = std::max(C_held.cwiseAbs().maxCoeff(), 1e-300);
-        N = null_space(C_held, kKktRcond * top);
-    } else {
-        N = MatS::Identity(n, n);
-    }
-    if (N.cols() == 0) return 0.0;
     MatS P = N.transpose() * H * N;
     P = 0.5 * (P + P.transpose()).eval();
+    const VecS rN = N.transpose() * grad;
+    const double fval = std::max(1.0, std::abs(0.5 * y.dot(H * y) + g.dot(y)));
+    Eigen::LLT<MatS> llt(P);
+    if (llt.info() == Eigen::Success && llt.rcond() > kFlatGuard) {
+        // no flat direction (every eigenvalue is far above FLAT_RCOND of the largest):
+        // Σ (v_iᵀ r)² / λ_i = rᵀ P⁻¹ r
+        return 0.5 * rN.dot(llt.solve(rN)) / fval;
+    }
     Eigen::SelfAdjointEigenSolver<MatS> eig(P);
     const VecS& lam = eig.eigenvalues();
-    const VecS r = eig.eigenvectors().transpose() * (N.transpose() * grad);
+    const VecS r = eig.eigenvectors().transpose() * rN;
     const double top = std::max(std::max(lam.maxCoeff(), 0.0), 1e-300);
-    const double fval = std::max(1.0, std::abs(0.5 * y.dot(H * y) + g.dot(y)));
     double sum = 0.0;
     for (Eigen::Index i = 0; i < lam.size(); ++i) {
         const double curv = lam(i) <= kFlatRcond * top ? kFlatRcond * top : lam(i);
@@ -65,12 +63,39 @@ double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g
     return 0.5 * sum / fval;
 }
 
+double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                const Eigen::Ref<const MatS>& C_held, const Eigen::Ref<const VecS>& y) {
+    const Eigen::Index n = y.size();
+    if (n == 0) return 0.0;
+    if (C_held.rows() == 0) return face_gap_on(H, g, MatS::Identity(n, n), y);
+    const double top = std::max(C_held.cwiseAbs().maxCoeff(), 1e-300);
+    return face_gap_on(H, g, null_space(C_held, kKktRcond * top), y);
+}
+
+namespace {
+
+//: The one-factorization paths run only on blocks this far from rank deficiency (|R_kk| over
+//: |R_00|, rcond estimate of a Cholesky factor): there the minimum-norm solutions are the
+//: unique ones and every method gives them to round-off; nearer to deficiency the rank
+//: decisions of the reference's solves (pivoted QR at KKT_RCOND) are followed step by step.
+constexpr double kWellConditioned = 1e-8;
+
+// w = P⁻¹ rhs by Cholesky when P is well conditioned, else the minimum-norm least squares.
+VecS solve_projected(const MatS& P, const VecS& rhs) {
+    Eigen::LLT<MatS> llt(P);
+    if (llt.info() == Eigen::Success && llt.rcond() > kWellConditioned) return llt.solve(rhs);
+    return least_squares(P, rhs, kKktRcond);
+}
+
+}  // namespace
+
 void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                                const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
                                const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
                                const Eigen::Ref<const VecS>& y, VecS& yp, VecS& z) {
     const Eigen::Index n = y.size(), m = C.rows();
     z.setZero(m);
+    held_valid_ = false;
     if (n == 0) {
         yp = y;
         return;
@@ -79,7 +104,7 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
     Eigen::Index k = 0;
     for (Eigen::Index i = 0; i < m; ++i) k += side[i] != 0;
     if (k == 0) {
-        yp = y + least_squares(H, r_, kKktRcond);
+        yp = y + solve_projected(H, r_);
         return;
     }
     CA_.resize(k, n);
@@ -90,21 +115,43 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
         r1(j) = (side[i] > 0 ? hi(i) : lo(i)) - C.row(i).dot(y);
         ++j;
     }
-    const VecS dp = least_squares(CA_, r1, kKktRcond);
     const double top = std::max(CA_.cwiseAbs().maxCoeff(), 1e-300);
-    N_ = null_space(CA_, kKktRcond * top);
+    Eigen::ColPivHouseholderQR<MatS> qr(CA_.transpose());
+    const MatS& QR = qr.matrixQR();
+    const bool full = k <= n && std::abs(QR(k - 1, k - 1)) > kWellConditioned * std::abs(QR(0, 0));
+    VecS dp;
+    if (full) {
+        // CAᵀ Π = Q R with CA of full row rank: dp = Q₁ R⁻ᵀ Πᵀ r1 (the minimum-norm solution of
+        // CA dp = r1), N = Q₂, and below z = Π R⁻¹ Q₁ᵀ (−(H y' + g))
+        const MatS Q = qr.householderQ() * MatS::Identity(n, n);
+        const VecS t = qr.colsPermutation().transpose() * r1;
+        const auto R = QR.topLeftCorner(k, k).triangularView<Eigen::Upper>();
+        dp = Q.leftCols(k) * R.transpose().solve(t);
+        N_ = Q.rightCols(n - k);
+        Q1_ = Q.leftCols(k);
+    } else {
+        dp = least_squares(CA_, r1, kKktRcond);
+        N_ = null_space(CA_, kKktRcond * top);
+    }
     VecS delta = dp;
     if (N_.cols()) {
         P_ = N_.transpose() * H * N_;
-        const VecS rhs = N_.transpose() * (r_ - H * dp);
-        delta += N_ * least_squares(P_, rhs, kKktRcond);
+        delta += N_ * solve_projected(P_, N_.transpose() * (r_ - H * dp));
     }
     yp = y + delta;
     grad_ = -(H * yp + g);
-    const VecS za = least_squares(CA_.transpose(), grad_, kKktRcond);
+    VecS za;
+    if (full) {
+        const auto R = QR.topLeftCorner(k, k).triangularView<Eigen::Upper>();
+        za = qr.colsPermutation() * R.solve(Q1_.transpose() * grad_);
+    } else {
+        za = least_squares(CA_.transpose(), grad_, kKktRcond);
+    }
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (side[i] != 0) z(i) = za(j++);
     }
+    held_ = CA_;
+    held_valid_ = true;
 }
 
 KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
@@ -143,7 +190,12 @@ KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (z(i) != 0.0) CA_.row(j++) = C.row(i);
     }
-    out.gap = face_gap(H, g, CA_, y);
+    if (held_valid_ && held_.rows() == CA_.rows() && held_.cols() == CA_.cols() &&
+        held_ == CA_) {
+        out.gap = face_gap_on(H, g, N_, y);  // the face of the last KKT point: N is known
+    } else {
+        out.gap = face_gap(H, g, CA_, y);
+    }
     return out;
 }
 

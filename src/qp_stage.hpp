@@ -17,6 +17,9 @@ using VecS = Eigen::VectorXd;
 constexpr double kKktRcond = 1e-11;
 //: Relative curvature under which a direction of the active face counts as flat (FLAT_RCOND).
 constexpr double kFlatRcond = 1e-12;
+//: A Cholesky factor's rcond estimate above this rules out flat directions (the estimate is
+//: within a small factor of the true 1/κ, so every eigenvalue is then ≫ kFlatRcond × the top).
+constexpr double kFlatGuard = 1e-8;
 
 struct KKTResiduals {
     double primal = 0.0;
@@ -44,8 +47,9 @@ public:
                          const Eigen::Ref<const VecS>& z);
 
 private:
-    MatS CA_, N_, P_;
+    MatS CA_, N_, P_, Q1_, held_;
     VecS r_, grad_;
+    bool held_valid_ = false;  // held_ and N_ are the last KKT point's held rows and face
 };
 
 // Minimum-norm least-squares solution of A x = b; pivots ≤ cond × the largest are dropped.
@@ -53,6 +57,10 @@ VecS least_squares(const Eigen::Ref<const MatS>& A, const Eigen::Ref<const VecS>
 
 // Orthonormal basis of null(B) from the pivoted QR of Bᵀ (|R_ii| > tol count as rank).
 MatS null_space(const Eigen::Ref<const MatS>& B, double tol);
+
+// The same on the face spanned by the orthonormal columns of N.
+double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                   const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y);
 
 // Objective decrease still available at y on the face that keeps the rows `held` fixed,
 // relative to max(1, |objective|) (face_gap in wbc/solvers/qp/certificate.py).
