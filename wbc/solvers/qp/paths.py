@@ -196,18 +196,24 @@ class StagePaths:
         lo, hi = stage_bounds(cas, cx)
         CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
         y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
+        trace = _Trace(free=free)
+        # the level's unconstrained optimum lies in range(H), inside the directions the stage
+        # sees: it is tried on the whole basis, before (and instead of) the reduction below
+        early = self.kkt_first and free is not None and cas.feasible
+        acc = self._path("unconstrained", cas, key, H, g, CZ, lo, hi, y0, trace) if early else None
+        trace.path = "unconstrained" if acc is not None else ""
         # a feasible stage is solved on the directions it sees (y = R w); the elastic path
         # (no feasible point yet) needs the whole basis
-        R = stage_range(H, g, CZ, lo, hi) if cas.feasible else None
+        R = stage_range(H, g, CZ, lo, hi) if (cas.feasible and acc is None) else None
         if R is not None:
             if R.shape[1] == 0:  # the stage sees no direction: y = 0 is its optimum
                 return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
             H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
             y0 = None if y0 is None else R.T @ y0
-            free = None if free is None else R.T @ free
-        trace = _Trace(free=free)
-        acc: _Accepted | None = None
-        for path in _PATHS:
+            trace.free = None if free is None else R.T @ free
+        for path in _PATHS if acc is None else ():
+            if path == "unconstrained" and early:
+                continue
             if self._clock.expired():
                 cas.status = worse(cas.status, BUDGET)
                 trace.path = "budget"
