@@ -585,3 +585,60 @@ def test_hqp_stacks_leading_levels_when_nothing_binds(talos):
     ]
     assert res.stages[0].objective <= 1e-9 and res.stages[1].objective <= 1e-9
     np.testing.assert_allclose(res.qdd, closed.qdd, rtol=1e-9, atol=1e-9)
+
+
+def _count_cascades(monkeypatch, fail_first: bool):
+    """Patch the cascade: record (kkt_first, warm_start, best status) of every run; with
+    ``fail_first`` the first run reports ``partial`` (as a later stage that did not certify)."""
+    import wbc.solvers.qp.solver as qp_solver
+
+    runs: list[tuple[bool, bool, str]] = []
+    real = qp_solver.QPSolver._cascade
+
+    def cascade(self, robot, stack, tick, t_tried, status):
+        runs.append((self.kkt_first, self.warm_start, status))
+        res = real(self, robot, stack, tick, t_tried, status)
+        if fail_first and len(runs) == 1:
+            return dataclasses.replace(res, status="partial", fallback=True)
+        return res
+
+    monkeypatch.setattr(qp_solver.QPSolver, "_cascade", cascade)
+    return runs
+
+
+@pytest.mark.parametrize("kkt_first", [False, True])
+def test_a_failed_warm_cascade_is_solved_again_cold(talos, monkeypatch, kkt_first):
+    """A tick whose warm cascade ends ``partial`` is solved once more without warm start and
+    without the backend-free paths; that answer goes out (a retry, not a fallback), equal to a
+    cold solver's, and the solver's settings are restored."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    stack, rows, lo, hi = _binding_standing(talos)
+    try:
+        talos.set_torque_limits(lo, hi)
+        cold = HQPSolver(LimitConfig(torque=True), time_budget=None, warm_start=False)
+        ref = cold.solve(talos, stack, rows)
+        runs = _count_cascades(monkeypatch, fail_first=True)
+        solver = HQPSolver(LimitConfig(torque=True), time_budget=None, kkt_first=kkt_first)
+        res = solver.solve(talos, stack, rows)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    assert ref.status == "solved" and ref.active
+    assert runs == [(kkt_first, True, "solved"), (False, False, "solved_after_retry")]
+    assert res.status == "solved_after_retry" and not res.fallback
+    assert solver.kkt_first is kkt_first and solver.warm_start
+    assert rel(res.qdd, ref.qdd) <= 1e-10
+
+
+def test_a_cold_cascade_is_not_run_twice(talos, monkeypatch):
+    """Without warm start or ``kkt_first`` there is nothing to retry cold: one cascade, its
+    ``partial`` goes out."""
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    stack, rows, lo, hi = _binding_standing(talos)
+    try:
+        talos.set_torque_limits(lo, hi)
+        runs = _count_cascades(monkeypatch, fail_first=True)
+        solver = HQPSolver(LimitConfig(torque=True), time_budget=None, warm_start=False)
+        res = solver.solve(talos, stack, rows)
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    assert len(runs) == 1 and res.status == "partial" and res.fallback

@@ -176,9 +176,12 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             meets every row), then the KKT point of the previous tick's active set; when one's
             certificate passes, the backend is not called. Exact (a certified KKT point is the
             stage's optimum) and much cheaper: the backend then runs only on the stages a
-            binding limit touches, when their active set changes. On by default. It may put a
-            stage at another point of its optimal set than the backend's; a tick where a later
-            stage then fails to certify is solved once more cold (:meth:`_constrained`).
+            binding limit touches, when their active set changes. Off by default: it puts a
+            stage at another point of its optimal set than the backend's (a vertex), and on
+            degenerate stages the later stages of the cascade then land elsewhere: a tick
+            where one fails to certify is solved once more cold (:meth:`_constrained`), but on
+            some closed-loop runs (``hubo2plus-friction-bound``, HQP) a later level is
+            certified at a higher cost than the backend cascade's.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
@@ -212,7 +215,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         warm_start: bool = True,
         feas_tol: float = 1e-8,
         active_tol: float = 1e-6,
-        kkt_first: bool = True,
+        kkt_first: bool = False,
         unconstrained_first: bool = True,
         rescue: str | tuple[str, ...] | None = "auto",
         solver_options: dict | None = None,
@@ -376,11 +379,12 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             return res
         if not (self.kkt_first or self.warm_start):
             return res  # already cold: the same cascade again would do the same
-        warm, self.kkt_first, self.warm_start = self.warm_start, False, False
+        settings = (self.kkt_first, self.warm_start)
+        self.kkt_first = self.warm_start = False
         try:
             again = self._cascade(robot, stack, tick, t_tried, SOLVED_AFTER_RETRY)
         finally:
-            self.kkt_first, self.warm_start = True, warm
+            self.kkt_first, self.warm_start = settings
         # the re-run goes out unless it did worse
         return res if worse(again.status, res.status) != res.status else again
 
