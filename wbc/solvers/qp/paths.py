@@ -1,5 +1,6 @@
 """One stage of the QP twin, solved and certified: the retry paths in order, the time budget
-checked before each, the elastic stage where no feasible point is known."""
+checked before each, the elastic stage where no feasible point is known. (Past 400 lines: the
+paths share one trace and one certificate step, and split apart they would pass both around.)"""
 
 from __future__ import annotations
 
@@ -226,21 +227,26 @@ class StagePaths:
                 trace.retries += 1
         cas.iterations += trace.iterations
         if acc is not None:
-            if trace.path not in _FIRST_TRY:
-                cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
-            cas.feasible = True
-            self._masks[key] = acc.masks
-            if trace.z is not None:
-                self._duals[key] = trace.z
-            status = trace.status or trace.path
-            y = acc.y if R is None else R @ acc.y
-            return y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
+            return self._accept(cas, key, acc, trace, R)
         if trace.path != "budget":
             # keep the best solution of the stages above (feasible, or the elastic point);
             # an infeasible first stage is detected here (the place for a diagnosis)
             cas.status = worse(cas.status, PARTIAL)
             trace.path = "failed"
         return np.zeros(Z.shape[1]), trace.path, trace.iterations, trace.retries, None, "", None
+
+    def _accept(self, cas: Cascade, key: str, acc: _Accepted, trace: _Trace, R) -> tuple:
+        """The return value of :meth:`_run` for a certified point (lifted by R when the stage
+        was reduced), with the cascade's status, the warm start and the active set kept."""
+        if trace.path not in _FIRST_TRY:
+            cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
+        cas.feasible = True
+        self._masks[key] = acc.masks
+        if trace.z is not None:
+            self._duals[key] = trace.z
+        status = trace.status or trace.path
+        y = acc.y if R is None else R @ acc.y
+        return y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
 
     def _path(self, path, cas, key, H, g, CZ, lo, hi, y0, trace) -> _Accepted | None:
         """One retry path of :meth:`_run` (None when it does not apply or does not certify)."""
