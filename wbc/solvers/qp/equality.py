@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from wbc.solvers.linalg import least_squares, null_space
-from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate
+from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, kkt_engine, kkt_point_kernel
 
 
 @dataclass(frozen=True)
@@ -60,6 +60,8 @@ def solve_on_active_set(
     Returns:
         (y', z) with z (m,) zero off the active set (positive on upper rows' pushes).
     """
+    if kkt_engine() == "kernel":  # the compiled twin of what follows
+        return kkt_point_kernel(H, g, C, lo, hi, upper, lower, y, rcond)
     act = upper | lower
     r0 = -(H @ y + g)
     z = np.zeros(C.shape[0])

@@ -1,5 +1,6 @@
 """One stage of the QP twin, solved and certified: the retry paths in order, the time budget
-checked before each, the elastic stage where no feasible point is known."""
+checked before each, the elastic stage where no feasible point is known. (Past 400 lines: the
+paths share one trace and one certificate step, and split apart they would pass both around.)"""
 
 from __future__ import annotations
 
@@ -196,18 +197,24 @@ class StagePaths:
         lo, hi = stage_bounds(cas, cx)
         CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
         y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
+        trace = _Trace(free=free)
+        # the level's unconstrained optimum lies in range(H), inside the directions the stage
+        # sees: it is tried on the whole basis, before (and instead of) the reduction below
+        early = self.kkt_first and free is not None and cas.feasible
+        acc = self._path("unconstrained", cas, key, H, g, CZ, lo, hi, y0, trace) if early else None
+        trace.path = "unconstrained" if acc is not None else ""
         # a feasible stage is solved on the directions it sees (y = R w); the elastic path
         # (no feasible point yet) needs the whole basis
-        R = stage_range(H, g, CZ, lo, hi) if cas.feasible else None
+        R = stage_range(H, g, CZ, lo, hi) if (cas.feasible and acc is None) else None
         if R is not None:
             if R.shape[1] == 0:  # the stage sees no direction: y = 0 is its optimum
                 return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
             H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
             y0 = None if y0 is None else R.T @ y0
-            free = None if free is None else R.T @ free
-        trace = _Trace(free=free)
-        acc: _Accepted | None = None
-        for path in _PATHS:
+            trace.free = None if free is None else R.T @ free
+        for path in _PATHS if acc is None else ():
+            if path == "unconstrained" and early:
+                continue
             if self._clock.expired():
                 cas.status = worse(cas.status, BUDGET)
                 trace.path = "budget"
@@ -220,21 +227,26 @@ class StagePaths:
                 trace.retries += 1
         cas.iterations += trace.iterations
         if acc is not None:
-            if trace.path not in _FIRST_TRY:
-                cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
-            cas.feasible = True
-            self._masks[key] = acc.masks
-            if trace.z is not None:
-                self._duals[key] = trace.z
-            status = trace.status or trace.path
-            y = acc.y if R is None else R @ acc.y
-            return y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
+            return self._accept(cas, key, acc, trace, R)
         if trace.path != "budget":
             # keep the best solution of the stages above (feasible, or the elastic point);
             # an infeasible first stage is detected here (the place for a diagnosis)
             cas.status = worse(cas.status, PARTIAL)
             trace.path = "failed"
         return np.zeros(Z.shape[1]), trace.path, trace.iterations, trace.retries, None, "", None
+
+    def _accept(self, cas: Cascade, key: str, acc: _Accepted, trace: _Trace, R) -> tuple:
+        """The return value of :meth:`_run` for a certified point (lifted by R when the stage
+        was reduced), with the cascade's status, the warm start and the active set kept."""
+        if trace.path not in _FIRST_TRY:
+            cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
+        cas.feasible = True
+        self._masks[key] = acc.masks
+        if trace.z is not None:
+            self._duals[key] = trace.z
+        status = trace.status or trace.path
+        y = acc.y if R is None else R @ acc.y
+        return y, status, trace.iterations, trace.retries, acc.strict, trace.path, acc.cert
 
     def _path(self, path, cas, key, H, g, CZ, lo, hi, y0, trace) -> _Accepted | None:
         """One retry path of :meth:`_run` (None when it does not apply or does not certify)."""
