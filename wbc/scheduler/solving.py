@@ -90,8 +90,10 @@ def solve_tick(
     """Run the closed form and the QP on the tick's rows (a failed one gives None).
 
     The closed form re-splits its generalized force with the ramp weights of the contacts in
-    transition; the QP bounds their forces. Each solver's wall time goes into ``tick.timings``
-    under its name.
+    transition; the QP bounds their forces. The closed form runs first and is handed to the QP
+    when it solves the QP's levels (:func:`twins`): on a tick where no limit binds the QP then
+    checks that point against its limits instead of solving the levels again. Each solver's wall
+    time goes into ``tick.timings`` under its name.
     """
     gauss_res = qp_res = None
     rows, bounds, t, warnings = tick.rows, tick.bounds, tick.t, tick.warnings
@@ -108,9 +110,10 @@ def solve_tick(
     if qp is not None:
         t0 = time.perf_counter()
         qp_rows: list[list[TaskRows]] = list(rows)
+        shared = gauss_res if gauss is not None and twins(gauss, qp) else None
         qp_res = run_solver(
             qp.name,
-            lambda: qp.solve(robot, stack, qp_rows, contact_bounds=bounds),
+            lambda: qp.solve(robot, stack, qp_rows, contact_bounds=bounds, closed_form=shared),
             t,
             warnings,
             strict=strict,
@@ -119,6 +122,13 @@ def solve_tick(
             warnings.append(qp_fallback_warning(qp.name, qp_res))
         tick.timings[qp.name] = time.perf_counter() - t0
     return gauss_res, qp_res
+
+
+def twins(gauss: GaussSolver, qp: QPSolver) -> bool:
+    """Whether the closed form solves the QP's cascade without its limits: the same strictness
+    and no damping (its point then serves as the QP's unconstrained one,
+    :mod:`wbc.solvers.qp.shared`)."""
+    return gauss.prioritized == qp.prioritized and gauss.damping == 0.0
 
 
 def run_solver(

@@ -54,6 +54,9 @@ class ResultBuilder:
         tau, base_norm = dyn[nu:], _norm(dyn[:nu])
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
         info: dict = {}
+        source = getattr(self, "_fast_source", None)
+        if source is not None and cas.status not in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET):
+            info["unconstrained"] = source
         if self._force_ref is not None:
             info["force_references"] = list(self._force_ref_names)
         if cas.status == RELAXED:  # infeasible limits: name the rows that conflict

@@ -11,7 +11,7 @@ from typing import cast
 import numpy as np
 from scipy.linalg import lapack
 
-from wbc.solvers.gauss import STACK_RETRY_TICKS, stack_rows
+from wbc.solvers.gauss import STACK_RETRY_TICKS, GaussResult, GaussSolver, stack_rows
 from wbc.solvers.limits import Inequalities
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import (
@@ -22,6 +22,8 @@ from wbc.solvers.linalg import (
 )
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import base_rows, spd_solve
+from wbc.solvers.qp.shared import shareable, shared_point
+from wbc.stack import Stack
 from wbc.task import TaskRows
 
 _TINY = float(np.finfo(float).tiny)
@@ -33,6 +35,14 @@ class UnconstrainedShortcut:
     rcond: float
     prioritized: bool
     _stack_skip: int
+    _force_ref: np.ndarray | None
+    #: Take the closed form's point as the unconstrained cascade's when they are the same
+    #: (:mod:`wbc.solvers.qp.shared`); False: always the LAPACK shortcut of this module.
+    share_closed_form: bool = True
+    _closed_form_twin: GaussSolver | None = None
+    #: Where the last accepted unconstrained point came from: ``"closed_form"``,
+    #: ``"shortcut"``, or None (the constrained cascade ran).
+    _fast_source: str | None = None
 
     def _unconstrained(
         self,
@@ -42,6 +52,7 @@ class UnconstrainedShortcut:
         weights: np.ndarray,
         Jc: np.ndarray,
         ineq: Inequalities,
+        closed_form: GaussResult | None = None,
     ) -> tuple[np.ndarray, list[StageInfo], dict[str, float], np.ndarray] | None:
         """The cascade without inequality rows; its point when that meets every row, else None.
 
@@ -59,14 +70,24 @@ class UnconstrainedShortcut:
             weights: Force-choice weights (nc,).
             Jc: Stacked contact Jacobian (nc×nv).
             ineq: The inequality rows of the tick.
+            closed_form: The closed form of the same levels solved this tick (prioritized as
+                the QP, no damping), or None. With ``share_closed_form`` its point is taken
+                when it is the cascade's (:mod:`wbc.solvers.qp.shared`); without one the
+                compiled closed form is run here for it.
 
         Returns:
             (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row, is not
             finite, or a factorization failed (the constrained cascade then runs).
         """
         n_in = ineq.n_rows
+        self._fast_source = None
         try:
-            fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
+            fast = None
+            if self.share_closed_form:
+                fast = self._from_closed_form(robot, levels, nv, weights, Jc, n_in, closed_form)
+            source = "closed_form" if fast is not None else "shortcut"
+            if fast is None:
+                fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
             if fast is None:
                 nu = robot.n_unactuated
                 x0, Z0 = base_rows(robot.M[:nu], Jc, robot.h[:nu])
@@ -79,7 +100,34 @@ class UnconstrainedShortcut:
         cx = ineq.times(x)
         if n_in and bool((cx < ineq.lower).any() or (cx > ineq.upper).any()):
             return None
+        self._fast_source = source
         return x, fast[1], fast[2], cx
+
+    def _from_closed_form(
+        self,
+        robot,
+        levels: Sequence[Sequence[TaskRows]],
+        nv: int,
+        weights: np.ndarray,
+        Jc: np.ndarray,
+        n_in: int,
+        closed_form: GaussResult | None,
+    ) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
+        """The cascade's point from the closed form of the same levels (:mod:`.shared`): the
+        one given (the Scheduler's, already solved this tick) or the compiled closed form run
+        here; None when it is not the cascade's (a rank was decided, an unreachable base
+        direction) and the shortcut below must solve."""
+        t0 = time.perf_counter()
+        g = closed_form
+        if g is None:
+            twin = self._closed_form_twin
+            if twin is None or twin.rcond != self.rcond:
+                twin = self._closed_form_twin = GaussSolver(prioritized=True, rcond=self.rcond)
+            g = twin.solve(robot, cast(Stack, None), levels)
+        seconds = time.perf_counter() - t0 if closed_form is None else 0.0
+        if not shareable(g, len(levels)):
+            return None
+        return shared_point(self, g, levels, nv, weights, Jc, n_in, seconds)
 
     def _unconstrained_joint_space(
         self,

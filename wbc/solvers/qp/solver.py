@@ -99,7 +99,7 @@ import numpy as np
 
 from wbc.errors import InvalidParameterError, check_gain, check_positive
 from wbc.level_rows import one_level
-from wbc.solvers.gauss import contact_jacobian
+from wbc.solvers.gauss import GaussResult, contact_jacobian
 from wbc.solvers.limits import (
     ContactForceBounds,
     ContactInfo,
@@ -279,6 +279,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         rows: Sequence[Sequence[TaskRows]] | None = None,
         *,
         contact_bounds: Mapping[str, ContactForceBounds] | None = None,
+        closed_form: GaussResult | None = None,
     ) -> QPResult:
         """Solve one tick.
 
@@ -288,6 +289,10 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             rows: Rows already collected by ``stack.rows()`` this tick (collected here if None).
             contact_bounds: Per-contact normal-force bounds and force-choice scales by contact
                 task name (the Scheduler's contact ramps).
+            closed_form: The closed form of the same rows solved this tick, prioritized as
+                this QP and undamped (the Scheduler's): its point is the unconstrained cascade's
+                when no rank was decided (:mod:`wbc.solvers.qp.shared`), and is then not
+                solved again.
 
         Returns:
             The typed result; never NaN (see the module docstring for fallbacks).
@@ -301,7 +306,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         if self.unconstrained_first:
             t_fast = time.perf_counter()
             fast = self._unconstrained(
-                robot, tick.levels, robot.nv, tick.weights, tick.Jc, tick.ineq
+                robot, tick.levels, robot.nv, tick.weights, tick.Jc, tick.ineq, closed_form
             )
             t_tried = time.perf_counter() - t_fast
             if fast is not None:

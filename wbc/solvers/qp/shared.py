@@ -1,0 +1,122 @@
+"""The closed form's point as the QP twin's unconstrained cascade, when the two are the same.
+
+Without inequality rows the QP twin's cascade (level stages, Gauss stage, force stage) is the
+closed form of the same levels: each level's least-squares set, then the Gauss cost
+(q̈ − a)ᵀ M (q̈ − a) among it, then the minimum-norm forces that balance the base rows
+(:mod:`wbc.solvers.qp.solver`). The two compute it in other coordinates (the closed form in
+z = Lᵀ (q̈ − a), the shortcut of :mod:`wbc.solvers.qp.shortcut` in q̈) and both decide each
+level's rank by a threshold. The closed form's point is taken as the cascade's when no rank was
+decided at all, which makes the optimum unique whatever the threshold:
+
+* every level kept all of its singular values (``truncated == 0``: the level's rows have full
+  rank in the space the levels above left, so its least-squares set is one affine subspace and
+  nothing depends on where a threshold lies);
+* no damping, and the same strictness (``prioritized``) as the QP;
+* the contacts can balance any base force (no base direction left unreachable, split residual
+  ≤ ``SPLIT_TOL``): the base rows are then met by the split forces, as the QP's equalities ask.
+
+The forces are the closed form's minimum-norm split when every contact weighs 1 and none has a
+force reference; otherwise the QP's own force stage splits the closed form's base force
+u_b = (M (q̈ − a))_b with its weights and references. The QP keeps the point only when it meets
+every inequality row (:meth:`~wbc.solvers.qp.shortcut.UnconstrainedShortcut._unconstrained`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from wbc.solvers.gauss_result import GaussResult
+from wbc.solvers.qp.result import StageInfo
+
+#: Base-row residual of the closed form's split (N, N·m) under which its forces balance the base.
+SPLIT_TOL = 1e-9
+
+
+def shareable(g: GaussResult, n_levels: int) -> bool:
+    """Whether the closed form's result is the unconstrained cascade's point (module docstring).
+
+    Args:
+        g: The closed form's result on the QP's levels.
+        n_levels: Number of levels of the QP's cascade (one for the weighted QP).
+    """
+    if len(g.levels) != n_levels or g.info.get("base_constraint_rows", 0) != 0:
+        return False
+    nu = g.u.shape[0] - g.tau.shape[0]
+    if not g.split_residual <= SPLIT_TOL * max(1.0, float(np.abs(g.u[:nu]).max())):
+        return False
+    return all(d.truncated == 0 and d.damping == 0.0 for d in g.levels)
+
+
+def shared_point(
+    solver,
+    g: GaussResult,
+    levels: Sequence[Sequence],
+    nv: int,
+    weights: np.ndarray,
+    Jc: np.ndarray,
+    n_in: int,
+    seconds: float,
+) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
+    """(x*, stage diagnostics, stage timings) of the unconstrained cascade from the closed form.
+
+    Args:
+        solver: The QP (its ``prioritized``, force split and force references).
+        g: The closed form's result (:func:`shareable`).
+        levels: The QP's levels (one for the weighted QP).
+        nv: Number of joint-space velocities.
+        weights: Force-choice weights (nc,).
+        Jc: Stacked contact Jacobian (nc×nv).
+        n_in: Number of inequality rows.
+        seconds: Wall time of the closed form (s), spread over its level stages.
+
+    Returns:
+        The point and its stages as the shortcut reports them, or None when the forces cannot be
+        split (the QP's own shortcut then runs).
+    """
+    nu = g.u.shape[0] - g.tau.shape[0]  # the unactuated dofs
+    extra = Jc.shape[0] - nu
+    stages: list[StageInfo] = []
+    timings: dict[str, float] = {}
+    dt = seconds / max(len(levels), 1)
+    p = nv
+    for k, d in enumerate(g.levels):
+        name = "tasks" if not solver.prioritized else f"level {k}"
+        status = "unconstrained" if d.rank else "skipped"
+        stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, d.rank, d.residual_norm))
+        timings[name] = dt
+        p = d.null_space_dim
+    gauss_status = "unconstrained" if p else "skipped"
+    stages.append(StageInfo("gauss", p + extra, n_in, gauss_status, 0, 0, 0.0, p, g.gauss_cost))
+    timings["gauss"] = 0.0
+    t0 = time.perf_counter()
+    f = _forces(solver, g, weights, Jc, nu)
+    if f is None:
+        return None
+    x = np.concatenate([g.qdd, f])
+    fw = f if solver._force_ref is None else f - solver._force_ref
+    dt_f = time.perf_counter() - t0
+    status = "unconstrained" if extra else "skipped"
+    cost = float(fw @ (weights * fw))
+    stages.append(StageInfo("forces", extra, n_in, status, 0, 0, dt_f, extra, cost))
+    timings["forces"] = dt_f
+    return x, stages, timings
+
+
+def _forces(solver, g: GaussResult, weights: np.ndarray, Jc: np.ndarray, nu: int):
+    """The force stage's f: the closed form's split, or the QP's own split of its base force."""
+    ref = solver._force_ref
+    if ref is None and bool((weights == 1.0).all()):
+        return g.f
+    from wbc.solvers.qp.shortcut import _split_forces
+
+    split = solver._force_split(Jc, weights, nu)
+    if split is None:
+        return None
+    u_b = g.u[:nu] if ref is None else g.u[:nu] - Jc[:, :nu].T @ ref
+    f = _split_forces(split, u_b)
+    if f is None:
+        return None
+    return f if ref is None else f + ref
