@@ -70,6 +70,13 @@ def test_closed_form_point_is_the_shortcut_point(request, name, cls):
             assert (s.n, s.rank, s.status) == (r.n, r.rank, r.status)
             assert abs(s.objective - r.objective) <= REL * max(1.0, abs(r.objective))
         assert res.max_violation == 0.0
+        # the result's dynamics and residuals, taken from the closed form, are the shortcut's
+        assert rel(res.u, ref.u) <= REL
+        assert abs(res.gauss_cost - ref.gauss_cost) <= REL * max(1.0, ref.gauss_cost)
+        assert res.residuals.keys() == ref.residuals.keys()
+        for name, r in ref.residuals.items():
+            assert np.linalg.norm(res.residuals[name] - r) <= 1e-9 * max(1.0, np.linalg.norm(r))
+        assert np.allclose(res.level_residuals, ref.level_residuals, rtol=1e-9, atol=1e-9)
         assert res.base_residual <= 1e-9 * max(1.0, float(np.linalg.norm(robot.h)))
 
 

@@ -45,25 +45,27 @@ class ResultBuilder:
         for r in contact_rows:
             forces[r.name] = f[k : k + r.dim]
             k += r.dim
-        u = robot.mass_times(qdd) + robot.h  # M (q̈ − a), a = −M⁻¹h
-        d = qdd - robot.a_free
-        # M q̈ + h − J_cᵀ f: its actuated rows are τ, its base rows what the contacts leave over
-        # (so the dynamics residual ‖M q̈ + h − S τ − J_cᵀ f‖ is the base residual)
-        dyn = u - Jc.T @ f
-        nu = robot.n_unactuated
-        tau, base_norm = dyn[nu:], _norm(dyn[:nu])
+        source = getattr(self, "_fast_source", None)
+        if cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET):
+            source = None
+        shared = getattr(self, "_fast_closed_form", None) if source == "closed_form" else None
+        if shared is not None:
+            u, tau, base_norm, gauss_cost = _shared_dynamics(shared, Jc, f)
+            residuals, level_res = shared[0].residuals, [d.residual_norm for d in shared[0].levels]
+        else:
+            u, tau, base_norm, gauss_cost = _dynamics(robot, Jc, qdd, f)
+            residuals, level_res = self._level_residuals(rows, qdd, nv)
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
         info: dict = {}
-        source = getattr(self, "_fast_source", None)
-        if source is not None and cas.status not in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET):
+        if source is not None:
             info["unconstrained"] = source
         if self._force_ref is not None:
             info["force_references"] = list(self._force_ref_names)
         if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
+            nu = robot.n_unactuated
             E = np.hstack([robot.M[:nu], -Jc[:, :nu].T])
             report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:nu])
             info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
-        residuals, level_res = self._level_residuals(rows, qdd, nv)
         max_violation, active = self._margins(ineq, x, cx)
         cas.timings["total"] = time.perf_counter() - t_start
         return QPResult(
@@ -80,7 +82,7 @@ class ResultBuilder:
             max_violation=max_violation,
             residuals=residuals,
             level_residuals=level_res,
-            gauss_cost=float(d @ u),
+            gauss_cost=gauss_cost,
             base_residual=base_norm,
             dynamics_residual=base_norm,
             stages=cas.stages,
@@ -149,3 +151,25 @@ class ResultBuilder:
         if self.limits.torque:
             res = replace(res, tau=np.clip(res.tau, robot.tau_min, robot.tau_max))
         return res
+
+
+def _dynamics(robot, Jc: np.ndarray, qdd: np.ndarray, f: np.ndarray):
+    """(u = M (q̈ − a), τ, ‖base residual‖, Gauss cost) of a point (q̈, f)."""
+    u = robot.mass_times(qdd) + robot.h  # M (q̈ − a), a = −M⁻¹h
+    d = qdd - robot.a_free
+    # M q̈ + h − J_cᵀ f: its actuated rows are τ, its base rows what the contacts leave over
+    # (so the dynamics residual ‖M q̈ + h − S τ − J_cᵀ f‖ is the base residual)
+    dyn = u - Jc.T @ f
+    nu = robot.n_unactuated
+    return u, dyn[nu:], _norm(dyn[:nu]), float(d @ u)
+
+
+def _shared_dynamics(shared, Jc: np.ndarray, f: np.ndarray):
+    """The same from the closed form whose q̈ the point took (``shared`` = (its result, whether
+    f is its split too)): its u and Gauss cost, and its τ when the forces are its own."""
+    g, same_forces = shared
+    if same_forces:
+        return g.u, g.tau, g.split_residual, g.gauss_cost
+    dyn = g.u - Jc.T @ f
+    nu = g.u.shape[0] - g.tau.shape[0]
+    return g.u, dyn[nu:], _norm(dyn[:nu]), g.gauss_cost

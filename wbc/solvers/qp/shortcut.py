@@ -43,6 +43,8 @@ class UnconstrainedShortcut:
     #: Where the last accepted unconstrained point came from: ``"closed_form"``,
     #: ``"shortcut"``, or None (the constrained cascade ran).
     _fast_source: str | None = None
+    #: (closed form, whether f is its split) of the last accepted closed-form point, or None.
+    _fast_closed_form: tuple[GaussResult, bool] | None = None
 
     def _unconstrained(
         self,
@@ -81,6 +83,7 @@ class UnconstrainedShortcut:
         """
         n_in = ineq.n_rows
         self._fast_source = None
+        self._fast_closed_form = None
         try:
             fast = None
             if self.share_closed_form:
@@ -127,7 +130,11 @@ class UnconstrainedShortcut:
         seconds = time.perf_counter() - t0 if closed_form is None else 0.0
         if not shareable(g, len(levels)):
             return None
-        return shared_point(self, g, levels, nv, weights, Jc, n_in, seconds)
+        point = shared_point(self, g, levels, nv, weights, Jc, n_in, seconds)
+        if point is not None:
+            # the result takes u, τ and the residuals from it (τ only when f is its split)
+            self._fast_closed_form = (g, bool(np.array_equal(point[0][nv:], g.f)))
+        return point
 
     def _unconstrained_joint_space(
         self,
