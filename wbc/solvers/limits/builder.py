@@ -50,6 +50,10 @@ class _Layout:
     groups: dict[str, slice]
     joint_row: int  # first joint-limit row
     collision_row: int  # first self-collision row
+    # per contact with rows: (contact, first row in the contact block, its local rows
+    # [normal; cone] on the local force (r×dim)); the contact block is rows n_torque..joint_row
+    local: list[tuple[ContactInfo, int, np.ndarray]]
+    contact_norms: np.ndarray  # ‖C[i]‖ of the contact block's rows (a rotation keeps them)
 
 
 def _cone_rows(cfg: LimitConfig, c: ContactInfo) -> tuple[np.ndarray, list[str], list[str]]:
@@ -137,6 +141,10 @@ class LimitBuilder:
             units += ["m/s²"] * len(collision_labels)
             groups["self_collision"] = slice(collision_row, len(names))
         cone_norms = {c.name: np.sqrt(np.einsum("ij,ij->i", G, G)) for c, G, _ in cones}
+        local = _local_rows(normals, cones, n_torque)
+        contact_norms = np.ones(joint_row - n_torque)
+        for _, first, L in local:
+            contact_norms[first : first + L.shape[0]] = np.sqrt(np.einsum("ij,ij->i", L, L))
         return _Layout(
             tuple(names),
             tuple(units),
@@ -149,6 +157,8 @@ class LimitBuilder:
             groups,
             joint_row,
             collision_row,
+            local,
+            contact_norms,
         )
 
     def _joint_bounds(self, robot) -> tuple[list[int], np.ndarray, np.ndarray]:
@@ -205,7 +215,8 @@ class LimitBuilder:
         m = lay.n_rows
         lower, upper, offset = np.full(m, -np.inf), np.full(m, np.inf), np.zeros(m)
         torque = self._torque_block(robot, lay, Jc, lower, upper, offset)
-        normals, cones = self._contact_blocks(robot, lay, bounds, lower, upper)
+        nc = Jc.shape[0]
+        normals, cones, contact = self._contact_blocks(robot, lay, nc, bounds, lower, upper)
         joints = None
         if jidx:
             s = lay.joint_row
@@ -219,7 +230,9 @@ class LimitBuilder:
             lower[s:] = coll.lower
             offset[s:] = coll.drift
         nv = robot.nv
-        blocks = RowBlocks(nv + Jc.shape[0], nv, m, torque, normals, cones, joints, collision)
+        blocks = RowBlocks(
+            nv + Jc.shape[0], nv, m, torque, normals, cones, joints, collision, contact
+        )
         ineq = Inequalities(
             lower=lower, upper=upper, offset=offset, names=lay.names, units=lay.units, blocks=blocks
         )
@@ -270,18 +283,28 @@ class LimitBuilder:
         self,
         robot,
         lay: _Layout,
+        nc: int,
         bounds: Mapping[str, ContactForceBounds],
         lower: np.ndarray,
         upper: np.ndarray,
-    ) -> tuple[tuple, tuple]:
-        """Normal-force and cone blocks of the tick (their bounds written into lower/upper)."""
+    ) -> tuple[tuple, tuple, tuple | None]:
+        """Normal-force and cone blocks of the tick (their bounds written into lower/upper),
+        and the contact block they are views of: (first row, C_f (rows×nc), row norms, largest
+        row norm), or None without contact rows.
+
+        Each contact's local rows [normal; cone] act on its local force Rᵀ f (and torque Rᵀ τ),
+        so on f they are L Rᵀ per 3-vector: one product per contact."""
         cfg = self.config
-        rotations = {}
-        normals = []
-        for c, row in lay.normals:
+        first = lay.n_torque
+        Cf = np.zeros((lay.joint_row - first, nc))
+        normals, cones = [], []
+        for c, start, L in lay.local:
             R = robot.frame_placement(c.frame_index).rotation
-            rotations[c.name] = R
-            normals.append((row, c.offset, R[:, 2].copy()))
+            r, dim = L.shape
+            blk = Cf[start : start + r, c.offset : c.offset + dim]
+            blk[:] = (L.reshape(-1, 3) @ R.T).reshape(r, dim)
+            row = first + start
+            normals.append((row, c.offset, blk[0, :3]))
             b = bounds.get(c.name)
             if b is not None and b.f_min is not None:
                 lower[row] = b.f_min
@@ -289,12 +312,30 @@ class LimitBuilder:
                 lower[row] = cfg.f_min
             if b is not None:
                 upper[row] = b.f_max
-        cones = []
-        for c, G, row in lay.cones:
-            R = rotations[c.name]
-            r = G.shape[0]
-            Gt = G[:, 3:] @ R.T if c.kind == "6d" else None
-            # a rotation of the force keeps each row's norm: the local rows' norms serve
-            cones.append((row, c.offset, G[:, :3] @ R.T, Gt, lay.cone_norms[c.name]))
-            upper[row : row + r] = 0.0
-        return tuple(normals), tuple(cones)
+            if r > 1:
+                Gt = blk[1:, 3:] if dim == 6 else None
+                cones.append((row + 1, c.offset, blk[1:, :3], Gt, lay.cone_norms[c.name]))
+                upper[row + 1 : row + r] = 0.0
+        if not lay.local:
+            return (), (), None
+        norms = lay.contact_norms
+        return tuple(normals), tuple(cones), (first, Cf, norms, float(norms.max()))
+
+
+def _local_rows(
+    normals: list[tuple[ContactInfo, int]],
+    cones: list[tuple[ContactInfo, np.ndarray, int]],
+    n_torque: int,
+) -> list[tuple[ContactInfo, int, np.ndarray]]:
+    """Per contact with rows: (contact, first row in the contact block, local rows
+    [normal; cone rows] on its local force (and torque), r×dim). A contact's normal row comes
+    right before its cone rows (the layout's order)."""
+    cone_of = {c.name: G for c, G, _ in cones}
+    out = []
+    for c, row in normals:
+        normal = np.zeros((1, c.dim))
+        normal[0, 2] = 1.0
+        G = cone_of.get(c.name)
+        L = normal if G is None else np.vstack([normal, G])
+        out.append((c, row - n_torque, L))
+    return out

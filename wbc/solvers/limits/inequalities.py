@@ -59,6 +59,9 @@ class RowBlocks:
             (r,)) per cone.
         joints: (first row, q̈ indices) of the joint-limit rows, or None.
         collision: (first row, J_d (k×nv)) of the self-collision rows (on q̈ only), or None.
+        contact: (first row, C_f (k×nc), row norms (k,), largest row norm) of the contact rows
+            (normal forces and cones, contiguous, on f only) as one block, or None. When given,
+            ``normals`` and ``cones`` are views of it and C x, C and the norms use it.
     """
 
     n: int
@@ -69,6 +72,7 @@ class RowBlocks:
     cones: tuple[tuple[int, int, np.ndarray, np.ndarray | None, np.ndarray], ...]
     joints: tuple[int, np.ndarray] | None
     collision: tuple[int, np.ndarray] | None = None
+    contact: tuple[int, np.ndarray, np.ndarray, float] | None = None
 
     def times(self, x: np.ndarray) -> np.ndarray:
         """C x (m,) block by block, without forming C."""
@@ -78,6 +82,21 @@ class RowBlocks:
         if self.torque is not None:
             Ma, JaT = self.torque
             cx[: Ma.shape[0]] = Ma @ qdd - JaT @ f
+        if self.contact is not None:
+            row, Cf = self.contact[0], self.contact[1]
+            cx[row : row + Cf.shape[0]] = Cf @ f
+        else:
+            self._contact_times(f, cx)
+        if self.joints is not None:
+            row, idx = self.joints
+            cx[row : row + idx.shape[0]] = qdd[idx]
+        if self.collision is not None:
+            row, Jd = self.collision
+            cx[row : row + Jd.shape[0]] = Jd @ qdd
+        return cx
+
+    def _contact_times(self, f: np.ndarray, cx: np.ndarray) -> None:
+        """The normal and cone rows of C x written into cx, one contact at a time."""
         for row, col, normal in self.normals:
             cx[row] = float(normal @ f[col : col + 3])
         for row, col, Gf, Gt, _ in self.cones:
@@ -86,13 +105,6 @@ class RowBlocks:
             if Gt is not None:
                 v += Gt @ f[col + 3 : col + 6]
             cx[row : row + r] = v
-        if self.joints is not None:
-            row, idx = self.joints
-            cx[row : row + idx.shape[0]] = qdd[idx]
-        if self.collision is not None:
-            row, Jd = self.collision
-            cx[row : row + Jd.shape[0]] = Jd @ qdd
-        return cx
 
     def dense(self) -> np.ndarray:
         """C (m×n)."""
@@ -103,9 +115,12 @@ class RowBlocks:
             k = Ma.shape[0]
             C[:k, :nv] = Ma
             C[:k, nv:] = -JaT
-        for row, col, normal in self.normals:
+        if self.contact is not None:
+            row, Cf = self.contact[0], self.contact[1]
+            C[row : row + Cf.shape[0], nv:] = Cf
+        for row, col, normal in () if self.contact is not None else self.normals:
             C[row, nv + col : nv + col + 3] = normal
-        for row, col, Gf, Gt, _ in self.cones:
+        for row, col, Gf, Gt, _ in () if self.contact is not None else self.cones:
             r = Gf.shape[0]
             C[row : row + r, nv + col : nv + col + 3] = Gf
             if Gt is not None:
@@ -124,9 +139,12 @@ class RowBlocks:
         if self.torque is not None:
             Ma, JaT = self.torque
             out[: Ma.shape[0]] = np.sqrt((Ma * Ma).sum(axis=1) + (JaT * JaT).sum(axis=1))
-        for row, _, normal in self.normals:
+        if self.contact is not None:
+            row, norms = self.contact[0], self.contact[2]
+            out[row : row + norms.shape[0]] = norms
+        for row, _, normal in () if self.contact is not None else self.normals:
             out[row] = math.sqrt(float(normal @ normal))
-        for row, _, _, _, norms in self.cones:
+        for row, _, _, _, norms in () if self.contact is not None else self.cones:
             out[row : row + norms.shape[0]] = norms
         if self.collision is not None:
             row, Jd = self.collision
@@ -140,8 +158,11 @@ def _blocks_norm_bound(blocks: RowBlocks) -> float:
     if blocks.torque is not None:
         Ma, JaT = blocks.torque
         bound = max(bound, frobenius(Ma) + frobenius(JaT))
-    for *_, norms in blocks.cones:
-        bound = max(bound, max(norms.tolist()))
+    if blocks.contact is not None:
+        bound = max(bound, blocks.contact[3])
+    else:
+        for *_, norms in blocks.cones:
+            bound = max(bound, max(norms.tolist()))
     if blocks.collision is not None:
         bound = max(bound, frobenius(blocks.collision[1]))
     return bound
