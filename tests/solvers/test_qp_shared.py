@@ -154,3 +154,16 @@ def test_scheduler_shares_its_closed_form(talos, solvers):
     assert cmd.agreement.qdd_abs == 0.0
     ref = own_shortcut(HQPSolver if solvers[1] == "hqp" else QPSolver).solve(talos, stack)
     assert rel(cmd.qdd, ref.qdd) <= REL
+
+
+def test_scheduler_without_sharing_compares_two_solves(talos):
+    """``share_closed_form=False``: the QP solves its levels itself (its own shortcut) and the
+    agreement compares two computations (round-off apart, not bit-equal: observed 1e-16)."""
+    stack = moving_stack(talos)
+    sched = Scheduler(talos, stack, solvers=("gauss", "hqp"), share_closed_form=False)
+    cmd = sched.step(talos.q, talos.v, 0.0)
+    res = cmd.results["hqp"]
+    assert res.info["unconstrained"] == "shortcut"  # its own LAPACK shortcut, in q̈
+    assert not np.array_equal(res.qdd, cmd.results["gauss"].qdd)  # round-off apart
+    assert cmd.agreement is not None and cmd.agreement.verdict == "agree"
+    assert cmd.agreement.qdd_rel <= 1e-10

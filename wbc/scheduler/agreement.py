@@ -126,8 +126,11 @@ def assess(
     Returns:
         The record.
     """
-    d = _norm(q.qdd - g.qdd)
-    rel = d / max(_norm(g.qdd), QDD_FLOOR)
+    if np.array_equal(q.qdd, g.qdd):  # the QP took the closed form's point: exactly equal
+        d = rel = 0.0
+    else:
+        d = _norm(q.qdd - g.qdd)
+        rel = d / max(_norm(g.qdd), QDD_FLOOR)
     same_f = g.f.shape == q.f.shape
     viol = _closed_form_violations(g, q, active_tol) if same_f else []
     reasons = _reasons(g, q, viol)
@@ -144,8 +147,8 @@ def assess(
     return Agreement(
         qdd_abs=d,
         qdd_rel=rel,
-        tau_abs=_norm(q.tau - g.tau),
-        force_abs=_norm(q.f - g.f) if same_f else float("nan"),
+        tau_abs=0.0 if q.tau is g.tau else _norm(q.tau - g.tau),
+        force_abs=(0.0 if q.f is g.f else _norm(q.f - g.f)) if same_f else float("nan"),
         active=q.active,
         gauss_violations=viol,
         gauss_split_residual=g.split_residual,
@@ -180,6 +183,9 @@ def _closed_form_violations(g: GaussResult, q: QPResult, active_tol: float) -> l
     With no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form point
     within tol of it breaks no row and the rows need not be evaluated again.
     """
+    shared = np.array_equal(q.x[: g.qdd.shape[0]], g.qdd) and np.array_equal(q.f, g.f)
+    if shared and not (q.active or q.fallback):
+        return []  # the QP's own point, which meets every row
     xg = np.concatenate([g.qdd, g.f])
     if q.active or q.fallback or _norm(xg - q.x) > active_tol:
         return q.inequalities.violations(xg, active_tol)

@@ -66,13 +66,12 @@ from wbc.robot import Robot
 from wbc.scheduler.agreement import Agreement, assess
 from wbc.scheduler.command import Candidates, Command, choose_command
 from wbc.scheduler.contacts import ContactChanges, Transition
-from wbc.scheduler.solving import TickInputs, collect_rows, solve_tick
+from wbc.scheduler.solving import TickInputs, build_solvers, collect_rows, solve_tick
 from wbc.solvers.gauss import (
     GaussResult,
-    GaussSolver,
 )
 from wbc.solvers.limits import LimitConfig
-from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
+from wbc.solvers.qp.solver import QPResult
 from wbc.stack import Stack, check_same_robot
 from wbc.task import Task
 
@@ -101,6 +100,13 @@ class Scheduler:
         strict: Raise ``DisagreementError`` on a ``"disagree"`` verdict.
         tol: Relative q̈ tolerance of the agreement verdict.
         qp_options: Extra keyword arguments of the QP solver built from a name.
+        share_closed_form: Hand the closed form's result to the QP (``QPSolver.solve``'s
+            ``closed_form``): on a tick where no limit binds the QP then checks that point against
+            its limits instead of solving the levels a second time, and the agreement is exact
+            (q̈ difference 0). False: the QP solves the levels itself every tick, an independent
+            computation the agreement then compares (about one closed-form solve more per tick;
+            a QP built from a name then uses its LAPACK shortcut in q̈, not the compiled closed
+            form, ``QPSolver.share_closed_form``).
 
     Raises:
         InvalidParameterError: Unknown solver names, two closed forms or two QPs, bad limits,
@@ -130,6 +136,7 @@ class Scheduler:
         strict: bool = False,
         tol: float = 1e-6,
         qp_options: dict | None = None,
+        share_closed_form: bool = True,
     ):
         if not isinstance(robot, Robot):
             raise InvalidParameterError(f"robot must be a wbc.Robot, got {robot!r}")
@@ -140,6 +147,7 @@ class Scheduler:
         self.robot = robot
         self.stack = stack
         self.strict = bool(strict)
+        self.share_closed_form = bool(share_closed_form)
         self.tol = check_gain("agreement tolerance", tol)
         limits = LimitConfig(
             torque=bool(torque_limits),
@@ -152,7 +160,9 @@ class Scheduler:
             self_collision=bool(self_collision),
             collision_margin=collision_margin,
         )
-        self.gauss, self.qp = _build_solvers(solvers, limits, backend, qp_options)
+        self.gauss, self.qp = build_solvers(
+            solvers, limits, backend, qp_options, share=self.share_closed_form
+        )
         mg = float(pin.computeTotalMass(robot.model)) * 9.81
         self._contacts = ContactChanges(robot, stack, mg)
         self.last_command: Command | None = None
@@ -251,7 +261,13 @@ class Scheduler:
         t_start = time.perf_counter()
         tick = self._begin_tick(q, v, t, prepare, t_start)
         gauss_res, qp_res = solve_tick(
-            self.robot, self.stack, self.gauss, self.qp, tick, strict=self.strict
+            self.robot,
+            self.stack,
+            self.gauss,
+            self.qp,
+            tick,
+            strict=self.strict,
+            share=self.share_closed_form,
         )
         cmd = self._command(tick, gauss_res, qp_res, t_start)
         self.last_command = cmd
@@ -360,40 +376,3 @@ class Scheduler:
             tol=self.tol,
             active_tol=self.qp.active_tol,
         )
-
-
-def _build_solvers(
-    solvers, limits: LimitConfig, backend: str, qp_options: dict | None
-) -> tuple[GaussSolver | None, QPSolver | None]:
-    """The closed form and the QP of a ``solvers`` argument (``Scheduler``'s docstring)."""
-    if isinstance(solvers, str | GaussSolver | QPSolver):
-        solvers = (solvers,)
-    solvers = tuple(solvers)
-    if not solvers:
-        raise InvalidParameterError("give at least one solver: 'gauss', 'qp' or 'hqp'")
-    names = [s for s in solvers if isinstance(s, str)]
-    bad = [s for s in solvers if not isinstance(s, str | GaussSolver | QPSolver)]
-    unknown = [s for s in names if s not in ("gauss", "qp", "hqp")]
-    if bad or unknown:
-        raise InvalidParameterError(
-            f"unknown solvers {bad + unknown}; use 'gauss', 'qp', 'hqp' or solver instances"
-        )
-    prioritized = not any(
-        s == "qp" or (isinstance(s, QPSolver) and not s.prioritized) for s in solvers
-    )
-    gauss: GaussSolver | None = None
-    qp: QPSolver | None = None
-    for s in solvers:
-        if s == "gauss" or isinstance(s, GaussSolver):
-            if gauss is not None:
-                raise InvalidParameterError("give at most one closed-form solver")
-            gauss = GaussSolver(prioritized=prioritized) if s == "gauss" else s
-        else:
-            if qp is not None:
-                raise InvalidParameterError("give at most one QP solver ('qp' or 'hqp')")
-            if isinstance(s, QPSolver):
-                qp = s
-            else:
-                cls = HQPSolver if s == "hqp" else QPSolver
-                qp = cls(limits, solver=backend, **dict(qp_options or {}))
-    return gauss, qp

@@ -13,13 +13,13 @@ from typing import TypeVar
 
 import numpy as np
 
-from wbc.errors import SolverError, TaskError, WBCError
+from wbc.errors import InvalidParameterError, SolverError, TaskError, WBCError
 from wbc.level_rows import LevelRows, collect_level
 from wbc.scheduler.agreement import qp_fallback_warning
 from wbc.scheduler.contacts import ramped_split
 from wbc.solvers.gauss import GaussResult, GaussSolver
-from wbc.solvers.limits import ContactForceBounds
-from wbc.solvers.qp.solver import QPResult, QPSolver
+from wbc.solvers.limits import ContactForceBounds, LimitConfig
+from wbc.solvers.qp.solver import HQPSolver, QPResult, QPSolver
 from wbc.stack import Stack
 from wbc.task import Task, TaskRows
 
@@ -86,14 +86,15 @@ def solve_tick(
     tick: TickInputs,
     *,
     strict: bool,
+    share: bool = True,
 ) -> tuple[GaussResult | None, QPResult | None]:
     """Run the closed form and the QP on the tick's rows (a failed one gives None).
 
     The closed form re-splits its generalized force with the ramp weights of the contacts in
     transition; the QP bounds their forces. The closed form runs first and is handed to the QP
-    when it solves the QP's levels (:func:`twins`): on a tick where no limit binds the QP then
-    checks that point against its limits instead of solving the levels again. Each solver's wall
-    time goes into ``tick.timings`` under its name.
+    when it solves the QP's levels (:func:`twins`) and ``share`` is on: on a tick where no limit
+    binds the QP then checks that point against its limits instead of solving the levels again.
+    Each solver's wall time goes into ``tick.timings`` under its name.
     """
     gauss_res = qp_res = None
     rows, bounds, t, warnings = tick.rows, tick.bounds, tick.t, tick.warnings
@@ -110,7 +111,7 @@ def solve_tick(
     if qp is not None:
         t0 = time.perf_counter()
         qp_rows: list[list[TaskRows]] = list(rows)
-        shared = gauss_res if gauss is not None and twins(gauss, qp) else None
+        shared = gauss_res if share and gauss is not None and twins(gauss, qp) else None
         qp_res = run_solver(
             qp.name,
             lambda: qp.solve(robot, stack, qp_rows, contact_bounds=bounds, closed_form=shared),
@@ -147,3 +148,45 @@ def run_solver(
             raise SolverError(f"{label} failed at t = {t:.4f} s: {exc}") from exc
         warnings.append(f"{label} failed: {exc}")
         return None
+
+
+def build_solvers(
+    solvers, limits: LimitConfig, backend: str, qp_options: dict | None, *, share: bool = True
+) -> tuple[GaussSolver | None, QPSolver | None]:
+    """The closed form and the QP of a ``solvers`` argument (``Scheduler``'s docstring).
+
+    Without ``share`` a QP built from a name solves its unconstrained cascade with its own
+    LAPACK shortcut (``QPSolver.share_closed_form = False``), not the compiled closed form.
+    """
+    if isinstance(solvers, str | GaussSolver | QPSolver):
+        solvers = (solvers,)
+    solvers = tuple(solvers)
+    if not solvers:
+        raise InvalidParameterError("give at least one solver: 'gauss', 'qp' or 'hqp'")
+    names = [s for s in solvers if isinstance(s, str)]
+    bad = [s for s in solvers if not isinstance(s, str | GaussSolver | QPSolver)]
+    unknown = [s for s in names if s not in ("gauss", "qp", "hqp")]
+    if bad or unknown:
+        raise InvalidParameterError(
+            f"unknown solvers {bad + unknown}; use 'gauss', 'qp', 'hqp' or solver instances"
+        )
+    prioritized = not any(
+        s == "qp" or (isinstance(s, QPSolver) and not s.prioritized) for s in solvers
+    )
+    gauss: GaussSolver | None = None
+    qp: QPSolver | None = None
+    for s in solvers:
+        if s == "gauss" or isinstance(s, GaussSolver):
+            if gauss is not None:
+                raise InvalidParameterError("give at most one closed-form solver")
+            gauss = GaussSolver(prioritized=prioritized) if s == "gauss" else s
+        else:
+            if qp is not None:
+                raise InvalidParameterError("give at most one QP solver ('qp' or 'hqp')")
+            if isinstance(s, QPSolver):
+                qp = s
+            else:
+                cls = HQPSolver if s == "hqp" else QPSolver
+                qp = cls(limits, solver=backend, **dict(qp_options or {}))
+                qp.share_closed_form = share
+    return gauss, qp

@@ -13,7 +13,7 @@ decided at all, which makes the optimum unique whatever the threshold:
   nothing depends on where a threshold lies);
 * no damping, and the same strictness (``prioritized``) as the QP;
 * the contacts can balance any base force (no base direction left unreachable, split residual
-  ≤ ``SPLIT_TOL``): the base rows are then met by the split forces, as the QP's equalities ask.
+  ≤ ``BALANCE_TOL``): the base rows are then met by the split forces, as the QP's equalities ask.
 
 The forces are the closed form's minimum-norm split when every contact weighs 1 and none has a
 force reference; otherwise the QP's own force stage splits the closed form's base force
@@ -25,14 +25,51 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
+from wbc.solvers.gauss import GaussSolver
 from wbc.solvers.gauss_result import GaussResult
 from wbc.solvers.qp.result import StageInfo
+from wbc.stack import Stack
 
 #: Base-row residual of the closed form's split (N, N·m) under which its forces balance the base.
-SPLIT_TOL = 1e-9
+BALANCE_TOL = 1e-9
+
+
+def closed_form_point(
+    solver,
+    robot,
+    levels: Sequence[Sequence],
+    weights: np.ndarray,
+    Jc: np.ndarray,
+    n_in: int,
+    closed_form: GaussResult | None,
+) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
+    """The unconstrained cascade's point from the closed form of the same levels: the one given
+    (the Scheduler's, solved this tick) or the compiled closed form run here (the solver's
+    ``_closed_form_twin``); None when it is not the cascade's point (:func:`shareable`) and the
+    solver's own shortcut must solve.
+
+    Records (closed form, whether f is its split) in ``solver._fast_closed_form`` for the result,
+    which then takes u, τ and the residuals from it.
+    """
+    nv = robot.nv
+    t0 = time.perf_counter()
+    g = closed_form
+    if g is None:
+        twin = solver._closed_form_twin
+        if twin is None or twin.rcond != solver.rcond:
+            twin = solver._closed_form_twin = GaussSolver(prioritized=True, rcond=solver.rcond)
+        g = twin.solve(robot, cast(Stack, None), levels)  # the rows are given: no stack needed
+    seconds = time.perf_counter() - t0 if closed_form is None else 0.0
+    if not shareable(g, len(levels)):
+        return None
+    point = shared_point(solver, g, levels, nv, weights, Jc, n_in, seconds)
+    if point is not None:
+        solver._fast_closed_form = (g, bool(np.array_equal(point[0][nv:], g.f)))
+    return point
 
 
 def shareable(g: GaussResult, n_levels: int) -> bool:
@@ -45,7 +82,7 @@ def shareable(g: GaussResult, n_levels: int) -> bool:
     if len(g.levels) != n_levels or g.info.get("base_constraint_rows", 0) != 0:
         return False
     nu = g.u.shape[0] - g.tau.shape[0]
-    if not g.split_residual <= SPLIT_TOL * max(1.0, float(np.abs(g.u[:nu]).max())):
+    if not g.split_residual <= BALANCE_TOL * max(1.0, float(np.abs(g.u[:nu]).max())):
         return False
     return all(d.truncated == 0 and d.damping == 0.0 for d in g.levels)
 

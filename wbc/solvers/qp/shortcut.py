@@ -1,5 +1,9 @@
 """The unconstrained shortcut of the QP twin: the cascade without its inequality rows, in closed
-form (LAPACK), kept when it meets every row (exact: see :mod:`wbc.solvers.qp.solver`)."""
+form, kept when it meets every row (exact: see :mod:`wbc.solvers.qp.solver`).
+
+Its point is the compiled closed form's when that decided no rank (:mod:`wbc.solvers.qp.shared`;
+the one the Scheduler already solved this tick, or one run here); otherwise this module solves
+the cascade in q̈ itself (LAPACK, the rank thresholds of the constrained stages)."""
 
 from __future__ import annotations
 
@@ -22,8 +26,7 @@ from wbc.solvers.linalg import (
 )
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import base_rows, spd_solve
-from wbc.solvers.qp.shared import shareable, shared_point
-from wbc.stack import Stack
+from wbc.solvers.qp.shared import closed_form_point
 from wbc.task import TaskRows
 
 _TINY = float(np.finfo(float).tiny)
@@ -87,7 +90,7 @@ class UnconstrainedShortcut:
         try:
             fast = None
             if self.share_closed_form:
-                fast = self._from_closed_form(robot, levels, nv, weights, Jc, n_in, closed_form)
+                fast = closed_form_point(self, robot, levels, weights, Jc, n_in, closed_form)
             source = "closed_form" if fast is not None else "shortcut"
             if fast is None:
                 fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
@@ -105,36 +108,6 @@ class UnconstrainedShortcut:
             return None
         self._fast_source = source
         return x, fast[1], fast[2], cx
-
-    def _from_closed_form(
-        self,
-        robot,
-        levels: Sequence[Sequence[TaskRows]],
-        nv: int,
-        weights: np.ndarray,
-        Jc: np.ndarray,
-        n_in: int,
-        closed_form: GaussResult | None,
-    ) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
-        """The cascade's point from the closed form of the same levels (:mod:`.shared`): the
-        one given (the Scheduler's, already solved this tick) or the compiled closed form run
-        here; None when it is not the cascade's (a rank was decided, an unreachable base
-        direction) and the shortcut below must solve."""
-        t0 = time.perf_counter()
-        g = closed_form
-        if g is None:
-            twin = self._closed_form_twin
-            if twin is None or twin.rcond != self.rcond:
-                twin = self._closed_form_twin = GaussSolver(prioritized=True, rcond=self.rcond)
-            g = twin.solve(robot, cast(Stack, None), levels)
-        seconds = time.perf_counter() - t0 if closed_form is None else 0.0
-        if not shareable(g, len(levels)):
-            return None
-        point = shared_point(self, g, levels, nv, weights, Jc, n_in, seconds)
-        if point is not None:
-            # the result takes u, τ and the residuals from it (τ only when f is its split)
-            self._fast_closed_form = (g, bool(np.array_equal(point[0][nv:], g.f)))
-        return point
 
     def _unconstrained_joint_space(
         self,
