@@ -121,10 +121,14 @@ class ResultBuilder:
         max_violation, active = 0.0, list[ConstraintStatus]()
         if not ineq.n_rows:
             return max_violation, active
-        if cx is None:
-            cx = ineq.times(x)
-        m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
-        smallest = min(float(m_lo.min()), float(m_hi.min()))
+        known = getattr(self, "_fast_margins", None)
+        if cx is not None and known is not None and known[0] is cx:
+            _, m_lo, m_hi, smallest = known  # the shortcut's own test of this point
+        else:
+            if cx is None:
+                cx = ineq.times(x)
+            m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
+            smallest = min(float(m_lo.min()), float(m_hi.min()))
         max_violation = max(0.0, -smallest)
         # the exact per-row test only when some margin is under tol × (a bound of ‖C[i]‖)
         if smallest <= self.active_tol * ineq.row_norm_bound():

@@ -48,6 +48,8 @@ class UnconstrainedShortcut:
     _fast_source: str | None = None
     #: (closed form, whether f is its split) of the last accepted closed-form point, or None.
     _fast_closed_form: tuple[GaussResult, bool] | None = None
+    #: (C x, C x − l, u − C x, smallest margin) of the last accepted point, or None.
+    _fast_margins: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
 
     def _unconstrained(
         self,
@@ -87,6 +89,7 @@ class UnconstrainedShortcut:
         n_in = ineq.n_rows
         self._fast_source = None
         self._fast_closed_form = None
+        self._fast_margins = None
         try:
             fast = None
             if self.share_closed_form:
@@ -104,8 +107,12 @@ class UnconstrainedShortcut:
         if not math.isfinite(float(x.sum())) and not np.all(np.isfinite(x)):
             return None
         cx = ineq.times(x)
-        if n_in and bool((cx < ineq.lower).any() or (cx > ineq.upper).any()):
-            return None
+        if n_in:
+            m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
+            smallest = min(float(m_lo.min()), float(m_hi.min()))
+            if not smallest >= 0.0:  # a row broken (or a NaN): the constrained cascade runs
+                return None
+            self._fast_margins = (cx, m_lo, m_hi, smallest)  # the result's margins, not again
         self._fast_source = source
         return x, fast[1], fast[2], cx
 
