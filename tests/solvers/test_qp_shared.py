@@ -7,11 +7,16 @@ relative, observed ≤ 3e-15).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
 from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Scheduler, Stack
+from wbc.errors import InvalidParameterError, ShapeError
 from wbc.solvers.limits import ContactForceBounds
 from wbc.solvers.qp.shared import shareable
 
@@ -167,3 +172,41 @@ def test_scheduler_without_sharing_compares_two_solves(talos):
     assert not np.array_equal(res.qdd, cmd.results["gauss"].qdd)  # round-off apart
     assert cmd.agreement is not None and cmd.agreement.verdict == "agree"
     assert cmd.agreement.qdd_rel <= 1e-10
+
+
+BAD = st.sampled_from(["type", "qdd", "u", "f", "levels", "nan_qdd", "nan_f", "inf_u"])
+
+
+@settings(
+    max_examples=24,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(bad=BAD, size=st.integers(0, 3))
+def test_bad_closed_form_is_refused_or_not_used(talos, bad, size):
+    """A closed form of the wrong type or sizes raises a typed error naming it; a non-finite one
+    is not used (the QP solves its levels itself): never NaN, the shortcut's answer."""
+    stack = moving_stack(talos)
+    rows = stack.rows()
+    g = GaussSolver(prioritized=True).solve(talos, stack, rows)
+    ref = own_shortcut(HQPSolver).solve(talos, stack, rows)
+    if bad == "type":
+        with pytest.raises(InvalidParameterError, match="closed_form"):
+            HQPSolver(LIMITS).solve(talos, stack, rows, closed_form=g.qdd)  # type: ignore[arg-type]
+        return
+    if bad in ("qdd", "u", "f", "levels"):
+        value = g.levels[:size] if bad == "levels" else np.zeros(size)
+        if bad == "levels" and size == 3:
+            value = g.levels[:1]
+        wrong = dataclasses.replace(g, **{bad: value})
+        with pytest.raises(ShapeError, match=f"closed_form.{bad}"):
+            HQPSolver(LIMITS).solve(talos, stack, rows, closed_form=wrong)
+        return
+    field, value = {"nan_qdd": ("qdd", np.nan), "nan_f": ("f", np.nan), "inf_u": ("u", np.inf)}[bad]
+    arr = getattr(g, field).copy()
+    arr[size % arr.shape[0]] = value
+    broken = dataclasses.replace(g, **{field: arr})
+    res = HQPSolver(LIMITS).solve(talos, stack, rows, closed_form=broken)
+    assert np.all(np.isfinite(res.x)) and res.status == "solved"
+    assert res.info["unconstrained"] == "shortcut"
+    assert rel(res.x, ref.x) <= REL

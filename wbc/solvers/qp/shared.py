@@ -23,12 +23,14 @@ every inequality row (:meth:`~wbc.solvers.qp.shortcut.UnconstrainedShortcut._unc
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from typing import cast
 
 import numpy as np
 
+from wbc.errors import InvalidParameterError, ShapeError
 from wbc.solvers.gauss import GaussSolver
 from wbc.solvers.gauss_result import GaussResult
 from wbc.solvers.qp.result import StageInfo
@@ -36,6 +38,27 @@ from wbc.stack import Stack
 
 #: Base-row residual of the closed form's split (N, N·m) under which its forces balance the base.
 BALANCE_TOL = 1e-9
+
+
+def check_closed_form(g: object, nv: int, nc: int, n_levels: int) -> None:
+    """Refuse a closed form that cannot be the one of the QP's rows: not a ``GaussResult``, or
+    q̈, u (nv,), f (nc,) or its levels (one per QP level) of other sizes.
+
+    Raises:
+        InvalidParameterError: Not a ``GaussResult``.
+        ShapeError: An array or the level count of the wrong size (names it).
+    """
+    if not isinstance(g, GaussResult):
+        raise InvalidParameterError(
+            f"closed_form must be the GaussResult of this tick's rows, got {type(g).__name__}"
+        )
+    for what, arr, n in (("closed_form.qdd", g.qdd, nv), ("closed_form.u", g.u, nv)):
+        if np.shape(arr) != (n,):
+            raise ShapeError(what, (n,), np.shape(arr))
+    if np.shape(g.f) != (nc,):
+        raise ShapeError("closed_form.f", (nc,), np.shape(g.f))
+    if len(g.levels) != n_levels:
+        raise ShapeError("closed_form.levels", (n_levels,), (len(g.levels),))
 
 
 def closed_form_point(
@@ -64,7 +87,8 @@ def closed_form_point(
             twin = solver._closed_form_twin = GaussSolver(prioritized=True, rcond=solver.rcond)
         g = twin.solve(robot, cast(Stack, None), levels)  # the rows are given: no stack needed
     seconds = time.perf_counter() - t0 if closed_form is None else 0.0
-    if not shareable(g, len(levels)):
+    finite = math.isfinite(float(g.qdd.sum() + g.u.sum() + g.f.sum()))
+    if not finite or not shareable(g, len(levels)):
         return None
     point = shared_point(solver, g, levels, nv, weights, Jc, n_in, seconds)
     if point is not None:

@@ -26,7 +26,7 @@ from wbc.solvers.linalg import (
 )
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import base_rows, spd_solve
-from wbc.solvers.qp.shared import closed_form_point
+from wbc.solvers.qp.shared import check_closed_form, closed_form_point
 from wbc.task import TaskRows
 
 _TINY = float(np.finfo(float).tiny)
@@ -87,6 +87,8 @@ class UnconstrainedShortcut:
             finite, or a factorization failed (the constrained cascade then runs).
         """
         n_in = ineq.n_rows
+        if closed_form is not None:
+            check_closed_form(closed_form, nv, Jc.shape[0], len(levels))
         self._fast_source = None
         self._fast_closed_form = None
         self._fast_margins = None

@@ -292,7 +292,9 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             closed_form: The closed form of the same rows solved this tick, prioritized as
                 this QP and undamped (the Scheduler's): its point is the unconstrained cascade's
                 when no rank was decided (:mod:`wbc.solvers.qp.shared`), and is then not
-                solved again.
+                solved again. It must be this tick's; one that is not a ``GaussResult`` or has
+                other sizes raises ``InvalidParameterError`` / ``ShapeError``, a non-finite one
+                is not used.
 
         Returns:
             The typed result; never NaN (see the module docstring for fallbacks).
