@@ -87,7 +87,10 @@ class QPResult:
         timings: ``{"build": s, "<stage name>": s, ..., "total": s}``; on a tick where the
             unconstrained cascade broke a limit, ``"unconstrained"`` is the time it took.
         x: The QP variable (q̈, f).
-        info: Free-form extras.
+        info: Free-form extras; on a tick whose unconstrained cascade met every limit,
+            ``"unconstrained"`` says where its point came from: ``"closed_form"`` (the closed
+            form of the same levels, :mod:`wbc.solvers.qp.shared`) or ``"shortcut"`` (the QP's
+            own solve in q̈).
         counters: ``backend_calls`` (backend calls and linear programs of the tick),
             ``late_calls`` (calls started after the time budget ran out: 0 when kept),
             ``corrections`` (active-set corrections of the certificates) and
