@@ -126,11 +126,7 @@ def assess(
     Returns:
         The record.
     """
-    if np.array_equal(q.qdd, g.qdd):  # the QP took the closed form's point: exactly equal
-        d = rel = 0.0
-    else:
-        d = _norm(q.qdd - g.qdd)
-        rel = d / max(_norm(g.qdd), QDD_FLOOR)
+    d, rel = _qdd_difference(g, q)
     same_f = g.f.shape == q.f.shape
     viol = _closed_form_violations(g, q, active_tol) if same_f else []
     reasons = _reasons(g, q, viol)
@@ -160,6 +156,15 @@ def assess(
         exact_rel=exact,
         binding_collision=binding,
     )
+
+
+def _qdd_difference(g: GaussResult, q: QPResult) -> tuple[float, float]:
+    """(‖q̈_qp − q̈_gauss‖, relative to max(‖q̈_gauss‖, ``QDD_FLOOR``)); exactly 0 when the QP
+    took the closed form's point."""
+    if np.array_equal(q.qdd, g.qdd):
+        return 0.0, 0.0
+    d = _norm(q.qdd - g.qdd)
+    return d, d / max(_norm(g.qdd), QDD_FLOOR)
 
 
 def _verdict(q: QPResult, rel: float, tol: float, reasons: list[str], exact_of) -> tuple:

@@ -141,10 +141,7 @@ class LimitBuilder:
             units += ["m/s²"] * len(collision_labels)
             groups["self_collision"] = slice(collision_row, len(names))
         cone_norms = {c.name: np.sqrt(np.einsum("ij,ij->i", G, G)) for c, G, _ in cones}
-        local = _local_rows(normals, cones, n_torque)
-        contact_norms = np.ones(joint_row - n_torque)
-        for _, first, L in local:
-            contact_norms[first : first + L.shape[0]] = np.sqrt(np.einsum("ij,ij->i", L, L))
+        local, contact_norms = _local_rows(normals, cones, n_torque, joint_row - n_torque)
         return _Layout(
             tuple(names),
             tuple(units),
@@ -326,16 +323,20 @@ def _local_rows(
     normals: list[tuple[ContactInfo, int]],
     cones: list[tuple[ContactInfo, np.ndarray, int]],
     n_torque: int,
-) -> list[tuple[ContactInfo, int, np.ndarray]]:
+    n_contact_rows: int,
+) -> tuple[list[tuple[ContactInfo, int, np.ndarray]], np.ndarray]:
     """Per contact with rows: (contact, first row in the contact block, local rows
-    [normal; cone rows] on its local force (and torque), r×dim). A contact's normal row comes
-    right before its cone rows (the layout's order)."""
+    [normal; cone rows] on its local force (and torque), r×dim), and the norms of the contact
+    block's rows. A contact's normal row comes right before its cone rows (the layout's order)."""
     cone_of = {c.name: G for c, G, _ in cones}
     out = []
+    norms = np.ones(n_contact_rows)
     for c, row in normals:
         normal = np.zeros((1, c.dim))
         normal[0, 2] = 1.0
         G = cone_of.get(c.name)
         L = normal if G is None else np.vstack([normal, G])
-        out.append((c, row - n_torque, L))
-    return out
+        first = row - n_torque
+        out.append((c, first, L))
+        norms[first : first + L.shape[0]] = np.sqrt(np.einsum("ij,ij->i", L, L))
+    return out, norms

@@ -64,11 +64,9 @@ class UnconstrainedShortcut:
         """The cascade without inequality rows; its point when that meets every row, else None.
 
         Each stage is the unconstrained one of :meth:`_task_stage`, :meth:`_gauss_stage` and
-        :meth:`_force_stage`, solved in closed form (minimum-norm least squares by pivoted QR
-        through LAPACK, the same rank thresholds). If the final point x* satisfies
-        l ≤ C x* ≤ u, it is the constrained cascade's answer too: each stage's constrained
-        optimal set is its unconstrained one intersected with the limits, and x* lies in all
-        of them; no row is at a bound, so none would be fixed.
+        :meth:`_force_stage`, in closed form. If x* satisfies l ≤ C x* ≤ u it is the constrained
+        cascade's answer too: each stage's constrained optimal set is its unconstrained one
+        intersected with the limits, x* lies in all of them and no row is at a bound.
 
         Args:
             robot: Robot at the current state.
@@ -77,10 +75,8 @@ class UnconstrainedShortcut:
             weights: Force-choice weights (nc,).
             Jc: Stacked contact Jacobian (nc×nv).
             ineq: The inequality rows of the tick.
-            closed_form: The closed form of the same levels solved this tick (prioritized as
-                the QP, no damping), or None. With ``share_closed_form`` its point is taken
-                when it is the cascade's (:mod:`wbc.solvers.qp.shared`); without one the
-                compiled closed form is run here for it.
+            closed_form: This tick's closed form of the same levels, or None (then run here,
+                with ``share_closed_form``; :mod:`wbc.solvers.qp.shared`).
 
         Returns:
             (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row, is not
@@ -110,11 +106,9 @@ class UnconstrainedShortcut:
             return None
         cx = ineq.times(x)
         if n_in:
-            m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
-            smallest = min(float(m_lo.min()), float(m_hi.min()))
-            if not smallest >= 0.0:  # a row broken (or a NaN): the constrained cascade runs
+            self._fast_margins = _margins_if_met(ineq, cx)  # the result's margins, not again
+            if self._fast_margins is None:
                 return None
-            self._fast_margins = (cx, m_lo, m_hi, smallest)  # the result's margins, not again
         self._fast_source = source
         return x, fast[1], fast[2], cx
 
@@ -390,3 +384,11 @@ def _split_forces(split, u_b: np.ndarray) -> np.ndarray | None:
     if info != 0:
         return None
     return Q1 @ c if sw is None else (Q1 @ c) / sw
+
+
+def _margins_if_met(ineq: Inequalities, cx: np.ndarray):
+    """(C x, C x − l, u − C x, smallest margin) when C x meets every row, else None (a broken row
+    or a NaN: the constrained cascade runs)."""
+    m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
+    smallest = min(float(m_lo.min()), float(m_hi.min()))
+    return (cx, m_lo, m_hi, smallest) if smallest >= 0.0 else None
