@@ -85,7 +85,10 @@ def closed_form_point(
         twin = solver._closed_form_twin
         if twin is None or twin.rcond != solver.rcond:
             twin = solver._closed_form_twin = GaussSolver(prioritized=True, rcond=solver.rcond)
-        g = twin.solve(robot, cast(Stack, None), levels)  # the rows are given: no stack needed
+        try:
+            g = twin.solve(robot, cast(Stack, None), levels)  # the rows are given: no stack
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+            return None  # the solver's own shortcut decides
     seconds = time.perf_counter() - t0 if closed_form is None else 0.0
     finite = math.isfinite(float(g.qdd.sum() + g.u.sum() + g.f.sum()))
     if not finite or not shareable(g, len(levels)):
