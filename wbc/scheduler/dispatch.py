@@ -67,9 +67,7 @@ from wbc.scheduler.agreement import Agreement, assess
 from wbc.scheduler.command import Candidates, Command, choose_command
 from wbc.scheduler.contacts import ContactChanges, Transition
 from wbc.scheduler.solving import TickInputs, build_solvers, collect_rows, solve_tick
-from wbc.solvers.gauss import (
-    GaussResult,
-)
+from wbc.solvers.gauss import GaussResult, GaussSolver
 from wbc.solvers.limits import LimitConfig
 from wbc.solvers.qp.solver import QPResult
 from wbc.stack import Stack, check_same_robot
@@ -161,7 +159,12 @@ class Scheduler:
             collision_margin=collision_margin,
         )
         self.gauss, self.qp = build_solvers(
-            solvers, limits, backend, qp_options, share=self.share_closed_form
+            solvers,
+            limits,
+            backend,
+            qp_options,
+            share=self.share_closed_form,
+            closed_form=GaussSolver,
         )
         mg = float(pin.computeTotalMass(robot.model)) * 9.81
         self._contacts = ContactChanges(robot, stack, mg)

@@ -151,9 +151,16 @@ def run_solver(
 
 
 def build_solvers(
-    solvers, limits: LimitConfig, backend: str, qp_options: dict | None, *, share: bool = True
+    solvers,
+    limits: LimitConfig,
+    backend: str,
+    qp_options: dict | None,
+    *,
+    share: bool = True,
+    closed_form: type[GaussSolver] = GaussSolver,
 ) -> tuple[GaussSolver | None, QPSolver | None]:
-    """The closed form and the QP of a ``solvers`` argument (``Scheduler``'s docstring).
+    """The closed form and the QP of a ``solvers`` argument (``Scheduler``'s docstring);
+    ``closed_form`` is the class a ``"gauss"`` name builds.
 
     Without ``share`` a QP built from a name solves its unconstrained cascade with its own
     LAPACK shortcut (``QPSolver.share_closed_form = False``), not the compiled closed form.
@@ -179,7 +186,7 @@ def build_solvers(
         if s == "gauss" or isinstance(s, GaussSolver):
             if gauss is not None:
                 raise InvalidParameterError("give at most one closed-form solver")
-            gauss = GaussSolver(prioritized=prioritized) if s == "gauss" else s
+            gauss = closed_form(prioritized=prioritized) if s == "gauss" else s
         else:
             if qp is not None:
                 raise InvalidParameterError("give at most one QP solver ('qp' or 'hqp')")
