@@ -126,8 +126,7 @@ def assess(
     Returns:
         The record.
     """
-    d = _norm(q.qdd - g.qdd)
-    rel = d / max(_norm(g.qdd), QDD_FLOOR)
+    d, rel = _qdd_difference(g, q)
     same_f = g.f.shape == q.f.shape
     viol = _closed_form_violations(g, q, active_tol) if same_f else []
     reasons = _reasons(g, q, viol)
@@ -144,8 +143,8 @@ def assess(
     return Agreement(
         qdd_abs=d,
         qdd_rel=rel,
-        tau_abs=_norm(q.tau - g.tau),
-        force_abs=_norm(q.f - g.f) if same_f else float("nan"),
+        tau_abs=0.0 if q.tau is g.tau else _norm(q.tau - g.tau),
+        force_abs=(0.0 if q.f is g.f else _norm(q.f - g.f)) if same_f else float("nan"),
         active=q.active,
         gauss_violations=viol,
         gauss_split_residual=g.split_residual,
@@ -157,6 +156,15 @@ def assess(
         exact_rel=exact,
         binding_collision=binding,
     )
+
+
+def _qdd_difference(g: GaussResult, q: QPResult) -> tuple[float, float]:
+    """(‖q̈_qp − q̈_gauss‖, relative to max(‖q̈_gauss‖, ``QDD_FLOOR``)); exactly 0 when the QP
+    took the closed form's point."""
+    if np.array_equal(q.qdd, g.qdd):
+        return 0.0, 0.0
+    d = _norm(q.qdd - g.qdd)
+    return d, d / max(_norm(g.qdd), QDD_FLOOR)
 
 
 def _verdict(q: QPResult, rel: float, tol: float, reasons: list[str], exact_of) -> tuple:
@@ -180,6 +188,9 @@ def _closed_form_violations(g: GaussResult, q: QPResult, active_tol: float) -> l
     With no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form point
     within tol of it breaks no row and the rows need not be evaluated again.
     """
+    shared = np.array_equal(q.x[: g.qdd.shape[0]], g.qdd) and np.array_equal(q.f, g.f)
+    if shared and not (q.active or q.fallback):
+        return []  # the QP's own point, which meets every row
     xg = np.concatenate([g.qdd, g.f])
     if q.active or q.fallback or _norm(xg - q.x) > active_tol:
         return q.inequalities.violations(xg, active_tol)

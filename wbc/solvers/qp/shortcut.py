@@ -1,5 +1,9 @@
 """The unconstrained shortcut of the QP twin: the cascade without its inequality rows, in closed
-form (LAPACK), kept when it meets every row (exact: see :mod:`wbc.solvers.qp.solver`)."""
+form, kept when it meets every row (exact: see :mod:`wbc.solvers.qp.solver`).
+
+Its point is the compiled closed form's when that decided no rank (:mod:`wbc.solvers.qp.shared`;
+the one the Scheduler already solved this tick, or one run here); otherwise this module solves
+the cascade in q̈ itself (LAPACK, the rank thresholds of the constrained stages)."""
 
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ from typing import cast
 import numpy as np
 from scipy.linalg import lapack
 
-from wbc.solvers.gauss import STACK_RETRY_TICKS, stack_rows
+from wbc.solvers.gauss import STACK_RETRY_TICKS, GaussResult, GaussSolver, stack_rows
 from wbc.solvers.limits import Inequalities
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import (
@@ -22,6 +26,7 @@ from wbc.solvers.linalg import (
 )
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import base_rows, spd_solve
+from wbc.solvers.qp.shared import check_closed_form, closed_form_point
 from wbc.task import TaskRows
 
 _TINY = float(np.finfo(float).tiny)
@@ -33,6 +38,18 @@ class UnconstrainedShortcut:
     rcond: float
     prioritized: bool
     _stack_skip: int
+    _force_ref: np.ndarray | None
+    #: Take the closed form's point as the unconstrained cascade's when they are the same
+    #: (:mod:`wbc.solvers.qp.shared`); False: always the LAPACK shortcut of this module.
+    share_closed_form: bool = True
+    _closed_form_twin: GaussSolver | None = None
+    #: Where the last accepted unconstrained point came from: ``"closed_form"``,
+    #: ``"shortcut"``, or None (the constrained cascade ran).
+    _fast_source: str | None = None
+    #: (closed form, whether f is its split) of the last accepted closed-form point, or None.
+    _fast_closed_form: tuple[GaussResult, bool] | None = None
+    #: (C x, C x − l, u − C x, smallest margin) of the last accepted point, or None.
+    _fast_margins: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
 
     def _unconstrained(
         self,
@@ -42,15 +59,14 @@ class UnconstrainedShortcut:
         weights: np.ndarray,
         Jc: np.ndarray,
         ineq: Inequalities,
+        closed_form: GaussResult | None = None,
     ) -> tuple[np.ndarray, list[StageInfo], dict[str, float], np.ndarray] | None:
         """The cascade without inequality rows; its point when that meets every row, else None.
 
         Each stage is the unconstrained one of :meth:`_task_stage`, :meth:`_gauss_stage` and
-        :meth:`_force_stage`, solved in closed form (minimum-norm least squares by pivoted QR
-        through LAPACK, the same rank thresholds). If the final point x* satisfies
-        l ≤ C x* ≤ u, it is the constrained cascade's answer too: each stage's constrained
-        optimal set is its unconstrained one intersected with the limits, and x* lies in all
-        of them; no row is at a bound, so none would be fixed.
+        :meth:`_force_stage`, in closed form. If x* satisfies l ≤ C x* ≤ u it is the constrained
+        cascade's answer too: each stage's constrained optimal set is its unconstrained one
+        intersected with the limits, x* lies in all of them and no row is at a bound.
 
         Args:
             robot: Robot at the current state.
@@ -59,14 +75,26 @@ class UnconstrainedShortcut:
             weights: Force-choice weights (nc,).
             Jc: Stacked contact Jacobian (nc×nv).
             ineq: The inequality rows of the tick.
+            closed_form: This tick's closed form of the same levels, or None (then run here,
+                with ``share_closed_form``; :mod:`wbc.solvers.qp.shared`).
 
         Returns:
             (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row, is not
             finite, or a factorization failed (the constrained cascade then runs).
         """
         n_in = ineq.n_rows
+        if closed_form is not None:
+            check_closed_form(closed_form, nv, Jc.shape[0], len(levels))
+        self._fast_source = None
+        self._fast_closed_form = None
+        self._fast_margins = None
         try:
-            fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
+            fast = None
+            if self.share_closed_form:
+                fast = closed_form_point(self, robot, levels, weights, Jc, n_in, closed_form)
+            source = "closed_form" if fast is not None else "shortcut"
+            if fast is None:
+                fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
             if fast is None:
                 nu = robot.n_unactuated
                 x0, Z0 = base_rows(robot.M[:nu], Jc, robot.h[:nu])
@@ -77,8 +105,11 @@ class UnconstrainedShortcut:
         if not math.isfinite(float(x.sum())) and not np.all(np.isfinite(x)):
             return None
         cx = ineq.times(x)
-        if n_in and bool((cx < ineq.lower).any() or (cx > ineq.upper).any()):
-            return None
+        if n_in:
+            self._fast_margins = _margins_if_met(ineq, cx)  # the result's margins, not again
+            if self._fast_margins is None:
+                return None
+        self._fast_source = source
         return x, fast[1], fast[2], cx
 
     def _unconstrained_joint_space(
@@ -353,3 +384,11 @@ def _split_forces(split, u_b: np.ndarray) -> np.ndarray | None:
     if info != 0:
         return None
     return Q1 @ c if sw is None else (Q1 @ c) / sw
+
+
+def _margins_if_met(ineq: Inequalities, cx: np.ndarray):
+    """(C x, C x − l, u − C x, smallest margin) when C x meets every row, else None (a broken row
+    or a NaN: the constrained cascade runs)."""
+    m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
+    smallest = min(float(m_lo.min()), float(m_hi.min()))
+    return (cx, m_lo, m_hi, smallest) if smallest >= 0.0 else None
