@@ -182,6 +182,7 @@ NAMED = {
     "cases.<case>.stages_us": "<stage>",
     "cases.<case>.ticks_per_second": "<config>",
     "versions": "<package>",
+    "vs.versions": "<package>",
 }
 
 

@@ -137,3 +137,73 @@ def test_scale_sweeps_grow_without_binding(case):
         # the start transient peaks near 50 rad/s² (the references start moving at 9 cm/s);
         # 100 leaves a margin of 2, a scene that drives a weak direction reaches 10⁴
         assert loop.qdd_max < 100.0, config
+
+
+def _cells(line: str) -> list[str]:
+    return [cell.strip() for cell in line.strip().strip("|").split("|")]
+
+
+def test_markdown_table_is_the_json_of_the_same_run(tmp_path):
+    """``--markdown``: one row per case whose cells are the JSON's whole-tick medians (µs), the
+    default tick's p99 last, and a first line with the command, the machine and the versions."""
+    md, path = tmp_path / "bench.md", tmp_path / "bench.json"
+    args = ["bench", "--cases", "hubo2plus-scissors", "--ticks", "5", "--quiet"]
+    assert main([*args, "--json", str(path), "--markdown", str(md)]) == 0
+    out = json.loads(path.read_text())
+    intro, blank, header, rule, *rows = md.read_text(encoding="utf-8").splitlines()
+    assert "`wbc bench --ticks 5 --cases hubo2plus-scissors`" in intro
+    assert f"pin {out['versions']['pin']}" in intro and out["machine"]["cpu"] in intro
+    assert blank == "" and set(_cells(rule)) == {"---"}
+    head = _cells(header)
+    assert head == ["case", "nv", "closed form", "weighted QP", "HQP", "default Scheduler",
+                    "default p99"]  # fmt: skip
+    assert len(rows) == 1
+    row = dict(zip(head, _cells(rows[0]), strict=True))
+    stages = out["cases"]["hubo2plus-scissors"]["stages_us"]
+    assert row["case"] == "`hubo2plus-scissors`" and row["nv"] == "31"
+    assert row["closed form"] == f"{stages['tick_gauss']['median']:.0f}"
+    assert row["weighted QP"] == "—"  # the scissors case runs no weighted QP
+    assert row["HQP"] == f"{stages['tick_hqp']['median']:.0f}"
+    assert row["default Scheduler"] == f"{stages['tick_both']['median']:.0f}"
+    assert row["default p99"] == f"{stages['tick_both']['p99']:.0f}"
+
+
+def test_markdown_table_puts_the_peer_beside_ours():
+    """With ``vs``: the peer's column, our interleaved medians with their ratios, and a dash for
+    a case the peer has no version of."""
+    from wbc.app.bench_markdown import performance_table
+
+    stage = {"median": 1.0, "p99": 2.0}
+    stages = {f"tick_{c}": stage for c in ("gauss", "qp", "hqp", "both")}
+    case = {"stages_us": stages, "nv": 38, "default_tick": "tick_both"}
+    ours = {"gauss": 250.0, "qp": 400.0, "hqp": 500.0, "both": 600.0}
+    vs = {
+        "peer": "placo",
+        "available": True,
+        "versions": {"placo": "9.9", "pin": "8.8"},
+        "cases": {
+            "a": {
+                "ours_us": ours,
+                "theirs_us": 125.0,
+                "ratio": {k: v / 125 for k, v in ours.items()},
+            },
+            "b": {"skipped": "placo has no version of case 'b'"},
+        },
+    }
+    out = {"cases": {"a": case, "b": case}, "machine": {}, "versions": {"pin": "1.0"}, "vs": vs}
+    lines = performance_table(out, "wbc bench --vs placo").splitlines()
+    assert "placo 9.9" in lines[0] and "ours / PlaCo" in lines[0]
+    assert _cells(lines[2])[2] == "PlaCo"
+    assert _cells(lines[4])[2:] == ["125", "250 (2.00×)", "400 (3.20×)", "500 (4.00×)",
+                                    "600 (4.80×)", "2"]  # fmt: skip
+    assert _cells(lines[5])[2:] == ["—", "1", "1", "1", "1", "2"]
+
+
+@pytest.mark.parametrize("extra", [["--scale"], ["--cases", "talos-ects", "--ticks", "1"]])
+def test_markdown_output_is_checked_before_the_run(tmp_path, extra):
+    """``--markdown`` with ``--scale``, or onto an existing file without ``--overwrite``, is a
+    user mistake (exit code 2) before anything runs."""
+    md = tmp_path / "bench.md"
+    md.write_text("keep\n", encoding="utf-8")
+    assert main(["bench", *extra, "--markdown", str(md), "--quiet"]) == 2
+    assert md.read_text(encoding="utf-8") == "keep\n"

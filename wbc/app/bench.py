@@ -172,14 +172,15 @@ def compare_with(
     ratios. A peer that is not set up (or cannot run a case) is reported, not fatal.
 
     Returns:
-        ``{"peer", "available", "reason", "cases": {name → {"ours_us", "theirs_us", "ratio"}}}``
-        where the ``*_us`` are medians of the whole tick (with the reference update) per solver
-        configuration and ``ratio`` = ours / theirs.
+        ``{"peer", "available", "reason", "versions", "cases": {name → {"ours_us", "theirs_us",
+        "ratio"}}}`` where the ``*_us`` are medians of the whole tick (with the reference update)
+        per solver configuration, ``ratio`` = ours / theirs and ``versions`` the peer's package
+        versions as its environment reports them (empty when it did not run).
     """
     from wbc.app.peers import venv as peers
     from wbc.errors import PeerUnavailableError
 
-    out: dict = {"peer": peer, "available": True, "reason": "", "cases": {}}
+    out: dict = {"peer": peer, "available": True, "reason": "", "versions": {}, "cases": {}}
     for name in names:
         if not peers.supports(peer, name):
             out["cases"][name] = {"skipped": f"{peer} has no version of case {name!r}"}
@@ -194,6 +195,7 @@ def compare_with(
                         ours_runs.setdefault(key[5:], []).append(st["median"])
                 theirs = peers.run_peer(peer, name, ticks)
                 theirs_runs.append(float(theirs["tick_us"]["median"]))
+                out["versions"] = dict(theirs.get("versions") or {})
                 if console is not None:
                     console.print(f"[dim]{name}: {peer} tick {theirs_runs[-1]:.0f} µs[/dim]")
         except PeerUnavailableError as exc:

@@ -241,6 +241,10 @@ def _add_bench_parser(sub) -> None:
         "('-': standard output)"
     )  # fmt: skip
     p.add_argument(
+        "--markdown", default=None, metavar="FILE", help="also write the whole-tick medians "
+        "(with --vs, beside the peer's) as a Markdown table with the machine and versions to FILE"
+    )  # fmt: skip
+    p.add_argument(
         "--vs",
         choices=["placo", "tsid"],
         default=None,

@@ -1,7 +1,7 @@
 """``wbc bench``: check the arguments, the peer and the outputs first, then time the cases.
 
-Outputs (``--json``, ``--plot``) follow the same rules as ``wbc run``'s: checked before any case
-runs, an existing file refused unless ``--overwrite``, written atomically.
+Outputs (``--json``, ``--markdown``, ``--plot``) follow the same rules as ``wbc run``'s: checked
+before any case runs, an existing file refused unless ``--overwrite``, written atomically.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def check_bench_arguments(args: argparse.Namespace) -> list[str]:
 
     Raises:
         InvalidParameterError: ``--ticks`` or ``--repeats`` < 1; an output that exists (without
-            ``--overwrite``) or cannot be written.
+            ``--overwrite``) or cannot be written; ``--markdown`` with ``--scale``.
         UnknownNameError: A case name that does not exist.
         PeerUnavailableError: ``--vs PEER`` before ``--setup PEER`` (the message gives the
             set-up command).
@@ -45,6 +45,13 @@ def check_bench_arguments(args: argparse.Namespace) -> list[str]:
         check_output(args.plot, overwrite=args.overwrite, what="--plot")
     if args.json and args.json != "-":
         check_output(args.json, overwrite=args.overwrite, what="--json")
+    if args.markdown:
+        if args.scale:
+            raise InvalidParameterError(
+                "--markdown writes the table of the named cases; --scale has its own plot "
+                "(--plot) and JSON (--json)"
+            )
+        check_output(args.markdown, overwrite=args.overwrite, what="--markdown")
     return names
 
 
@@ -97,4 +104,15 @@ def bench_command(args: argparse.Namespace) -> int:
             bench.print_comparison(out["vs"], console)
     if args.json:
         write_json(out, args.json)
+    if args.markdown:
+        _write_markdown(args, out)
     return 0
+
+
+def _write_markdown(args: argparse.Namespace, out: dict) -> None:
+    """``--markdown FILE``: the run's table (:mod:`wbc.app.bench_markdown`), written atomically."""
+    from wbc.app.bench_markdown import command_line, performance_table
+    from wbc.app.files import write_text
+
+    command = command_line(args.cases, args.ticks, args.repeats, args.vs)
+    write_text(args.markdown, performance_table(out, command))
