@@ -49,7 +49,8 @@ def performance_table(out: Mapping[str, Any], command: str = "wbc bench") -> str
     }
     header = ["case", "nv"] + ([peer] if peer else []) + [h for h, _ in COLUMNS]
     header += ["default Scheduler", "default p99"]
-    lines = [_intro(out, command, peer, vs), "", _row(header), _row(["---"] * len(header))]
+    rule = "|" + "---|" * len(header)
+    lines = [_intro(out, command, peer, vs), "", _row(header), rule]
     for name, case in out["cases"].items():
         lines.append(_row(_case_cells(name, case, compared.get(name), bool(peer))))
     return "\n".join(lines) + "\n"
