@@ -36,12 +36,22 @@ HUBO_COM_HEIGHT = 0.607
 CROSS_FROM_HANDS = np.array([0.12, 0.0, 0.05])
 #: Half distance between the crossed targets (m, × s).
 CROSS_HALF_SPACING = 0.08
-#: Robots whose crossing point and half spacing differ from the defaults (m, × s). G1: farther
+#: Robots whose crossing point, half spacing of the crossed targets and half spacing of the apart
+#: targets differ from the defaults (m, × s; the defaults: both spacings ``CROSS_HALF_SPACING``).
+#: G1: farther
 #: ahead and higher, closer together. Its torso capsule is wide (14 cm radius for a 15 cm deep
 #: torso) and its wrists hang 5 cm from it: on the way to the default point a forearm passes
 #: 6.5 cm deep into the torso capsule (rows off), and with the rows on, the waist and legs that
-#: move to keep the torso away wind up until the state diverges.
-CROSSING = {"g1": (np.array([0.22, 0.0, 0.12]), 0.06)}
+#: move to keep the torso away wind up until the state diverges. Talos: higher and closer
+#: together. Its shoulder roll cannot bring an arm inwards past the vertical, so with the hand's
+#: standing orientation held a hand reaches at most 8 cm past the midline, and only above the
+#: hips: the default targets (11.6 cm past it, 7 cm above the hands) are out of the arms' reach
+#: and the torso would bend down 0.2 m towards them. Its apart targets keep the default spacing:
+#: at the crossed one the hand capsules would stay within the margin of each other.
+CROSSING = {
+    "g1": (np.array([0.22, 0.0, 0.12]), 0.06, 0.06),
+    "talos": (np.array([0.12, 0.0, 0.10]), 0.03, CROSS_HALF_SPACING),
+}
 CROSS_END = 1.0
 HOLD_END = 1.2
 SEPARATE_END = 2.0
@@ -61,10 +71,11 @@ def _targets(robot) -> tuple[float, dict[str, np.ndarray], dict[str, np.ndarray]
     s = float(robot.com[2]) / HUBO_COM_HEIGHT
     p_l = robot.frame_placement("l_hand").translation.copy()
     p_r = robot.frame_placement("r_hand").translation.copy()
-    offset, half = CROSSING.get(robot.name, (CROSS_FROM_HANDS, CROSS_HALF_SPACING))
+    default = (CROSS_FROM_HANDS, CROSS_HALF_SPACING, CROSS_HALF_SPACING)
+    offset, half, apart_half = CROSSING.get(robot.name, default)
     centre = 0.5 * (p_l + p_r) + s * offset
-    side = np.array([0.0, s * half, 0.0])
-    return s, {"l": centre - side, "r": centre + side}, {"l": centre + side, "r": centre - side}
+    side, apart = np.array([0.0, s * half, 0.0]), np.array([0.0, s * apart_half, 0.0])
+    return s, {"l": centre - side, "r": centre + side}, {"l": centre + apart, "r": centre - apart}
 
 
 def _phases(robot, hands: dict, held: dict, crossed: dict, apart: dict) -> list[Phase]:

@@ -98,8 +98,9 @@ def momentum() -> None:
     fig.savefig(OUT / "momentum.png", dpi=120)
 
 
-def _closest_distances(name: str, on: bool, dt: float) -> tuple[list[float], list[float]]:
-    """(t, closest capsule distance) of the hands-cross scene on one robot, rows on or off."""
+def _closest_distances(name: str, on: bool, dt: float) -> dict[str, list]:
+    """The hands-cross scene on one robot, rows on or off: per tick the time, the closest capsule
+    distance (m), q̈ and whether a self-collision row became active."""
     from scenarios.hands_cross import build
 
     robot = robots.load(name, geometry=False)
@@ -108,32 +109,52 @@ def _closest_distances(name: str, on: bool, dt: float) -> tuple[list[float], lis
     sched = Scheduler(robot, setup.stack, solvers=("hqp",), friction=0.6, self_collision=on)
     q, v = setup.q0.copy(), np.zeros(robot.nv)
     sim = make_simulator("rigid", robot, contacts=setup.contact_frames, dt=dt, q=q, v=v)
-    ts, ds, current = [], [], -1
+    run: dict[str, list] = {"t": [], "d": [], "qdd": [], "engages": []}
+    current, rows_before = -1, set()
     for k in range(round(setup.duration / dt)):
         t = k * dt
         current, prepare = setup.prepare_at(t, current)
         cmd = sched.step(q, v, t, prepare=prepare)
-        ts.append(t)
+        rows = {a.name for a in cmd.results["hqp"].active if a.name.startswith("self_collision")}
+        run["engages"].append(bool(rows - rows_before))
+        rows_before = rows
+        run["t"].append(t)
+        run["qdd"].append(cmd.qdd.copy())
         scm.update_placements(robot)
-        ds.append(min(scm.distance(j)[0] for j in range(scm.n_pairs)))
+        run["d"].append(min(scm.distance(j)[0] for j in range(scm.n_pairs)))
         q, v = sim.step(cmd.tau, cmd.qdd)
-    return ts, ds
+    return run
+
+
+def _qdd_jumps(ax, run: dict[str, list], title: str) -> None:
+    """‖q̈_k − q̈_{k−1}‖ per tick, the ticks where a row engages marked."""
+    t = np.asarray(run["t"][1:])
+    jumps = np.linalg.norm(np.diff(np.asarray(run["qdd"]), axis=0), axis=1)
+    engages = np.asarray(run["engages"][1:])
+    ax.semilogy(t, jumps, lw=0.8, label="‖q̈ₖ − q̈ₖ₋₁‖, self-collision on")
+    ax.semilogy(t[engages], jumps[engages], "rv", ms=4, label="a row engages")
+    ax.set_xlabel("t (s)")
+    ax.set_title(f"{title}: q̈ change per tick", fontsize=10)
 
 
 def self_collision() -> None:
-    """Closest capsule distance in the hands-cross scene on Hubo II+ and Talos, on and off."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), sharey=True)
+    """Closest capsule distance in the hands-cross scene on Hubo II+ and Talos, on and off, and
+    the change of q̈ per tick with the rows on (the ticks where a row engages marked)."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     robots_shown = (("hubo2plus", "Hubo II+"), ("talos", "Talos"))
-    for ax, (name, title) in zip(axes, robots_shown, strict=True):
+    for col, (name, title) in enumerate(robots_shown):
+        ax = axes[0, col]
         for on in (False, True):
-            ts, ds = _closest_distances(name, on, 5e-3)
-            ax.plot(ts, ds, label="self-collision on" if on else "off")
+            run = _closest_distances(name, on, 5e-3)
+            ax.plot(run["t"], run["d"], label="self-collision on" if on else "off")
         ax.axhline(0.02, color="k", ls="--", lw=0.8, label="margin 0.02 m")
         ax.axhline(0.0, color="r", ls=":", lw=0.8)
-        ax.set_xlabel("t (s)")
         ax.set_title(f"{title} hands-cross: closest capsule pair", fontsize=10)
-    axes[0].set_ylabel("closest distance (m)")
-    axes[0].legend(fontsize=8)
+        _qdd_jumps(axes[1, col], run, title)
+    axes[0, 0].set_ylabel("closest distance (m)")
+    axes[1, 0].set_ylabel("rad/s² (m/s² for the base)")
+    axes[0, 0].legend(fontsize=8)
+    axes[1, 0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(OUT / "self_collision.png", dpi=120)
 

@@ -1,8 +1,8 @@
 """Every scene of the library on every robot, as ``wbc run NAME --robot ROBOT --sim SIM`` runs it
 (closed form and HQP compared, the whole timeline): the QP certifies every tick (no fallback,
 no disagreement), every torque is finite, the robot stands and the tasks track within the
-paper's bounds (Park & Lee 2015: 1.89 mm, 1e-3 rad). The cutter and hands-cross on Talos are
-expected failures, their scenes' documented limits.
+paper's bounds (Park & Lee 2015: 1.89 mm, 1e-3 rad). The cutter on Talos is an expected failure,
+its scene's documented limit.
 
 Slow: 42 runs of 2–4 s of simulated time each (≈ 30 min on a loaded machine); run with
 ``pytest -m slow tests/scenarios/test_every_scene.py``.
@@ -45,14 +45,7 @@ CUTTER_LIMIT = pytest.mark.xfail(
     "ticks (docs/scenarios/cutter.md, known limit)",
 )
 
-#: hands-cross on Talos (docs/features/self-collision.md, known limit): reaching the crossed
-#: targets, the torso drops by 0.21 m, past the runner's fall threshold.
-HANDS_CROSS_LIMIT = pytest.mark.xfail(
-    strict=True,
-    reason="hands-cross on Talos: the torso drops by 0.21 m reaching the crossed targets, "
-    "which the runner counts as a fall (docs/features/self-collision.md, known limit)",
-)
-EXPECTED_FAILURES = {("cutter", "talos"): CUTTER_LIMIT, ("hands-cross", "talos"): HANDS_CROSS_LIMIT}
+EXPECTED_FAILURES = {("cutter", "talos"): CUTTER_LIMIT}
 
 
 def _cases() -> list:
