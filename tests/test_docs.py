@@ -176,6 +176,10 @@ def test_table_rows_reads_code_names():
 NAMED = {
     "tasks": "<task>",
     "torque.peak_abs_by_limb_Nm": "<limb>",
+    "agreement.verdicts": "<verdict>",
+    "statuses": "<solver>",
+    "statuses.<solver>": "<status>",
+    "sources": "<solver>",
     "parameters.gains": "<task>",
     "series": "<name>",
     "cases": "<case>",

@@ -314,6 +314,25 @@ def test_run_with_self_collision_reports_the_closest_pair_and_the_momentum(tmp_p
     assert sc["min_distance_m"] <= sc["binding_distance_m"] <= 0.03
     assert 0.0 < sc["binding_t"] <= 0.8
     assert s["momentum"]["max_angular_Nms"] > 0.0
+    # every tick's QP status and command source are counted; none ran out of time (no budget)
+    assert sum(s["statuses"]["hqp"].values()) == s["ticks"] == s["sources"]["hqp"]
+    assert "budget" not in s["statuses"]["hqp"]
+
+
+def test_run_json_counts_the_ticks_that_ran_out_of_qp_time(tmp_path, monkeypatch):
+    # a budget no solve can keep: every tick whose limits bind ends on the budget path
+    monkeypatch.setenv("WBC_QP_TIME_BUDGET", "1e-9")
+    path = tmp_path / "run.json"
+    args = ["run", "hands-cross", "--robot", "hubo2plus", "--sim", "rigid", "--solver", "both"]
+    args += ["--self-collision", "--dt", "0.005", "--duration", "0.8", "--no-files", "--quiet"]
+    assert main([*args, "--json", str(path)]) == 0
+    s = json.loads(path.read_text())
+    statuses = s["statuses"]["hqp"]
+    assert sum(statuses.values()) == s["ticks"] == sum(s["sources"].values())
+    assert statuses["budget"] > 0
+    assert s["agreement"]["verdicts"]["fallback"] == statuses["budget"]
+    assert s["warnings"]["ticks"] >= statuses["budget"]
+    assert any("time budget ran out" in w for w in s["warnings"]["first"])
 
 
 def test_bench_setup_names_the_peer_folder_and_sets_it_up(tmp_path, monkeypatch, capsys):

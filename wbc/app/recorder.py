@@ -6,9 +6,11 @@ and turns them into the stable summary documented in the README:
 ``scenario``, ``robot``, ``sim``, ``solver``, ``dt``, ``ticks``, ``fell``,
 ``tasks`` → {name → ``max_position_error_m``, ``mean_position_error_m``,
 ``max_orientation_error_rad``, ``mean_orientation_error_rad``}, ``feet_max_drift_m``,
-``agreement`` → {``ticks_compared``, ``ticks_limits_active``, ``max_rel_qdd_diff_inactive``},
+``agreement`` → {``ticks_compared``, ``ticks_limits_active``, ``max_rel_qdd_diff_inactive``,
+``verdicts``},
 ``torque`` → {``max_abs_Nm``, ``max_jump_at_switch_Nm``, ``max_jump_elsewhere_Nm``},
-``timing_ms`` → {``median_tick``, ``p99_tick``},
+``timing_ms`` → {``median_tick``, ``p99_tick``}, ``statuses`` → {solver → {status → ticks}},
+``sources`` → {solver → ticks its command went out}, ``warnings`` → {``ticks``, ``first``},
 ``momentum`` → {``max_angular_Nms``, ``mean_angular_Nms``} (‖L_c‖, the angular momentum about
 the CoM) and, with self-collision avoidance on, ``self_collision`` → {``min_distance_m``,
 ``pair``, ``t``} (the closest pair that had a row, and when) and ``binding_pair``,
@@ -17,6 +19,7 @@ the CoM) and, with self-collision avoidance on, ``self_collision`` → {``min_di
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +54,10 @@ class TickSample:
         binding: (pair label, distance m) of the closest pair whose self-collision row is active
             (binds) in the QP, or None.
         series: The scenario's own quantities this tick, by name (each a 1-D array).
+        statuses: Each solver's result status this tick, by solver name (empty if unknown).
+        source: The solver whose command went out (``Command.source``), or ``""``.
+        verdict: The agreement verdict (``agree``, ``explained``, ...), or None.
+        warnings: What degraded this tick (``Command.warnings``).
     """
 
     t: float
@@ -68,11 +75,18 @@ class TickSample:
     collision: tuple[str, float] | None = None
     binding: tuple[str, float] | None = None
     series: dict[str, np.ndarray] = field(default_factory=dict)
+    statuses: dict[str, str] = field(default_factory=dict)
+    source: str = ""
+    verdict: str | None = None
+    warnings: tuple[str, ...] = ()
 
 
 #: Most points per scenario series in the summary's time history.
 SERIES_POINTS = 500
 
+
+#: Distinct warnings the summary quotes (the first ones of the run).
+FIRST_WARNINGS = 5
 
 #: Ticks whose controller time enters the median / p99 (the most recent ones on longer runs).
 TIMING_WINDOW = 20_000
@@ -117,6 +131,12 @@ class Recorder:
         self._closest: tuple[str, float, float] | None = None  # pair, distance, time
         self._binding: tuple[str, float, float] | None = None  # the closest active pair
         self._series_abs: dict[str, np.ndarray] = {}  # per series: max |value| per component
+        self._statuses: dict[str, Counter[str]] = {}  # per solver: ticks per status
+        self._sources: Counter[str] = Counter()
+        self._verdicts: Counter[str] = Counter()
+        self._warned = 0  # ticks with a warning
+        self._first_warnings: list[str] = []  # "t = ... s: text" of the first distinct ones
+        self._warning_texts: set[str] = set()
         samples, self.samples = self.samples, []
         for sample in samples:
             self.add(sample)
@@ -143,6 +163,7 @@ class Recorder:
                 self._max_rel_inactive = r if m is None or r > m else m
         self._feet_drift = max(self._feet_drift, float(sample.feet_drift))
         self._add_momentum_and_collision(sample)
+        self._add_outcome(sample)
         for name, value in sample.series.items():
             peak = self._series_abs.get(name)
             self._series_abs[name] = (
@@ -234,7 +255,11 @@ class Recorder:
                 "ticks_compared": self._compared,
                 "ticks_limits_active": self._limits_active,
                 "max_rel_qdd_diff_inactive": float(self._max_rel_inactive or 0.0),
+                "verdicts": dict(self._verdicts),
             },
+            "statuses": {name: dict(c) for name, c in self._statuses.items()},
+            "sources": dict(self._sources),
+            "warnings": {"ticks": self._warned, "first": list(self._first_warnings)},
             "torque": self._torque_summary(),
             "timing_ms": self._timing_summary(),
             "momentum": self._momentum_summary(),
@@ -293,6 +318,21 @@ class Recorder:
             "max_angular_Nms": float(mom[0]) if mom[2] else None,
             "mean_angular_Nms": float(mom[1] / mom[2]) if mom[2] else None,
         }
+
+    def _add_outcome(self, sample: TickSample) -> None:
+        """Count the tick's solver statuses, command source, verdict and warnings."""
+        for name, status in sample.statuses.items():
+            self._statuses.setdefault(name, Counter())[status] += 1
+        if sample.source:
+            self._sources[sample.source] += 1
+        if sample.verdict is not None:
+            self._verdicts[sample.verdict] += 1
+        if sample.warnings:
+            self._warned += 1
+            for text in sample.warnings:
+                if len(self._first_warnings) < FIRST_WARNINGS and text not in self._warning_texts:
+                    self._warning_texts.add(text)
+                    self._first_warnings.append(f"t = {sample.t:.4f} s: {text}")
 
     def _add_momentum_and_collision(self, sample: TickSample) -> None:
         L = float(sample.angular_momentum)

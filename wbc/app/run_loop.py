@@ -343,6 +343,14 @@ def _sample(t, cmd, errors, drift, tick, switch, label, base_z) -> TickSample:
         switch=switch,
         label=label,
         base_height=base_z,
+        statuses={
+            name: str(status)
+            for name, res in cmd.results.items()
+            if (status := getattr(res, "status", None)) is not None
+        },
+        source=cmd.source,
+        verdict=ag.verdict if ag is not None else None,
+        warnings=tuple(cmd.warnings),
     )
 
 
