@@ -182,6 +182,8 @@ def test_full_disk_during_the_run_files_leaves_no_partial_file(tmp_path, monkeyp
         (["--dt", "0.5"], "dt = 0.5 s is too large for task 'waist': dt·√K_p = 10"),
         (["--dt", "-1"], "--dt must be a finite time > 0 s, got -1.0"),
         (["--substeps", "3"], "--substeps needs --sim mujoco"),
+        (["--qp-time-budget", "0"], "--qp-time-budget must be a time > 0 ms or none, got '0'"),
+        (["--qp-time-budget", "fast"], "must be a time > 0 ms or none, got 'fast'"),
     ],
 )
 def test_run_values_that_cannot_work_are_one_line_errors(argv, message, monkeypatch, capsys):
@@ -333,6 +335,11 @@ def test_run_json_counts_the_ticks_that_ran_out_of_qp_time(tmp_path, monkeypatch
     assert s["agreement"]["verdicts"]["fallback"] == statuses["budget"]
     assert s["warnings"]["ticks"] >= statuses["budget"]
     assert any("time budget ran out" in w for w in s["warnings"]["first"])
+    # --qp-time-budget none: no tick runs out of time, whatever the environment says
+    assert main([*args, "--qp-time-budget", "none", "--json", str(path), "--overwrite"]) == 0
+    s = json.loads(path.read_text())
+    assert "budget" not in s["statuses"]["hqp"]
+    assert sum(s["statuses"]["hqp"].values()) == s["ticks"]
 
 
 def test_bench_setup_names_the_peer_folder_and_sets_it_up(tmp_path, monkeypatch, capsys):

@@ -168,6 +168,14 @@ def _add_limit_options(p: argparse.ArgumentParser) -> None:
         help="the joints' braking acceleration with --joint-limits (rad/s², > 0)",
     )
     p.add_argument(
+        "--qp-time-budget",
+        default=None,
+        metavar="MS",
+        help="the QP's time budget per tick (ms, > 0, or none; default 2 ms or "
+        "$WBC_QP_TIME_BUDGET): when it runs out the closed form goes out (status budget); "
+        "none makes a run independent of the machine's load",
+    )
+    p.add_argument(
         "--zero-angular-momentum",
         action="store_true",
         help="regulate the angular momentum about the CoM to zero (scenes that offer it: "

@@ -83,6 +83,26 @@ def planned_outputs(args: argparse.Namespace) -> dict[str, Path]:
     return outputs
 
 
+def qp_time_budget(text: str | None) -> float | str | None:
+    """``--qp-time-budget``: milliseconds (> 0) as seconds, ``none`` as None (no budget), and
+    ``"default"`` when the option is not given.
+
+    Raises:
+        InvalidParameterError: Neither a finite time > 0 ms nor ``none``.
+    """
+    if text is None:
+        return "default"
+    if text.strip().lower() == "none":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise InvalidParameterError(f"--qp-time-budget must be a time > 0 ms or none, got {text!r}")
+    return value * 1e-3
+
+
 def check_run_arguments(args: argparse.Namespace) -> dict[str, Path]:
     """Reject bad ``wbc run`` values, missing dependencies and unwritable outputs at once.
 
@@ -90,7 +110,8 @@ def check_run_arguments(args: argparse.Namespace) -> dict[str, Path]:
         The planned outputs (see :func:`planned_outputs`), their folders created.
 
     Raises:
-        InvalidParameterError: dt or duration not finite and > 0, ``--substeps`` without
+        InvalidParameterError: dt or duration not finite and > 0, a ``--qp-time-budget`` that
+            is not a time > 0 ms or ``none``, ``--substeps`` without
             MuJoCo, an ``--out`` that is a file, an output that exists (without
             ``--overwrite``) or cannot be written.
         MissingExtraError: ``--sim mujoco`` without MuJoCo, the figure without matplotlib.
@@ -101,6 +122,7 @@ def check_run_arguments(args: argparse.Namespace) -> dict[str, Path]:
         raise InvalidParameterError(
             f"--duration must be a finite time > 0 s, got {args.duration!r}"
         )
+    qp_time_budget(args.qp_time_budget)
     if args.substeps is not None and args.sim != "mujoco":
         raise InvalidParameterError(f"--substeps needs --sim mujoco (got --sim {args.sim})")
     if args.sim == "mujoco":
@@ -169,6 +191,8 @@ def _run_with_progress(args: argparse.Namespace, setup, console):
 
         robots.attach_self_collision(setup.robot)
         scheduler_options["self_collision"] = True
+    if args.qp_time_budget is not None:
+        scheduler_options["qp_options"] = {"time_budget": qp_time_budget(args.qp_time_budget)}
     if args.joint_limits:
         scheduler_options |= {
             "joint_limits": True,

@@ -84,6 +84,9 @@ def summary_table(summary: dict, peak_by_limb: dict[str, float]) -> Table:
     )
     tick = f"{tm['median_tick']:.3f} / {tm['p99_tick']:.3f} ms"
     info.add_row("controller tick median / p99", tick)
+    for name, counts in (summary.get("statuses") or {}).items():
+        text = ", ".join(f"{status} {n}" for status, n in sorted(counts.items()))
+        info.add_row(f"{name} statuses (ticks)", text)
     for limb, peak in peak_by_limb.items():
         info.add_row(f"peak |τ| {limb}", f"{peak:.2f} N·m")
     return info
