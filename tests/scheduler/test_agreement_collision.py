@@ -1,12 +1,15 @@
-"""The agreement record names the self-collision pair that binds and its distance."""
+"""The agreement record names the self-collision pair that binds and its distance, and the closed
+form with the active self-collision rows held explains every tick where they bind."""
 
 from __future__ import annotations
 
 import numpy as np
 
 import robots
+import scenarios
 from scenarios.hands_cross import build
 from wbc import Scheduler
+from wbc.app.runner import run_setup
 from wbc.sim.factory import make_simulator
 
 DT = 5e-3
@@ -40,3 +43,17 @@ def test_agreement_names_the_binding_pair_and_its_distance():
             seen += 1
         q, v = sim.step(cmd.tau, cmd.qdd)
     assert seen > 10  # the hands' row binds while they are held apart
+
+
+def test_the_closed_form_with_the_active_rows_held_explains_every_binding_tick():
+    # G1's hands press on each other with the hand and the wrist capsules of one arm both near
+    # the other hand: two nearly parallel active rows, held at the values the QP gives them
+    setup = scenarios.get("hands-cross")("g1", robot=robots.load("g1", geometry=False))
+    robots.attach_self_collision(setup.robot)
+    # as `wbc run hands-cross --robot g1 --self-collision` runs it, through the hold phase
+    result = run_setup(setup, duration=1.2, scheduler_options={"self_collision": True})
+    s = result.summary
+    assert set(s["statuses"]["hqp"]) <= {"solved", "solved_after_retry"}  # every tick certified
+    assert s["self_collision"]["binding_pair"] == "left_hand|right_hand"
+    assert s["agreement"]["verdicts"]["explained"] > 100
+    assert set(s["agreement"]["verdicts"]) <= {"agree", "explained"}, s["agreement"]

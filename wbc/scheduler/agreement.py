@@ -234,9 +234,11 @@ def exact_difference(
     held = ((ineq.upper - cx) <= thr) | ((cx - ineq.lower) <= thr)
     nrm = ineq.row_norm[held]
     C = ineq.C[held] / nrm[:, None]
-    # each held row at the value the QP gives it (its bound, or within the activity tolerance of
-    # it for a row whose multiplier is zero)
-    b = np.clip(cx, ineq.lower, ineq.upper)[held] / nrm
+    # each held row at the value the QP gives it: its bound up to the QP's feasibility tolerance,
+    # or within the activity tolerance of it for a row whose multiplier is zero. Not the bound
+    # itself: two nearly parallel active rows (a hand's and its wrist's distance to the other
+    # hand) turn a 1e-9 bound violation into a q̈ difference far above ``EXACT_TOL``.
+    b = cx[held] / nrm
     nv = robot.nv
     levels = rows if prioritized else [one_level(rows, nv)]
     blocks = [stack_rows(level, nv) for level in levels]
