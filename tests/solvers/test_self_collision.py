@@ -214,3 +214,41 @@ def test_vectorized_capsule_distances_match_coal(name):
                 np.testing.assert_allclose(c1[k] + scm.radii[a] * n[k], p1, atol=1e-5)
                 np.testing.assert_allclose(c2[k] - scm.radii[b] * n[k], p2, atol=1e-5)
                 np.testing.assert_allclose(n[k], nk, atol=1e-5)
+
+
+def _witnesses_at_segment_ends(robot, scm: SelfCollisionModel) -> np.ndarray:
+    """Per pair, whether both inner witness points sit at an end of their body's core segment."""
+    oMi = robot.data.oMi
+    H = np.array([oMi[j].homogeneous for j in scm._joints.tolist()])
+    ends = (H[scm._body_joint] @ scm._segments)[:, :3, :]  # n_bodies×3×2, world
+    _, c1, c2, _ = scm.core_points(robot)
+
+    def at_end(c: np.ndarray, body: int) -> bool:
+        return min(np.linalg.norm(c - ends[body, :, e]) for e in (0, 1)) < 1e-9
+
+    return np.array([at_end(c1[k], a) and at_end(c2[k], b) for k, (a, b) in enumerate(scm.pairs)])
+
+
+@pytest.mark.parametrize("name", ["talos", "hubo2plus"])
+def test_capsule_acceleration_rows_match_finite_differences_at_fixed_witnesses(name):
+    """d̈ = J_d q̈ + γ_d of capsule pairs against central differences of ḋ along
+    (q ⊕ v t, v + a t), for the pairs whose witness points are segment ends (the same material
+    points while the state moves: the formula is exact there)."""
+    robot = robots.load(name, geometry=False)
+    scm = robots.attach_self_collision(robot)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(4):
+        q, v, a = random_state(robot, rng, spread=0.8)
+        rows = _rows(robot, scm, q, v)
+        fixed = _witnesses_at_segment_ends(robot, scm)
+        rp = _rows(robot, scm, pin.integrate(robot.model, q, v * EPS), v + a * EPS)
+        rm = _rows(robot, scm, pin.integrate(robot.model, q, -v * EPS), v - a * EPS)
+        for i, label in enumerate(rows.labels):
+            moved = label in rp.labels and label in rm.labels  # engaged at both states
+            if not (fixed[scm.labels.index(label)] and moved):
+                continue
+            fd = (rp.rate[rp.labels.index(label)] - rm.rate[rm.labels.index(label)]) / (2 * EPS)
+            assert float(rows.J[i] @ a + rows.drift[i]) == pytest.approx(fd, rel=1e-6, abs=1e-6)
+            checked += 1
+    assert checked >= 50
