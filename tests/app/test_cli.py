@@ -182,6 +182,8 @@ def test_full_disk_during_the_run_files_leaves_no_partial_file(tmp_path, monkeyp
         (["--dt", "0.5"], "dt = 0.5 s is too large for task 'waist': dt·√K_p = 10"),
         (["--dt", "-1"], "--dt must be a finite time > 0 s, got -1.0"),
         (["--substeps", "3"], "--substeps needs --sim mujoco"),
+        (["--qp-time-budget", "0"], "--qp-time-budget must be a time > 0 ms or none, got '0'"),
+        (["--qp-time-budget", "fast"], "must be a time > 0 ms or none, got 'fast'"),
     ],
 )
 def test_run_values_that_cannot_work_are_one_line_errors(argv, message, monkeypatch, capsys):
@@ -314,6 +316,30 @@ def test_run_with_self_collision_reports_the_closest_pair_and_the_momentum(tmp_p
     assert sc["min_distance_m"] <= sc["binding_distance_m"] <= 0.03
     assert 0.0 < sc["binding_t"] <= 0.8
     assert s["momentum"]["max_angular_Nms"] > 0.0
+    # every tick's QP status and command source are counted; none ran out of time (no budget)
+    assert sum(s["statuses"]["hqp"].values()) == s["ticks"] == s["sources"]["hqp"]
+    assert "budget" not in s["statuses"]["hqp"]
+
+
+def test_run_json_counts_the_ticks_that_ran_out_of_qp_time(tmp_path, monkeypatch):
+    # a budget no solve can keep: every tick whose limits bind ends on the budget path
+    monkeypatch.setenv("WBC_QP_TIME_BUDGET", "1e-9")
+    path = tmp_path / "run.json"
+    args = ["run", "hands-cross", "--robot", "hubo2plus", "--sim", "rigid", "--solver", "both"]
+    args += ["--self-collision", "--dt", "0.005", "--duration", "0.8", "--no-files", "--quiet"]
+    assert main([*args, "--json", str(path)]) == 0
+    s = json.loads(path.read_text())
+    statuses = s["statuses"]["hqp"]
+    assert sum(statuses.values()) == s["ticks"] == sum(s["sources"].values())
+    assert statuses["budget"] > 0
+    assert s["agreement"]["verdicts"]["fallback"] == statuses["budget"]
+    assert s["warnings"]["ticks"] >= statuses["budget"]
+    assert any("time budget ran out" in w for w in s["warnings"]["first"])
+    # --qp-time-budget none: no tick runs out of time, whatever the environment says
+    assert main([*args, "--qp-time-budget", "none", "--json", str(path), "--overwrite"]) == 0
+    s = json.loads(path.read_text())
+    assert "budget" not in s["statuses"]["hqp"]
+    assert sum(s["statuses"]["hqp"].values()) == s["ticks"]
 
 
 def test_bench_setup_names_the_peer_folder_and_sets_it_up(tmp_path, monkeypatch, capsys):
