@@ -66,7 +66,10 @@ TURN = -1.0
 WAIST_DZ = -0.03
 #: Rate (1/s) at which a side-slip velocity left by the integration decays.
 SLIP_GAIN = 800.0
-TABLE_GAIN = 1600.0
+#: Bound (m/s²) of the side-slip row's sampled correction (the rate a tick left over, measured
+#: at the next one: about 7e-3 m/s² on Hubo II+ in the cut).
+SLIP_SAMPLED_CORRECTION = 0.1
+TABLE_GAIN = 1e4
 CUT_MODE = Mode.serial("left")
 
 
@@ -141,6 +144,7 @@ class CutterTimeline:
         lower: The lower body.
         geometry: The scene geometry.
         reach: The approach.
+        no_slip: The side-slip constraint (its sampled correction advanced every tick).
         path: The line's reference (world pose of the contact frame) once the cut started.
     """
 
@@ -150,6 +154,7 @@ class CutterTimeline:
     lower: LowerBody
     geometry: CutterGeometry
     reach: Reach
+    no_slip: VelocityConstraintTask
     path: MinJerkPose | None = None
     _left: pin.SE3 = field(default_factory=pin.SE3.Identity)
     _t: float = 0.0
@@ -160,6 +165,7 @@ class CutterTimeline:
 
     def approach_update(self, t: float) -> None:
         """The reach, with the contact height following the blade's path down."""
+        self.no_slip.advance(t)
         self.reach.update(t)
         r = self.reach.paths[1].sample(t)
         self.height.set_reference(r.pose, r.twist, r.acceleration)
@@ -183,6 +189,7 @@ class CutterTimeline:
     def cut_update(self, t: float) -> None:
         """The line's sample as the relative reference: tool 2 relative to the held tool 1."""
         assert self.path is not None
+        self.no_slip.advance(t)
         self._t = t
         p = self.path.sample(t)
         left = self._left
@@ -213,6 +220,7 @@ def _tasks(robot: Robot, ects: ECTSTask) -> tuple[VelocityConstraintTask, FrameT
         gain=SLIP_GAIN,
         weight=1e4,
         name="no_side_slip",
+        sampled_correction=SLIP_SAMPLED_CORRECTION,
     )
     height = FrameTask(robot, contact, kp=TABLE_GAIN, mask="z", weight=1e4, name="on_table")
     return no_slip, height
@@ -240,7 +248,7 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
     goals = (pin.SE3(np.eye(3), geometry.sheet), geometry.start_pose)
     # the reach ends at the switch at rest and with zero jerk: no kink of the torques there
     reach = Reach(robot, ects, goals, APPROACH_DURATION, profile="min_snap")
-    timeline = CutterTimeline(robot, ects, height, lower, geometry, reach)
+    timeline = CutterTimeline(robot, ects, height, lower, geometry, reach, no_slip)
     stack = lower.stack([ects], constraints=[no_slip, height])
     phases = [
         Phase(

@@ -192,15 +192,29 @@ def _axes(axes, what: str) -> np.ndarray:
 class VelocityConstraintTask(Task):
     """Hold a velocity-level constraint c(q, q̇) = 0 as rows A q̈ = −drift − k c.
 
+    **Sampled correction.** The controller holds q̈ over a control period h, along which ċ does
+    not stay at its commanded value (N(q) = ∂c/∂q̇ and q̇ move): each tick leaves a residual of
+    order h² (at 1 ms, µm/s for a hand-held blade), which the gain k alone only divides by h·k.
+    With ``sampled_correction`` set, :meth:`advance` (called once per tick with the tick's time)
+    measures the rate the last tick actually achieved, (c_n − c_{n−1}) / h, against the one it
+    commanded, and subtracts the difference ρ̂ from this tick's command,
+
+        ċ_cmd = −k c − ρ̂,   ρ̂ = (c_n − c_{n−1}) / h − ċ_cmd,n−1,   |ρ̂| ≤ sampled_correction
+
+    so what is left per tick is the change of the residual from one tick to the next (order
+    h³). The bound keeps ρ̂ from winding up when the rows cannot be met (a limit that binds).
+
     Args:
         robot: The robot.
         constraint: The constraint (e.g. :class:`FrameAxisVelocity`).
         gain: k (1/s), the rate at which a violation left by the integration decays.
         weight: Task weight inside its level (put it in a high level to enforce it).
         name: Task name.
+        sampled_correction: Largest |ρ̂| (units of c per second, e.g. m/s² for a linear axis);
+            0 (the default) turns the sampled correction off.
 
     Raises:
-        InvalidParameterError: A negative or non-finite gain or weight.
+        InvalidParameterError: A negative or non-finite gain, weight or correction bound.
     """
 
     def __init__(
@@ -211,6 +225,7 @@ class VelocityConstraintTask(Task):
         gain: float = 100.0,
         weight: float = 1.0,
         name: str = "velocity_constraint",
+        sampled_correction: float = 0.0,
     ):
         if not isinstance(constraint, VelocityConstraint):
             raise InvalidParameterError(
@@ -219,6 +234,11 @@ class VelocityConstraintTask(Task):
         super().__init__(robot, name, weight, np.ones(constraint.dim, dtype=bool))
         self.constraint = constraint
         self.gain = check_gain(f"gain of task {name!r}", gain)
+        self.sampled_correction = check_gain(
+            f"sampled correction bound of task {name!r}", sampled_correction
+        )
+        self.rate_correction = np.zeros(constraint.dim)
+        self._last: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def jacobian(self) -> np.ndarray:
         """A = ∂c/∂q̇ (m×nv)."""
@@ -237,10 +257,31 @@ class VelocityConstraintTask(Task):
         return -self.constraint.value(self.robot)
 
     def desired_acceleration(self) -> np.ndarray:
-        """The desired rate of c: −k c (m,)."""
-        return -self.gain * self.constraint.value(self.robot)
+        """The desired rate of c: −k c − ρ̂ (m,)."""
+        return -self.gain * self.constraint.value(self.robot) - self.rate_correction
+
+    def advance(self, t: float) -> None:
+        """Start the tick at time t (s): update ρ̂ from the last tick (see the class docstring).
+
+        Call it once per tick, at the tick's state, before the rows are written. A repeated
+        time keeps ρ̂; a time that does not move forward (a restart) clears it. Without a
+        correction bound it does nothing.
+        """
+        if self.sampled_correction == 0.0:
+            return
+        c = self.constraint.value(self.robot)
+        last = self._last
+        if last is not None and t == last[0]:
+            return
+        if last is None or not t > last[0]:
+            self.rate_correction = np.zeros_like(c)
+        else:
+            achieved = (c - last[1]) / (t - last[0])
+            bound = self.sampled_correction
+            self.rate_correction = np.clip(achieved - last[2], -bound, bound)
+        self._last = (t, c, -self.gain * c - self.rate_correction)
 
     def write_rows(self, A: np.ndarray, b: np.ndarray) -> None:
         J, drift, c = self.constraint.terms(self.robot)
         A[:] = J
-        b[:] = -drift - self.gain * c
+        b[:] = -drift - self.gain * c - self.rate_correction

@@ -15,39 +15,48 @@ SLIP = "lateral slip velocity (m/s)"
 HEIGHT = "contact height above table (m)"
 
 
+#: The scene's bounds: side slip (m/s) on every tick, contact height (m) and path (m) in the cut.
+SLIP_M_S = 1e-6
+TABLE_M = 1e-6
+PATH_M = 5e-4
+
+
 @pytest.fixture(scope="module")
 def hubo():
     return robots.load("hubo2plus", geometry=False)
 
 
-@pytest.mark.parametrize("sim", ["kinematic", "rigid"])
-def test_approach_never_slips_and_lands_on_the_table(hubo, sim):
-    result = run_setup(build("hubo2plus", robot=hubo), solver="both", sim=sim, duration=1.0)
-    rec, s = result.recorder, result.summary
+@pytest.fixture(scope="module", params=["kinematic", "rigid"])
+def hubo_run(request, hubo):
+    """The whole cutter run on Hubo II+ (closed form and HQP compared), per simulator."""
+    return run_setup(build("hubo2plus", robot=hubo), solver="both", sim=request.param)
+
+
+def test_approach_never_slips_and_lands_on_the_table(hubo_run):
+    rec, s = hubo_run.recorder, hubo_run.summary
     series = rec.series()
-    assert np.abs(series[SLIP]).max() <= 1e-6
-    assert abs(series[HEIGHT][-1, 0]) <= 1e-3  # landed (the last tick is 1 ms before the end)
+    approach = ~phase_mask(rec, {"serial(left)"})
+    assert np.abs(series[SLIP][approach]).max() <= SLIP_M_S  # a vertical drop
+    last = np.flatnonzero(approach)[-1]  # 1 ms before the end of the approach
+    assert abs(series[HEIGHT][last, 0]) <= 1e-3  # landed
     assert series[HEIGHT][0, 0] == pytest.approx(0.04, abs=1e-4)  # from 4 cm above the table
     assert s["series"][SLIP]["max_abs"][0] == pytest.approx(np.abs(series[SLIP]).max())
     assert s["feet_max_drift_m"] <= FEET_DRIFT_M
-    assert s["agreement"]["max_rel_qdd_diff_inactive"] <= 1e-6
 
 
-@pytest.mark.parametrize("sim", ["kinematic"])
-def test_cutter_scores_the_quarter_circle_on_hubo(hubo, sim):
-    """The whole quarter circle within the library's bounds; the side slip, integrated at the
-    velocity level, within 10 µm/s and the contact on the table within 10 µm in the cut (both
-    3–9e-6 measured), the blade on its line within 0.5 mm (12 µm measured)."""
-    result = run_setup(build("hubo2plus", robot=hubo), solver="both", sim=sim)
-    check_scene(result, {"serial(left)"})
-    rec = result.recorder
+def test_cutter_scores_the_quarter_circle_on_hubo(hubo_run):
+    """The whole quarter circle within the library's bounds and the scene's own: the side slip
+    within 1e-6 m/s on every tick (the velocity-level row with its sampled correction: 6e-8
+    measured), the contact on the table within 1e-6 m (5e-7 measured), the blade on its line
+    within 0.5 mm (12 µm measured)."""
+    check_scene(hubo_run, {"serial(left)"})
+    rec = hubo_run.recorder
     series = rec.series()
     cut = phase_mask(rec, {"serial(left)"})
-    assert np.abs(series[SLIP][~cut]).max() <= 1e-6  # the approach: a vertical drop
-    assert np.abs(series[SLIP][cut]).max() <= 1e-5
-    assert np.abs(series[HEIGHT][cut]).max() <= 1e-5
-    assert np.nanmax(rec.task_errors()["line"][cut][:, 0]) <= 5e-4
-    assert result.summary["agreement"]["ticks_limits_active"] == 0
+    assert np.abs(series[SLIP]).max() <= SLIP_M_S
+    assert np.abs(series[HEIGHT][cut]).max() <= TABLE_M
+    assert np.nanmax(rec.task_errors()["line"][cut][:, 0]) <= PATH_M
+    assert hubo_run.summary["agreement"]["ticks_limits_active"] == 0
 
 
 def test_cutter_mode_is_serial_left():

@@ -116,3 +116,74 @@ def test_planar_side_slip_undefined_when_rolling_along_the_normal(talos):
     slip = PlanarSideSlip(talos, "l_sole", rolling_axis=R.T @ np.array([0.0, 0.0, 1.0]))
     with pytest.raises(FloatingPointError, match="sideways is undefined"):
         slip.terms(talos)
+
+
+def _slip_run(robot, correction: float, ticks: int = 300, h: float = 1e-3) -> float:
+    """Hold a hand's side slip with the task's rows (q̈ the rows' least-norm correction of a
+    fixed free motion), integrating semi-implicitly on the manifold; the worst |c| (m/s) after
+    the first 10 ticks (the correction needs one tick to measure)."""
+    rng = np.random.default_rng(5)
+    q, v, free = random_state(robot, rng, spread=0.2)
+    free *= 0.5
+    task = VelocityConstraintTask(
+        robot, PlanarSideSlip(robot, "r_hand"), gain=800.0, sampled_correction=correction
+    )
+    robot.update(q, v)
+    A = task.jacobian()
+    v = v - np.linalg.pinv(A) @ (A @ v)  # start without slip
+    worst = 0.0
+    for n in range(ticks):
+        robot.update(q, v)
+        task.advance(n * h)
+        rows = task.rows()
+        if n >= 10:
+            worst = max(worst, abs(float(task.velocity()[0])))
+        qdd = free + np.linalg.pinv(rows.A) @ (rows.b - rows.A @ free)
+        v = v + h * qdd
+        q = pin.integrate(robot.model, q, h * v)
+    return worst
+
+
+def test_sampled_correction_removes_the_residual_of_the_held_acceleration(talos):
+    """Without the correction a tick leaves an O(h²) side-slip residual; measuring it at the
+    next tick and subtracting it leaves at most a hundredth of it."""
+    plain = _slip_run(talos, 0.0)
+    corrected = _slip_run(talos, 10.0)
+    assert plain >= 1e-6  # the residual the correction is for is there
+    assert corrected <= 1e-2 * plain, (plain, corrected)
+
+
+def test_sampled_correction_bookkeeping(talos):
+    rng = np.random.default_rng(3)
+    q, v, _ = random_state(talos, rng)
+    constraint = FrameAxisVelocity(talos, "r_hand", linear_axes=[[0.0, 1.0, 0.0]])
+    task = VelocityConstraintTask(talos, constraint, gain=50.0, sampled_correction=0.5)
+    talos.update(q, v)
+    task.advance(0.0)
+    c0 = constraint.value(talos)
+    np.testing.assert_array_equal(task.rate_correction, 0.0)  # no last tick yet
+    talos.update(q, 1.0001 * v)
+    task.advance(0.001)
+    c1 = constraint.value(talos)
+    expected = np.clip((c1 - c0) / 0.001 + 50.0 * c0, -0.5, 0.5)
+    np.testing.assert_allclose(task.rate_correction, expected, rtol=1e-12)
+    assert abs(expected[0]) < 0.5 or abs(task.rate_correction[0]) == 0.5
+    rows = task.rows()
+    np.testing.assert_allclose(rows.b, -task.drift() - 50.0 * c1 - expected, atol=1e-12)
+    task.advance(0.001)  # the same tick again (a second solver): kept
+    np.testing.assert_allclose(task.rate_correction, expected, rtol=1e-12)
+    task.advance(0.0)  # a restart: cleared
+    np.testing.assert_array_equal(task.rate_correction, 0.0)
+    with pytest.raises(InvalidParameterError, match="sampled correction"):
+        VelocityConstraintTask(talos, constraint, sampled_correction=-1.0)
+
+
+def test_without_a_bound_advance_changes_nothing(talos):
+    constraint = FrameAxisVelocity(talos, "r_hand", linear_axes=[[0.0, 1.0, 0.0]])
+    task = VelocityConstraintTask(talos, constraint, gain=50.0)
+    rng = np.random.default_rng(4)
+    for t in (0.0, 0.001):
+        q, v, _ = random_state(talos, rng)
+        talos.update(q, v)
+        task.advance(t)
+    np.testing.assert_array_equal(task.rate_correction, 0.0)
