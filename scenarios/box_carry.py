@@ -323,19 +323,23 @@ TABLE_SIZE = (0.35, 0.5, 0.02)
 
 
 def _objects() -> list[SceneObject]:
+    """The box, its table and the box's goal (a translucent box where the carry ends)."""
     return [
         SceneObject("box", "box", BOX_SIZE, 0xC08A4A),
         SceneObject("table", "box", TABLE_SIZE, 0x8A7A66),
+        SceneObject("box_target", "box", BOX_SIZE, 0x30A050, opacity=0.3),
     ]
 
 
 def _object_poses(robot: Robot, centre: np.ndarray):
-    """The box where the model has it; the table under its start."""
+    """The box where the model has it; the table under its start; the goal, lifted by
+    :data:`LIFT` and carried :data:`CARRY` forward from the start."""
     top = float(centre[2]) - 0.5 * BOX_SIZE[2]
     table = pin.SE3(np.eye(3), np.array([centre[0], centre[1], top - 0.5 * TABLE_SIZE[2]]))
+    goal = pin.SE3(np.eye(3), centre + np.array([CARRY, 0.0, LIFT]))
 
     def poses() -> dict[str, pin.SE3]:
-        return {"box": robot.frame_placement("box").copy(), "table": table}
+        return {"box": robot.frame_placement("box").copy(), "table": table, "box_target": goal}
 
     return poses
 

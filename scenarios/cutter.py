@@ -288,14 +288,26 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
 
 #: Drawn sizes (m, s = 1): table (x, y, thickness), sheet (x, y), the cutter's wheel radius.
 TABLE_SIZE = (0.5, 0.8, 0.02)
+#: The scored line is drawn as this many pieces of the quarter circle, each shown (just above
+#: the sheet) once the blade has rolled (within 1 % of a piece) past its end on the table,
+#: hidden inside the table before.
+SCORED_PIECES = 30
+#: Height of a shown piece above the table, and depth of a hidden one below its top (m).
+SCORED_LIFT, SCORED_HIDDEN = 0.0015, 0.01
 SHEET_SIZE = (0.3, 0.6)
 WHEEL_RADIUS = 0.02
 
 
 def _objects(geometry: CutterGeometry, s: float) -> list[SceneObject]:
-    """Table, sheet, the cutter's wheel and handle, and the line to score."""
+    """Table, sheet, the cutter's wheel and handle, the line to score (the target) and the
+    pieces of the line scored so far."""
     handle = TOOL_BELOW_HAND * s - WHEEL_RADIUS * s
-    return [
+    line = geometry.line(SCORED_PIECES + 1)
+    scored = [
+        SceneObject(f"scored_{k}", "polyline", (4.0,), 0x202020, points=line[k : k + 2])
+        for k in range(SCORED_PIECES)
+    ]
+    return scored + [
         SceneObject("table", "box", (TABLE_SIZE[0] * s, TABLE_SIZE[1] * s, TABLE_SIZE[2])),
         SceneObject("sheet", "box", (SHEET_SIZE[0] * s, SHEET_SIZE[1] * s, 0.001), 0xF5F5F0),
         SceneObject("cutter.wheel", "cylinder", (WHEEL_RADIUS * s, 0.003), 0xC0C0C8),
@@ -313,6 +325,9 @@ def _object_poses(robot: Robot, ects: ECTSTask, geometry: CutterGeometry, s: flo
         "sheet": pin.SE3(np.eye(3), np.array([mid[0], 0.0, top + 0.0005])),
         "line": pin.SE3.Identity(),
     }
+    shown = pin.SE3(np.eye(3), np.array([0.0, 0.0, SCORED_LIFT]))
+    hidden = pin.SE3(np.eye(3), np.array([0.0, 0.0, -SCORED_HIDDEN]))
+    pieces = [f"scored_{k}" for k in range(SCORED_PIECES)]
     wheel_r = WHEEL_RADIUS * s
     handle_mid = 0.5 * (TOOL_BELOW_HAND * s + wheel_r)
     axis_y = pin.SE3(pin.exp3(np.array([0.5 * np.pi, 0.0, 0.0])), np.zeros(3))
@@ -323,9 +338,28 @@ def _object_poses(robot: Robot, ects: ECTSTask, geometry: CutterGeometry, s: flo
         out = dict(fixed)
         out["cutter.wheel"] = M * pin.SE3(np.eye(3), np.array([0.0, 0.0, wheel_r])) * axis_y
         out["cutter.handle"] = M * pin.SE3(np.eye(3), np.array([0.0, 0.0, handle_mid]))
+        done = scored_fraction(geometry, M.translation) * SCORED_PIECES
+        out.update({name: shown if k + 0.99 <= done else hidden for k, name in enumerate(pieces)})
         return out
 
     return poses
+
+
+def scored_fraction(geometry: CutterGeometry, contact: np.ndarray) -> float:
+    """How much of the quarter circle a blade at ``contact`` (world, m) has scored, 0 to 1.
+
+    The fraction of the quarter turn about the circle's centre from the line's start to the
+    contact point, counted while the contact point is on the table (within 1 mm) and on the
+    circle (within 1 cm of the radius), 0 elsewhere.
+    """
+    r0 = geometry.start[:2] - geometry.centre[:2]
+    r = contact[:2] - geometry.centre[:2]
+    on_table = abs(float(contact[2]) - geometry.table_z) <= 1e-3
+    on_circle = abs(float(np.linalg.norm(r)) - geometry.radius) <= 1e-2
+    if not (on_table and on_circle):
+        return 0.0
+    turned = TURN * float(np.arctan2(r0[0] * r[1] - r0[1] * r[0], r0 @ r))
+    return min(max(turned / (0.5 * np.pi), 0.0), 1.0)
 
 
 def _register() -> None:

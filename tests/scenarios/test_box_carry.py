@@ -38,6 +38,9 @@ def _carry_bounds(name: str, sim: str) -> dict:
     # the grasp wrenches carry the box's weight (2 kg) between them at rest at the end
     wrenches = series["grasp_left wrench (N, N·m)"][-1] + series["grasp_right wrench (N, N·m)"][-1]
     assert wrenches[2] == pytest.approx(-box_carry.BOX_MASS * 9.81, rel=0.02)
+    # the drawn box ends on its drawn goal (the animation's last frame)
+    last = result.object_poses[-1]
+    np.testing.assert_allclose(last["box"].translation, last["box_target"].translation, atol=1e-3)
     return result.summary
 
 
@@ -175,3 +178,24 @@ def test_talos_posture_reference_is_near_the_grasp_inside_the_limits():
             i = model.joints[j].idx_q
             lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
             assert min(q[i] - lo, hi - q[i]) >= 0.1 * (hi - lo), model.names[j]
+
+
+def test_the_drawing_shows_the_box_its_table_and_its_goal():
+    """The animation's objects: the box where the model has it, on its table, and the goal a
+    lift and a carry away (translucent)."""
+    setup = build("hubo2plus", robot=fresh_robot("hubo2plus"))
+    robot = setup.robot
+    robot.update(setup.q0, np.zeros(robot.nv))
+    objects = {o.name: o for o in setup.objects}
+    assert set(objects) == {"box", "table", "box_target"}
+    assert objects["box_target"].opacity < 1.0
+    assert objects["box"].size == objects["box_target"].size == box_carry.BOX_SIZE
+    poses = setup.object_poses()
+    box = robot.frame_placement("box")
+    np.testing.assert_allclose(poses["box"].homogeneous, box.homogeneous, atol=1e-12)
+    np.testing.assert_allclose(
+        poses["box_target"].translation - box.translation, [CARRY, 0.0, LIFT], atol=1e-12
+    )
+    table_top = poses["table"].translation[2] + 0.5 * box_carry.TABLE_SIZE[2]
+    bottom = box.translation[2] - 0.5 * box_carry.BOX_SIZE[2]
+    assert bottom == pytest.approx(table_top, abs=1e-9)  # the box rests on the table
