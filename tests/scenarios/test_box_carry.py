@@ -30,6 +30,13 @@ def _carry_bounds(name: str, sim: str) -> dict:
     # the QP's force choice holds the squeeze at its set value once the table has let go (the
     # friction limits leave room: 10 N of weight per hand needs 10 N of friction, μ = 1 × 20 N)
     np.testing.assert_allclose(series[INTERNAL][held, 0], SQUEEZE, atol=1e-6)
+    # ... inside the grasps' friction limits: each hand's force within its cone (the faces'
+    # normals turn by the orientation tracking error only, 1e-4 rad, over the carry)
+    for grasp in (t for t in setup.stack if t.name in ("grasp_left", "grasp_right")):
+        f = series[f"{grasp.name} wrench (N, N·m)"][held, :3]
+        normal = f @ grasp.normal
+        tangential = np.linalg.norm(f - normal[:, None] * grasp.normal, axis=1)
+        assert normal.min() > 0.0 and np.all(tangential <= grasp.mu * normal), grasp.name
     # the hands stay on the box: the grasp points and the faces' points within 0.1 mm
     assert np.abs(series[SLIP][held]).max() <= 1e-4
     # the box went up and forward by the commanded 10 cm each (within 1 mm of tracking)
@@ -49,8 +56,17 @@ def _carry_bounds(name: str, sim: str) -> dict:
 def test_box_carry_on_hubo(sim):
     summary = _carry_bounds("hubo2plus", sim)
     if sim == "rigid":  # the feet (not the grasps, which pull down on the hands) stay loaded
-        assert summary["contact"]["time_in_contact_fraction"] == 1.0
-        assert summary["contact"]["min_normal_force_N"] > 0.0
+        _table_lets_go_carrying_nothing(summary)
+
+
+def _table_lets_go_carrying_nothing(summary: dict) -> None:
+    """The feet stay loaded; the table lets go of the box carrying (numerically) nothing: on the
+    two ticks between the end of its ramp and its removal from the rigid simulator its force is
+    within 1 mN of zero, of either sign (the fraction counts the simulated steps, one fewer than
+    the ticks; Hubo II+: −7.7e-5 N measured)."""
+    contact = summary["contact"]
+    assert contact["min_normal_force_N"] >= -1e-3
+    assert contact["time_in_contact_fraction"] >= 1.0 - 2.5 / (summary["ticks"] - 1)
 
 
 @pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
@@ -59,13 +75,7 @@ def test_box_carry_on_hubo(sim):
 def test_box_carry_on_talos_and_g1(name, sim):
     summary = _carry_bounds(name, sim)
     if sim == "rigid":
-        # the feet stay loaded; the table lets go of the box carrying (numerically) nothing: on
-        # the two ticks between the end of its ramp and its removal from the rigid simulator
-        # its force is within 1 mN of zero, of either sign (the fraction counts the simulated
-        # steps, one fewer than the ticks)
-        contact = summary["contact"]
-        assert contact["min_normal_force_N"] >= -1e-3
-        assert contact["time_in_contact_fraction"] >= 1.0 - 2.5 / (summary["ticks"] - 1)
+        _table_lets_go_carrying_nothing(summary)
     # the arms stay inside their joint limits: no tick with an active limit outside the
     # coordinated phase (there, the closed form's minimum-norm grasp forces leave the cones)
     agreement = summary["agreement"]
