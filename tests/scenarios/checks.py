@@ -44,7 +44,9 @@ def worst_errors(recorder, mask: np.ndarray, skip: set[str] = frozenset()) -> tu
 def check_scene(result, coordinated: set[str]) -> None:
     """The library's bounds: tracking in the coordinated phases, feet, agreement, torques."""
     s, rec = result.summary, result.recorder
-    pos, ori = worst_errors(rec, phase_mask(rec, coordinated))
+    mask = phase_mask(rec, coordinated)
+    assert mask.any(), f"no tick of the phases {coordinated}"
+    pos, ori = worst_errors(rec, mask)
     assert pos <= COORDINATED_POSITION_M, s["tasks"]
     assert ori <= COORDINATED_ORIENTATION_RAD, s["tasks"]
     assert s["feet_max_drift_m"] <= FEET_DRIFT_M

@@ -8,6 +8,7 @@ mode switch.
 from __future__ import annotations
 
 import pytest
+from checks import check_scene
 
 import robots
 from scenarios.scissors import build, phase2_mode
@@ -46,6 +47,9 @@ def test_hubo_every_variant_both_sims(hubo, phase2, sim):
     assert s["ticks"] == 2000 and s["dt"] == 1e-3
     assert s["parameters"]["phase2"] == phase2_mode(phase2).name
     check_run(s)
+    # the library's bounds in the coordinated phase (0.1 mm, 1e-4 rad, feet 1 µm, no larger
+    # torque step at the switch than elsewhere; parallel: 12 µm, 1.2e-5 rad, 0.44 µm measured)
+    check_scene(result, {phase2_mode(phase2).name})
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
