@@ -66,7 +66,10 @@ TURN = -1.0
 WAIST_DZ = -0.03
 #: Rate (1/s) at which a side-slip velocity left by the integration decays.
 SLIP_GAIN = 800.0
-TABLE_GAIN = 1600.0
+#: Bound (m/s²) of the side-slip row's sampled correction (the rate a tick left over, measured
+#: at the next one: about 7e-3 m/s² on Hubo II+ in the cut).
+SLIP_SAMPLED_CORRECTION = 0.1
+TABLE_GAIN = 1e4
 CUT_MODE = Mode.serial("left")
 
 
@@ -141,6 +144,7 @@ class CutterTimeline:
         lower: The lower body.
         geometry: The scene geometry.
         reach: The approach.
+        no_slip: The side-slip constraint (its sampled correction advanced every tick).
         path: The line's reference (world pose of the contact frame) once the cut started.
     """
 
@@ -150,6 +154,7 @@ class CutterTimeline:
     lower: LowerBody
     geometry: CutterGeometry
     reach: Reach
+    no_slip: VelocityConstraintTask
     path: MinJerkPose | None = None
     _left: pin.SE3 = field(default_factory=pin.SE3.Identity)
     _t: float = 0.0
@@ -160,6 +165,7 @@ class CutterTimeline:
 
     def approach_update(self, t: float) -> None:
         """The reach, with the contact height following the blade's path down."""
+        self.no_slip.advance(t)
         self.reach.update(t)
         r = self.reach.paths[1].sample(t)
         self.height.set_reference(r.pose, r.twist, r.acceleration)
@@ -183,6 +189,7 @@ class CutterTimeline:
     def cut_update(self, t: float) -> None:
         """The line's sample as the relative reference: tool 2 relative to the held tool 1."""
         assert self.path is not None
+        self.no_slip.advance(t)
         self._t = t
         p = self.path.sample(t)
         left = self._left
@@ -213,6 +220,7 @@ def _tasks(robot: Robot, ects: ECTSTask) -> tuple[VelocityConstraintTask, FrameT
         gain=SLIP_GAIN,
         weight=1e4,
         name="no_side_slip",
+        sampled_correction=SLIP_SAMPLED_CORRECTION,
     )
     height = FrameTask(robot, contact, kp=TABLE_GAIN, mask="z", weight=1e4, name="on_table")
     return no_slip, height
@@ -240,7 +248,7 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
     goals = (pin.SE3(np.eye(3), geometry.sheet), geometry.start_pose)
     # the reach ends at the switch at rest and with zero jerk: no kink of the torques there
     reach = Reach(robot, ects, goals, APPROACH_DURATION, profile="min_snap")
-    timeline = CutterTimeline(robot, ects, height, lower, geometry, reach)
+    timeline = CutterTimeline(robot, ects, height, lower, geometry, reach, no_slip)
     stack = lower.stack([ects], constraints=[no_slip, height])
     phases = [
         Phase(
@@ -280,14 +288,26 @@ def build(robot_name: str = "hubo2plus", phase2: str | None = None, robot=None) 
 
 #: Drawn sizes (m, s = 1): table (x, y, thickness), sheet (x, y), the cutter's wheel radius.
 TABLE_SIZE = (0.5, 0.8, 0.02)
+#: The scored line is drawn as this many pieces of the quarter circle, each shown (just above
+#: the sheet) once the blade has rolled (within 1 % of a piece) past its end on the table,
+#: hidden inside the table before.
+SCORED_PIECES = 30
+#: Height of a shown piece above the table, and depth of a hidden one below its top (m).
+SCORED_LIFT, SCORED_HIDDEN = 0.0015, 0.01
 SHEET_SIZE = (0.3, 0.6)
 WHEEL_RADIUS = 0.02
 
 
 def _objects(geometry: CutterGeometry, s: float) -> list[SceneObject]:
-    """Table, sheet, the cutter's wheel and handle, and the line to score."""
+    """Table, sheet, the cutter's wheel and handle, the line to score (the target) and the
+    pieces of the line scored so far."""
     handle = TOOL_BELOW_HAND * s - WHEEL_RADIUS * s
-    return [
+    line = geometry.line(SCORED_PIECES + 1)
+    scored = [
+        SceneObject(f"scored_{k}", "polyline", (4.0,), 0x202020, points=line[k : k + 2])
+        for k in range(SCORED_PIECES)
+    ]
+    return scored + [
         SceneObject("table", "box", (TABLE_SIZE[0] * s, TABLE_SIZE[1] * s, TABLE_SIZE[2])),
         SceneObject("sheet", "box", (SHEET_SIZE[0] * s, SHEET_SIZE[1] * s, 0.001), 0xF5F5F0),
         SceneObject("cutter.wheel", "cylinder", (WHEEL_RADIUS * s, 0.003), 0xC0C0C8),
@@ -305,6 +325,9 @@ def _object_poses(robot: Robot, ects: ECTSTask, geometry: CutterGeometry, s: flo
         "sheet": pin.SE3(np.eye(3), np.array([mid[0], 0.0, top + 0.0005])),
         "line": pin.SE3.Identity(),
     }
+    shown = pin.SE3(np.eye(3), np.array([0.0, 0.0, SCORED_LIFT]))
+    hidden = pin.SE3(np.eye(3), np.array([0.0, 0.0, -SCORED_HIDDEN]))
+    pieces = [f"scored_{k}" for k in range(SCORED_PIECES)]
     wheel_r = WHEEL_RADIUS * s
     handle_mid = 0.5 * (TOOL_BELOW_HAND * s + wheel_r)
     axis_y = pin.SE3(pin.exp3(np.array([0.5 * np.pi, 0.0, 0.0])), np.zeros(3))
@@ -315,9 +338,28 @@ def _object_poses(robot: Robot, ects: ECTSTask, geometry: CutterGeometry, s: flo
         out = dict(fixed)
         out["cutter.wheel"] = M * pin.SE3(np.eye(3), np.array([0.0, 0.0, wheel_r])) * axis_y
         out["cutter.handle"] = M * pin.SE3(np.eye(3), np.array([0.0, 0.0, handle_mid]))
+        done = scored_fraction(geometry, M.translation) * SCORED_PIECES
+        out.update({name: shown if k + 0.99 <= done else hidden for k, name in enumerate(pieces)})
         return out
 
     return poses
+
+
+def scored_fraction(geometry: CutterGeometry, contact: np.ndarray) -> float:
+    """How much of the quarter circle a blade at ``contact`` (world, m) has scored, 0 to 1.
+
+    The fraction of the quarter turn about the circle's centre from the line's start to the
+    contact point, counted while the contact point is on the table (within 1 mm) and on the
+    circle (within 1 cm of the radius), 0 elsewhere.
+    """
+    r0 = geometry.start[:2] - geometry.centre[:2]
+    r = contact[:2] - geometry.centre[:2]
+    on_table = abs(float(contact[2]) - geometry.table_z) <= 1e-3
+    on_circle = abs(float(np.linalg.norm(r)) - geometry.radius) <= 1e-2
+    if not (on_table and on_circle):
+        return 0.0
+    turned = TURN * float(np.arctan2(r0[0] * r[1] - r0[1] * r[0], r0 @ r))
+    return min(max(turned / (0.5 * np.pi), 0.0), 1.0)
 
 
 def _register() -> None:

@@ -30,6 +30,13 @@ def _carry_bounds(name: str, sim: str) -> dict:
     # the QP's force choice holds the squeeze at its set value once the table has let go (the
     # friction limits leave room: 10 N of weight per hand needs 10 N of friction, μ = 1 × 20 N)
     np.testing.assert_allclose(series[INTERNAL][held, 0], SQUEEZE, atol=1e-6)
+    # ... inside the grasps' friction limits: each hand's force within its cone (the faces'
+    # normals turn by the orientation tracking error only, 1e-4 rad, over the carry)
+    for grasp in (t for t in setup.stack if t.name in ("grasp_left", "grasp_right")):
+        f = series[f"{grasp.name} wrench (N, N·m)"][held, :3]
+        normal = f @ grasp.normal
+        tangential = np.linalg.norm(f - normal[:, None] * grasp.normal, axis=1)
+        assert normal.min() > 0.0 and np.all(tangential <= grasp.mu * normal), grasp.name
     # the hands stay on the box: the grasp points and the faces' points within 0.1 mm
     assert np.abs(series[SLIP][held]).max() <= 1e-4
     # the box went up and forward by the commanded 10 cm each (within 1 mm of tracking)
@@ -38,6 +45,9 @@ def _carry_bounds(name: str, sim: str) -> dict:
     # the grasp wrenches carry the box's weight (2 kg) between them at rest at the end
     wrenches = series["grasp_left wrench (N, N·m)"][-1] + series["grasp_right wrench (N, N·m)"][-1]
     assert wrenches[2] == pytest.approx(-box_carry.BOX_MASS * 9.81, rel=0.02)
+    # the drawn box ends on its drawn goal (the animation's last frame)
+    last = result.object_poses[-1]
+    np.testing.assert_allclose(last["box"].translation, last["box_target"].translation, atol=1e-3)
     return result.summary
 
 
@@ -46,8 +56,17 @@ def _carry_bounds(name: str, sim: str) -> dict:
 def test_box_carry_on_hubo(sim):
     summary = _carry_bounds("hubo2plus", sim)
     if sim == "rigid":  # the feet (not the grasps, which pull down on the hands) stay loaded
-        assert summary["contact"]["time_in_contact_fraction"] == 1.0
-        assert summary["contact"]["min_normal_force_N"] > 0.0
+        _table_lets_go_carrying_nothing(summary)
+
+
+def _table_lets_go_carrying_nothing(summary: dict) -> None:
+    """The feet stay loaded; the table lets go of the box carrying (numerically) nothing: on the
+    two ticks between the end of its ramp and its removal from the rigid simulator its force is
+    within 1 mN of zero, of either sign (the fraction counts the simulated steps, one fewer than
+    the ticks; Hubo II+: −7.7e-5 N measured)."""
+    contact = summary["contact"]
+    assert contact["min_normal_force_N"] >= -1e-3
+    assert contact["time_in_contact_fraction"] >= 1.0 - 2.5 / (summary["ticks"] - 1)
 
 
 @pytest.mark.slow  # ≈ 1 min per simulator: 3000 ticks with the closed form and the HQP
@@ -56,13 +75,7 @@ def test_box_carry_on_hubo(sim):
 def test_box_carry_on_talos_and_g1(name, sim):
     summary = _carry_bounds(name, sim)
     if sim == "rigid":
-        # the feet stay loaded; the table lets go of the box carrying (numerically) nothing: on
-        # the two ticks between the end of its ramp and its removal from the rigid simulator
-        # its force is within 1 mN of zero, of either sign (the fraction counts the simulated
-        # steps, one fewer than the ticks)
-        contact = summary["contact"]
-        assert contact["min_normal_force_N"] >= -1e-3
-        assert contact["time_in_contact_fraction"] >= 1.0 - 2.5 / (summary["ticks"] - 1)
+        _table_lets_go_carrying_nothing(summary)
     # the arms stay inside their joint limits: no tick with an active limit outside the
     # coordinated phase (there, the closed form's minimum-norm grasp forces leave the cones)
     agreement = summary["agreement"]
@@ -175,3 +188,24 @@ def test_talos_posture_reference_is_near_the_grasp_inside_the_limits():
             i = model.joints[j].idx_q
             lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
             assert min(q[i] - lo, hi - q[i]) >= 0.1 * (hi - lo), model.names[j]
+
+
+def test_the_drawing_shows_the_box_its_table_and_its_goal():
+    """The animation's objects: the box where the model has it, on its table, and the goal a
+    lift and a carry away (translucent)."""
+    setup = build("hubo2plus", robot=fresh_robot("hubo2plus"))
+    robot = setup.robot
+    robot.update(setup.q0, np.zeros(robot.nv))
+    objects = {o.name: o for o in setup.objects}
+    assert set(objects) == {"box", "table", "box_target"}
+    assert objects["box_target"].opacity < 1.0
+    assert objects["box"].size == objects["box_target"].size == box_carry.BOX_SIZE
+    poses = setup.object_poses()
+    box = robot.frame_placement("box")
+    np.testing.assert_allclose(poses["box"].homogeneous, box.homogeneous, atol=1e-12)
+    np.testing.assert_allclose(
+        poses["box_target"].translation - box.translation, [CARRY, 0.0, LIFT], atol=1e-12
+    )
+    table_top = poses["table"].translation[2] + 0.5 * box_carry.TABLE_SIZE[2]
+    bottom = box.translation[2] - 0.5 * box_carry.BOX_SIZE[2]
+    assert bottom == pytest.approx(table_top, abs=1e-9)  # the box rests on the table
