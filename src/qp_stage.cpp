@@ -44,23 +44,31 @@ double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>
     MatS P = N.transpose() * H * N;
     P = 0.5 * (P + P.transpose()).eval();
     const VecS rN = N.transpose() * grad;
-    const double fval = std::max(1.0, std::abs(0.5 * y.dot(H * y) + g.dot(y)));
+    // flat is relative to the stage's Hessian, not to P: on a face the held rows leave flat, P
+    // is round-off of H, and its own largest eigenvalue is no curvature scale
+    const MatS Hs = 0.5 * (H + H.transpose());
+    Eigen::SelfAdjointEigenSolver<MatS> eig_h(Hs, Eigen::EigenvaluesOnly);
+    const double top_h = eig_h.eigenvalues().maxCoeff();
+    const double top = std::max(top_h, 1e-300);
+    // the stage's cost scale: ½ ‖g‖² / λ_max(H) bounds its cost at y = 0 from below
+    const double start = top_h > 0.0 ? 0.5 * g.squaredNorm() / top_h : 0.0;
+    const double cost = std::max({1.0, std::abs(0.5 * y.dot(H * y) + g.dot(y)), start});
     Eigen::LLT<MatS> llt(P);
-    if (llt.info() == Eigen::Success && llt.rcond() > kFlatGuard) {
-        // no flat direction (every eigenvalue is far above FLAT_RCOND of the largest):
+    const double p_norm = P.cwiseAbs().colwise().sum().maxCoeff();  // ‖P‖₁
+    if (llt.info() == Eigen::Success && llt.rcond() * p_norm > kFlatGuard * top) {
+        // no flat direction (λ_min(P) ≥ rcond ‖P‖₁ is far above FLAT_RCOND λ_max(H)):
         // Σ (v_iᵀ r)² / λ_i = rᵀ P⁻¹ r
-        return 0.5 * rN.dot(llt.solve(rN)) / fval;
+        return 0.5 * rN.dot(llt.solve(rN)) / cost;
     }
     Eigen::SelfAdjointEigenSolver<MatS> eig(P);
     const VecS& lam = eig.eigenvalues();
     const VecS r = eig.eigenvectors().transpose() * rN;
-    const double top = std::max(std::max(lam.maxCoeff(), 0.0), 1e-300);
     double sum = 0.0;
     for (Eigen::Index i = 0; i < lam.size(); ++i) {
         const double curv = lam(i) <= kFlatRcond * top ? kFlatRcond * top : lam(i);
         sum += r(i) * r(i) / curv;
     }
-    return 0.5 * sum / fval;
+    return 0.5 * sum / cost;
 }
 
 double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,

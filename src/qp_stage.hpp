@@ -15,10 +15,12 @@ using VecS = Eigen::VectorXd;
 
 //: Relative rank threshold of the equality-constrained solves (KKT_RCOND).
 constexpr double kKktRcond = 1e-11;
-//: Relative curvature under which a direction of the active face counts as flat (FLAT_RCOND).
+//: Curvature under which a direction of the active face counts as flat, relative to the largest
+//: eigenvalue of the stage's Hessian H (FLAT_RCOND).
 constexpr double kFlatRcond = 1e-12;
-//: A Cholesky factor's rcond estimate above this rules out flat directions (the estimate is
-//: within a small factor of the true 1/κ, so every eigenvalue is then ≫ kFlatRcond × the top).
+//: A Cholesky factor of P with rcond estimate × ‖P‖₁ above this fraction of λ_max(H) rules out
+//: flat directions (the estimate is within a small factor of the true 1/κ, so every eigenvalue
+//: of P is then ≫ kFlatRcond λ_max(H)).
 constexpr double kFlatGuard = 1e-8;
 
 struct KKTResiduals {
@@ -65,7 +67,8 @@ double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>
                    const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y);
 
 // Objective decrease still available at y on the face that keeps the rows `held` fixed,
-// relative to max(1, |objective|) (face_gap in wbc/solvers/qp/certificate.py).
+// relative to the stage's cost scale max(1, |objective|, ½ ‖g‖² / λ_max(H)) (face_gap in
+// wbc/solvers/qp/certificate.py).
 double face_gap(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                 const Eigen::Ref<const MatS>& C_held, const Eigen::Ref<const VecS>& y);
 

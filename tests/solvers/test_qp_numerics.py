@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from wbc.solvers.qp.active_set import primal_active_set
-from wbc.solvers.qp.certificate import GAP_TOL, certify, face_gap
-from wbc.solvers.qp.rows import stage_range
+from wbc.solvers.qp.certificate import GAP_TOL, certify, face_gap, set_kkt_engine
+from wbc.solvers.qp.rows import positively_dependent, stage_range
 
 
 def test_round_off_gradient_on_a_flat_direction_passes_the_face_gap():
@@ -79,3 +79,46 @@ def test_primal_active_set_certifies_an_ill_conditioned_semidefinite_stage(seed)
         if over.max() > 0.0:
             continue
         assert f(y) >= f(pt.y) - 1e-9 * max(1.0, abs(f(pt.y)))
+
+
+@pytest.mark.parametrize("engine", ["kernel", "python"])
+def test_a_face_the_held_rows_leave_flat_is_flat_relative_to_the_stage(engine):
+    """The held row e₁ leaves the face span(e₂, e₃), on which H = diag(1, 0, 1e-17) is all
+    round-off: flat relative to H's largest eigenvalue (not to the face's own 1e-17). A slope
+    of 1e-11 along e₃ (1e-12 of the linear term, its round-off) passes; 1e-8 (a real descent,
+    ½ (1e-8)² / 1e-12 = 5e-5 of a cost of 50) still fails, and without the held row's push the
+    point fails stationarity."""
+    old = set_kkt_engine(engine)
+    try:
+        H = np.diag([1.0, 0.0, 1e-17])
+        C = np.eye(3)[:1]
+        lo, hi = np.array([-np.inf]), np.array([0.0])
+        y, z = np.zeros(3), np.array([10.0])
+        flat = certify(H, np.array([-10.0, 0.0, 1e-11]), C, lo, hi, y, z)
+        real = certify(H, np.array([-10.0, 0.0, 1e-8]), C, lo, hi, y, z)
+        free = certify(H, np.array([-10.0, 0.0, 1e-11]), C, lo, hi, y, np.zeros(1))
+    finally:
+        set_kkt_engine(old)
+    assert flat.passed and flat.gap <= 0.1 * GAP_TOL  # ½ (1e-11)² / 1e-12 / 50 = 1e-12
+    assert not real.passed and real.gap >= 1e3 * GAP_TOL
+    assert not free.passed
+
+
+def test_nearly_vanishing_convex_combinations_of_tight_rows_pin_them():
+    """Two opposite rows (cos < −1 + 1e-9) are pinned, as are two nearly opposite pairs whose
+    differences are nearly parallel (a convex combination of the four of norm 1e-10); a pair at
+    cos = −1 + 5e-9 and independent rows are not."""
+    e = np.eye(4)
+
+    def unit(S):
+        return S / np.linalg.norm(S, axis=1, keepdims=True)
+
+    pair = unit(np.array([e[0], -e[0] + 1e-5 * e[1], e[2]]))
+    assert positively_dependent(pair).tolist() == [True, True, False]
+    loose = unit(np.array([e[0], -e[0] + 1e-4 * e[1], e[2]]))
+    assert not positively_dependent(loose).any()
+    d = e[1] + 0.1 * e[2]
+    quad = unit(np.array([e[0] + d, e[3] - 14.0 * d, -e[0] + d, -e[3] - 14.0 * d + 1e-10 * e[2]]))
+    assert 1.0 + quad[0] @ quad[2] > 1e-2  # no pair is opposite
+    assert positively_dependent(quad).all()
+    assert not positively_dependent(unit(np.array([e[0], e[1], e[2] - e[0]]))).any()

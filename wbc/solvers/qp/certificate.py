@@ -52,10 +52,12 @@ DUAL_TOL = 1e-9
 #: this is the row tolerance (PRIMAL_TOL) on the rows that carry the largest multiplier.
 COMPLEMENTARITY_TOL = 1e-8
 
-#: Largest objective decrease left on the active face, relative to max(1, |objective|).
+#: Largest objective decrease left on the active face, relative to the stage's cost scale
+#: (max(1, |objective|, ½ ‖g‖² / λ_max(H)), :func:`face_gap`).
 GAP_TOL = 1e-10
 
-#: Relative curvature under which a direction of the active face counts as flat.
+#: Curvature under which a direction of the active face counts as flat, relative to the largest
+#: eigenvalue of the stage's Hessian (a few thousand ε: the round-off of Nᵀ H N).
 FLAT_RCOND = 1e-12
 
 
@@ -75,10 +77,11 @@ class KKTCertificate:
         corrections: Active-set corrections made to reach this point.
         active: Number of rows in the certified active set.
         gap: Decrease of the objective still available on the active set's face (relative to
-            max(1, |objective|)); a direction of zero curvature is charged as if its curvature
-            were ``FLAT_RCOND`` of the largest (:func:`face_gap`). The stationarity residual
-            alone cannot see that on a semi-definite stage: a residual of 1e-9 along a
-            curvature of 1e-18 is worth a decrease of order 1.
+            the stage's cost scale); a direction of curvature under ``FLAT_RCOND`` of the
+            stage Hessian's largest is charged as if its curvature were that
+            (:func:`face_gap`). The stationarity residual alone cannot see that on a
+            semi-definite stage: a residual of 1e-9 along a curvature of 1e-18 is worth a
+            decrease of order 1.
     """
 
     primal: float
@@ -233,13 +236,22 @@ def face_gap(H: np.ndarray, g: np.ndarray, C: np.ndarray, held: np.ndarray, y: n
 
     With N an orthonormal basis of null(C_held) and P = Nᵀ H N = V Λ Vᵀ, the gradient
     r = Nᵀ (H y + g) buys ½ Σ (v_iᵀ r)² / λ_i along the curved directions, and an unbounded
-    decrease along a flat one (λ_i ≤ ``FLAT_RCOND`` max λ) where v_iᵀ r ≠ 0. A flat direction is
-    charged as if its curvature were ``FLAT_RCOND`` max λ: its gradient must then be below
-    ~1.4e-11 √(max λ) to pass ``GAP_TOL``. Every stage of the cascade is a least-squares one
-    (H = AᵀA, g = Aᵀc), so g has no component along null(H) but round-off (1e-13 is typical),
-    which an exact "zero gradient on flat directions" test rejects for ever, while a residual
-    of 1e-9 along a curvature of 1e-18 still fails. Returned relative to
-    max(1, |½ yᵀ H y + gᵀ y|).
+    decrease along a flat one where v_iᵀ r ≠ 0.
+
+    Flat is relative to the stage, not to the face: λ_i ≤ ``FLAT_RCOND`` λ_max(H). P is computed
+    from H with an absolute round-off of a few ε λ_max(H); on a face that the held rows leave
+    flat, P is all round-off (1e-17 of H) and a threshold relative to P's own largest eigenvalue
+    would take that round-off for curvature. A flat direction is charged as if its curvature
+    were ``FLAT_RCOND`` λ_max(H). Every stage of the cascade is a least-squares one (H = AᵀA,
+    g = Aᵀc), so g has no component along null(H) but round-off, which an exact "zero gradient
+    on flat directions" test rejects for ever, while a residual of 1e-9 along a curvature of
+    1e-18 still fails.
+
+    Returned relative to the stage's cost scale, max(1, |½ yᵀ H y + gᵀ y|, ½ ‖g‖² / λ_max(H)):
+    the last term is a lower bound of the stage's cost at y = 0 (½ ‖c‖² ≥ ½ ‖Aᵀc‖² / ‖A‖²), the
+    cost that the objective ½ yᵀ H y + gᵀ y measures from. A flat direction then passes
+    ``GAP_TOL`` with a gradient under ~1e-11 of ‖g‖, 1e3 times tighter than the stationarity
+    test (1e-8 of the gradient's scale) on every direction.
     """
     n = y.shape[0]
     if n == 0:
@@ -254,12 +266,15 @@ def face_gap(H: np.ndarray, g: np.ndarray, C: np.ndarray, held: np.ndarray, y: n
     P = N.T @ H @ N
     lam, V = np.linalg.eigh(0.5 * (P + P.T))
     r = V.T @ (N.T @ grad)
-    top = max(float(lam.max(initial=0.0)), 1e-300)
+    top_h = float(np.linalg.eigvalsh(0.5 * (H + H.T)).max(initial=0.0))
+    top = max(top_h, 1e-300)
     flat = lam <= FLAT_RCOND * top
-    fval = max(1.0, abs(float(0.5 * y @ (H @ y) + g @ y)))
+    # (a stage without curvature, H = 0, has no cost scale from g: the objective's own)
+    start = 0.5 * float(g @ g) / top_h if top_h > 0.0 else 0.0
+    cost = max(1.0, abs(float(0.5 * y @ (H @ y) + g @ y)), start)
     # a flat direction is charged the curvature of the flattest curved one it could be
     curv = np.where(flat, FLAT_RCOND * top, lam)
-    return float(0.5 * np.sum(r**2 / curv)) / fval
+    return float(0.5 * np.sum(r**2 / curv)) / cost
 
 
 def _inf_norm(a: np.ndarray) -> float:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 from scipy.linalg import lapack
-from scipy.optimize import linprog
+from scipy.optimize import linprog, nnls
 
 from wbc.solvers.limits import ContactInfo
 from wbc.solvers.qp.result import SOLVED, StageInfo
@@ -21,6 +21,11 @@ CONSTANT_ROW = 1e-12
 
 #: Room given to every (unit-norm) row in each stage (see ``_stage_bounds``).
 BOUND_SLACK = 2e-9
+
+#: Tight rows whose signed unit normals have a convex combination u (Σ u = 1) with
+#: ‖Σ u_i s_i‖ / u_i under this are pinned: relaxing row i by t moves y by t u_i / ‖Σ u_j s_j‖.
+#: For a pair it is the test cos < −1 + 1e-9 (‖s₁ + s₂‖ < √(2e-9), u = ½).
+DEPENDENT_TOL = float(np.sqrt(2e-9))
 
 #: Directions of a stage that its Hessian, its linear term and its bounded rows all see below
 #: this (relative to max(1, the largest singular value of [H; gᵀ; C])) are left out of it.
@@ -131,6 +136,42 @@ def pinned_rows(CZ: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | 
     out = np.zeros(CZ.shape[0], dtype=bool)
     out[idx[pinned]] = True
     return out
+
+
+def positively_dependent(S: np.ndarray) -> np.ndarray:
+    """Rows of S (k×p, signed unit normals of tight rows) that a nearly vanishing convex
+    combination of them pins, as a mask (k,).
+
+    Non-negative least squares finds u ≥ 0, Σ u = 1, of least ‖Sᵀ u‖; the rows of its support
+    with ‖Sᵀ u‖ / u_i < :data:`DEPENDENT_TOL` are pinned (module constant), and the search
+    repeats on the others. A pair of opposite rows is the simplest case; a sliver of four
+    friction rows of two contacts, two nearly opposite pairs whose differences are nearly
+    parallel (smallest singular value 6e-10 of the largest), is another: the feasible set
+    leaves each of them within 1e-9 of its bound unless y moves by 1e6.
+    """
+    k = S.shape[0]
+    pinned = np.zeros(k, dtype=bool)
+    for _ in range(k // 2):
+        rest = np.flatnonzero(~pinned)
+        if rest.size < 2:
+            break
+        A = np.vstack([S[rest].T, np.ones((1, rest.size))])
+        b = np.zeros(A.shape[0])
+        b[-1] = 1.0
+        try:
+            u, _ = nnls(A, b, maxiter=50 * rest.size)
+        except RuntimeError:
+            break
+        total = float(u.sum())
+        if total <= 0.0:
+            break
+        u /= total
+        resid = float(np.linalg.norm(S[rest].T @ u))
+        hit = (u > 0.0) & (resid < DEPENDENT_TOL * u)
+        if hit.sum() < 2:
+            break
+        pinned[rest[hit]] = True
+    return pinned
 
 
 def stage_range(H: np.ndarray, g: np.ndarray, CZ: np.ndarray, lo, hi) -> np.ndarray | None:

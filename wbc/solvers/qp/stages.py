@@ -13,9 +13,26 @@ from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import null_space, solve_level_qr
 from wbc.solvers.qp.certificate import KKTCertificate
 from wbc.solvers.qp.result import StageInfo
-from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade
+from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade, positively_dependent
 
 _TINY = float(np.finfo(float).tiny)
+
+
+def _truncated(B: np.ndarray, N: np.ndarray) -> np.ndarray:
+    """The level's rows B (m×p) without their part along N (p×k, orthonormal): the directions
+    whose pivots the rank threshold truncated, as the closed form truncates them.
+
+    The closed form takes a level to see nothing along them; its QP stage must agree, or the
+    stage's data keep a slope along directions it has no curvature for. That slope is the
+    round-off of Bᵀ r (ε ‖B‖ ‖r‖, 1e-12 of the stage's linear term when the level's residual r
+    is mostly out of reach, a posture below hand tasks) or a real but truncated one (pivots
+    under ``rcond`` ‖A‖_F). Left in, the stage's linear term decreases without bound along a
+    face its Hessian leaves flat, and its optimum runs to a vertex hundreds of units away for
+    a cost change of 1e-8, or the certificate's face gap rejects every point of that face.
+    """
+    if N.shape[1] == 0:
+        return B
+    return B - (B @ N) @ N.T
 
 
 class CascadeStages:
@@ -43,8 +60,9 @@ class CascadeStages:
             status, iters, retries = "skipped", 0, 0
         else:
             scale = 1.0 / (lead * lead)
-            H = (B.T @ B) * scale
-            g = -(B.T @ r_vec) * scale
+            Bt = _truncated(B, N)
+            H = (Bt.T @ Bt) * scale
+            g = -(Bt.T @ r_vec) * scale
             # the level's unconstrained optimum from the closed form's kernel (on B, not on
             # H = BᵀB, whose condition number is squared): no backend call when it meets the rows
             free = solve_level_qr(B, r_vec, tol).w
@@ -146,10 +164,14 @@ class CascadeStages:
         """Fix rows that the feasible set itself keeps at their bound, before a stage starts.
 
         Rows tight at the (feasible) start point whose signed normals in the remaining space
-        are opposite (cos < −1 + 1e-9; e.g. every cone row of a contact whose force the stages
-        above pinned to zero, at the apex of its cone) can only stay where they are: in exact
-        arithmetic they bound a face, in floating point a sliver of width 1e-9 that defeats the
-        backends. They are removed from the basis (exact) and frozen for the later stages.
+        have a (nearly) vanishing convex combination
+        (:func:`~wbc.solvers.qp.rows.positively_dependent`: two opposite rows, cos < −1 + 1e-9,
+        e.g. every cone row of a contact whose force the stages above pinned to zero, at the
+        apex of its cone; or more rows, such as two nearly opposite pairs of friction rows) can
+        only stay where they are: in exact arithmetic they bound a face, in floating point a
+        sliver of width 1e-9 that defeats the backends (multipliers of 1e11 whose sum is
+        round-off at 1e-7 of the gradient). They are removed from the basis and frozen for the
+        later stages.
         """
         if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
             return 0
@@ -169,9 +191,7 @@ class CascadeStages:
         if keep.sum() < 2:
             return 0
         S, idx = S[keep] / nrm[keep, None], idx[keep]
-        G = S @ S.T
-        np.fill_diagonal(G, 0.0)
-        pair = (G < -1.0 + 1e-9).any(axis=1)
+        pair = positively_dependent(S)
         if not pair.any():
             return 0
         rows = np.zeros(cas.Cn.shape[0], dtype=bool)
