@@ -83,20 +83,7 @@ def bind_torques(robot, stack, prioritized):
         (3, False),
         (0, True),
         (2, True),
-        pytest.param(
-            3,
-            True,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason=(
-                    "ill-conditioned posture level: with the 7 active torque rows held, one "
-                    "direction left to the posture has a singular value of 8.2e-10, above the "
-                    "closed form's threshold 5.7e-10, and the re-solve steps 3.8e9 along it; the "
-                    "QP's stage takes it as flat and its force stage moves a row (3.5e-5 off its "
-                    "bound) that bounded it. Truncated, the re-solve is 1.4e-8 from the QP"
-                ),
-            ),
-        ),
+        (3, True),
     ],
 )
 def test_active_rows_make_the_closed_form_exact(talos, seed, prioritized):
