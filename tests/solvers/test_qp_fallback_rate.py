@@ -12,10 +12,11 @@ tick of random stacks at random states near standing with binding torque limits 
 on. The random binding cases of ``test_qp_reference.py`` already require a certified status on
 every one of their 264 cases.
 
-Run as a script, the module prints the work per tick of the benchmark cases (the table of
-``docs/concepts/qp-twin.md``)::
+Run as a script, the module prints the work per tick of the benchmark cases, or the binding
+ticks and fallbacks of the scenario runs (the tables of ``docs/concepts/qp-twin.md``)::
 
     python tests/solvers/test_qp_fallback_rate.py [TICKS]
+    python tests/solvers/test_qp_fallback_rate.py scenarios
 """
 
 from __future__ import annotations
@@ -205,15 +206,6 @@ def scenario_run(name: str, robot_name: str, duration: float) -> Tally:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "Talos scenarios still end some binding ticks partial (measured 0.5 s each: cutter 12 "
-        "of 499, hands-cross 16 of 248, 1 each in bottle-open and scissors-loop): "
-        "mostly the posture level, on a face left flat to round-off, where the certificate's "
-        "face gap rejects gradients of 5e-11 along it"
-    ),
-)
 def test_scenario_runs_rarely_fall_back():
     import scenarios
 
@@ -246,5 +238,19 @@ def _work_table(ticks: int) -> str:
     return "\n".join(lines)
 
 
+def _scenario_table() -> str:
+    """Binding ticks and fallbacks of the Talos scenario runs, as a Markdown table."""
+    import scenarios
+
+    lines = ["| Scenario | binding ticks | fallbacks |", "|---|---|---|"]
+    for name in scenarios.names():
+        t = scenario_run(name, "talos", 0.5)
+        lines.append(f"| {name} | {t.binding} | {t.fallbacks} |")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
-    print(_work_table(int(sys.argv[1]) if len(sys.argv) > 1 else TICKS))
+    if sys.argv[1:] == ["scenarios"]:
+        print(_scenario_table())
+    else:
+        print(_work_table(int(sys.argv[1]) if len(sys.argv) > 1 else TICKS))
