@@ -337,18 +337,21 @@ WAIST_SAME = 20
 
 def test_waist_tilt_ticks_certify_in_fresh_processes():
     """Without a budget, every one of 60 ticks of the waist-tilt stack certifies (no fallback),
-    in three processes with different ``PYTHONHASHSEED`` and allocations. The force stage of
-    tick 34 sits on a degenerate vertex of the friction rows (six rows, of rank three to 1e-11,
-    meeting in four unknowns), where whether the active-set correction certified used to
-    depend on round-off of the backend's point of the order of 1e-15.
+    in three processes with different ``PYTHONHASHSEED`` and allocations, run at once. The force
+    stage of tick 34 sits on a degenerate vertex of the friction rows (six rows, of rank three
+    to 1e-11, meeting in four unknowns), where whether the active-set correction certified used
+    to depend on round-off of the backend's point of the order of 1e-15.
 
-    The first 20 ticks also give the same q̈ to 1e-12 in every process (measured: 2e-13 at
-    most). Later ticks are certified in every process but not identical: an ill-conditioned
-    level's backend point lands on different certified active sets (all within the
-    certificate's tolerances), which moves q̈ by up to 5e-10. On a few ticks (from tick 10) the
-    backend's point of that level certifies in one process and needs the rescue backend in
-    another, so the status says ``solved`` in one and ``solved_after_retry`` in the other, for
-    the same q̈.
+    The first 20 ticks must also give the same q̈ to 1e-12 in every process. Every accepted
+    stage point is the exact optimum of its stage (tightened beyond the certificate's
+    tolerances), so the active set no longer depends on the backend's last digits. But the
+    vectorized proxsuite builds (AVX2, AVX-512) return different last digits (1e-9) for
+    bit-identical stage data in different processes, most often under load; the contact level's
+    flat directions hand them on as the next level's start, and that ill-conditioned level
+    amplifies their round-off: in six concurrent processes on an AVX-512 machine, two groups
+    differ by up to 3e-10 from tick 8 or later, and on a few ticks by the status (``solved``
+    against ``solved_after_retry``). With the plain proxsuite build the processes agree bit for
+    bit on all 60 ticks. On a machine that picks a vectorized build this comparison can fail.
     """
     runs = (("0", 0), ("2", 1000), ("4", 77))
     outs = run_children(_WAIST_CHILD, runs, ticks=WAIST_TICKS)
