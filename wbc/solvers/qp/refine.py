@@ -21,7 +21,8 @@ import time
 
 import numpy as np
 
-from wbc.solvers.qp.certificate import certify
+from wbc.solvers.linalg import least_squares
+from wbc.solvers.qp.certificate import KKT_RCOND, certify
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 
 #: A free row beyond its bound by more than TIGHT × max(1, ‖C y‖∞), or a held row whose
@@ -74,6 +75,15 @@ def _change(C, lo, hi, y, z, upper, lower, g) -> bool:
     return False
 
 
+def _least_squares_multipliers(H, g, C, y, upper, lower) -> np.ndarray:
+    """The least-squares multipliers of the held rows at y (m,), zero off them."""
+    z = np.zeros(C.shape[0])
+    act = upper | lower
+    if act.any():
+        z[act] = least_squares(C[act].T, -(H @ y + g), KKT_RCOND)
+    return z
+
+
 def _multipliers(H, g, C, lo, hi, y, z, upper, lower) -> np.ndarray:
     """The least-squares multipliers, or the sign-constrained ones (NNLS) when those have the
     wrong sign (a degenerate vertex: the multipliers are not unique) and NNLS fits as well."""
@@ -104,18 +114,17 @@ def tighten(
         deadline: ``time.perf_counter()`` value after which no further change starts.
 
     Returns:
-        The tightened point (always re-solved exactly on its set) with its certificate, or
-        ``point`` itself when the tightened point does not certify, cycles, or costs more
-        (beyond :data:`ROUND_OFF`).
+        The tightened point with its certificate, or ``point`` itself (unchanged, to the bit)
+        when no change was due, or when the tightened point does not certify, cycles, or costs
+        more (beyond :data:`ROUND_OFF`).
     """
     upper, lower = point.upper.copy(), point.lower.copy()
-    # the given point may be a backend's own or a primal step's end, with sign-constrained
-    # multipliers, exact only to the certificate's tolerances: start from the exact KKT point of
-    # its set and the least-squares multipliers there
-    y, z = solve_on_active_set(H, g, C, lo, hi, upper, lower, point.y)
-    if not np.all(np.isfinite(y)):
-        return point
-    z = _multipliers(H, g, C, lo, hi, y, z, upper, lower)
+    # the given multipliers may be sign-constrained ones (NNLS) that hide a held row pulling
+    # the point to its bound: the least-squares ones at the same point show it
+    y = point.y
+    z = _multipliers(
+        H, g, C, lo, hi, y, _least_squares_multipliers(H, g, C, y, upper, lower), upper, lower
+    )
     seen = {np.packbits(np.concatenate([upper, lower])).tobytes()}
     for _ in range(MAX_CHANGES):
         if not _change(C, lo, hi, y, z, upper, lower, g):
@@ -129,6 +138,8 @@ def tighten(
             return point
         z = _multipliers(H, g, C, lo, hi, y, z, upper, lower)
     else:
+        return point
+    if y is point.y:
         return point
     f0, f1 = _objective(H, g, point.y), _objective(H, g, y)
     if f1 > f0 + ROUND_OFF * max(1.0, abs(f0)):
