@@ -349,7 +349,7 @@ def test_waist_tilt_ticks_certify_in_fresh_processes():
     bit-identical stage data in different processes, most often under load; the contact level's
     flat directions hand them on as the next level's start, and that ill-conditioned level
     amplifies their round-off: in six concurrent processes on an AVX-512 machine, two groups
-    differ by up to 3e-10 from tick 8 or later, and on a few ticks by the status (``solved``
+    differ by up to 4e-10 from tick 8 or later, and on a few ticks by the status (``solved``
     against ``solved_after_retry``). With the plain proxsuite build the processes agree bit for
     bit on all 60 ticks. On a machine that picks a vectorized build this comparison can fail.
     """
