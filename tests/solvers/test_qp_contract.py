@@ -282,6 +282,8 @@ _WAIST_CHILD = textwrap.dedent(
         v_next = v + cmd.qdd * dt
         q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
         v = v_next
+    import proxsuite
+    out["proxsuite"] = proxsuite._submodule.__name__.rsplit(".", 1)[-1]
     print(json.dumps(out))
     """
 )
@@ -317,9 +319,8 @@ def run_children(template: str, runs: tuple[tuple[str, int], ...], **fmt) -> lis
     return outs
 
 
-#: Ticks of the waist-tilt runs, and the leading ones that must match across processes.
+#: Ticks of the waist-tilt runs.
 WAIST_TICKS = 60
-WAIST_SAME = 20
 
 
 def test_waist_tilt_ticks_certify_in_fresh_processes():
@@ -329,16 +330,15 @@ def test_waist_tilt_ticks_certify_in_fresh_processes():
     to 1e-11, meeting in four unknowns), where whether the active-set correction certified used
     to depend on round-off of the backend's point of the order of 1e-15.
 
-    The first 20 ticks must also give the same q̈ to 1e-12 in every process. Every accepted
-    stage point is the exact optimum of its stage (tightened beyond the certificate's
-    tolerances), so the active set no longer depends on the backend's last digits. But the
-    vectorized proxsuite builds (AVX2, AVX-512) return different last digits (1e-9) for
-    bit-identical stage data in different processes, most often under load; the contact level's
-    flat directions hand them on as the next level's start, and that ill-conditioned level
-    amplifies their round-off: in six concurrent processes on an AVX-512 machine, two groups
-    differ by up to 4e-10 from tick 8 or later, and on a few ticks by the status (``solved``
-    against ``solved_after_retry``). With the plain proxsuite build the processes agree bit for
-    bit on all 60 ticks. On a machine that picks a vectorized build this comparison can fail.
+    Every accepted stage point is the exact optimum of its stage (tightened beyond the
+    certificate's tolerances), so the active set does not depend on the backend's last digits.
+    But the vectorized proxsuite builds (AVX2, AVX-512), which proxsuite picks by itself on CPUs
+    that have them, return different last digits (1e-9) for bit-identical stage data in
+    different processes, most often under load; the contact level's flat directions hand them
+    on as the next level's start, and that ill-conditioned level amplifies them: in six
+    concurrent processes on an AVX-512 machine two groups differ by up to 4e-10 in q̈ from tick 8
+    or later. So here q̈ must agree to 1e-9 on every tick (with the plain build the processes
+    agree bit for bit: the next test).
     """
     runs = (("0", 0), ("2", 1000), ("4", 77))
     outs = run_children(_WAIST_CHILD, runs, ticks=WAIST_TICKS)
@@ -346,11 +346,40 @@ def test_waist_tilt_ticks_certify_in_fresh_processes():
         assert sum(out["active"]) >= 30, seed
         bad = [k for k, st in enumerate(out["status"]) if st in FALLBACKS]
         assert bad == [], (seed, bad, [out["status"][k] for k in bad])
-    ref = np.array(outs[0]["qdd"][:WAIST_SAME])
+    assert max_relative_spread(outs) <= 1e-9
+
+
+#: Prepended to a child script: proxsuite loads its plain (not vectorized) build, whatever the
+#: CPU has (a stand-in for its instruction-set probe, installed before proxsuite is imported).
+_PLAIN_PROXSUITE = (
+    "import sys, types; _isa = types.ModuleType('proxsuite.instructionset'); "
+    "_isa.has_AVX512F = _isa.has_AVX2 = lambda: False; "
+    "sys.modules['proxsuite.instructionset'] = _isa\n"
+)
+
+
+def max_relative_spread(outs: list[dict]) -> float:
+    """Largest relative q̈ difference between the first child's ticks and the others'."""
+    ref = np.array(outs[0]["qdd"])
+    rel = [
+        np.linalg.norm(np.array(out["qdd"]) - ref, axis=1)
+        / np.maximum(1.0, np.linalg.norm(ref, axis=1))
+        for out in outs[1:]
+    ]
+    return float(np.max(rel))
+
+
+def test_waist_tilt_is_deterministic_with_the_plain_backend_build():
+    """With proxsuite's plain build, the waist-tilt stack gives the same status and q̈ (to 1e-12;
+    measured: bit for bit) on all 60 ticks in three concurrent processes with different
+    ``PYTHONHASHSEED`` and allocations: the cascade's own decisions do not depend on the
+    process, only the vectorized backend builds' last digits do."""
+    runs = (("0", 0), ("2", 1000), ("4", 77))
+    outs = run_children(_PLAIN_PROXSUITE + _WAIST_CHILD, runs, ticks=WAIST_TICKS)
+    assert {out["proxsuite"] for out in outs} == {"proxsuite_pywrap"}
     for out in outs[1:]:
-        qdd = np.array(out["qdd"][:WAIST_SAME])
-        rel = np.linalg.norm(qdd - ref, axis=1) / np.maximum(1.0, np.linalg.norm(ref, axis=1))
-        assert rel.max() <= 1e-12, (int(rel.argmax()), float(rel.max()))
+        assert out["status"] == outs[0]["status"]
+    assert max_relative_spread(outs) <= 1e-12
 
 
 _CHILD = textwrap.dedent(
