@@ -305,7 +305,14 @@ class StagePaths:
                 acc = self._verified(a, H, g, CZ, lo, hi)
                 if acc is not None:
                     return acc
-            return None
+            if self._clock.expired():
+                return None
+            # last, the main backend cold with its retry settings (no early infeasibility
+            # verdict, more iterations): proxsuite's default infeasibility test fires on feasible
+            # stages whose Hessian is nearly flat along directions the rows bound
+            a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
+            trace.note(a)
+            return self._verified(a, H, g, CZ, lo, hi)
         if path == "elastic":
             return self._after_elastic(cas, key, H, g, CZ, trace)
         raise ValueError(f"unknown stage path {path!r}")
