@@ -401,13 +401,17 @@ _CHILD = textwrap.dedent(
 )
 
 
-def test_same_answer_in_fresh_processes():
-    """The same binding case in three processes (different PYTHONHASHSEED and allocations):
-    identical status and q̈ to 1e-12."""
+@pytest.mark.parametrize("plain", [False, True], ids=["picked-build", "plain-build"])
+def test_same_answer_in_fresh_processes(plain):
+    """The same binding case in three processes (different PYTHONHASHSEED and allocations).
+    With proxsuite's plain build: identical status and q̈ to 1e-12. With the build proxsuite
+    picks (vectorized on CPUs that have AVX2 or AVX-512, whose last digits differ between
+    processes for identical data): certified in every process, q̈ within 1e-9."""
     outs = []
+    prefix = _PLAIN_PROXSUITE if plain else ""
     for seed, junk in (("0", 0), ("12345", 1000), ("random", 77)):
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        code = _CHILD.format(
+        code = prefix + _CHILD.format(
             tests=str(ROOT / "tests" / "solvers"), helpers=str(ROOT / "tests"), junk=junk
         )
         run = subprocess.run(
@@ -420,6 +424,10 @@ def test_same_answer_in_fresh_processes():
         )
         outs.append(json.loads(run.stdout.strip().splitlines()[-1]))
     ref = np.array(outs[0]["qdd"])
-    for out in outs[1:]:
-        assert out["status"] == outs[0]["status"]
-        assert np.linalg.norm(np.array(out["qdd"]) - ref) <= 1e-12 * max(1.0, np.linalg.norm(ref))
+    tol = 1e-12 if plain else 1e-9
+    for out in outs:
+        if plain:
+            assert out["status"] == outs[0]["status"]
+        else:
+            assert out["status"] in ("solved", "solved_after_retry"), out["status"]
+        assert np.linalg.norm(np.array(out["qdd"]) - ref) <= tol * max(1.0, np.linalg.norm(ref))

@@ -27,13 +27,37 @@ from wbc.solvers.linalg import (
 TOP_RCOND = 1e-10
 
 
+#: Directions of the remaining null space that move q̈ by less than this (per unit step of the
+#: orthonormal basis in (q̈, f)) move the contact forces alone, as far as the levels can tell.
+QDD_RCOND = 1e-9
+
+
+def _qdd_directions(Z: np.ndarray, nv: int) -> np.ndarray:
+    """The directions of the orthonormal basis Z ((nv + nc)×p) that move q̈, scaled so that their
+    q̈ parts are orthonormal.
+
+    The levels and the Gauss cost see only q̈. A direction that is mostly force (a q̈ part of
+    1e-10 for a unit step) would otherwise look like a weak direction of a level, and a
+    least-squares step of 1e10 along it, which changes q̈ by round-off only, would leave the
+    forces at 1e10 N and the level's residual at the round-off of that step. With the q̈ parts
+    orthonormal, a level's singular values are those of its rows on the reachable q̈, as in the
+    QP's stages.
+    """
+    if Z.shape[1] == 0:
+        return Z
+    _, s, Vt = np.linalg.svd(Z[:nv], full_matrices=False)
+    k = int(np.count_nonzero(s > QDD_RCOND))
+    return Z @ (Vt[:k].T / s[:k])
+
+
 @dataclass(frozen=True)
 class ConstrainedForm:
     """The closed form with held rows.
 
     Attributes:
         qdd: q̈ (nv,).
-        f: Contact forces (nc,), the least-norm choice among the optimal ones.
+        f: Contact forces (nc,) of that q̈ (one choice where they are not unique: directions
+            that move the forces alone are left where the top level put them).
         top_residual: ‖[E; C_A] x − [e; b_A]‖ (0 when the held rows are consistent).
     """
 
@@ -77,6 +101,7 @@ def closed_form_with_rows(
     sol = solve_level_qr(top, rhs, TOP_RCOND * max(frobenius(top), 1e-300))
     x, Z = sol.w, sol.null_basis
     top_res = frobenius(top @ x - rhs)
+    Z = _qdd_directions(Z, nv)
     for A, b in levels:
         if A.shape[0] == 0 or Z.shape[1] == 0:
             continue
