@@ -40,11 +40,11 @@ FEET_DRIFT_M = 1e-4
 #: The cutter's known limit on Talos (docs/scenarios/cutter.md): in its approach torque limits
 #: bind; the QP certifies every tick, but from 0.37 s on, where the closed form breaks the feet's
 #: centre-of-pressure rows by 190 N·m, the closed form re-solved with the QP's active rows held
-#: differs from it on about 40 ticks (disagree).
+#: differs from it on 13 of 2500 ticks (disagree).
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
     reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the closed "
-    "form re-solved on the QP's active rows disagrees with it on about 40 ticks "
+    "form re-solved on the QP's active rows disagrees with it on 13 of 2500 ticks "
     "(docs/scenarios/cutter.md, known limit)",
 )
 
