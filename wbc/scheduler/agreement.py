@@ -285,10 +285,39 @@ def _reasons(g: GaussResult, q: QPResult, viol: list[ConstraintStatus]) -> list[
 
 
 def qp_fallback_warning(name: str, q: QPResult) -> str:
-    """The ``Command.warnings`` line of a QP that did not certify its optimum."""
+    """The ``Command.warnings`` line of a QP that did not certify its optimum: for a fallback
+    point, what it kept (``QPResult.info["fallback"]``)."""
+    kept = _kept(q.info.get("fallback") if isinstance(q.info, dict) else None)
     if q.status == "budget":
         return (
             f"{name}: time budget ran out ({q.counters.get('backend_calls', 0)} backend calls); "
-            "the best certified point so far went out (status 'budget')"
+            f"{kept} (status 'budget')"
         )
-    return f"{name}: status {q.status!r}, not a certified optimum"
+    return f"{name}: status {q.status!r}, not a certified optimum" + (f"; {kept}" if kept else "")
+
+
+def _kept(fb: dict | None) -> str:
+    """What a fallback point kept, in words (empty when the result says nothing)."""
+    if not fb:
+        return ""
+    point = fb.get("point")
+    if point == "certified":
+        return "the best certified point so far went out: every limit kept"
+    if point == "closed_form":
+        return "the closed form went out: it meets every limit"
+    if point == "qp":
+        return (
+            "the levels merged into one weighted QP (one backend call) went out: every limit kept"
+        )
+    if point == "held_rows":
+        return (
+            f"the closed form with {fb.get('held_rows', 0)} limit rows held at their bounds "
+            f"went out ({fb.get('passes', 0)} passes): every limit kept"
+        )
+    rows = fb.get("violated_rows", [])
+    more = " ..." if len(rows) > 3 else ""
+    return (
+        f"the closed form went out with {fb.get('held_rows', 0)} limit rows held; not kept: "
+        f"{len(rows)} rows ({', '.join(rows[:3])}{more}; largest violation "
+        f"{fb.get('max_violation', float('nan')):.3g}); τ clipped to the torque limits"
+    )

@@ -78,6 +78,15 @@ class Clock:
         late_calls: Calls started after the deadline: none starts then (a call past it fails
             at once instead), so this stays 0; kept in the counters as the check of that rule.
         corrections: Active-set corrections of the certificate step.
+        overrun_calls: Calls still running when the deadline passed (started before it, ended
+            after it): at most 1, since no call starts after the deadline.
+        skipped_steps: Cascade steps (stages, levels, unconstrained-shortcut steps) not run
+            because the budget was spent when they were to start.
+        fallback_passes: Closed-form passes with held rows of the fallback point
+            (:mod:`wbc.solvers.qp.fallback`); 0 when none ran.
+        fallback_calls: Backend calls of the fallback point: at most 1, made only after the
+            cascade ran out with no call past the deadline, so the tick still lasts at most
+            the budget plus one call.
         ran_out: Whether the budget ran out during the solve.
     """
 
@@ -86,6 +95,10 @@ class Clock:
     calls: int = 0
     late_calls: int = 0
     corrections: int = 0
+    overrun_calls: int = 0
+    skipped_steps: int = 0
+    fallback_passes: int = 0
+    fallback_calls: int = 0
     ran_out: bool = False
 
     @property
@@ -101,11 +114,21 @@ class Clock:
             self.ran_out = True
         return self.ran_out
 
+    def finished_call(self) -> None:
+        """Note the end of a backend call (or linear program): counted in ``overrun_calls``
+        when the deadline passed while it ran."""
+        if not self.ran_out and self.expired():
+            self.overrun_calls += 1
+
     def counters(self) -> dict[str, int]:
         """The counters as a plain dict (``QPResult.counters``)."""
         return {
             "backend_calls": self.calls,
             "late_calls": self.late_calls,
             "corrections": self.corrections,
+            "overrun_calls": self.overrun_calls,
+            "skipped_steps": self.skipped_steps,
+            "fallback_passes": self.fallback_passes,
+            "fallback_calls": self.fallback_calls,
             "budget_ran_out": int(self.ran_out),
         }

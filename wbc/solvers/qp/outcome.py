@@ -9,13 +9,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from wbc.level_rows import level_rows
+from wbc.level_rows import level_rows, one_level
 from wbc.solvers.gauss import GaussSolver, contact_jacobian
 from wbc.solvers.limits import ConstraintStatus, Inequalities, LimitConfig
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.qp.backends import Backend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.elastic import conflicting_rows
+from wbc.solvers.qp.fallback import KeptPoint, keep_rows, merged_qp
 from wbc.solvers.qp.result import BUDGET, CLOSED_FORM, PARTIAL, RELAXED, QPResult
 from wbc.solvers.qp.rows import Cascade
 
@@ -32,6 +33,10 @@ class ResultBuilder:
     _force_ref: np.ndarray | None
     _force_ref_names: list[str]
     _clock: Clock
+    #: (key, point) of the last fallback tick: its active rows guess the next fallback's.
+    _x_hint: tuple | None = None
+    #: This tick's unconstrained point when it broke a row (the fallback starts from it).
+    _fast_point: np.ndarray | None = None
     #: Forget the warm start (``QPSolver.reset``).
     reset: Callable[[], None]
 
@@ -67,6 +72,8 @@ class ResultBuilder:
             report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:nu])
             info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
         max_violation, active = self._margins(ineq, x, cx)
+        if cas.status == BUDGET:  # the stages certified so far stand (the fallback overrides)
+            info["fallback"] = {"point": "certified", "max_violation": max_violation}
         cas.timings["total"] = time.perf_counter() - t_start
         return QPResult(
             qdd=qdd,
@@ -137,24 +144,92 @@ class ResultBuilder:
                 active = ineq.active(x, self.active_tol)
         return max_violation, active
 
-    def _closed_form(self, robot, stack, rows, ineq, cas, t_start, status=CLOSED_FORM) -> QPResult:
-        """The closed form, flagged (``status`` ``"closed_form"`` or ``"budget"``).
+    def _closed_form(
+        self, robot, stack, rows, ineq, cas, t_start, status=CLOSED_FORM, key=None
+    ) -> QPResult:
+        """The closed form kept inside the inequality rows, flagged (``status``
+        ``"closed_form"`` or ``"budget"``).
 
-        Its τ is clipped to the torque limits when they are enforced (the limits it was given
-        are never exceeded by the command), which then leaves a base residual the result
-        reports.
+        The point is this tick's closed form (the unconstrained attempt's when it ran, else
+        solved here), moved inside every inequality row it breaks by the held-row passes of
+        :func:`wbc.solvers.qp.fallback.keep_rows`, with the rows active at the last certified
+        point (or the last fallback point) held from the first pass. When a violation remains,
+        τ is clipped to the torque limits (the command never exceeds the torque limits it was
+        given), which then leaves a base residual the result reports. ``max_violation`` is the
+        point's own (before the clip); ``info["fallback"]`` says what was kept.
         """
-        g = GaussSolver(prioritized=self.prioritized, rcond=self.rcond).solve(robot, stack, rows)
-        x = np.concatenate([g.qdd, g.f])
         nv = robot.nv
         contact_rows = [r for level in rows for r in level if r.is_contact]
         Jc = contact_jacobian(contact_rows, nv)
+        x0 = self._fallback_start(robot, stack, rows, Jc)
+        levels = rows if self.prioritized else [one_level(rows, nv)]
+        kept = self._fallback_qp(robot, levels, Jc, ineq)
+        if kept is None:
+            hint = self._held_hint(ineq, key, x0.shape[0])
+            kept = keep_rows(robot, levels, Jc, ineq, x0, hint, rcond=self.rcond, tol=self.feas_tol)
+        self._clock.fallback_passes = max(kept.passes, 0)
         cas.status = status
         self.reset()
-        res = self._result(robot, rows, contact_rows, Jc, ineq, cas, x, t_start)
+        self._x_hint = (key, kept.x.copy())
+        res = self._result(robot, rows, contact_rows, Jc, ineq, cas, kept.x, t_start)
+        clipped = bool(kept.violated.any())
         if self.limits.torque:
             res = replace(res, tau=np.clip(res.tau, robot.tau_min, robot.tau_max))
+        point = "clipped" if clipped else ("held_rows" if kept.passes else "closed_form")
+        if kept.passes < 0:
+            point = "qp"
+        res.info["fallback"] = {
+            "point": point,
+            "passes": kept.passes,
+            "held_rows": int(kept.held.sum()),
+            "violated_rows": [ineq.names[i] for i in np.flatnonzero(kept.violated)],
+            "max_violation": res.max_violation,
+        }
         return res
+
+    def _fallback_qp(self, robot, levels, Jc: np.ndarray, ineq: Inequalities) -> KeptPoint | None:
+        """The one-call fallback QP (:func:`wbc.solvers.qp.fallback.merged_qp`) when no backend
+        call ran past the deadline (the tick then stays within the budget plus one call) and
+        the point it gives keeps every row (``passes`` = −1 marks it); else None."""
+        if not ineq.n_rows or self._clock.overrun_calls:
+            return None
+        self._clock.fallback_calls += 1
+        self.backend.deadline = math.inf
+
+        def solve(H, g, C, lo, hi):
+            return self.backend.solve("budget fallback", H, g, C, lo, hi, None, None, True)
+
+        try:
+            out = merged_qp(robot, levels, Jc, ineq, solve)
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+            return None
+        if out is None or out[1] > self.feas_tol:
+            return None
+        none = np.zeros(ineq.n_rows, dtype=bool)
+        return KeptPoint(out[0], none, -1, out[1], none)
+
+    def _fallback_start(self, robot, stack, rows, Jc: np.ndarray) -> np.ndarray:
+        """This tick's closed form (q̈, f): the unconstrained attempt's point when it ran (it
+        broke a row), else the closed form solved here."""
+        fast = getattr(self, "_fast_point", None)
+        if fast is not None and fast.shape[0] == robot.nv + Jc.shape[0]:
+            return fast
+        g = GaussSolver(prioritized=self.prioritized, rcond=self.rcond).solve(robot, stack, rows)
+        return np.concatenate([g.qdd, g.f])
+
+    def _held_hint(self, ineq: Inequalities, key, n: int):
+        """(rows at or below their lower bound, at or above their upper bound) of the tick's
+        rows at the last certified point (or the last fallback point) of the same contacts, or
+        None."""
+        prev = getattr(self, "_x_prev", None)
+        if prev is None or getattr(self, "_x_key", None) != key:
+            hint = getattr(self, "_x_hint", None)
+            prev = hint[1] if hint is not None and hint[0] == key else None
+        if prev is None or prev.shape[0] != n or not ineq.n_rows:
+            return None
+        m_lo, m_hi = ineq.margins(prev)
+        thr = self.active_tol * ineq.row_norm
+        return m_lo <= thr, m_hi <= thr
 
 
 def _dynamics(robot, Jc: np.ndarray, qdd: np.ndarray, f: np.ndarray):

@@ -24,6 +24,7 @@ from wbc.solvers.linalg import (
     solve_levels_stacked,
     stacked_prefix,
 )
+from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import base_rows, spd_solve
 from wbc.solvers.qp.shared import check_closed_form, closed_form_point
@@ -39,6 +40,9 @@ class UnconstrainedShortcut:
     prioritized: bool
     _stack_skip: int
     _force_ref: np.ndarray | None
+    _clock: Clock
+    #: This tick's unconstrained point when it broke a row (the budget fallback starts there).
+    _fast_point: np.ndarray | None = None
     #: Take the closed form's point as the unconstrained cascade's when they are the same
     #: (:mod:`wbc.solvers.qp.shared`); False: always the LAPACK shortcut of this module.
     share_closed_form: bool = True
@@ -80,7 +84,9 @@ class UnconstrainedShortcut:
 
         Returns:
             (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row, is not
-            finite, or a factorization failed (the constrained cascade then runs).
+            finite, a factorization failed, or the time budget ran out before the shortcut's
+            next step (the constrained cascade then runs). A finite x* that breaks a row is kept
+            in ``_fast_point``, where the budget fallback starts.
         """
         n_in = ineq.n_rows
         if closed_form is not None:
@@ -93,17 +99,20 @@ class UnconstrainedShortcut:
             if self.share_closed_form:
                 fast = closed_form_point(self, robot, levels, weights, Jc, n_in, closed_form)
             source = "closed_form" if fast is not None else "shortcut"
-            if fast is None:
+            if fast is None and not self._shortcut_out_of_time():
                 fast = self._unconstrained_joint_space(robot, levels, nv, weights, Jc, n_in)
-            if fast is None:
+            if fast is None and not self._shortcut_out_of_time():
                 nu = robot.n_unactuated
                 x0, Z0 = base_rows(robot.M[:nu], Jc, robot.h[:nu])
                 fast = self._unconstrained_full(robot, levels, nv, weights, x0, Z0, n_in)
         except (FloatingPointError, np.linalg.LinAlgError, ValueError):
             return None
+        if fast is None:
+            return None  # out of time: the constrained cascade goes straight to its fallback
         x = fast[0]
         if not math.isfinite(float(x.sum())) and not np.all(np.isfinite(x)):
             return None
+        self._fast_point = x
         cx = ineq.times(x)
         if n_in:
             self._fast_margins = _margins_if_met(ineq, cx)  # the result's margins, not again
@@ -111,6 +120,14 @@ class UnconstrainedShortcut:
                 return None
         self._fast_source = source
         return x, fast[1], fast[2], cx
+
+    def _shortcut_out_of_time(self) -> bool:
+        """Whether the time budget is spent before the next step of the shortcut (counted in
+        the clock's ``skipped_steps``)."""
+        if not self._clock.expired():
+            return False
+        self._clock.skipped_steps += 1
+        return True
 
     def _unconstrained_joint_space(
         self,

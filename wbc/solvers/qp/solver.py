@@ -252,6 +252,13 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._stack_skip = 0
         self._contacts: list[ContactInfo] = []
 
+    def _call(self, backend, key, H, g, C, lo, hi, y0, z0, retry):
+        """One backend call (``StagePaths._call``), its end noted on the clock (a call that
+        ran past the deadline is counted in ``overrun_calls``)."""
+        attempt = super()._call(backend, key, H, g, C, lo, hi, y0, z0, retry)
+        self._clock.finished_call()
+        return attempt
+
     def _contacts_of(self, infos, stack: Stack, contact_rows) -> list[ContactInfo]:
         """``infos(stack, contact_rows)``, reused while the contacts and specs are unchanged."""
         # the specs themselves (not their ids) are kept in the key: an unchanged spec compares
@@ -272,6 +279,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         """Forget the warm start (previous solution, duals, cached backend problems)."""
         self._x_prev = None
         self._x_key = None
+        self._x_hint = None
         self._duals.clear()
         self._masks.clear()
         self.backend.reset()
@@ -309,6 +317,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         tick.t_start = t_start
         # the budget covers the cascade (the rows above are built once per tick either way)
         self._clock = Clock(self.time_budget)
+        self._fast_point = None
         t_tried = 0.0  # time spent on an unconstrained cascade that broke a limit
         if self.unconstrained_first:
             t_fast = time.perf_counter()
@@ -418,20 +427,22 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             )
             if first is not None and first.status == "failed":
                 # not even the first level could be solved: nothing of the stack would be
-                # honoured, so the closed form goes out instead (flagged)
-                return self._closed_form(robot, stack, rows, ineq, cas, t_start)
+                # honoured, so the closed form goes out instead (flagged), kept in the limits
+                return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
             if cas.status == BUDGET and not any(st.certificate for st in cas.stages):
-                # out of time before the first level was certified: the closed form, clipped to
+                # out of time before the first level was certified: the closed form, kept in
                 # the limits
-                return self._closed_form(robot, stack, rows, ineq, cas, t_start, BUDGET)
+                return self._closed_form(
+                    robot, stack, rows, ineq, cas, t_start, BUDGET, key=tick.key
+                )
         self._gauss_stage(cas, robot, nv, x_warm)
         self._force_stage(cas, nv, tick.weights, x_warm)
         if not cas.feasible and ineq.n_rows and self._elastic(cas) is None:
             # no stage could run (no freedom left) and the elastic check failed
-            return self._closed_form(robot, stack, rows, ineq, cas, t_start)
+            return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
         x = cas.x
         if not np.all(np.isfinite(x)):
-            return self._closed_form(robot, stack, rows, ineq, cas, t_start)
+            return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
         self._x_prev, self._x_key = x.copy(), tick.key
         return self._result(robot, rows, tick.contact_rows, tick.Jc, ineq, cas, x, t_start)
 

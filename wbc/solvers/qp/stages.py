@@ -11,8 +11,9 @@ import numpy as np
 from wbc.solvers.gauss import stack_rows
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import null_space, solve_level_qr
+from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate
-from wbc.solvers.qp.result import StageInfo
+from wbc.solvers.qp.result import BUDGET, StageInfo, worse
 from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade
 
 _TINY = float(np.finfo(float).tiny)
@@ -22,11 +23,25 @@ class CascadeStages:
     """Part of :class:`wbc.solvers.qp.solver.QPSolver`: the stages (each solved by ``_run``)."""
 
     rcond: float
+    _clock: Clock
     #: One stage solved and certified (``StagePaths._run``).
     _run: Callable[..., tuple]
 
+    def _out_of_time(self, cas: Cascade, name: str, t0: float) -> bool:
+        """Whether the time budget is spent before stage ``name`` starts; if so the stage is
+        recorded as not run (path ``"budget"``, counted in the clock's ``skipped_steps``) and
+        the cascade's status says ``budget``."""
+        if not self._clock.expired():
+            return False
+        self._clock.skipped_steps += 1
+        cas.status = worse(cas.status, BUDGET)
+        self._record_stage(cas, name, cas.Z.shape[1], t0, "budget", 0, 0, 0, 0.0, path="budget")
+        return True
+
     def _task_stage(self, cas: Cascade, name: str, level, nv: int, x_warm) -> float:
         t0 = time.perf_counter()
+        if self._out_of_time(cas, name, t0):
+            return float("nan")
         self._implicit_equalities(cas)
         A, b = stack_rows(level, nv)
         Z = cas.Z
@@ -48,6 +63,8 @@ class CascadeStages:
             # the level's unconstrained optimum from the closed form's kernel (on B, not on
             # H = BᵀB, whose condition number is squared): no backend call when it meets the rows
             free = solve_level_qr(B, r_vec, tol).w
+            if self._out_of_time(cas, name, t0):  # the factorizations may use up the budget
+                return float("nan")
             y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm, free)
             cas.x = cas.x + Z @ y
         fixed = self._restrict(cas, Z @ N, strict)
@@ -57,6 +74,8 @@ class CascadeStages:
 
     def _gauss_stage(self, cas: Cascade, robot, nv: int, x_warm) -> None:
         t0 = time.perf_counter()
+        if self._out_of_time(cas, "gauss", t0):
+            return
         self._implicit_equalities(cas)
         Z = cas.Z
         p = Z.shape[1]
@@ -85,6 +104,8 @@ class CascadeStages:
 
     def _force_stage(self, cas: Cascade, nv: int, weights: np.ndarray, x_warm) -> None:
         t0 = time.perf_counter()
+        if self._out_of_time(cas, "forces", t0):
+            return
         self._implicit_equalities(cas)
         Z = cas.Z
         p = Z.shape[1]
@@ -189,8 +210,8 @@ class CascadeStages:
         multiplier argument of lexicographic optimality), so fixing it is exact; it also keeps
         the later stages away from the thin faces that such rows leave behind.
         """
-        if strict is None or not strict.any() or Z.shape[1] == 0:
-            cas.Z = Z
+        if strict is None or not strict.any() or Z.shape[1] == 0 or self._clock.expired():
+            cas.Z = Z  # (out of time: no later stage runs, the basis is not needed)
             return 0
         rank, N, _ = null_space(cas.Cn[strict] @ Z, self.rcond)
         cas.Z = Z @ N
