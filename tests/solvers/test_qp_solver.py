@@ -433,10 +433,18 @@ def test_everything_failing_falls_back_to_the_closed_form(talos, monkeypatch):
     res = solver.solve(talos, stack, rows)
     g = GaussSolver(prioritized=True).solve(talos, stack, rows)
     assert res.status == "closed_form" and res.fallback
-    # the closed form's q̈, its τ clipped to the limits it was given
-    assert np.allclose(res.qdd, g.qdd)
-    assert np.allclose(res.tau, np.clip(g.tau, talos.tau_min, talos.tau_max))
     assert np.all(np.isfinite(res.tau))
+    # the closed form breaks a limit here: it goes out with the rows it breaks held at their
+    # bounds (the broken backend gives no merged QP), which keeps every limit it was given
+    assert g.tau.max() > talos.tau_max.min() or talos_breaks(res, g)
+    assert res.info["fallback"]["point"] == "held_rows", res.info["fallback"]
+    assert res.max_violation <= 1e-6
+    assert np.all(res.tau <= talos.tau_max + 1e-9) and np.all(res.tau >= talos.tau_min - 1e-9)
+
+
+def talos_breaks(res, g) -> bool:
+    """Whether the closed form's point breaks one of the QP's rows."""
+    return bool(res.inequalities.violations(np.concatenate([g.qdd, g.f]), 1e-9))
 
 
 @pytest.mark.parametrize("backend", ["quadprog", "daqp", "osqp"])

@@ -191,8 +191,8 @@ class ResultBuilder:
         """The one-call fallback QP (:func:`wbc.solvers.qp.fallback.merged_qp`) when no backend
         call ran past the deadline (the tick then stays within the budget plus one call) and
         the point it gives keeps every row (``passes`` = −1 marks it); else None."""
-        if not ineq.n_rows or self._clock.overrun_calls:
-            return None
+        if not ineq.n_rows or self._clock.overrun_calls or self._clock.fallback_calls:
+            return None  # (one call per tick: a cold re-run of the cascade makes no second)
         self._clock.fallback_calls += 1
         self.backend.deadline = math.inf
 
