@@ -83,10 +83,8 @@ class UnconstrainedShortcut:
                 with ``share_closed_form``; :mod:`wbc.solvers.qp.shared`).
 
         Returns:
-            (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row, is not
-            finite, a factorization failed, or the time budget ran out before the shortcut's
-            next step (the constrained cascade then runs). A finite x* that breaks a row is kept
-            in ``_fast_point``, where the budget fallback starts.
+            (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row (kept in
+            ``_fast_point``), is not finite, a factorization failed or the budget ran out.
         """
         n_in = ineq.n_rows
         if closed_form is not None:
@@ -107,12 +105,9 @@ class UnconstrainedShortcut:
                 fast = self._unconstrained_full(robot, levels, nv, weights, x0, Z0, n_in)
         except (FloatingPointError, np.linalg.LinAlgError, ValueError):
             return None
-        if fast is None:
-            return None  # out of time: the constrained cascade goes straight to its fallback
-        x = fast[0]
-        if not math.isfinite(float(x.sum())) and not np.all(np.isfinite(x)):
+        if fast is None or not math.isfinite(float(fast[0].sum())):  # None: out of time
             return None
-        self._fast_point = x
+        x = self._fast_point = fast[0]
         cx = ineq.times(x)
         if n_in:
             self._fast_margins = _margins_if_met(ineq, cx)  # the result's margins, not again

@@ -78,10 +78,12 @@ ticks where some limit binds run the backend; on the others the stage statuses r
 
 The first two paths give ``"solved"``, the others ``"solved_after_retry"``. A later stage where no
 path certifies keeps the stages above (``"partial"``); a first level that cannot be solved gives
-the closed form with its τ clipped to the torque limits (``"closed_form"``). The time budget
+the fallback point of :mod:`wbc.solvers.qp.fallback` (``"closed_form"``). The time budget
 (``time_budget``, default 2 ms, :mod:`wbc.solvers.qp.budget`) is checked before every path and
-backend call: once spent, the stages done so far stand (or, before the first level is certified,
-the clipped closed form goes out) with ``status="budget"``. ``relaxed``, ``partial``, ``budget``
+backend call, and by every stage before it starts: once spent, the stages done so far stand (or,
+before the first level is certified, the fallback point of :mod:`wbc.solvers.qp.fallback`: one
+merged weighted QP, or the closed form with the rows it breaks held, τ clipped as a last resort)
+with ``status="budget"``. ``relaxed``, ``partial``, ``budget``
 and ``closed_form`` are fallbacks (``QPResult.fallback``).
 
 This module holds the public entry of the QP twin (set-up and the tick's solve); the stages,
