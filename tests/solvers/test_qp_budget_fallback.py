@@ -120,3 +120,32 @@ def test_budget_ticks_keep_pressed_joint_limits(name):
     # the joint-limit rows bound q̈ over their horizon; the rigid simulation's step may pass a
     # narrowed limit by a few mrad (G1: 4.9e-3 rad measured)
     assert run["q_excess"] <= 1e-2, run
+
+
+def _stage(n: int = 6, m: int = 4, seed: int = 0):
+    """A strictly convex stage with box rows that bind (H, g, C, lower, upper)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    H = A @ A.T + np.eye(n)
+    g = 10.0 * rng.standard_normal(n)
+    C = rng.standard_normal((m, n))
+    C /= np.linalg.norm(C, axis=1, keepdims=True)
+    return H, g, C, -0.1 * np.ones(m), 0.1 * np.ones(m)
+
+
+def test_proxsuite_calls_are_capped_to_end_by_the_deadline():
+    """A proxsuite call made with its deadline already passed stops at its first iteration
+    (and fails, so the cascade's budget path takes over); with no deadline it gets its full
+    iteration budget and solves the stage. Counted iterations, no clock assertion."""
+    import time
+
+    from wbc.solvers.qp.backends import ProxsuiteBackend
+
+    H, g, C, lo, hi = _stage()
+    backend = ProxsuiteBackend(eps=1e-9, max_iter=1000)
+    free = backend.solve("s", H, g, C, lo, hi, None, None, False)
+    assert free.ok and free.iterations > 1
+    backend.reset()
+    backend.deadline = time.perf_counter() - 1.0
+    capped = backend.solve("s", H, g, C, lo, hi, None, None, False)
+    assert capped.iterations <= 2 and not capped.ok  # proxsuite counts the one that hit the cap

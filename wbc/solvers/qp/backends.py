@@ -115,6 +115,9 @@ class ProxsuiteBackend:
         self.max_iter = max_iter
         self.options = dict(options or {})
         self._qps: dict[str, tuple[Any, int, int]] = {}
+        #: Seconds per iteration per (n + m)², measured (a cautious start: 35 µs per iteration
+        #: for n + m = 84).
+        self._rate = 5e-9
         # check option names now, not at the first solve
         probe = self._px.dense.QP(1, 0, 0)
         for k in self.options:
@@ -140,10 +143,28 @@ class ProxsuiteBackend:
         """Forget every cached problem (the next solves initialise afresh)."""
         self._qps.clear()
 
+    def _iteration_cap(self, n: int, m: int, retry: bool) -> int:
+        """The call's iteration cap: the configured one, or fewer so that the call ends by the
+        deadline, from the measured time per iteration (seconds per iteration per (n + m)²)."""
+        cap = self.max_iter * (5 if retry else 1)
+        if math.isinf(self.deadline):
+            return cap
+        left = self.deadline - time.perf_counter()
+        per_iter = self._rate * float(n + m) ** 2
+        return max(1, min(cap, int(left / per_iter)))
+
+    def _measured(self, n: int, m: int, iterations: int, seconds: float) -> None:
+        """Update the time per iteration from one call (the larger of the last and a decayed
+        estimate, so a slow call is remembered for a while)."""
+        if iterations > 0:
+            rate = seconds / (iterations * float(n + m) ** 2)
+            self._rate = max(rate, 0.9 * self._rate + 0.1 * rate)
+
     def solve(self, key, H, g, C, lower, upper, y0, z0, retry) -> Attempt:
         n, m = H.shape[0], C.shape[0]
         if n == 0:
             return _empty(lower, upper)
+        t0 = time.perf_counter()
         px = self._px
         cached = None if retry else self._qps.get(key)
         if cached is not None and cached[1] == n and cached[2] == m:
@@ -157,6 +178,7 @@ class ProxsuiteBackend:
             qp.init(H, g, None, None, C, lower, upper, compute_preconditioner=False)
             if not retry:
                 self._qps[key] = (qp, n, m)
+        qp.settings.max_iter = self._iteration_cap(n, m, retry)
         if y0 is not None and not retry:
             qp.settings.initial_guess = px.InitialGuess.WARM_START
             z = z0 if z0 is not None and z0.shape == (m,) else None
@@ -166,6 +188,7 @@ class ProxsuiteBackend:
             qp.solve()
         res = qp.results
         status = res.info.status
+        self._measured(n, m, int(res.info.iter), time.perf_counter() - t0)
         return Attempt(
             y=np.array(res.x),
             z=np.array(res.z),

@@ -194,6 +194,8 @@ class ResultBuilder:
         if not ineq.n_rows or self._clock.overrun_calls or self._clock.fallback_calls:
             return None  # (one call per tick: a cold re-run of the cascade makes no second)
         self._clock.fallback_calls += 1
+        # the one call after the deadline runs to its iteration cap (cut by time, it would fail
+        # on the ticks that need it most, and the point would depend on the machine's load)
         self.backend.deadline = math.inf
 
         def solve(H, g, C, lo, hi):
