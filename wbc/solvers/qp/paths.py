@@ -293,29 +293,34 @@ class StagePaths:
         if path == "face":
             return self._face(cas, key, H, g, CZ, lo, hi, trace)
         if path == "cold":
-            if self.rescue is None:
-                a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
-                trace.note(a)
-                return self._verified(a, H, g, CZ, lo, hi)
-            for backend in _each(self.rescue):
-                if self._clock.expired():
-                    return None
-                a = self._call(backend, key, H, g, CZ, lo, hi, None, None, False)
-                trace.note(a)
-                acc = self._verified(a, H, g, CZ, lo, hi)
-                if acc is not None:
-                    return acc
-            if self._clock.expired():
-                return None
-            # last, the main backend cold with its retry settings (no early infeasibility
-            # verdict, more iterations): proxsuite's default infeasibility test fires on feasible
-            # stages whose Hessian is nearly flat along directions the rows bound
-            a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
-            trace.note(a)
-            return self._verified(a, H, g, CZ, lo, hi)
+            return self._cold(key, H, g, CZ, lo, hi, trace)
         if path == "elastic":
             return self._after_elastic(cas, key, H, g, CZ, trace)
         raise ValueError(f"unknown stage path {path!r}")
+
+    def _cold(self, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
+        """The ``cold`` path: each rescue backend from no start, then the main backend cold with
+        its retry settings (without rescue backends, that one alone)."""
+        if self.rescue is None:
+            a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
+            trace.note(a)
+            return self._verified(a, H, g, CZ, lo, hi)
+        for backend in _each(self.rescue):
+            if self._clock.expired():
+                return None
+            a = self._call(backend, key, H, g, CZ, lo, hi, None, None, False)
+            trace.note(a)
+            acc = self._verified(a, H, g, CZ, lo, hi)
+            if acc is not None:
+                return acc
+        if self._clock.expired():
+            return None
+        # last, the main backend cold with its retry settings (no early infeasibility
+        # verdict, more iterations): proxsuite's default infeasibility test fires on feasible
+        # stages whose Hessian is nearly flat along directions the rows bound
+        a = self._attempt(key, H, g, CZ, lo, hi, None, retry=True)
+        trace.note(a)
+        return self._verified(a, H, g, CZ, lo, hi)
 
     def _face(self, cas, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
         """Rows the feasible set pins at their bound (a linear program finds them) make a sliver
