@@ -129,7 +129,6 @@ class ProxsuiteBackend:
         s.eps_abs = self.eps * (10.0 if retry else 1.0)
         s.eps_rel = 0.0
         s.verbose = False
-        s.max_iter = self.max_iter * (5 if retry else 1)
         for k, v in self.options.items():
             setattr(s, k, v)
         # Every stage is bounded below by construction, so a dual-infeasibility certificate is
@@ -146,7 +145,7 @@ class ProxsuiteBackend:
     def _iteration_cap(self, n: int, m: int, retry: bool) -> int:
         """The call's iteration cap: the configured one, or fewer so that the call ends by the
         deadline, from the measured time per iteration (seconds per iteration per (n + m)²)."""
-        cap = self.max_iter * (5 if retry else 1)
+        cap = self.max_iter * (5 if retry else 1)  # a retry gets five times the iterations
         if math.isinf(self.deadline):
             return cap
         left = self.deadline - time.perf_counter()
