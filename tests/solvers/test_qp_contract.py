@@ -22,6 +22,7 @@ from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
 from wbc import GaussSolver, HQPSolver, LimitConfig, QPSolver, Scheduler, Stack
 from wbc.errors import DisagreementError, InvalidParameterError
 from wbc.scheduler.agreement import EXACT_TOL, exact_difference
+from wbc.solvers.qp.proxsuite_build import BUILD_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -292,12 +293,24 @@ _WAIST_CHILD = textwrap.dedent(
 FALLBACKS = ("partial", "closed_form", "relaxed", "budget")
 
 
-def run_children(template: str, runs: tuple[tuple[str, int], ...], **fmt) -> list[dict]:
-    """Run the child script ``template`` once per (PYTHONHASHSEED, junk objects), concurrently;
-    the JSON line each printed last."""
+def child_env(seed: str, build: str | None = None) -> dict[str, str]:
+    """The environment of a child process: its ``PYTHONHASHSEED`` and proxsuite build (None:
+    ``WBC_PROXSUITE_BUILD`` unset, the default build)."""
+    env = dict(os.environ, PYTHONHASHSEED=seed, OPENBLAS_NUM_THREADS="1")
+    env.pop(BUILD_ENV, None)
+    if build is not None:
+        env[BUILD_ENV] = build
+    return env
+
+
+def run_children(
+    template: str, runs: tuple[tuple[str, int], ...], build: str | None = None, **fmt
+) -> list[dict]:
+    """Run the child script ``template`` once per (PYTHONHASHSEED, junk objects), concurrently,
+    on the proxsuite ``build``; the JSON line each printed last."""
     procs = []
     for seed, junk in runs:
-        env = dict(os.environ, PYTHONHASHSEED=seed, OPENBLAS_NUM_THREADS="1")
+        env = child_env(seed, build)
         code = template.format(
             tests=str(ROOT / "tests" / "solvers"), helpers=str(ROOT / "tests"), junk=junk, **fmt
         )
@@ -323,8 +336,17 @@ def run_children(template: str, runs: tuple[tuple[str, int], ...], **fmt) -> lis
 WAIST_TICKS = 60
 
 
-def test_waist_tilt_ticks_certify_in_fresh_processes():
-    """Without a budget, every one of 60 ticks of the waist-tilt stack certifies (no fallback),
+def loaded_cpu_build() -> str:
+    """The build proxsuite picks on this CPU (``"avx512"``, ``"avx2"`` or ``"plain"``)."""
+    code = "import proxsuite; print(proxsuite._submodule.__name__.rsplit('_', 1)[-1])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    tail = out.stdout.strip()
+    return tail if tail in ("avx512", "avx2") else "plain"
+
+
+def test_waist_tilt_ticks_certify_in_fresh_processes_on_the_native_build():
+    """On the proxsuite build proxsuite picks for the CPU (``WBC_PROXSUITE_BUILD=native``) and
+    without a budget, every one of 60 ticks of the waist-tilt stack certifies (no fallback),
     in three processes with different ``PYTHONHASHSEED`` and allocations, run at once. The force
     stage of tick 34 sits on a degenerate vertex of the friction rows (six rows, of rank three
     to 1e-11, meeting in four unknowns), where whether the active-set correction certified used
@@ -341,21 +363,12 @@ def test_waist_tilt_ticks_certify_in_fresh_processes():
     agree bit for bit: the next test).
     """
     runs = (("0", 0), ("2", 1000), ("4", 77))
-    outs = run_children(_WAIST_CHILD, runs, ticks=WAIST_TICKS)
+    outs = run_children(_WAIST_CHILD, runs, "native", ticks=WAIST_TICKS)
     for (seed, _), out in zip(runs, outs, strict=True):
         assert sum(out["active"]) >= 30, seed
         bad = [k for k, st in enumerate(out["status"]) if st in FALLBACKS]
         assert bad == [], (seed, bad, [out["status"][k] for k in bad])
     assert max_relative_spread(outs) <= 1e-9
-
-
-#: Prepended to a child script: proxsuite loads its plain (not vectorized) build, whatever the
-#: CPU has (a stand-in for its instruction-set probe, installed before proxsuite is imported).
-_PLAIN_PROXSUITE = (
-    "import sys, types; _isa = types.ModuleType('proxsuite.instructionset'); "
-    "_isa.has_AVX512F = _isa.has_AVX2 = lambda: False; "
-    "sys.modules['proxsuite.instructionset'] = _isa\n"
-)
 
 
 def max_relative_spread(outs: list[dict]) -> float:
@@ -369,13 +382,14 @@ def max_relative_spread(outs: list[dict]) -> float:
     return float(np.max(rel))
 
 
-def test_waist_tilt_is_deterministic_with_the_plain_backend_build():
-    """With proxsuite's plain build, the waist-tilt stack gives the same status and q̈ (to 1e-12;
+def test_waist_tilt_is_deterministic_by_default():
+    """On the default proxsuite build (the plain one, ``WBC_PROXSUITE_BUILD`` unset), the
+    waist-tilt stack gives the same status and q̈ (to 1e-12;
     measured: bit for bit) on all 60 ticks in three concurrent processes with different
     ``PYTHONHASHSEED`` and allocations: the cascade's own decisions do not depend on the
     process, only the vectorized backend builds' last digits do."""
     runs = (("0", 0), ("2", 1000), ("4", 77))
-    outs = run_children(_PLAIN_PROXSUITE + _WAIST_CHILD, runs, ticks=WAIST_TICKS)
+    outs = run_children(_WAIST_CHILD, runs, ticks=WAIST_TICKS)
     assert {out["proxsuite"] for out in outs} == {"proxsuite_pywrap"}
     for out in outs[1:]:
         assert out["status"] == outs[0]["status"]
@@ -396,22 +410,24 @@ _CHILD = textwrap.dedent(
     robot.set_torque_limits(*bind_torques(robot, stack, True))
     junk = [object() for _ in range({junk})]
     res = HQPSolver(LimitConfig(torque=True, friction=0.4), time_budget=None).solve(robot, stack)
-    print(json.dumps({{"status": res.status, "qdd": res.qdd.tolist()}}))
+    from wbc.solvers.qp.proxsuite_build import loaded_build
+    print(json.dumps({{"status": res.status, "qdd": res.qdd.tolist(), "build": loaded_build()}}))
     """
 )
 
 
-@pytest.mark.parametrize("plain", [False, True], ids=["picked-build", "plain-build"])
-def test_same_answer_in_fresh_processes(plain):
+@pytest.mark.parametrize("build", [None, "native"], ids=["default-build", "native-build"])
+def test_same_answer_in_fresh_processes(build):
     """The same binding case in three processes (different PYTHONHASHSEED and allocations).
-    With proxsuite's plain build: identical status and q̈ to 1e-12. With the build proxsuite
-    picks (vectorized on CPUs that have AVX2 or AVX-512, whose last digits differ between
-    processes for identical data): certified in every process, q̈ within 1e-9."""
+    On the default proxsuite build (the plain one): identical status and q̈ to 1e-12. On the
+    build proxsuite picks (``WBC_PROXSUITE_BUILD=native``: vectorized on CPUs that have AVX2 or
+    AVX-512, whose last digits differ between processes for identical data): certified in every
+    process, q̈ within 1e-9."""
     outs = []
-    prefix = _PLAIN_PROXSUITE if plain else ""
+    plain = build is None
     for seed, junk in (("0", 0), ("12345", 1000), ("random", 77)):
-        env = dict(os.environ, PYTHONHASHSEED=seed)
-        code = prefix + _CHILD.format(
+        env = child_env(seed, build)
+        code = _CHILD.format(
             tests=str(ROOT / "tests" / "solvers"), helpers=str(ROOT / "tests"), junk=junk
         )
         run = subprocess.run(
@@ -425,6 +441,7 @@ def test_same_answer_in_fresh_processes(plain):
         outs.append(json.loads(run.stdout.strip().splitlines()[-1]))
     ref = np.array(outs[0]["qdd"])
     tol = 1e-12 if plain else 1e-9
+    assert {out["build"] for out in outs} == ({"plain"} if plain else {loaded_cpu_build()})
     for out in outs:
         if plain:
             assert out["status"] == outs[0]["status"]

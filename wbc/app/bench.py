@@ -56,6 +56,7 @@ from wbc.app.bench_scale import scale as scale
 from wbc.app.bench_scale import write_scale_plot as write_scale_plot
 from wbc.app.peers.machine import machine_info as peer_machine_info
 from wbc.errors import InvalidParameterError, UnknownNameError
+from wbc.solvers.qp.proxsuite_build import loaded_build
 
 #: Stages every configuration runs (besides ``self_collision*`` in the self-collision case).
 SHARED_STAGES = ("update", "rows", "reference")
@@ -153,13 +154,15 @@ def machine_info() -> dict[str, object]:
 
 
 def versions() -> dict:
-    """Versions of the libraries that set the speed."""
+    """Versions of the libraries that set the speed, and the proxsuite build loaded
+    (``proxsuite_build``: ``"plain"``, ``"avx2"``, ``"avx512"``, or None before any QP ran)."""
     out: dict[str, str | None] = {}
     for dist in ("ects-wbc", "pin", "proxsuite", "qpsolvers", "numpy", "scipy"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = None
+    out["proxsuite_build"] = loaded_build()
     return out
 
 

@@ -37,6 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from wbc.errors import InvalidParameterError
+from wbc.solvers.qp.proxsuite_build import import_qpsolvers, load_proxsuite
 
 #: qpsolvers backends that need a positive-definite Hessian (handled by proximal-point iterations).
 PD_ONLY_SOLVERS = frozenset({"quadprog", "qpswift", "ecos", "hpipm", "qpoases"})
@@ -108,9 +109,7 @@ class ProxsuiteBackend:
     deadline: float = math.inf
 
     def __init__(self, eps: float, max_iter: int, options: dict | None = None):
-        import proxsuite
-
-        self._px = proxsuite.proxqp
+        self._px = load_proxsuite()
         self.eps = eps
         self.max_iter = max_iter
         self.options = dict(options or {})
@@ -214,7 +213,7 @@ class QpsolversBackend:
     deadline: float = math.inf
 
     def __init__(self, solver: str, eps: float, max_iter: int, options: dict | None = None):
-        import qpsolvers
+        qpsolvers = import_qpsolvers()
 
         if solver not in qpsolvers.available_solvers:
             raise InvalidParameterError(
@@ -390,7 +389,7 @@ def rescue_backend(rescue, primary: str, eps: float, max_iter: int):
     if rescue is None:
         return None
     if rescue == "auto":
-        import qpsolvers
+        qpsolvers = import_qpsolvers()
 
         rescue = [n for n in ("daqp", "quadprog") if n in qpsolvers.available_solvers]
     names = [rescue] if isinstance(rescue, str) else list(rescue)

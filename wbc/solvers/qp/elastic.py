@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from wbc.errors import InvalidParameterError, ShapeError, SolverError
+from wbc.solvers.qp.proxsuite_build import import_qpsolvers
 
 #: Slack (unit-norm rows) and multiplier magnitudes above these count as non-zero.
 SLACK_TOL = 1e-7
@@ -172,7 +173,7 @@ def _elastic_lp(Cn, ln, un, A_eq, b_eq) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 def _least_violation_optimum(H, g, Cn, ln, un, A_eq, b_eq, x_lp) -> np.ndarray:
     """argmin ½ xᵀ H x + gᵀ x over the widened bounds (x_lp when the solve fails)."""
-    import qpsolvers
+    qpsolvers = import_qpsolvers()
 
     n = Cn.shape[1]
     H = np.asarray(H, dtype=float)
