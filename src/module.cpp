@@ -15,6 +15,7 @@
 
 #include "collision.hpp"
 #include "gauss.hpp"
+#include "held_rows.hpp"
 #include "qp_stage.hpp"
 #include "rows.hpp"
 
@@ -410,6 +411,54 @@ nb::tuple qp_certificate(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const
     return nb::make_tuple(r.primal, r.stationarity, r.dual, r.complementarity, r.active, r.gap);
 }
 
+// ------------------------------------------------------------------ closed form with held rows
+nb::tuple held_rows_closed_form(const Eigen::Ref<const MatR>& M, const Eigen::Ref<const Vec>& h,
+                                const Eigen::Ref<const MatR>& Jc, const Eigen::Ref<const MatR>& A,
+                                const Eigen::Ref<const Vec>& b, const std::vector<int>& rows,
+                                const Eigen::Ref<const MatR>& CA, const Eigen::Ref<const Vec>& bA,
+                                double rcond, double damping, int nu) {
+    const Eigen::Index nv = M.rows(), nc = Jc.rows();
+    check_shape("M", M.rows(), M.cols(), nv, nv, true);
+    check_shape("h", h.size(), 1, nv, 1, false);
+    check_shape("Jc", Jc.rows(), Jc.cols(), nc, nv, true);
+    check_shape("A", A.rows(), A.cols(), A.rows(), nv, true);
+    check_shape("b", b.size(), 1, A.rows(), 1, false);
+    check_shape("C_held", CA.rows(), CA.cols(), CA.rows(), nv + nc, true);
+    check_shape("b_held", bA.size(), 1, CA.rows(), 1, false);
+    Eigen::Index total = 0;
+    for (int r : rows) {
+        if (r < 0) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("level row counts must be >= 0, got " + std::to_string(r)));
+        }
+        total += r;
+    }
+    if (total != A.rows()) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("level row counts add up to " + std::to_string(total) +
+                                   ", A has " + std::to_string(A.rows()) + " rows"));
+    }
+    if (nu < 0 || nu > nv || nu > nv + nc) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("nu must be in [0, nv = " + std::to_string(nv) + "], got " +
+                                   std::to_string(nu)));
+    }
+    check_finite("M", M);
+    check_finite("h", h);
+    check_finite("Jc", Jc);
+    check_finite("A", A);
+    check_finite("b", b);
+    check_finite("C_held", CA);
+    check_finite("b_held", bA);
+    check_parameter("rcond", rcond, 1.0, true);
+    check_parameter("damping", damping, HUGE_VAL, false);
+    wbc_kernel::HeldRowsSolution out;
+    wbc_kernel::closed_form_with_rows(M, h, Jc, A, b, rows.data(), static_cast<int>(rows.size()),
+                                      CA, bA, rcond, damping, nu, out);
+    return nb::make_tuple(to_numpy(std::move(out.qdd)), to_numpy(std::move(out.f)),
+                          out.top_residual);
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -445,6 +494,11 @@ NB_MODULE(_kernel, m) {
     m.def("qp_certificate", &qp_certificate, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "y"_a, "z"_a,
           "KKT residuals of (y, z) for the stage: (primal, stationarity, dual, "
           "complementarity, active rows, face gap), each relative to the data's scale.");
+    m.def("held_rows_closed_form", &held_rows_closed_form, "M"_a, "h"_a, "Jc"_a, "A"_a, "b"_a,
+          "rows"_a, "C_held"_a, "b_held"_a, "rcond"_a, "damping"_a, "nu"_a,
+          "Closed form of the levels (stacked rows A, b with rows[k] rows per level, scaled by "
+          "sqrt(weight)) with the rows C_held x = b_held (x = (qdd, f)) held on top of the base "
+          "rows. Returns (qdd, f, top residual).");
     nb::class_<wbc_kernel::CollisionKernel>(m, "CollisionKernel")
         .def(nb::new_(&make_collision_kernel), "ends"_a, "body_joint"_a, "pair_a"_a,
              "pair_b"_a, "radius_sum"_a, "masks"_a, "n_joints"_a,

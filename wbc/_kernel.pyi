@@ -1,5 +1,7 @@
 """Type stub of the compiled closed form (built from src/ by CMake and nanobind)."""
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
@@ -139,3 +141,16 @@ def qp_certificate(
     y: npt.ArrayLike,
     z: npt.ArrayLike,
 ) -> tuple[float, float, float, float, int, float]: ...
+def held_rows_closed_form(
+    M: npt.ArrayLike,
+    h: npt.ArrayLike,
+    Jc: npt.ArrayLike,
+    A: npt.ArrayLike,
+    b: npt.ArrayLike,
+    rows: Sequence[int],
+    C_held: npt.ArrayLike,
+    b_held: npt.ArrayLike,
+    rcond: float,
+    damping: float,
+    nu: int,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float]: ...

@@ -379,3 +379,19 @@ def test_run_refuses_a_joint_acceleration_that_is_not_positive(capsys):
     argv = ["run", "scissors", "--joint-limits", "--joint-acceleration", "0", "--no-files"]
     assert main([*argv, "--quiet"]) == 2
     assert "joint acceleration limit must be finite and > 0, got 0.0" in capsys.readouterr().err
+
+
+def test_a_run_has_no_qp_budget_unless_one_is_asked_for(monkeypatch):
+    """``wbc run`` is an offline simulation: no QP time budget by default (its result then
+    depends on the simulated time alone); ``$WBC_QP_TIME_BUDGET`` or ``--qp-time-budget`` set
+    one."""
+    from wbc.app.cli_run import run_time_budget
+    from wbc.solvers.qp.budget import BUDGET_ENV
+
+    monkeypatch.delenv(BUDGET_ENV, raising=False)
+    assert run_time_budget(None) is None
+    assert run_time_budget("2") == pytest.approx(2e-3)
+    assert run_time_budget("none") is None
+    monkeypatch.setenv(BUDGET_ENV, "3")
+    assert run_time_budget(None) == "default"  # the QP solver reads the variable
+    assert run_time_budget("0.5") == pytest.approx(5e-4)

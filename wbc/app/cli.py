@@ -171,9 +171,10 @@ def _add_limit_options(p: argparse.ArgumentParser) -> None:
         "--qp-time-budget",
         default=None,
         metavar="MS",
-        help="the QP's time budget per tick (ms, > 0, or none; default 2 ms or "
-        "$WBC_QP_TIME_BUDGET): when it runs out the closed form goes out (status budget); "
-        "none makes a run independent of the machine's load",
+        help="the QP's time budget per tick (ms, > 0, or none; default $WBC_QP_TIME_BUDGET "
+        "when set, else none): a tick that runs out of it sends the limit-keeping fallback "
+        "(status budget); without a budget a run depends on the simulated time alone, not on "
+        "the machine's load",
     )
     p.add_argument(
         "--zero-angular-momentum",

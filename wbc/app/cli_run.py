@@ -16,12 +16,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 from wbc.app.extras import require
 from wbc.app.files import check_output, write_text
 from wbc.errors import InvalidParameterError, UnknownRobotError
+from wbc.solvers.qp.budget import BUDGET_ENV
 
 #: ``wbc run`` options that do not change what is computed, hence not part of the file names.
 NOT_IN_NAME = frozenset(
@@ -101,6 +103,20 @@ def qp_time_budget(text: str | None) -> float | str | None:
     if not (math.isfinite(value) and value > 0.0):
         raise InvalidParameterError(f"--qp-time-budget must be a time > 0 ms or none, got {text!r}")
     return value * 1e-3
+
+
+def run_time_budget(text: str | None) -> float | str | None:
+    """The QP time budget of a ``wbc run`` (s): ``--qp-time-budget`` when given, else
+    ``$WBC_QP_TIME_BUDGET`` when set (``"default"``: the QP solver reads it), else none.
+
+    A run is an offline simulation: without a budget its result depends on the simulated time
+    alone, not on how loaded the machine is, and it is the same in every process. A budget
+    (``--qp-time-budget 2``) shows what a real-time controller with that budget would send on
+    this machine.
+    """
+    if text is None:
+        return "default" if os.environ.get(BUDGET_ENV) else None
+    return qp_time_budget(text)
 
 
 def check_run_arguments(args: argparse.Namespace) -> dict[str, Path]:
@@ -191,8 +207,7 @@ def _run_with_progress(args: argparse.Namespace, setup, console):
 
         robots.attach_self_collision(setup.robot)
         scheduler_options["self_collision"] = True
-    if args.qp_time_budget is not None:
-        scheduler_options["qp_options"] = {"time_budget": qp_time_budget(args.qp_time_budget)}
+    scheduler_options["qp_options"] = {"time_budget": run_time_budget(args.qp_time_budget)}
     if args.joint_limits:
         scheduler_options |= {
             "joint_limits": True,

@@ -221,13 +221,35 @@ def exact_difference(
     rcond: float,
     damping: float = 0.0,
     active_tol: float = 1e-6,
+    engine: str = "kernel",
 ) -> float:
     """Relative q̈ difference between the QP and the closed form with its active rows held.
 
     The rows within ``active_tol`` × ‖C_i‖ of a bound at the QP's point (the QP's active rows)
     are held at the value they have there; the closed form of the same levels is re-solved with
-    them on top and compared with the QP's q̈ (relative to max(‖q̈‖, ``QDD_FLOOR``)).
+    them on top (:func:`~wbc.solvers.constrained_form.closed_form_with_rows`, on ``engine``)
+    and compared with the QP's q̈ (relative to max(‖q̈‖, ``QDD_FLOOR``)).
     """
+    blocks, Jc, held = held_problem(q, robot, rows, prioritized, active_tol)
+    cf = closed_form_with_rows(
+        robot.M,
+        robot.h,
+        Jc,
+        blocks,
+        held,
+        rcond=rcond,
+        damping=damping,
+        nu=robot.n_unactuated,
+        engine=engine,
+    )
+    return _norm(cf.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
+
+
+def held_problem(
+    q: QPResult, robot, rows: list[list[TaskRows]], prioritized: bool, active_tol: float = 1e-6
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The data of :func:`exact_difference`'s re-solve: the level blocks (A_k, b_k), the contact
+    Jacobian J_c and the held rows (C_A, b_A), unit-norm, each at the value the QP gives it."""
     ineq = q.inequalities
     cx = ineq.times(q.x)
     thr = active_tol * ineq.row_norm
@@ -243,11 +265,7 @@ def exact_difference(
     levels = rows if prioritized else [one_level(rows, nv)]
     blocks = [stack_rows(level, nv) for level in levels]
     contact_rows = [r for level in rows for r in level if r.is_contact]
-    Jc = contact_jacobian(contact_rows, nv)
-    cf = closed_form_with_rows(
-        robot.M, robot.h, Jc, blocks, (C, b), rcond=rcond, damping=damping, nu=robot.n_unactuated
-    )
-    return _norm(cf.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
+    return blocks, contact_jacobian(contact_rows, nv), (C, b)
 
 
 def _reasons(g: GaussResult, q: QPResult, viol: list[ConstraintStatus]) -> list[str]:

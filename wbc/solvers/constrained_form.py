@@ -7,6 +7,9 @@ module computes that closed form directly, with no QP and no backend: the base r
 dynamics and the extra rows as one exact top level, then each task level in the least-squares
 sense in the remaining null space, then the Gauss cost (q̈ − a)ᵀ M (q̈ − a). The variable is
 x = (q̈ (nv), f (nc)), f per contact [force; torque] at the frame origin, world axes.
+
+The compiled kernel (``wbc._kernel``) runs it by default (``engine="kernel"``); this module's
+numpy code stays as the reference (``engine="python"``), and the tests compare the two.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wbc.errors import InvalidParameterError
 from wbc.solvers.linalg import (
     frobenius,
     least_squares,
@@ -22,6 +26,14 @@ from wbc.solvers.linalg import (
     solve_level_qr,
     solve_level_svd,
 )
+
+try:
+    from wbc import _kernel
+except ImportError:  # a source tree used without building the kernel: the numpy reference
+    _kernel = None  # type: ignore[assignment]
+
+#: Engines of :func:`closed_form_with_rows`: the compiled kernel or the numpy reference.
+ENGINES = ("kernel", "python")
 
 #: Relative rank threshold of the exact top level (base rows and held rows).
 TOP_RCOND = 1e-10
@@ -76,6 +88,7 @@ def closed_form_with_rows(
     rcond: float = 1e-9,
     damping: float = 0.0,
     nu: int = 6,
+    engine: str = "kernel",
 ) -> ConstrainedForm:
     """Closed form of ``levels`` with the rows ``held`` = (C_A, b_A) kept as equalities on top.
 
@@ -89,10 +102,19 @@ def closed_form_with_rows(
         rcond: Relative rank threshold of the level solves (``GaussSolver.rcond``).
         damping: Damping λ of the level solves (σ / (σ² + λ²)), as a damped closed form uses.
         nu: Leading unactuated dofs (``robot.n_unactuated``), the rows of the base equations.
+        engine: ``"kernel"`` (compiled; the numpy reference when the kernel is not built) or
+            ``"python"`` (the numpy reference).
 
     Returns:
         The solution.
+
+    Raises:
+        InvalidParameterError: An unknown engine.
     """
+    if engine not in ENGINES:
+        raise InvalidParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "kernel" and _kernel is not None:
+        return _compiled(M, h, Jc, levels, held, rcond, damping, nu)
     nv, nc = M.shape[0], Jc.shape[0]
     E = np.hstack([M[:nu], -Jc[:, :nu].T])
     CA, bA = held
@@ -122,3 +144,16 @@ def closed_form_with_rows(
             c = least_squares(Y.T @ MY, -(MY.T @ (x[:nv] - a)), 1e-14)
             x = x + Z @ (Q[:, :rank] @ c)
     return ConstrainedForm(x[:nv].copy(), x[nv : nv + nc].copy(), top_res)
+
+
+def _compiled(M, h, Jc, levels, held, rcond: float, damping: float, nu: int) -> ConstrainedForm:
+    """:func:`closed_form_with_rows` in the compiled kernel (same arguments)."""
+    nv = M.shape[0]
+    rows = [int(A.shape[0]) for A, _ in levels]
+    A = np.vstack([A for A, _ in levels]) if levels else np.zeros((0, nv))
+    b = np.concatenate([b for _, b in levels]) if levels else np.zeros(0)
+    CA, bA = held
+    qdd, f, top = _kernel.held_rows_closed_form(
+        M, h, Jc, A, b, rows, CA, bA, float(rcond), float(damping), int(nu)
+    )
+    return ConstrainedForm(qdd, f, float(top))
