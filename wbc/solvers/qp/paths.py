@@ -196,8 +196,7 @@ class StagePaths:
         the stage keeps its start point and the result says ``budget``.
         """
         Z = cas.Z
-        CZ = cas.Cn @ Z
-        cx = cas.Cn @ cas.x
+        CZ, cx = cas.products()
         lo, hi = stage_bounds(cas, cx)
         CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
         y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)

@@ -3,6 +3,7 @@ move, rows the feasible set pins, the cascade's mutable state."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,6 +65,17 @@ class Cascade:
     iterations: int = 0
     stages: list[StageInfo] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    _cz: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    _cx: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    def products(self) -> tuple[np.ndarray, np.ndarray]:
+        """(C Z, C x) of the current basis and point (normalized rows), each computed once per
+        basis and per point (both are replaced, never changed in place, as the stages go)."""
+        if self._cz is None or self._cz[0] is not self.Z:
+            self._cz = (self.Z, self.Cn @ self.Z)
+        if self._cx is None or self._cx[0] is not self.x:
+            self._cx = (self.x, self.Cn @ self.x)
+        return self._cz[1], self._cx[1]
 
 
 def base_rows(Mb: np.ndarray, Jc: np.ndarray, hb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +150,42 @@ def pinned_rows(CZ: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | 
     return out
 
 
-def positively_dependent(S: np.ndarray) -> np.ndarray:
+def _apart(S: np.ndarray, trials=()) -> np.ndarray | None:
+    """A direction d that shows no convex combination of the rows of S (k×p, unit normals)
+    comes near zero, or None: S d > 0 bounds ‖Sᵀ u‖ ≥ min(S d) / ‖d‖ for every u ≥ 0,
+    Σ u = 1, and a bound above twice :data:`DEPENDENT_TOL` leaves :func:`positively_dependent`
+    nothing to pin.
+
+    Tried in turn: the ``trials`` (p,), the sum of the normals, the least-norm d with S d = 1
+    (when S has full row rank). None means "not shown", not "dependent".
+    """
+    for d in _trial_directions(S, trials):
+        if _shows_apart(S, d):
+            return d
+    return None
+
+
+def _shows_apart(S: np.ndarray, d: np.ndarray) -> bool:
+    """Whether min(S d) > 2 DEPENDENT_TOL ‖d‖ (see :func:`_apart`)."""
+    nd = math.sqrt(float(d @ d))
+    return nd > 0.0 and float((S @ d).min()) > 2.0 * DEPENDENT_TOL * nd
+
+
+def _trial_directions(S: np.ndarray, trials):
+    """The directions :func:`_apart` tries, the cheaper first (a generator)."""
+    yield from trials
+    yield S.sum(axis=0)
+    if S.shape[0] > S.shape[1]:
+        return
+    L, info = lapack.dpotrf(S @ S.T, lower=1)
+    if info != 0:
+        return
+    c, info = lapack.dpotrs(L, np.ones(S.shape[0]), lower=1)
+    if info == 0 and np.all(np.isfinite(c)):
+        yield c @ S
+
+
+def positively_dependent(S: np.ndarray, trials=(), witness: list | None = None) -> np.ndarray:
     """Rows of S (k×p, signed unit normals of tight rows) that a nearly vanishing convex
     combination of them pins, as a mask (k,).
 
@@ -148,10 +195,23 @@ def positively_dependent(S: np.ndarray) -> np.ndarray:
     friction rows of two contacts, two nearly opposite pairs whose differences are nearly
     parallel (smallest singular value 6e-10 of the largest), is another: the feasible set
     leaves each of them within 1e-9 of its bound unless y moves by 1e6.
+
+    A cheap test comes first (:func:`_apart`): when a direction d moves every row off its bound
+    by more than twice the threshold per unit step, no combination can pass it and the search
+    is skipped (it would pin nothing). ``trials`` are directions (p,) tried first (a previous
+    call's witness); a ``witness`` list, when given, receives the direction that showed no row
+    is pinned (the closest point Sᵀu of the rows' convex hull to 0 when the search ran).
     """
     k = S.shape[0]
     pinned = np.zeros(k, dtype=bool)
-    for _ in range(k // 2):
+    if k < 2:
+        return pinned
+    d = _apart(S, trials)
+    if d is not None:
+        if witness is not None:
+            witness.append(d)
+        return pinned
+    for it in range(k // 2):
         rest = np.flatnonzero(~pinned)
         if rest.size < 2:
             break
@@ -169,6 +229,9 @@ def positively_dependent(S: np.ndarray) -> np.ndarray:
         resid = float(np.linalg.norm(S[rest].T @ u))
         hit = (u > 0.0) & (resid < DEPENDENT_TOL * u)
         if hit.sum() < 2:
+            v = S[rest].T @ u
+            if it == 0 and witness is not None and _shows_apart(S, v):
+                witness.append(v)
             break
         pinned[rest[hit]] = True
     return pinned
@@ -183,10 +246,16 @@ def stage_range(H: np.ndarray, g: np.ndarray, CZ: np.ndarray, lo, hi) -> np.ndar
     typical after a few null-space products) become spurious constraints along which an
     active-set step can run off to 1e20. The stage is solved on the others (y = R w), which
     keeps y's component along the left-out directions at zero, as the least-norm choice would.
+
+    The SVD runs only when a Cholesky bound (:func:`_sees_all`) cannot show that every singular
+    value is at least twice the threshold (a well-conditioned stage, the common case).
     """
     p = H.shape[0]
     bounded = np.isfinite(lo) | np.isfinite(hi)
-    S = np.vstack([H, g[None, :], CZ[bounded]])
+    Cb = CZ[bounded] if not bounded.all() else CZ
+    if p and _sees_all(H, g, Cb):
+        return None
+    S = np.vstack([H, g[None, :], Cb])
     _, sv, Vt = np.linalg.svd(S, full_matrices=False)
     if sv.size == 0:
         return None
@@ -194,6 +263,46 @@ def stage_range(H: np.ndarray, g: np.ndarray, CZ: np.ndarray, lo, hi) -> np.ndar
     if r >= p:
         return None
     return Vt[:r].T.copy()
+
+
+_EPS = float(np.finfo(float).eps)
+
+
+def _sees_all(H: np.ndarray, g: np.ndarray, Cb: np.ndarray) -> bool:
+    """Whether every singular value of S = [H; gᵀ; C_b] provably exceeds twice
+    ``STAGE_RANGE_TOL`` × max(1, ‖S‖_F) (‖S‖_F ≥ σ_max(S), so the SVD would keep them all).
+
+    Lower bounds on σ_min(S): σ_min(H) ≥ λ_min(H_s) − ‖H − Hᵀ‖_F (H_s the symmetric matrix of
+    H's lower triangle; H is rows of S), then √λ_min(SᵀS). For a positive-definite G with
+    computed Cholesky factor L, λ_min(G) ≥ 1/‖L⁻¹‖_F² − ‖E‖ with L Lᵀ = G + E and
+    ‖E‖ ≤ (p + 1) ε trace(G) (backward error of the factorization; the Gram matrix's own
+    rounding, m ε ‖S‖_F², is added for SᵀS). The
+    computed inverse is trusted to a factor 2. False means "not shown".
+    """
+    p = H.shape[0]
+    fro2 = float(np.einsum("ij,ij->", H, H)) + float(g @ g) + float(np.einsum("ij,ij->", Cb, Cb))
+    need = 2.0 * STAGE_RANGE_TOL * max(1.0, math.sqrt(fro2))
+    asym = H - H.T
+    lam = _lambda_min_bound(H, (p + 1) * _EPS * float(np.trace(H)))
+    if lam - math.sqrt(float(np.einsum("ij,ij->", asym, asym))) > need:
+        return True
+    G = H.T @ H + np.outer(g, g) + Cb.T @ Cb
+    err = (p + 1) * _EPS * float(np.trace(G)) + (Cb.shape[0] + p + 2) * _EPS * fro2
+    lam = _lambda_min_bound(G, err)
+    return lam > need * need
+
+
+def _lambda_min_bound(G: np.ndarray, err: float) -> float:
+    """A lower bound of λ_min of the symmetric G from its Cholesky factor (−1 when G is not
+    positive definite in floating point): ½ / ‖L⁻¹‖_F² − 2 err."""
+    L, info = lapack.dpotrf(G, lower=1, clean=1)
+    if info != 0:
+        return -1.0
+    Li, info = lapack.dtrtri(L, lower=1)
+    if info != 0 or not np.all(np.isfinite(Li)):
+        return -1.0
+    n2 = float(np.einsum("ij,ij->", Li, Li))
+    return 0.5 / n2 - 2.0 * err if n2 > 0.0 else -1.0
 
 
 def drop_constant_rows(cas: Cascade, CZ, lo, hi):

@@ -241,6 +241,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self.kkt_first = bool(kkt_first)
         self.unconstrained_first = bool(unconstrained_first)
         self._masks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._apart_hints: dict[str, np.ndarray] = {}
         self.solver = solver
         self.backend = make_backend(solver, self.eps, max_iter, solver_options)
         self.rescue = rescue_backend(rescue, self.backend.name, self.eps, max_iter)
@@ -284,6 +285,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._x_hint = None
         self._duals.clear()
         self._masks.clear()
+        self._apart_hints.clear()
         self.backend.reset()
 
     # ------------------------------------------------------------------ public

@@ -41,6 +41,8 @@ class CascadeStages:
 
     rcond: float
     _clock: Clock
+    #: Per stage, the last direction of x that showed its tight rows apart (a hint only).
+    _apart_hints: dict[str, np.ndarray]
     #: One stage solved and certified (``StagePaths._run``).
     _run: Callable[..., tuple]
 
@@ -59,7 +61,7 @@ class CascadeStages:
         t0 = time.perf_counter()
         if self._out_of_time(cas, name, t0):
             return float("nan")
-        self._implicit_equalities(cas)
+        self._implicit_equalities(cas, name)
         A, b = stack_rows(level, nv)
         Z = cas.Z
         p = Z.shape[1]
@@ -94,7 +96,7 @@ class CascadeStages:
         t0 = time.perf_counter()
         if self._out_of_time(cas, "gauss", t0):
             return
-        self._implicit_equalities(cas)
+        self._implicit_equalities(cas, "gauss")
         Z = cas.Z
         p = Z.shape[1]
         Zq = Z[:nv]
@@ -124,7 +126,7 @@ class CascadeStages:
         t0 = time.perf_counter()
         if self._out_of_time(cas, "forces", t0):
             return
-        self._implicit_equalities(cas)
+        self._implicit_equalities(cas, "forces")
         Z = cas.Z
         p = Z.shape[1]
         ref = getattr(self, "_force_ref", None)
@@ -181,7 +183,7 @@ class CascadeStages:
         )
         cas.timings[name] = seconds
 
-    def _implicit_equalities(self, cas: Cascade) -> int:
+    def _implicit_equalities(self, cas: Cascade, key: str) -> int:
         """Fix rows that the feasible set itself keeps at their bound, before a stage starts.
 
         Rows tight at the (feasible) start point whose signed normals in the remaining space
@@ -192,12 +194,12 @@ class CascadeStages:
         only stay where they are: in exact arithmetic they bound a face, in floating point a
         sliver of width 1e-9 that defeats the backends (multipliers of 1e11 whose sum is
         round-off at 1e-7 of the gradient). They are removed from the basis and frozen for the
-        later stages.
+        later stages. ``key``: the stage's name (the last direction that showed its tight rows
+        apart is tried first on the next tick).
         """
         if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
             return 0
-        CZ = cas.Cn @ cas.Z
-        cx = cas.Cn @ cas.x
+        CZ, cx = cas.products()
         up = (cas.un - cx) <= TIGHT_MARGIN
         low = (cx - cas.ln) <= TIGHT_MARGIN
         if cas.frozen is not None:
@@ -212,7 +214,14 @@ class CascadeStages:
         if keep.sum() < 2:
             return 0
         S, idx = S[keep] / nrm[keep, None], idx[keep]
-        pair = positively_dependent(S)
+        # the last witness of this stage (a direction of x) moved into this basis
+        hints = self._apart_hints
+        last = hints.get(key)
+        trials = () if last is None or last.shape[0] != cas.Z.shape[0] else (cas.Z.T @ last,)
+        witness: list[np.ndarray] = []
+        pair = positively_dependent(S, trials, witness)
+        if witness:
+            hints[key] = cas.Z @ witness[0]
         if not pair.any():
             return 0
         rows = np.zeros(cas.Cn.shape[0], dtype=bool)

@@ -1,0 +1,108 @@
+"""The cheap tests that let a QP stage skip its SVD (the directions it sees) and its NNLS (tight
+rows the feasible set pins) must never change their answer: each is checked against the full
+computation on well-conditioned, ill-conditioned and rank-deficient stages."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wbc.solvers.qp.rows import (
+    DEPENDENT_TOL,
+    STAGE_RANGE_TOL,
+    _sees_all,
+    positively_dependent,
+    stage_range,
+)
+
+
+def _svd_range(H, g, C, lo, hi):
+    """The SVD reference of ``stage_range``: rank, and the basis (None when full)."""
+    bounded = np.isfinite(lo) | np.isfinite(hi)
+    S = np.vstack([H, g[None, :], C[bounded]])
+    _, sv, Vt = np.linalg.svd(S, full_matrices=False)
+    r = int(np.count_nonzero(sv > STAGE_RANGE_TOL * max(1.0, float(sv[0]))))
+    return sv, (None if r >= H.shape[0] else Vt[:r].T)
+
+
+def _stage(rng, p: int, m: int, decades: float, deficient: int, scale: float):
+    """H = Bᵀ B with singular values over ``decades``, ``deficient`` directions that neither H,
+    g nor the rows see, m unit rows (half of them unbounded)."""
+    Q, _ = np.linalg.qr(rng.normal(size=(p, p)))
+    k = p - deficient
+    s = np.logspace(0, -decades, k) * scale
+    B = rng.normal(size=(k, k)) @ np.diag(s) @ Q[:, :k].T
+    H = B.T @ B
+    g = Q[:, :k] @ rng.normal(size=k) * 1e-3
+    C = rng.normal(size=(m, k)) @ Q[:, :k].T
+    C /= np.linalg.norm(C, axis=1, keepdims=True)
+    lo = np.where(np.arange(m) % 2 == 0, -1.0, -np.inf)
+    hi = np.where(np.arange(m) % 2 == 0, 1.0, np.inf)
+    return H, g, C, lo, hi
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_stage_range_agrees_with_the_svd(seed):
+    """Same answer as the SVD alone (full, or the same span) on stages from well-conditioned to
+    rank deficient; the Cholesky bound never claims a direction the SVD would leave out."""
+    rng = np.random.default_rng(seed)
+    p = int(rng.integers(2, 45))
+    m = int(rng.integers(0, 70))
+    decades = float(rng.choice([0.0, 2.0, 6.0, 9.0, 12.0, 16.0]))
+    deficient = int(rng.choice([0, 0, 1, 3])) if p > 3 else 0
+    H, g, C, lo, hi = _stage(rng, p, m, decades, deficient, float(rng.choice([1e-3, 1.0, 1e3])))
+    sv, ref = _svd_range(H, g, C, lo, hi)
+    bounded = np.isfinite(lo) | np.isfinite(hi)
+    if _sees_all(H, g, C[bounded]):
+        assert sv[-1] > STAGE_RANGE_TOL * max(1.0, sv[0]) and sv.size == p
+    R = stage_range(H, g, C, lo, hi)
+    if ref is None:
+        assert R is None
+    else:
+        assert R is not None and R.shape == ref.shape
+        assert np.linalg.norm(R @ (R.T @ ref) - ref) <= 1e-8
+
+
+def test_the_cholesky_bound_answers_well_conditioned_stages():
+    """On well-conditioned stages the SVD is skipped (the bound shows every direction seen)."""
+    rng = np.random.default_rng(7)
+    shown = 0
+    for _ in range(20):
+        H, g, C, lo, hi = _stage(rng, 30, 40, 3.0, 0, 1.0)
+        bounded = np.isfinite(lo) | np.isfinite(hi)
+        shown += _sees_all(H, g, C[bounded])
+    assert shown == 20
+    # a stage with an unseen direction is never shown
+    H, g, C, lo, hi = _stage(rng, 30, 40, 3.0, 1, 1.0)
+    assert not _sees_all(H, g, C)
+
+
+def _unit(S):
+    return S / np.linalg.norm(S, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_trial_directions_do_not_change_the_pinned_rows(seed):
+    """With or without trial directions (good, bad, random) the same rows are pinned; a
+    witness, when one is given back, moves every row off its bound by more than twice the
+    threshold per unit step."""
+    rng = np.random.default_rng(seed)
+    p = int(rng.integers(1, 8))
+    k = int(rng.integers(2, 9))
+    S = rng.normal(size=(k, p))
+    if seed % 3 == 0:  # an opposite pair, nearly
+        S[1] = -S[0] + 1e-7 * rng.normal(size=p)
+    if seed % 3 == 1:  # all in one half-space
+        d = rng.normal(size=p)
+        S = S + 2.0 * d
+    S = _unit(S)
+    ref = positively_dependent(S)
+    for trials in ((), (rng.normal(size=p),), (np.zeros(p), S.sum(axis=0))):
+        witness: list[np.ndarray] = []
+        got = positively_dependent(S, trials, witness)
+        assert got.tolist() == ref.tolist()
+        for w in witness:
+            assert float((S @ w).min()) > 2.0 * DEPENDENT_TOL * np.linalg.norm(w)
+        if witness:
+            again = positively_dependent(S, (witness[0],), [])
+            assert again.tolist() == ref.tolist()
