@@ -1,12 +1,14 @@
 """The cheap tests that let a QP stage skip its SVD (the directions it sees) and its NNLS (tight
 rows the feasible set pins) must never change their answer: each is checked against the full
-computation on well-conditioned, ill-conditioned and rank-deficient stages."""
+computation on well-conditioned, ill-conditioned and rank-deficient stages; so must the one
+factorization that gives a level stage its null space and its unconstrained optimum."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from wbc.solvers.linalg import null_space, null_space_and_solution, solve_level_qr
 from wbc.solvers.qp.rows import (
     DEPENDENT_TOL,
     STAGE_RANGE_TOL,
@@ -106,3 +108,22 @@ def test_trial_directions_do_not_change_the_pinned_rows(seed):
         if witness:
             again = positively_dependent(S, (witness[0],), [])
             assert again.tolist() == ref.tolist()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_one_factorization_gives_the_null_space_and_the_level_solution(seed):
+    """``null_space_and_solution`` returns what ``null_space`` and ``solve_level_qr`` return,
+    bit for bit: tall levels of full and deficient column rank, wide ones, rank 0."""
+    rng = np.random.default_rng(seed)
+    m, p = [(59, 44), (20, 12), (8, 30), (12, 12)][seed % 4]
+    k = [p, min(m, p) - 3, 0][seed % 3] if seed % 6 else min(m, p)
+    B = rng.normal(size=(m, k)) @ rng.normal(size=(k, p)) if k else np.zeros((m, p))
+    e = rng.normal(size=m)
+    tol = 1e-9 * max(np.linalg.norm(B), 1e-300)
+    rank, N, lead, w = null_space_and_solution(B, e, tol)
+    rank0, N0, lead0 = null_space(B, tol)
+    assert (rank, lead) == (rank0, lead0) and np.array_equal(N, N0)
+    if rank == 0:
+        assert w is None
+    else:
+        assert w is not None and np.array_equal(w, solve_level_qr(B, e, tol).w)

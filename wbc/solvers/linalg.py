@@ -98,7 +98,42 @@ def solve_level_qr(B: np.ndarray, e: np.ndarray, tol: float, exact_sigma: bool =
         tall = solve_level_tall(B, e, tol, exact_sigma)
         if tall is not None:
             return tall
-    qr, jpvt, tau, diag, Q = _pivoted_qr_transposed(B)
+    return _solve_factored(_pivoted_qr_transposed(B), m, p, e, tol, exact_sigma)
+
+
+def null_space_and_solution(
+    B: np.ndarray, e: np.ndarray, tol: float
+) -> tuple[int, np.ndarray, float, np.ndarray | None]:
+    """:func:`null_space` of B and, when its rank is positive, ``solve_level_qr(B, e, tol).w``
+    (None at rank 0), with one pivoted QR where both need it.
+
+    The same numbers as the two calls: a tall B of full column rank is still solved by
+    :func:`solve_level_tall` (as ``solve_level_qr`` does), the others from the pivoted QR of
+    Bᵀ that the null space comes from. (A tall B that this QR finds rank deficient does not
+    try the tall kernel, whose own rank tests then fail, unless σ_min(B) sits at ``tol`` where
+    two rank estimates can disagree.)
+
+    Returns:
+        (rank, N (p×(p − rank)), |R_00| (0 for an empty B), w (p,) or None).
+    """
+    m, p = B.shape
+    if m == 0 or p == 0:
+        return 0, np.eye(p), 0.0, None
+    fact = _pivoted_qr_transposed(B)
+    diag, Q = fact[3], fact[4]
+    rank = int(np.count_nonzero(diag > tol))
+    lead = float(diag[0]) if diag.size else 0.0
+    if rank == 0:
+        return rank, Q[:, rank:], lead, None
+    tall = solve_level_tall(B, e, tol) if m > p and rank == p else None
+    w = tall.w if tall is not None else _solve_factored(fact, m, p, e, tol, False).w
+    return rank, Q[:, rank:], lead, w
+
+
+def _solve_factored(fact, m: int, p: int, e: np.ndarray, tol: float, exact_sigma: bool):
+    """The general branch of :func:`solve_level_qr` from B's pivoted QR ``fact``
+    (:func:`_pivoted_qr_transposed`)."""
+    qr, jpvt, tau, diag, Q = fact
     k = tau.shape[0]  # min(p, m)
     r = int(np.count_nonzero(diag > tol))
     if r == 0:

@@ -10,7 +10,7 @@ import numpy as np
 
 from wbc.solvers.gauss import stack_rows
 from wbc.solvers.linalg import frobenius as _norm
-from wbc.solvers.linalg import null_space, solve_level_qr
+from wbc.solvers.linalg import null_space, null_space_and_solution
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate
 from wbc.solvers.qp.result import BUDGET, StageInfo, worse
@@ -71,7 +71,9 @@ class CascadeStages:
             return _norm(r_vec)
         B = A @ Z[:nv]
         tol = self.rcond * max(_norm(A), _TINY)
-        rank, N, lead = null_space(B, tol)
+        # the level's null space and its unconstrained optimum (the closed form's kernel, on B,
+        # not on H = BᵀB, whose condition number is squared) from one factorization
+        rank, N, lead, free = null_space_and_solution(B, r_vec, tol)
         strict, path, cert = None, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
@@ -80,9 +82,7 @@ class CascadeStages:
             Bt = _truncated(B, N)
             H = (Bt.T @ Bt) * scale
             g = -(Bt.T @ r_vec) * scale
-            # the level's unconstrained optimum from the closed form's kernel (on B, not on
-            # H = BᵀB, whose condition number is squared): no backend call when it meets the rows
-            free = solve_level_qr(B, r_vec, tol).w
+            # (no backend call when the unconstrained optimum meets the rows)
             if self._out_of_time(cas, name, t0):  # the factorizations may use up the budget
                 return float("nan")
             y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm, free)
