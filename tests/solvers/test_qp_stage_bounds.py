@@ -13,6 +13,7 @@ from wbc.solvers.qp.rows import (
     DEPENDENT_TOL,
     STAGE_RANGE_TOL,
     _sees_all,
+    base_rows,
     positively_dependent,
     stage_range,
 )
@@ -127,3 +128,21 @@ def test_one_factorization_gives_the_null_space_and_the_level_solution(seed):
         assert w is None
     else:
         assert w is not None and np.array_equal(w, solve_level_qr(B, e, tol).w)
+
+
+@pytest.mark.parametrize("nv, nc", [(38, 12), (31, 12), (35, 6), (12, 0)])
+def test_base_rows_are_the_minimum_norm_solution_and_an_orthonormal_null_basis(nv, nc):
+    """E x0 = −h_b with x0 of minimum norm (orthogonal to the null space), Z orthonormal and
+    spanning null(E), E = [M_b, −(J_cᵀ)_b]."""
+    rng = np.random.default_rng(nv + nc)
+    M = rng.normal(size=(nv, nv))
+    M = M @ M.T + nv * np.eye(nv)
+    Jc = rng.normal(size=(nc, nv))
+    h = rng.normal(size=6)
+    x0, Z = base_rows(M[:6], Jc, h)
+    E = np.hstack([M[:6], -Jc[:, :6].T])
+    assert Z.shape == (nv + nc, nv + nc - 6)
+    assert np.abs(E @ x0 + h).max() <= 1e-12 * max(1.0, np.abs(h).max())
+    assert np.abs(Z.T @ Z - np.eye(Z.shape[1])).max() <= 1e-13
+    assert np.abs(E @ Z).max() <= 1e-12 * np.abs(E).max()
+    assert np.abs(Z.T @ x0).max() <= 1e-12 * max(1.0, np.linalg.norm(x0))

@@ -7,7 +7,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.linalg import lapack
 from scipy.optimize import linprog, nnls
 
@@ -86,12 +85,26 @@ def base_rows(Mb: np.ndarray, Jc: np.ndarray, hb: np.ndarray) -> tuple[np.ndarra
     """
     nu, nv = Mb.shape
     n = nv + Jc.shape[0]
-    E = np.empty((nu, n))
-    E[:, :nv] = Mb
-    E[:, nv:] = -Jc[:, :nu].T
-    Q, R = sla.qr(E.T, mode="full", check_finite=False)
-    x0 = Q[:, :nu] @ sla.solve_triangular(R[:nu], -hb, trans="T", check_finite=False)
-    return x0, Q[:, nu:]
+    Et = np.empty((n, nu), order="F")
+    Et[:nv] = Mb.T
+    Et[nv:] = -Jc[:, :nu]
+    # LAPACK directly (the calls and workspace queries of scipy.linalg.qr(mode="full") and
+    # solve_triangular, without their wrappers)
+    _, _, work, _ = lapack.dgeqrf(Et, lwork=-1)
+    qr, tau, _, info = lapack.dgeqrf(Et, lwork=int(work[0].real), overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"QR of the base rows failed (geqrf info {info})")
+    full = np.empty((n, n), order="F")
+    full[:, :nu] = qr
+    _, work, _ = lapack.dorgqr(full, tau, lwork=-1)
+    Q, _, info = lapack.dorgqr(full, tau, lwork=int(work[0].real), overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"forming Q of the base rows failed (orgqr info {info})")
+    # Rᵀ c = −h_b as a lower-triangular solve on Rᵀ (what solve_triangular does with a C-ordered R)
+    c, info = lapack.dtrtrs(qr[:nu].T, -hb, lower=1, trans=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"base rows rank deficient (trtrs info {info})")
+    return Q[:, :nu] @ c, Q[:, nu:]
 
 
 def spd_solve(H: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
