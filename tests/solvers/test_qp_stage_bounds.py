@@ -146,3 +146,23 @@ def test_base_rows_are_the_minimum_norm_solution_and_an_orthonormal_null_basis(n
     assert np.abs(Z.T @ Z - np.eye(Z.shape[1])).max() <= 1e-13
     assert np.abs(E @ Z).max() <= 1e-12 * np.abs(E).max()
     assert np.abs(Z.T @ x0).max() <= 1e-12 * max(1.0, np.linalg.norm(x0))
+
+
+@pytest.mark.parametrize("factor", [0.5, 0.99, 1.01, 1.5, 2.5, 4.0, 1e3])
+def test_stage_range_at_the_threshold(factor):
+    """A stage whose smallest singular value sits at ``factor`` × the threshold: the bound
+    never answers for the SVD where the two could disagree (below twice the threshold)."""
+    rng = np.random.default_rng(int(factor * 100))
+    p = 12
+    U, _ = np.linalg.qr(rng.normal(size=(p, p)))
+    s = np.logspace(0, -3, p)
+    s[-1] = factor * STAGE_RANGE_TOL * np.sqrt(p)  # ‖S‖_F ≈ √p-ish: the bound's own scale
+    H = U @ np.diag(s) @ U.T
+    g = np.zeros(p)
+    C = np.zeros((0, p))
+    lo = hi = np.zeros(0)
+    sv, ref = _svd_range(H, g, C, lo, hi)
+    if _sees_all(H, g, C):
+        assert sv[-1] > 2.0 * STAGE_RANGE_TOL * max(1.0, sv[0]) * 0.999
+    R = stage_range(H, g, C, lo, hi)
+    assert (R is None) == (ref is None)
