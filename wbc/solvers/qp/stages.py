@@ -10,7 +10,7 @@ import numpy as np
 
 from wbc.solvers.gauss import stack_rows
 from wbc.solvers.linalg import frobenius as _norm
-from wbc.solvers.linalg import null_space, solve_level_qr
+from wbc.solvers.linalg import null_space, null_space_and_solution
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate
 from wbc.solvers.qp.result import BUDGET, StageInfo, worse
@@ -41,6 +41,8 @@ class CascadeStages:
 
     rcond: float
     _clock: Clock
+    #: Per stage, the last direction of x that showed its tight rows apart (a hint only).
+    _apart_hints: dict[str, np.ndarray]
     #: One stage solved and certified (``StagePaths._run``).
     _run: Callable[..., tuple]
 
@@ -59,7 +61,7 @@ class CascadeStages:
         t0 = time.perf_counter()
         if self._out_of_time(cas, name, t0):
             return float("nan")
-        self._implicit_equalities(cas)
+        self._implicit_equalities(cas, name)
         A, b = stack_rows(level, nv)
         Z = cas.Z
         p = Z.shape[1]
@@ -69,7 +71,9 @@ class CascadeStages:
             return _norm(r_vec)
         B = A @ Z[:nv]
         tol = self.rcond * max(_norm(A), _TINY)
-        rank, N, lead = null_space(B, tol)
+        # the level's null space and its unconstrained optimum (the closed form's kernel, on B,
+        # not on H = BᵀB, whose condition number is squared) from one factorization
+        rank, N, lead, free = null_space_and_solution(B, r_vec, tol)
         strict, path, cert = None, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
@@ -78,9 +82,7 @@ class CascadeStages:
             Bt = _truncated(B, N)
             H = (Bt.T @ Bt) * scale
             g = -(Bt.T @ r_vec) * scale
-            # the level's unconstrained optimum from the closed form's kernel (on B, not on
-            # H = BᵀB, whose condition number is squared): no backend call when it meets the rows
-            free = solve_level_qr(B, r_vec, tol).w
+            # (no backend call when the unconstrained optimum meets the rows)
             if self._out_of_time(cas, name, t0):  # the factorizations may use up the budget
                 return float("nan")
             y, status, iters, retries, strict, path, cert = self._run(cas, name, H, g, x_warm, free)
@@ -94,7 +96,7 @@ class CascadeStages:
         t0 = time.perf_counter()
         if self._out_of_time(cas, "gauss", t0):
             return
-        self._implicit_equalities(cas)
+        self._implicit_equalities(cas, "gauss")
         Z = cas.Z
         p = Z.shape[1]
         Zq = Z[:nv]
@@ -124,7 +126,7 @@ class CascadeStages:
         t0 = time.perf_counter()
         if self._out_of_time(cas, "forces", t0):
             return
-        self._implicit_equalities(cas)
+        self._implicit_equalities(cas, "forces")
         Z = cas.Z
         p = Z.shape[1]
         ref = getattr(self, "_force_ref", None)
@@ -181,7 +183,7 @@ class CascadeStages:
         )
         cas.timings[name] = seconds
 
-    def _implicit_equalities(self, cas: Cascade) -> int:
+    def _implicit_equalities(self, cas: Cascade, key: str) -> int:
         """Fix rows that the feasible set itself keeps at their bound, before a stage starts.
 
         Rows tight at the (feasible) start point whose signed normals in the remaining space
@@ -192,12 +194,12 @@ class CascadeStages:
         only stay where they are: in exact arithmetic they bound a face, in floating point a
         sliver of width 1e-9 that defeats the backends (multipliers of 1e11 whose sum is
         round-off at 1e-7 of the gradient). They are removed from the basis and frozen for the
-        later stages.
+        later stages. ``key``: the stage's name (the last direction that showed its tight rows
+        apart is tried first on the next tick).
         """
         if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
             return 0
-        CZ = cas.Cn @ cas.Z
-        cx = cas.Cn @ cas.x
+        CZ, cx = cas.products()
         up = (cas.un - cx) <= TIGHT_MARGIN
         low = (cx - cas.ln) <= TIGHT_MARGIN
         if cas.frozen is not None:
@@ -212,7 +214,14 @@ class CascadeStages:
         if keep.sum() < 2:
             return 0
         S, idx = S[keep] / nrm[keep, None], idx[keep]
-        pair = positively_dependent(S)
+        # the last witness of this stage (a direction of x) moved into this basis
+        hints = self._apart_hints
+        last = hints.get(key)
+        trials = () if last is None or last.shape[0] != cas.Z.shape[0] else (cas.Z.T @ last,)
+        witness: list[np.ndarray] = []
+        pair = positively_dependent(S, trials, witness)
+        if witness:
+            hints[key] = cas.Z @ witness[0]
         if not pair.any():
             return 0
         rows = np.zeros(cas.Cn.shape[0], dtype=bool)
