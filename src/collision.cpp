@@ -11,6 +11,7 @@ namespace {
 
 constexpr double kTiny = 1e-30;      // floor of the divisors (segments.py TINY)
 constexpr double kPointTol = 1e-18;  // squared length below which a segment is a point
+constexpr double kParallel = 1e-12;  // sin² of the angle below which segments are parallel
 
 double unit(double x) { return std::min(std::max(x, 0.0), 1.0); }
 
@@ -29,6 +30,31 @@ double damper_bound(double d, double rate, const DamperParams& p) {
     const double braking = std::sqrt(std::max(p.deceleration * (2.0 * e - e_c), 0.0));
     const double headroom = (e <= e_c ? lam * e : braking) + rate;
     return headroom < v_entry ? -p.kd * headroom : none;
+}
+
+// σ = ṫ d₂ − ṡ d₁, the closest points sliding along the segments (segments.py sliding_velocity):
+// each parameter inside (0, 1) keeps its optimality condition dᵢᵀ g = 0; parallel segments hold
+// s and slide t.
+Eigen::Vector3d sliding_velocity(const Eigen::Vector3d& d1, const Eigen::Vector3d& d2,
+                                 const Eigen::Vector3d& rd1, const Eigen::Vector3d& rd2,
+                                 const Eigen::Vector3d& gap, const Eigen::Vector3d& w, double s,
+                                 double t) {
+    const double a = d1.dot(d1), e = d2.dot(d2), b = d1.dot(d2);
+    const double r1 = gap.dot(rd1) + d1.dot(w), r2 = gap.dot(rd2) + d2.dot(w);
+    const bool s_in = s > 0.0 && s < 1.0 && a > kPointTol;
+    const bool t_in = t > 0.0 && t < 1.0 && e > kPointTol;
+    const double den = a * e - b * b;
+    double s_dot = 0.0, t_dot = 0.0;
+    if (s_in && t_in && den > kParallel * a * e) {
+        const double inv = 1.0 / std::max(den, kTiny);
+        s_dot = (e * r1 - b * r2) * inv;
+        t_dot = (b * r1 - a * r2) * inv;
+    } else if (t_in) {
+        t_dot = -r2 / std::max(e, kPointTol);
+    } else if (s_in) {
+        s_dot = r1 / std::max(a, kPointTol);
+    }
+    return t_dot * d2 - s_dot * d1;
 }
 
 }  // namespace
@@ -69,7 +95,7 @@ CollisionKernel::CollisionKernel(const Eigen::MatrixXd& ends, const std::vector<
     axis_.resize(3, ends_.rows());
     motion_.resize(12, ends_.rows());
     witness_.resize(9, P);
-    scalars_.resize(3, P);
+    scalars_.resize(5, P);
     engaged_.reserve(static_cast<size_t>(P));
 }
 
@@ -101,7 +127,9 @@ void CollisionKernel::distances(const DamperParams& p) {
         const V3 a0 = start_.col(ba), d1 = axis_.col(ba), b0 = start_.col(bb), d2 = axis_.col(bb);
         const V3 rr = a0 - b0;
         const double bd = d1.dot(d2), c = d1.dot(rr), f = d2.dot(rr);
-        double s = unit((bd * f - c * e_(k)) / std::max(ae_(k) - bd * bd, kTiny));
+        const double den = ae_(k) - bd * bd;
+        double s = den > kParallel * ae_(k) ? unit((bd * f - c * e_(k)) / std::max(den, kTiny))
+                                            : 0.0;
         const double tt = unit((bd * s + f) * inv_e_(k));
         s = unit((bd * tt - c) * inv_a_(k));
         const V3 c1 = a0 + s * d1, c2 = b0 + tt * d2;
@@ -119,7 +147,7 @@ void CollisionKernel::distances(const DamperParams& p) {
         const double rate = n.dot(pd2 - pd1);
         const double bound = damper_bound(d, rate, p);
         witness_.col(k) << c1, c2, n;
-        scalars_.col(k) << d, rate, bound;
+        scalars_.col(k) << d, rate, bound, s, tt;
         if (bound > -std::numeric_limits<double>::infinity()) engaged_.push_back(k);
     }
 }
@@ -150,7 +178,11 @@ void CollisionKernel::write_row(const CollisionInputs& in, Eigen::Index k, Eigen
     const double acc2 = n.dot(mb.segment<3>(6)) + w2.dot(mb.segment<3>(9)) +
                         n.dot(mb.segment<3>(3).cross(pd2));
     const double core_k = d + radius_sum_(k);
-    const double tangential2 = vrel.dot(vrel) - rate * rate;
+    const V3 sigma = sliding_velocity(axis_.col(ba), axis_.col(bb),
+                                      ma.segment<3>(3).cross(axis_.col(ba)),
+                                      mb.segment<3>(3).cross(axis_.col(bb)), c2 - c1, vrel,
+                                      scalars_(3, k), scalars_(4, k));
+    const double tangential2 = vrel.dot(vrel) - rate * rate - sigma.dot(sigma);
     const double curvature = core_k > 1e-9 ? tangential2 / std::max(core_k, 1e-9) : 0.0;
     const double drift = acc2 - acc1 + curvature;
     out.keep(r) = k;

@@ -78,9 +78,10 @@ private:
     // per-tick work space
     Eigen::Matrix<double, 3, Eigen::Dynamic> start_, axis_;
     Eigen::Matrix<double, 12, Eigen::Dynamic> motion_;
-    // per pair: inner witness points c₁, c₂, unit normal n; distance, rate, damper bound
+    // per pair: inner witness points c₁, c₂, unit normal n; distance, rate, damper bound and
+    // the witness points' parameters s, t on the segments
     Eigen::Matrix<double, 9, Eigen::Dynamic> witness_;
-    Eigen::Matrix<double, 3, Eigen::Dynamic> scalars_;
+    Eigen::Matrix<double, 5, Eigen::Dynamic> scalars_;
     std::vector<Eigen::Index> engaged_;
     CollisionTimes times_;
 };

@@ -11,9 +11,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wbc.solvers.limits.segments import cross
+from wbc.solvers.limits.segments import cross, sliding_velocity
 
-__all__ = ["PairMotion", "kept_rows", "pair_motion"]
+__all__ = ["CoreWitnesses", "PairMotion", "kept_rows", "pair_motion"]
+
+
+@dataclass
+class CoreWitnesses:
+    """Closest points of the pairs' core segments and where they sit on the segments."""
+
+    s: np.ndarray  # parameter of c₁ on the first body's segment, in [0, 1] (P,)
+    t: np.ndarray  # parameter of c₂ on the second body's segment (P,)
+    d1: np.ndarray  # first segments' directions, end minus start (P×3), world, m
+    d2: np.ndarray  # second segments' directions (P×3), world, m
 
 
 @dataclass
@@ -45,11 +55,15 @@ def pair_motion(robot, scm, idx, c1, c2, n) -> PairMotion:
     return PairMotion(ends, pts, motion, pd, rate)
 
 
-def kept_rows(robot, scm, pm: PairMotion, keep, n, core) -> tuple[np.ndarray, np.ndarray]:
+def kept_rows(
+    robot, scm, pm: PairMotion, keep, n, core, witnesses: CoreWitnesses | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(J_d (k×nv), γ_d (k,)) of the pairs ``keep`` (indices into the pairs of ``pm``).
 
     nᵀ J_p = (nᵀ J_lin + (p × n)ᵀ J_ang) on the body's support; with W = (n, p × n),
-    nᵀ p̈ = Wᵀ (a, α) + nᵀ (ω × ṗ) at q̈ = 0; the normal turning adds ‖ḋ_⊥‖² / (core distance).
+    nᵀ p̈ = Wᵀ (a, α) + nᵀ (ω × ṗ) at q̈ = 0; the normal turning adds ‖ḋ_⊥‖² / (core distance),
+    and closest points sliding along core segments (``witnesses``: capsules and spheres) at
+    σ (:func:`~wbc.solvers.limits.segments.sliding_velocity`) add −‖σ‖² / (core distance).
     """
     k_all = pm.rate.shape[0]
     both = np.concatenate([keep, keep + k_all])
@@ -63,6 +77,17 @@ def kept_rows(robot, scm, pm: PairMotion, keep, n, core) -> tuple[np.ndarray, np
     vrel = pd[k:] - pd[:k]
     rate = pm.rate[keep]
     tangential2 = np.vecdot(vrel, vrel) - rate * rate
+    if witnesses is not None:
+        sigma = _sliding(witnesses, keep, motion[:, 3:6], pts[k:] - pts[:k], vrel)
+        tangential2 = tangential2 - np.vecdot(sigma, sigma)
     ck = core[keep]
     curvature = np.where(ck > 1e-9, tangential2 / np.maximum(ck, 1e-9), 0.0)
     return rows[k:] - rows[:k], acc[k:] - acc[:k] + curvature
+
+
+def _sliding(cw: CoreWitnesses, keep, omega, gap, vrel) -> np.ndarray:
+    """σ of the pairs ``keep``; ``omega`` the bodies' angular velocities (first, then second)."""
+    k = keep.shape[0]
+    d1, d2 = cw.d1[keep], cw.d2[keep]
+    rates = (cross(omega[:k], d1), cross(omega[k:], d2))
+    return sliding_velocity(d1, d2, rates, gap, vrel, cw.s[keep], cw.t[keep])

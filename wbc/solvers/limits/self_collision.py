@@ -42,9 +42,9 @@ except ImportError:  # a source tree used without building the kernel
     _kernel = None  # type: ignore[assignment]
 from wbc.errors import InvalidParameterError
 from wbc.solvers.limits.collision_damper import damper_bound
-from wbc.solvers.limits.collision_motion import kept_rows, pair_motion
+from wbc.solvers.limits.collision_motion import CoreWitnesses, kept_rows, pair_motion
 from wbc.solvers.limits.joint_placements import JointPlacements
-from wbc.solvers.limits.segments import SegmentLengths, closest_points
+from wbc.solvers.limits.segments import SegmentLengths, closest_parameters
 
 __all__ = ["ENGINES", "CollisionRows", "SelfCollisionModel", "collision_rows", "damper_bound"]
 
@@ -244,13 +244,20 @@ class SelfCollisionModel:
         Needs :attr:`segment_bodies`. c₁, c₂ (n_pairs×3, m) are the inner witness points, n the
         unit normals from body 1 to body 2 and d (n_pairs,) the signed distances (m).
         """
+        return self.core_witnesses(robot)[:4]
+
+    def core_witnesses(self, robot) -> tuple:
+        """(d, c₁, c₂, n, witnesses): :meth:`core_points` and the closest points' parameters
+        on the core segments (:class:`~wbc.solvers.limits.collision_motion.CoreWitnesses`)."""
         assert self._segments is not None
         oMi = robot.data.oMi
         H = np.array([oMi[j].homogeneous for j in self._joints.tolist()])
         ends = (H[self._body_joint] @ self._segments)[:, :3, :]  # n_bodies×3×2, world
         seg = np.hstack([ends[:, :, 0], ends[:, :, 1] - ends[:, :, 0]])  # start, axis
         sa, sb = seg[self.pairs[:, 0]], seg[self.pairs[:, 1]]
-        c1, c2 = closest_points(sa[:, :3], sa[:, 3:], sb[:, :3], sb[:, 3:], self._lengths)
+        s, t = closest_parameters(sa[:, :3], sa[:, 3:], sb[:, :3], sb[:, 3:], self._lengths)
+        c1 = sa[:, :3] + s[:, None] * sa[:, 3:]
+        c2 = sb[:, :3] + t[:, None] * sb[:, 3:]
         gap = c2 - c1
         core = np.sqrt(np.vecdot(gap, gap))
         d = core - self._radius_sum
@@ -258,7 +265,7 @@ class SelfCollisionModel:
             touching = core < 1e-12
             gap[touching] = np.array([0.0, 0.0, 1.0])
             core = np.where(touching, 1.0, core)
-        return d, c1, c2, gap / core[:, None]
+        return d, c1, c2, gap / core[:, None], CoreWitnesses(s, t, sa[:, 3:], sb[:, 3:])
 
     def coal_points(self, robot, cutoff: float) -> tuple[np.ndarray, ...]:
         """(pair indices, d, c₁, c₂, n) through coal for the pairs whose bound is below cutoff."""
@@ -370,8 +377,9 @@ def collision_rows(
             scm.n_pairs, t_dist, seconds - t_dist,
         )  # fmt: skip
     queries = scm.queries
+    witnesses = None
     if scm.segment_bodies:
-        d, c1, c2, n = scm.core_points(robot)
+        d, c1, c2, n, witnesses = scm.core_witnesses(robot)
         idx = np.arange(scm.n_pairs)
     else:  # coal: only pairs that may be within reach of a fast approach
         idx, d, c1, c2, n = scm.coal_points(robot, margin + 4.0 * influence)
@@ -380,7 +388,7 @@ def collision_rows(
     keep = np.flatnonzero(bound > -np.inf)
     t_dist = time.perf_counter() - t0
     core = d + scm._radius_sum[idx]
-    J, drift = kept_rows(robot, scm, pm, keep, n, core)
+    J, drift = kept_rows(robot, scm, pm, keep, n, core, witnesses)
     scm.candidates += scm.n_pairs
     labels = tuple(scm.labels[i] for i in idx[keep].tolist())
     seconds = time.perf_counter() - t0
