@@ -8,9 +8,12 @@ points p₁, p₂ and unit normal n from body 1 to body 2 (d = nᵀ(p₂ − p�
 (the bound of :mod:`~wbc.solvers.limits.collision_damper`), with J_d = nᵀ(J_{c₂} − J_{c₁})
 from the point Jacobians of the inner points c₁ = p₁ − r₁ n, c₂ = p₂ + r₂ n (r the radius of a
 capsule or sphere, 0 for other shapes), ḋ = nᵀ(ċ₂ − ċ₁) and the drift
-γ_d = nᵀ(c̈₂ − c̈₁)|_{q̈=0} + ‖(I − n nᵀ)(ċ₂ − ċ₁)‖²/(d + r₁ + r₂) (exact for spheres and whenever
-the witness points stay the same material points; a witness point sliding along a capsule's
-axis adds a term this leaves out).
+γ_d = nᵀ(c̈₂ − c̈₁)|_{q̈=0} + (‖(I − n nᵀ)(ċ₂ − ċ₁)‖² − ‖σ‖²)/(d + r₁ + r₂), the point
+velocities and drifts those of the material points at c₁, c₂, and σ the velocity at which the
+closest points slide along the core segments of capsules
+(:func:`~wbc.solvers.limits.segments.sliding_velocity`; 0 for a witness point at a segment's
+end or on a sphere). This is exact for capsules and spheres in every witness regime; for other
+shapes (coal) σ is taken as 0, exact while the witness points stay the same material points.
 
 Distances: when every body is a capsule or a sphere, the distances of all pairs come from one
 vectorized segment–segment computation (:mod:`~wbc.solvers.limits.segments`), exact, no coal
