@@ -92,21 +92,27 @@ def spd_solve(H: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
 
 
 def stage_bounds(cas: Cascade, cx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of a stage on C Z y, with room BOUND_SLACK around the start point y = 0.
+    """Bounds of a stage on C Z y: every bound relaxed by BOUND_SLACK, and never tighter than
+    the start point y = 0 once it is feasible.
 
-    Every row is relaxed by BOUND_SLACK against its own bound; once a feasible point is known
-    (every stage after the first that succeeded), y = 0 also keeps at least BOUND_SLACK of margin
-    on every row. The stages above often leave a face tight, and round-off puts the start point
-    on either side of it: without the room the backend gets a feasible set without interior,
-    which trips its infeasibility tests (proxsuite and daqp both, seen on Talos with the feet's
-    centres of pressure at the sole edge). The price is at most BOUND_SLACK of extra violation
-    per stage (unit-norm rows), reported in ``QPResult.max_violation``.
+    Every row is relaxed by BOUND_SLACK against its own bound. The stages above often leave a
+    face tight, and round-off puts the start point on either side of it: without the room the
+    backend gets a feasible set without interior, which trips its infeasibility tests (proxsuite
+    and daqp both, seen on Talos with the feet's centres of pressure at the sole edge). Once a
+    feasible point is known (every stage after the first that succeeded), a row that the start
+    point y = 0 already takes beyond that relaxed bound keeps its value as its bound (y = 0 stays
+    feasible): a stage takes no row further past its bound than BOUND_SLACK or where the stages
+    above left it, and every row that it holds at a bound is held at the same offset from it. Two rows held at
+    offsets that differ (a room measured from the start point, which the stages above leave a
+    few 1e-10 apart) put a point on two nearly parallel rows (normals 1e-9 apart in the
+    remaining space: the two soles' friction rows) at a distance of the difference over that
+    gap, a place that the later stages then inherit.
     """
     lo = cas.ln - BOUND_SLACK - cx
     hi = cas.un + BOUND_SLACK - cx
     if cas.feasible:
-        lo = np.minimum(lo, -BOUND_SLACK)
-        hi = np.maximum(hi, BOUND_SLACK)
+        lo = np.minimum(lo, 0.0)
+        hi = np.maximum(hi, 0.0)
     return lo, hi
 
 

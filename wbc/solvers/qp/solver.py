@@ -30,9 +30,10 @@ prioritized=True for the hierarchical one); the force choice never touches the q
 why a regularization on f cannot shift q̈.
 
 **Numerics.** Inequality rows reach the backend with unit norm, stage costs normalized. Each stage
-gets BOUND_SLACK (2e-9, unit-norm rows) of room around its start point, and rows that cannot
-change in a stage are dropped from it (both keep round-off from producing feasible sets without
-interior, which trip the backends' infeasibility tests).
+sees every bound relaxed by BOUND_SLACK (2e-9, unit-norm rows; a row its start point already
+takes further keeps that value as its bound), and rows that cannot change in a stage are dropped
+from it (both keep round-off from producing feasible sets without interior, which trip the
+backends' infeasibility tests).
 
 **Certified stages.** A backend's status is never taken on trust. Its point and multipliers go to
 :func:`wbc.solvers.qp.certificate.correct_active_set`: the active set is guessed from the margins

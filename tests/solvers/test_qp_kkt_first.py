@@ -1,0 +1,113 @@
+"""``kkt_first`` against the default cascade on the same states, and the stage bounds that make
+the two agree.
+
+With ``kkt_first=True`` a stage is certified at the KKT point of the previous tick's active set
+(a vertex of the stage's optimal set) instead of the backend's point. Both are exact, so the
+level costs of the two cascades must be the same. They were not on ``hubo2plus-friction-bound``
+with the HQP: two strictly active friction rows of the two soles are nearly parallel in the
+space the levels above leave (normals 7e-10 apart), a stage held them at offsets from their
+bounds that differed by 2e-10 (a room measured from the start point), which put the point
+O(1) along the direction that separates them, where the posture level then cost 0.84–6.5
+instead of the lexicographic optimum's 0.717. The stage bounds now hold every row at the same
+offset from its own bound.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from test_qp_reference import lexicographic_reference
+
+from wbc.app.bench_cases import CASES
+from wbc.app.bench_loop import ClosedLoop
+from wbc.solvers.gauss import contact_jacobian, stack_rows
+from wbc.solvers.qp import HQPSolver, QPResult
+from wbc.solvers.qp.rows import BOUND_SLACK, Cascade, stage_bounds
+
+#: Level costs of the two cascades agree to this, relative to max(1, cost).
+AGREE = 1e-9
+
+
+def test_rows_past_their_bound_are_held_at_the_same_offset():
+    """Two nearly parallel rows (normals 1e-9 apart) that the start point takes 2e-10 and 4.5e-10
+    past their bound (round-off of the stages above): held at the stage's bounds, the point
+    is where the rows meet at BOUND_SLACK past their bounds, not 0.25 away from it along the
+    direction that separates them; and no row is allowed further past its bound than
+    BOUND_SLACK."""
+    eps = 1e-9
+    C = np.array([[1.0, 0.0], [1.0, eps]])
+    C /= np.linalg.norm(C, axis=1, keepdims=True)
+    u = np.zeros(2)
+    past = np.array([2e-10, 4.5e-10])
+    x = np.linalg.solve(C, u + past)
+    cas = Cascade(x=x, Z=np.eye(2), Cn=C, ln=np.full(2, -np.inf), un=u, feasible=True)
+    cx = C @ x
+    _, hi = stage_bounds(cas, cx)
+    assert np.all(cx + hi <= u + BOUND_SLACK * (1 + 1e-6))
+    y = np.linalg.solve(C, hi)  # both rows held at their upper stage bound
+    meet = np.linalg.solve(C, u + BOUND_SLACK)
+    assert np.linalg.norm(x + y - meet) <= 1e-6
+
+
+def _twins(case: str, config: str, ticks: int):
+    """Run ``case`` closed loop on the default QP (time budget off); on every tick a
+    ``kkt_first=True`` twin solves the same state. Returns the loop and the (default, twin)
+    results per tick."""
+    bench = CASES[case]()
+    bench.options = dict(bench.options, qp_options={"time_budget": None})
+    loop = ClosedLoop(bench, config)
+    qp = loop.scheduler.qp
+    assert qp is not None and not qp.kkt_first
+    twin = type(qp)(qp.limits, time_budget=None, kkt_first=True)
+    pairs: list[tuple[QPResult, QPResult, list]] = []
+    solve = qp.solve
+
+    def both(robot, stack, rows=None, **kw):
+        a = solve(robot, stack, rows, **kw)
+        pairs.append((a, twin.solve(robot, stack, rows, **kw), rows))
+        return a
+
+    qp.solve = both  # type: ignore[method-assign]
+    loop.run(ticks)
+    return loop, pairs
+
+
+def _levels(res: QPResult) -> list[float]:
+    return [st.objective for st in res.stages if st.name.startswith("level")]
+
+
+def test_kkt_first_gives_the_default_level_costs_on_the_friction_bound_hqp():
+    """``hubo2plus-friction-bound``, HQP, 300 ticks: every level cost of the ``kkt_first``
+    cascade equals the default cascade's (1e-9 relative), every tick certified, with under a
+    fifth of the backend calls."""
+    _, pairs = _twins("hubo2plus-friction-bound", "hqp", 300)
+    calls = [0, 0]
+    for k, (a, b, _) in enumerate(pairs):
+        assert b.status in ("solved", "solved_after_retry"), (k, b.status)
+        for ca, cb in zip(_levels(a), _levels(b), strict=True):
+            assert abs(ca - cb) <= AGREE * max(1.0, abs(ca)), (k, _levels(a), _levels(b))
+        calls[0] += a.counters["backend_calls"]
+        calls[1] += b.counters["backend_calls"]
+    assert calls[1] < 0.2 * calls[0], calls
+
+
+def test_both_cascades_meet_the_lexicographic_reference_where_they_used_to_part():
+    """Tick 169 of that run (where the ``kkt_first`` posture cost used to jump to 0.84): both
+    cascades' level costs equal the lexicographic reference's (dense QPs level by level, daqp
+    and quadprog, ``test_qp_reference``) to 1e-6."""
+    loop, pairs = _twins("hubo2plus-friction-bound", "hqp", 170)
+    robot = loop.case.robot
+    a, b, rows = pairs[-1]
+    nv = robot.nv
+    contact_rows = [r for level in rows for r in level if r.is_contact]
+    Jc = contact_jacobian(contact_rows, nv)
+    nu = robot.n_unactuated
+    E = np.hstack([robot.M[:nu], -Jc[:, :nu].T])
+    ineq = a.inequalities
+    C, lower, upper = ineq.C, ineq.lower, ineq.upper
+    blocks = [stack_rows(level, nv) for level in rows]
+    ref, _ = lexicographic_reference(blocks, E, -robot.h[:nu], C, lower, upper, nv)
+    for res in (a, b):
+        for (A, rhs), c_ref in zip(blocks, ref, strict=True):
+            c = float(np.sum((A @ res.qdd - rhs) ** 2))
+            assert abs(c - c_ref) <= 1e-6 * max(1.0, c_ref), (c, c_ref)
+    assert isinstance(loop.scheduler.qp, HQPSolver)
