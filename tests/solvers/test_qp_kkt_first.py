@@ -10,6 +10,11 @@ bounds that differed by 2e-10 (a room measured from the start point), which put 
 O(1) along the direction that separates them, where the posture level then cost 0.84–6.5
 instead of the lexicographic optimum's 0.717. The stage bounds now hold every row at the same
 offset from its own bound.
+
+Run as a script, the module prints the comparison on the binding benchmark cases (the table of
+``docs/concepts/qp-twin.md``)::
+
+    python tests/solvers/test_qp_kkt_first.py [TICKS]
 """
 
 from __future__ import annotations
@@ -111,3 +116,32 @@ def test_both_cascades_meet_the_lexicographic_reference_where_they_used_to_part(
             c = float(np.sum((A @ res.qdd - rhs) ** 2))
             assert abs(c - c_ref) <= 1e-6 * max(1.0, c_ref), (c, c_ref)
     assert isinstance(loop.scheduler.qp, HQPSolver)
+
+
+def _table(ticks: int) -> None:
+    """Print backend calls and iterations per tick of both cascades and the largest level-cost
+    difference between them, per binding benchmark case (the table of
+    ``docs/concepts/qp-twin.md``)."""
+    for case in ("talos-torque-bound", "hubo2plus-friction-bound"):
+        for config in ("qp", "hqp"):
+            _, pairs = _twins(case, config, ticks)
+            worst, above = 0.0, 0
+            for a, b, _ in pairs:
+                d = max(
+                    abs(ca - cb) / max(1.0, abs(ca))
+                    for ca, cb in zip(_levels(a), _levels(b), strict=True)
+                )
+                worst, above = max(worst, d), above + (d > AGREE)
+            n = len(pairs)
+            calls = [sum(p[i].counters["backend_calls"] for p in pairs) / n for i in (0, 1)]
+            its = [sum(p[i].iterations for p in pairs) / n for i in (0, 1)]
+            print(
+                f"| {case} | {config} | {calls[0]:.2f} | {calls[1]:.2f} | {its[0]:.1f} | "
+                f"{its[1]:.1f} | {worst:.2g} ({above} ticks above {AGREE:g}) |"
+            )
+
+
+if __name__ == "__main__":
+    import sys
+
+    _table(int(sys.argv[1]) if len(sys.argv) > 1 else 300)

@@ -102,11 +102,11 @@ def stage_bounds(cas: Cascade, cx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     feasible point is known (every stage after the first that succeeded), a row that the start
     point y = 0 already takes beyond that relaxed bound keeps its value as its bound (y = 0 stays
     feasible): a stage takes no row further past its bound than BOUND_SLACK or where the stages
-    above left it, and every row that it holds at a bound is held at the same offset from it. Two rows held at
-    offsets that differ (a room measured from the start point, which the stages above leave a
-    few 1e-10 apart) put a point on two nearly parallel rows (normals 1e-9 apart in the
-    remaining space: the two soles' friction rows) at a distance of the difference over that
-    gap, a place that the later stages then inherit.
+    above left it, and every row that it holds at a bound is held at the same offset from it.
+    Two rows held at offsets that differ (a room measured from the start point, which the
+    stages above leave a few 1e-10 apart) put a point on two nearly parallel rows (normals 1e-9
+    apart in the remaining space: the two soles' friction rows) at a distance of the difference
+    over that gap, a place that the later stages then inherit.
     """
     lo = cas.ln - BOUND_SLACK - cx
     hi = cas.un + BOUND_SLACK - cx

@@ -180,12 +180,13 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             meets every row), then the KKT point of the previous tick's active set; when one's
             certificate passes, the backend is not called. Exact (a certified KKT point is the
             stage's optimum) and much cheaper: the backend then runs only on the stages a
-            binding limit touches, when their active set changes. Off by default: it puts a
-            stage at another point of its optimal set than the backend's (a vertex), and on
-            degenerate stages the later stages of the cascade then land elsewhere: a tick
-            where one fails to certify is solved once more cold (:meth:`_constrained`), but on
-            some closed-loop runs (``hubo2plus-friction-bound``, HQP) a later level is
-            certified at a higher cost than the backend cascade's.
+            binding limit touches, when their active set changes. It puts a stage at another
+            point of its optimal set than the backend's (a vertex); a tick where a later stage
+            then fails to certify is solved once more cold (:meth:`_constrained`). Off by
+            default: on a degenerate vertex (``talos-torque-bound``, HQP: a sole at its cone's
+            apex) a point 1e-11 of the stage's cost scale above its optimum passes the
+            certificate, 2e-7 of that level's own cost, and the level below differs by up to
+            7e-5 from the default cascade's.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
