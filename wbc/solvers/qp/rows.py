@@ -106,7 +106,10 @@ def stage_bounds(cas: Cascade, cx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Two rows held at offsets that differ (a room measured from the start point, which the
     stages above leave a few 1e-10 apart) put a point on two nearly parallel rows (normals 1e-9
     apart in the remaining space: the two soles' friction rows) at a distance of the difference
-    over that gap, a place that the later stages then inherit.
+    over that gap, a place that the later stages then inherit. A row kept where the start point
+    took it leaves y = 0 on its face: proxsuite may then call the stage infeasible, and the
+    corrections or the rescue backend certify its point (on a binding Talos HQP tick of
+    ``tests/solvers/test_qp_stage_kernel.py``, status ``solved_after_retry`` on some runs).
     """
     lo = cas.ln - BOUND_SLACK - cx
     hi = cas.un + BOUND_SLACK - cx
