@@ -3,13 +3,12 @@ the two agree.
 
 With ``kkt_first=True`` a stage is certified at the KKT point of the previous tick's active set
 (a vertex of the stage's optimal set) instead of the backend's point. Both are exact, so the
-level costs of the two cascades must be the same. They were not on ``hubo2plus-friction-bound``
-with the HQP: two strictly active friction rows of the two soles are nearly parallel in the
-space the levels above leave (normals 7e-10 apart), a stage held them at offsets from their
-bounds that differed by 2e-10 (a room measured from the start point), which put the point
-O(1) along the direction that separates them, where the posture level then cost 0.84–6.5
-instead of the lexicographic optimum's 0.717. The stage bounds now hold every row at the same
-offset from its own bound.
+level costs of the two cascades must be the same. On ``hubo2plus-friction-bound`` with the HQP
+two strictly active friction rows of the two soles are nearly parallel in the space the levels
+above leave (normals 7e-10 apart): a stage that held them at offsets from their bounds 2e-10
+apart (a room measured from the start point) would put the point O(1) along the direction that
+separates them, where the posture level costs 0.84–6.5 instead of the lexicographic optimum's
+0.717. The stage bounds hold every row at the same offset from its own bound.
 
 Run as a script, the module prints the comparison on the binding benchmark cases (the table of
 ``docs/concepts/qp-twin.md``)::
@@ -20,7 +19,6 @@ Run as a script, the module prints the comparison on the binding benchmark cases
 from __future__ import annotations
 
 import numpy as np
-from test_qp_reference import lexicographic_reference
 
 from wbc.app.bench_cases import CASES
 from wbc.app.bench_loop import ClosedLoop
@@ -77,7 +75,7 @@ def _twins(case: str, config: str, ticks: int):
 
 
 def _levels(res: QPResult) -> list[float]:
-    return [st.objective for st in res.stages if st.name.startswith("level")]
+    return [st.objective for st in res.stages if st.name.startswith("level") or st.name == "tasks"]
 
 
 def test_kkt_first_gives_the_default_level_costs_on_the_friction_bound_hqp():
@@ -95,10 +93,12 @@ def test_kkt_first_gives_the_default_level_costs_on_the_friction_bound_hqp():
     assert calls[1] < 0.2 * calls[0], calls
 
 
-def test_both_cascades_meet_the_lexicographic_reference_where_they_used_to_part():
-    """Tick 169 of that run (where the ``kkt_first`` posture cost used to jump to 0.84): both
+def test_both_cascades_meet_the_lexicographic_reference_on_the_nearly_parallel_rows():
+    """Tick 169 of that run (the two friction rows strictly active and nearly parallel): both
     cascades' level costs equal the lexicographic reference's (dense QPs level by level, daqp
     and quadprog, ``test_qp_reference``) to 1e-6."""
+    from test_qp_reference import lexicographic_reference
+
     loop, pairs = _twins("hubo2plus-friction-bound", "hqp", 170)
     robot = loop.case.robot
     a, b, rows = pairs[-1]
