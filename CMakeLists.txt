@@ -38,7 +38,10 @@ nanobind_add_module(_kernel NOMINSIZE
   src/levels.cpp
   src/rows.cpp
   src/collision.cpp
-  src/qp_stage.cpp)
+  src/qp_stage.cpp
+  src/active_set.cpp
+  src/tighten.cpp
+  src/nnls.cpp)
 target_link_libraries(_kernel PRIVATE Eigen3::Eigen)
 target_compile_definitions(_kernel PRIVATE EIGEN_DONT_PARALLELIZE)
 target_compile_options(_kernel PRIVATE -Wall -Wextra)

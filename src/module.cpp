@@ -4,15 +4,18 @@
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <vector>
 
+#include "active_set.hpp"
 #include "collision.hpp"
 #include "gauss.hpp"
 #include "qp_stage.hpp"
@@ -410,6 +413,90 @@ nb::tuple qp_certificate(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const
     return nb::make_tuple(r.primal, r.stationarity, r.dual, r.complementarity, r.active, r.gap);
 }
 
+// ------------------------------------------------------------ QP stage: active-set corrections
+void check_correction_args(int max_corrections, double remaining) {
+    if (max_corrections < 0) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("max_corrections must be >= 0, got " +
+                                   std::to_string(max_corrections)));
+    }
+    if (std::isnan(remaining)) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple(std::string("remaining must be a time in seconds (inf: no "
+                                               "deadline), got nan")));
+    }
+}
+
+wbc_kernel::Stage stage_copy(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                             const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                             const Eigen::Ref<const Vec>& hi) {
+    return wbc_kernel::Stage{wbc_kernel::MatS(H), wbc_kernel::MatS(C), Vec(g), Vec(lo), Vec(hi)};
+}
+
+nb::object side_array(const std::vector<std::int8_t>& side) {
+    auto* p = new std::vector<std::int8_t>(side);
+    nb::capsule owner(p, [](void* ptr) noexcept {
+        delete static_cast<std::vector<std::int8_t>*>(ptr);
+    });
+    const size_t shape[1] = {p->size()};
+    return nb::cast(nb::ndarray<nb::numpy, std::int8_t, nb::ndim<1>>(p->data(), 1, shape, owner));
+}
+
+nb::object point_tuple(const wbc_kernel::StagePoint& p) {
+    const wbc_kernel::KKTResiduals& r = p.cert;
+    return nb::make_tuple(p.y, p.z, side_array(p.side),
+                          nb::make_tuple(r.primal, r.stationarity, r.dual, r.complementarity,
+                                         r.active, r.gap),
+                          p.corrections);
+}
+
+nb::object qp_correct_active_set(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                                 const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                                 const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
+                                 const std::optional<Vec>& z, int max_corrections,
+                                 double remaining, bool tighten) {
+    check_stage(H, g, C, lo, hi, y);
+    if (z) check_shape("z", z->size(), 1, C.rows(), 1, false);
+    check_correction_args(max_corrections, remaining);
+    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    const wbc_kernel::Deadline deadline(remaining);
+    wbc_kernel::StagePoint p;
+    const Vec y0 = y;
+    if (!wbc_kernel::guessed_set_corrections(stage_workspace(), s, y0, z ? &*z : nullptr,
+                                             max_corrections, deadline, p)) {
+        return nb::none();
+    }
+    if (tighten) wbc_kernel::tighten(stage_workspace(), s, p, deadline);
+    return point_tuple(p);
+}
+
+nb::object qp_tighten(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                      const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                      const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
+                      const Eigen::Ref<const Vec>& z, const Mask& side, int corrections,
+                      double remaining) {
+    check_stage(H, g, C, lo, hi, y);
+    check_shape("z", z.size(), 1, C.rows(), 1, false);
+    check_finite("z", z);
+    check_shape("side", static_cast<Eigen::Index>(side.shape(0)), 1, C.rows(), 1, false);
+    check_correction_args(corrections, remaining);
+    std::vector<std::int8_t> sd(side.data(), side.data() + side.shape(0));
+    for (size_t i = 0; i < sd.size(); ++i) {
+        if (sd[i] < -1 || sd[i] > 1) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("side must hold -1 (lower), 0 (free) or +1 (upper), got " +
+                                       std::to_string(int(sd[i])) + " at row " +
+                                       std::to_string(i)));
+        }
+    }
+    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    wbc_kernel::StagePoint p{Vec(y), Vec(z), std::move(sd), {}, corrections};
+    if (!wbc_kernel::tighten(stage_workspace(), s, p, wbc_kernel::Deadline(remaining))) {
+        return nb::none();
+    }
+    return point_tuple(p);
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -445,6 +532,19 @@ NB_MODULE(_kernel, m) {
     m.def("qp_certificate", &qp_certificate, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "y"_a, "z"_a,
           "KKT residuals of (y, z) for the stage: (primal, stationarity, dual, "
           "complementarity, active rows, face gap), each relative to the data's scale.");
+    m.def("qp_correct_active_set", &qp_correct_active_set, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
+          "y"_a, "z"_a.none(), "max_corrections"_a, "remaining"_a, "tighten"_a,
+          "Active-set corrections of the stage from the point y and multipliers z (or None): "
+          "the guessed set solved exactly and corrected until its KKT certificate passes, then "
+          "(tighten) tightened to the exact optimum; no correction starts after `remaining` "
+          "seconds (inf: none). Returns (y, z, side int8, (primal, stationarity, dual, "
+          "complementarity, active rows, face gap), corrections), or None when no set "
+          "certifies.");
+    m.def("qp_tighten", &qp_tighten, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "y"_a, "z"_a,
+          "side"_a, "corrections"_a, "remaining"_a,
+          "Tighten a certified point (y, z) on the set side (int8) to the stage's exact "
+          "optimum. Returns the point as qp_correct_active_set does, or None when no change "
+          "is due or the tightened point is not accepted.");
     nb::class_<wbc_kernel::CollisionKernel>(m, "CollisionKernel")
         .def(nb::new_(&make_collision_kernel), "ends"_a, "body_joint"_a, "pair_a"_a,
              "pair_b"_a, "radius_sum"_a, "masks"_a, "n_joints"_a,

@@ -139,3 +139,33 @@ def qp_certificate(
     y: npt.ArrayLike,
     z: npt.ArrayLike,
 ) -> tuple[float, float, float, float, int, float]: ...
+def qp_correct_active_set(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike | None,
+    max_corrections: int,
+    remaining: float,
+    tighten: bool,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...
+def qp_tighten(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike,
+    side: np.ndarray,
+    corrections: int,
+    remaining: float,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...

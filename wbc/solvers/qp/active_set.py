@@ -20,12 +20,16 @@ from wbc.solvers.qp.certificate import (
     PRIMAL_TOL,
     STATIONARITY_TOL,
     certify,
+    kkt_engine,
 )
+from wbc.solvers.qp.compiled_corrections import corrections_kernel
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
+from wbc.solvers.qp.refine import tighten
 
 __all__ = [
     "CertifiedPoint",
+    "certified_optimum",
     "correct_active_set",
     "guess_active_set",
     "primal_active_set",
@@ -103,8 +107,55 @@ def correct_active_set(
     """
     if not np.all(np.isfinite(y)):
         return None
-    out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline)
-    if out is None and _violation(C @ y, lo, hi) <= PRIMAL_TOL:
+    if kkt_engine() == "kernel":  # the compiled twin of the guessed-set corrections
+        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, False)
+    else:
+        out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline)
+    return out if out is not None else _after_corrections(H, g, C, lo, hi, y, z, deadline)
+
+
+def certified_optimum(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray | None,
+    max_corrections: int = 40,
+    deadline: float = math.inf,
+) -> CertifiedPoint | None:
+    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point: the
+    stage's exact optimum reached from a backend's (y, z).
+
+    With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`), the guessed-set
+    corrections and the tightening run in one call of the kernel; the degenerate-vertex and
+    primal active-set fallbacks, when the guessed sets fail, stay in numpy.
+
+    Args:
+        H, g, C, lo, hi, y, z, max_corrections, deadline: As for :func:`correct_active_set`.
+
+    Returns:
+        The tightened certified point, or None (non-finite input, or no certificate).
+    """
+    if not np.all(np.isfinite(y)):
+        return None
+    if kkt_engine() == "kernel":
+        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, True)
+        if out is not None:
+            return out
+        out = _after_corrections(H, g, C, lo, hi, y, z, deadline)
+    else:
+        out = correct_active_set(H, g, C, lo, hi, y, z, max_corrections, deadline)
+    return None if out is None else tighten(H, g, C, lo, hi, out, deadline)
+
+
+def _after_corrections(H, g, C, lo, hi, y, z, deadline) -> CertifiedPoint | None:
+    """The fallbacks of :func:`correct_active_set` when no guessed set certifies: a degenerate
+    vertex resolved, primal active-set steps (both from a feasible y), the backend's own
+    point."""
+    out = None
+    if _violation(C @ y, lo, hi) <= PRIMAL_TOL:
         out = resolve_degenerate_vertex(H, g, C, lo, hi, y, deadline)
         if out is None:
             out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)

@@ -10,11 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.solvers.linalg import least_squares, null_space
-from wbc.solvers.qp.active_set import correct_active_set, solve_on_active_set
+from wbc.solvers.qp.active_set import certified_optimum, solve_on_active_set
 from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify
-from wbc.solvers.qp.refine import tighten
 from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
 from wbc.solvers.qp.rows import (
     Cascade,
@@ -124,12 +123,11 @@ class StagePaths:
         """The certified KKT point reached from (y, z) by active-set corrections, or None."""
         if y is None:
             return None
-        pt = correct_active_set(H, g, CZ, lo, hi, y, z, deadline=self._clock.deadline)
+        # the exact optimum, not only a point within the certificate's tolerances: the same
+        # whichever certified set the backend's last digits led to (tightened)
+        pt = certified_optimum(H, g, CZ, lo, hi, y, z, deadline=self._clock.deadline)
         if pt is None:
             return None
-        # the exact optimum, not only a point within the certificate's tolerances: the same
-        # whichever certified set the backend's last digits led to
-        pt = tighten(H, g, CZ, lo, hi, pt, deadline=self._clock.deadline)
         self._clock.corrections += pt.certificate.corrections
         act = pt.upper | pt.lower
         strict = np.zeros(CZ.shape[0], dtype=bool)

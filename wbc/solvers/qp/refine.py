@@ -22,7 +22,8 @@ import time
 import numpy as np
 
 from wbc.solvers.linalg import least_squares
-from wbc.solvers.qp.certificate import KKT_RCOND, certify
+from wbc.solvers.qp.certificate import KKT_RCOND, certify, kkt_engine
+from wbc.solvers.qp.compiled_corrections import tighten_kernel
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 
 #: A free row beyond its bound by more than TIGHT × max(1, ‖C y‖∞), or a held row whose
@@ -118,6 +119,22 @@ def tighten(
         when no change was due, or when the tightened point does not certify, cycles, or costs
         more (beyond :data:`ROUND_OFF`).
     """
+    if kkt_engine() == "kernel":  # the compiled twin of tighten_reference
+        return tighten_kernel(H, g, C, lo, hi, point, deadline)
+    return tighten_reference(H, g, C, lo, hi, point, deadline)
+
+
+def tighten_reference(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    point: CertifiedPoint,
+    deadline: float = math.inf,
+) -> CertifiedPoint:
+    """:func:`tighten` in numpy (its solves and certificate by :func:`kkt_engine`): the
+    reference of the compiled one."""
     upper, lower = point.upper.copy(), point.lower.copy()
     # the given multipliers may be sign-constrained ones (NNLS) that hide a held row pulling
     # the point to its bound: the least-squares ones at the same point show it
