@@ -18,6 +18,7 @@
 #include "active_set.hpp"
 #include "collision.hpp"
 #include "gauss.hpp"
+#include "nnls.hpp"
 #include "qp_stage.hpp"
 #include "rows.hpp"
 
@@ -497,6 +498,17 @@ nb::object qp_tighten(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Ve
     return point_tuple(p);
 }
 
+nb::object nnls_solve(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
+                      int maxiter) {
+    check_shape("b", b.size(), 1, A.rows(), 1, false);
+    check_finite("A", A);
+    check_finite("b", b);
+    check_correction_args(maxiter, 0.0);
+    Vec x;
+    if (!wbc_kernel::nnls(wbc_kernel::MatS(A), Vec(b), maxiter, x)) return nb::none();
+    return nb::cast(x);
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -540,6 +552,9 @@ NB_MODULE(_kernel, m) {
           "seconds (inf: none). Returns (y, z, side int8, (primal, stationarity, dual, "
           "complementarity, active rows, face gap), corrections), or None when no set "
           "certifies.");
+    m.def("nnls", &nnls_solve, "A"_a, "b"_a, "maxiter"_a,
+          "Non-negative least squares x >= 0 minimizing |A x - b| (Lawson-Hanson, the decisions "
+          "of scipy.optimize.nnls). Returns x, or None after maxiter inner iterations.");
     m.def("qp_tighten", &qp_tighten, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "y"_a, "z"_a,
           "side"_a, "corrections"_a, "remaining"_a,
           "Tighten a certified point (y, z) on the set side (int8) to the stage's exact "

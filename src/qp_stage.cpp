@@ -37,6 +37,25 @@ MatS null_space(const Eigen::Ref<const MatS>& B, double tol) {
     return Q.rightCols(p - rank);
 }
 
+double face_gap_bound(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                      const Eigen::Ref<const VecS>& rN, const Eigen::Ref<const VecS>& y) {
+    const Eigen::Index n = H.rows();
+    if (n == 0) return 0.0;
+    Eigen::Index j = 0;
+    const double h_jj = H.diagonal().maxCoeff(&j);
+    // λ_max ≥ every Rayleigh quotient: H_jj, and that of H e_j (usually much closer)
+    const VecS v = 0.5 * (H.col(j) + H.row(j).transpose());
+    const double vv = v.squaredNorm();
+    const double rho = vv > 0.0 ? v.dot(H * v) / vv : 0.0;
+    const double lower = std::max(h_jj, rho);
+    if (!(lower > 0.0)) return std::numeric_limits<double>::infinity();
+    const double upper =
+        (0.5 * (H.cwiseAbs() + H.transpose().cwiseAbs())).rowwise().sum().maxCoeff();
+    const double cost =
+        std::max({1.0, std::abs(0.5 * y.dot(H * y) + g.dot(y)), 0.5 * g.squaredNorm() / upper});
+    return 0.5 * rN.squaredNorm() / (kFlatRcond * lower) / cost;
+}
+
 double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                    const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y) {
     if (y.size() == 0 || N.cols() == 0) return 0.0;
@@ -104,6 +123,30 @@ VecS solve_projected(const MatS& P, const VecS& rhs, double cond = kKktRcond) {
 
 }  // namespace
 
+VecS StageWorkspace::projected_step(const Eigen::Ref<const MatS>& H, const VecS& rhs) const {
+    // the rank threshold of the projected Hessian is relative to H: on a face the held rows
+    // make flat, P is round-off of H and a threshold relative to P itself would take that
+    // round-off for curvature (and step 1e16 times the gradient along it)
+    const double p_top = P_.size() ? P_.cwiseAbs().maxCoeff() : 0.0;
+    const double floor = kKktRcond * (H.size() ? H.cwiseAbs().maxCoeff() : 0.0);
+    if (!(p_top > floor)) return VecS::Zero(rhs.size());
+    return solve_projected(P_, rhs, std::max(kKktRcond, floor / p_top));
+}
+
+const MatS& StageWorkspace::face_basis() {
+    if (!n_ready_) {
+        const Eigen::Index n = qr_.rows();
+        N_ = (qr_.householderQ() * MatS::Identity(n, n)).rightCols(face_dim_);
+        n_ready_ = true;
+    }
+    return N_;
+}
+
+VecS StageWorkspace::face_gradient(const VecS& grad) {
+    if (n_ready_) return N_.transpose() * grad;
+    return (qr_.householderQ().adjoint() * grad).tail(face_dim_);
+}
+
 void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                                const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
                                const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
@@ -132,44 +175,48 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
         ++j;
     }
     const double top = std::max(CA_.cwiseAbs().maxCoeff(), 1e-300);
-    Eigen::ColPivHouseholderQR<MatS> qr(CA_.transpose());
-    const MatS& QR = qr.matrixQR();
-    const bool full = k <= n && std::abs(QR(k - 1, k - 1)) >
-                                    std::max(kWellConditioned, kThresholdMargin * rcond) *
-                                        std::abs(QR(0, 0));
+    qr_.compute(CA_.transpose());
+    const MatS& QR = qr_.matrixQR();
+    full_ = k <= n && std::abs(QR(k - 1, k - 1)) >
+                          std::max(kWellConditioned, kThresholdMargin * rcond) * std::abs(QR(0, 0));
+    // N = Q₂, the trailing columns of CAᵀ Π = Q R past the rank of the held rows (all k of
+    // them when full_, else those with |R_ii| > rcond × their largest entry, as null_space),
+    // and P = Nᵀ H N the trailing block of Qᵀ H Q: the reflectors applied on both sides, Q
+    // never formed
+    const auto hq = qr_.householderQ();
     VecS dp;
-    if (full) {
-        // CAᵀ Π = Q R with CA of full row rank: dp = Q₁ R⁻ᵀ Πᵀ r1 (the minimum-norm solution of
-        // CA dp = r1), N = Q₂, and below z = Π R⁻¹ Q₁ᵀ (−(H y' + g))
-        const MatS Q = qr.householderQ() * MatS::Identity(n, n);
-        const VecS t = qr.colsPermutation().transpose() * r1;
+    Eigen::Index rank = k;
+    if (full_) {
+        // CA of full row rank: dp = Q₁ R⁻ᵀ Πᵀ r1 (the minimum-norm solution of CA dp = r1),
+        // and below z = Π R⁻¹ Q₁ᵀ (−(H y' + g))
         const auto R = QR.topLeftCorner(k, k).triangularView<Eigen::Upper>();
-        dp = Q.leftCols(k) * R.transpose().solve(t);
-        N_ = Q.rightCols(n - k);
-        Q1_ = Q.leftCols(k);
+        VecS t = VecS::Zero(n);
+        t.head(k) = R.transpose().solve(qr_.colsPermutation().transpose() * r1);
+        dp = hq * t;
     } else {
         dp = least_squares(CA_, r1, rcond);
-        N_ = null_space(CA_, rcond * top);
+        rank = 0;
+        for (Eigen::Index i = 0; i < std::min(n, k); ++i) rank += std::abs(QR(i, i)) > rcond * top;
     }
+    face_dim_ = n - rank;
+    n_ready_ = false;
     VecS delta = dp;
-    if (N_.cols()) {
-        P_ = N_.transpose() * H * N_;
-        // the rank threshold of the projected Hessian is relative to H: on a face the held rows
-        // make flat, P is round-off of H and a threshold relative to P itself would take that
-        // round-off for curvature (and step 1e16 times the gradient along it)
-        const double p_top = P_.size() ? P_.cwiseAbs().maxCoeff() : 0.0;
-        const double floor = kKktRcond * (H.size() ? H.cwiseAbs().maxCoeff() : 0.0);
-        if (p_top > floor) {
-            delta += N_ * solve_projected(P_, N_.transpose() * (r_ - H * dp),
-                                          std::max(kKktRcond, floor / p_top));
-        }
+    if (face_dim_) {
+        W_ = H;
+        W_.applyOnTheLeft(hq.adjoint());
+        W_.applyOnTheRight(hq);
+        P_ = W_.bottomRightCorner(face_dim_, face_dim_);
+        VecS u = VecS::Zero(n);
+        u.tail(face_dim_) = projected_step(H, (hq.adjoint() * (r_ - H * dp)).tail(face_dim_));
+        delta += hq * u;
     }
     yp = y + delta;
     grad_ = -(H * yp + g);
     VecS za;
-    if (full) {
+    if (full_) {
         const auto R = QR.topLeftCorner(k, k).triangularView<Eigen::Upper>();
-        za = qr.colsPermutation() * R.solve(Q1_.transpose() * grad_);
+        const VecS qg = qr_.householderQ().adjoint() * grad_;
+        za = qr_.colsPermutation() * R.solve(qg.head(k));
     } else {
         za = least_squares(CA_.transpose(), grad_, kKktRcond);
     }
@@ -216,12 +263,19 @@ KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (z(i) != 0.0) CA_.row(j++) = C.row(i);
     }
-    if (held_valid_ && held_.rows() == CA_.rows() && held_.cols() == CA_.cols() &&
-        held_ == CA_) {
-        out.gap = face_gap_on(H, g, N_, y);  // the face of the last KKT point: N is known
-    } else {
-        out.gap = face_gap(H, g, CA_, y);
+    const bool known = held_valid_ && held_.rows() == CA_.rows() &&
+                       held_.cols() == CA_.cols() && held_ == CA_;
+    if (!known) {
+        held_valid_ = false;  // N_ below is this point's face, no longer the KKT point's
+        const double top = CA_.size() ? std::max(CA_.cwiseAbs().maxCoeff(), 1e-300) : 1.0;
+        N_ = CA_.rows() ? null_space(CA_, kKktRcond * top) : MatS::Identity(C.cols(), C.cols());
+        n_ready_ = true;
     }
+    // the face of the last KKT point when it is this one (its basis known); the bound first,
+    // the eigenvalues only when it does not settle the test with a margin
+    const VecS rN = face_gradient(Hy + g);
+    const double bound = rN.size() ? face_gap_bound(H, g, rN, y) : 0.0;
+    out.gap = bound <= kGapBound ? bound : face_gap_on(H, g, face_basis(), y);
     return out;
 }
 

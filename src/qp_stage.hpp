@@ -23,6 +23,10 @@ constexpr double kFlatRcond = 1e-12;
 //: of P is then ≫ kFlatRcond λ_max(H)).
 constexpr double kFlatGuard = 1e-8;
 
+//: A face-gap upper bound under this (1e-2 of GAP_TOL) is reported in place of the exact gap:
+//: the certificate passes on it (and with a margin) whatever the exact value below it is.
+constexpr double kGapBound = 1e-12;
+
 struct KKTResiduals {
     double primal = 0.0;
     double stationarity = 0.0;
@@ -51,9 +55,20 @@ public:
                          const Eigen::Ref<const VecS>& z);
 
 private:
-    MatS CA_, N_, P_, Q1_, held_;
+    // The step along the face from the projected Hessian P_ and its right-hand side.
+    VecS projected_step(const Eigen::Ref<const MatS>& H, const VecS& rhs) const;
+    // An orthonormal basis N of the face (formed from the reflectors of qr_ on first use).
+    const MatS& face_basis();
+    // Nᵀ grad on the face.
+    VecS face_gradient(const VecS& grad);
+
+    Eigen::ColPivHouseholderQR<MatS> qr_;  // of the held rows' transpose (full_: N is Q₂)
+    MatS CA_, N_, P_, W_, held_;
     VecS r_, grad_;
-    bool held_valid_ = false;  // held_ and N_ are the last KKT point's held rows and face
+    Eigen::Index face_dim_ = 0;  // columns of N
+    bool full_ = false;
+    bool n_ready_ = false;     // N_ holds the face basis (else it comes from qr_)
+    bool held_valid_ = false;  // held_ and the face are the last KKT point's held rows
 };
 
 // Minimum-norm least-squares solution of A x = b; pivots ≤ cond × the largest are dropped.
@@ -61,6 +76,13 @@ VecS least_squares(const Eigen::Ref<const MatS>& A, const Eigen::Ref<const VecS>
 
 // Orthonormal basis of null(B) from the pivoted QR of Bᵀ (|R_ii| > tol count as rank).
 MatS null_space(const Eigen::Ref<const MatS>& B, double tol);
+
+// An upper bound of face_gap_on(H, g, N, y) without eigenvalues, from the projected gradient
+// r = Nᵀ (H y + g): every charged curvature is at least kFlatRcond λ_max(H), so the gap is at
+// most ½ ‖r‖² / (kFlatRcond L) / max(1, |objective|, ½ ‖g‖² / U) with L ≤ λ_max(H) ≤ U
+// (a Rayleigh quotient, the row-sum norm). +inf when H has no positive curvature seen.
+double face_gap_bound(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                      const Eigen::Ref<const VecS>& rN, const Eigen::Ref<const VecS>& y);
 
 // The same on the face spanned by the orthonormal columns of N.
 double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,

@@ -154,6 +154,7 @@ def qp_correct_active_set(
     tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
     | None
 ): ...
+def nnls(A: npt.ArrayLike, b: npt.ArrayLike, maxiter: int) -> np.ndarray | None: ...
 def qp_tighten(
     H: npt.ArrayLike,
     g: npt.ArrayLike,

@@ -378,7 +378,7 @@ def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
 
     lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
     stack, rows, lo, hi = _binding_standing(talos)
-    real = qp_paths.correct_active_set
+    real = qp_paths.certified_optimum
     try:
         talos.set_torque_limits(lo, hi)
         ok = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack, rows)
@@ -395,7 +395,7 @@ def test_failed_stage_keeps_the_levels_above(talos, monkeypatch):
             state["stage"] = key
             return real_path(self, name, cas, key, *args)
 
-        monkeypatch.setattr(qp_paths, "correct_active_set", no_correction_on_level2)
+        monkeypatch.setattr(qp_paths, "certified_optimum", no_correction_on_level2)
         monkeypatch.setattr(qp_solver.QPSolver, "_path", path)
         res = solver.solve(talos, stack, rows)
     finally:
@@ -425,7 +425,7 @@ def test_everything_failing_falls_back_to_the_closed_form(talos, monkeypatch):
         def solve(self, key, H, *args):
             return Attempt(None, None, "broken", 0, False)
 
-    monkeypatch.setattr(qp_paths, "correct_active_set", lambda *a, **k: None)
+    monkeypatch.setattr(qp_paths, "certified_optimum", lambda *a, **k: None)
     solver = HQPSolver(
         LimitConfig(torque=True, friction=True), rescue=None, unconstrained_first=False
     )
