@@ -503,7 +503,10 @@ nb::object nnls_solve(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Ve
     check_shape("b", b.size(), 1, A.rows(), 1, false);
     check_finite("A", A);
     check_finite("b", b);
-    check_correction_args(maxiter, 0.0);
+    if (maxiter < 1) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("maxiter must be >= 1, got " + std::to_string(maxiter)));
+    }
     Vec x;
     if (!wbc_kernel::nnls(wbc_kernel::MatS(A), Vec(b), maxiter, x)) return nb::none();
     return nb::cast(x);

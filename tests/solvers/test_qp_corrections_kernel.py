@@ -247,3 +247,7 @@ def test_bad_parameters_raise_invalid_parameter_error():
     with pytest.raises(InvalidParameterError, match="side"):
         side = np.array([0, 2, 0], dtype=np.int8)
         _kernel.qp_tighten(H, g, C, lo, hi, y, np.zeros(3), side, 0, np.inf)
+    with pytest.raises(InvalidParameterError, match="maxiter"):
+        _kernel.nnls(np.eye(3), np.ones(3), 0)
+    with pytest.raises(ShapeError):
+        _kernel.nnls(np.eye(3), np.ones(4), 10)
