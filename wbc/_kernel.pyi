@@ -154,3 +154,34 @@ def held_rows_closed_form(
     damping: float,
     nu: int,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float]: ...
+def qp_correct_active_set(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike | None,
+    max_corrections: int,
+    remaining: float,
+    tighten: bool,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...
+def nnls(A: npt.ArrayLike, b: npt.ArrayLike, maxiter: int) -> np.ndarray | None: ...
+def qp_tighten(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike,
+    side: np.ndarray,
+    corrections: int,
+    remaining: float,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...
