@@ -461,6 +461,8 @@ nb::tuple held_rows_closed_form(const Eigen::Ref<const MatR>& M, const Eigen::Re
                                       CA, bA, rcond, damping, nu, out);
     return nb::make_tuple(to_numpy(std::move(out.qdd)), to_numpy(std::move(out.f)),
                           out.top_residual);
+}
+
 // ------------------------------------------------------------ QP stage: active-set corrections
 void check_correction_args(int max_corrections, double remaining) {
     if (max_corrections < 0) {
