@@ -120,8 +120,11 @@ def test_unknown_engine_is_refused():
 
 @pytest.mark.parametrize("cls", [QPSolver, HQPSolver])
 def test_solver_answers_match_on_both_engines(cls):
-    """A binding Talos tick (three joints at half their standing torque): the same status and
-    q̈ to 1e-10 from either engine."""
+    """A binding Talos tick (three joints at half their standing torque): a certified answer
+    and the same q̈ to 1e-10 from either engine. The two engines round differently, so the path
+    that certifies may differ (the HQP's lowest level has rows with no room at its start: one
+    engine's backend call reports it infeasible and the rescue path certifies it, status
+    ``solved_after_retry``); the optimum does not."""
     robot = robots.load("talos", geometry=False)
     robot.update(robot.q_standing, np.zeros(robot.nv))
     from test_qp_contract import bind_torques, reaching_stack
@@ -134,8 +137,9 @@ def test_solver_answers_match_on_both_engines(cls):
             out[name] = cls(LimitConfig(torque=True, friction=0.4), time_budget=None).solve(
                 robot, stack
             )
-    assert out["kernel"].active and out["kernel"].status == out["python"].status
-    assert not out["kernel"].fallback
+    assert out["kernel"].active
+    for res in out.values():
+        assert res.status in ("solved", "solved_after_retry") and not res.fallback
     assert rel(out["kernel"].qdd, out["python"].qdd) <= AGREE
 
 

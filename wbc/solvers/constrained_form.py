@@ -115,6 +115,11 @@ def closed_form_with_rows(
         raise InvalidParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "kernel" and _kernel is not None:
         return _compiled(M, h, Jc, levels, held, rcond, damping, nu)
+    return _reference(M, h, Jc, levels, held, rcond, damping, nu)
+
+
+def _reference(M, h, Jc, levels, held, rcond: float, damping: float, nu: int) -> ConstrainedForm:
+    """:func:`closed_form_with_rows` in numpy (same arguments): the reference."""
     nv, nc = M.shape[0], Jc.shape[0]
     E = np.hstack([M[:nu], -Jc[:, :nu].T])
     CA, bA = held
