@@ -7,6 +7,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -47,6 +48,14 @@ void check_shape(const char* what, Eigen::Index rows, Eigen::Index cols, Eigen::
 
 template <class Derived>
 void check_finite(const char* what, const Eigen::DenseBase<Derived>& x, bool upper_only = false) {
+    // The common case first: a finite sum means finite entries (NaN and infinity propagate);
+    // only a non-finite sum (or an overflow of finite entries) takes the entrywise search.
+    if (!upper_only && std::isfinite(x.sum())) return;
+    if (upper_only) {
+        double sum = 0.0;
+        for (Eigen::Index j = 0; j < x.cols(); ++j) sum += x.col(j).head(std::min(j + 1, x.rows())).sum();
+        if (std::isfinite(sum)) return;
+    }
     std::vector<Eigen::Index> bad;
     for (Eigen::Index i = 0; i < x.rows(); ++i) {
         for (Eigen::Index j = upper_only ? i : 0; j < x.cols(); ++j) {
@@ -262,6 +271,16 @@ bool pose_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InM
                                  A, b);
 }
 
+bool pose_rows_frame(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat& J,
+                     const wbc_kernel::InVec& drift, const wbc_kernel::InVec& velocity,
+                     const wbc_kernel::InMat& H, const wbc_kernel::InMat& H_ref,
+                     const wbc_kernel::InVec& kp, const wbc_kernel::InVec& kd,
+                     const wbc_kernel::InVec& v_d, const wbc_kernel::InVec& a_d,
+                     const wbc_kernel::Index& kept, int n) {
+    return wbc_kernel::pose_rows_frame({J, drift, velocity, H, H_ref, kp, kd, v_d, a_d, kept, n},
+                                       A, b);
+}
+
 Eigen::Vector3d log3(const Eigen::Matrix3d& R) {
     Eigen::Vector3d out;
     if (!wbc_kernel::log3(R, out)) out.setConstant(std::nan(""));
@@ -431,6 +450,12 @@ NB_MODULE(_kernel, m) {
           "Write a pose task's masked PD rows in place from its first n (3 or 6) rows, with the "
           "error e = [p_ref - p; Log(R_ref R^T)]. Returns False, writing nothing, when a shape "
           "does not fit or the rotation error is within 18 degrees of pi.");
+    m.def("pose_rows_frame", &pose_rows_frame, "A"_a.noconvert(), "b"_a.noconvert(), "J"_a,
+          "drift"_a, "velocity"_a, "H"_a, "H_ref"_a, "kp"_a, "kd"_a, "v_d"_a, "a_d"_a, "kept"_a,
+          "n"_a,
+          "pose_rows with R, p from the frame's placement H and R_ref, p_ref from the reference "
+          "H_ref (4x4 homogeneous, world). Returns False, writing nothing, as pose_rows does or "
+          "when H or H_ref is not 4x4.");
     m.def("log3", &log3, "R"_a,
           "Log of a rotation matrix (3,), rad; NaN when its angle is within 18 degrees of pi.");
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),

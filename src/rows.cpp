@@ -63,6 +63,16 @@ bool pose_rows(const PoseTerms& t, OutMat A, OutVec b) {
                    A, b);
 }
 
+bool pose_rows_frame(const PoseFrameTerms& t, OutMat A, OutVec b) {
+    if (t.H.rows() != 4 || t.H.cols() != 4 || t.H_ref.rows() != 4 || t.H_ref.cols() != 4) {
+        return false;
+    }
+    return pose_rows({t.J, t.drift, t.velocity, t.H.topLeftCorner(3, 3),
+                      t.H_ref.topLeftCorner(3, 3), t.H.col(3).head(3), t.H_ref.col(3).head(3),
+                      t.kp, t.kd, t.v_d, t.a_d, t.kept, t.n},
+                     A, b);
+}
+
 double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
                              double max_coordinate) {
     constexpr double nan = std::numeric_limits<double>::quiet_NaN();

@@ -41,6 +41,19 @@ struct PoseTerms {
 };
 bool pose_rows(const PoseTerms& t, OutMat A, OutVec b);
 
+// The rows of pose_rows with R, p read from the frame's placement H and R_ref, p_ref from the
+// reference H_ref (4 × 4 homogeneous, world): one array each instead of two. Returns false as
+// pose_rows does, and when H or H_ref is not 4 × 4.
+struct PoseFrameTerms {
+    InMat J;
+    InVec drift, velocity;
+    InMat H, H_ref;
+    InVec kp, kd, v_d, a_d;
+    Index kept;
+    int n;
+};
+bool pose_rows_frame(const PoseFrameTerms& t, OutMat A, OutVec b);
+
 // Log of a rotation (3,), rad, when its angle is below 162° (cos θ ≥ −0.95); false otherwise.
 bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out);
 

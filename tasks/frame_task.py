@@ -9,7 +9,7 @@ from wbc.reference import as_se3, as_vector
 from wbc.task import Task, TaskTerms, parse_mask, pose_gains
 
 try:  # the compiled pose error and PD rows (pose_error and Task.attractor stay the reference)
-    from wbc._kernel import pose_rows as _pose_rows
+    from wbc._kernel import pose_rows_frame as _pose_rows
 except ImportError:  # a source tree used without building the kernel
     _pose_rows = None  # type: ignore[assignment]
 
@@ -40,7 +40,8 @@ def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) 
     The same quantities as :func:`pose_error` and :meth:`Task.attractor` (the rotation error's
     logarithm computed in the kernel, equal to ``pin.log3`` to round-off); False, with nothing
     written, when the kernel is missing, an argument does not fit or the rotation error is
-    within 18° of π (the Python path then runs).
+    within 18° of π (the Python path then runs). The frame's placement and the reference go in
+    as one homogeneous matrix each.
 
     Args:
         task: A task with ``frame_index``, ``reference_pose``, ``kp``, ``kd``.
@@ -55,8 +56,6 @@ def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) 
     robot = task.robot
     fid = task.frame_index  # type: ignore[attr-defined]
     J, twist, drift = robot.frame_terms(fid)
-    M = robot.data.oMf[fid]
-    ref = task.reference_pose  # type: ignore[attr-defined]
     try:
         return _pose_rows(
             A,
@@ -64,10 +63,8 @@ def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) 
             J,
             drift,
             twist,
-            M.rotation,
-            M.translation,
-            ref.rotation,
-            ref.translation,
+            robot.data.oMf[fid].homogeneous,
+            task.reference_pose.homogeneous,  # type: ignore[attr-defined]
             task.kp,
             task.kd,
             _NO_VECTOR if v_d is None else v_d,

@@ -87,6 +87,21 @@ def pose_rows(
     kept: npt.ArrayLike,
     n: int,
 ) -> bool: ...
+def pose_rows_frame(
+    A: np.ndarray,
+    b: np.ndarray,
+    J: npt.ArrayLike,
+    drift: npt.ArrayLike,
+    velocity: npt.ArrayLike,
+    H: npt.ArrayLike,
+    H_ref: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    v_d: npt.ArrayLike,
+    a_d: npt.ArrayLike,
+    kept: npt.ArrayLike,
+    n: int,
+) -> bool: ...
 def log3(R: npt.ArrayLike) -> np.ndarray: ...
 
 class CollisionKernel:

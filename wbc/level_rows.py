@@ -29,10 +29,15 @@ class LevelLayout(NamedTuple):
     Attributes:
         sqrt_weights: √weight per row (m,).
         contact_rows: Indices of the rows that hold a contact, in order (int64).
+        task_slices: Each task's rows among the level's rows.
+        contact_tasks: Per contact task in order, its index in the level and its rows among the
+            level's contact rows.
     """
 
     sqrt_weights: np.ndarray
     contact_rows: np.ndarray
+    task_slices: tuple[slice, ...] = ()
+    contact_tasks: tuple[tuple[int, slice], ...] = ()
 
 
 #: The layouts kept (a stack has a few; contact ramps and weight schedules add some).
@@ -48,16 +53,20 @@ def level_layout(layout: tuple[tuple[int, float, bool], ...]) -> LevelLayout:
     m = sum(d for d, _, _ in layout)
     sw = np.empty(m)
     contact: list[int] = []
+    slices: list[slice] = []
+    contact_tasks: list[tuple[int, slice]] = []
     k = 0
-    for d, w, is_contact in layout:
+    for i, (d, w, is_contact) in enumerate(layout):
         sw[k : k + d] = math.sqrt(w)
+        slices.append(slice(k, k + d))
         if is_contact:
+            contact_tasks.append((i, slice(len(contact), len(contact) + d)))
             contact.extend(range(k, k + d))
         k += d
     rows = np.array(contact, dtype=np.int64)
     sw.flags.writeable = False
     rows.flags.writeable = False
-    return LevelLayout(sw, rows)
+    return LevelLayout(sw, rows, tuple(slices), tuple(contact_tasks))
 
 
 class LevelRows(list):
@@ -144,8 +153,10 @@ def collect_level(
     m = 0
     for t in tasks:
         m += t.dim
-    A = np.empty((m, nv))
-    b = np.empty(m)
+    # A and b share one buffer: one sum checks both below.
+    buf = np.empty(m * (nv + 1))
+    A = buf[: m * nv].reshape(m, nv)
+    b = buf[m * nv :]
     failed: list[int] = []
     views: list[TaskRows] = []
     layout: list[tuple[int, float, bool]] = []
@@ -167,7 +178,7 @@ def collect_level(
         k += d
     # A finite sum means every entry is finite (NaN and ±inf propagate); only a non-finite sum
     # (or an overflow) needs the per-task check.
-    if failed or not math.isfinite(float(A.sum()) + float(b.sum())):
+    if failed or not math.isfinite(float(buf.sum())):
         return _without_failed(tasks, A, b, failed, on_failure)
     return LevelRows(views, A, b, level_layout(tuple(layout)))
 

@@ -13,6 +13,7 @@ from wbc.errors import InputError, check_finite_array
 ROTATION_TOLERANCE = 1e-6
 
 _I3 = np.eye(3)
+_FLOAT64 = np.dtype(np.float64)
 
 
 def as_se3(pose, what: str = "reference pose") -> pin.SE3:
@@ -28,8 +29,8 @@ def as_se3(pose, what: str = "reference pose") -> pin.SE3:
     if isinstance(pose, pin.SE3):
         # Fast path (references are set every tick), in plain floats: the Gram matrix RᵀR
         # covers orthonormality, the determinant its sign, and a NaN fails every comparison.
-        R, p = pose.rotation, pose.translation
-        (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+        # One homogeneous matrix costs less to fetch than the rotation and translation apart.
+        (a, b, c, x), (d, e, f, y), (g, h, i, z), _ = pose.homogeneous.tolist()
         tol = ROTATION_TOLERANCE
         det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
         if (
@@ -40,9 +41,10 @@ def as_se3(pose, what: str = "reference pose") -> pin.SE3:
             and abs(a * c + d * f + g * i) <= tol
             and abs(b * c + e * f + h * i) <= tol
             and abs(det - 1.0) <= tol
-            and math.isfinite(sum(p.tolist()))
+            and math.isfinite(x + y + z)
         ):
             return pose.copy()
+        R, p = pose.rotation, pose.translation
     else:
         H = check_finite_array(what, pose, (4, 4))
         if not np.allclose(H[3], [0.0, 0.0, 0.0, 1.0], atol=ROTATION_TOLERANCE):
@@ -64,7 +66,7 @@ def as_vector(x, dim: int, what: str) -> np.ndarray:
     """A finite float vector of length ``dim`` (None gives zeros)."""
     if x is None:
         return np.zeros(dim)
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (dim,):
+    if type(x) is np.ndarray and x.dtype is _FLOAT64 and x.shape == (dim,):
         # Fast path (references are set every tick): a finite sum of the copy's entries means
         # finite entries (NaN and ±inf propagate); an overflowing sum takes the full check.
         out = x.copy()

@@ -289,3 +289,21 @@ def test_no_finite_solver_holds_the_last_command(talos, monkeypatch):
     sched.strict = True
     with pytest.raises(SolverError, match="closed form failed"):
         sched.step(q, v, 2e-3)
+
+
+def test_the_limit_check_agrees_with_numpy_entry_by_entry():
+    """The guard's check in plain floats (``_within``) says what the numpy expression says,
+    NaN included (a NaN torque is never within its limits)."""
+    from wbc.scheduler.guard import _within
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n = int(rng.integers(0, 6))
+        lo, hi = -rng.uniform(0, 2, n), rng.uniform(0, 2, n)
+        tau = rng.uniform(-2.5, 2.5, n)
+        if n and rng.random() < 0.2:
+            tau[rng.integers(n)] = rng.choice([np.nan, np.inf, -np.inf])
+        if n and rng.random() < 0.2:
+            tau[rng.integers(n)] = hi[0] if rng.random() < 0.5 else lo[-1]  # on a bound
+        expected = bool(np.all(np.isfinite(tau)) and np.all((tau <= hi) & (tau >= lo)))
+        assert _within(tau, lo, hi) == expected, (tau, lo, hi)

@@ -404,3 +404,18 @@ def test_contacts_spanning_the_base_leave_the_closed_form_unchanged(talos):
     g = wbc.GaussSolver().solve(talos, stack)
     assert g.info["base_constraint_rows"] == 0
     assert g.split_residual <= 1e-9
+
+
+def test_records_built_field_by_field_equal_the_constructors():
+    """``frozen_instance`` gives the instance the generated ``__init__`` gives, still frozen."""
+    import dataclasses
+
+    from wbc.solvers.gauss_result import LevelDiagnostics, frozen_instance
+
+    values = {f.name: k for k, f in enumerate(dataclasses.fields(LevelDiagnostics))}
+    fast = frozen_instance(LevelDiagnostics, values)
+    assert fast == LevelDiagnostics(**values)
+    assert repr(fast) == repr(LevelDiagnostics(**values))
+    assert dataclasses.replace(fast, rank=99).rank == 99
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.rank = 3  # type: ignore[misc]

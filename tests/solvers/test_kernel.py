@@ -417,6 +417,32 @@ def test_fuzz_non_finite_entries_raise_non_finite_error(key, index, value):
         CompiledGauss().solve(**args, rcond=1e-9)
 
 
+def test_only_the_upper_triangle_of_m_is_checked():
+    """The kernel reads M's upper triangle only: a NaN below the diagonal changes nothing."""
+    args = _good()
+    clean = CompiledGauss().solve(**args, rcond=1e-9)
+    M = args["M"].copy()
+    M[np.tril_indices(NV, -1)] = np.nan
+    out = CompiledGauss().solve(**dict(args, M=M), rcond=1e-9)
+    np.testing.assert_array_equal(out.qdd, clean.qdd)
+
+
+def test_finite_entries_whose_sum_overflows_are_accepted():
+    """Finiteness is decided per entry: entries near the largest float pass even though their
+    sum overflows (the kernel's first test is the sum)."""
+    args = _good()
+    huge = np.finfo(float).max / 2
+    args["Jc"] = np.full_like(args["Jc"], huge)
+    with np.errstate(over="ignore"):
+        assert not np.isfinite(args["Jc"].sum())
+    try:
+        CompiledGauss().solve(**args, rcond=1e-9)
+    except NonFiniteError as exc:  # pragma: no cover - the failure this test guards against
+        pytest.fail(f"finite entries refused: {exc}")
+    except FloatingPointError:
+        pass  # what the arithmetic makes of them is not this test's concern
+
+
 _dims = st.integers(0, 12)
 
 

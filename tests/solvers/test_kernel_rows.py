@@ -219,6 +219,47 @@ def test_pd_rows_refuses_non_float_outputs_and_computes_the_law():
         _kernel.pd_rows(**{**args, "b": [0.0] * 4})
 
 
+def _pose_frame_args(rng: np.random.Generator) -> dict:
+    """Arguments of ``pose_rows_frame`` for a full 6-row pose task (nv = 5)."""
+    H, H_ref = pin.SE3.Random().homogeneous, pin.SE3.Random().homogeneous
+    H_ref[:3, :3] = H[:3, :3] @ pin.exp3(rng.normal(0, 0.3, 3))  # away from π: the kernel's log
+    return {
+        "A": np.empty((6, 5)),
+        "b": np.empty(6),
+        "J": rng.normal(size=(6, 5)),
+        "drift": rng.normal(size=6),
+        "velocity": rng.normal(size=6),
+        "H": H,
+        "H_ref": H_ref,
+        "kp": rng.uniform(0, 100, 6),
+        "kd": rng.uniform(0, 10, 6),
+        "v_d": rng.normal(size=6),
+        "a_d": rng.normal(size=6),
+        "kept": np.empty(0, dtype=np.int64),
+        "n": 6,
+    }
+
+
+def test_pose_rows_from_homogeneous_matrices_equal_pose_rows():
+    """``pose_rows_frame`` reads R, p of the 4×4 matrices and gives pose_rows's rows exactly;
+    a matrix that is not 4×4 is declined with nothing written."""
+    rng = np.random.default_rng(3)
+    args = _pose_frame_args(rng)
+    assert _kernel.pose_rows_frame(**args)
+    H, H_ref = args["H"], args["H_ref"]
+    A, b = np.empty((6, 5)), np.empty(6)
+    same = {k: args[k] for k in ("J", "drift", "velocity", "kp", "kd", "v_d", "a_d", "kept", "n")}
+    assert _kernel.pose_rows(
+        A, b, R=H[:3, :3], p=H[:3, 3], R_ref=H_ref[:3, :3], p_ref=H_ref[:3, 3], **same
+    )
+    np.testing.assert_array_equal(args["A"], A)
+    np.testing.assert_array_equal(args["b"], b)
+    for key in ("H", "H_ref"):
+        bad = dict(args, A=np.full((6, 5), np.nan), **{key: args[key][:3]})
+        assert _kernel.pose_rows_frame(**bad) is False
+        assert np.isnan(bad["A"]).all()
+
+
 # ---------------------------------------------------------------------- the state check
 def test_compiled_state_check_equals_the_python_check(monkeypatch):
     robot = fresh_robot("g1")

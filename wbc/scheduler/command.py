@@ -19,6 +19,7 @@ from wbc.level_rows import LevelRows
 from wbc.scheduler.agreement import Agreement
 from wbc.scheduler.guard import forward_dynamics, guard_command
 from wbc.solvers.gauss import GaussResult
+from wbc.solvers.gauss_result import frozen_instance
 from wbc.solvers.qp.solver import QPResult
 
 
@@ -141,7 +142,10 @@ def choose_command(
     guarded = guard_command(robot, tau, qdd, forces, held, base_residual)
     if guarded.warning is not None:
         warnings.append(guarded.warning)
-    return Chosen(source, guarded.tau, guarded.qdd, guarded.forces)
+    return frozen_instance(
+        Chosen,
+        {"source": source, "tau": guarded.tau, "qdd": guarded.qdd, "forces": guarded.forces},
+    )
 
 
 def held_torques(robot, last: Command | None) -> np.ndarray:
@@ -161,8 +165,9 @@ def _base_residual(res: GaussResult | QPResult) -> float:
 def _finite_result(res) -> bool:
     """Whether a solver result's τ, q̈ and contact forces are all finite."""
     # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum of
-    # finite entries needs the entrywise check. The forces are views of the stacked f.
-    if math.isfinite(float(res.tau.sum()) + float(res.qdd.sum()) + float(res.f.sum())):
+    # finite entries needs the entrywise check. The forces are views of the stacked f. Summed
+    # as lists: cheaper than three numpy reductions of small vectors.
+    if math.isfinite(sum(res.tau.tolist()) + sum(res.qdd.tolist()) + sum(res.f.tolist())):
         return True
     return bool(
         np.all(np.isfinite(res.tau))

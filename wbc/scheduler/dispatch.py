@@ -68,6 +68,7 @@ from wbc.scheduler.command import Candidates, Command, choose_command
 from wbc.scheduler.contacts import ContactChanges, Transition
 from wbc.scheduler.solving import TickInputs, build_solvers, collect_rows, solve_tick
 from wbc.solvers.gauss import GaussResult, GaussSolver
+from wbc.solvers.gauss_result import frozen_instance
 from wbc.solvers.limits import LimitConfig
 from wbc.solvers.qp.solver import QPResult
 from wbc.stack import Stack, check_same_robot
@@ -320,11 +321,14 @@ class Scheduler:
             agreement = self._agreement(gauss_res, qp_res, tick.rows)
             tick.timings["agreement"] = time.perf_counter() - t2
         ramps = {k: b.scale for k, b in tick.bounds.items()}
-        candidates = Candidates(
-            gauss=gauss_res,
-            qp=qp_res,
-            gauss_name=self.gauss.name if self.gauss is not None else "gauss",
-            qp_name=self.qp.name if self.qp is not None else "qp",
+        candidates = frozen_instance(
+            Candidates,
+            {
+                "gauss": gauss_res,
+                "qp": qp_res,
+                "gauss_name": self.gauss.name if self.gauss is not None else "gauss",
+                "qp_name": self.qp.name if self.qp is not None else "qp",
+            },
         )
         out = choose_command(
             self.robot,
@@ -337,17 +341,20 @@ class Scheduler:
             last=self.last_command,
         )
         tick.timings["total"] = time.perf_counter() - t_start
-        return Command(
-            t=tick.t,
-            tau=out.tau,
-            qdd=out.qdd,
-            forces=out.forces,
-            source=out.source,
-            results=results,
-            timings=tick.timings,
-            agreement=agreement,
-            ramps=ramps,
-            warnings=tick.warnings,
+        return frozen_instance(
+            Command,
+            {
+                "t": tick.t,
+                "tau": out.tau,
+                "qdd": out.qdd,
+                "forces": out.forces,
+                "source": out.source,
+                "results": results,
+                "timings": tick.timings,
+                "agreement": agreement,
+                "ramps": ramps,
+                "warnings": tick.warnings,
+            },
         )
 
     def _check_time(self, t) -> float:

@@ -21,10 +21,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import sub
 
 import numpy as np
 import pinocchio as pin
 
+from wbc.solvers.gauss_result import frozen_instance
 from wbc.task import TaskRows
 
 #: Torque excess (N·m) above which a clip is reported and q̈, f are recomputed.
@@ -80,10 +82,16 @@ def guard_command(
         The guarded command.
     """
     lo, hi = robot.tau_min, robot.tau_max
+    unbalanced = not base_residual <= BASE_RESIDUAL_TOL  # scale ≥ 1: h only when needed
+    if unbalanced:
+        scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
+        unbalanced = not base_residual <= BASE_RESIDUAL_TOL * scale
+    if not unbalanced and _within(tau, lo, hi):
+        return frozen_instance(
+            GuardedCommand, {"tau": tau, "qdd": qdd, "forces": forces, "warning": None}
+        )
     excess = np.maximum(tau - hi, lo - tau)
     worst = float(excess.max()) if excess.size else 0.0
-    scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
-    unbalanced = not base_residual <= BASE_RESIDUAL_TOL * scale
     if worst <= 0.0 and not unbalanced:
         return GuardedCommand(tau, qdd, forces, None)
     clipped = np.clip(tau, lo, hi)
@@ -106,6 +114,15 @@ def guard_command(
         "; q̈ and contact forces recomputed by forward dynamics from the torques sent"
     )
     return GuardedCommand(clipped, qdd_new, forces_new, warning)
+
+
+def _within(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether every τ_i is finite and within [lo_i, hi_i] (in plain floats: a few small numpy
+    reductions cost more than one pass over the lists)."""
+    t = tau.tolist()
+    if not math.isfinite(sum(t)):
+        return False
+    return not t or (max(map(sub, t, hi.tolist())) <= 0.0 and max(map(sub, lo.tolist(), t)) <= 0.0)
 
 
 def forward_dynamics(

@@ -4,8 +4,27 @@ record of :class:`wbc.solvers.gauss.GaussSolver`."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
+
+
+def frozen_instance(cls: type[T], fields: dict[str, Any]) -> T:
+    """An instance of the frozen dataclass ``cls`` from every one of its fields.
+
+    The same instance as ``cls(**fields)`` (equality, ``repr``, ``dataclasses.replace`` and the
+    refusal to assign attributes unchanged), built without the generated ``__init__``'s one
+    ``object.__setattr__`` per field: the records of a control tick are made this way.
+
+    Args:
+        cls: A frozen dataclass without ``__slots__`` or ``__post_init__``.
+        fields: A value for every field of ``cls``.
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
 
 
 @dataclass(frozen=True)

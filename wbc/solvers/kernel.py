@@ -11,13 +11,14 @@ a non-finite entry or a parameter out of range raises a :mod:`wbc.errors` except
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from wbc.errors import InvalidParameterError, ShapeError
 from wbc.level_rows import LevelRows
 from wbc.solvers.gauss import GaussResult, LevelDiagnostics, task_residuals
+from wbc.solvers.gauss_result import frozen_instance
 from wbc.task import TaskRows
 
 try:
@@ -65,6 +66,16 @@ class KernelOutput:
     tall_path: bool
     stack_considered: bool
     stack_deficient: bool
+
+
+_OUTPUT_FIELDS = tuple(f.name for f in fields(KernelOutput))
+_DIAGNOSTIC_FIELDS = ("rows", "rank", "sigma_min", "sigma_min_all", "truncated", "residual_norm")
+_INTEGER_COLUMNS = (0, 1, 4)
+
+
+def _output(values: tuple) -> KernelOutput:
+    """The kernel's output tuple as a :class:`KernelOutput`."""
+    return frozen_instance(KernelOutput, dict(zip(_OUTPUT_FIELDS, values, strict=True)))
 
 
 def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
@@ -204,7 +215,7 @@ class CompiledGauss:
             bool(try_stack),
             int(n_unactuated),
         )
-        return KernelOutput(*out), residual
+        return _output(out), residual
 
     @property
     def ticks(self) -> int:
@@ -267,7 +278,7 @@ class CompiledGauss:
             bool(try_stack),
             int(n_unactuated),
         )
-        return KernelOutput(*out)
+        return _output(out)
 
 
 def gauss_result_levels(
@@ -275,9 +286,22 @@ def gauss_result_levels(
 ) -> GaussResult:
     """The output of :meth:`CompiledGauss.solve_levels` as a
     :class:`~wbc.solvers.gauss.GaussResult`: per-task views of its residuals and forces."""
-    forces, residuals = {}, {}
+    forces: dict[str, np.ndarray] = {}
+    residuals: dict[str, np.ndarray] = {}
     k = kc = 0
     for level in levels:
+        if isinstance(level, LevelRows):  # the task's rows from the level's cached layout
+            layout = level.layout
+            m, nc = layout.sqrt_weights.shape[0], layout.contact_rows.shape[0]
+            res = residual[k : k + m] if k or m != residual.shape[0] else residual
+            for r, s in zip(level, layout.task_slices, strict=True):
+                residuals[r.name] = res[s]
+            if nc:
+                f = out.f[kc : kc + nc]
+                for i, s in layout.contact_tasks:
+                    forces[level[i].name] = f[s]
+            k, kc = k + m, kc + nc
+            continue
         for r in level:
             d = r.b.shape[0]
             residuals[r.name] = residual[k : k + d]
@@ -285,36 +309,36 @@ def gauss_result_levels(
             if r.is_contact:
                 forces[r.name] = out.f[kc : kc + d]
                 kc += d
-    return GaussResult(
-        qdd=out.qdd,
-        u=out.u,
-        tau=out.tau,
-        f=out.f,
-        forces=forces,
-        residuals=residuals,
-        levels=_diagnostics(out, damping),
-        gauss_cost=out.gauss_cost,
-        split_residual=out.split_residual,
-        dynamics_residual=out.dynamics_residual,
-        info={"base_constraint_rows": out.base_constraint_rows},
+    return frozen_instance(
+        GaussResult,
+        {
+            "qdd": out.qdd,
+            "u": out.u,
+            "tau": out.tau,
+            "f": out.f,
+            "forces": forces,
+            "residuals": residuals,
+            "levels": _diagnostics(out, damping),
+            "gauss_cost": out.gauss_cost,
+            "split_residual": out.split_residual,
+            "dynamics_residual": out.dynamics_residual,
+            "info": {"base_constraint_rows": out.base_constraint_rows},
+        },
     )
 
 
 def _diagnostics(out: KernelOutput, damping: float) -> list[LevelDiagnostics]:
-    return [
-        LevelDiagnostics(
-            index=i,
-            rows=int(d[0]),
-            rank=int(d[1]),
-            sigma_min=float(d[2]),
-            sigma_min_all=float(d[3]),
-            truncated=int(d[4]),
-            damping=damping,
-            residual_norm=float(d[5]),
-            null_space_dim=int(d[6]),
-        )
-        for i, d in enumerate(out.diagnostics.tolist())
-    ]
+    """One :class:`LevelDiagnostics` per row of the kernel's diagnostics."""
+    levels = []
+    for i, d in enumerate(out.diagnostics.tolist()):
+        for j in _INTEGER_COLUMNS:
+            d[j] = int(d[j])
+        record = dict(zip(_DIAGNOSTIC_FIELDS, d, strict=False))
+        record["index"] = i
+        record["damping"] = damping
+        record["null_space_dim"] = int(d[6])
+        levels.append(frozen_instance(LevelDiagnostics, record))
+    return levels
 
 
 def gauss_result(
