@@ -281,6 +281,15 @@ bool pose_rows_frame(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kerne
                                        A, b);
 }
 
+bool all_finite(const std::vector<Array>& arrays) {
+    for (const Array& a : arrays) {
+        const MapVec x(a.data(), static_cast<Eigen::Index>(a.size()));
+        // A finite sum means finite entries; only a non-finite sum needs the entrywise test.
+        if (!std::isfinite(x.sum()) && !x.allFinite()) return false;
+    }
+    return true;
+}
+
 Eigen::Vector3d log3(const Eigen::Matrix3d& R) {
     Eigen::Vector3d out;
     if (!wbc_kernel::log3(R, out)) out.setConstant(std::nan(""));
@@ -458,6 +467,12 @@ NB_MODULE(_kernel, m) {
           "when H or H_ref is not 4x4.");
     m.def("log3", &log3, "R"_a,
           "Log of a rotation matrix (3,), rad; NaN when its angle is within 18 degrees of pi.");
+    m.def("bound_excess", &wbc_kernel::bound_excess, "x"_a.noconvert(), "lo"_a.noconvert(),
+          "hi"_a.noconvert(),
+          "Largest excess max(x - hi, lo - x) of x over the bounds (<= 0 within them, -inf for "
+          "an empty x), NaN when an entry of x is not finite or a size differs.");
+    m.def("all_finite", &all_finite, "arrays"_a,
+          "Whether every entry of every array (float64, C-contiguous) is finite.");
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
           "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
           "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");

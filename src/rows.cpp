@@ -1,5 +1,6 @@
 #include "rows.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -84,6 +85,17 @@ double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
         if (!(std::abs(q(i)) <= max_coordinate)) return nan;
     }
     return q.segment(3, 4).norm();
+}
+
+double bound_excess(const InVec& x, const InVec& lo, const InVec& hi) {
+    constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+    if (lo.size() != x.size() || hi.size() != x.size()) return nan;
+    double worst = -std::numeric_limits<double>::infinity();
+    for (Eigen::Index i = 0; i < x.size(); ++i) {
+        if (!std::isfinite(x(i))) return nan;
+        worst = std::max(worst, std::max(x(i) - hi(i), lo(i) - x(i)));
+    }
+    return worst;
 }
 
 }  // namespace wbc_kernel

@@ -62,4 +62,8 @@ bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out);
 double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
                              double max_coordinate);
 
+// The largest excess max_i max(x_i − hi_i, lo_i − x_i) of x over the bounds (≤ 0 when every x_i
+// is within them; −∞ for empty x), NaN when an entry of x is not finite or a size differs.
+double bound_excess(const InVec& x, const InVec& lo, const InVec& hi);
+
 }  // namespace wbc_kernel

@@ -22,6 +22,11 @@ import numpy as np
 from wbc.errors import TaskError, WBCError
 from wbc.task import Task, TaskRows
 
+try:  # the level's finiteness in one compiled pass (the numpy sum below stays the reference)
+    from wbc._kernel import all_finite as _all_finite
+except ImportError:  # a source tree used without building the kernel
+    _all_finite = None  # type: ignore[assignment]
+
 
 class LevelLayout(NamedTuple):
     """What a level's layout fixes for the solvers (read-only arrays, shared between ticks).
@@ -176,11 +181,18 @@ def collect_level(
             on_failure(t, exc)
             failed.append(i)
         k += d
-    # A finite sum means every entry is finite (NaN and ±inf propagate); only a non-finite sum
-    # (or an overflow) needs the per-task check.
-    if failed or not math.isfinite(float(buf.sum())):
+    if failed or not _finite(buf):
         return _without_failed(tasks, A, b, failed, on_failure)
     return LevelRows(views, A, b, level_layout(tuple(layout)))
+
+
+def _finite(buf: np.ndarray) -> bool:
+    """Whether every entry of a level's buffer is finite."""
+    if _all_finite is not None:
+        return _all_finite([buf])
+    # A finite sum means every entry is finite (NaN and ±inf propagate); only a non-finite sum
+    # (or an overflow) needs the per-task check.
+    return math.isfinite(float(buf.sum()))
 
 
 def _without_failed(tasks, A, b, failed, on_failure) -> LevelRows:

@@ -292,8 +292,8 @@ def test_no_finite_solver_holds_the_last_command(talos, monkeypatch):
 
 
 def test_the_limit_check_agrees_with_numpy_entry_by_entry():
-    """The guard's check in plain floats (``_within``) says what the numpy expression says,
-    NaN included (a NaN torque is never within its limits)."""
+    """The guard's compiled check (``_within``) says what the numpy expression says, NaN
+    included (a NaN torque is never within its limits)."""
     from wbc.scheduler.guard import _within
 
     rng = np.random.default_rng(5)

@@ -260,6 +260,19 @@ def test_pose_rows_from_homogeneous_matrices_equal_pose_rows():
         assert np.isnan(bad["A"]).all()
 
 
+def test_all_finite_finds_any_non_finite_entry_and_accepts_huge_ones():
+    rng = np.random.default_rng(4)
+    arrays = [rng.normal(size=(4, 3)), rng.normal(size=7), np.empty(0)]
+    assert _kernel.all_finite(arrays)
+    huge = np.full(3, np.finfo(float).max)  # finite entries whose sum overflows
+    assert _kernel.all_finite([*arrays, huge])
+    for value in (np.nan, np.inf, -np.inf):
+        for k in range(2):
+            bad = [a.copy() for a in arrays]
+            bad[k].reshape(-1)[int(rng.integers(bad[k].size))] = value
+            assert not _kernel.all_finite(bad)
+
+
 # ---------------------------------------------------------------------- the state check
 def test_compiled_state_check_equals_the_python_check(monkeypatch):
     robot = fresh_robot("g1")

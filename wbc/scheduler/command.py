@@ -20,6 +20,11 @@ from wbc.scheduler.agreement import Agreement
 from wbc.scheduler.guard import forward_dynamics, guard_command
 from wbc.solvers.gauss import GaussResult
 from wbc.solvers.gauss_result import frozen_instance
+
+try:  # the finiteness of a result in one compiled call (the numpy checks below stay the reference)
+    from wbc._kernel import all_finite as _all_finite
+except ImportError:  # a source tree used without building the kernel
+    _all_finite = None  # type: ignore[assignment]
 from wbc.solvers.qp.solver import QPResult
 
 
@@ -164,10 +169,15 @@ def _base_residual(res: GaussResult | QPResult) -> float:
 
 def _finite_result(res) -> bool:
     """Whether a solver result's τ, q̈ and contact forces are all finite."""
+    # The forces are views of the stacked f.
+    if _all_finite is not None:
+        try:
+            return _all_finite([res.tau, res.qdd, res.f, *res.forces.values()])
+        except TypeError:  # not float64 arrays: the checks below
+            pass
     # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum of
-    # finite entries needs the entrywise check. The forces are views of the stacked f. Summed
-    # as lists: cheaper than three numpy reductions of small vectors.
-    if math.isfinite(sum(res.tau.tolist()) + sum(res.qdd.tolist()) + sum(res.f.tolist())):
+    # finite entries needs the entrywise check.
+    if math.isfinite(float(res.tau.sum()) + float(res.qdd.sum()) + float(res.f.sum())):
         return True
     return bool(
         np.all(np.isfinite(res.tau))

@@ -21,13 +21,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from operator import sub
 
 import numpy as np
 import pinocchio as pin
 
 from wbc.solvers.gauss_result import frozen_instance
 from wbc.task import TaskRows
+
+try:  # the limit check in one compiled pass (the numpy expression below stays the reference)
+    from wbc._kernel import bound_excess as _bound_excess
+except ImportError:  # a source tree used without building the kernel
+    _bound_excess = None  # type: ignore[assignment]
 
 #: Torque excess (N·m) above which a clip is reported and q̈, f are recomputed.
 CLIP_REPORT_TOL = 1e-6
@@ -117,12 +121,14 @@ def guard_command(
 
 
 def _within(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether every τ_i is finite and within [lo_i, hi_i] (in plain floats: a few small numpy
-    reductions cost more than one pass over the lists)."""
-    t = tau.tolist()
-    if not math.isfinite(sum(t)):
+    """Whether every τ_i is finite and within [lo_i, hi_i]: one compiled pass where it applies
+    (float64 vectors), else False and the numpy expression of :func:`guard_command` decides."""
+    if _bound_excess is None:
         return False
-    return not t or (max(map(sub, t, hi.tolist())) <= 0.0 and max(map(sub, lo.tolist(), t)) <= 0.0)
+    try:
+        return _bound_excess(tau, lo, hi) <= 0.0  # NaN (an entry not finite) compares False
+    except TypeError:  # not float64
+        return False
 
 
 def forward_dynamics(

@@ -69,8 +69,6 @@ class KernelOutput:
 
 
 _OUTPUT_FIELDS = tuple(f.name for f in fields(KernelOutput))
-_DIAGNOSTIC_FIELDS = ("rows", "rank", "sigma_min", "sigma_min_all", "truncated", "residual_norm")
-_INTEGER_COLUMNS = (0, 1, 4)
 
 
 def _output(values: tuple) -> KernelOutput:
@@ -329,16 +327,23 @@ def gauss_result_levels(
 
 def _diagnostics(out: KernelOutput, damping: float) -> list[LevelDiagnostics]:
     """One :class:`LevelDiagnostics` per row of the kernel's diagnostics."""
-    levels = []
-    for i, d in enumerate(out.diagnostics.tolist()):
-        for j in _INTEGER_COLUMNS:
-            d[j] = int(d[j])
-        record = dict(zip(_DIAGNOSTIC_FIELDS, d, strict=False))
-        record["index"] = i
-        record["damping"] = damping
-        record["null_space_dim"] = int(d[6])
-        levels.append(frozen_instance(LevelDiagnostics, record))
-    return levels
+    return [
+        frozen_instance(
+            LevelDiagnostics,
+            {
+                "index": i,
+                "rows": int(d[0]),
+                "rank": int(d[1]),
+                "sigma_min": d[2],
+                "sigma_min_all": d[3],
+                "truncated": int(d[4]),
+                "damping": damping,
+                "residual_norm": d[5],
+                "null_space_dim": int(d[6]),
+            },
+        )
+        for i, d in enumerate(out.diagnostics.tolist())
+    ]
 
 
 def gauss_result(
