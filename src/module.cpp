@@ -467,6 +467,9 @@ NB_MODULE(_kernel, m) {
           "when H or H_ref is not 4x4.");
     m.def("log3", &log3, "R"_a,
           "Log of a rotation matrix (3,), rad; NaN when its angle is within 18 degrees of pi.");
+    m.def("is_rigid_transform", &wbc_kernel::is_rigid_transform, "H"_a.noconvert(), "tol"_a,
+          "Whether the 4x4 H holds a rotation (orthonormal columns, determinant 1, within tol) "
+          "and a finite translation; False for a NaN in them.");
     m.def("bound_excess", &wbc_kernel::bound_excess, "x"_a.noconvert(), "lo"_a.noconvert(),
           "hi"_a.noconvert(),
           "Largest excess max(x - hi, lo - x) of x over the bounds (<= 0 within them, -inf for "

@@ -87,6 +87,18 @@ double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
     return q.segment(3, 4).norm();
 }
 
+bool is_rigid_transform(const InMat& H, double tol) {
+    if (H.rows() != 4 || H.cols() != 4) return false;
+    const double a = H(0, 0), b = H(0, 1), c = H(0, 2), d = H(1, 0), e = H(1, 1), f = H(1, 2);
+    const double g = H(2, 0), h = H(2, 1), i = H(2, 2);
+    const double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
+    return std::abs(a * a + d * d + g * g - 1.0) <= tol &&
+           std::abs(b * b + e * e + h * h - 1.0) <= tol &&
+           std::abs(c * c + f * f + i * i - 1.0) <= tol && std::abs(a * b + d * e + g * h) <= tol &&
+           std::abs(a * c + d * f + g * i) <= tol && std::abs(b * c + e * f + h * i) <= tol &&
+           std::abs(det - 1.0) <= tol && std::isfinite(H(0, 3) + H(1, 3) + H(2, 3));
+}
+
 double bound_excess(const InVec& x, const InVec& lo, const InVec& hi) {
     constexpr double nan = std::numeric_limits<double>::quiet_NaN();
     if (lo.size() != x.size() || hi.size() != x.size()) return nan;

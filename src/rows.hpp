@@ -62,6 +62,11 @@ bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out);
 double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
                              double max_coordinate);
 
+// Whether H (4 × 4) holds a rotation and a finite translation: the columns of its rotation block
+// orthonormal and its determinant 1, each within tol (the test of wbc.reference.as_se3); false
+// for a NaN anywhere in them.
+bool is_rigid_transform(const InMat& H, double tol);
+
 // The largest excess max_i max(x_i − hi_i, lo_i − x_i) of x over the bounds (≤ 0 when every x_i
 // is within them; −∞ for empty x), NaN when an entry of x is not finite or a size differs.
 double bound_excess(const InVec& x, const InVec& lo, const InVec& hi);

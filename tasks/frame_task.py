@@ -98,6 +98,8 @@ class FrameTask(Task):
         reference: Initial reference pose (``pin.SE3`` or 4×4); defaults to the current pose.
     """
 
+    _labels: tuple[str, str, str, str] | None = None
+
     def __init__(
         self,
         robot,
@@ -131,11 +133,25 @@ class FrameTask(Task):
         Raises:
             InputError: A pose that is not in SE(3), or non-finite / wrongly sized vectors.
         """
-        self.reference_pose = as_se3(pose, f"reference pose of task {self.name!r}")
-        self.reference_twist = as_vector(twist, 6, f"reference twist of task {self.name!r}")
-        self.reference_acceleration = as_vector(
-            acceleration, 6, f"reference acceleration of task {self.name!r}"
-        )
+        _, pose_what, twist_what, acc_what = self._reference_labels()
+        self.reference_pose = as_se3(pose, pose_what)
+        self.reference_twist = as_vector(twist, 6, twist_what)
+        self.reference_acceleration = as_vector(acceleration, 6, acc_what)
+
+    def _reference_labels(self) -> tuple[str, str, str, str]:
+        """The task's name and the names of its reference's parts in messages (built when the
+        name changes, not on every reference update)."""
+        labels = self._labels
+        if labels is None or labels[0] != self.name:
+            n = self.name
+            labels = (
+                n,
+                f"reference pose of task {n!r}",
+                f"reference twist of task {n!r}",
+                f"reference acceleration of task {n!r}",
+            )
+            self._labels = labels
+        return labels
 
     def reset_reference(self) -> None:
         """Hold the current pose (zero reference twist and acceleration)."""

@@ -9,6 +9,11 @@ import pinocchio as pin
 
 from wbc.errors import InputError, check_finite_array
 
+try:  # the fast path's test in one compiled call (the float code below stays the reference)
+    from wbc._kernel import is_rigid_transform as _is_rigid_transform
+except ImportError:  # a source tree used without building the kernel
+    _is_rigid_transform = None  # type: ignore[assignment]
+
 #: Tolerance on ‖RᵀR − I‖ and |det R − 1| for a rotation to count as one.
 ROTATION_TOLERANCE = 1e-6
 
@@ -27,22 +32,10 @@ def as_se3(pose, what: str = "reference pose") -> pin.SE3:
         InputError: Not an SE(3) element (non-orthonormal rotation, det ≠ 1, bad last row, NaN).
     """
     if isinstance(pose, pin.SE3):
-        # Fast path (references are set every tick), in plain floats: the Gram matrix RᵀR
-        # covers orthonormality, the determinant its sign, and a NaN fails every comparison.
-        # One homogeneous matrix costs less to fetch than the rotation and translation apart.
-        (a, b, c, x), (d, e, f, y), (g, h, i, z), _ = pose.homogeneous.tolist()
-        tol = ROTATION_TOLERANCE
-        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-        if (
-            abs(a * a + d * d + g * g - 1.0) <= tol
-            and abs(b * b + e * e + h * h - 1.0) <= tol
-            and abs(c * c + f * f + i * i - 1.0) <= tol
-            and abs(a * b + d * e + g * h) <= tol
-            and abs(a * c + d * f + g * i) <= tol
-            and abs(b * c + e * f + h * i) <= tol
-            and abs(det - 1.0) <= tol
-            and math.isfinite(x + y + z)
-        ):
+        # Fast path (references are set every tick): one homogeneous matrix costs less to fetch
+        # than the rotation and translation apart.
+        rigid = _is_rigid_in_floats if _is_rigid_transform is None else _is_rigid_transform
+        if rigid(pose.homogeneous, ROTATION_TOLERANCE):
             return pose.copy()
         R, p = pose.rotation, pose.translation
     else:
@@ -50,6 +43,29 @@ def as_se3(pose, what: str = "reference pose") -> pin.SE3:
         if not np.allclose(H[3], [0.0, 0.0, 0.0, 1.0], atol=ROTATION_TOLERANCE):
             raise InputError(f"{what} has last row {H[3].tolist()}, expected [0, 0, 0, 1]")
         R, p = H[:3, :3], H[:3, 3]
+    return _checked_se3(R, p, what)
+
+
+def _is_rigid_in_floats(H: np.ndarray, tol: float) -> bool:
+    """Whether the 4×4 H holds a rotation and a finite translation, in plain floats: the Gram
+    matrix RᵀR covers orthonormality, the determinant its sign, and a NaN fails every comparison
+    (the reference of the compiled ``is_rigid_transform``)."""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z), _ = H.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return (
+        abs(a * a + d * d + g * g - 1.0) <= tol
+        and abs(b * b + e * e + h * h - 1.0) <= tol
+        and abs(c * c + f * f + i * i - 1.0) <= tol
+        and abs(a * b + d * e + g * h) <= tol
+        and abs(a * c + d * f + g * i) <= tol
+        and abs(b * c + e * f + h * i) <= tol
+        and abs(det - 1.0) <= tol
+        and math.isfinite(x + y + z)
+    )
+
+
+def _checked_se3(R, p, what: str) -> pin.SE3:
+    """The full check of :func:`as_se3`: a copy of (R, p) as a ``pin.SE3``, or ``InputError``."""
     R = check_finite_array(f"{what} rotation", R, (3, 3))
     p = check_finite_array(f"{what} translation", p, (3,))
     ortho = float(np.linalg.norm(R.T @ R - np.eye(3)))

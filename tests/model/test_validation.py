@@ -276,3 +276,22 @@ def test_reference_vectors_are_copied_and_checked(x, ok):
     out = as_vector(x, 6, "reference twist")
     np.testing.assert_array_equal(out, x)
     assert not np.shares_memory(out, x)  # the caller may change its array afterwards
+
+
+def test_compiled_rigid_transform_test_equals_the_float_one():
+    """``as_se3``'s fast path decides in the kernel as its plain-float reference does, on
+    rotations near and beyond the tolerance and with NaN or infinity anywhere."""
+    from wbc import _kernel
+    from wbc.reference import ROTATION_TOLERANCE, _is_rigid_in_floats
+
+    rng = np.random.default_rng(8)
+    for k in range(600):
+        H = pin.SE3.Random().homogeneous
+        if k % 3:
+            H[:3, :3] += rng.normal(0.0, 10.0 ** rng.uniform(-9, -4), (3, 3))
+        if k % 7 == 0:
+            H[rng.integers(3), rng.integers(4)] = rng.choice([np.nan, np.inf, -np.inf])
+        if k % 11 == 0:
+            H[:3, 0] *= -1.0  # a reflection
+        expected = _is_rigid_in_floats(H, ROTATION_TOLERANCE)
+        assert _kernel.is_rigid_transform(H, ROTATION_TOLERANCE) is expected, H
