@@ -76,9 +76,12 @@ def _output(values: tuple) -> KernelOutput:
     return frozen_instance(KernelOutput, dict(zip(_OUTPUT_FIELDS, values, strict=True)))
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _real_array(what: str, x: object, ndim: int) -> np.ndarray:
     """``x`` as a float64 array of ``ndim`` dimensions, or a typed error naming ``what``."""
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == ndim:
+    if type(x) is np.ndarray and x.ndim == ndim and (x.dtype is _FLOAT64 or x.dtype == _FLOAT64):
         return x  # the kernel checks shapes and finiteness itself
     try:
         arr = np.asarray(x, dtype=np.float64)
@@ -105,8 +108,9 @@ def _level_arrays(
     k = 0
     for level in levels:
         layout = level.layout
-        As.append(_c_array("A", level.A, 2))
-        bs.append(_c_array("b", level.b, 1))
+        A, b = level.A, level.b
+        As.append(_c_array("A", A, 2))
+        bs.append(_c_array("b", b, 1))
         sws.append(layout.sqrt_weights)
         if layout.contact_rows.shape[0]:
             contacts.append(layout.contact_rows + k if k else layout.contact_rows)
