@@ -158,7 +158,7 @@ def collect_level(
     m = 0
     for t in tasks:
         m += t.dim
-    # A and b share one buffer: one sum checks both below.
+    # A and b share one buffer: one finiteness check covers both below.
     buf = np.empty(m * (nv + 1))
     A = buf[: m * nv].reshape(m, nv)
     b = buf[m * nv :]
