@@ -8,6 +8,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <optional>
@@ -52,6 +53,14 @@ void check_shape(const char* what, Eigen::Index rows, Eigen::Index cols, Eigen::
 
 template <class Derived>
 void check_finite(const char* what, const Eigen::DenseBase<Derived>& x, bool upper_only = false) {
+    // The common case first: a finite sum means finite entries (NaN and infinity propagate);
+    // only a non-finite sum (or an overflow of finite entries) takes the entrywise search.
+    if (!upper_only && std::isfinite(x.sum())) return;
+    if (upper_only) {
+        double sum = 0.0;
+        for (Eigen::Index j = 0; j < x.cols(); ++j) sum += x.col(j).head(std::min(j + 1, x.rows())).sum();
+        if (std::isfinite(sum)) return;
+    }
     std::vector<Eigen::Index> bad;
     for (Eigen::Index i = 0; i < x.rows(); ++i) {
         for (Eigen::Index j = upper_only ? i : 0; j < x.cols(); ++j) {
@@ -265,6 +274,25 @@ bool pose_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InM
                const wbc_kernel::Index& kept, int n) {
     return wbc_kernel::pose_rows({J, drift, velocity, R, R_ref, p, p_ref, kp, kd, v_d, a_d, kept, n},
                                  A, b);
+}
+
+bool pose_rows_frame(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMat& J,
+                     const wbc_kernel::InVec& drift, const wbc_kernel::InVec& velocity,
+                     const wbc_kernel::InMat& H, const wbc_kernel::InMat& H_ref,
+                     const wbc_kernel::InVec& kp, const wbc_kernel::InVec& kd,
+                     const wbc_kernel::InVec& v_d, const wbc_kernel::InVec& a_d,
+                     const wbc_kernel::Index& kept, int n) {
+    return wbc_kernel::pose_rows_frame({J, drift, velocity, H, H_ref, kp, kd, v_d, a_d, kept, n},
+                                       A, b);
+}
+
+bool all_finite(const std::vector<Array>& arrays) {
+    for (const Array& a : arrays) {
+        const MapVec x(a.data(), static_cast<Eigen::Index>(a.size()));
+        // A finite sum means finite entries; only a non-finite sum needs the entrywise test.
+        if (!std::isfinite(x.sum()) && !x.allFinite()) return false;
+    }
+    return true;
 }
 
 Eigen::Vector3d log3(const Eigen::Matrix3d& R) {
@@ -582,8 +610,23 @@ NB_MODULE(_kernel, m) {
           "Write a pose task's masked PD rows in place from its first n (3 or 6) rows, with the "
           "error e = [p_ref - p; Log(R_ref R^T)]. Returns False, writing nothing, when a shape "
           "does not fit or the rotation error is within 18 degrees of pi.");
+    m.def("pose_rows_frame", &pose_rows_frame, "A"_a.noconvert(), "b"_a.noconvert(), "J"_a,
+          "drift"_a, "velocity"_a, "H"_a, "H_ref"_a, "kp"_a, "kd"_a, "v_d"_a, "a_d"_a, "kept"_a,
+          "n"_a,
+          "pose_rows with R, p from the frame's placement H and R_ref, p_ref from the reference "
+          "H_ref (4x4 homogeneous, world). Returns False, writing nothing, as pose_rows does or "
+          "when H or H_ref is not 4x4.");
     m.def("log3", &log3, "R"_a,
           "Log of a rotation matrix (3,), rad; NaN when its angle is within 18 degrees of pi.");
+    m.def("is_rigid_transform", &wbc_kernel::is_rigid_transform, "H"_a.noconvert(), "tol"_a,
+          "Whether the 4x4 H holds a rotation (orthonormal columns, determinant 1, within tol) "
+          "and a finite translation; False for a NaN in them.");
+    m.def("bound_excess", &wbc_kernel::bound_excess, "x"_a.noconvert(), "lo"_a.noconvert(),
+          "hi"_a.noconvert(),
+          "Largest excess max(x - hi, lo - x) of x over the bounds (<= 0 within them, -inf for "
+          "an empty x), NaN when an entry of x is not finite or a size differs.");
+    m.def("all_finite", &all_finite, "arrays"_a,
+          "Whether every entry of every array (float64, C-contiguous) is finite.");
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
           "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
           "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");

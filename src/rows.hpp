@@ -41,6 +41,19 @@ struct PoseTerms {
 };
 bool pose_rows(const PoseTerms& t, OutMat A, OutVec b);
 
+// The rows of pose_rows with R, p read from the frame's placement H and R_ref, p_ref from the
+// reference H_ref (4 × 4 homogeneous, world): one array each instead of two. Returns false as
+// pose_rows does, and when H or H_ref is not 4 × 4.
+struct PoseFrameTerms {
+    InMat J;
+    InVec drift, velocity;
+    InMat H, H_ref;
+    InVec kp, kd, v_d, a_d;
+    Index kept;
+    int n;
+};
+bool pose_rows_frame(const PoseFrameTerms& t, OutMat A, OutVec b);
+
 // Log of a rotation (3,), rad, when its angle is below 162° (cos θ ≥ −0.95); false otherwise.
 bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out);
 
@@ -48,5 +61,14 @@ bool log3(const Eigen::Matrix3d& R, Eigen::Vector3d& out);
 // and |q_i| ≤ max_coordinate outside q[3:7]; NaN otherwise (the caller then finds which).
 double state_quaternion_norm(const InVec& q, const InVec& v, double max_speed,
                              double max_coordinate);
+
+// Whether H (4 × 4) holds a rotation and a finite translation: the columns of its rotation block
+// orthonormal and its determinant 1, each within tol (the test of wbc.reference.as_se3); false
+// for a NaN anywhere in them.
+bool is_rigid_transform(const InMat& H, double tol);
+
+// The largest excess max_i max(x_i − hi_i, lo_i − x_i) of x over the bounds (≤ 0 when every x_i
+// is within them; −∞ for empty x), NaN when an entry of x is not finite or a size differs.
+double bound_excess(const InVec& x, const InVec& lo, const InVec& hi);
 
 }  // namespace wbc_kernel

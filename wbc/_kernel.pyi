@@ -69,6 +69,9 @@ def pd_rows(
     a_d: npt.ArrayLike,
     kept: npt.ArrayLike,
 ) -> bool: ...
+def is_rigid_transform(H: np.ndarray, tol: float) -> bool: ...
+def bound_excess(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float: ...
+def all_finite(arrays: list[np.ndarray]) -> bool: ...
 def state_quaternion_norm(
     q: np.ndarray, v: np.ndarray, max_speed: float, max_coordinate: float
 ) -> float: ...
@@ -82,6 +85,21 @@ def pose_rows(
     p: npt.ArrayLike,
     R_ref: npt.ArrayLike,
     p_ref: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    v_d: npt.ArrayLike,
+    a_d: npt.ArrayLike,
+    kept: npt.ArrayLike,
+    n: int,
+) -> bool: ...
+def pose_rows_frame(
+    A: np.ndarray,
+    b: np.ndarray,
+    J: npt.ArrayLike,
+    drift: npt.ArrayLike,
+    velocity: npt.ArrayLike,
+    H: npt.ArrayLike,
+    H_ref: npt.ArrayLike,
     kp: npt.ArrayLike,
     kd: npt.ArrayLike,
     v_d: npt.ArrayLike,
