@@ -25,7 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from wbc.solvers.gauss_result import frozen_instance
 from wbc.task import TaskRows
+
+try:  # the limit check in one compiled pass (the numpy expression below stays the reference)
+    from wbc._kernel import bound_excess as _bound_excess
+except ImportError:  # a source tree used without building the kernel
+    _bound_excess = None  # type: ignore[assignment]
 
 #: Torque excess (N·m) above which a clip is reported and q̈, f are recomputed.
 CLIP_REPORT_TOL = 1e-6
@@ -80,10 +86,16 @@ def guard_command(
         The guarded command.
     """
     lo, hi = robot.tau_min, robot.tau_max
+    unbalanced = not base_residual <= BASE_RESIDUAL_TOL  # scale ≥ 1: h only when needed
+    if unbalanced:
+        scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
+        unbalanced = not base_residual <= BASE_RESIDUAL_TOL * scale
+    if not unbalanced and _within(tau, lo, hi):
+        return frozen_instance(
+            GuardedCommand, {"tau": tau, "qdd": qdd, "forces": forces, "warning": None}
+        )
     excess = np.maximum(tau - hi, lo - tau)
     worst = float(excess.max()) if excess.size else 0.0
-    scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
-    unbalanced = not base_residual <= BASE_RESIDUAL_TOL * scale
     if worst <= 0.0 and not unbalanced:
         return GuardedCommand(tau, qdd, forces, None)
     clipped = np.clip(tau, lo, hi)
@@ -106,6 +118,17 @@ def guard_command(
         "; q̈ and contact forces recomputed by forward dynamics from the torques sent"
     )
     return GuardedCommand(clipped, qdd_new, forces_new, warning)
+
+
+def _within(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether every τ_i is finite and within [lo_i, hi_i]: one compiled pass where it applies
+    (float64 vectors), else False and the numpy expression of :func:`guard_command` decides."""
+    if _bound_excess is None:
+        return False
+    try:
+        return _bound_excess(tau, lo, hi) <= 0.0  # NaN (an entry not finite) compares False
+    except TypeError:  # not float64
+        return False
 
 
 def forward_dynamics(
