@@ -48,6 +48,9 @@ SPARSE_SOLVERS = frozenset({"osqp", "clarabel", "scs", "ecos", "highs", "qpalm"}
 #: Proximal weight ρ of the proximal-point iterations, relative to max |H_ij|.
 PROX_RHO = 1e-6
 
+#: Relative Tikhonov term of :meth:`QpsolversBackend.solve_regularized` (× max |H_ij|).
+TIKHONOV_RCOND = 1e-12
+
 #: The proximal-point iterations stop when ‖H Δy‖ ≤ PROX_TOL max(1, ‖g‖).
 PROX_TOL = 1e-10
 
@@ -295,6 +298,20 @@ class QpsolversBackend:
         if not sol.found or sol.x is None:
             return None, f"not found {detail}".strip()
         return sol, f"found {detail}".strip()
+
+    def solve_regularized(self, key, H, g, C, lower, upper) -> Attempt:
+        """One solve of the stage with H + ε I, ε = ``TIKHONOV_RCOND`` × max |H_ij|: no
+        proximal-point loop, whose stopping test leaves a slowly converging flat direction
+        short of the optimum (the caller's active-set correction then removes the ε-bias from
+        the active set this point shows). For solvers that need H ≻ 0."""
+        if H.shape[0] == 0:
+            return _empty(lower, upper)
+        G, h = self._one_sided(C, lower, upper)
+        eps = TIKHONOV_RCOND * max(float(np.abs(H).max()), 1e-300)
+        sol, status = self._solve_once(H + eps * np.eye(H.shape[0]), g, G, h, None)
+        if sol is None:
+            return Attempt(None, None, status, 1, False)
+        return Attempt(np.asarray(sol.x, float), self._dual(sol, lower, upper), status, 1, True)
 
     def solve(self, key, H, g, C, lower, upper, y0, z0, retry) -> Attempt:
         if H.shape[0] == 0:

@@ -281,7 +281,7 @@ class StagePaths:
                 acc = self._verified(b, H, g, CZ, lo, hi)
                 if acc is not None:
                     return acc
-            return None
+            return self._regularized(key, H, g, CZ, lo, hi, trace)
         if path == "start":
             if not cas.feasible:
                 return None
@@ -294,6 +294,23 @@ class StagePaths:
         if path == "elastic":
             return self._after_elastic(cas, key, H, g, CZ, trace)
         raise ValueError(f"unknown stage path {path!r}")
+
+    def _regularized(self, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
+        """The end of the ``rescue`` path: each rescue backend that needs H ≻ 0 once on
+        H + ε I (:meth:`~wbc.solvers.qp.backends.QpsolversBackend.solve_regularized`), its
+        point certified as any other. On a semi-definite stage the proximal-point loop of
+        such a backend can stop along a flat direction, within its own tolerance but past what
+        the active-set correction can repair (a G1 level with a foot at its cone's apex)."""
+        for backend in _each(self.rescue):
+            if not getattr(backend, "needs_pd", False) or self._clock.expired():
+                continue
+            self._clock.calls += 1
+            b = backend.solve_regularized(key, H, g, CZ, lo, hi)
+            trace.note(b)
+            acc = self._verified(b, H, g, CZ, lo, hi)
+            if acc is not None:
+                return acc
+        return None
 
     def _cold(self, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
         """The ``cold`` path: each rescue backend from no start, then the main backend cold with
