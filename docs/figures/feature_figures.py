@@ -106,7 +106,14 @@ def _closest_distances(name: str, on: bool, dt: float) -> dict[str, list]:
     robot = robots.load(name, geometry=False)
     scm = robots.attach_self_collision(robot)
     setup = build(robot=robot)
-    sched = Scheduler(robot, setup.stack, solvers=("hqp",), friction=0.6, self_collision=on)
+    sched = Scheduler(
+        robot,
+        setup.stack,
+        solvers=("hqp",),
+        friction=0.6,
+        self_collision=on,
+        qp_options={"time_budget": None},  # offline: the figure must not depend on the load
+    )
     q, v = setup.q0.copy(), np.zeros(robot.nv)
     sim = make_simulator("rigid", robot, contacts=setup.contact_frames, dt=dt, q=q, v=v)
     run: dict[str, list] = {"t": [], "d": [], "qdd": [], "engages": []}
