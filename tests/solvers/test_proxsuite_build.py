@@ -29,8 +29,8 @@ def _run(build: str | None, code: str = _CHILD) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
 
 
-def _cpu_build() -> str:
-    """What proxsuite picks by itself on this CPU."""
+def cpu_build() -> str:
+    """What proxsuite picks by itself on this CPU: ``"avx512"``, ``"avx2"`` or ``"plain"``."""
     out = _run(None, "import proxsuite; print(proxsuite._submodule.__name__)")
     tail = out.stdout.strip().rsplit(".", 1)[-1]
     return {"proxsuite_pywrap": "plain"}.get(tail, tail.removeprefix("proxsuite_pywrap_"))
@@ -48,14 +48,14 @@ def test_the_plain_build_by_default(build):
 def test_native_leaves_the_choice_to_proxsuite():
     out = _run("native")
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["None", _cpu_build()]
+    assert out.stdout.split() == ["None", cpu_build()]
 
 
 def test_a_build_loaded_before_is_kept_and_reported():
     """A program that imported proxsuite itself keeps what proxsuite picked."""
     out = _run(None, "import proxsuite\n" + _CHILD)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == [_cpu_build(), _cpu_build()]
+    assert out.stdout.split() == [cpu_build(), cpu_build()]
 
 
 def test_a_bad_value_names_the_valid_ones():

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from stack_cases import com_and_offset_hands
+from test_proxsuite_build import cpu_build
 
 import robots
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
@@ -336,14 +337,6 @@ def run_children(
 WAIST_TICKS = 60
 
 
-def loaded_cpu_build() -> str:
-    """The build proxsuite picks on this CPU (``"avx512"``, ``"avx2"`` or ``"plain"``)."""
-    code = "import proxsuite; print(proxsuite._submodule.__name__.rsplit('_', 1)[-1])"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    tail = out.stdout.strip()
-    return tail if tail in ("avx512", "avx2") else "plain"
-
-
 def test_waist_tilt_ticks_certify_in_fresh_processes_on_the_native_build():
     """On the proxsuite build proxsuite picks for the CPU (``WBC_PROXSUITE_BUILD=native``) and
     without a budget, every one of 60 ticks of the waist-tilt stack certifies (no fallback),
@@ -441,7 +434,7 @@ def test_same_answer_in_fresh_processes(build):
         outs.append(json.loads(run.stdout.strip().splitlines()[-1]))
     ref = np.array(outs[0]["qdd"])
     tol = 1e-12 if plain else 1e-9
-    assert {out["build"] for out in outs} == ({"plain"} if plain else {loaded_cpu_build()})
+    assert {out["build"] for out in outs} == ({"plain"} if plain else {cpu_build()})
     for out in outs:
         if plain:
             assert out["status"] == outs[0]["status"]
