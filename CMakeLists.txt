@@ -37,6 +37,8 @@ nanobind_add_module(_kernel NOMINSIZE
   src/gauss.cpp
   src/levels.cpp
   src/rows.cpp
+  src/ects.cpp
+  src/ects_module.cpp
   src/collision.cpp
   src/qp_stage.cpp
   src/held_rows.cpp

@@ -24,6 +24,8 @@
 #include "qp_stage.hpp"
 #include "rows.hpp"
 
+void bind_ects(nanobind::module_& m);  // ects_module.cpp
+
 namespace nb = nanobind;
 using namespace nb::literals;
 using wbc_kernel::Mat;
@@ -630,6 +632,7 @@ NB_MODULE(_kernel, m) {
     m.def("state_quaternion_norm", &wbc_kernel::state_quaternion_norm, "q"_a.noconvert(),
           "v"_a.noconvert(), "max_speed"_a, "max_coordinate"_a,
           "Norm of q[3:7] when q and v are finite and within the bounds, NaN otherwise.");
+    bind_ects(m);
     m.def("qp_kkt_point", &qp_kkt_point, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a, "side"_a, "y"_a,
           "rcond"_a = wbc_kernel::kKktRcond,
           "Exact KKT point of the stage min 1/2 y'Hy + g'y, lo <= C y <= hi with the rows "

@@ -77,6 +77,15 @@ class RelativeLogBranch:
         """Forget the last φ: the next call uses the principal logarithm."""
         self._phi_prev = None
 
+    @property
+    def previous(self) -> np.ndarray | None:
+        """The last φ (3,), rad, frame-1 axes, or None (read-only by convention)."""
+        return self._phi_prev
+
+    def remember(self, phi: np.ndarray) -> None:
+        """Take φ (3,) as the last one (the compiled rows' φ, :mod:`tasks.ects_compiled`)."""
+        self._phi_prev = phi
+
     def __call__(self, R12: np.ndarray) -> tuple[np.ndarray, OrientationFallback]:
         """φ (3,), rad, frame-1 axes, and the flag ``"near_pi"`` within ``PI_MARGIN`` of π,
         ``"branch"`` on the continued branch, else None."""

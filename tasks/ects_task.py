@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from tasks import ects_variables as ev
+from tasks.ects_compiled import ENGINES, kernel_available, write_ects_rows
 from tasks.ects_parts import (
     ECTS_MASKS,
     PARTS,
@@ -90,10 +91,15 @@ class ECTSTask(Task):
         exact_orientation: Use the exact absolute angular velocity (rows 3:6) instead of the
             paper's α ω₁ + (1−α) ω₂; they differ only for 0 < α < 1 while the relative rotation
             changes its axis.
+        engine: ``"kernel"`` (default): the rows in one compiled call per tick
+            (:mod:`tasks.ects_compiled`); ``"python"``: :func:`tasks.ects_rows.evaluate` and the
+            base class's PD law, the reference the kernel is tested against. Both give the same
+            rows to round-off; the exact map of ``exact_orientation`` and rotations near π
+            always take the Python path.
 
     Raises:
         InvalidModeError: An invalid mode.
-        InvalidParameterError: Bad gains, weight or mask.
+        InvalidParameterError: Bad gains, weight, mask or engine.
         UnknownFrameError: A frame the robot does not have.
         InputError: frame_1 equal to frame_2, a bad tool offset, or a tool frame name already
             used with another placement.
@@ -123,7 +129,12 @@ class ECTSTask(Task):
         weight: float = 1.0,
         name: str = "ects",
         exact_orientation: bool = False,
+        engine: str = "kernel",
     ):
+        if engine not in ENGINES:
+            raise InvalidParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
+        #: ``"kernel"`` or ``"python"`` (see ``engine``); ``"python"`` without a built kernel.
+        self.engine = engine if kernel_available() else "python"
         mode = as_mode(mode)
         hand_1, hand_2 = robot.frame_id(frame_1), robot.frame_id(frame_2)
         if hand_1 == hand_2:
@@ -351,6 +362,11 @@ class ECTSTask(Task):
     def error(self) -> np.ndarray:
         """The 12 errors, reference minus current (m, rad), world axes."""
         return self._evaluate().error
+
+    def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
+        if self.engine != "kernel" or type(self).terms is not ECTSTask.terms:
+            return False  # the reference path, or a subclass's own terms
+        return write_ects_rows(self, A, b)
 
     def terms(self) -> TaskTerms:
         """A, drift, ẏ, e and the references (12 rows) from one evaluation of the state."""

@@ -108,6 +108,31 @@ def pose_rows_frame(
     n: int,
 ) -> bool: ...
 def log3(R: npt.ArrayLike) -> np.ndarray: ...
+def ects_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    J1: npt.ArrayLike,
+    v1: npt.ArrayLike,
+    d1: npt.ArrayLike,
+    H1: npt.ArrayLike,
+    J2: npt.ArrayLike,
+    v2: npt.ArrayLike,
+    d2: npt.ArrayLike,
+    H2: npt.ArrayLike,
+    H_abs: npt.ArrayLike,
+    H_rel: npt.ArrayLike,
+    twist_abs: npt.ArrayLike,
+    twist_rel: npt.ArrayLike,
+    acc_abs: npt.ArrayLike,
+    acc_rel: npt.ArrayLike,
+    kp: npt.ArrayLike,
+    kd: npt.ArrayLike,
+    kept: npt.ArrayLike,
+    alpha: float,
+    beta: float,
+    phi_prev: npt.ArrayLike,
+    phi: np.ndarray,
+) -> int: ...
 
 class CollisionKernel:
     def __init__(
