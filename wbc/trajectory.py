@@ -241,6 +241,12 @@ class MinJerkPose:
             raise InvalidParameterError(f"unknown path {path!r}; valid paths: {list(PATHS)}")
         self.path = path
         self._r0 = p0 - self.pivot
+        # the pivot path's constants as floats (its per-sample algebra is on 3-vectors)
+        self._floats = (
+            tuple(self.rotation_vector.tolist()),
+            tuple(self.delta.tolist()),
+            tuple(self.pivot.tolist()),
+        )
         R1 = pin.exp3(self.rotation_vector)
         self.goal = pin.SE3(R1 @ self.start.rotation, self.pivot + self.delta + R1 @ self._r0)
         if path == "screw":
@@ -303,24 +309,27 @@ class MinJerkPose:
     def _sample_pivot(self, s: float, sd: float, sdd: float) -> PoseSample:
         # With k = θa (rotation vector) and r = R(s) r₀ (pivot → origin):
         #   v = ṡ (Δ + k × r),  a = s̈ (Δ + k × r) + ṡ² k × (k × r),  ω = ṡ k,  ω̇ = s̈ k.
-        # The 3-vector algebra is done in floats: a numpy call per 3-vector costs more than
-        # the arithmetic.
+        # The 3-vector algebra is done in floats and the results go into one array (twist and
+        # acceleration are views of it): a numpy call per 3-vector costs more than the
+        # arithmetic.
         R = pin.exp3(s * self.rotation_vector)
-        rx, ry, rz = (R @ self._r0).tolist()
-        kx, ky, kz = self.rotation_vector.tolist()
-        dx, dy, dz = self.delta.tolist()
-        px, py, pz = self.pivot.tolist()
+        rx, ry, rz = R.dot(self._r0).tolist()
+        (kx, ky, kz), (dx, dy, dz), (px, py, pz) = self._floats
         cx, cy, cz = ky * rz - kz * ry, kz * rx - kx * rz, kx * ry - ky * rx  # k × r
         ccx, ccy, ccz = ky * cz - kz * cy, kz * cx - kx * cz, kx * cy - ky * cx  # k × (k × r)
         ux, uy, uz = dx + cx, dy + cy, dz + cz
         sd2 = sd * sd
-        pose = pin.SE3(
-            R @ self.start.rotation,
-            np.array([px + s * dx + rx, py + s * dy + ry, pz + s * dz + rz]),
-        )
-        twist = np.array([sd * ux, sd * uy, sd * uz, sd * kx, sd * ky, sd * kz])
-        acc = np.array(
+        out = np.array(
             [
+                px + s * dx + rx,
+                py + s * dy + ry,
+                pz + s * dz + rz,
+                sd * ux,
+                sd * uy,
+                sd * uz,
+                sd * kx,
+                sd * ky,
+                sd * kz,
                 sdd * ux + sd2 * ccx,
                 sdd * uy + sd2 * ccy,
                 sdd * uz + sd2 * ccz,
@@ -329,13 +338,26 @@ class MinJerkPose:
                 sdd * kz,
             ]
         )
-        return PoseSample(pose, twist, acc)
+        return PoseSample(pin.SE3(R.dot(self.start.rotation), out[:3]), out[3:9], out[9:])
 
     def _sample_screw(self, s: float, sd: float, sdd: float) -> PoseSample:
+        # With ξ = [ν; w]: the origin's velocity per unit ṡ is u = ν + w × p, so v = ṡ u and
+        # a = s̈ u + ṡ w × v; the 3-vector algebra in floats, as in the pivot path.
         xi = self._xi
-        pose = pin.exp6(pin.Motion(s * xi)) * self.start
-        p = pose.translation
-        lin = xi[:3] + np.cross(xi[3:], p)  # screw field at the origin, per unit ṡ
-        v = sd * lin
-        a = sdd * lin + sd * (pin.skew(xi[3:]) @ v)
-        return PoseSample(pose, np.concatenate([v, sd * xi[3:]]), np.concatenate([a, sdd * xi[3:]]))
+        pose = pin.exp6(s * xi) * self.start
+        px, py, pz = pose.translation.tolist()
+        nx, ny, nz, wx, wy, wz = xi.tolist()
+        ux, uy, uz = nx + (wy * pz - wz * py), ny + (wz * px - wx * pz), nz + (wx * py - wy * px)
+        vx, vy, vz = sd * ux, sd * uy, sd * uz
+        twist = np.array([vx, vy, vz, sd * wx, sd * wy, sd * wz])
+        acc = np.array(
+            [
+                sdd * ux + sd * (wy * vz - wz * vy),
+                sdd * uy + sd * (wz * vx - wx * vz),
+                sdd * uz + sd * (wx * vy - wy * vx),
+                sdd * wx,
+                sdd * wy,
+                sdd * wz,
+            ]
+        )
+        return PoseSample(pose, twist, acc)
