@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 from stack_cases import random_hand_task
 
 import robots
+import tasks.ects_compiled as ects_compiled_module
 import tasks.frame_task as frame_task_module
 import wbc
 import wbc.robot as robot_module
@@ -430,12 +431,17 @@ def test_standard_tasks_take_the_compiled_path(monkeypatch):
     ects = ECTSTask(robot, "l_hand", "r_hand", Mode.parallel(), kp_absolute=50.0)
     tasks = [*random_tasks(robot, rng), ects]
     calls: list[str] = []
-    for module, name in ((task_module, "_pd_rows"), (frame_task_module, "_pose_rows")):
+    entries = (
+        (task_module, "_pd_rows"),
+        (frame_task_module, "_pose_rows"),
+        (ects_compiled_module, "_ects_rows"),
+    )
+    for module, name in entries:
         entry = getattr(module, name)
 
         def spy(*args, _entry=entry, _name=name):
             ok = _entry(*args)
-            calls.append(f"{_name}:{ok}")
+            calls.append(f"{_name}:{bool(ok)}")
             return ok
 
         monkeypatch.setattr(module, name, spy)
