@@ -190,10 +190,10 @@ def _relative_turn(robot, task: ECTSTask, angle: float) -> None:
     robot.update(robot.q, robot.v)
 
 
-@pytest.mark.parametrize("angle", [0.4, 2.6, 3.1])
+@pytest.mark.parametrize("angle", [0.4, 2.6, 2.9, 3.1])
 def test_continued_branch_and_near_pi_fall_back_alike(talos, tools, angle):
-    """Relative angles far from, close to (the continued branch) and within the margin of π:
-    the kernel gives the Python rows and flags, or hands over to the Python path."""
+    """Relative angles far from π, close to it (the continued branch), beyond the kernel's 18°
+    (it hands over to the Python path) and within the margin of π: the same rows and flags."""
     mode = Mode.parallel()
     fast, slow = twins(talos, tools, mode)
     q, v = random_state(talos, 5)
