@@ -27,7 +27,7 @@ from wbc.solvers.linalg import (
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.result import StageInfo
 from wbc.solvers.qp.rows import base_rows, spd_solve
-from wbc.solvers.qp.shared import check_closed_form, closed_form_point
+from wbc.solvers.qp.shared import closed_form_point
 from wbc.task import TaskRows
 
 _TINY = float(np.finfo(float).tiny)
@@ -79,16 +79,15 @@ class UnconstrainedShortcut:
             weights: Force-choice weights (nc,).
             Jc: Stacked contact Jacobian (nc×nv).
             ineq: The inequality rows of the tick.
-            closed_form: This tick's closed form of the same levels, or None (then run here,
-                with ``share_closed_form``; :mod:`wbc.solvers.qp.shared`).
+            closed_form: This tick's closed form of the same levels (checked by the caller,
+                :func:`wbc.solvers.qp.shared.check_closed_form`), or None (then run here, with
+                ``share_closed_form``; :mod:`wbc.solvers.qp.shared`).
 
         Returns:
             (x*, stage diagnostics, stage timings, C x*), or None when x* breaks a row (kept in
             ``_fast_point``), is not finite, a factorization failed or the budget ran out.
         """
         n_in = ineq.n_rows
-        if closed_form is not None:
-            check_closed_form(closed_form, nv, Jc.shape[0], len(levels))
         self._fast_source = None
         self._fast_closed_form = None
         self._fast_margins = None

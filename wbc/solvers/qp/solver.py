@@ -55,7 +55,10 @@ columns instead of nv + nc − 6) and f is the weighted minimum-norm split; othe
 null-space parametrization above. Pivoted QR, triangular and least-squares solves go to LAPACK
 directly (``scipy.linalg.lapack``), with the same rank thresholds as the constrained stages. Only
 ticks where some limit binds run the backend; on the others the stage statuses read
-``"unconstrained"``.
+``"unconstrained"``. While a limit binds (a row strictly active, positive multiplier, at the last
+tick's point, same contacts), the next tick goes straight to the constrained cascade,
+warm-started from that point; when no row binds strictly at its point the unconstrained
+cascade's point goes out if it meets every row, so the answer is the one trying it first gives.
 
 **Statuses, retry and fallback** (never NaN, never silent). Each stage tries its paths in order
 (``StageInfo.path`` says which one produced the answer) and accepts the first certified point:
@@ -128,6 +131,7 @@ from wbc.solvers.qp.result import (
     worse,
 )
 from wbc.solvers.qp.rows import Cascade, base_rows, force_references, plain_infos_of, violation
+from wbc.solvers.qp.shared import check_closed_form
 from wbc.solvers.qp.shortcut import UnconstrainedShortcut
 from wbc.solvers.qp.stages import CascadeStages
 from wbc.stack import Stack
@@ -256,6 +260,11 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._contacts_key: tuple | None = None
         self._stack_skip = 0
         self._contacts: list[ContactInfo] = []
+        #: Contacts key of the last tick when a limit bound on it (its unconstrained attempt is
+        #: then skipped on the next tick of the same contacts), else None.
+        self._bound_key: tuple | None = None
+        #: Whether a row was strictly active in a stage of this tick's constrained cascade.
+        self._strict_rows = False
 
     def _call(self, backend, key, H, g, C, lo, hi, y0, z0, retry):
         """One backend call (``StagePaths._call``), its end noted on the clock (a call that
@@ -285,6 +294,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._x_prev = None
         self._x_key = None
         self._x_hint = None
+        self._bound_key = None
         self._duals.clear()
         self._masks.clear()
         self._apart_hints.clear()
@@ -324,16 +334,52 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         # the budget covers the cascade (the rows above are built once per tick either way)
         self._clock = Clock(self.time_budget)
         self._fast_point = None
-        t_tried = 0.0  # time spent on an unconstrained cascade that broke a limit
-        if self.unconstrained_first:
+        if closed_form is not None:
+            check_closed_form(closed_form, robot.nv, tick.Jc.shape[0], len(tick.levels))
+        if not self.unconstrained_first:
+            return self._constrained(robot, stack, tick, 0.0)
+        if self._bound_key != tick.key:
             t_fast = time.perf_counter()
             fast = self._unconstrained(
                 robot, tick.levels, robot.nv, tick.weights, tick.Jc, tick.ineq, closed_form
             )
-            t_tried = time.perf_counter() - t_fast
             if fast is not None:
                 return self._unconstrained_result(robot, tick, fast, t_fast)
-        return self._constrained(robot, stack, tick, t_tried)
+            res = self._constrained(robot, stack, tick, time.perf_counter() - t_fast)
+        else:
+            res = self._bound_again(robot, stack, tick, closed_form)
+        # the next tick skips the unconstrained attempt while a limit binds (strictly: a row
+        # with a positive multiplier in a stage; not after a fallback)
+        self._bound_key = tick.key if self._binds(res) else None
+        return res
+
+    def _binds(self, res: QPResult) -> bool:
+        """Whether a row bound strictly (positive multiplier) in a stage of the cascade that
+        gave ``res``, a certified point."""
+        return self._strict_rows and bool(res.active) and not res.fallback
+
+    def _restrict(self, cas: Cascade, Z: np.ndarray, strict: np.ndarray | None) -> int:
+        """``CascadeStages._restrict``, noting whether a row was strictly active."""
+        if strict is not None and bool(strict.any()):
+            self._strict_rows = True
+        return super()._restrict(cas, Z, strict)
+
+    def _bound_again(self, robot, stack: Stack, tick: _Tick, closed_form) -> QPResult:
+        """A tick after one where a limit bound: the constrained cascade first, warm-started from
+        that tick's point. When no row binds strictly at its point (no stage fixed a row, or it
+        fell back), the limit may have let go: the unconstrained cascade's point then goes out
+        when it meets every row, as on a tick that tried it first."""
+        self._fast_source = self._fast_closed_form = self._fast_margins = None
+        res = self._constrained(robot, stack, tick, 0.0)
+        if self._binds(res):
+            return res
+        t_fast = time.perf_counter()
+        fast = self._unconstrained(
+            robot, tick.levels, robot.nv, tick.weights, tick.Jc, tick.ineq, closed_form
+        )
+        if fast is None:
+            return res
+        return self._unconstrained_result(robot, tick, fast, t_fast)
 
     def _tick(self, robot, stack: Stack, rows, contact_bounds) -> _Tick:
         """The tick's rows, contacts, inequality rows and force-choice weights."""
@@ -376,6 +422,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         cas.timings["build"] = t_fast - tick.t_start
         cas.timings.update(timings)
         self._x_prev, self._x_key = x.copy(), tick.key
+        self._bound_key = None
         # nothing is active at x*: its multipliers are zero and its active set empty, which is
         # what the next backend solve should start from
         self._duals.clear()
@@ -397,6 +444,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         goes out unless it did worse (``"solved_after_retry"`` at best: the tick needed a
         second cascade).
         """
+        self._strict_rows = False
         res = self._cascade(robot, stack, tick, t_tried, SOLVED)
         if res.status not in (PARTIAL, CLOSED_FORM) or self._clock.expired():
             return res
