@@ -249,6 +249,37 @@ def test_supports():
     assert venv.supports("placo", "talos-standing-hands")
     assert not venv.supports("placo", "hubo2plus-scissors")
     assert venv.supports("tsid", "g1-standing-hands")
+    assert venv.supports("placo", "talos-torque-bound")
+    assert not venv.supports("tsid", "talos-torque-bound")  # its script has no torque bounds
+
+
+def test_torque_bound_state_gives_the_three_lowered_limits():
+    from wbc.app.bench_cases import CASES
+
+    state = venv.peer_state("talos-torque-bound")
+    limits = state["torque_limits"]
+    robot = CASES["talos-torque-bound"]().robot
+    assert len(limits) == 3 and set(state["joints"]) >= set(limits)
+    for joint, bound in limits.items():
+        i = robot.joint_names.index(joint)
+        assert 0.0 < bound < robot.model.effortLimit[robot.n_unactuated + i]
+        assert robot.tau_max[i] == bound and robot.tau_min[i] == -bound
+    assert "torque_limits" not in venv.peer_state("talos-standing-hands")
+
+
+def test_torque_bound_case_needs_its_limits():
+    case = case_common.CASES["talos-torque-bound"]
+    with pytest.raises(ValueError, match="torque_limits"):
+        placo_case._torque_bounds(case, {"base": [0.0] * 7, "joints": {}})
+    assert placo_case._torque_bounds(case_common.CASES["talos-standing-hands"], None) == {}
+
+
+@pytest.mark.skipif(not placo_ready, reason="PlaCo not set up (wbc bench --setup placo)")
+def test_placo_torque_bound_case_binds_its_limits():
+    out = venv.run_peer("placo", "talos-torque-bound", 200, warmup=20)
+    assert out["failed_solves"] == 0 and out["sole_drift_m"] < 1e-3
+    assert len(out["torque_limits"]) == 3
+    assert out["torque_bound_ticks"] >= 0.9 * out["ticks"]  # a lowered limit binds
 
 
 @pytest.mark.skipif(not tsid_ready, reason="TSID not set up (wbc bench --setup tsid)")

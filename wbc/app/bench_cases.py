@@ -32,6 +32,9 @@ class BenchCase:
         q0: Initial configuration.
         configs: Solver configurations to run: name → (solvers, which stack).
         options: Scheduler options beyond the torque and friction limits.
+        peer_state: What a peer library's version of the case needs beyond the standing
+            configuration: ``{"torque_limits": {joint name: bound (N·m)}}`` for joints bounded
+            symmetrically below their URDF limit; empty for none.
     """
 
     name: str
@@ -42,6 +45,7 @@ class BenchCase:
     q0: np.ndarray
     configs: dict[str, tuple[tuple[str, ...], str]] = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    peer_state: dict = field(default_factory=dict)
 
 
 def _standing_hands(
@@ -233,10 +237,13 @@ def _torque_bound() -> BenchCase:
     robot = case.robot
     robot.update(case.q0, np.zeros(robot.nv))
     tau = GaussSolver(prioritized=False).solve(robot, case.weighted).tau
+    limits = {}
     for i in np.argsort(-np.abs(tau) / robot.tau_max)[:3]:
         bound = TORQUE_BOUND_FRACTION * abs(float(tau[i]))
         robot.set_joint_torque_limit(robot.joint_names[i], -bound, bound)
+        limits[robot.joint_names[i]] = bound
     case.name = "talos-torque-bound"
+    case.peer_state = {"torque_limits": limits}
     return case
 
 

@@ -41,6 +41,10 @@ CASES: dict[str, dict[str, Any]] = {
         "sole_size": (0.17, 0.05),
     },
 }
+# ``talos-standing-hands`` with three joints' torque limits lowered below the load of standing:
+# the bounds (N·m, symmetric) come in the state file's ``torque_limits`` (``wbc bench`` computes
+# them from its closed form at the standing configuration).
+CASES["talos-torque-bound"] = dict(CASES["talos-standing-hands"], torque_bound=True)
 
 # Shared by both cases (the ``params`` key of the output repeats them).
 COMMON: dict[str, Any] = {

@@ -34,6 +34,8 @@ class PeerSpec:
         check: Python statement that must run in the venv after the install.
         script: The case script in this package, or None if there is none yet.
         note: What to expect from the install (shown by the set-up command).
+        extra_cases: Benchmark cases its script runs beyond the standing ones (a case with
+            bounded joint torques needs the peer's per-joint torque limits).
     """
 
     name: str
@@ -43,6 +45,7 @@ class PeerSpec:
     check: str = ""
     script: str | None = None
     note: str = ""
+    extra_cases: tuple[str, ...] = ()
 
     def setup_command(self) -> str:
         """The one-time set-up command for this peer."""
@@ -61,6 +64,7 @@ PEERS: dict[str, PeerSpec] = {
         check="import placo, pinocchio; placo.DynamicsSolver",
         script="placo_case.py",
         note="downloads wheels from PyPI (about 150 MB), a minute or two",
+        extra_cases=("talos-torque-bound",),
     ),
     "tsid": PeerSpec(
         name="tsid",
@@ -83,7 +87,11 @@ PEERS: dict[str, PeerSpec] = {
 CASE_ROBOTS: dict[str, tuple[str, str]] = {
     "talos-standing-hands": ("talos", "talos_data/robots/talos_reduced.urdf"),
     "g1-standing-hands": ("g1", "g1_description/urdf/g1_29dof_rev_1_0.urdf"),
+    "talos-torque-bound": ("talos", "talos_data/robots/talos_reduced.urdf"),
 }
+
+#: The cases every peer script runs; a peer lists more in ``PeerSpec.extra_cases``.
+STANDING_CASES = ("talos-standing-hands", "g1-standing-hands")
 
 
 def peers_root() -> Path:

@@ -34,6 +34,11 @@ Each tick (dt = 1 ms, closed loop on PlaCo's own integration):
 2. ``robot.update_kinematics()`` (state update) and ``solver.solve(True)`` (problem + solve +
    integration of q, v by dt).
 
+``talos-torque-bound`` is the same case with three joints' torque limits lowered (PlaCo's
+``DynamicsSolver.set_torque_limit``, |τ| ≤ bound) to the bounds the state file's
+``torque_limits`` gives (``wbc bench`` takes them from its own case); the JSON line then also
+holds those bounds and ``torque_bound_ticks``, the timed ticks where one of them is at its bound.
+
 The JSON line holds the median and p99 in µs of the whole tick (1) + (2) (``tick_us``, like the
 whole tick of ``wbc bench``), of (2) alone (``tick_no_reference_us``: without the reference
 update), the machine, the library versions and the case parameters.
@@ -53,6 +58,9 @@ if not __package__:  # run as a script in a peer's venv: case_common.py sits bes
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 common = importlib.import_module(f"{__package__}.case_common" if __package__ else "case_common")
 CASES, COMMON, CONTACT_KINDS = common.CASES, common.COMMON, common.CONTACT_KINDS
+
+#: A lowered torque limit counts as binding on a tick when |τ| ≥ (1 − BOUND_RTOL) × bound.
+BOUND_RTOL = 1e-6
 
 
 def _versions() -> dict[str, str]:
@@ -150,18 +158,54 @@ def _build(
     solver.dt = COMMON["dt"]
     solver.torque_cost = COMMON["torque_cost"]
     solver.enable_torque_limits(COMMON["torque_limits"])
+    for joint, bound in _torque_bounds(case, state).items():
+        solver.set_torque_limit(joint, bound)  # |τ_joint| ≤ bound instead of the URDF's
     _add_soles(solver, robot, case, contacts)
     hands = _add_tasks(solver, robot, case)
     return robot, solver, hands
 
 
-def _timed_loop(robot, solver, hands, ticks: int, warmup: int):
-    """Run ``warmup + ticks`` ticks, time the last ``ticks``: (with reference update ns,
-    without ns, failed solves, largest hand position error m)."""
+def _torque_bounds(case: dict[str, Any], state: dict[str, Any] | None) -> dict[str, float]:
+    """The lowered torque limits of a ``torque_bound`` case (joint name → bound, N·m), from the
+    state file; empty for the other cases.
+
+    Raises:
+        ValueError: A ``torque_bound`` case whose state file gives no ``torque_limits``.
+    """
+    if not case.get("torque_bound"):
+        return {}
+    limits = (state or {}).get("torque_limits")
+    if not limits:
+        raise ValueError("a torque-bound case needs 'torque_limits' in its --state file")
+    return {str(j): float(b) for j, b in limits.items()}
+
+
+def _at_bound(robot, result, bounds: dict[str, float]) -> bool:
+    """Whether a bounded joint's torque is at its bound (within 1e-6 relative) in a solve."""
+    tau = np.asarray(result.tau)
+    return any(
+        abs(float(tau[robot.get_joint_v_offset(j)])) >= b * (1.0 - BOUND_RTOL)
+        for j, b in bounds.items()
+    )
+
+
+class _Loop(NamedTuple):
+    """What :func:`_timed_loop` measured over the timed ticks."""
+
+    with_ref: np.ndarray  # ns per tick, reference update included
+    without_ref: np.ndarray  # ns per tick without it
+    failures: int  # failed solves
+    max_hand_error: float  # m
+    bound_ticks: int  # ticks where a lowered torque limit is at its bound
+
+
+def _timed_loop(robot, solver, hands, ticks: int, warmup: int, bounds=None) -> _Loop:
+    """Run ``warmup + ticks`` ticks, time the last ``ticks`` (``bounds``: the lowered torque
+    limits whose binding is counted)."""
     dt = COMMON["dt"]
     with_ref = np.empty(ticks, dtype=np.int64)
     without_ref = np.empty(ticks, dtype=np.int64)
-    failures = 0
+    failures = bound_ticks = 0
     max_hand_error = 0.0
     clock = time.perf_counter_ns
     for k in range(warmup + ticks):
@@ -181,11 +225,12 @@ def _timed_loop(robot, solver, hands, ticks: int, warmup: int):
             with_ref[k - warmup] = t2 - t0
             without_ref[k - warmup] = t2 - t1
             failures += not result.success
+            bound_ticks += bool(bounds) and result.success and _at_bound(robot, result, bounds)
             for task, _, frame in hands:
                 target = task.position().target_world
                 err = np.linalg.norm(target - robot.get_T_world_frame(frame)[:3, 3])
                 max_hand_error = max(max_hand_error, float(err))
-    return with_ref, without_ref, int(failures), max_hand_error
+    return _Loop(with_ref, without_ref, int(failures), max_hand_error, int(bound_ticks))
 
 
 def run_case(
@@ -213,11 +258,12 @@ def run_case(
 
     case = CASES[name]
     robot, solver, hands = _build(case, urdf_path, state, contacts)
+    bounds = _torque_bounds(case, state)
     soles0 = [robot.get_T_world_frame(f)[:3, 3].copy() for f in case["soles"]]
-    with_ref, without_ref, failures, max_hand_error = _timed_loop(
-        robot, solver, hands, ticks, warmup
-    )
-    return {
+    loop = _timed_loop(robot, solver, hands, ticks, warmup, bounds)
+    with_ref, without_ref, failures, max_hand_error = loop[:4]
+    extra = {"torque_limits": bounds, "torque_bound_ticks": loop.bound_ticks} if bounds else {}
+    return extra | {
         "peer": "placo",
         "case": name,
         "robot": case["robot"],

@@ -225,6 +225,8 @@ def run_case(
     import tsid
 
     case = CASES[name]
+    if case.get("torque_bound"):
+        raise ValueError(f"the TSID script has no version of {name!r} (lowered torque limits)")
     robot, q = _robot_and_state(case, urdf_path, state)
     model = robot.model()
     formulation = tsid.InverseDynamicsFormulationAccForce("tsid", robot, False)

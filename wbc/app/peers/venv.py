@@ -21,6 +21,7 @@ from wbc.app.peers.install import (
     CASE_ROBOTS,
     MARKER,
     PEERS,
+    STANDING_CASES,
     PeerSpec,
     not_set_up_message,
     peer_python,
@@ -92,13 +93,33 @@ def standing_state(robot_name: str) -> dict[str, Any]:
     return {"base": [float(x) for x in q[:7]], "joints": joints}
 
 
+def peer_state(case: str) -> dict[str, Any]:
+    """The state file of a peer's version of ``case``: our standing configuration
+    (:func:`standing_state`) and what the case adds (``BenchCase.peer_state``: the bounded
+    joints' torque limits of ``talos-torque-bound``).
+
+    Raises:
+        UnknownNameError: The case has no peer version.
+    """
+    if case not in CASE_ROBOTS:
+        raise UnknownNameError("peer case", case, CASE_ROBOTS)
+    state = standing_state(CASE_ROBOTS[case][0])
+    if case in STANDING_CASES:
+        return state
+    from wbc.app.bench_cases import CASES
+
+    return state | CASES[case]().peer_state
+
+
 def supports(name: str, case: str) -> bool:
     """Whether peer ``name`` has a version of benchmark case ``case`` (set up or not).
 
     Raises:
         UnknownNameError: Not a known peer.
     """
-    return spec(name).script is not None and case in CASE_ROBOTS
+    s = spec(name)
+    runs = case in STANDING_CASES or case in s.extra_cases
+    return s.script is not None and case in CASE_ROBOTS and runs
 
 
 def case_command(
@@ -121,8 +142,9 @@ def case_command(
         raise PeerUnavailableError(
             f"{s.label} is installed in {venv_dir(name)} but has no benchmark case script yet"
         )
-    if case not in CASE_ROBOTS:
-        raise UnknownNameError("peer case", case, CASE_ROBOTS)
+    if not supports(name, case):
+        cases = [c for c in CASE_ROBOTS if supports(name, c)]
+        raise UnknownNameError(f"{name} peer case", case, cases)
     from robots.erd_data import robot_file
 
     urdf = robot_file(CASE_ROBOTS[case][1])
@@ -174,13 +196,11 @@ def run_peer(
         PeerRunError: The script failed or printed no result.
         UnknownNameError: Unknown peer or case.
     """
-    robot_name = CASE_ROBOTS[case][0] if case in CASE_ROBOTS else None
-    if robot_name is None:
-        raise UnknownNameError("peer case", case, CASE_ROBOTS)
+    state = peer_state(case)
     with tempfile.TemporaryDirectory(prefix="wbc-peer-") as tmp:
         state_file = os.path.join(tmp, "state.json")
         with open(state_file, "w", encoding="utf-8") as fh:
-            json.dump(standing_state(robot_name), fh)
+            json.dump(state, fh)
         cmd = case_command(name, case, ticks, state_file, warmup, contacts)
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
         env.pop("PYTHONPATH", None)
@@ -241,6 +261,7 @@ __all__ = [
     "not_set_up_message",
     "parse_result",
     "peer_python",
+    "peer_state",
     "peers_root",
     "run_peer",
     "setup",
