@@ -54,6 +54,11 @@ class _Layout:
     # [normal; cone] on the local force (r×dim)); the contact block is rows n_torque..joint_row
     local: list[tuple[ContactInfo, int, np.ndarray]]
     contact_norms: np.ndarray  # ‖C[i]‖ of the contact block's rows (a rotation keeps them)
+    # the contact block's bounds without ramp overrides: (lower, upper) over its rows
+    contact_bounds: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
+    # per entry of ``local``: its local rows as 3-vectors ((r·dim/3)×3, for one product with Rᵀ)
+    local3: tuple[np.ndarray, ...] = ()
+    contact_norm_max: float = 0.0  # the largest of ``contact_norms``
 
 
 def _cone_rows(cfg: LimitConfig, c: ContactInfo) -> tuple[np.ndarray, list[str], list[str]]:
@@ -142,7 +147,7 @@ class LimitBuilder:
             groups["self_collision"] = slice(collision_row, len(names))
         cone_norms = {c.name: np.sqrt(np.einsum("ij,ij->i", G, G)) for c, G, _ in cones}
         local, contact_norms = _local_rows(normals, cones, n_torque, joint_row - n_torque)
-        return _Layout(
+        lay = _Layout(
             tuple(names),
             tuple(units),
             normals,
@@ -157,6 +162,10 @@ class LimitBuilder:
             local,
             contact_norms,
         )
+        lay.contact_bounds = _plain_contact_bounds(cfg, local, joint_row - n_torque)
+        lay.local3 = tuple(np.ascontiguousarray(L.reshape(-1, 3)) for _, _, L in local)
+        lay.contact_norm_max = float(contact_norms.max()) if contact_norms.size else 0.0
+        return lay
 
     def _joint_bounds(self, robot) -> tuple[list[int], np.ndarray, np.ndarray]:
         cfg = self.config
@@ -276,6 +285,14 @@ class LimitBuilder:
         upper[:k] = robot.tau_max - h_a
         return (robot.M[nu:], Jc[:, nu:].T)
 
+    def _ramp_bounds(self, b: ContactForceBounds, row: int, lower, upper) -> None:
+        """A ramp's normal-force bounds written over the plain ones of its contact's row."""
+        if b.f_min is not None:
+            lower[row] = b.f_min
+        elif self.config.friction_on:
+            lower[row] = self.config.f_min
+        upper[row] = b.f_max
+
     def _contact_blocks(
         self,
         robot,
@@ -291,32 +308,43 @@ class LimitBuilder:
 
         Each contact's local rows [normal; cone] act on its local force Rᵀ f (and torque Rᵀ τ),
         so on f they are L Rᵀ per 3-vector: one product per contact."""
-        cfg = self.config
         first = lay.n_torque
         Cf = np.zeros((lay.joint_row - first, nc))
+        if lay.local:
+            lo, hi = lay.contact_bounds
+            lower[first : lay.joint_row] = lo
+            upper[first : lay.joint_row] = hi
         normals, cones = [], []
-        for c, start, L in lay.local:
+        for (c, start, L), L3 in zip(lay.local, lay.local3, strict=True):
             R = robot.frame_placement(c.frame_index).rotation
             r, dim = L.shape
             blk = Cf[start : start + r, c.offset : c.offset + dim]
-            blk[:] = (L.reshape(-1, 3) @ R.T).reshape(r, dim)
+            blk[:] = (L3 @ R.T).reshape(r, dim)
             row = first + start
             normals.append((row, c.offset, blk[0, :3]))
-            b = bounds.get(c.name)
-            if b is not None and b.f_min is not None:
-                lower[row] = b.f_min
-            elif cfg.friction_on:
-                lower[row] = cfg.f_min
-            if b is not None:
-                upper[row] = b.f_max
             if r > 1:
                 Gt = blk[1:, 3:] if dim == 6 else None
                 cones.append((row + 1, c.offset, blk[1:, :3], Gt, lay.cone_norms[c.name]))
-                upper[row + 1 : row + r] = 0.0
+            b = bounds.get(c.name) if bounds else None
+            if b is not None:
+                self._ramp_bounds(b, row, lower, upper)
         if not lay.local:
             return (), (), None
         norms = lay.contact_norms
-        return tuple(normals), tuple(cones), (first, Cf, norms, float(norms.max()))
+        return tuple(normals), tuple(cones), (first, Cf, norms, lay.contact_norm_max)
+
+
+def _plain_contact_bounds(
+    cfg: LimitConfig, local: list[tuple[ContactInfo, int, np.ndarray]], n_rows: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the contact block's rows without ramp overrides: each normal force
+    ≥ ``cfg.f_min`` with friction on (free otherwise), each cone row ≤ 0."""
+    lower, upper = np.full(n_rows, -np.inf), np.full(n_rows, np.inf)
+    for _, start, L in local:
+        if cfg.friction_on:
+            lower[start] = cfg.f_min
+        upper[start + 1 : start + L.shape[0]] = 0.0
+    return lower, upper
 
 
 def _local_rows(
