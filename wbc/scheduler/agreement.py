@@ -161,10 +161,17 @@ def assess(
 def _qdd_difference(g: GaussResult, q: QPResult) -> tuple[float, float]:
     """(‖q̈_qp − q̈_gauss‖, relative to max(‖q̈_gauss‖, ``QDD_FLOOR``)); exactly 0 when the QP
     took the closed form's point."""
-    if np.array_equal(q.qdd, g.qdd):
+    if _same(q.qdd, g.qdd):
         return 0.0, 0.0
     d = _norm(q.qdd - g.qdd)
     return d, d / max(_norm(g.qdd), QDD_FLOOR)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two arrays hold the same bits (a QP point taken from the closed form's): cheaper
+    than ``np.array_equal``; a value-equal pair of other bits (±0) takes the general path,
+    whose difference is then 0 too."""
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
 def _verdict(q: QPResult, rel: float, tol: float, reasons: list[str], exact_of) -> tuple:
@@ -188,7 +195,7 @@ def _closed_form_violations(g: GaussResult, q: QPResult, active_tol: float) -> l
     With no QP row active every margin is > tol·‖C_i‖ at the QP's x, so a closed-form point
     within tol of it breaks no row and the rows need not be evaluated again.
     """
-    shared = np.array_equal(q.x[: g.qdd.shape[0]], g.qdd) and np.array_equal(q.f, g.f)
+    shared = _same(q.x[: g.qdd.shape[0]], g.qdd) and _same(q.f, g.f)
     if shared and not (q.active or q.fallback):
         return []  # the QP's own point, which meets every row
     xg = np.concatenate([g.qdd, g.f])

@@ -19,6 +19,7 @@ from wbc.solvers.qp.elastic import conflicting_rows
 from wbc.solvers.qp.fallback import KeptPoint, keep_rows, merged_qp
 from wbc.solvers.qp.result import BUDGET, CLOSED_FORM, PARTIAL, RELAXED, QPResult
 from wbc.solvers.qp.rows import Cascade
+from wbc.solvers.qp.shortcut import smallest_margin
 
 
 class ResultBuilder:
@@ -130,16 +131,16 @@ class ResultBuilder:
             return max_violation, active
         known = getattr(self, "_fast_margins", None)
         if cx is not None and known is not None and known[0] is cx:
-            _, m_lo, m_hi, smallest = known  # the shortcut's own test of this point
+            smallest = known[3]  # the shortcut's own test of this point
         else:
             if cx is None:
                 cx = ineq.times(x)
-            m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
-            smallest = min(float(m_lo.min()), float(m_hi.min()))
+            smallest = smallest_margin(cx, ineq.lower, ineq.upper)
         max_violation = max(0.0, -smallest)
         # the exact per-row test only when some margin is under tol × (a bound of ‖C[i]‖)
         if smallest <= self.active_tol * ineq.row_norm_bound():
             thr = self.active_tol * ineq.row_norm
+            m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
             if bool((m_lo <= thr).any() or (m_hi <= thr).any()):
                 active = ineq.active(x, self.active_tol)
         return max_violation, active

@@ -95,7 +95,8 @@ def closed_form_point(
         return None
     point = shared_point(solver, g, levels, nv, weights, Jc, n_in, seconds)
     if point is not None:
-        solver._fast_closed_form = (g, bool(np.array_equal(point[0][nv:], g.f)))
+        f = point[0][nv:]  # the closed form's own split unless weights or references moved it
+        solver._fast_closed_form = (g, f.shape == g.f.shape and f.tobytes() == g.f.tobytes())
     return point
 
 

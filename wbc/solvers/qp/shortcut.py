@@ -30,6 +30,11 @@ from wbc.solvers.qp.rows import base_rows, spd_solve
 from wbc.solvers.qp.shared import closed_form_point
 from wbc.task import TaskRows
 
+try:  # the limit check in one compiled pass (smallest_margin's numpy expression is the reference)
+    from wbc._kernel import bound_excess as _bound_excess
+except ImportError:  # a source tree used without building the kernel
+    _bound_excess = None  # type: ignore[assignment]
+
 _TINY = float(np.finfo(float).tiny)
 
 
@@ -52,8 +57,9 @@ class UnconstrainedShortcut:
     _fast_source: str | None = None
     #: (closed form, whether f is its split) of the last accepted closed-form point, or None.
     _fast_closed_form: tuple[GaussResult, bool] | None = None
-    #: (C x, C x − l, u − C x, smallest margin) of the last accepted point, or None.
-    _fast_margins: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
+    #: (C x, None, None, smallest margin) of the last accepted point, or None (the per-row
+    #: margins are formed by the result when it needs them).
+    _fast_margins: tuple[np.ndarray, np.ndarray | None, np.ndarray | None, float] | None = None
 
     def _unconstrained(
         self,
@@ -398,8 +404,19 @@ def _split_forces(split, u_b: np.ndarray) -> np.ndarray | None:
 
 
 def _margins_if_met(ineq: Inequalities, cx: np.ndarray):
-    """(C x, C x − l, u − C x, smallest margin) when C x meets every row, else None (a broken row
-    or a NaN: the constrained cascade runs)."""
-    m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
-    smallest = min(float(m_lo.min()), float(m_hi.min()))
-    return (cx, m_lo, m_hi, smallest) if smallest >= 0.0 else None
+    """(C x, None, None, smallest margin) when C x meets every row, else None (a broken row or a
+    NaN: the constrained cascade runs). The per-row margins are left to the result, which forms
+    them only when some row is near a bound."""
+    smallest = smallest_margin(cx, ineq.lower, ineq.upper)
+    return (cx, None, None, smallest) if smallest >= 0.0 else None
+
+
+def smallest_margin(cx: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """min(C x − l, u − C x) over the rows (NaN when C x has a NaN): the compiled one-pass
+    ``bound_excess`` when the arrays suit it (float64, contiguous), else numpy (the reference)."""
+    if _bound_excess is not None:
+        try:
+            return -float(_bound_excess(cx, lower, upper))
+        except TypeError:  # another dtype or layout: the numpy expression
+            pass
+    return min(float((cx - lower).min()), float((upper - cx).min()))
