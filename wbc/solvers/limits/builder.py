@@ -147,7 +147,7 @@ class LimitBuilder:
             groups["self_collision"] = slice(collision_row, len(names))
         cone_norms = {c.name: np.sqrt(np.einsum("ij,ij->i", G, G)) for c, G, _ in cones}
         local, contact_norms = _local_rows(normals, cones, n_torque, joint_row - n_torque)
-        lay = _Layout(
+        layout = _Layout(
             tuple(names),
             tuple(units),
             normals,
@@ -162,10 +162,7 @@ class LimitBuilder:
             local,
             contact_norms,
         )
-        lay.contact_bounds = _plain_contact_bounds(cfg, local, joint_row - n_torque)
-        lay.local3 = tuple(np.ascontiguousarray(L.reshape(-1, 3)) for _, _, L in local)
-        lay.contact_norm_max = float(contact_norms.max()) if contact_norms.size else 0.0
-        return lay
+        return _with_contact_statics(layout, cfg)
 
     def _joint_bounds(self, robot) -> tuple[list[int], np.ndarray, np.ndarray]:
         cfg = self.config
@@ -332,6 +329,16 @@ class LimitBuilder:
             return (), (), None
         norms = lay.contact_norms
         return tuple(normals), tuple(cones), (first, Cf, norms, lay.contact_norm_max)
+
+
+def _with_contact_statics(lay: _Layout, cfg: LimitConfig) -> _Layout:
+    """The layout with what its contact block keeps between ticks: the plain bounds, the local
+    rows as 3-vectors and the largest row norm."""
+    lay.contact_bounds = _plain_contact_bounds(cfg, lay.local, lay.joint_row - lay.n_torque)
+    lay.local3 = tuple(np.ascontiguousarray(L.reshape(-1, 3)) for _, _, L in lay.local)
+    norms = lay.contact_norms
+    lay.contact_norm_max = float(norms.max()) if norms.size else 0.0
+    return lay
 
 
 def _plain_contact_bounds(
