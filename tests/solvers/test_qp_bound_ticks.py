@@ -122,4 +122,6 @@ def test_a_limit_that_lets_go_gives_the_unconstrained_point():
     np.testing.assert_array_equal(res.qdd, fresh.qdd)
     np.testing.assert_array_equal(res.f, fresh.f)
     assert res.status == fresh.status
+    assert res.timings["constrained"] > 0.0 and res.timings["build"] >= 0.0  # the cascade ran
+    assert "constrained" not in fresh.timings
     assert solver._bound_key is None  # the next tick tries the shortcut first

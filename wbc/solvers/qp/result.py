@@ -85,7 +85,9 @@ class QPResult:
         inequalities: The inequality rows of the tick (for checking other solutions).
         backend: Backend name.
         timings: ``{"build": s, "<stage name>": s, ..., "total": s}``; on a tick where the
-            unconstrained cascade broke a limit, ``"unconstrained"`` is the time it took.
+            unconstrained cascade broke a limit, ``"unconstrained"`` is the time it took; on a
+            tick after a binding one whose constrained cascade found no row binding strictly
+            (the unconstrained point went out), ``"constrained"`` is that cascade's time.
         x: The QP variable (q̈, f).
         info: Free-form extras; on a tick whose unconstrained cascade met every limit,
             ``"unconstrained"`` says where its point came from: ``"closed_form"`` (the closed

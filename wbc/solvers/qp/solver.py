@@ -366,10 +366,12 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
 
     def _bound_again(self, robot, stack: Stack, tick: _Tick, closed_form) -> QPResult:
         """A tick after one where a limit bound: the constrained cascade first, warm-started from
-        that tick's point. When no row binds strictly at its point (no stage fixed a row, or it
-        fell back), the limit may have let go: the unconstrained cascade's point then goes out
-        when it meets every row, as on a tick that tried it first."""
+        that tick's point. When no row binds strictly at its point (no positive multiplier, or
+        it fell back), the limit may have let go: the unconstrained cascade's point then goes
+        out when it meets every row, as on a tick that tried it first (its ``timings`` then
+        hold the cascade's time as ``"constrained"``)."""
         self._fast_source = self._fast_closed_form = self._fast_margins = None
+        t0 = time.perf_counter()
         res = self._constrained(robot, stack, tick, 0.0)
         if self._binds(res):
             return res
@@ -379,7 +381,10 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         )
         if fast is None:
             return res
-        return self._unconstrained_result(robot, tick, fast, t_fast)
+        out = self._unconstrained_result(robot, tick, fast, t_fast)
+        out.timings["build"] -= t_fast - t0
+        out.timings["constrained"] = t_fast - t0
+        return out
 
     def _tick(self, robot, stack: Stack, rows, contact_bounds) -> _Tick:
         """The tick's rows, contacts, inequality rows and force-choice weights."""
