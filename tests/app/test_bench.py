@@ -207,3 +207,24 @@ def test_markdown_output_is_checked_before_the_run(tmp_path, extra):
     md.write_text("keep\n", encoding="utf-8")
     assert main(["bench", *extra, "--markdown", str(md), "--quiet"]) == 2
     assert md.read_text(encoding="utf-8") == "keep\n"
+
+
+def test_comparison_names_the_peer_ticks_where_a_lowered_torque_limit_binds():
+    """A case with lowered torque limits: the printout says on how many of the peer's ticks one
+    bound, per run; a case without them says nothing of it."""
+    from rich.console import Console
+
+    from wbc.app.bench import print_comparison
+
+    ours = {"gauss": 250.0, "qp": 400.0}
+    row = {"ours_us": ours, "theirs_us": 125.0, "ratio": {k: v / 125 for k, v in ours.items()}}
+    vs = {
+        "peer": "placo",
+        "available": True,
+        "cases": {"talos-torque-bound": row | {"torque_bound_ticks": [300, 298]}, "b": row},
+    }
+    console = Console(record=True, width=200)
+    print_comparison(vs, console)
+    text = console.export_text()
+    assert "talos-torque-bound: placo's lowered torque limits bind on 300, 298 ticks" in text
+    assert "b: placo's" not in text

@@ -178,7 +178,9 @@ def compare_with(
         ``{"peer", "available", "reason", "versions", "cases": {name → {"ours_us", "theirs_us",
         "ratio"}}}`` where the ``*_us`` are medians of the whole tick (with the reference update)
         per solver configuration, ``ratio`` = ours / theirs and ``versions`` the peer's package
-        versions as its environment reports them (empty when it did not run).
+        versions as its environment reports them (empty when it did not run). A case with
+        lowered torque limits also has ``"torque_bound_ticks"``: per run, the peer's ticks where
+        one of them is at its bound.
     """
     from wbc.app.peers import venv as peers
     from wbc.errors import PeerUnavailableError
@@ -190,6 +192,7 @@ def compare_with(
             continue
         ours_runs: dict[str, list[float]] = {}
         theirs_runs: list[float] = []
+        bound_ticks: list[int] = []  # the peer's ticks with a lowered torque limit at its bound
         try:
             for k in range(repeats):
                 mine = ours[name] if k == 0 else run_case(name, ticks=ticks)
@@ -198,6 +201,8 @@ def compare_with(
                         ours_runs.setdefault(key[5:], []).append(st["median"])
                 theirs = peers.run_peer(peer, name, ticks)
                 theirs_runs.append(float(theirs["tick_us"]["median"]))
+                if "torque_bound_ticks" in theirs:
+                    bound_ticks.append(int(theirs["torque_bound_ticks"]))
                 out["versions"] = dict(theirs.get("versions") or {})
                 if console is not None:
                     console.print(f"[dim]{name}: {peer} tick {theirs_runs[-1]:.0f} µs[/dim]")
@@ -213,6 +218,8 @@ def compare_with(
             "ratio": {cfg: v / theirs_med for cfg, v in ours_med.items()},
             "repeats": len(theirs_runs),
         }
+        if bound_ticks:
+            out["cases"][name]["torque_bound_ticks"] = bound_ticks
     return out
 
 
@@ -240,3 +247,8 @@ def print_comparison(vs: dict, console) -> None:
                 cells.append("—")
         table.add_row(name, f"{c['theirs_us']:.0f}", *cells)
     console.print(table)
+    for name, c in vs["cases"].items():
+        if c.get("torque_bound_ticks"):
+            runs = ", ".join(str(n) for n in c["torque_bound_ticks"])
+            peer = vs["peer"]
+            console.print(f"{name}: {peer}'s lowered torque limits bind on {runs} ticks (per run)")
