@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.level_rows import one_level
-from wbc.solvers.constrained_form import closed_form_with_rows
+from wbc.solvers.constrained_form import closed_form_meeting_rows, closed_form_with_rows
 from wbc.solvers.gauss import GaussResult, contact_jacobian, stack_rows
 from wbc.solvers.limits import ConstraintStatus
 from wbc.solvers.linalg import frobenius as _norm
@@ -38,6 +38,10 @@ SPLIT_TOL = 1e-6
 
 #: Relative q̈ tolerance of the exact active-set comparison.
 EXACT_TOL = 1e-8
+
+#: Row violation (row units) above which the re-solved closed form breaks a row that is not held:
+#: the QP's own feasibility tolerance (``wbc.solvers.qp.certificate.PRIMAL_TOL``).
+FEASIBILITY_TOL = 1e-8
 
 
 @dataclass(frozen=True)
@@ -138,7 +142,7 @@ def assess(
         rel,
         tol,
         reasons,
-        lambda: exact_difference(q, robot, rows, prioritized, rcond, damping, active_tol),
+        lambda: exact_comparison(q, robot, rows, prioritized, rcond, damping, active_tol),
     )
     return Agreement(
         qdd_abs=d,
@@ -168,18 +172,31 @@ def _qdd_difference(g: GaussResult, q: QPResult) -> tuple[float, float]:
 
 
 def _verdict(q: QPResult, rel: float, tol: float, reasons: list[str], exact_of) -> tuple:
-    """(verdict, exact_rel) of the module docstring; ``exact_of()`` re-solves with rows held."""
+    """(verdict, exact_rel) of the module docstring; ``exact_of()`` re-solves with rows held
+    (an :class:`ExactComparison`)."""
     if q.fallback:
         return "fallback", float("nan")
     if q.active:
-        exact = float(exact_of())
-        reasons.append(f"closed form with the active rows held: q̈ rel diff {exact:.2e}")
-        if exact > EXACT_TOL:
-            return "disagree", exact
-        return ("agree" if rel <= tol else "explained"), exact
+        ex = exact_of()
+        reasons.append(_exact_reason(ex))
+        if ex.rel > EXACT_TOL or not ex.feasible:
+            return "disagree", ex.rel
+        return ("agree" if rel <= tol else "explained"), ex.rel
     if rel <= tol:
         return "agree", float("nan")
     return ("explained" if reasons else "disagree"), float("nan")
+
+
+def _exact_reason(ex: ExactComparison) -> str:
+    """The reasons line of the exact comparison."""
+    line = f"closed form with the active rows held: q̈ rel diff {ex.rel:.2e}"
+    if ex.added:
+        pairs = zip(ex.added, ex.margins, strict=True)
+        rows = ", ".join(f"{n} ({m:.2e} from its bound)" for n, m in pairs)
+        line += f"; with {len(ex.added)} rows it broke held at their bounds: {rows}"
+    if not ex.feasible:
+        line += "; still breaks rows that are not held"
+    return line
 
 
 def _closed_form_violations(g: GaussResult, q: QPResult, active_tol: float) -> list:
@@ -213,6 +230,75 @@ def binding_collision(q: QPResult) -> tuple[str, float] | None:
     return lab, d
 
 
+@dataclass(frozen=True)
+class ExactComparison:
+    """The QP against the closed form with its active rows held (:func:`exact_comparison`).
+
+    Attributes:
+        rel: Relative q̈ difference (relative to max(‖q̈_qp‖, ``QDD_FLOOR``)).
+        held: Number of rows held from the start (the QP's active rows).
+        added: Names of the rows added because the closed form broke them, in order.
+        margins: Each added row's margin at the QP's point (row units).
+        feasible: Whether the closed form finally meets every row (within ``FEASIBILITY_TOL``).
+    """
+
+    rel: float
+    held: int
+    added: list[str]
+    margins: list[float]
+    feasible: bool
+
+
+def exact_comparison(
+    q: QPResult,
+    robot,
+    rows: list[list[TaskRows]],
+    prioritized: bool,
+    rcond: float,
+    damping: float = 0.0,
+    active_tol: float = 1e-6,
+    engine: str = "kernel",
+) -> ExactComparison:
+    """The QP against the closed form with its active rows held, completed to meet every row.
+
+    The rows within ``active_tol`` × ‖C_i‖ of a bound at the QP's point (the QP's active rows)
+    are held at the value they have there; the closed form of the same levels is re-solved with
+    them on top (:func:`~wbc.solvers.constrained_form.closed_form_with_rows`, on ``engine``).
+    That closed form drops every other row; when it breaks one, the rows it meets first on its
+    way from the QP's point are held at their bounds too and it is solved again
+    (:func:`~wbc.solvers.constrained_form.closed_form_meeting_rows`), so that what is compared
+    with the QP's q̈ is a point that meets every row.
+    """
+    blocks, Jc, held = held_problem(q, robot, rows, prioritized, active_tol)
+    ineq = q.inequalities
+
+    def solve(h: tuple[np.ndarray, np.ndarray]):
+        return closed_form_with_rows(
+            robot.M,
+            robot.h,
+            Jc,
+            blocks,
+            h,
+            rcond=rcond,
+            damping=damping,
+            nu=robot.n_unactuated,
+            engine=engine,
+        )
+
+    free = np.flatnonzero(~held_rows(q, active_tol))  # the rows not held, to be met
+    nrm = ineq.row_norm[free]
+    unit = (ineq.C[free] / nrm[:, None], ineq.lower[free] / nrm, ineq.upper[free] / nrm)
+    done = closed_form_meeting_rows(solve, held, unit, q.x, FEASIBILITY_TOL)
+    rel = _norm(done.form.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
+    names = [_row_name(ineq, int(free[j])) for j in done.added]
+    return ExactComparison(rel, int(held[1].shape[0]), names, done.margins, done.feasible)
+
+
+def _row_name(ineq, i: int) -> str:
+    """Name of inequality row i (its index when the rows are unnamed)."""
+    return ineq.names[i] if i < len(ineq.names) else f"row {i}"
+
+
 def exact_difference(
     q: QPResult,
     robot,
@@ -223,26 +309,17 @@ def exact_difference(
     active_tol: float = 1e-6,
     engine: str = "kernel",
 ) -> float:
-    """Relative q̈ difference between the QP and the closed form with its active rows held.
+    """Relative q̈ difference between the QP and the closed form with its active rows held
+    (:func:`exact_comparison`'s ``rel``)."""
+    return exact_comparison(q, robot, rows, prioritized, rcond, damping, active_tol, engine).rel
 
-    The rows within ``active_tol`` × ‖C_i‖ of a bound at the QP's point (the QP's active rows)
-    are held at the value they have there; the closed form of the same levels is re-solved with
-    them on top (:func:`~wbc.solvers.constrained_form.closed_form_with_rows`, on ``engine``)
-    and compared with the QP's q̈ (relative to max(‖q̈‖, ``QDD_FLOOR``)).
-    """
-    blocks, Jc, held = held_problem(q, robot, rows, prioritized, active_tol)
-    cf = closed_form_with_rows(
-        robot.M,
-        robot.h,
-        Jc,
-        blocks,
-        held,
-        rcond=rcond,
-        damping=damping,
-        nu=robot.n_unactuated,
-        engine=engine,
-    )
-    return _norm(cf.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
+
+def held_rows(q: QPResult, active_tol: float = 1e-6) -> np.ndarray:
+    """Mask of the QP's active rows: within ``active_tol`` × ‖C_i‖ of a bound at the QP's x."""
+    ineq = q.inequalities
+    cx = ineq.times(q.x)
+    thr = active_tol * ineq.row_norm
+    return ((ineq.upper - cx) <= thr) | ((cx - ineq.lower) <= thr)
 
 
 def held_problem(
@@ -252,8 +329,7 @@ def held_problem(
     Jacobian J_c and the held rows (C_A, b_A), unit-norm, each at the value the QP gives it."""
     ineq = q.inequalities
     cx = ineq.times(q.x)
-    thr = active_tol * ineq.row_norm
-    held = ((ineq.upper - cx) <= thr) | ((cx - ineq.lower) <= thr)
+    held = held_rows(q, active_tol)
     nrm = ineq.row_norm[held]
     C = ineq.C[held] / nrm[:, None]
     # each held row at the value the QP gives it: its bound up to the QP's feasibility tolerance,

@@ -162,3 +162,93 @@ def _compiled(M, h, Jc, levels, held, rcond: float, damping: float, nu: int) -> 
         M, h, Jc, A, b, rows, CA, bA, float(rcond), float(damping), int(nu)
     )
     return ConstrainedForm(qdd, f, float(top))
+
+
+#: Most rows :func:`closed_form_meeting_rows` adds to the held ones.
+MAX_ADDED_ROWS = 8
+
+
+@dataclass(frozen=True)
+class CompletedForm:
+    """The closed form with held rows, completed until it meets every row.
+
+    Attributes:
+        form: The closed form with the held rows and the added ones.
+        added: Indices (into the rows checked) of the rows added, in the order they were met.
+        margins: Each added row's margin at the start point (row units, unit-norm rows).
+        feasible: Whether ``form`` meets every row (False when ``MAX_ADDED_ROWS`` ran out).
+    """
+
+    form: ConstrainedForm
+    added: list[int]
+    margins: list[float]
+    feasible: bool
+
+
+def closed_form_meeting_rows(
+    solve,
+    held: tuple[np.ndarray, np.ndarray],
+    rows: tuple[np.ndarray, np.ndarray, np.ndarray],
+    start: np.ndarray,
+    tol: float,
+) -> CompletedForm:
+    """The closed form ``solve(held)`` with the rows it breaks added, as an active-set method does.
+
+    The closed form with the rows ``held`` drops every other row. Along a direction that the
+    held rows leave free and a level weights little (a q̈ reached only by very large joint
+    accelerations or contact forces), it can run far from ``start`` and break rows that
+    ``start`` meets. Then the segment from ``start`` to it meets a first row at its bound: that
+    row is added (held at that bound), the closed form is solved again from that point, and so
+    on until it meets every row.
+
+    Args:
+        solve: The closed form of a held set, ``solve((C_A, b_A)) -> ConstrainedForm``.
+        held: (C_A (k×n), b_A (k,)) the rows held from the start, unit-norm.
+        rows: (C (m×n), lower (m,), upper (m,)) the rows to meet, unit-norm; ±∞ where unbounded.
+        start: A point (n,) that meets ``rows`` within ``tol`` (the QP's x).
+        tol: Violation tolerated (row units).
+
+    Returns:
+        The completed form.
+    """
+    C, lower, upper = rows
+    CA, bA = held
+    form = solve((CA, bA))
+    added: list[int] = []
+    margins: list[float] = []
+    x = start
+    while True:
+        xc = np.concatenate([form.qdd, form.f])
+        cc = C @ xc
+        broken = (cc - upper > tol) | (lower - cc > tol)
+        broken[added] = False
+        if not broken.any() or len(added) == MAX_ADDED_ROWS:
+            return CompletedForm(form, added, margins, not broken.any())
+        j, t, at_upper = _first_row_met(C, lower, upper, x, xc, broken)
+        if j < 0:  # (no broken row heads to a bound from x: x itself breaks them)
+            return CompletedForm(form, added, margins, False)
+        cs = float(C[j] @ start)
+        margins.append(upper[j] - cs if at_upper else cs - lower[j])
+        added.append(j)
+        x = x + t * (xc - x)
+        CA = np.vstack([CA, C[j]])
+        bA = np.append(bA, upper[j] if at_upper else lower[j])
+        form = solve((CA, bA))
+
+
+def _first_row_met(C, lower, upper, x, xc, candidates) -> tuple[int, float, bool]:
+    """(row, step t in [0, 1], at its upper bound) of the first of the ``candidates`` that the
+    segment x + t (xc − x) meets at a bound (ratio test)."""
+    d = xc - x
+    cx, cd = C @ x, C @ d
+    best: tuple[int, float, bool] = (-1, np.inf, True)
+    for j in (int(i) for i in np.flatnonzero(candidates)):
+        if cd[j] > 0 and np.isfinite(upper[j]):
+            t, up = (upper[j] - cx[j]) / cd[j], True
+        elif cd[j] < 0 and np.isfinite(lower[j]):
+            t, up = (lower[j] - cx[j]) / cd[j], False
+        else:
+            continue
+        if t < best[1]:
+            best = (j, float(t), up)
+    return best[0], min(max(best[1], 0.0), 1.0), best[2]
