@@ -38,13 +38,18 @@ ORIENTATION_RAD = 1e-3
 #: simulator.
 FEET_DRIFT_M = 1e-4
 #: The cutter's known limit on Talos (docs/scenarios/cutter.md): in its approach torque limits
-#: bind; the QP certifies every tick, but from 0.37 s on, where the closed form breaks the feet's
-#: centre-of-pressure rows by 190 N·m, the closed form re-solved with the QP's active rows held
-#: differs from it on 13 of 2500 ticks (disagree).
+#: bind; the QP certifies every tick, but from 0.37 s on its q̈ differs from the closed form
+#: re-solved with its active rows held (completed with the rows that closed form breaks) on 8 of
+#: 2500 ticks (disagree). On 7 of them an independent lexicographic reference (quadprog, level by
+#: level) agrees with the re-solve to 1e-9 and the QP's point is 1.8e-8 to 5.0e-7 from both: the
+#: QP's point is certified within its tolerances but not exact; on the eighth the re-solve's
+#: second level resolves a direction of σ = 5e-8 ‖A‖_F that the QP and the reference leave to
+#: the posture level (1.9e-8).
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
-    reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the closed "
-    "form re-solved on the QP's active rows disagrees with it on 13 of 2500 ticks "
+    reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the QP's point "
+    "differs from the closed form with its active rows held on 8 of 2500 ticks, 7 of them where "
+    "the QP's certified point is 1.8e-8 to 5.0e-7 from an independent lexicographic reference "
     "(docs/scenarios/cutter.md, known limit)",
 )
 

@@ -48,8 +48,11 @@ def test_agreement_names_the_binding_pair_and_its_distance():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="one tick (0.340 s) with the left sole unloaded at its cone's apex: 28 held rows, "
-    "the re-solve differs from the QP by 3.4e-6 (docs/features/self-collision.md)",
+    reason="one tick (0.340 s) with the left sole unloaded at its cone's apex: the QP certifies "
+    "a point of that degenerate vertex (28 active rows) whose middle-level residual is 2.0e-4 "
+    "(relative) above a point that meets every row as closely; its q̈ is 8.4e-4 from an "
+    "independent lexicographic reference and 3.4e-6 from the closed form with its rows held "
+    "(docs/features/self-collision.md)",
 )
 def test_the_closed_form_with_the_active_rows_held_explains_every_binding_tick():
     # G1's hands press on each other with the hand and the wrist capsules of one arm both near

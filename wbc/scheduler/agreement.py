@@ -10,10 +10,15 @@ The verdict (:func:`assess`):
 * Rows active: the QP point is the closed form of the same stack with those rows held as
   equalities above every level. That closed form is re-solved
   (:func:`wbc.solvers.constrained_form.closed_form_with_rows`, with the closed-form solver's
-  prioritization, rank threshold and damping) and compared: a relative q̈ difference
-  ≤ ``EXACT_TOL`` gives ``"explained"`` (the difference with the plain closed form is exactly
-  what the active rows do; ``"agree"`` when q̈ is the plain closed form's anyway, the limit
-  having changed only the forces), anything else ``"disagree"``.
+  prioritization, rank threshold and damping). It drops every other row: when it breaks one
+  (by more than ``FEASIBILITY_TOL``), the row it meets first on its way from the QP's point is
+  held at that bound too and it is solved again, until it meets every row
+  (:func:`wbc.solvers.constrained_form.closed_form_meeting_rows`; the rows added are named in
+  the reasons). Its q̈ is compared with the QP's: a relative difference ≤ ``EXACT_TOL`` gives
+  ``"explained"`` (the difference with the plain closed form is exactly what the active rows
+  do; ``"agree"`` when q̈ is the plain closed form's anyway, the limit having changed only the
+  forces), anything else, or a closed form that still breaks a row, ``"disagree"``. Only q̈ is
+  compared: the forces are not unique where the contacts are redundant.
 """
 
 from __future__ import annotations
@@ -65,7 +70,8 @@ class Agreement:
             limits that changed only the contact forces (and so τ), not q̈.
         tol: Relative q̈ tolerance of the verdict.
         exact_rel: With rows active: relative q̈ difference between the QP and the closed form
-            re-solved with those rows held as equalities (NaN when nothing is active).
+            re-solved with those rows held as equalities, completed with the rows it broke
+            (:class:`ExactComparison`; NaN when nothing is active).
         binding_collision: (pair ``"body_a|body_b"``, distance m) of the closest self-collision
             pair whose row is active at the QP's point, or None.
     """
