@@ -43,8 +43,9 @@ FEET_DRIFT_M = 1e-4
 #: 2500 ticks (disagree). On 7 of them an independent lexicographic reference (quadprog, level by
 #: level) agrees with the re-solve to 1e-9 and the QP's point is 1.8e-8 to 5.0e-7 from both: the
 #: QP's point is certified within its tolerances but not exact; on the eighth the re-solve's
-#: second level resolves a direction of σ = 5e-8 ‖A‖_F that the QP and the reference leave to
-#: the posture level (1.9e-8).
+#: middle level fixes a direction of σ = 5e-8 ‖A‖_F, which it sees at 4× its round-off, that the
+#: QP leaves to the posture level (1.9e-8). At 0.382 s the QP does not certify its last level
+#: (partial, a fallback).
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
     reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the QP's point "
