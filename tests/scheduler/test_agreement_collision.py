@@ -50,7 +50,7 @@ def test_agreement_names_the_binding_pair_and_its_distance():
     strict=True,
     reason="one tick (0.340 s) with the left sole unloaded at its cone's apex: the QP certifies "
     "a point of that degenerate vertex (28 active rows) whose middle-level residual is 2.0e-4 "
-    "(relative) above a point that meets every row as closely; its q̈ is 8.4e-4 from an "
+    "(relative) above a point that meets every row within 4e-11; its q̈ is 8.4e-4 from an "
     "independent lexicographic reference and 3.4e-6 from the closed form with its rows held "
     "(docs/features/self-collision.md)",
 )
