@@ -81,3 +81,16 @@ def test_nothing_is_added_when_the_closed_form_meets_every_row():
     done = closed_form_meeting_rows(solve, held, loose, x, 1e-8)
     assert done.feasible and done.added == [] and done.margins == []
     assert np.array_equal(done.form.qdd, plain.qdd)
+
+
+def test_until_stops_adding_rows():
+    M, h, Jc, levels, held, rows = _problem(1)
+
+    def solve(hr):
+        return closed_form_with_rows(M, h, Jc, levels, hr, engine="python")
+
+    start = _quadprog(M, h, Jc, levels, held, rows)
+    done = closed_form_meeting_rows(solve, held, rows, start, 1e-8, lambda form: True)
+    assert done.added == [] and not done.feasible  # the plain closed form, which breaks rows
+    full = closed_form_meeting_rows(solve, held, rows, start, 1e-8)
+    assert full.added and full.feasible

@@ -10,15 +10,15 @@ The verdict (:func:`assess`):
 * Rows active: the QP point is the closed form of the same stack with those rows held as
   equalities above every level. That closed form is re-solved
   (:func:`wbc.solvers.constrained_form.closed_form_with_rows`, with the closed-form solver's
-  prioritization, rank threshold and damping). It drops every other row: when it breaks one
-  (by more than ``FEASIBILITY_TOL``), the row it meets first on its way from the QP's point is
-  held at that bound too and it is solved again, until it meets every row
+  prioritization, rank threshold and damping). It drops every other row: while its q̈ differs
+  from the QP's and it breaks one (by more than ``FEASIBILITY_TOL``), the row it meets first on
+  its way from the QP's point is held at that bound too and it is solved again
   (:func:`wbc.solvers.constrained_form.closed_form_meeting_rows`; the rows added are named in
   the reasons). Its q̈ is compared with the QP's: a relative difference ≤ ``EXACT_TOL`` gives
   ``"explained"`` (the difference with the plain closed form is exactly what the active rows
   do; ``"agree"`` when q̈ is the plain closed form's anyway, the limit having changed only the
-  forces), anything else, or a closed form that still breaks a row, ``"disagree"``. Only q̈ is
-  compared: the forces are not unique where the contacts are redundant.
+  forces), anything else ``"disagree"``. Only q̈ is compared: the forces are not unique where
+  the contacts are redundant.
 """
 
 from __future__ import annotations
@@ -28,7 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.level_rows import one_level
-from wbc.solvers.constrained_form import closed_form_meeting_rows, closed_form_with_rows
+from wbc.solvers.constrained_form import (
+    MAX_ADDED_ROWS,
+    closed_form_meeting_rows,
+    closed_form_with_rows,
+)
 from wbc.solvers.gauss import GaussResult, contact_jacobian, stack_rows
 from wbc.solvers.limits import ConstraintStatus
 from wbc.solvers.linalg import frobenius as _norm
@@ -185,7 +189,7 @@ def _verdict(q: QPResult, rel: float, tol: float, reasons: list[str], exact_of) 
     if q.active:
         ex = exact_of()
         reasons.append(_exact_reason(ex))
-        if ex.rel > EXACT_TOL or not ex.feasible:
+        if ex.rel > EXACT_TOL:
             return "disagree", ex.rel
         return ("agree" if rel <= tol else "explained"), ex.rel
     if rel <= tol:
@@ -200,8 +204,8 @@ def _exact_reason(ex: ExactComparison) -> str:
         pairs = zip(ex.added, ex.margins, strict=True)
         rows = ", ".join(f"{n} ({m:.2e} from its bound)" for n, m in pairs)
         line += f"; with {len(ex.added)} rows it broke held at their bounds: {rows}"
-    if not ex.feasible:
-        line += "; still breaks rows that are not held"
+    if not ex.feasible and ex.rel > EXACT_TOL:
+        line += f"; it still breaks rows that are not held ({MAX_ADDED_ROWS} rows added at most)"
     return line
 
 
@@ -245,7 +249,7 @@ class ExactComparison:
         held: Number of rows held from the start (the QP's active rows).
         added: Names of the rows added because the closed form broke them, in order.
         margins: Each added row's margin at the QP's point (row units).
-        feasible: Whether the closed form finally meets every row (within ``FEASIBILITY_TOL``).
+        feasible: Whether the closed form compared meets every row (within ``FEASIBILITY_TOL``).
     """
 
     rel: float
@@ -270,10 +274,12 @@ def exact_comparison(
     The rows within ``active_tol`` × ‖C_i‖ of a bound at the QP's point (the QP's active rows)
     are held at the value they have there; the closed form of the same levels is re-solved with
     them on top (:func:`~wbc.solvers.constrained_form.closed_form_with_rows`, on ``engine``).
-    That closed form drops every other row; when it breaks one, the rows it meets first on its
-    way from the QP's point are held at their bounds too and it is solved again
-    (:func:`~wbc.solvers.constrained_form.closed_form_meeting_rows`), so that what is compared
-    with the QP's q̈ is a point that meets every row.
+    That closed form drops every other row; while its q̈ differs from the QP's by more than
+    ``EXACT_TOL`` and it breaks one, the row it meets first on its way from the QP's point is
+    held at its bound too and it is solved again
+    (:func:`~wbc.solvers.constrained_form.closed_form_meeting_rows`). Only q̈ is compared: a
+    closed form whose q̈ is the QP's may still break a row through its contact forces, which are
+    not unique where the contacts are redundant.
     """
     blocks, Jc, held = held_problem(q, robot, rows, prioritized, active_tol)
     ineq = q.inequalities
@@ -294,8 +300,13 @@ def exact_comparison(
     free = np.flatnonzero(~held_rows(q, active_tol))  # the rows not held, to be met
     nrm = ineq.row_norm[free]
     unit = (ineq.C[free] / nrm[:, None], ineq.lower[free] / nrm, ineq.upper[free] / nrm)
-    done = closed_form_meeting_rows(solve, held, unit, q.x, FEASIBILITY_TOL)
-    rel = _norm(done.form.qdd - q.qdd) / max(_norm(q.qdd), QDD_FLOOR)
+    scale = max(_norm(q.qdd), QDD_FLOOR)
+
+    def matches(form) -> bool:
+        return _norm(form.qdd - q.qdd) <= EXACT_TOL * scale
+
+    done = closed_form_meeting_rows(solve, held, unit, q.x, FEASIBILITY_TOL, matches)
+    rel = _norm(done.form.qdd - q.qdd) / scale
     names = [_row_name(ineq, int(free[j])) for j in done.added]
     return ExactComparison(rel, int(held[1].shape[0]), names, done.margins, done.feasible)
 

@@ -176,7 +176,7 @@ class CompletedForm:
         form: The closed form with the held rows and the added ones.
         added: Indices (into the rows checked) of the rows added, in the order they were met.
         margins: Each added row's margin at the start point (row units, unit-norm rows).
-        feasible: Whether ``form`` meets every row (False when ``MAX_ADDED_ROWS`` ran out).
+        feasible: Whether ``form`` meets every row.
     """
 
     form: ConstrainedForm
@@ -191,6 +191,7 @@ def closed_form_meeting_rows(
     rows: tuple[np.ndarray, np.ndarray, np.ndarray],
     start: np.ndarray,
     tol: float,
+    until=None,
 ) -> CompletedForm:
     """The closed form ``solve(held)`` with the rows it breaks added, as an active-set method does.
 
@@ -199,7 +200,7 @@ def closed_form_meeting_rows(
     accelerations or contact forces), it can run far from ``start`` and break rows that
     ``start`` meets. Then the segment from ``start`` to it meets a first row at its bound: that
     row is added (held at that bound), the closed form is solved again from that point, and so
-    on until it meets every row.
+    on until it meets every row, or ``until(form)`` holds, or ``MAX_ADDED_ROWS`` were added.
 
     Args:
         solve: The closed form of a held set, ``solve((C_A, b_A)) -> ConstrainedForm``.
@@ -207,6 +208,7 @@ def closed_form_meeting_rows(
         rows: (C (m×n), lower (m,), upper (m,)) the rows to meet, unit-norm; ±∞ where unbounded.
         start: A point (n,) that meets ``rows`` within ``tol`` (the QP's x).
         tol: Violation tolerated (row units).
+        until: ``until(form) -> bool``: stop adding rows once it holds (None: never).
 
     Returns:
         The completed form.
@@ -222,7 +224,8 @@ def closed_form_meeting_rows(
         cc = C @ xc
         broken = (cc - upper > tol) | (lower - cc > tol)
         broken[added] = False
-        if not broken.any() or len(added) == MAX_ADDED_ROWS:
+        stop = until is not None and until(form)
+        if stop or not broken.any() or len(added) == MAX_ADDED_ROWS:
             return CompletedForm(form, added, margins, not broken.any())
         j, t, at_upper = _first_row_met(C, lower, upper, x, xc, broken)
         if j < 0:  # (no broken row heads to a bound from x: x itself breaks them)
