@@ -249,7 +249,8 @@ class ExactComparison:
         held: Number of rows held from the start (the QP's active rows).
         added: Names of the rows added because the closed form broke them, in order.
         margins: Each added row's margin at the QP's point (row units).
-        feasible: Whether the closed form compared meets every row (within ``FEASIBILITY_TOL``).
+        feasible: Whether the closed form compared meets every row (within ``FEASIBILITY_TOL``;
+            not checked, True, when the plain re-solve's q̈ is the QP's).
     """
 
     rel: float
@@ -297,18 +298,22 @@ def exact_comparison(
             engine=engine,
         )
 
+    scale = max(_norm(q.qdd), QDD_FLOOR)
+    n_held = int(held[1].shape[0])
+    plain = solve(held)
+    if _norm(plain.qdd - q.qdd) <= EXACT_TOL * scale:  # (the rows are not checked then)
+        return ExactComparison(_norm(plain.qdd - q.qdd) / scale, n_held, [], [], True)
     free = np.flatnonzero(~held_rows(q, active_tol))  # the rows not held, to be met
     nrm = ineq.row_norm[free]
     unit = (ineq.C[free] / nrm[:, None], ineq.lower[free] / nrm, ineq.upper[free] / nrm)
-    scale = max(_norm(q.qdd), QDD_FLOOR)
 
     def matches(form) -> bool:
         return _norm(form.qdd - q.qdd) <= EXACT_TOL * scale
 
-    done = closed_form_meeting_rows(solve, held, unit, q.x, FEASIBILITY_TOL, matches)
+    done = closed_form_meeting_rows(solve, held, unit, q.x, FEASIBILITY_TOL, matches, plain)
     rel = _norm(done.form.qdd - q.qdd) / scale
     names = [_row_name(ineq, int(free[j])) for j in done.added]
-    return ExactComparison(rel, int(held[1].shape[0]), names, done.margins, done.feasible)
+    return ExactComparison(rel, n_held, names, done.margins, done.feasible)
 
 
 def _row_name(ineq, i: int) -> str:

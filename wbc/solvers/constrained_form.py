@@ -192,6 +192,7 @@ def closed_form_meeting_rows(
     start: np.ndarray,
     tol: float,
     until=None,
+    first: ConstrainedForm | None = None,
 ) -> CompletedForm:
     """The closed form ``solve(held)`` with the rows it breaks added, as an active-set method does.
 
@@ -209,13 +210,14 @@ def closed_form_meeting_rows(
         start: A point (n,) that meets ``rows`` within ``tol`` (the QP's x).
         tol: Violation tolerated (row units).
         until: ``until(form) -> bool``: stop adding rows once it holds (None: never).
+        first: ``solve(held)`` when the caller has it already.
 
     Returns:
         The completed form.
     """
     C, lower, upper = rows
     CA, bA = held
-    form = solve((CA, bA))
+    form = solve((CA, bA)) if first is None else first
     added: list[int] = []
     margins: list[float] = []
     x = start
