@@ -37,6 +37,7 @@ nanobind_add_module(_kernel NOMINSIZE
   src/gauss.cpp
   src/levels.cpp
   src/rows.cpp
+  src/standard_rows.cpp
   src/collision.cpp
   src/qp_stage.cpp
   src/held_rows.cpp

@@ -23,6 +23,7 @@
 #include "nnls.hpp"
 #include "qp_stage.hpp"
 #include "rows.hpp"
+#include "standard_rows.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -589,6 +590,158 @@ nb::object nnls_solve(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Ve
     return nb::cast(x);
 }
 
+
+// ---------------------------------------------------------------- the standard tasks' rows
+using AnyArray = nb::ndarray<const double, nb::device::cpu>;
+using IndexArray = nb::ndarray<const std::int64_t, nb::ndim<1>, nb::device::cpu>;
+
+// The kernel and the arrays it reads every tick (kept alive while it is).
+struct StandardRowsPy {
+    wbc_kernel::StandardRows rows;
+    std::vector<AnyArray> keep;
+    Eigen::Index m = 0;  // rows needed: the end of the last task's rows
+    StandardRowsPy(Eigen::Index nv, Eigen::Index nq) : rows(nv, nq) {}
+};
+
+StandardRowsPy* make_standard_rows(long nv, long nq) {
+    if (nv < 1 || nq < nv) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("need nv >= 1 and nq >= nv, got nv = " + std::to_string(nv) +
+                                   ", nq = " + std::to_string(nq)));
+    }
+    return new StandardRowsPy(nv, nq);
+}
+
+wbc_kernel::View as_view(const char* what, const AnyArray& a, long rows, long cols) {
+    const bool matrix = cols > 0;
+    const long got_rows = a.ndim() >= 1 ? static_cast<long>(a.shape(0)) : -1;
+    const long got_cols = a.ndim() == 2 ? static_cast<long>(a.shape(1)) : -1;
+    if (a.ndim() != (matrix ? 2u : 1u) || got_rows != rows || (matrix && got_cols != cols)) {
+        nb::tuple expected = matrix ? nb::make_tuple(rows, cols) : nb::make_tuple(rows);
+        nb::list got;
+        for (size_t i = 0; i < a.ndim(); ++i) got.append(a.shape(i));
+        raise_error("ShapeError", nb::make_tuple(what, expected, nb::tuple(got)));
+    }
+    wbc_kernel::View v;
+    v.data = a.data();
+    v.rows = rows;
+    v.cols = matrix ? cols : 1;
+    v.row_stride = a.stride(0);
+    v.col_stride = matrix ? a.stride(1) : 0;
+    return v;
+}
+
+std::vector<Eigen::Index> index_list(const char* what, const IndexArray& idx, long bound,
+                                     bool increasing) {
+    std::vector<Eigen::Index> out;
+    for (size_t i = 0; i < idx.shape(0); ++i) {
+        const std::int64_t k = idx.data()[i * idx.stride(0)];
+        const bool order = !increasing || out.empty() || k > out.back();
+        if (k < 0 || k >= bound || !order) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple(std::string(what) + " entry " + std::to_string(k) +
+                                       " at " + std::to_string(i) + " is outside 0.." +
+                                       std::to_string(bound - 1) +
+                                       (increasing ? " or not increasing" : "")));
+        }
+        out.push_back(static_cast<Eigen::Index>(k));
+    }
+    return out;
+}
+
+int add_task(StandardRowsPy& self, wbc_kernel::StandardTask task, long row,
+             const IndexArray& kept, const AnyArray& params, long nq) {
+    if (row < 0) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("row must be >= 0, got " + std::to_string(row)));
+    }
+    task.row = row;
+    task.kept = index_list("kept", kept, task.n, true);
+    const long want = static_cast<long>(wbc_kernel::params_size(task.kind, task.n, nq));
+    if (params.ndim() != 1 || static_cast<long>(params.shape(0)) != want || params.stride(0) != 1) {
+        nb::list got;
+        for (size_t i = 0; i < params.ndim(); ++i) got.append(params.shape(i));
+        raise_error("ShapeError", nb::make_tuple("params (contiguous)", nb::make_tuple(want),
+                                                 nb::tuple(got)));
+    }
+    task.params = params.data();
+    self.keep.push_back(params);
+    self.m = std::max<Eigen::Index>(self.m, task.row + task.dim());
+    self.rows.add(std::move(task));
+    return static_cast<int>(self.rows.tasks().size()) - 1;
+}
+
+int standard_add_pose(StandardRowsPy& self, long row, int n, const IndexArray& kept,
+                      const IndexArray& cols, const AnyArray& t, const AnyArray& R,
+                      const AnyArray& params) {
+    if (n != 3 && n != 6) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("a pose task has n = 3 or 6 rows, got " + std::to_string(n)));
+    }
+    wbc_kernel::StandardTask task;
+    task.kind = wbc_kernel::Kind::pose;
+    task.n = n;
+    task.cols = index_list("cols", cols, static_cast<long>(self.rows.nv()), true);
+    task.t = as_view("frame translation", t, 3, 0);
+    task.R = as_view("frame rotation", R, 3, 3);
+    self.keep.push_back(t);
+    self.keep.push_back(R);
+    return add_task(self, std::move(task), row, kept, params, static_cast<long>(self.rows.nq()));
+}
+
+int standard_add_com(StandardRowsPy& self, long row, const IndexArray& kept,
+                     const AnyArray& params) {
+    wbc_kernel::StandardTask task;
+    task.kind = wbc_kernel::Kind::com;
+    task.n = 3;
+    return add_task(self, std::move(task), row, kept, params, static_cast<long>(self.rows.nq()));
+}
+
+int standard_add_posture(StandardRowsPy& self, long row, int n, const IndexArray& kept,
+                         long q_offset, long v_offset, const AnyArray& params) {
+    const long nv = static_cast<long>(self.rows.nv()), nq = static_cast<long>(self.rows.nq());
+    if (n < 1 || q_offset < 0 || v_offset < 0 || q_offset + n > nq || v_offset + n > nv) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("posture rows " + std::to_string(n) + " at q offset " +
+                                   std::to_string(q_offset) + ", v offset " +
+                                   std::to_string(v_offset) + " do not fit nq = " +
+                                   std::to_string(nq) + ", nv = " + std::to_string(nv)));
+    }
+    wbc_kernel::StandardTask task;
+    task.kind = wbc_kernel::Kind::posture;
+    task.n = n;
+    task.q_offset = q_offset;
+    task.v_offset = v_offset;
+    return add_task(self, std::move(task), row, kept, params, nq);
+}
+
+std::vector<int> standard_write(const StandardRowsPy& self, nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu> A,
+                                nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> b,
+                                const AnyArray& J, const AnyArray& dJ, const AnyArray& Jcom,
+                                const AnyArray& com, const AnyArray& vcom, const AnyArray& acom,
+                                const AnyArray& q, const AnyArray& v) {
+    const long nv = static_cast<long>(self.rows.nv()), nq = static_cast<long>(self.rows.nq());
+    const long m = static_cast<long>(A.shape(0));
+    if (m < static_cast<long>(self.m) || static_cast<long>(A.shape(1)) != nv) {
+        raise_error("ShapeError", nb::make_tuple("A", nb::make_tuple(static_cast<long>(self.m), nv),
+                                                 nb::make_tuple(m, static_cast<long>(A.shape(1)))));
+    }
+    if (static_cast<long>(b.shape(0)) != m) {
+        raise_error("ShapeError", nb::make_tuple("b", nb::make_tuple(m),
+                                                 nb::make_tuple(static_cast<long>(b.shape(0)))));
+    }
+    wbc_kernel::TickTerms in;
+    in.J = as_view("J", J, 6, nv);
+    in.dJ = as_view("dJ", dJ, 6, nv);
+    in.Jcom = as_view("Jcom", Jcom, 3, nv);
+    in.com = as_view("com", com, 3, 0);
+    in.vcom = as_view("vcom", vcom, 3, 0);
+    in.acom = as_view("acom", acom, 3, 0);
+    in.q = as_view("q", q, nq, 0);
+    in.v = as_view("v", v, nv, 0);
+    return self.rows.write(in, A.data(), b.data());
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
@@ -682,6 +835,35 @@ NB_MODULE(_kernel, m) {
              "strides), the world joint Jacobian J and its time variation dJ (6 x nv) and v; "
              "writes the engaged pairs' indices, J_d rows and (d, rate, lower, drift) at the "
              "top of keep, Jd and values. Returns the number of rows.");
+    nb::class_<StandardRowsPy>(m, "StandardRows")
+        .def(nb::new_(&make_standard_rows), "nv"_a, "nq"_a,
+             "The rows of registered standard tasks for a robot of nv velocities and nq "
+             "coordinates.")
+        .def_prop_ro("rows", [](const StandardRowsPy& s) { return static_cast<long>(s.m); },
+                     "Rows the registered tasks need (the end of the last one's rows).")
+        .def_prop_ro("tasks", [](const StandardRowsPy& s) { return s.rows.tasks().size(); },
+                     "Number of registered tasks.")
+        .def("add_pose", &standard_add_pose, "row"_a, "n"_a, "kept"_a, "cols"_a,
+             "t"_a.noconvert(), "R"_a.noconvert(), "params"_a.noconvert(),
+             "Register a pose task: its first row, n (6, or 3 for the position), its kept rows, "
+             "the velocity columns of the frame's supporting joints, views of the frame's world "
+             "translation (3) and rotation (3x3), and its parameter block (float64 arrays read "
+             "in place every tick, never copied: (kp, kd, v_d, a_d: n "
+             "each; p_ref (3); R_ref (3x3, row-major)). Returns its index.")
+        .def("add_com", &standard_add_com, "row"_a, "kept"_a, "params"_a.noconvert(),
+             "Register a CoM task: first row, kept rows, block (kp, kd, v_d, a_d: 3 each; "
+             "c_ref (3)). Returns its index.")
+        .def("add_posture", &standard_add_posture, "row"_a, "n"_a, "kept"_a, "q_offset"_a,
+             "v_offset"_a, "params"_a.noconvert(),
+             "Register a posture task of n one-dof joints starting at q[q_offset] and "
+             "v[v_offset]: first row, kept rows, block (kp, kd, v_d, a_d: n each; q_ref (nq)). "
+             "Returns its index.")
+        .def("write", &standard_write, "A"_a.noconvert(), "b"_a.noconvert(), "J"_a, "dJ"_a,
+             "Jcom"_a, "com"_a, "vcom"_a, "acom"_a, "q"_a, "v"_a,
+             "Write every registered task's rows into A (m x nv, C order) and b (m) from the "
+             "world joint Jacobian J and its time variation dJ (6 x nv), the CoM terms, q and v. "
+             "Returns the indices of the tasks not written (a rotation error within 18 degrees "
+             "of pi).");
     nb::class_<wbc_kernel::GaussKernel>(m, "GaussKernel")
         .def(nb::init<>())
         .def_prop_ro("ticks", &wbc_kernel::GaussKernel::ticks,

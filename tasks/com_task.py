@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from wbc.reference import as_vector
-from wbc.task import Task, parse_mask, pd_gains
+from wbc.task import BlockSlot, Task, parse_mask, pd_gains
 
 COM_MASKS = {"xyz": [True, True, True], "xy": [True, True, False], "z": [False, False, True]}
 
@@ -23,6 +23,13 @@ class CoMTask(Task):
         reference: Initial CoM reference (3,), m; defaults to the current CoM.
     """
 
+    _block_n = 3
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
+    reference_velocity = BlockSlot(2)
+    reference_acceleration = BlockSlot(3)
+    reference_position = BlockSlot(None)
+
     def __init__(
         self,
         robot,
@@ -34,6 +41,7 @@ class CoMTask(Task):
         name: str = "com",
         reference=None,
     ):
+        self._block = np.zeros(4 * 3 + 3)  # kp, kd, v_d, a_d, c_ref
         super().__init__(robot, name, weight, parse_mask(mask, 3, COM_MASKS))
         self.set_gains(pd_gains(kp, kd, 3, f"task {name!r}"))
         self.set_reference(robot.com if reference is None else reference)
@@ -45,6 +53,10 @@ class CoMTask(Task):
         self.reference_acceleration = as_vector(
             acceleration, 3, f"CoM acceleration of {self.name!r}"
         )
+
+    def standard_rows(self) -> tuple | None:
+        """A plain CoM task is a standard one (a subclass writes its own rows)."""
+        return ("com", 3, -1) if type(self) is CoMTask else None
 
     def jacobian(self) -> np.ndarray:
         return self.robot.Jcom

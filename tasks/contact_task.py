@@ -5,12 +5,13 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
+import pinocchio as pin
 
-from tasks.frame_task import pose_error, write_pose_rows
+from tasks.frame_task import pose_error, store_pose, write_pose_rows
 from wbc.errors import check_positive
 from wbc.reference import as_se3
 from wbc.robot import ContactSpec
-from wbc.task import Task, TaskTerms, pd_gains
+from wbc.task import BlockSlot, Task, TaskTerms, pd_gains
 
 #: Contact kinds: a flat 6D contact (force and torque) or a point contact (force only).
 ContactKind = Literal["6d", "point"]
@@ -39,6 +40,8 @@ class ContactTask(Task):
     """
 
     is_contact = True
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
 
     def __init__(
         self,
@@ -65,6 +68,8 @@ class ContactTask(Task):
         self.frame = spec.frame
         self.frame_index = robot.frame_id(spec.frame)
         full = 6 if spec.kind == "6d" else 3
+        self._block_n = full
+        self._block = np.zeros(4 * full + 12)  # kp, kd, zero v_d and a_d, the reference pose
         super().__init__(robot, name or contact, weight, np.ones(full, dtype=bool))
         self.set_gains(pd_gains(kp, kd, full, f"contact {self.name!r}"))
         self.reset_reference()
@@ -77,7 +82,24 @@ class ContactTask(Task):
     def reset_reference(self, pose=None) -> None:
         """Hold the frame where it is now (or at ``pose``)."""
         pose = self.robot.frame_placement(self.frame_index) if pose is None else pose
-        self.reference_pose = as_se3(pose, f"reference pose of contact {self.name!r}")
+        self.reference_pose = pose
+
+    @property
+    def reference_pose(self) -> pin.SE3:
+        """The pose held (world); set it whole, by assignment or :meth:`reset_reference`."""
+        return self._reference_pose
+
+    @reference_pose.setter
+    def reference_pose(self, pose) -> None:
+        pose = as_se3(pose, f"reference pose of contact {self.name!r}")
+        self._reference_pose = pose
+        store_pose(self._block, self._block_n, pose)
+
+    def standard_rows(self) -> tuple | None:
+        """A plain contact task is a standard pose task (a subclass writes its own rows)."""
+        if type(self) is not ContactTask:
+            return None
+        return ("pose", self._block_n, self.frame_index)
 
     def jacobian(self) -> np.ndarray:
         return self.robot.frame_jacobian(self.frame_index)[: self.full_dim]

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.reference import as_se3, as_vector
-from wbc.task import Task, TaskTerms, parse_mask, pose_gains
+from wbc.task import BlockSlot, Task, TaskTerms, parse_mask, pose_gains
 
 try:  # the compiled pose error and PD rows (pose_error and Task.attractor stay the reference)
     from wbc._kernel import pose_rows_frame as _pose_rows
@@ -32,6 +32,14 @@ def pose_error(M: pin.SE3, ref: pin.SE3, dim: int = 6) -> np.ndarray:
     if dim == 6:
         e[3:] = pin.log3(ref.rotation @ M.rotation.T)
     return e
+
+
+def store_pose(block: np.ndarray, n: int, pose: pin.SE3) -> None:
+    """Write a validated reference pose into a pose task's parameter block (p_ref at 4 n, then
+    R_ref row-major), where the compiled rows read it."""
+    H = pose.homogeneous
+    block[4 * n : 4 * n + 3] = H[:3, 3]
+    block[4 * n + 3 :] = H[:3, :3].ravel()
 
 
 def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) -> bool:
@@ -99,6 +107,11 @@ class FrameTask(Task):
     """
 
     _labels: tuple[str, str, str, str] | None = None
+    _block_n = 6
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
+    reference_twist = BlockSlot(2)
+    reference_acceleration = BlockSlot(3)
 
     def __init__(
         self,
@@ -116,6 +129,7 @@ class FrameTask(Task):
     ):
         self.frame = frame
         self.frame_index = robot.frame_id(frame)
+        self._block = np.zeros(4 * 6 + 12)
         super().__init__(robot, name or frame, weight, parse_mask(mask, 6, FRAME_MASKS))
         self.set_gains(pose_gains(kp, kd, kp_orientation, kd_orientation, f"task {self.name!r}"))
         self.set_reference(
@@ -134,9 +148,22 @@ class FrameTask(Task):
             InputError: A pose that is not in SE(3), or non-finite / wrongly sized vectors.
         """
         _, pose_what, twist_what, acc_what = self._reference_labels()
-        self.reference_pose = as_se3(pose, pose_what)
+        self._set_pose(as_se3(pose, pose_what))
         self.reference_twist = as_vector(twist, 6, twist_what)
         self.reference_acceleration = as_vector(acceleration, 6, acc_what)
+
+    @property
+    def reference_pose(self) -> pin.SE3:
+        """Reference pose in the world (set it whole, by assignment or :meth:`set_reference`)."""
+        return self._reference_pose
+
+    @reference_pose.setter
+    def reference_pose(self, pose) -> None:
+        self._set_pose(as_se3(pose, self._reference_labels()[1]))
+
+    def _set_pose(self, pose: pin.SE3) -> None:
+        self._reference_pose = pose
+        store_pose(self._block, 6, pose)
 
     def _reference_labels(self) -> tuple[str, str, str, str]:
         """The task's name and the names of its reference's parts in messages (built when the
@@ -173,6 +200,10 @@ class FrameTask(Task):
     def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """Reference twist and acceleration (6,), world axes."""
         return self.reference_twist, self.reference_acceleration
+
+    def standard_rows(self) -> tuple | None:
+        """A plain frame task is a standard pose task (a subclass writes its own rows)."""
+        return ("pose", 6, self.frame_index) if type(self) is FrameTask else None
 
     def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
         if type(self).terms is not FrameTask.terms:  # a subclass's own terms are honoured

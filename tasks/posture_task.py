@@ -7,7 +7,7 @@ import pinocchio as pin
 
 from wbc.errors import check_finite_array
 from wbc.reference import as_vector
-from wbc.task import Task, parse_mask, pd_gains
+from wbc.task import BlockSlot, Task, parse_mask, pd_gains
 
 
 class PostureTask(Task):
@@ -23,6 +23,12 @@ class PostureTask(Task):
         reference: Reference configuration (nq,); defaults to the robot's standing one.
     """
 
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
+    reference_velocity = BlockSlot(2)
+    reference_acceleration = BlockSlot(3)
+    reference_q = BlockSlot(None)
+
     def __init__(
         self,
         robot,
@@ -34,6 +40,8 @@ class PostureTask(Task):
         name: str = "posture",
         reference=None,
     ):
+        self._block_n = robot.na
+        self._block = np.zeros(4 * robot.na + robot.nq)  # kp, kd, v_d, a_d, q_ref
         super().__init__(robot, name, weight, parse_mask(mask, robot.na))
         self.set_gains(pd_gains(kp, kd, robot.na, f"task {name!r}"))
         self._J = np.hstack([np.zeros((robot.na, robot.n_unactuated)), np.eye(robot.na)])
@@ -44,9 +52,16 @@ class PostureTask(Task):
         """Set the reference configuration (nq,) and actuated velocity/acceleration (na,)."""
         self.reference_q = check_finite_array(
             f"posture reference of {self.name!r}", q, (self.robot.nq,)
-        ).copy()
+        )
         self.reference_velocity = as_vector(velocity, self.robot.na, "posture velocity")
         self.reference_acceleration = as_vector(acceleration, self.robot.na, "posture acceleration")
+
+    def standard_rows(self) -> tuple | None:
+        """A plain posture task is a standard one when every actuated joint has one coordinate
+        per velocity (revolute or prismatic: q_d ⊖ q is q_d − q); else it writes its own rows."""
+        if type(self) is not PostureTask or self.robot.actuated_offsets() is None:
+            return None
+        return ("posture", self.robot.na, -1)
 
     def jacobian(self) -> np.ndarray:
         return self._J

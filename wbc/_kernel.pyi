@@ -8,6 +8,46 @@ import numpy.typing as npt
 DIAGNOSTIC_COLUMNS: tuple[str, ...]
 EIGEN_VERSION: str
 
+class StandardRows:
+    def __init__(self, nv: int, nq: int) -> None: ...
+    @property
+    def rows(self) -> int: ...
+    @property
+    def tasks(self) -> int: ...
+    def add_pose(
+        self,
+        row: int,
+        n: int,
+        kept: np.ndarray,
+        cols: np.ndarray,
+        t: np.ndarray,
+        R: np.ndarray,
+        params: np.ndarray,
+    ) -> int: ...
+    def add_com(self, row: int, kept: np.ndarray, params: np.ndarray) -> int: ...
+    def add_posture(
+        self,
+        row: int,
+        n: int,
+        kept: np.ndarray,
+        q_offset: int,
+        v_offset: int,
+        params: np.ndarray,
+    ) -> int: ...
+    def write(
+        self,
+        A: np.ndarray,
+        b: np.ndarray,
+        J: npt.ArrayLike,
+        dJ: npt.ArrayLike,
+        Jcom: npt.ArrayLike,
+        com: npt.ArrayLike,
+        vcom: npt.ArrayLike,
+        acom: npt.ArrayLike,
+        q: npt.ArrayLike,
+        v: npt.ArrayLike,
+    ) -> list[int]: ...
+
 class GaussKernel:
     def __init__(self) -> None: ...
     @property

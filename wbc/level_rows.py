@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wbc.errors import TaskError, WBCError
+from wbc.level_plan import LevelPlan, level_plan
 from wbc.task import Task, TaskRows
 
 try:  # the level's finiteness in one compiled pass (the numpy sum below stays the reference)
@@ -155,6 +156,9 @@ def collect_level(
             a programming error, never left out silently.
         WBCError: Any other typed error a task raised.
     """
+    plan = level_plan(tasks)
+    if plan is not None:
+        return _collect_planned(plan, tasks, nv, on_failure)
     m = 0
     for t in tasks:
         m += t.dim
@@ -184,6 +188,43 @@ def collect_level(
     if failed or not _finite(buf):
         return _without_failed(tasks, A, b, failed, on_failure)
     return LevelRows(views, A, b, level_layout(tuple(layout)))
+
+
+def _collect_planned(
+    plan: LevelPlan,
+    tasks: Sequence[Task],
+    nv: int,
+    on_failure: Callable[[Task, Exception], None] | None,
+) -> LevelRows:
+    """:func:`collect_level` through the level's plan: the standard tasks' rows in one compiled
+    call, the others (and a standard task the kernel left to itself this tick) each by its own
+    :meth:`~wbc.task.Task.write_rows`."""
+    m = plan.rows
+    buf = np.empty(m * (nv + 1))
+    A = buf[: m * nv].reshape(m, nv)
+    b = buf[m * nv :]
+    starts = plan.starts
+    others = plan.others + plan.write(A, b)
+    failed: list[int] = []
+    for i in others:
+        t = tasks[i]
+        k = starts[i]
+        try:
+            t.write_rows(A[k : k + t.dim], b[k : k + t.dim])
+        except WBCError:
+            raise
+        except Exception as exc:  # a user task may raise anything: it is left out, named
+            if on_failure is None:
+                raise TaskError(t.name, f"{type(exc).__name__}: {exc}") from exc
+            on_failure(t, exc)
+            failed.append(i)
+    if failed or not _finite(buf):
+        return _without_failed(tasks, A, b, sorted(failed), on_failure)
+    views = [
+        TaskRows(t.name, A[k : k + d], b[k : k + d], w, c)
+        for t, k, (d, w, c) in zip(tasks, starts, plan.layout, strict=True)
+    ]
+    return LevelRows(views, A, b, level_layout(plan.layout_key))
 
 
 def _finite(buf: np.ndarray) -> bool:

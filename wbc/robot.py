@@ -46,6 +46,9 @@ except ImportError:  # a source tree used without building the kernel
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
+#: Joint models of one coordinate whose difference q1 ⊖ q0 is q1 − q0.
+_ONE_DOF_JOINTS = ("JointModelR", "JointModelP")
+
 #: Largest deviation of the base quaternion norm from 1 that ``update`` silently normalizes.
 QUATERNION_NORM_TOLERANCE = 1e-3
 
@@ -146,6 +149,7 @@ class Robot:
         self._zero_v = np.zeros(self.nv)
         self._lower = np.tri(self.nv, k=-1, dtype=bool)  # strict lower triangle
         self._cache = _TickCache()
+        self._support_columns: dict[int, np.ndarray] = {}
         self._ticks = 0
         self.update(self.q_standing, self._zero_v)
 
@@ -460,6 +464,37 @@ class Robot:
             )
             self._cache.frames[fid] = terms
         return terms
+
+    def frame_support_columns(self, frame: str | int) -> np.ndarray:
+        """The velocity indices of the joints that move a frame (its parent joint and every joint
+        above it), increasing (int64): the only nonzero columns of its Jacobian."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        cols = self._support_columns.get(fid)
+        if cols is None:
+            model = self.model
+            joint = model.frames[fid].parentJoint
+            idx = [
+                k
+                for j in model.supports[joint]
+                if j > 0
+                for k in range(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
+            ]
+            cols = np.array(sorted(idx), dtype=np.int64)
+            cols.flags.writeable = False
+            self._support_columns[fid] = cols
+        return cols
+
+    def actuated_offsets(self) -> tuple[int, int] | None:
+        """(first actuated index in q, in v) when every actuated joint has one coordinate per
+        velocity (revolute or prismatic, where q_d ⊖ q = q_d − q), else None."""
+        model = self.model
+        first = 1 + self.n_unactuated // 6
+        joints = [model.joints[j] for j in range(first, model.njoints)]
+        if not joints or any(j.nq != 1 or j.nv != 1 for j in joints):
+            return None
+        if any(not j.shortname().startswith(_ONE_DOF_JOINTS) for j in joints):
+            return None
+        return joints[0].idx_q, joints[0].idx_v
 
     def frame_jacobian(self, frame: str | int) -> np.ndarray:
         """``J_local_world_aligned`` (6×nv): [origin velocity; angular velocity], world axes."""

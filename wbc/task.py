@@ -192,6 +192,46 @@ def pose_gains(kp: Any, kd: Any, kp_orientation: Any, kd_orientation: Any, what:
     return gains
 
 
+class BlockSlot:
+    """A vector attribute of a task kept in its parameter block (``task._block``).
+
+    The block is one contiguous float64 array per task holding its gains and reference, which
+    the compiled rows of the standard tasks read in place every tick: setting the attribute
+    copies into the block (a scalar broadcasts), reading it returns a view of the block.
+
+    Args:
+        slot: Which slot: the attribute occupies ``_block[slot * n : (slot + 1) * n]`` with
+            ``n = task._block_n``; ``None`` for the rest of the block from ``4 n`` on.
+    """
+
+    def __init__(self, slot: int | None):
+        self.slot = slot
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def _span(self, obj: Any) -> slice:
+        n = obj._block_n
+        if self.slot is None:
+            return slice(4 * n, None)
+        return slice(self.slot * n, (self.slot + 1) * n)
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        return obj._block[self._span(obj)]
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        view = obj._block[self._span(obj)]
+        try:
+            view[...] = value
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(
+                f"{self.name} of task {obj.name!r}", view.shape, np.shape(value)
+            ) from exc
+
+
 class Task(ABC):
     """Base class of all tasks: the PD attractor and the masked rows are written here once.
 
@@ -342,6 +382,16 @@ class Task(ABC):
         rhs = self.attractor(terms)
         rhs -= terms.drift
         self._put_rows(A, b, terms.jacobian, rhs)
+
+    def standard_rows(self) -> tuple | None:
+        """How the compiled rows of the standard tasks write this task, or None (the default:
+        the task writes its own rows through :meth:`write_rows`).
+
+        A standard task returns ``(kind, n, frame)``: its kind (``"pose"``, ``"com"`` or
+        ``"posture"``), full dimension and frame index (pose only, else -1); its kept rows and
+        its parameter block ``_block`` are read from the task (:class:`BlockSlot`).
+        """
+        return None
 
     def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
         """The rows of a pose task (error and PD law) in one compiled call; False when the task

@@ -37,7 +37,9 @@ def test_stacked_rows_equal_each_tasks_rows(talos, level):
         alone = task.rows()
         assert (r.name, r.weight, r.is_contact) == (task.name, task.weight, task.is_contact)
         np.testing.assert_array_equal(r.A, alone.A)
-        np.testing.assert_array_equal(r.b, alone.b)
+        # the level's standard tasks form their frames' twist and drift from the joint
+        # Jacobians (wbc.level_plan): equal to pinocchio's to round-off
+        np.testing.assert_allclose(r.b, alone.b, rtol=1e-12, atol=1e-12)
         assert np.shares_memory(r.A, rows.A) and np.shares_memory(r.b, rows.b)
         np.testing.assert_array_equal(rows.A[k : k + task.dim], alone.A)
         k += task.dim

@@ -24,6 +24,7 @@ from stack_cases import random_hand_task
 import robots
 import tasks.frame_task as frame_task_module
 import wbc
+import wbc.level_plan as plan_module
 import wbc.robot as robot_module
 import wbc.task as task_module
 from tasks import CoMTask, ContactTask, FrameTask, PostureTask
@@ -47,6 +48,7 @@ def fresh_robot(name: str):
 def python_rows(stack: wbc.Stack, monkeypatch) -> list:
     """The stack's rows with the compiled paths switched off (the Python reference)."""
     with monkeypatch.context() as m:
+        m.setattr(plan_module, "_StandardRows", None)
         m.setattr(task_module, "_pd_rows", None)
         m.setattr(frame_task_module, "_pose_rows", None)
         return stack.rows()
