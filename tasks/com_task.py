@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbc.reference import as_vector
+from wbc.reference import store_vector
 from wbc.task import BlockSlot, Task, parse_mask, pd_gains
 
 COM_MASKS = {"xyz": [True, True, True], "xy": [True, True, False], "z": [False, False, True]}
@@ -48,11 +48,10 @@ class CoMTask(Task):
 
     def set_reference(self, position, velocity=None, acceleration=None) -> None:
         """Set the CoM reference position (m), velocity (m/s), acceleration (m/s²), world frame."""
-        self.reference_position = as_vector(position, 3, f"CoM reference of {self.name!r}")
-        self.reference_velocity = as_vector(velocity, 3, f"CoM velocity of {self.name!r}")
-        self.reference_acceleration = as_vector(
-            acceleration, 3, f"CoM acceleration of {self.name!r}"
-        )
+        block = self._block  # validated, then copied into the block the compiled rows read
+        store_vector(block[12:15], position, f"CoM reference of {self.name!r}")
+        store_vector(block[6:9], velocity, f"CoM velocity of {self.name!r}")
+        store_vector(block[9:12], acceleration, f"CoM acceleration of {self.name!r}")
 
     def standard_rows(self) -> tuple | None:
         """A plain CoM task is a standard one (a subclass writes its own rows)."""

@@ -7,9 +7,8 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from tasks.frame_task import pose_error, store_pose, write_pose_rows
+from tasks.frame_task import block_pose, pose_error, store_pose, write_pose_rows
 from wbc.errors import check_positive
-from wbc.reference import as_se3
 from wbc.robot import ContactSpec
 from wbc.task import BlockSlot, Task, TaskTerms, pd_gains
 
@@ -86,14 +85,17 @@ class ContactTask(Task):
 
     @property
     def reference_pose(self) -> pin.SE3:
-        """The pose held (world); set it whole, by assignment or :meth:`reset_reference`."""
-        return self._reference_pose
+        """The pose held (world; a copy: set it whole, by assignment or
+        :meth:`reset_reference`)."""
+        pose = self._reference_pose
+        if pose is None:
+            pose = self._reference_pose = block_pose(self._block, self._block_n)
+        return pose
 
     @reference_pose.setter
     def reference_pose(self, pose) -> None:
-        pose = as_se3(pose, f"reference pose of contact {self.name!r}")
-        self._reference_pose = pose
-        store_pose(self._block, self._block_n, pose)
+        store_pose(self._block, self._block_n, pose, f"reference pose of contact {self.name!r}")
+        self._reference_pose = None
 
     def standard_rows(self) -> tuple | None:
         """A plain contact task is a standard pose task (a subclass writes its own rows)."""

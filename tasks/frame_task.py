@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbc.reference import as_se3, as_vector
+from wbc.reference import as_se3, is_rigid, store_vector
 from wbc.task import BlockSlot, Task, TaskTerms, parse_mask, pose_gains
 
 try:  # the compiled pose error and PD rows (pose_error and Task.attractor stay the reference)
@@ -34,12 +34,24 @@ def pose_error(M: pin.SE3, ref: pin.SE3, dim: int = 6) -> np.ndarray:
     return e
 
 
-def store_pose(block: np.ndarray, n: int, pose: pin.SE3) -> None:
-    """Write a validated reference pose into a pose task's parameter block (p_ref at 4 n, then
-    R_ref row-major), where the compiled rows read it."""
-    H = pose.homogeneous
+def store_pose(block: np.ndarray, n: int, pose, what: str) -> None:
+    """Validate a reference pose and write it into a pose task's parameter block (p_ref at 4 n,
+    then R_ref row-major), where the compiled rows read it.
+
+    Raises:
+        InputError: Not an SE(3) element (:func:`~wbc.reference.as_se3`); the block is left as
+            it was.
+    """
+    H = pose.homogeneous if isinstance(pose, pin.SE3) else None
+    if H is None or not is_rigid(H):
+        H = as_se3(pose, what).homogeneous
     block[4 * n : 4 * n + 3] = H[:3, 3]
     block[4 * n + 3 :] = H[:3, :3].ravel()
+
+
+def block_pose(block: np.ndarray, n: int) -> pin.SE3:
+    """The reference pose held in a pose task's parameter block (a new ``pin.SE3``)."""
+    return pin.SE3(block[4 * n + 3 :].reshape(3, 3).copy(), block[4 * n : 4 * n + 3].copy())
 
 
 def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) -> bool:
@@ -148,22 +160,25 @@ class FrameTask(Task):
             InputError: A pose that is not in SE(3), or non-finite / wrongly sized vectors.
         """
         _, pose_what, twist_what, acc_what = self._reference_labels()
-        self._set_pose(as_se3(pose, pose_what))
-        self.reference_twist = as_vector(twist, 6, twist_what)
-        self.reference_acceleration = as_vector(acceleration, 6, acc_what)
+        block = self._block
+        store_pose(block, 6, pose, pose_what)
+        self._reference_pose = None  # made from the block when read
+        store_vector(block[12:18], twist, twist_what)
+        store_vector(block[18:24], acceleration, acc_what)
 
     @property
     def reference_pose(self) -> pin.SE3:
-        """Reference pose in the world (set it whole, by assignment or :meth:`set_reference`)."""
-        return self._reference_pose
+        """Reference pose in the world (a copy: set it whole, by assignment or
+        :meth:`set_reference`)."""
+        pose = self._reference_pose
+        if pose is None:
+            pose = self._reference_pose = block_pose(self._block, 6)
+        return pose
 
     @reference_pose.setter
     def reference_pose(self, pose) -> None:
-        self._set_pose(as_se3(pose, self._reference_labels()[1]))
-
-    def _set_pose(self, pose: pin.SE3) -> None:
-        self._reference_pose = pose
-        store_pose(self._block, 6, pose)
+        store_pose(self._block, 6, pose, self._reference_labels()[1])
+        self._reference_pose = None
 
     def _reference_labels(self) -> tuple[str, str, str, str]:
         """The task's name and the names of its reference's parts in messages (built when the

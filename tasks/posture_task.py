@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.errors import check_finite_array
-from wbc.reference import as_vector
+from wbc.reference import store_vector
 from wbc.task import BlockSlot, Task, parse_mask, pd_gains
 
 
@@ -53,8 +53,9 @@ class PostureTask(Task):
         self.reference_q = check_finite_array(
             f"posture reference of {self.name!r}", q, (self.robot.nq,)
         )
-        self.reference_velocity = as_vector(velocity, self.robot.na, "posture velocity")
-        self.reference_acceleration = as_vector(acceleration, self.robot.na, "posture acceleration")
+        na = self.robot.na
+        store_vector(self._block[2 * na : 3 * na], velocity, "posture velocity")
+        store_vector(self._block[3 * na : 4 * na], acceleration, "posture acceleration")
 
     def standard_rows(self) -> tuple | None:
         """A plain posture task is a standard one when every actuated joint has one coordinate

@@ -70,6 +70,7 @@ class LevelPlan:
             k += t.dim
         self.rows = k
         self.layout_key = tuple(self.layout)
+        self.level_layout: Any = None  # the LevelLayout of layout_key, once first used
 
     def _register(self, task: Task, spec: tuple, row: int) -> bool:
         """Register one standard task; False when its spec does not fit (it then writes its

@@ -224,7 +224,10 @@ def _collect_planned(
         TaskRows(t.name, A[k : k + d], b[k : k + d], w, c)
         for t, k, (d, w, c) in zip(tasks, starts, plan.layout, strict=True)
     ]
-    return LevelRows(views, A, b, level_layout(plan.layout_key))
+    layout = plan.level_layout
+    if layout is None:
+        layout = plan.level_layout = level_layout(plan.layout_key)
+    return LevelRows(views, A, b, layout)
 
 
 def _finite(buf: np.ndarray) -> bool:

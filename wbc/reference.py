@@ -46,6 +46,33 @@ def as_se3(pose, what: str = "reference pose") -> pin.SE3:
     return _checked_se3(R, p, what)
 
 
+def is_rigid(H: np.ndarray) -> bool:
+    """Whether the 4×4 float64 H holds a rotation (within :data:`ROTATION_TOLERANCE`) and a
+    finite translation (the fast test of :func:`as_se3`)."""
+    rigid = _is_rigid_in_floats if _is_rigid_transform is None else _is_rigid_transform
+    return bool(rigid(H, ROTATION_TOLERANCE))
+
+
+def store_vector(out: np.ndarray, x, what: str) -> None:
+    """Write :func:`as_vector` of ``x`` into ``out`` (a task's parameter block): validated first,
+    so that ``out`` is left as it was when ``x`` is refused.
+
+    Raises:
+        InputError: As :func:`as_vector`.
+    """
+    if x is None:
+        out.fill(0.0)
+    elif (
+        type(x) is np.ndarray
+        and x.dtype is _FLOAT64
+        and x.shape == out.shape
+        and math.isfinite(sum(x.tolist()))
+    ):
+        out[...] = x
+    else:
+        out[...] = as_vector(x, out.shape[0], what)
+
+
 def _is_rigid_in_floats(H: np.ndarray, tol: float) -> bool:
     """Whether the 4×4 H holds a rotation and a finite translation, in plain floats: the Gram
     matrix RᵀR covers orthonormality, the determinant its sign, and a NaN fails every comparison

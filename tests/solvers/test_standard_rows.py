@@ -394,3 +394,44 @@ def test_registered_arrays_are_read_in_place_never_converted():
     args["J"] = args["J"].astype(np.float32)
     k.write(**args)
     np.testing.assert_array_equal(args["b"][:3], b64)
+
+
+def test_lazy_residuals_and_levels_equal_the_python_engine():
+    import pickle
+
+    robot = fresh_robot("talos")
+    rng = np.random.default_rng(8)
+    tasks = random_tasks(robot, rng)
+    stack = wbc.Stack([tasks[:2], tasks[2:]])
+    q, v, _a = random_state(robot, rng)
+    robot.update(q, v)
+    rows = stack.rows()
+    res = GaussSolver().solve(robot, stack, rows)
+    ref = GaussSolver(engine="python").solve(robot, stack, rows)
+    assert "residuals" not in vars(res)  # computed when first read
+    assert res.residuals.keys() == ref.residuals.keys()
+    for name, r in ref.residuals.items():
+        assert _rel(res.residuals[name], r) <= 1e-9
+    assert [d.rows for d in res.levels] == [d.rows for d in ref.levels]
+    assert [d.rank for d in res.levels] == [d.rank for d in ref.levels]
+    copied = pickle.loads(pickle.dumps(res))
+    assert copied.levels == res.levels and copy.deepcopy(res).levels == res.levels
+    np.testing.assert_array_equal(copied.residuals["com"], res.residuals["com"])
+    with pytest.raises(AttributeError):
+        _ = res.not_a_field
+
+
+def test_a_refused_reference_leaves_the_task_as_it_was():
+    robot = fresh_robot("talos")
+    hand, com = FrameTask(robot, "l_hand"), CoMTask(robot)
+    before = hand._block.copy(), com._block.copy()
+    bad = np.full(6, np.nan)
+    with pytest.raises(wbc.errors.InputError):
+        hand.set_reference(robot.frame_placement("l_hand"), bad)
+    with pytest.raises(wbc.errors.InputError):
+        hand.reference_pose = np.eye(4) * 2.0
+    with pytest.raises(wbc.errors.InputError):
+        com.set_reference([0.0, 0.0, np.inf])
+    np.testing.assert_array_equal(hand._block[:12], before[0][:12])
+    np.testing.assert_array_equal(hand._block[24:], before[0][24:])
+    np.testing.assert_array_equal(com._block[12:], before[1][12:])

@@ -3,6 +3,7 @@ record of :class:`wbc.solvers.gauss.GaussSolver`."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -98,3 +99,33 @@ class GaussResult:
     split_residual: float
     dynamics_residual: float
     info: dict = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> Any:
+        """A field the compiled engine leaves to be computed when first read (``residuals``,
+        ``levels``): computed from the tick's output, then kept."""
+        lazy = self.__dict__.get("_lazy")
+        if lazy is None or name not in lazy:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = lazy.pop(name)()
+        self.__dict__[name] = value
+        return value
+
+    def __getstate__(self) -> dict:
+        """Every field computed (a copy or a pickle holds values, not the means to compute them)."""
+        for name in list(self.__dict__.get("_lazy") or ()):
+            getattr(self, name)
+        state = dict(self.__dict__)
+        state.pop("_lazy", None)
+        return state
+
+
+def lazy_gauss_result(fields: dict[str, Any], lazy: dict[str, Callable[[], Any]]) -> GaussResult:
+    """A :class:`GaussResult` whose fields in ``lazy`` are computed when first read.
+
+    Args:
+        fields: A value for every other field.
+        lazy: Per field left out of ``fields``, the function that computes it (no argument).
+    """
+    obj = frozen_instance(GaussResult, fields)
+    obj.__dict__["_lazy"] = dict(lazy)
+    return obj

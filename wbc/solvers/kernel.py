@@ -18,7 +18,7 @@ import numpy as np
 from wbc.errors import InvalidParameterError, ShapeError
 from wbc.level_rows import LevelRows
 from wbc.solvers.gauss import GaussResult, LevelDiagnostics, task_residuals
-from wbc.solvers.gauss_result import frozen_instance
+from wbc.solvers.gauss_result import frozen_instance, lazy_gauss_result
 from wbc.task import TaskRows
 
 try:
@@ -287,46 +287,61 @@ def gauss_result_levels(
     out: KernelOutput, residual: np.ndarray, damping: float, levels: Sequence[Sequence[TaskRows]]
 ) -> GaussResult:
     """The output of :meth:`CompiledGauss.solve_levels` as a
-    :class:`~wbc.solvers.gauss.GaussResult`: per-task views of its residuals and forces."""
+    :class:`~wbc.solvers.gauss.GaussResult`: per-task views of its forces, and of its residuals
+    and the per-level diagnostics when first read (few ticks read them)."""
     forces: dict[str, np.ndarray] = {}
-    residuals: dict[str, np.ndarray] = {}
-    k = kc = 0
+    kc = 0
     for level in levels:
-        if isinstance(level, LevelRows):  # the task's rows from the level's cached layout
+        if isinstance(level, LevelRows):  # the contact tasks from the level's cached layout
             layout = level.layout
-            m, nc = layout.sqrt_weights.shape[0], layout.contact_rows.shape[0]
-            res = residual[k : k + m] if k or m != residual.shape[0] else residual
-            for r, s in zip(level, layout.task_slices, strict=True):
-                residuals[r.name] = res[s]
+            nc = layout.contact_rows.shape[0]
             if nc:
                 f = out.f[kc : kc + nc]
                 for i, s in layout.contact_tasks:
                     forces[level[i].name] = f[s]
-            k, kc = k + m, kc + nc
+                kc += nc
             continue
         for r in level:
-            d = r.b.shape[0]
-            residuals[r.name] = residual[k : k + d]
-            k += d
             if r.is_contact:
-                forces[r.name] = out.f[kc : kc + d]
-                kc += d
-    return frozen_instance(
-        GaussResult,
+                forces[r.name] = out.f[kc : kc + r.b.shape[0]]
+                kc += r.b.shape[0]
+    return lazy_gauss_result(
         {
             "qdd": out.qdd,
             "u": out.u,
             "tau": out.tau,
             "f": out.f,
             "forces": forces,
-            "residuals": residuals,
-            "levels": _diagnostics(out, damping),
             "gauss_cost": out.gauss_cost,
             "split_residual": out.split_residual,
             "dynamics_residual": out.dynamics_residual,
             "info": {"base_constraint_rows": out.base_constraint_rows},
         },
+        {
+            "residuals": lambda: _task_residuals(residual, levels),
+            "levels": lambda: _diagnostics(out, damping),
+        },
     )
+
+
+def _task_residuals(residual: np.ndarray, levels: Sequence[Sequence[TaskRows]]) -> dict:
+    """Per task name, its slice of the stacked residuals A q̈ − b (level order)."""
+    residuals: dict[str, np.ndarray] = {}
+    k = 0
+    for level in levels:
+        if isinstance(level, LevelRows):  # the task's rows from the level's cached layout
+            layout = level.layout
+            m = layout.sqrt_weights.shape[0]
+            res = residual[k : k + m] if k or m != residual.shape[0] else residual
+            for r, s in zip(level, layout.task_slices, strict=True):
+                residuals[r.name] = res[s]
+            k += m
+            continue
+        for r in level:
+            d = r.b.shape[0]
+            residuals[r.name] = residual[k : k + d]
+            k += d
+    return residuals
 
 
 def _diagnostics(out: KernelOutput, damping: float) -> list[LevelDiagnostics]:
