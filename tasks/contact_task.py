@@ -39,6 +39,7 @@ class ContactTask(Task):
     """
 
     is_contact = True
+    _reference_pose: pin.SE3 | None = None
     kp = BlockSlot(0)
     kd = BlockSlot(1)
 

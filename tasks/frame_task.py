@@ -120,6 +120,7 @@ class FrameTask(Task):
 
     _labels: tuple[str, str, str, str] | None = None
     _block_n = 6
+    _reference_pose: pin.SE3 | None = None
     kp = BlockSlot(0)
     kd = BlockSlot(1)
     reference_twist = BlockSlot(2)
