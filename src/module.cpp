@@ -600,6 +600,9 @@ struct StandardRowsPy {
     wbc_kernel::StandardRows rows;
     std::vector<AnyArray> keep;
     Eigen::Index m = 0;  // rows needed: the end of the last task's rows
+    wbc_kernel::TickTerms terms;        // set_terms: the robot's registered views
+    std::vector<AnyArray> term_arrays;  // (kept alive)
+    bool have_terms = false;
     StandardRowsPy(Eigen::Index nv, Eigen::Index nq) : rows(nv, nq) {}
 };
 
@@ -713,6 +716,48 @@ int standard_add_posture(StandardRowsPy& self, long row, int n, const IndexArray
     task.q_offset = q_offset;
     task.v_offset = v_offset;
     return add_task(self, std::move(task), row, kept, params, nq);
+}
+
+// The robot's per-tick terms registered once: views of arrays the robot updates in place
+// (pinocchio's data.J, data.dJ, data.Jcom, data.com[0], data.vcom[0], data.acom[0]).
+void standard_set_terms(StandardRowsPy& self, const AnyArray& J, const AnyArray& dJ,
+                        const AnyArray& Jcom, const AnyArray& com, const AnyArray& vcom,
+                        const AnyArray& acom) {
+    const long nv = static_cast<long>(self.rows.nv());
+    wbc_kernel::TickTerms in;
+    in.J = as_view("J", J, 6, nv);
+    in.dJ = as_view("dJ", dJ, 6, nv);
+    in.Jcom = as_view("Jcom", Jcom, 3, nv);
+    in.com = as_view("com", com, 3, 0);
+    in.vcom = as_view("vcom", vcom, 3, 0);
+    in.acom = as_view("acom", acom, 3, 0);
+    self.terms = in;
+    self.term_arrays = {J, dJ, Jcom, com, vcom, acom};
+    self.have_terms = true;
+}
+
+std::vector<int> standard_write_tick(
+    const StandardRowsPy& self, nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu> A,
+    nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> b, const AnyArray& q,
+    const AnyArray& v) {
+    if (!self.have_terms) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple(std::string("register the robot's terms (set_terms) first")));
+    }
+    const long nv = static_cast<long>(self.rows.nv()), nq = static_cast<long>(self.rows.nq());
+    const long m = static_cast<long>(A.shape(0));
+    if (m < static_cast<long>(self.m) || static_cast<long>(A.shape(1)) != nv) {
+        raise_error("ShapeError", nb::make_tuple("A", nb::make_tuple(static_cast<long>(self.m), nv),
+                                                 nb::make_tuple(m, static_cast<long>(A.shape(1)))));
+    }
+    if (static_cast<long>(b.shape(0)) != m) {
+        raise_error("ShapeError", nb::make_tuple("b", nb::make_tuple(m),
+                                                 nb::make_tuple(static_cast<long>(b.shape(0)))));
+    }
+    wbc_kernel::TickTerms in = self.terms;
+    in.q = as_view("q", q, nq, 0);
+    in.v = as_view("v", v, nv, 0);
+    return self.rows.write(in, A.data(), b.data());
 }
 
 std::vector<int> standard_write(const StandardRowsPy& self, nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu> A,
@@ -858,6 +903,16 @@ NB_MODULE(_kernel, m) {
              "Register a posture task of n one-dof joints starting at q[q_offset] and "
              "v[v_offset]: first row, kept rows, block (kp, kd, v_d, a_d: n each; q_ref (nq)). "
              "Returns its index.")
+        .def("set_terms", &standard_set_terms, "J"_a.noconvert(), "dJ"_a.noconvert(),
+             "Jcom"_a.noconvert(), "com"_a.noconvert(), "vcom"_a.noconvert(),
+             "acom"_a.noconvert(),
+             "Register the robot's per-tick terms once: views (float64, any strides) of the "
+             "arrays it updates in place, read at every write_tick: the world joint Jacobian J "
+             "and its time variation dJ (6 x nv), the CoM Jacobian (3 x nv), the CoM, its "
+             "velocity and its drift (3).")
+        .def("write_tick", &standard_write_tick, "A"_a.noconvert(), "b"_a.noconvert(), "q"_a,
+             "v"_a,
+             "write() with the terms registered by set_terms: only the rows, q and v cross.")
         .def("write", &standard_write, "A"_a.noconvert(), "b"_a.noconvert(), "J"_a, "dJ"_a,
              "Jcom"_a, "com"_a, "vcom"_a, "acom"_a, "q"_a, "v"_a,
              "Write every registered task's rows into A (m x nv, C order) and b (m) from the "

@@ -34,6 +34,18 @@ class StandardRows:
         v_offset: int,
         params: np.ndarray,
     ) -> int: ...
+    def set_terms(
+        self,
+        J: np.ndarray,
+        dJ: np.ndarray,
+        Jcom: np.ndarray,
+        com: np.ndarray,
+        vcom: np.ndarray,
+        acom: np.ndarray,
+    ) -> None: ...
+    def write_tick(
+        self, A: np.ndarray, b: np.ndarray, q: npt.ArrayLike, v: npt.ArrayLike
+    ) -> list[int]: ...
     def write(
         self,
         A: np.ndarray,

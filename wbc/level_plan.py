@@ -10,7 +10,10 @@ own rows into the same buffer (:meth:`~wbc.task.Task.write_rows`); the Python ro
 reference the compiled ones are tested against.
 
 A :class:`LevelPlan` depends only on the level's layout (its tasks, their weights and masks) and
-the robot's pinocchio data: it is built once and reused every tick with that layout.
+the robot's pinocchio data: it is built once and reused every tick with that layout. It reads
+the data as :meth:`~wbc.robot.Robot.update` leaves it (a pinocchio algorithm run on the robot's
+data at another state between the update and the rows would be read too, as the Python rows read
+the frame placements).
 """
 
 from __future__ import annotations
@@ -51,12 +54,13 @@ class LevelPlan:
         self.robot = robot
         self.data = robot.data
         data = robot.data
-        self.J, self.dJ = data.J, data.dJ  # views of the data's buffers, updated in place
         self.starts: list[int] = []
         self.layout: list[tuple[int, float, bool]] = []
         self.standard: list[int] = []
         self.others: list[int] = []
         self.kernel = _StandardRows(robot.nv, robot.nq)
+        # the terms Robot.update leaves in the data, read in place every tick
+        self.kernel.set_terms(data.J, data.dJ, data.Jcom, data.com[0], data.vcom[0], data.acom[0])
         self._views: list[Any] = []  # the frames' placement views (they do not own their data)
         k = 0
         for i, t in enumerate(tasks):
@@ -101,26 +105,16 @@ class LevelPlan:
         level's tasks) of those the kernel left to their own rows this tick (a rotation error
         near π)."""
         robot = self.robot
-        failed = self.kernel.write(
-            A,
-            b,
-            self.J,
-            self.dJ,
-            robot.Jcom,
-            robot.com,
-            robot.com_velocity,
-            robot.com_drift,
-            robot.q,
-            robot.v,
-        )
+        failed = self.kernel.write_tick(A, b, robot.q, robot.v)
         return [self.standard[k] for k in failed] if failed else failed
 
 
-_PLANS: OrderedDict[int, LevelPlan] = OrderedDict()
+_PLANS: OrderedDict[tuple, LevelPlan] = OrderedDict()
 
 
 def plan_key(tasks: Sequence[Task]) -> tuple:
-    """The layout a plan depends on: each task, its weight and mask, and the robot's data."""
+    """The layout a plan depends on: each task, its weight and mask, and the robot's data (the
+    plan keeps them alive, so that their ids stay theirs)."""
     return (
         id(tasks[0].robot.data),
         *[(id(t), t.weight, id(t._mask)) for t in tasks],
@@ -128,17 +122,14 @@ def plan_key(tasks: Sequence[Task]) -> tuple:
 
 
 def level_plan(tasks: Sequence[Task]) -> LevelPlan | None:
-    """The plan of a level (built on first use per layout), or None when the kernel is missing,
-    the level is empty or holds no standard task."""
+    """The plan of a level (built on first use per layout, shared by every list of the same
+    tasks), or None when the kernel is missing, the level is empty or holds no standard task."""
     if _StandardRows is None or not tasks:
         return None
     key = plan_key(tasks)
-    plan = _PLANS.get(id(tasks))
-    if plan is not None and plan.key == key:
-        return plan if plan.standard else None
-    plan = LevelPlan(key, tasks, tasks[0].robot)
-    _PLANS[id(tasks)] = plan
-    _PLANS.move_to_end(id(tasks))
-    while len(_PLANS) > PLAN_CACHE_SIZE:
-        _PLANS.popitem(last=False)
+    plan = _PLANS.get(key)
+    if plan is None:
+        plan = _PLANS[key] = LevelPlan(key, tasks, tasks[0].robot)
+        while len(_PLANS) > PLAN_CACHE_SIZE:
+            _PLANS.popitem(last=False)
     return plan if plan.standard else None

@@ -435,3 +435,26 @@ def test_a_refused_reference_leaves_the_task_as_it_was():
     np.testing.assert_array_equal(hand._block[:12], before[0][:12])
     np.testing.assert_array_equal(hand._block[24:], before[0][24:])
     np.testing.assert_array_equal(com._block[12:], before[1][12:])
+
+
+def test_registered_terms_give_the_rows_of_write():
+    rng = np.random.default_rng(3)
+    k, _keep = _pose_kernel(rng)
+    k.add_com(6, np.array([0, 2], dtype=np.int64), np.abs(rng.normal(size=15)))
+    args = _kernel_args(rng)
+    args["A"], args["b"] = np.empty((8, _NV)), np.empty(8)
+    A, b = np.empty((8, _NV)), np.empty(8)
+    with pytest.raises(WBCError):
+        k.write_tick(A, b, args["q"], args["v"])
+    terms = {key: args[key] for key in ("J", "dJ", "Jcom", "com", "vcom", "acom")}
+    k.set_terms(**terms)
+    assert k.write(**args) == k.write_tick(A, b, args["q"], args["v"]) == []
+    np.testing.assert_array_equal(A, args["A"])
+    np.testing.assert_array_equal(b, args["b"])
+    terms["J"][:] = rng.normal(size=(6, _NV))  # updated in place: read at the next write
+    k.write_tick(A, b, args["q"], args["v"])
+    assert not np.array_equal(A[:6], args["A"][:6])
+    with pytest.raises(TypeError):  # a converted copy would go stale
+        k.set_terms(**{**terms, "com": terms["com"].astype(np.float32)})
+    with pytest.raises(WBCError):
+        k.set_terms(**{**terms, "J": np.zeros((3, _NV))})
