@@ -893,8 +893,8 @@ NB_MODULE(_kernel, m) {
              "Register a pose task: its first row, n (6, or 3 for the position), its kept rows, "
              "the velocity columns of the frame's supporting joints, views of the frame's world "
              "translation (3) and rotation (3x3), and its parameter block (float64 arrays read "
-             "in place every tick, never copied: (kp, kd, v_d, a_d: n "
-             "each; p_ref (3); R_ref (3x3, row-major)). Returns its index.")
+             "in place every tick, never copied): kp, kd, v_d, a_d (n each), then the "
+             "reference's 4x4 homogeneous matrix (row-major). Returns its index.")
         .def("add_com", &standard_add_com, "row"_a, "kept"_a, "params"_a.noconvert(),
              "Register a CoM task: first row, kept rows, block (kp, kd, v_d, a_d: 3 each; "
              "c_ref (3)). Returns its index.")

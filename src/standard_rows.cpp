@@ -28,7 +28,7 @@ inline Eigen::Index kept_row(const StandardTask& t, Eigen::Index i) {
 Eigen::Index params_size(Kind kind, int n, Eigen::Index nq) {
     switch (kind) {
         case Kind::pose:
-            return 4 * n + 12;
+            return 4 * n + 16;
         case Kind::com:
             return 4 * n + 3;
         case Kind::posture:
@@ -62,13 +62,14 @@ bool StandardRows::write_pose(const StandardTask& t, const TickTerms& in, double
     const double* prm = t.params;
     const Eigen::Vector3d p(t.t(0), t.t(1), t.t(2));
     Eigen::Matrix<double, 6, 1> e;
-    e.head<3>() = Eigen::Vector3d(prm[4 * n], prm[4 * n + 1], prm[4 * n + 2]) - p;
+    const double* H_ref = prm + 4 * n;  // the reference's 4 × 4 homogeneous matrix, row-major
+    e.head<3>() = Eigen::Vector3d(H_ref[3], H_ref[7], H_ref[11]) - p;
     if (n == 6) {
         Eigen::Matrix3d R, R_ref;
         for (int i = 0; i < 3; ++i) {
             for (int j = 0; j < 3; ++j) {
                 R(i, j) = t.R(i, j);
-                R_ref(i, j) = prm[4 * n + 3 + 3 * i + j];
+                R_ref(i, j) = H_ref[4 * i + j];
             }
         }
         Eigen::Vector3d w;

@@ -46,8 +46,8 @@ struct StandardTask {
     Eigen::Index dim() const { return kept.empty() ? n : static_cast<Eigen::Index>(kept.size()); }
 };
 
-// Length of a task's parameter block: 4 n + 12 (pose: p_ref, R_ref row-major), 4 n + 3 (CoM:
-// c_ref), 4 n + nq (posture: q_ref).
+// Length of a task's parameter block: 4 n + 16 (pose: the reference's 4 × 4 homogeneous matrix,
+// row-major), 4 n + 3 (CoM: c_ref), 4 n + nq (posture: q_ref).
 Eigen::Index params_size(Kind kind, int n, Eigen::Index nq);
 
 class StandardRows {

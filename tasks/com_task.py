@@ -42,16 +42,18 @@ class CoMTask(Task):
         reference=None,
     ):
         self._block = np.zeros(4 * 3 + 3)  # kp, kd, v_d, a_d, c_ref
+        self._views = self._block[12:15], self._block[6:9], self._block[9:12]
         super().__init__(robot, name, weight, parse_mask(mask, 3, COM_MASKS))
         self.set_gains(pd_gains(kp, kd, 3, f"task {name!r}"))
         self.set_reference(robot.com if reference is None else reference)
 
     def set_reference(self, position, velocity=None, acceleration=None) -> None:
         """Set the CoM reference position (m), velocity (m/s), acceleration (m/s²), world frame."""
-        block = self._block  # validated, then copied into the block the compiled rows read
-        store_vector(block[12:15], position, f"CoM reference of {self.name!r}")
-        store_vector(block[6:9], velocity, f"CoM velocity of {self.name!r}")
-        store_vector(block[9:12], acceleration, f"CoM acceleration of {self.name!r}")
+        # validated, then copied into the block the compiled rows read
+        c_ref, v_ref, a_ref = self._views
+        store_vector(c_ref, position, f"CoM reference of {self.name!r}")
+        store_vector(v_ref, velocity, f"CoM velocity of {self.name!r}")
+        store_vector(a_ref, acceleration, f"CoM acceleration of {self.name!r}")
 
     def standard_rows(self) -> tuple | None:
         """A plain CoM task is a standard one (a subclass writes its own rows)."""

@@ -7,7 +7,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from tasks.frame_task import block_pose, pose_error, store_pose, write_pose_rows
+from tasks.frame_task import block_pose, pose_error, pose_views, store_pose, write_pose_rows
 from wbc.errors import check_positive
 from wbc.robot import ContactSpec
 from wbc.task import BlockSlot, Task, TaskTerms, pd_gains
@@ -69,7 +69,8 @@ class ContactTask(Task):
         self.frame_index = robot.frame_id(spec.frame)
         full = 6 if spec.kind == "6d" else 3
         self._block_n = full
-        self._block = np.zeros(4 * full + 12)  # kp, kd, zero v_d and a_d, the reference pose
+        self._block = np.zeros(4 * full + 16)  # kp, kd, zero v_d and a_d, the reference's 4×4
+        self._H_ref = pose_views(self._block, full)[0]
         super().__init__(robot, name or contact, weight, np.ones(full, dtype=bool))
         self.set_gains(pd_gains(kp, kd, full, f"contact {self.name!r}"))
         self.reset_reference()
@@ -90,12 +91,12 @@ class ContactTask(Task):
         :meth:`reset_reference`)."""
         pose = self._reference_pose
         if pose is None:
-            pose = self._reference_pose = block_pose(self._block, self._block_n)
+            pose = self._reference_pose = block_pose(self._H_ref)
         return pose
 
     @reference_pose.setter
     def reference_pose(self, pose) -> None:
-        store_pose(self._block, self._block_n, pose, f"reference pose of contact {self.name!r}")
+        store_pose(self._H_ref, pose, f"reference pose of contact {self.name!r}")
         self._reference_pose = None
 
     def standard_rows(self) -> tuple | None:

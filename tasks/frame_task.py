@@ -34,24 +34,29 @@ def pose_error(M: pin.SE3, ref: pin.SE3, dim: int = 6) -> np.ndarray:
     return e
 
 
-def store_pose(block: np.ndarray, n: int, pose, what: str) -> None:
-    """Validate a reference pose and write it into a pose task's parameter block (p_ref at 4 n,
-    then R_ref row-major), where the compiled rows read it.
+def store_pose(H_ref: np.ndarray, pose, what: str) -> None:
+    """Validate a reference pose and write its homogeneous matrix into ``H_ref`` (the 4×4 view of
+    a pose task's parameter block that the compiled rows read).
 
     Raises:
-        InputError: Not an SE(3) element (:func:`~wbc.reference.as_se3`); the block is left as
+        InputError: Not an SE(3) element (:func:`~wbc.reference.as_se3`); ``H_ref`` is left as
             it was.
     """
     H = pose.homogeneous if isinstance(pose, pin.SE3) else None
     if H is None or not is_rigid(H):
         H = as_se3(pose, what).homogeneous
-    block[4 * n : 4 * n + 3] = H[:3, 3]
-    block[4 * n + 3 :] = H[:3, :3].ravel()
+    H_ref[...] = H
 
 
-def block_pose(block: np.ndarray, n: int) -> pin.SE3:
+def pose_views(block: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views of a pose task's parameter block: the reference's 4×4 homogeneous matrix, its twist
+    and its acceleration (n each)."""
+    return block[4 * n :].reshape(4, 4), block[2 * n : 3 * n], block[3 * n : 4 * n]
+
+
+def block_pose(H_ref: np.ndarray) -> pin.SE3:
     """The reference pose held in a pose task's parameter block (a new ``pin.SE3``)."""
-    return pin.SE3(block[4 * n + 3 :].reshape(3, 3).copy(), block[4 * n : 4 * n + 3].copy())
+    return pin.SE3(H_ref[:3, :3].copy(), H_ref[:3, 3].copy())
 
 
 def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) -> bool:
@@ -142,7 +147,8 @@ class FrameTask(Task):
     ):
         self.frame = frame
         self.frame_index = robot.frame_id(frame)
-        self._block = np.zeros(4 * 6 + 12)
+        self._block = np.zeros(4 * 6 + 16)  # kp, kd, v_d, a_d, the reference's 4×4 matrix
+        self._H_ref, self._twist_ref, self._acc_ref = pose_views(self._block, 6)
         super().__init__(robot, name or frame, weight, parse_mask(mask, 6, FRAME_MASKS))
         self.set_gains(pose_gains(kp, kd, kp_orientation, kd_orientation, f"task {self.name!r}"))
         self.set_reference(
@@ -161,11 +167,10 @@ class FrameTask(Task):
             InputError: A pose that is not in SE(3), or non-finite / wrongly sized vectors.
         """
         _, pose_what, twist_what, acc_what = self._reference_labels()
-        block = self._block
-        store_pose(block, 6, pose, pose_what)
+        store_pose(self._H_ref, pose, pose_what)
         self._reference_pose = None  # made from the block when read
-        store_vector(block[12:18], twist, twist_what)
-        store_vector(block[18:24], acceleration, acc_what)
+        store_vector(self._twist_ref, twist, twist_what)
+        store_vector(self._acc_ref, acceleration, acc_what)
 
     @property
     def reference_pose(self) -> pin.SE3:
@@ -173,12 +178,12 @@ class FrameTask(Task):
         :meth:`set_reference`)."""
         pose = self._reference_pose
         if pose is None:
-            pose = self._reference_pose = block_pose(self._block, 6)
+            pose = self._reference_pose = block_pose(self._H_ref)
         return pose
 
     @reference_pose.setter
     def reference_pose(self, pose) -> None:
-        store_pose(self._block, 6, pose, self._reference_labels()[1])
+        store_pose(self._H_ref, pose, self._reference_labels()[1])
         self._reference_pose = None
 
     def _reference_labels(self) -> tuple[str, str, str, str]:

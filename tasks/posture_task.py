@@ -41,7 +41,9 @@ class PostureTask(Task):
         reference=None,
     ):
         self._block_n = robot.na
-        self._block = np.zeros(4 * robot.na + robot.nq)  # kp, kd, v_d, a_d, q_ref
+        na = robot.na
+        self._block = np.zeros(4 * na + robot.nq)  # kp, kd, v_d, a_d, q_ref
+        self._views = self._block[2 * na : 3 * na], self._block[3 * na : 4 * na]
         super().__init__(robot, name, weight, parse_mask(mask, robot.na))
         self.set_gains(pd_gains(kp, kd, robot.na, f"task {name!r}"))
         self._J = np.hstack([np.zeros((robot.na, robot.n_unactuated)), np.eye(robot.na)])
@@ -53,9 +55,9 @@ class PostureTask(Task):
         self.reference_q = check_finite_array(
             f"posture reference of {self.name!r}", q, (self.robot.nq,)
         )
-        na = self.robot.na
-        store_vector(self._block[2 * na : 3 * na], velocity, "posture velocity")
-        store_vector(self._block[3 * na : 4 * na], acceleration, "posture acceleration")
+        v_ref, a_ref = self._views
+        store_vector(v_ref, velocity, "posture velocity")
+        store_vector(a_ref, acceleration, "posture acceleration")
 
     def standard_rows(self) -> tuple | None:
         """A plain posture task is a standard one when every actuated joint has one coordinate

@@ -293,8 +293,8 @@ def _kernel_args(rng) -> dict:
 
 def _pose_kernel(rng):
     k = _kernel.StandardRows(_NV, _NQ)
-    t, R, block = rng.normal(size=3), pin.exp3(rng.normal(size=3)), rng.normal(size=36)
-    block[27:] = np.eye(3).ravel()
+    t, R, block = rng.normal(size=3), pin.exp3(rng.normal(size=3)), rng.normal(size=40)
+    block[24:] = np.eye(4).ravel()  # the reference's homogeneous matrix
     k.add_pose(0, 6, np.empty(0, dtype=np.int64), np.arange(_NV, dtype=np.int64), t, R, block)
     return k, (t, R, block)
 
@@ -330,7 +330,7 @@ def test_fuzz_write_refuses_every_wrong_shape(key, delta, axis):
     n=st.integers(2, 7),
     kept=st.lists(st.integers(-1, 7), max_size=4),
     cols=st.lists(st.integers(-1, _NV + 1), max_size=4),
-    block=st.integers(30, 40),
+    block=st.integers(26, 42),
 )
 def test_fuzz_registration_checks_every_argument(row, n, kept, cols, block):
     k = _kernel.StandardRows(_NV, _NQ)
@@ -342,7 +342,7 @@ def test_fuzz_registration_checks_every_argument(row, n, kept, cols, block):
         and list(kept) == sorted(set(kept))
         and all(0 <= c < _NV for c in cols)
         and list(cols) == sorted(set(cols))
-        and block == 4 * n + 12
+        and block == 4 * n + 16
     )
     args = (row, n, kept_a, cols_a, np.zeros(3), np.eye(3), np.zeros(block))
     if ok:
