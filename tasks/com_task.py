@@ -42,7 +42,7 @@ class CoMTask(Task):
         reference=None,
     ):
         self._block = np.zeros(4 * 3 + 3)  # kp, kd, v_d, a_d, c_ref
-        self._views = self._block[12:15], self._block[6:9], self._block[9:12]
+        self._bind_block()
         super().__init__(robot, name, weight, parse_mask(mask, 3, COM_MASKS))
         self.set_gains(pd_gains(kp, kd, 3, f"task {name!r}"))
         self.set_reference(robot.com if reference is None else reference)
@@ -54,6 +54,9 @@ class CoMTask(Task):
         store_vector(c_ref, position, f"CoM reference of {self.name!r}")
         store_vector(v_ref, velocity, f"CoM velocity of {self.name!r}")
         store_vector(a_ref, acceleration, f"CoM acceleration of {self.name!r}")
+
+    def _bind_block(self) -> None:
+        self._views = self._block[12:15], self._block[6:9], self._block[9:12]
 
     def standard_rows(self) -> tuple | None:
         """A plain CoM task is a standard one (a subclass writes its own rows)."""

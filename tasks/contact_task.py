@@ -70,7 +70,7 @@ class ContactTask(Task):
         full = 6 if spec.kind == "6d" else 3
         self._block_n = full
         self._block = np.zeros(4 * full + 16)  # kp, kd, zero v_d and a_d, the reference's 4×4
-        self._H_ref = pose_views(self._block, full)[0]
+        self._bind_block()
         super().__init__(robot, name or contact, weight, np.ones(full, dtype=bool))
         self.set_gains(pd_gains(kp, kd, full, f"contact {self.name!r}"))
         self.reset_reference()
@@ -98,6 +98,9 @@ class ContactTask(Task):
     def reference_pose(self, pose) -> None:
         store_pose(self._H_ref, pose, f"reference pose of contact {self.name!r}")
         self._reference_pose = None
+
+    def _bind_block(self) -> None:
+        self._H_ref = pose_views(self._block, self._block_n)[0]
 
     def standard_rows(self) -> tuple | None:
         """A plain contact task is a standard pose task (a subclass writes its own rows)."""

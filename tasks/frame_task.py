@@ -148,7 +148,7 @@ class FrameTask(Task):
         self.frame = frame
         self.frame_index = robot.frame_id(frame)
         self._block = np.zeros(4 * 6 + 16)  # kp, kd, v_d, a_d, the reference's 4×4 matrix
-        self._H_ref, self._twist_ref, self._acc_ref = pose_views(self._block, 6)
+        self._bind_block()
         super().__init__(robot, name or frame, weight, parse_mask(mask, 6, FRAME_MASKS))
         self.set_gains(pose_gains(kp, kd, kp_orientation, kd_orientation, f"task {self.name!r}"))
         self.set_reference(
@@ -221,6 +221,9 @@ class FrameTask(Task):
     def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """Reference twist and acceleration (6,), world axes."""
         return self.reference_twist, self.reference_acceleration
+
+    def _bind_block(self) -> None:
+        self._H_ref, self._twist_ref, self._acc_ref = pose_views(self._block, 6)
 
     def standard_rows(self) -> tuple | None:
         """A plain frame task is a standard pose task (a subclass writes its own rows)."""

@@ -43,7 +43,7 @@ class PostureTask(Task):
         self._block_n = robot.na
         na = robot.na
         self._block = np.zeros(4 * na + robot.nq)  # kp, kd, v_d, a_d, q_ref
-        self._views = self._block[2 * na : 3 * na], self._block[3 * na : 4 * na]
+        self._bind_block()
         super().__init__(robot, name, weight, parse_mask(mask, robot.na))
         self.set_gains(pd_gains(kp, kd, robot.na, f"task {name!r}"))
         self._J = np.hstack([np.zeros((robot.na, robot.n_unactuated)), np.eye(robot.na)])
@@ -58,6 +58,10 @@ class PostureTask(Task):
         v_ref, a_ref = self._views
         store_vector(v_ref, velocity, "posture velocity")
         store_vector(a_ref, acceleration, "posture acceleration")
+
+    def _bind_block(self) -> None:
+        na = self._block_n
+        self._views = self._block[2 * na : 3 * na], self._block[3 * na : 4 * na]
 
     def standard_rows(self) -> tuple | None:
         """A plain posture task is a standard one when every actuated joint has one coordinate

@@ -32,7 +32,7 @@ except ImportError:  # a source tree used without building the kernel
     _StandardRows = None  # type: ignore[assignment,misc]
 
 #: Plans kept (one per level layout; a stack has a few, contact changes add some).
-PLAN_CACHE_SIZE = 64
+PLAN_CACHE_SIZE = 32
 
 
 class LevelPlan:

@@ -274,6 +274,15 @@ class Task(ABC):
         self.weight = check_gain(f"weight of task {name!r}", weight)
         self.mask = mask
 
+    def __setstate__(self, state: dict) -> None:
+        """A copy or an unpickled task: its attributes, then its views of its own parameter
+        block made anew (a copied view would no longer share the copy's block)."""
+        self.__dict__.update(state)
+        self._bind_block()
+
+    def _bind_block(self) -> None:
+        """Make the views of the task's parameter block it keeps (none by default)."""
+
     @property
     def mask(self) -> np.ndarray:
         """Boolean row mask (full_dim,)."""

@@ -458,3 +458,65 @@ def test_registered_terms_give_the_rows_of_write():
         k.set_terms(**{**terms, "com": terms["com"].astype(np.float32)})
     with pytest.raises(WBCError):
         k.set_terms(**{**terms, "J": np.zeros((3, _NV))})
+
+
+def test_copied_and_unpickled_tasks_keep_their_own_blocks(monkeypatch):
+    import pickle
+
+    robot = fresh_robot("talos")
+    rng = np.random.default_rng(6)
+    stack = wbc.Stack([random_tasks(robot, rng)])
+    for twin in (copy.deepcopy(stack), pickle.loads(pickle.dumps(stack))):
+        twin_robot = twin.robot
+        q, v, _a = random_state(twin_robot, rng)
+        twin_robot.update(q, v)
+        for t in twin:  # every kind changes its reference and gains on the copy
+            if isinstance(t, FrameTask):
+                M = twin_robot.frame_placement(t.frame_index)
+                t.set_reference(pin.SE3(M.rotation, M.translation + 0.01), rng.normal(size=6))
+            elif isinstance(t, ContactTask):
+                t.reset_reference()
+            elif isinstance(t, CoMTask):
+                t.set_reference(twin_robot.com + 0.01, rng.normal(size=3))
+            else:
+                t.set_reference(twin_robot.q_standing, rng.normal(size=twin_robot.na))
+            t.kp = 2.0 * t.kp
+        assert_rows_agree(twin, monkeypatch)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    row=st.integers(-1, 2),
+    n=st.integers(-1, _NV + 1),
+    q_offset=st.integers(-1, _NQ),
+    v_offset=st.integers(-1, _NV),
+    block=st.integers(0, 4 * _NV + _NQ + 1),
+)
+def test_fuzz_posture_and_com_registration(row, n, q_offset, v_offset, block):
+    k = _kernel.StandardRows(_NV, _NQ)
+    ok = (
+        row >= 0
+        and n >= 1
+        and q_offset >= 0
+        and v_offset >= 0
+        and q_offset + n <= _NQ
+        and v_offset + n <= _NV
+        and block == 4 * n + _NQ
+    )
+    args = (row, n, np.empty(0, dtype=np.int64), q_offset, v_offset, np.zeros(block))
+    if ok:
+        assert k.add_posture(*args) == 0
+        A, b = np.full((row + n, _NV), np.nan), np.full(row + n, np.nan)
+        rng = np.random.default_rng(0)
+        terms = {key: x for key, x in _kernel_args(rng).items() if key not in ("A", "b")}
+        assert k.write(A, b, **terms) == []
+        assert np.isfinite(A[row:]).all() and np.isfinite(b[row:]).all()
+    else:
+        with pytest.raises(WBCError):
+            k.add_posture(*args)
+    com_ok = row >= 0 and block == 15
+    if com_ok:
+        k.add_com(row, np.empty(0, dtype=np.int64), np.zeros(block))
+    else:
+        with pytest.raises(WBCError):
+            k.add_com(row, np.empty(0, dtype=np.int64), np.zeros(block))
