@@ -282,6 +282,7 @@ class Task(ABC):
 
     def _bind_block(self) -> None:
         """Make the views of the task's parameter block it keeps (none by default)."""
+        return None
 
     @property
     def mask(self) -> np.ndarray:
