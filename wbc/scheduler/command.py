@@ -17,7 +17,7 @@ import numpy as np
 from wbc.errors import SolverError
 from wbc.level_rows import LevelRows
 from wbc.scheduler.agreement import Agreement
-from wbc.scheduler.guard import forward_dynamics, guard_command
+from wbc.scheduler.guard import forward_dynamics, guard_command, passes_guard
 from wbc.solvers.gauss import GaussResult
 from wbc.solvers.gauss_result import frozen_instance
 
@@ -130,27 +130,35 @@ def choose_command(
     chosen: GaussResult | QPResult | None = gauss_res
     if qp_res is not None and _finite_result(qp_res):
         chosen = qp_res
-    contact_rows = [r for level in rows for r in level if r.is_contact]
-    held = [r for r in contact_rows if ramps.get(r.name, 1.0) > 0.0]
     if chosen is None or not _finite_result(chosen):
         if strict:
             raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
         warnings.append("no solver produced finite torques: holding the last command")
         tau = held_torques(robot, last)
-        qdd, forces = forward_dynamics(robot, tau, held)
+        qdd, forces = forward_dynamics(robot, tau, _held_contacts(rows, ramps))
         source, base_residual = "hold", 0.0
     else:
         tau, qdd = chosen.tau.copy(), chosen.qdd.copy()
         forces = {k: f.copy() for k, f in chosen.forces.items()}
         base_residual = _base_residual(chosen)
         source = candidates.qp_name if chosen is qp_res else candidates.gauss_name
-    guarded = guard_command(robot, tau, qdd, forces, held, base_residual)
+        if passes_guard(robot, tau, base_residual):  # the usual tick: sent as it is
+            return frozen_instance(
+                Chosen, {"source": source, "tau": tau, "qdd": qdd, "forces": forces}
+            )
+    guarded = guard_command(robot, tau, qdd, forces, _held_contacts(rows, ramps), base_residual)
     if guarded.warning is not None:
         warnings.append(guarded.warning)
     return frozen_instance(
         Chosen,
         {"source": source, "tau": guarded.tau, "qdd": guarded.qdd, "forces": guarded.forces},
     )
+
+
+def _held_contacts(rows: list[LevelRows], ramps: dict[str, float]) -> list:
+    """The contact rows a recomputation holds: every contact not ramped out to scale 0."""
+    contact_rows = [r for level in rows for r in level if r.is_contact]
+    return [r for r in contact_rows if ramps.get(r.name, 1.0) > 0.0]
 
 
 def held_torques(robot, last: Command | None) -> np.ndarray:

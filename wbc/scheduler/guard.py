@@ -85,15 +85,14 @@ def guard_command(
     Returns:
         The guarded command.
     """
-    lo, hi = robot.tau_min, robot.tau_max
-    unbalanced = not base_residual <= BASE_RESIDUAL_TOL  # scale ≥ 1: h only when needed
-    if unbalanced:
-        scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
-        unbalanced = not base_residual <= BASE_RESIDUAL_TOL * scale
-    if not unbalanced and _within(tau, lo, hi):
+    if passes_guard(robot, tau, base_residual):
         return frozen_instance(
             GuardedCommand, {"tau": tau, "qdd": qdd, "forces": forces, "warning": None}
         )
+    lo, hi = robot.tau_min, robot.tau_max
+    unbalanced = not base_residual <= BASE_RESIDUAL_TOL * max(
+        1.0, math.sqrt(float(robot.h @ robot.h))
+    )
     excess = np.maximum(tau - hi, lo - tau)
     worst = float(excess.max()) if excess.size else 0.0
     if worst <= 0.0 and not unbalanced:
@@ -118,6 +117,18 @@ def guard_command(
         "; q̈ and contact forces recomputed by forward dynamics from the torques sent"
     )
     return GuardedCommand(clipped, qdd_new, forces_new, warning)
+
+
+def passes_guard(robot, tau: np.ndarray, base_residual: float) -> bool:
+    """Whether :func:`guard_command` would send (τ, q̈, f) unchanged without a warning: τ finite
+    and within the limits, and the base rows balanced to :data:`BASE_RESIDUAL_TOL` (with the
+    scale ``max(1, ‖h‖)`` only computed when needed). False means "not sure": the guard decides.
+    """
+    if not base_residual <= BASE_RESIDUAL_TOL:
+        scale = max(1.0, math.sqrt(float(robot.h @ robot.h)))
+        if not base_residual <= BASE_RESIDUAL_TOL * scale:
+            return False
+    return _within(tau, robot.tau_min, robot.tau_max)
 
 
 def _within(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
