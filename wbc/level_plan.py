@@ -66,7 +66,7 @@ class LevelPlan:
         for i, t in enumerate(tasks):
             self.starts.append(k)
             self.layout.append((t.dim, t.weight, t.is_contact))
-            spec = t.standard_rows()
+            spec = t.standard_rows() if t.robot is robot else None  # another robot's data
             if spec is not None and self._register(t, spec, k):
                 self.standard.append(i)
             else:

@@ -520,3 +520,17 @@ def test_fuzz_posture_and_com_registration(row, n, q_offset, v_offset, block):
     else:
         with pytest.raises(WBCError):
             k.add_com(row, np.empty(0, dtype=np.int64), np.zeros(block))
+
+
+def test_a_task_of_another_robot_in_a_collected_level_reads_its_own_robot(monkeypatch):
+    a, b = fresh_robot("talos"), fresh_robot("talos")
+    rng = np.random.default_rng(9)
+    for r in (a, b):
+        q, v, _a = random_state(r, rng)
+        r.update(q, v)
+    tasks = [CoMTask(a), FrameTask(b, "l_hand")]
+    fused = wbc.level_rows.collect_level(tasks, a.nv)
+    with monkeypatch.context() as m:
+        m.setattr(plan_module, "_StandardRows", None)
+        reference = wbc.level_rows.collect_level(tasks, a.nv)
+    assert _rel(fused.A, reference.A) <= REL_TOL and _rel(fused.b, reference.b) <= REL_TOL
