@@ -39,6 +39,7 @@ nanobind_add_module(_kernel NOMINSIZE
   src/rows.cpp
   src/ects.cpp
   src/ects_module.cpp
+  src/standard_rows.cpp
   src/collision.cpp
   src/qp_stage.cpp
   src/held_rows.cpp

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbc.reference import as_vector
-from wbc.task import Task, parse_mask, pd_gains
+from wbc.reference import store_vector
+from wbc.task import BlockSlot, Task, parse_mask, pd_gains
 
 COM_MASKS = {"xyz": [True, True, True], "xy": [True, True, False], "z": [False, False, True]}
 
@@ -23,6 +23,13 @@ class CoMTask(Task):
         reference: Initial CoM reference (3,), m; defaults to the current CoM.
     """
 
+    _block_n = 3
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
+    reference_velocity = BlockSlot(2)
+    reference_acceleration = BlockSlot(3)
+    reference_position = BlockSlot(None)
+
     def __init__(
         self,
         robot,
@@ -34,17 +41,26 @@ class CoMTask(Task):
         name: str = "com",
         reference=None,
     ):
+        self._block = np.zeros(4 * 3 + 3)  # kp, kd, v_d, a_d, c_ref
+        self._bind_block()
         super().__init__(robot, name, weight, parse_mask(mask, 3, COM_MASKS))
         self.set_gains(pd_gains(kp, kd, 3, f"task {name!r}"))
         self.set_reference(robot.com if reference is None else reference)
 
     def set_reference(self, position, velocity=None, acceleration=None) -> None:
         """Set the CoM reference position (m), velocity (m/s), acceleration (m/s²), world frame."""
-        self.reference_position = as_vector(position, 3, f"CoM reference of {self.name!r}")
-        self.reference_velocity = as_vector(velocity, 3, f"CoM velocity of {self.name!r}")
-        self.reference_acceleration = as_vector(
-            acceleration, 3, f"CoM acceleration of {self.name!r}"
-        )
+        # validated, then copied into the block the compiled rows read
+        c_ref, v_ref, a_ref = self._views
+        store_vector(c_ref, position, f"CoM reference of {self.name!r}")
+        store_vector(v_ref, velocity, f"CoM velocity of {self.name!r}")
+        store_vector(a_ref, acceleration, f"CoM acceleration of {self.name!r}")
+
+    def _bind_block(self) -> None:
+        self._views = self._block[12:15], self._block[6:9], self._block[9:12]
+
+    def standard_rows(self) -> tuple | None:
+        """A plain CoM task is a standard one (a subclass writes its own rows)."""
+        return ("com", 3, -1) if type(self) is CoMTask else None
 
     def jacobian(self) -> np.ndarray:
         return self.robot.Jcom

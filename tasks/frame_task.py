@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbc.reference import as_se3, as_vector
-from wbc.task import Task, TaskTerms, parse_mask, pose_gains
+from wbc.reference import as_se3, is_rigid, store_vector
+from wbc.task import BlockSlot, Task, TaskTerms, parse_mask, pose_gains
 
 try:  # the compiled pose error and PD rows (pose_error and Task.attractor stay the reference)
     from wbc._kernel import pose_rows_frame as _pose_rows
@@ -32,6 +32,31 @@ def pose_error(M: pin.SE3, ref: pin.SE3, dim: int = 6) -> np.ndarray:
     if dim == 6:
         e[3:] = pin.log3(ref.rotation @ M.rotation.T)
     return e
+
+
+def store_pose(H_ref: np.ndarray, pose, what: str) -> None:
+    """Validate a reference pose and write its homogeneous matrix into ``H_ref`` (the 4×4 view of
+    a pose task's parameter block that the compiled rows read).
+
+    Raises:
+        InputError: Not an SE(3) element (:func:`~wbc.reference.as_se3`); ``H_ref`` is left as
+            it was.
+    """
+    H = pose.homogeneous if isinstance(pose, pin.SE3) else None
+    if H is None or not is_rigid(H):
+        H = as_se3(pose, what).homogeneous
+    H_ref[...] = H
+
+
+def pose_views(block: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views of a pose task's parameter block: the reference's 4×4 homogeneous matrix, its twist
+    and its acceleration (n each)."""
+    return block[4 * n :].reshape(4, 4), block[2 * n : 3 * n], block[3 * n : 4 * n]
+
+
+def block_pose(H_ref: np.ndarray) -> pin.SE3:
+    """The reference pose held in a pose task's parameter block (a new ``pin.SE3``)."""
+    return pin.SE3(H_ref[:3, :3].copy(), H_ref[:3, 3].copy())
 
 
 def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) -> bool:
@@ -99,6 +124,12 @@ class FrameTask(Task):
     """
 
     _labels: tuple[str, str, str, str] | None = None
+    _block_n = 6
+    _reference_pose: pin.SE3 | None = None
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
+    reference_twist = BlockSlot(2)
+    reference_acceleration = BlockSlot(3)
 
     def __init__(
         self,
@@ -116,6 +147,8 @@ class FrameTask(Task):
     ):
         self.frame = frame
         self.frame_index = robot.frame_id(frame)
+        self._block = np.zeros(4 * 6 + 16)  # kp, kd, v_d, a_d, the reference's 4×4 matrix
+        self._bind_block()
         super().__init__(robot, name or frame, weight, parse_mask(mask, 6, FRAME_MASKS))
         self.set_gains(pose_gains(kp, kd, kp_orientation, kd_orientation, f"task {self.name!r}"))
         self.set_reference(
@@ -134,9 +167,24 @@ class FrameTask(Task):
             InputError: A pose that is not in SE(3), or non-finite / wrongly sized vectors.
         """
         _, pose_what, twist_what, acc_what = self._reference_labels()
-        self.reference_pose = as_se3(pose, pose_what)
-        self.reference_twist = as_vector(twist, 6, twist_what)
-        self.reference_acceleration = as_vector(acceleration, 6, acc_what)
+        store_pose(self._H_ref, pose, pose_what)
+        self._reference_pose = None  # made from the block when read
+        store_vector(self._twist_ref, twist, twist_what)
+        store_vector(self._acc_ref, acceleration, acc_what)
+
+    @property
+    def reference_pose(self) -> pin.SE3:
+        """Reference pose in the world (a copy: set it whole, by assignment or
+        :meth:`set_reference`)."""
+        pose = self._reference_pose
+        if pose is None:
+            pose = self._reference_pose = block_pose(self._H_ref)
+        return pose
+
+    @reference_pose.setter
+    def reference_pose(self, pose) -> None:
+        store_pose(self._H_ref, pose, self._reference_labels()[1])
+        self._reference_pose = None
 
     def _reference_labels(self) -> tuple[str, str, str, str]:
         """The task's name and the names of its reference's parts in messages (built when the
@@ -173,6 +221,13 @@ class FrameTask(Task):
     def reference_motion(self) -> tuple[np.ndarray, np.ndarray]:
         """Reference twist and acceleration (6,), world axes."""
         return self.reference_twist, self.reference_acceleration
+
+    def _bind_block(self) -> None:
+        self._H_ref, self._twist_ref, self._acc_ref = pose_views(self._block, 6)
+
+    def standard_rows(self) -> tuple | None:
+        """A plain frame task is a standard pose task (a subclass writes its own rows)."""
+        return ("pose", 6, self.frame_index) if type(self) is FrameTask else None
 
     def _write_pose(self, A: np.ndarray, b: np.ndarray) -> bool:
         if type(self).terms is not FrameTask.terms:  # a subclass's own terms are honoured
