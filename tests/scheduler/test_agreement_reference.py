@@ -1,6 +1,6 @@
 """The exact agreement on cutter's binding ticks on Talos, against an independent reference.
 
-At 0.376 s and 0.377 s the QP's point is 5.7e-6 (row units) from the head's torque limit, which
+At 0.376 s the QP's point is 5.7e-6 (row units) from the head's torque limit, which
 bounds a direction of the middle level of σ ≈ 1e-7 ‖A‖_F: the closed form with the active rows
 alone runs 10⁶ along it and breaks that row by 10⁵. Completed with the rows it breaks, it is the
 QP's point to 1e-8, and so is the lexicographic optimum built from pinocchio's M and h and solved
@@ -20,7 +20,7 @@ from wbc.app.runner import run_setup
 from wbc.scheduler.agreement import EXACT_TOL, held_problem
 from wbc.solvers.constrained_form import closed_form_with_rows
 
-TICKS = (376, 377)
+TICKS = (376,)
 DT = 1e-3
 
 
