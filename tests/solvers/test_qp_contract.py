@@ -238,7 +238,8 @@ def waist_tilt_stack(robot):
 def test_waist_tilt_ticks_keep_the_budget(hubo):
     """200 ticks of the waist-tilt stack with the default 2 ms budget: no backend call starts
     after the deadline on any tick (so no tick lasts longer than the budget plus one call), each
-    tick that ran out says so (status and warning), and none is NaN."""
+    tick that the budget cut says so (status and warning), one whose last call merely ended
+    past the deadline is the full certified answer, and none is NaN."""
     robot = hubo
     q, v = robot.q_standing.copy(), np.zeros(robot.nv)
     robot.update(q, v)
@@ -251,8 +252,17 @@ def test_waist_tilt_ticks_keep_the_budget(hubo):
         res = cmd.results["hqp"]
         assert res.counters["late_calls"] == 0
         assert np.all(np.isfinite(cmd.tau)) and np.all(np.isfinite(cmd.qdd))
-        if res.counters["budget_ran_out"]:
-            assert res.status == "budget" and any("time budget" in w for w in cmd.warnings)
+        c = res.counters
+        if c["budget_ran_out"] and res.status != "budget":
+            # the deadline passed during the last call of a cascade that then finished: every
+            # stage ran and certified, so the answer is the full one, not a budget point
+            assert res.status in ("solved", "solved_after_retry"), res.status
+            assert c["overrun_calls"] == 1 and c["skipped_steps"] == 0, c
+            assert c["fallback_calls"] == 0, c
+        elif c["budget_ran_out"]:
+            assert any("time budget" in w for w in cmd.warnings), cmd.warnings
+        else:
+            assert res.status != "budget" and c["overrun_calls"] == 0, c
         v_next = v + cmd.qdd * dt
         q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * dt)
         v = v_next
