@@ -93,6 +93,30 @@ def test_kkt_first_gives_the_default_level_costs_on_the_friction_bound_hqp():
     assert calls[1] < 0.2 * calls[0], calls
 
 
+#: Level costs of the two cascades on the Talos HQP of ``talos-torque-bound`` agree to this
+#: (relative to max(1, cost)): the CoM and hands level there is a nearly flat valley whose
+#: vertices, 100–300 units apart, cost 4e-8 apart; its stage counts from a start 2e3 above the
+#: level's cost in the ``kkt_first`` cascade, whose round-off (1e-12 of that) bounds what the
+#: descent of :mod:`wbc.solvers.qp.flat` can resolve.
+AGREE_FLAT = 5e-9
+
+
+def test_kkt_first_gives_the_default_level_costs_on_the_torque_bound_hqp():
+    """``talos-torque-bound``, HQP, 300 ticks: every level cost of the ``kkt_first`` cascade
+    equals the default cascade's to AGREE_FLAT (without the descent along flat directions of
+    :mod:`wbc.solvers.qp.flat`, ticks 5–10 differ by up to 7e-5), every tick certified, with
+    under a third of the backend calls."""
+    _, pairs = _twins("talos-torque-bound", "hqp", 300)
+    calls = [0, 0]
+    for k, (a, b, _) in enumerate(pairs):
+        assert b.status in ("solved", "solved_after_retry"), (k, b.status)
+        for ca, cb in zip(_levels(a), _levels(b), strict=True):
+            assert abs(ca - cb) <= AGREE_FLAT * max(1.0, abs(ca)), (k, _levels(a), _levels(b))
+        calls[0] += a.counters["backend_calls"]
+        calls[1] += b.counters["backend_calls"]
+    assert calls[1] < calls[0] / 3, calls
+
+
 def test_both_cascades_meet_the_lexicographic_reference_on_the_nearly_parallel_rows():
     """Tick 169 of that run (the two friction rows strictly active and nearly parallel): both
     cascades' level costs equal the lexicographic reference's (dense QPs level by level, daqp

@@ -25,6 +25,7 @@ from wbc.solvers.qp.certificate import (
 from wbc.solvers.qp.compiled_corrections import corrections_kernel
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
+from wbc.solvers.qp.flat import descend_flat_face
 from wbc.solvers.qp.refine import tighten
 
 __all__ = [
@@ -125,8 +126,10 @@ def certified_optimum(
     max_corrections: int = 40,
     deadline: float = math.inf,
 ) -> CertifiedPoint | None:
-    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point: the
-    stage's exact optimum reached from a backend's (y, z).
+    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point, then
+    :func:`wbc.solvers.qp.flat.descend_flat_face` (a point left on a flat direction of its face
+    with a slope is taken down it, and corrected again): the stage's exact optimum reached from
+    a backend's (y, z).
 
     With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`), the guessed-set
     corrections and the tightening run in one call of the kernel; the degenerate-vertex and
@@ -138,6 +141,19 @@ def certified_optimum(
     Returns:
         The tightened certified point, or None (non-finite input, or no certificate).
     """
+    out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline)
+    if out is None:
+        return None
+
+    def restart(yn: np.ndarray) -> CertifiedPoint | None:
+        return _tightened(H, g, C, lo, hi, yn, None, max_corrections, deadline)
+
+    return descend_flat_face(H, g, C, lo, hi, out, restart, deadline)
+
+
+def _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline) -> CertifiedPoint | None:
+    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` (in one kernel
+    call with the compiled engine)."""
     if not np.all(np.isfinite(y)):
         return None
     if kkt_engine() == "kernel":
