@@ -18,6 +18,7 @@
 
 #include "active_set.hpp"
 #include "collision.hpp"
+#include "degenerate.hpp"
 #include "gauss.hpp"
 #include "held_rows.hpp"
 #include "nnls.hpp"
@@ -575,6 +576,23 @@ nb::object qp_tighten(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Ve
     return point_tuple(p);
 }
 
+nb::object qp_resolve_degenerate_vertex(const Eigen::Ref<const MatR>& H,
+                                        const Eigen::Ref<const Vec>& g,
+                                        const Eigen::Ref<const MatR>& C,
+                                        const Eigen::Ref<const Vec>& lo,
+                                        const Eigen::Ref<const Vec>& hi,
+                                        const Eigen::Ref<const Vec>& y, double remaining) {
+    check_stage(H, g, C, lo, hi, y);
+    check_correction_args(0, remaining);
+    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    wbc_kernel::StagePoint p;
+    if (!wbc_kernel::resolve_degenerate_vertex(stage_workspace(), s, Vec(y),
+                                               wbc_kernel::Deadline(remaining), p)) {
+        return nb::none();
+    }
+    return point_tuple(p);
+}
+
 nb::object nnls_solve(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
                       int maxiter) {
     check_shape("b", b.size(), 1, A.rows(), 1, false);
@@ -652,6 +670,12 @@ NB_MODULE(_kernel, m) {
           "seconds (inf: none). Returns (y, z, side int8, (primal, stationarity, dual, "
           "complementarity, active rows, face gap), corrections), or None when no set "
           "certifies.");
+    m.def("qp_resolve_degenerate_vertex", &qp_resolve_degenerate_vertex, "H"_a, "g"_a, "C"_a,
+          "lo"_a, "hi"_a, "y"_a, "remaining"_a,
+          "The certified point of the rows near their bound at y (a degenerate vertex), held on "
+          "their well-conditioned span, then on well-conditioned subsets of them (fewer rows "
+          "first, then the smallest indices); no subset starts after `remaining` seconds (inf: "
+          "none). Returns the point as qp_correct_active_set does, or None.");
     m.def("nnls", &nnls_solve, "A"_a, "b"_a, "maxiter"_a,
           "Non-negative least squares x >= 0 minimizing |A x - b| (Lawson-Hanson, the decisions "
           "of scipy.optimize.nnls). Returns x, or None after maxiter inner iterations.");

@@ -203,3 +203,15 @@ def qp_tighten(
     tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
     | None
 ): ...
+def qp_resolve_degenerate_vertex(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    remaining: float,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...

@@ -34,8 +34,11 @@ from wbc.solvers.qp.certificate import (
     PRIMAL_TOL,
     STATIONARITY_TOL,
     KKTCertificate,
+    _kernel,
     certify,
+    kkt_engine,
 )
+from wbc.solvers.qp.compiled_corrections import _point, _remaining
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 
 #: Rows within this distance of a bound (unit-norm rows) are candidates for the held set.
@@ -140,10 +143,36 @@ def resolve_degenerate_vertex(
         y: A feasible point at (or near) the vertex (n,).
         deadline: ``time.perf_counter()`` value after which no further set is tried.
 
+    With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`) the whole
+    resolution is one call of the kernel (``wbc._kernel.qp_resolve_degenerate_vertex``, the
+    same candidate rows, order and acceptance); :func:`resolve_degenerate_vertex_reference` is
+    the numpy reference.
+
     Returns:
         A :class:`wbc.solvers.qp.equality.CertifiedPoint`, or None (no candidate rows, too
         many of them, independent ones (not a degenerate vertex), or no set certifies).
+
+    Raises:
+        ShapeError: (kernel) An argument of the wrong shape.
+        NonFiniteError: (kernel) NaN or ±inf in H, g, C or y, NaN in a bound.
     """
+    if kkt_engine() == "kernel":
+        out = _kernel.qp_resolve_degenerate_vertex(H, g, C, lo, hi, y, _remaining(deadline))
+        return None if out is None else _point(out)
+    return resolve_degenerate_vertex_reference(H, g, C, lo, hi, y, deadline)
+
+
+def resolve_degenerate_vertex_reference(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    deadline: float = math.inf,
+) -> CertifiedPoint | None:
+    """:func:`resolve_degenerate_vertex` in numpy (its solves and certificates by
+    :func:`wbc.solvers.qp.certificate.kkt_engine`): the reference of the compiled one."""
     n = y.shape[0]
     near, at_hi = near_rows(C, lo, hi, y)
     if n == 0 or near.size == 0 or near.size > MAX_ROWS:
