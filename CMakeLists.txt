@@ -42,6 +42,7 @@ nanobind_add_module(_kernel NOMINSIZE
   src/held_rows.cpp
   src/active_set.cpp
   src/degenerate.cpp
+  src/primal.cpp
   src/tighten.cpp
   src/nnls.cpp)
 target_link_libraries(_kernel PRIVATE Eigen3::Eigen)

@@ -20,21 +20,6 @@ bool seen_before(const std::vector<Side>& seen, const Side& side) {
     return std::find(seen.begin(), seen.end(), side) != seen.end();
 }
 
-// The first index whose value ties with the largest within kTie × max(1, |largest|), NumPy's
-// semantics for the rest: a NaN is the largest (the first NaN), an infinite largest ties only
-// with itself (active_set._first_max).
-Eigen::Index first_max_tied(const VecS& a) {
-    for (Eigen::Index i = 0; i < a.size(); ++i) {
-        if (std::isnan(a(i))) return i;
-    }
-    const double top = a.maxCoeff();
-    const double bar = std::isfinite(top) ? top - kTie * std::max(1.0, std::abs(top)) : top;
-    for (Eigen::Index i = 0; i < a.size(); ++i) {
-        if (a(i) >= bar) return i;
-    }
-    return 0;
-}
-
 // NumPy's np.maximum: NaN when either is NaN.
 double nan_max(double a, double b) {
     return (std::isnan(a) || std::isnan(b)) ? std::numeric_limits<double>::quiet_NaN()
@@ -104,6 +89,21 @@ bool correct(const Stage& s, const VecS& yp, const VecS& zp, Side& side) {
 }
 
 }  // namespace
+
+// The first index whose value ties with the largest within kTie × max(1, |largest|), NumPy's
+// semantics for the rest: a NaN is the largest (the first NaN), an infinite largest ties only
+// with itself (active_set._first_max).
+Eigen::Index first_max_tied(const VecS& a) {
+    for (Eigen::Index i = 0; i < a.size(); ++i) {
+        if (std::isnan(a(i))) return i;
+    }
+    const double top = a.maxCoeff();
+    const double bar = std::isfinite(top) ? top - kTie * std::max(1.0, std::abs(top)) : top;
+    for (Eigen::Index i = 0; i < a.size(); ++i) {
+        if (a(i) >= bar) return i;
+    }
+    return 0;
+}
 
 bool passed(const KKTResiduals& r) {
     return r.primal <= kPrimalTol && r.stationarity <= kStationarityTol && r.dual <= kDualTol &&

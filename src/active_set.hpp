@@ -68,6 +68,10 @@ bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, 
 // (and false returned) when no change is due or the tightened point is not accepted.
 bool tighten(StageWorkspace& ws, const Stage& s, StagePoint& point, const Deadline& deadline);
 
+// The first index whose value ties with the largest within kTie × max(1, |largest|), NumPy's
+// semantics for the rest (a NaN is the largest, an infinite largest ties only with itself).
+Eigen::Index first_max_tied(const VecS& a);
+
 // NNLS multipliers of the held rows with the sign of their side (m), zero off them.
 VecS signed_multipliers(const Stage& s, const std::vector<std::int8_t>& side, const VecS& y);
 

@@ -22,6 +22,7 @@
 #include "gauss.hpp"
 #include "held_rows.hpp"
 #include "nnls.hpp"
+#include "primal.hpp"
 #include "qp_stage.hpp"
 #include "rows.hpp"
 
@@ -593,6 +594,25 @@ nb::object qp_resolve_degenerate_vertex(const Eigen::Ref<const MatR>& H,
     return point_tuple(p);
 }
 
+nb::object qp_primal_active_set(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                                const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                                const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
+                                int max_steps, double remaining) {
+    check_stage(H, g, C, lo, hi, y);
+    if (max_steps < 0) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("max_steps must be >= 0, got " + std::to_string(max_steps)));
+    }
+    check_correction_args(0, remaining);
+    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    wbc_kernel::StagePoint p;
+    if (!wbc_kernel::primal_active_set(stage_workspace(), s, Vec(y), max_steps,
+                                       wbc_kernel::Deadline(remaining), p)) {
+        return nb::none();
+    }
+    return point_tuple(p);
+}
+
 nb::object nnls_solve(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Vec>& b,
                       int maxiter) {
     check_shape("b", b.size(), 1, A.rows(), 1, false);
@@ -676,6 +696,11 @@ NB_MODULE(_kernel, m) {
           "their well-conditioned span, then on well-conditioned subsets of them (fewer rows "
           "first, then the smallest indices); no subset starts after `remaining` seconds (inf: "
           "none). Returns the point as qp_correct_active_set does, or None.");
+    m.def("qp_primal_active_set", &qp_primal_active_set, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
+          "y"_a, "max_steps"_a, "remaining"_a,
+          "Primal active-set steps (ratio test) from the feasible point y until the KKT "
+          "certificate passes, at most max_steps; no step starts after `remaining` seconds "
+          "(inf: none). Returns the point as qp_correct_active_set does, or None.");
     m.def("nnls", &nnls_solve, "A"_a, "b"_a, "maxiter"_a,
           "Non-negative least squares x >= 0 minimizing |A x - b| (Lawson-Hanson, the decisions "
           "of scipy.optimize.nnls). Returns x, or None after maxiter inner iterations.");

@@ -215,3 +215,16 @@ def qp_resolve_degenerate_vertex(
     tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
     | None
 ): ...
+def qp_primal_active_set(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    max_steps: int,
+    remaining: float,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...

@@ -1,0 +1,148 @@
+"""The compiled primal active-set steps (``wbc._kernel.qp_primal_active_set``) against the numpy
+reference (:func:`primal_active_set_reference`), on random stages (bounded boxes, Hessians of
+every rank) from a feasible start and on random degenerate vertices: the same outcome and
+objective to 1e-10, and on strictly convex stages the same point (1e-10) and force of the held
+rows (Cᵀ z, 1e-9). The held sets may differ at a degenerate vertex, and on a semi-definite stage
+the point along its optimal face: a zigzag's stall test compares objectives to 1e-12 and the
+sign-constrained multipliers come from two NNLS implementations. Bad input raises
+``wbc.errors`` exceptions (fuzzed with hypothesis)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_qp_degenerate_kernel import random_vertex
+
+from wbc import _kernel
+from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
+from wbc.solvers.qp.active_set import primal_active_set, primal_active_set_reference
+from wbc.solvers.qp.certificate import set_kkt_engine
+
+
+def box_stage(seed: int):
+    """A stage in n unknowns, a least-squares Hessian of random rank, m unit rows in [-b, b]
+    (b > 0, so y = 0 is feasible), the unconstrained optimum far outside them."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 9))
+    m = int(rng.integers(1, 13))
+    A = rng.normal(size=(int(rng.integers(1, n + 3)), n))
+    C = rng.normal(size=(m, n))
+    C /= np.linalg.norm(C, axis=1, keepdims=True)
+    b = rng.uniform(0.05, 1.0, m)
+    return A.T @ A, A.T @ rng.normal(scale=10.0, size=A.shape[0]), C, -b, b, np.zeros(n)
+
+
+def both(H, g, C, lo, hi, y, engine: str):
+    old = set_kkt_engine(engine)
+    try:
+        ref = primal_active_set_reference(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
+    finally:
+        set_kkt_engine("kernel")
+    try:
+        out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
+    finally:
+        set_kkt_engine(old)
+    return ref, out
+
+
+def agree(ref, out, H, g, C, engine: str) -> None:
+    """Same outcome (on the compiled solves) and objective (1e-10); on a strictly convex stage
+    the same point (1e-10) and force of the held rows (1e-9). A semi-definite stage's optimal
+    set is a face, and two certified runs may end at different points of it. On the numpy
+    solves, whose rank decisions on a semi-definite stage are not the compiled ones, the
+    outcome may differ (:func:`test_outcomes_on_the_numpy_solves_rarely_differ`)."""
+    if engine == "kernel":
+        assert (ref is None) == (out is None)
+    if ref is None or out is None:
+        return
+    assert ref.certificate.passed and out.certificate.passed
+    f = [float(0.5 * p.y @ H @ p.y + g @ p.y) for p in (ref, out)]
+    assert abs(f[0] - f[1]) <= 1e-10 * max(1.0, abs(f[0]))
+    lam = np.linalg.eigvalsh(H)
+    if lam[0] <= 1e-8 * max(lam[-1], 1e-300):
+        return
+    scale = max(1.0, float(np.abs(ref.y).max()))
+    assert np.abs(ref.y - out.y).max() <= 1e-10 * scale
+    fs = max(1.0, float(np.abs(g).max()), float(np.abs(H @ ref.y).max()))
+    assert np.abs(C.T @ (ref.z - out.z)).max() <= 1e-9 * fs
+
+
+@pytest.mark.parametrize("engine", ["kernel", "python"])
+@pytest.mark.parametrize("seed", range(80))
+def test_kernel_matches_the_reference_on_random_boxes(seed, engine):
+    H, g, C, lo, hi, y = box_stage(seed)
+    ref, out = both(H, g, C, lo, hi, y, engine)
+    agree(ref, out, H, g, C, engine)
+
+
+@pytest.mark.parametrize("engine", ["kernel", "python"])
+@pytest.mark.parametrize("seed", range(40))
+def test_kernel_matches_the_reference_from_degenerate_vertices(seed, engine):
+    H, g, C, lo, hi, y = random_vertex(seed)
+    y = np.linalg.lstsq(C[: C.shape[0] - y.size], hi[: C.shape[0] - y.size], rcond=None)[0]
+    if (C @ y > hi + 1e-12).any() or (C @ y < lo - 1e-12).any():
+        return  # the vertex's rows are inconsistent after rounding: no feasible start
+    ref, out = both(H, g, C, lo, hi, y, engine)
+    agree(ref, out, H, g, C, engine)
+
+
+def test_outcomes_on_the_numpy_solves_rarely_differ():
+    """Against the numpy solves, certified or not differs on at most 2 of the 80 boxes."""
+    differ = 0
+    for seed in range(80):
+        ref, out = both(*box_stage(seed), "python")
+        differ += (ref is None) != (out is None)
+    assert differ <= 2, differ
+
+
+def test_most_random_boxes_certify():
+    """The comparison is not between two failures."""
+    done = sum(both(*box_stage(seed), "kernel")[1] is not None for seed in range(80))
+    assert done >= 60, done
+
+
+def _stage(n: int, m: int):
+    rng = np.random.default_rng(n * 100 + m)
+    A = rng.standard_normal((n + 1, n))
+    C = rng.standard_normal((m, n))
+    C /= np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
+    return A.T @ A, A.T @ rng.standard_normal(n + 1), C, -np.ones(m), np.ones(m)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    n=st.integers(1, 8),
+    m=st.integers(0, 8),
+    which=st.sampled_from(["H", "g", "C", "lo", "hi", "y"]),
+    bad=st.sampled_from(["shape", "nan", "inf"]),
+)
+def test_bad_input_raises_wbc_errors(n, m, which, bad):
+    H, g, C, lo, hi = _stage(n, m)
+    args = {"H": H, "g": g, "C": C, "lo": lo, "hi": hi, "y": np.zeros(n)}
+    a = args[which]
+    if bad == "shape":
+        args[which] = np.zeros((a.shape[0] + 1,) + a.shape[1:])
+    elif a.size:
+        a = a.copy()
+        a.flat[0] = np.nan if bad == "nan" else np.inf
+        args[which] = a
+    else:
+        return
+    call = tuple(args[k] for k in ("H", "g", "C", "lo", "hi", "y"))
+    if bad == "inf" and which in ("lo", "hi"):  # ±inf is a bound
+        _kernel.qp_primal_active_set(*call, 10, np.inf)
+        return
+    with pytest.raises((ShapeError, NonFiniteError)) as info:
+        _kernel.qp_primal_active_set(*call, 10, np.inf)
+    assert isinstance(info.value, InputError)
+
+
+def test_bad_parameters_raise_invalid_parameter_error():
+    H, g, C, lo, hi = _stage(4, 3)
+    y = np.zeros(4)
+    with pytest.raises(InvalidParameterError, match="max_steps"):
+        _kernel.qp_primal_active_set(H, g, C, lo, hi, y, -1, np.inf)
+    with pytest.raises(InvalidParameterError, match="remaining"):
+        _kernel.qp_primal_active_set(H, g, C, lo, hi, y, 10, np.nan)
