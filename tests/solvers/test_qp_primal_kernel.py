@@ -1,11 +1,12 @@
-"""The compiled primal active-set steps (``wbc._kernel.qp_primal_active_set``) against the numpy
-reference (:func:`primal_active_set_reference`), on random stages (bounded boxes, Hessians of
-every rank) from a feasible start and on random degenerate vertices: the same outcome and
-objective to 1e-10, and on strictly convex stages the same point (1e-10) and force of the held
-rows (Cᵀ z, 1e-9). The held sets may differ at a degenerate vertex, and on a semi-definite stage
-the point along its optimal face: a zigzag's stall test compares objectives to 1e-12 and the
-sign-constrained multipliers come from two NNLS implementations. Bad input raises
-``wbc.errors`` exceptions (fuzzed with hypothesis)."""
+"""The compiled primal active-set steps (``wbc._kernel.qp_primal_active_set``,
+:func:`wbc.solvers.qp.compiled_corrections.primal_kernel`) against the numpy ones
+(:func:`wbc.solvers.qp.active_set.primal_active_set`, on either engine's solves), on random
+stages (bounded boxes, Hessians of every rank) from a feasible start and on random degenerate
+vertices: the same outcome and objective to 1e-10, and on strictly convex stages the same point
+(1e-10) and force of the held rows (Cᵀ z, 1e-9). The held sets may differ at a degenerate
+vertex, and on a semi-definite stage the point along its optimal face: a zigzag's stall test
+compares objectives to 1e-12 and the sign-constrained multipliers come from two NNLS
+implementations. Bad input raises ``wbc.errors`` exceptions (fuzzed with hypothesis)."""
 
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ from test_qp_degenerate_kernel import random_vertex
 
 from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
-from wbc.solvers.qp.active_set import primal_active_set, primal_active_set_reference
+from wbc.solvers.qp.active_set import primal_active_set
 from wbc.solvers.qp.certificate import set_kkt_engine
+from wbc.solvers.qp.compiled_corrections import primal_kernel
 
 
 def box_stage(seed: int):
@@ -37,14 +39,10 @@ def box_stage(seed: int):
 def both(H, g, C, lo, hi, y, engine: str):
     old = set_kkt_engine(engine)
     try:
-        ref = primal_active_set_reference(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
-    finally:
-        set_kkt_engine("kernel")
-    try:
-        out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
+        ref = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
     finally:
         set_kkt_engine(old)
-    return ref, out
+    return ref, primal_kernel(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
 
 
 def agree(ref, out, H, g, C, engine: str) -> None:

@@ -5,6 +5,13 @@ The stage is solved exactly on a guessed active set (an equality-constrained QP,
 :mod:`wbc.solvers.qp.certificate` passes, and if that fails at a feasible point, a degenerate
 vertex there is resolved (:mod:`wbc.solvers.qp.degenerate`) or primal active-set steps (with a
 ratio test) are taken from it.
+
+The primal steps have a compiled twin (:func:`wbc.solvers.qp.compiled_corrections.primal_kernel`,
+same steps and decisions) that the cascade does not call yet: its sign-constrained multipliers
+and rank decisions differ from the numpy ones by round-off, and on the waist-tilt stack of
+``tests/solvers/test_qp_contract.py`` with proxsuite's vectorized build (whose last digits
+differ between processes) that moves the spread of q̈ across processes from under 1e-9 to
+1.04e-9.
 """
 
 from __future__ import annotations
@@ -19,11 +26,10 @@ from wbc.solvers.qp.certificate import (
     KKT_RCOND,
     PRIMAL_TOL,
     STATIONARITY_TOL,
-    _kernel,
     certify,
     kkt_engine,
 )
-from wbc.solvers.qp.compiled_corrections import _point, _remaining, corrections_kernel
+from wbc.solvers.qp.compiled_corrections import corrections_kernel
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 from wbc.solvers.qp.flat import descend_flat_face
@@ -260,35 +266,9 @@ def primal_active_set(
     there at once (re-solving on an ill-conditioned semi-definite stage moves it by round-off,
     1e-8 at 1e3).
 
-    With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`) the iterations
-    run in one call of the kernel (``wbc._kernel.qp_primal_active_set``, the same steps and
-    decisions); :func:`primal_active_set_reference` is the numpy reference.
-
     Returns:
         The certified point, or None (no certificate within ``max_steps``).
-
-    Raises:
-        ShapeError: (kernel) An argument of the wrong shape.
-        NonFiniteError: (kernel) NaN or ±inf in H, g, C or y, NaN in a bound.
     """
-    if kkt_engine() == "kernel":
-        out = _kernel.qp_primal_active_set(H, g, C, lo, hi, y, max_steps, _remaining(deadline))
-        return None if out is None else _point(out)
-    return primal_active_set_reference(H, g, C, lo, hi, y, max_steps, deadline)
-
-
-def primal_active_set_reference(
-    H: np.ndarray,
-    g: np.ndarray,
-    C: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    y: np.ndarray,
-    max_steps: int,
-    deadline: float = math.inf,
-) -> CertifiedPoint | None:
-    """:func:`primal_active_set` in numpy (its solves and certificates by
-    :func:`wbc.solvers.qp.certificate.kkt_engine`): the reference of the compiled one."""
     upper, lower = _near_bounds(C, lo, hi, y)
     full = False  # the last step reached the working set's optimum unblocked
     dropped = None  # rows that just left the set: they cannot block the step that follows

@@ -93,3 +93,25 @@ def tighten_kernel(
         _remaining(deadline),
     )
     return point if out is None else _point(out)
+
+
+def primal_kernel(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    max_steps: int,
+    deadline: float = math.inf,
+) -> CertifiedPoint | None:
+    """The compiled twin of :func:`wbc.solvers.qp.active_set.primal_active_set` (same arguments
+    and result), in one call of ``wbc._kernel.qp_primal_active_set``.
+
+    Raises:
+        ShapeError: An argument of the wrong shape.
+        NonFiniteError: NaN or ±inf in H, g, C or y, NaN in a bound.
+        InvalidParameterError: ``max_steps`` below 0.
+    """
+    out = _kernel.qp_primal_active_set(H, g, C, lo, hi, y, max_steps, _remaining(deadline))
+    return None if out is None else _point(out)
