@@ -5,6 +5,13 @@ The stage is solved exactly on a guessed active set (an equality-constrained QP,
 :mod:`wbc.solvers.qp.certificate` passes, and if that fails at a feasible point, a degenerate
 vertex there is resolved (:mod:`wbc.solvers.qp.degenerate`) or primal active-set steps (with a
 ratio test) are taken from it.
+
+The primal steps have a compiled twin (:func:`wbc.solvers.qp.compiled_corrections.primal_kernel`,
+same steps and decisions) that the cascade does not call yet: its sign-constrained multipliers
+and rank decisions differ from the numpy ones by round-off, and on the waist-tilt stack of
+``tests/solvers/test_qp_contract.py`` with proxsuite's vectorized build (whose last digits
+differ between processes) that moves the spread of q̈ across processes from under 1e-9 to
+1.04e-9.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from wbc.solvers.qp.certificate import (
 from wbc.solvers.qp.compiled_corrections import corrections_kernel
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
+from wbc.solvers.qp.flat import descend_flat_face
 from wbc.solvers.qp.refine import tighten
 
 __all__ = [
@@ -125,8 +133,10 @@ def certified_optimum(
     max_corrections: int = 40,
     deadline: float = math.inf,
 ) -> CertifiedPoint | None:
-    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point: the
-    stage's exact optimum reached from a backend's (y, z).
+    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point, then
+    :func:`wbc.solvers.qp.flat.descend_flat_face` (a point left on a flat direction of its face
+    with a slope is taken down it, and corrected again): the stage's exact optimum reached from
+    a backend's (y, z).
 
     With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`), the guessed-set
     corrections and the tightening run in one call of the kernel; the degenerate-vertex and
@@ -138,6 +148,19 @@ def certified_optimum(
     Returns:
         The tightened certified point, or None (non-finite input, or no certificate).
     """
+    out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline)
+    if out is None:
+        return None
+
+    def restart(yn: np.ndarray) -> CertifiedPoint | None:
+        return _tightened(H, g, C, lo, hi, yn, None, max_corrections, deadline)
+
+    return descend_flat_face(H, g, C, lo, hi, out, restart, deadline)
+
+
+def _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline) -> CertifiedPoint | None:
+    """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` (in one kernel
+    call with the compiled engine)."""
     if not np.all(np.isfinite(y)):
         return None
     if kkt_engine() == "kernel":
