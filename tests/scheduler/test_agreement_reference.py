@@ -1,10 +1,9 @@
-"""The exact agreement on cutter's binding ticks on Talos, against an independent reference.
+"""The exact agreement on a binding tick of cutter on Talos, against an independent reference.
 
-At 0.376 s and 0.377 s the QP's point is 5.7e-6 (row units) from the head's torque limit, which
-bounds a direction of the middle level of σ ≈ 1e-7 ‖A‖_F: the closed form with the active rows
-alone runs 10⁶ along it and breaks that row by 10⁵. Completed with the rows it breaks, it is the
-QP's point to 1e-8, and so is the lexicographic optimum built from pinocchio's M and h and solved
-level by level by quadprog (``lexicographic.py``)."""
+At 0.461 s the closed form with the QP's active rows alone breaks the torque limit of
+leg_left_3_joint by 7 (row units), a row the QP's point meets; completed with the rows it breaks,
+it is the QP's point to 1e-9, and so is the lexicographic optimum built from pinocchio's M and h
+and solved level by level by quadprog (``lexicographic.py``)."""
 
 from __future__ import annotations
 
@@ -20,7 +19,7 @@ from wbc.app.runner import run_setup
 from wbc.scheduler.agreement import EXACT_TOL, held_problem
 from wbc.solvers.constrained_form import closed_form_with_rows
 
-TICKS = (376, 377)
+TICKS = (461,)
 DT = 1e-3
 
 
@@ -43,7 +42,8 @@ def captured():
     mp = pytest.MonkeyPatch()
     mp.setattr(dispatch, "assess", capturing)
     try:
-        run_setup(setup, dt=DT, duration=(max(TICKS) + 1.5) * DT)
+        options = {"qp_options": {"time_budget": None}}
+        run_setup(setup, dt=DT, duration=(max(TICKS) + 1.5) * DT, scheduler_options=options)
     finally:
         mp.undo()
     return robot, out
@@ -61,9 +61,9 @@ def test_completed_closed_form_and_the_reference_are_the_qp_point(captured, tick
     ineq = q.inequalities
     cp = ineq.times(xp)
     assert np.max(np.maximum(ineq.lower - cp, cp - ineq.upper) / ineq.row_norm) > 1.0
-    # completed: the head's torque row held at its bound, and the QP's q̈ to EXACT_TOL
+    # completed: that torque row held at its bound, and the QP's q̈ to EXACT_TOL
     assert ag.verdict == "explained" and ag.exact_rel <= EXACT_TOL, str(ag)
-    assert any("torque[head_2_joint]" in r for r in ag.reasons)
+    assert any("held at their bounds: torque[leg_left_3_joint]" in r for r in ag.reasons)
     # the reference, from pinocchio's M and h, with the QP's x as a (nearly) feasible start: the
     # bounds widened by the QP's own violations (≤ 1e-8) so that the start is feasible
     Mp = pin.crba(robot.model, robot.model.createData(), qpos)

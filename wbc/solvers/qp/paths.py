@@ -40,10 +40,14 @@ _FIRST_TRY = ("unconstrained", "kkt_first", "backend")
 
 #: A row is taken as strictly active when the stage's objective gradient at its solution is
 #: above STRICT_GRAD × max(1, ‖g‖∞) (the limits do push back) and the row's multiplier is
-#: above STRICT_DUAL × the largest multiplier. Conservative on purpose: fixing a row that is not
-#: strictly active would restrict the later stages, not fixing one only costs numerics.
+#: above STRICT_DUAL × the largest multiplier: a thousand times the certificate's dual tolerance
+#: (:data:`~wbc.solvers.qp.certificate.DUAL_TOL`), so its sign is certain. A row with a certainly
+#: positive multiplier keeps its value on the stage's whole optimal set; left free, a later stage
+#: moves it along a direction that costs this stage only (multiplier × distance), a change far
+#: below the certificates' resolution (Talos cutter: the head's torque row, multiplier 3e-5 of
+#: the largest, left 8e-4 short of its limit by the level below).
 STRICT_GRAD = 1e-8
-STRICT_DUAL = 1e-3
+STRICT_DUAL = 1e-6
 
 #: An elastic violation above this (unit-norm rows) means the limits are truly infeasible.
 ELASTIC_TOL = 1e-6
