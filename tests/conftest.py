@@ -20,6 +20,12 @@ from hypothesis import settings
 
 import robots
 from wbc.robot import Robot
+from wbc.solvers.qp.proxsuite_build import load_proxsuite
+
+# proxsuite's build as the product loads it (the plain one unless $WBC_PROXSUITE_BUILD says
+# otherwise), before any test module imports qpsolvers (which would import the native build):
+# the suite's exactness checks then see the same last digits in every run
+load_proxsuite()
 
 settings.register_profile("repeatable", derandomize=True, print_blob=True)
 settings.load_profile("repeatable")

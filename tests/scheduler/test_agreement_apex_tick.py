@@ -6,10 +6,9 @@ A₀ q̈ = A₀ q̈* as equalities, the limit rows as inequalities. The stage's 
 level 0 fixes no row (its multipliers are round-off), its null space is the one of the
 equalities, and the lexicographic reference (``lexicographic.py``, pinocchio's M and h, quadprog)
 started from the QP's point within the stage's own bounds lies in that basis and meets every
-stage row. Its level-1 residual is lower by 2e-4 (relative), for a stage objective lower by
-5e-9 out of 5e3: the stage starts far from the level's target (‖g‖∞ ≈ 47 against a gradient of
-6e-4 at the solution), and the certificate's stationarity and face gap, relative to those
-start-point scales, cannot see the difference.
+stage row. The stage starts far from the level's target (‖g‖∞ ≈ 47 against a gradient of 6e-4
+at the solution) at the mouth of a nearly flat valley: the flat-face descent of the certified
+point takes it down to the level's optimum, where its level-1 residual is the reference's.
 """
 
 from __future__ import annotations
@@ -24,6 +23,7 @@ import wbc.scheduler.dispatch as dispatch
 import wbc.solvers.qp.paths as paths
 from wbc.app.runner import run_setup
 from wbc.scheduler.agreement import held_problem
+from wbc.solvers.qp.proxsuite_build import loaded_build
 from wbc.solvers.qp.rows import BOUND_SLACK, drop_constant_rows, stage_bounds
 
 TICK = 340  # 0.340 s at the runner's 1 ms period
@@ -110,10 +110,10 @@ def test_level_one_is_given_level_zeros_optimal_set(captured):
 
 
 @pytest.mark.xfail(
-    strict=True,
-    reason="the level-1 stage's certificate judges stationarity and the face gap relative to the "
-    "start point's scales (‖g‖∞ ≈ 47, objective ≈ −5e3); the reference's point of the same stage "
-    "is lower by 5e-9 in the stage objective and by 2e-4 (relative) in the level's residual",
+    loaded_build() not in ("plain", None),
+    strict=False,
+    reason="on proxsuite's vectorized builds the last digits of the level-0 stage decide which "
+    "point of this degenerate vertex the level-1 stage certifies (docs/features/self-collision.md)",
 )
 def test_the_qp_level_one_residual_is_the_reference_optimum(captured):
     robot, blocks, xs, x = (captured[k] for k in ("robot", "blocks", "xs", "x"))

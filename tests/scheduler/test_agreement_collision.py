@@ -12,6 +12,7 @@ from scenarios.hands_cross import build
 from wbc import Scheduler
 from wbc.app.runner import run_setup
 from wbc.sim.factory import make_simulator
+from wbc.solvers.qp.proxsuite_build import loaded_build
 
 DT = 5e-3
 
@@ -47,11 +48,10 @@ def test_agreement_names_the_binding_pair_and_its_distance():
 
 
 @pytest.mark.xfail(
-    strict=True,
-    reason="one tick (0.340 s) with the left sole unloaded at its cone's apex: the QP certifies "
-    "a point of that degenerate vertex (28 active rows) whose middle-level residual is 2.0e-4 "
-    "(relative) above a point that meets every row within 4e-11; its q̈ is 8.4e-4 from an "
-    "independent lexicographic reference and 3.4e-6 from the closed form with its rows held "
+    loaded_build() not in ("plain", None),
+    strict=False,
+    reason="on proxsuite's vectorized builds the last digits decide which point of the degenerate "
+    "vertex at 0.340 s (the left sole at its cone's apex) the QP certifies "
     "(docs/features/self-collision.md)",
 )
 def test_the_closed_form_with_the_active_rows_held_explains_every_binding_tick():
