@@ -39,19 +39,17 @@ ORIENTATION_RAD = 1e-3
 FEET_DRIFT_M = 1e-4
 #: The cutter's known limit on Talos (docs/scenarios/cutter.md): in its approach torque limits
 #: bind; the QP certifies every tick, but from 0.37 s on its q̈ differs from the closed form
-#: re-solved with its active rows held (completed with the rows that closed form breaks) on 8 of
-#: 2500 ticks (disagree). On 7 of them an independent lexicographic reference (quadprog, level by
-#: level) agrees with the re-solve to 1e-9 and the QP's point is 1.8e-8 to 5.0e-7 from both: the
-#: QP's point is certified within its tolerances but not exact; on the eighth the re-solve's
-#: middle level fixes a direction of σ = 5e-8 ‖A‖_F, which it sees at 4× its round-off, that the
-#: QP leaves to the posture level (1.9e-8). At 0.382 s the QP does not certify its last level
-#: (partial, a fallback).
+#: re-solved with its active rows held (completed with the rows that closed form breaks) on 3 of
+#: 2500 ticks (disagree, 158 explained): on 0.373 s and 0.442 s the QP's certified point is 1e-8
+#: from an independent lexicographic reference (quadprog, level by level); on 0.468 s the
+#: re-solve's middle level fixes a direction of σ = 5e-8 ‖A‖_F, which it sees at 4× its
+#: round-off, that the QP leaves to the posture level (1.9e-8).
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
     reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the QP's point "
-    "differs from the closed form with its active rows held on 8 of 2500 ticks, 7 of them where "
-    "the QP's certified point is 1.8e-8 to 5.0e-7 from an independent lexicographic reference "
-    "(docs/scenarios/cutter.md, known limit)",
+    "differs from the closed form with its active rows held on 3 of 2500 ticks, where the QP's "
+    "certified point is 1e-8 from an independent lexicographic reference or the re-solve fixes a "
+    "direction it sees at 4x its round-off (docs/scenarios/cutter.md, known limit)",
 )
 
 EXPECTED_FAILURES = {("cutter", "talos"): CUTTER_LIMIT}
