@@ -40,16 +40,16 @@ FEET_DRIFT_M = 1e-4
 #: The cutter's known limit on Talos (docs/scenarios/cutter.md): in its approach torque limits
 #: bind; the QP certifies every tick, but from 0.37 s on its q̈ differs from the closed form
 #: re-solved with its active rows held (completed with the rows that closed form breaks) on 3 of
-#: 2500 ticks (disagree, 158 explained): on 0.373 s and 0.442 s the QP's certified point is 1e-8
-#: from an independent lexicographic reference (quadprog, level by level); on 0.468 s the
-#: re-solve's middle level fixes a direction of σ = 5e-8 ‖A‖_F, which it sees at 4× its
-#: round-off, that the QP leaves to the posture level (1.9e-8).
+#: 2500 ticks (disagree, 158 explained): points the QP certifies within its tolerances that an
+#: independent lexicographic reference (quadprog, level by level) puts 1e-8 to 2e-7 away, and a
+#: direction of σ = 5e-8 ‖A‖_F that the re-solve's middle level sees at 4× its round-off
+#: (the ticks, one by one: docs/scenarios/cutter.md).
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
     reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the QP's point "
-    "differs from the closed form with its active rows held on 3 of 2500 ticks, where the QP's "
-    "certified point is 1e-8 from an independent lexicographic reference or the re-solve fixes a "
-    "direction it sees at 4x its round-off (docs/scenarios/cutter.md, known limit)",
+    "differs from the closed form with its active rows held on 3 of 2500 ticks: certified "
+    "points 1e-8 to 2e-7 from an independent lexicographic reference, or a direction the "
+    "re-solve sees at 4x its round-off (docs/scenarios/cutter.md, known limit)",
 )
 
 EXPECTED_FAILURES = {("cutter", "talos"): CUTTER_LIMIT}
