@@ -195,9 +195,12 @@ class ResultBuilder:
         if not ineq.n_rows or self._clock.overrun_calls or self._clock.fallback_calls:
             return None  # (one call per tick: a cold re-run of the cascade makes no second)
         self._clock.fallback_calls += 1
-        # the one call after the deadline runs to its iteration cap (cut by time, it would fail
-        # on the ticks that need it most, and the point would depend on the machine's load)
-        self.backend.deadline = math.inf
+        # the one call after the deadline gets one more budget at most (its iteration cap cut
+        # to fit it from the measured time per iteration): a budget tick lasts at most about
+        # twice the budget, never the hundreds of milliseconds a full iteration cap can take on
+        # a loaded machine; when it does not converge, the held-row passes keep the rows
+        budget = self._clock.budget
+        self.backend.deadline = time.perf_counter() + budget if math.isfinite(budget) else math.inf
 
         def solve(H, g, C, lo, hi):
             return self.backend.solve("budget fallback", H, g, C, lo, hi, None, None, True)
