@@ -75,18 +75,22 @@ def test_bound_cases_bind_on_most_ticks(name, config):
     sched = Scheduler(robot, stack, solvers=solvers, torque_limits=True, friction=True)
     q, v = case.q0.copy(), np.zeros(robot.nv)
     robot.update(q, v)
-    binding, calls = 0, 0
+    binding, constrained = 0, 0
     ticks = 30
     for k in range(ticks):
         cmd = sched.step(q, v, k * 1e-3, prepare=lambda t=k * 1e-3: case.reference(t))
         res = cmd.results[config]
         binding += bool(res.active)
-        calls += res.counters["backend_calls"]
+        # a stage certified on a constrained path: the backend's, or the previous tick's active
+        # set corrected (kkt_first), not the unconstrained shortcut
+        constrained += any(
+            st.path not in ("unconstrained", "", "budget", "failed") for st in res.stages
+        )
         v_next = v + cmd.qdd * 1e-3
         q = pin.integrate(robot.model, q, 0.5 * (v + v_next) * 1e-3)
         v = v_next
     assert binding >= 0.8 * ticks
-    assert calls >= binding
+    assert constrained >= binding
 
 
 def test_scale_writes_the_plot_and_the_documented_json_keys(tmp_path):

@@ -52,11 +52,11 @@ def test_rows_past_their_bound_are_held_at_the_same_offset():
 
 
 def _twins(case: str, config: str, ticks: int):
-    """Run ``case`` closed loop on the default QP (time budget off); on every tick a
-    ``kkt_first=True`` twin solves the same state. Returns the loop and the (default, twin)
-    results per tick."""
+    """Run ``case`` closed loop on the backend cascade (``kkt_first=False``, time budget off);
+    on every tick a ``kkt_first=True`` twin solves the same state. Returns the loop and the
+    (backend cascade, twin) results per tick."""
     bench = CASES[case]()
-    bench.options = dict(bench.options, qp_options={"time_budget": None})
+    bench.options = dict(bench.options, qp_options={"time_budget": None, "kkt_first": False})
     loop = ClosedLoop(bench, config)
     qp = loop.scheduler.qp
     assert qp is not None and not qp.kkt_first

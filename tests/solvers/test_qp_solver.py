@@ -645,7 +645,9 @@ def test_a_cold_cascade_is_not_run_twice(talos, monkeypatch):
     try:
         talos.set_torque_limits(lo, hi)
         runs = _count_cascades(monkeypatch, fail_first=True)
-        solver = HQPSolver(LimitConfig(torque=True), time_budget=None, warm_start=False)
+        solver = HQPSolver(
+            LimitConfig(torque=True), time_budget=None, warm_start=False, kkt_first=False
+        )
         res = solver.solve(talos, stack, rows)
     finally:
         talos.set_torque_limits(lo0, hi0)

@@ -186,11 +186,11 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             stage's optimum) and much cheaper: the backend then runs only on the stages a
             binding limit touches, when their active set changes. It puts a stage at another
             point of its optimal set than the backend's (a vertex); a tick where a later stage
-            then fails to certify is solved once more cold (:meth:`_constrained`). Off by
-            default: on a degenerate vertex (``talos-torque-bound``, HQP: a sole at its cone's
-            apex) a point 1e-11 of the stage's cost scale above its optimum passes the
-            certificate, 2e-7 of that level's own cost, and the level below differs by up to
-            7e-5 from the default cascade's.
+            then fails to certify is solved once more cold (:meth:`_constrained`). On by
+            default: on the binding benchmark cases its level costs are the default cascade's
+            to 3e-9 (relative) or better, both within their certificates' resolution, with
+            0.01–0.6 backend calls per tick instead of 1.7–3.8. ``False`` gives the backend
+            cascade.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
             every row: the lexicographic optimum of a problem whose unconstrained optimum is
@@ -224,7 +224,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         warm_start: bool = True,
         feas_tol: float = 1e-8,
         active_tol: float = 1e-6,
-        kkt_first: bool = False,
+        kkt_first: bool = True,
         unconstrained_first: bool = True,
         rescue: str | tuple[str, ...] | None = "auto",
         solver_options: dict | None = None,
