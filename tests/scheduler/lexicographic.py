@@ -71,6 +71,18 @@ def _polish(H, c, Ci, lo, up, y) -> np.ndarray:
     return y
 
 
+def _flat(Hz: np.ndarray, cz: np.ndarray, Hx: np.ndarray, gx: np.ndarray) -> bool:
+    """Whether the stage's cost on the set is round-off of its cost in x (curvature under 1e-12
+    of the largest, slope under 1e-9 of the gradient's norm): the Gauss stage on directions that
+    move only the forces. Proximal steps there would weigh round-off against 1e-37 and leave the
+    rows' bounds."""
+    lam = float(np.linalg.eigvalsh(Hz).max(initial=0.0)) if Hz.size else 0.0
+    lam_x = float(np.abs(np.linalg.eigvalsh(Hx)).max(initial=0.0))
+    return lam <= 1e-12 * lam_x and float(np.linalg.norm(cz)) <= 1e-9 * max(
+        1.0, float(np.linalg.norm(gx))
+    )
+
+
 def lexicographic_optimum(M, h, Jc, nu, levels, C, lower, upper, start) -> np.ndarray:
     """x = (q̈, f) of the stack ``levels`` [(A_k, b_k) on q̈] under the rows lower ≤ C x ≤ upper,
     from a feasible ``start`` (the optimum does not depend on it)."""
@@ -81,7 +93,10 @@ def lexicographic_optimum(M, h, Jc, nu, levels, C, lower, upper, start) -> np.nd
 
     def solve(Hx: np.ndarray, cx: np.ndarray) -> np.ndarray:
         Z = _affine(G, g, x)
-        y = _stage(Z.T @ Hx @ Z, Z.T @ (Hx @ x + cx), C @ Z, lower - C @ x, upper - C @ x)
+        Hz, cz = Z.T @ Hx @ Z, Z.T @ (Hx @ x + cx)
+        if _flat(Hz, cz, Hx, Hx @ x + cx):
+            return x  # every point of the set is optimal: x stays where the stages before put it
+        y = _stage(Hz, cz, C @ Z, lower - C @ x, upper - C @ x)
         return x + Z @ y
 
     for A, b in levels:

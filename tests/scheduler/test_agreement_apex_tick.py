@@ -103,7 +103,9 @@ def test_level_one_is_given_level_zeros_optimal_set(captured):
     y = Z.T @ (x - s["x"])
     assert np.linalg.norm(x - s["x"] - Z @ y) <= 1e-9 * max(1.0, float(np.linalg.norm(x)))
     c = s["CZ"] @ y
-    assert max(np.max(s["lo"] - c), np.max(c - s["hi"])) <= 1e-9
+    # to the reference's round-off on rows of ‖C_i‖‖y‖ (y here is 6e3 long: 1e-12 of it is ~5e-9)
+    tol = 1e-9 + 1e-12 * np.linalg.norm(s["CZ"], axis=1) * np.linalg.norm(y)
+    assert np.all(s["lo"] - c <= tol) and np.all(c - s["hi"] <= tol)
     # and no worse on level 0
     nv = robot.nv
     assert _residual(blocks, 0, x, nv) <= 1e-9 * max(1.0, float(np.linalg.norm(blocks[0][1])))
