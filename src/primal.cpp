@@ -100,17 +100,19 @@ AtOptimum at_working_optimum(StageWorkspace& ws, const Stage& s, const VecS& y, 
     return at;
 }
 
-// Move y along step up to reach or until a free row (not `dropped`) blocks; the blocking row
-// joins the set (active_set._ratio_step). False when the step is unbounded.
+// Move y along step up to reach or until a free row blocks; a row that just left the set
+// (`dropped`: the side it was held at) does not block at that bound, only at its other one. The
+// blocking row joins the set (active_set._ratio_step). False when the step is unbounded.
 bool ratio_step(const Stage& s, VecS& y, const VecS& step, double reach, Side& side,
-                const Mask& dropped, bool& blocked) {
+                const Side& dropped, bool& blocked) {
     const Eigen::Index m = s.C.rows();
     const VecS cs = s.C * step, cy = s.C * y;
     VecS t_hi = VecS::Constant(m, kInf), t_lo = VecS::Constant(m, kInf), t(m);
     for (Eigen::Index i = 0; i < m; ++i) {
-        const bool free = side[i] == 0 && !(dropped.size() && dropped[i]);
-        if (free && cs(i) > 1e-14) t_hi(i) = (s.hi(i) - cy(i)) / cs(i);
-        if (free && cs(i) < -1e-14) t_lo(i) = (s.lo(i) - cy(i)) / cs(i);
+        const bool free = side[i] == 0;
+        const std::int8_t left = dropped.size() ? dropped[i] : std::int8_t(0);
+        if (free && left != 1 && cs(i) > 1e-14) t_hi(i) = (s.hi(i) - cy(i)) / cs(i);
+        if (free && left != -1 && cs(i) < -1e-14) t_lo(i) = (s.lo(i) - cy(i)) / cs(i);
         t(i) = std::max(std::min(t_hi(i), t_lo(i)), 0.0);
     }
     const Eigen::Index i = m ? first_max_tied(-t) : 0;
@@ -137,7 +139,7 @@ bool primal_active_set(StageWorkspace& ws, const Stage& s, const VecS& y0, int m
         }
     }
     bool full = false;
-    Mask dropped;  // rows that just left the set: they cannot block the next step
+    Side dropped;  // rows that just left the set (the side held): no block there next step
     int stalled = 0;
     VecS yp, zp;
     for (int k = 0; k < max_steps; ++k) {
@@ -151,10 +153,10 @@ bool primal_active_set(StageWorkspace& ws, const Stage& s, const VecS& y0, int m
             if (at.kind == AtOptimum::kCertified) return true;
             if (at.kind == AtOptimum::kStuck) return false;
             if (at.kind == AtOptimum::kLeave || at.kind == AtOptimum::kRelease) {
-                dropped.assign(m, false);
+                dropped.assign(m, 0);
                 for (Eigen::Index i = 0; i < m; ++i) {
                     const bool leave = at.kind == AtOptimum::kLeave ? i == at.row : bool(at.release[i]);
-                    if (leave) side[i] = 0, dropped[i] = true;
+                    if (leave) dropped[i] = side[i], side[i] = 0;
                 }
                 full = false;
                 stalled = 0;

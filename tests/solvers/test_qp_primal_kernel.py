@@ -3,7 +3,8 @@
 (:func:`wbc.solvers.qp.active_set.primal_active_set`, on either engine's solves), on random
 stages (bounded boxes, Hessians of every rank) from a feasible start and on random degenerate
 vertices: the same outcome and objective to 1e-10, and on strictly convex stages the same point
-(1e-10) and force of the held rows (Cᵀ z, 1e-9). The held sets may differ at a degenerate
+(1e-10) and force of the held rows (Cᵀ z, 1e-9), beyond what round-off moves a vertex of nearly
+dependent rows (:func:`vertex_room`). The held sets may differ at a degenerate
 vertex, and on a semi-definite stage the point along its optimal face: a zigzag's stall test
 compares objectives to 1e-12 and the sign-constrained multipliers come from two NNLS
 implementations. Bad input raises ``wbc.errors`` exceptions (fuzzed with hypothesis)."""
@@ -45,7 +46,22 @@ def both(H, g, C, lo, hi, y, engine: str):
     return ref, primal_kernel(H, g, C, lo, hi, y, 3 * C.shape[0] + 20)
 
 
-def agree(ref, out, H, g, C, engine: str) -> None:
+def vertex_room(C, lo, hi, y) -> float:
+    """How far round-off can move a point that the rows tight at y fix, relative to its size:
+    ε / σ, σ the smallest singular value of those rows' unit normals that is not an exact
+    dependence (above 1e-13). A vertex of rows nearly dependent (a sliver of 1e-11 or 1e-9
+    outside their span) moves by ε ‖y‖ / σ when a bound or a normal moves by round-off, so two
+    exact solvers find it that far apart (1e-9 and more on the slivers of ``random_vertex``)."""
+    cy = C @ y
+    tight = (np.abs(cy - hi) <= 1e-9) | (np.abs(cy - lo) <= 1e-9)
+    if not tight.any():
+        return 0.0
+    sv = np.linalg.svd(C[tight], compute_uv=False)
+    sv = sv[sv > 1e-13]
+    return 4.0 * float(np.finfo(float).eps) / float(sv.min()) if sv.size else 0.0
+
+
+def agree(ref, out, H, g, C, engine: str, room: float = 0.0) -> None:
     """Same outcome (on the compiled solves) and objective (1e-10); on a strictly convex stage
     the same point (1e-10) and force of the held rows (1e-9). A semi-definite stage's optimal
     set is a face, and two certified runs may end at different points of it. On the numpy
@@ -57,14 +73,18 @@ def agree(ref, out, H, g, C, engine: str) -> None:
         return
     assert ref.certificate.passed and out.certificate.passed
     f = [float(0.5 * p.y @ H @ p.y + g @ p.y) for p in (ref, out)]
-    assert abs(f[0] - f[1]) <= 1e-10 * max(1.0, abs(f[0]))
+    # the points may lie ε ‖y‖ / σ apart on a sliver vertex: the objective by its slope times that
+    slope = float(np.linalg.norm(H @ ref.y + g)) * room * max(1.0, float(np.abs(ref.y).max()))
+    assert abs(f[0] - f[1]) <= 1e-10 * max(1.0, abs(f[0])) + slope
     lam = np.linalg.eigvalsh(H)
     if lam[0] <= 1e-8 * max(lam[-1], 1e-300):
         return
     scale = max(1.0, float(np.abs(ref.y).max()))
-    assert np.abs(ref.y - out.y).max() <= 1e-10 * scale
+    assert np.abs(ref.y - out.y).max() <= (1e-10 + room) * scale
     fs = max(1.0, float(np.abs(g).max()), float(np.abs(H @ ref.y).max()))
-    assert np.abs(C.T @ (ref.z - out.z)).max() <= 1e-9 * fs
+    # the two points' distance moves the force by H (y₁ - y₂)
+    room_f = room * scale * float(np.linalg.norm(H, 2))
+    assert np.abs(C.T @ (ref.z - out.z)).max() <= 1e-9 * fs + room_f
 
 
 @pytest.mark.parametrize("engine", ["kernel", "python"])
@@ -83,7 +103,8 @@ def test_kernel_matches_the_reference_from_degenerate_vertices(seed, engine):
     if (C @ y > hi + 1e-12).any() or (C @ y < lo - 1e-12).any():
         return  # the vertex's rows are inconsistent after rounding: no feasible start
     ref, out = both(H, g, C, lo, hi, y, engine)
-    agree(ref, out, H, g, C, engine)
+    room = 0.0 if ref is None else vertex_room(C, lo, hi, ref.y)
+    agree(ref, out, H, g, C, engine, room)
 
 
 def test_outcomes_on_the_numpy_solves_rarely_differ():

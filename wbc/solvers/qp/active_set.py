@@ -271,7 +271,7 @@ def primal_active_set(
     """
     upper, lower = _near_bounds(C, lo, hi, y)
     full = False  # the last step reached the working set's optimum unblocked
-    dropped = None  # rows that just left the set: they cannot block the step that follows
+    dropped = None  # rows that just left the set (upper, lower): not blocking there next step
     stalled = 0  # steps in a row that left the objective where it was
     for k in range(max_steps):
         if time.perf_counter() > deadline:
@@ -288,8 +288,9 @@ def primal_active_set(
                 return at
             if isinstance(at, int) or (isinstance(at, np.ndarray) and at.dtype == bool):
                 # a row (an index) or rows (a mask) leave the set
+                dropped = (_only(upper, at), _only(lower, at))
                 upper[at] = lower[at] = False
-                full, dropped, stalled = False, at, 0
+                full, stalled = False, 0
                 continue
             step, reach = at if isinstance(at, tuple) else (at, np.inf)
         moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower, dropped)
@@ -304,6 +305,13 @@ def primal_active_set(
         if reach != 1.0:  # a descent step off the working set's optimum
             _release_left(C, lo, hi, y, upper, lower)
     return None
+
+
+def _only(held: np.ndarray, at) -> np.ndarray:
+    """The mask of the rows ``at`` (an index or a mask) among the rows ``held``."""
+    out = np.zeros_like(held)
+    out[at] = held[at]
+    return out
 
 
 def _release_left(C, lo, hi, y, upper: np.ndarray, lower: np.ndarray) -> None:
@@ -379,17 +387,18 @@ def _ratio_step(
 ) -> tuple[np.ndarray, bool] | None:
     """Move y along ``step`` up to ``reach`` (a multiple of it) or until a free row blocks; the
     blocking row joins the working set (``upper``/``lower``, updated in place). The rows
-    ``dropped`` (an index or a mask) that just left the set do not block (the step moves them
-    off their bound up to round-off; letting them block at once cycles). Returns (the new
-    point, whether a row blocked), None when the step is unbounded."""
+    ``dropped`` (masks of the rows that just left the set from their upper and their lower
+    bound) do not block at the bound they left (the step moves them off it up to round-off;
+    letting them block there at once cycles), only at their other one: on a degenerate working
+    set the step can carry such a row across the whole box. Returns (the new point, whether a
+    row blocked), None when the step is unbounded."""
     m = C.shape[0]
     cs = C @ step
     cy = C @ y
     free = ~(upper | lower)
-    if dropped is not None:
-        free[dropped] = False
-    t_hi = np.where(free & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
-    t_lo = np.where(free & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
+    free_hi, free_lo = (free, free) if dropped is None else (free & ~dropped[0], free & ~dropped[1])
+    t_hi = np.where(free_hi & (cs > 1e-14), (hi - cy) / np.where(cs > 1e-14, cs, 1.0), np.inf)
+    t_lo = np.where(free_lo & (cs < -1e-14), (lo - cy) / np.where(cs < -1e-14, cs, 1.0), np.inf)
     t = np.maximum(np.minimum(t_hi, t_lo), 0.0)
     i = _first_max(-t) if m else 0
     alpha = min(reach, float(t[i])) if m else reach
