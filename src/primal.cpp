@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
 #include <vector>
 
 namespace wbc_kernel {
@@ -122,6 +123,28 @@ bool ratio_step(const Stage& s, VecS& y, const VecS& step, double reach, Side& s
     return true;
 }
 
+//: Relative change of the objective under which it did not decrease between two visits of a
+//: working set (active_set.CYCLE_ROUND_OFF).
+constexpr double kCycleRoundOff = 1e-15;
+
+// The working sets left at their optimum so far (with the stalled flag) and the objective
+// there (active_set._came_back).
+using Seen = std::vector<std::pair<std::pair<Side, bool>, double>>;
+
+// Whether the set is left at its optimum again without the objective f having decreased since
+// the last time (beyond kCycleRoundOff): a cycle of a degenerate vertex. Records f otherwise.
+bool came_back(Seen& seen, const Side& side, bool stalled, double f) {
+    for (auto& entry : seen) {
+        if (entry.first.second != stalled || entry.first.first != side) continue;
+        const double last = entry.second;
+        if (f >= last - kCycleRoundOff * std::max(1.0, std::abs(last))) return true;
+        entry.second = f;
+        return false;
+    }
+    seen.push_back({{side, stalled}, f});
+    return false;
+}
+
 }  // namespace
 
 bool primal_active_set(StageWorkspace& ws, const Stage& s, const VecS& y0, int max_steps,
@@ -139,6 +162,7 @@ bool primal_active_set(StageWorkspace& ws, const Stage& s, const VecS& y0, int m
     bool full = false;
     Mask dropped;  // rows that just left the set: they cannot block the next step
     int stalled = 0;
+    Seen seen;
     VecS yp, zp;
     for (int k = 0; k < max_steps; ++k) {
         if (deadline.expired()) return false;
@@ -150,6 +174,7 @@ bool primal_active_set(StageWorkspace& ws, const Stage& s, const VecS& y0, int m
             AtOptimum at = at_working_optimum(ws, s, y, zp, side, k, stalled >= 3, out);
             if (at.kind == AtOptimum::kCertified) return true;
             if (at.kind == AtOptimum::kStuck) return false;
+            if (came_back(seen, side, stalled >= 3, objective(s, y))) return false;  // a cycle
             if (at.kind == AtOptimum::kLeave || at.kind == AtOptimum::kRelease) {
                 dropped.assign(m, false);
                 for (Eigen::Index i = 0; i < m; ++i) {

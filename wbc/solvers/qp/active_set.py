@@ -7,11 +7,9 @@ vertex there is resolved (:mod:`wbc.solvers.qp.degenerate`) or primal active-set
 ratio test) are taken from it.
 
 The primal steps have a compiled twin (:func:`wbc.solvers.qp.compiled_corrections.primal_kernel`,
-same steps and decisions) that the cascade does not call yet: its sign-constrained multipliers
-and rank decisions differ from the numpy ones by round-off, and on the waist-tilt stack of
-``tests/solvers/test_qp_contract.py`` with proxsuite's vectorized build (whose last digits
-differ between processes) that moves the spread of q̈ across processes from under 1e-9 to
-1.04e-9.
+same steps and decisions), which the cascade calls with the compiled engine
+(:func:`wbc.solvers.qp.certificate.kkt_engine`); :func:`primal_active_set` stays the numpy
+reference. Their sign-constrained multipliers and rank decisions differ by round-off.
 """
 
 from __future__ import annotations
@@ -29,7 +27,7 @@ from wbc.solvers.qp.certificate import (
     certify,
     kkt_engine,
 )
-from wbc.solvers.qp.compiled_corrections import corrections_kernel
+from wbc.solvers.qp.compiled_corrections import corrections_kernel, primal_kernel
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 from wbc.solvers.qp.flat import descend_flat_face
@@ -139,8 +137,8 @@ def certified_optimum(
     a backend's (y, z).
 
     With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`), the guessed-set
-    corrections and the tightening run in one call of the kernel; the degenerate-vertex and
-    primal active-set fallbacks, when the guessed sets fail, stay in numpy.
+    corrections and the tightening run in one call of the kernel, and so do the
+    degenerate-vertex resolution and the primal active-set steps when the guessed sets fail.
 
     Args:
         H, g, C, lo, hi, y, z, max_corrections, deadline: As for :func:`correct_active_set`.
@@ -181,7 +179,8 @@ def _after_corrections(H, g, C, lo, hi, y, z, deadline) -> CertifiedPoint | None
     if _violation(C @ y, lo, hi) <= PRIMAL_TOL:
         out = resolve_degenerate_vertex(H, g, C, lo, hi, y, deadline)
         if out is None:
-            out = primal_active_set(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
+            steps = primal_kernel if kkt_engine() == "kernel" else primal_active_set
+            out = steps(H, g, C, lo, hi, y, 3 * C.shape[0] + 20, deadline)
     if out is None:
         out = _as_given(H, g, C, lo, hi, y, z)
     return out
@@ -264,15 +263,19 @@ def primal_active_set(
     non-degenerate stage; ties within 1e-12 go to the lowest row index (deterministic). A full
     step that no row blocks lands on the working set's optimum, so the optimality test runs
     there at once (re-solving on an ill-conditioned semi-definite stage moves it by round-off,
-    1e-8 at 1e3).
+    1e-8 at 1e3). On a degenerate vertex the steps can still cycle (a row leaves, the step
+    meets it again, the objective stays where it was): when a working set is left at its
+    optimum a second time without the objective having decreased (beyond its round-off) since,
+    the iterations stop there (None) instead of cycling up to ``max_steps``.
 
     Returns:
-        The certified point, or None (no certificate within ``max_steps``).
+        The certified point, or None (no certificate within ``max_steps``, or a cycle).
     """
     upper, lower = _near_bounds(C, lo, hi, y)
     full = False  # the last step reached the working set's optimum unblocked
     dropped = None  # rows that just left the set: they cannot block the step that follows
     stalled = 0  # steps in a row that left the objective where it was
+    seen: dict[tuple[bytes, bool], float] = {}  # objective at each set left at its optimum
     for k in range(max_steps):
         if time.perf_counter() > deadline:
             return None
@@ -286,6 +289,8 @@ def primal_active_set(
             at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled >= 3)
             if at is None or isinstance(at, CertifiedPoint):
                 return at
+            if _came_back(seen, upper, lower, stalled >= 3, _objective(H, g, y)):
+                return None  # a cycle of a degenerate vertex: the set came back, no descent
             if isinstance(at, int) or (isinstance(at, np.ndarray) and at.dtype == bool):
                 # a row (an index) or rows (a mask) leave the set
                 upper[at] = lower[at] = False
@@ -304,6 +309,25 @@ def primal_active_set(
         if reach != 1.0:  # a descent step off the working set's optimum
             _release_left(C, lo, hi, y, upper, lower)
     return None
+
+
+def _came_back(
+    seen: dict[tuple[bytes, bool], float],
+    upper: np.ndarray,
+    lower: np.ndarray,
+    stalled: bool,
+    f: float,
+) -> bool:
+    """Whether the working set (with the stalled flag) is left at its optimum again without the
+    objective f having decreased since the last time (beyond :data:`CYCLE_ROUND_OFF`): the
+    steps of a degenerate vertex cycle then (drop a row, step, meet it again), and would until
+    the step bound. Records f for the set otherwise."""
+    key = (np.packbits(np.concatenate([upper, lower])).tobytes(), stalled)
+    last = seen.get(key)
+    if last is not None and f >= last - CYCLE_ROUND_OFF * max(1.0, abs(last)):
+        return True
+    seen[key] = f
+    return False
 
 
 def _release_left(C, lo, hi, y, upper: np.ndarray, lower: np.ndarray) -> None:
@@ -407,6 +431,11 @@ def _ratio_step(
 
 #: Values within this fraction of the largest (or of 1, when it is smaller) tie.
 TIE = 1e-12
+
+#: An objective that changed by less than this fraction of itself (or of 1) between two visits
+#: of a working set did not decrease: a few ε, its round-off. (A slow descent down a nearly
+#: flat valley gains 1e-14 of it per visit on the Talos torque-bound stack, and gets out.)
+CYCLE_ROUND_OFF = 1e-15
 
 
 def _first_max(a: np.ndarray) -> int:
