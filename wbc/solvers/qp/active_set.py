@@ -263,10 +263,7 @@ def primal_active_set(
     non-degenerate stage; ties within 1e-12 go to the lowest row index (deterministic). A full
     step that no row blocks lands on the working set's optimum, so the optimality test runs
     there at once (re-solving on an ill-conditioned semi-definite stage moves it by round-off,
-    1e-8 at 1e3). On a degenerate vertex the steps can still cycle (a row leaves, the step
-    meets it again, the objective stays where it was): when a working set is left at its
-    optimum a second time without the objective having decreased (beyond its round-off) since,
-    the iterations stop there (None) instead of cycling up to ``max_steps``.
+    1e-8 at 1e3); steps that cycle on a degenerate vertex stop there (:func:`_came_back`).
 
     Returns:
         The certified point, or None (no certificate within ``max_steps``, or a cycle).
@@ -282,15 +279,12 @@ def primal_active_set(
         yp, zp = solve_on_active_set(H, g, C, lo, hi, upper, lower, y)
         if not np.all(np.isfinite(yp)):
             return None
-        step = yp - y
-        reach = 1.0
+        step, reach = yp - y, 1.0
         if full or _negligible(step, y):
             # at the working set's optimum: certified, a row leaves, or a flat descent
-            at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled >= 3)
+            at = _at_optimum_unless_cycling(H, g, C, lo, hi, y, zp, upper, lower, k, stalled, seen)
             if at is None or isinstance(at, CertifiedPoint):
                 return at
-            if _came_back(seen, upper, lower, stalled >= 3, _objective(H, g, y)):
-                return None  # a cycle of a degenerate vertex: the set came back, no descent
             if isinstance(at, int) or (isinstance(at, np.ndarray) and at.dtype == bool):
                 # a row (an index) or rows (a mask) leave the set
                 upper[at] = lower[at] = False
@@ -311,6 +305,15 @@ def primal_active_set(
     return None
 
 
+def _at_optimum_unless_cycling(H, g, C, lo, hi, y, zp, upper, lower, k, stalled: int, seen):
+    """:func:`_at_working_optimum` (with the stalled flag: ``stalled`` steps of three or more),
+    or None when the working set is left again with no descent since (:func:`_came_back`)."""
+    at = _at_working_optimum(H, g, C, lo, hi, y, zp, upper, lower, k, stalled >= 3)
+    if at is None or isinstance(at, CertifiedPoint):
+        return at
+    return None if _came_back(seen, upper, lower, stalled >= 3, _objective(H, g, y)) else at
+
+
 def _came_back(
     seen: dict[tuple[bytes, bool], float],
     upper: np.ndarray,
@@ -320,8 +323,9 @@ def _came_back(
 ) -> bool:
     """Whether the working set (with the stalled flag) is left at its optimum again without the
     objective f having decreased since the last time (beyond :data:`CYCLE_ROUND_OFF`): the
-    steps of a degenerate vertex cycle then (drop a row, step, meet it again), and would until
-    the step bound. Records f for the set otherwise."""
+    primal steps on a degenerate vertex then cycle (a row leaves, the step meets it again, the
+    objective stays where it was) and would until their bound; they stop instead (None).
+    Records f for the set otherwise."""
     key = (np.packbits(np.concatenate([upper, lower])).tobytes(), stalled)
     last = seen.get(key)
     if last is not None and f >= last - CYCLE_ROUND_OFF * max(1.0, abs(last)):
