@@ -129,21 +129,32 @@ bool ratio_step(const Stage& s, VecS& y, const VecS& step, double reach, Side& s
 //: working set (active_set.CYCLE_ROUND_OFF).
 constexpr double kCycleRoundOff = 1e-15;
 
-// The working sets left at their optimum so far (with the stalled flag) and the objective
-// there (active_set._came_back).
-using Seen = std::vector<std::pair<std::pair<Side, bool>, double>>;
+//: Returns to a working set without descent that make a cycle (active_set.CYCLE_RETURNS).
+constexpr int kCycleReturns = 3;
 
-// Whether the set is left at its optimum again without the objective f having decreased since
-// the last time (beyond kCycleRoundOff): a cycle of a degenerate vertex. Records f otherwise.
+// A working set left at its optimum (with the stalled flag), the objective there and how many
+// times it came back since without descent (active_set._came_back).
+struct SeenSet {
+    Side side;
+    bool stalled;
+    double f;
+    int returns;
+};
+using Seen = std::vector<SeenSet>;
+
+// Whether the set is left at its optimum for the kCycleReturns-th time without the objective f
+// having decreased (beyond kCycleRoundOff): a cycle of a degenerate vertex. Records f otherwise.
 bool came_back(Seen& seen, const Side& side, bool stalled, double f) {
     for (auto& entry : seen) {
-        if (entry.first.second != stalled || entry.first.first != side) continue;
-        const double last = entry.second;
-        if (f >= last - kCycleRoundOff * std::max(1.0, std::abs(last))) return true;
-        entry.second = f;
+        if (entry.stalled != stalled || entry.side != side) continue;
+        if (f >= entry.f - kCycleRoundOff * std::max(1.0, std::abs(entry.f))) {
+            return ++entry.returns >= kCycleReturns;
+        }
+        entry.f = f;
+        entry.returns = 0;
         return false;
     }
-    seen.push_back({{side, stalled}, f});
+    seen.push_back({side, stalled, f, 0});
     return false;
 }
 

@@ -272,7 +272,7 @@ def primal_active_set(
     full = False  # the last step reached the working set's optimum unblocked
     dropped = None  # rows that just left the set (upper, lower): not blocking there next step
     stalled = 0  # steps in a row that left the objective where it was
-    seen: dict[tuple[bytes, bool], float] = {}  # objective at each set left at its optimum
+    seen: dict[tuple[bytes, bool], list[float]] = {}  # per set left: objective, returns
     for k in range(max_steps):
         if time.perf_counter() > deadline:
             return None
@@ -295,8 +295,7 @@ def primal_active_set(
         moved = _ratio_step(C, lo, hi, y, step, reach, upper, lower, dropped)
         if moved is None:
             return None
-        dropped = None
-        f0 = _objective(H, g, y)
+        f0, dropped = _objective(H, g, y), None
         y, blocked = moved
         f1 = _objective(H, g, y)
         stalled = stalled + 1 if f0 - f1 <= 1e-12 * max(1.0, abs(f0)) else 0
@@ -323,22 +322,25 @@ def _at_optimum_unless_cycling(H, g, C, lo, hi, y, zp, upper, lower, k, stalled:
 
 
 def _came_back(
-    seen: dict[tuple[bytes, bool], float],
+    seen: dict[tuple[bytes, bool], list[float]],
     upper: np.ndarray,
     lower: np.ndarray,
     stalled: bool,
     f: float,
 ) -> bool:
-    """Whether the working set (with the stalled flag) is left at its optimum again without the
-    objective f having decreased since the last time (beyond :data:`CYCLE_ROUND_OFF`): the
-    primal steps on a degenerate vertex then cycle (a row leaves, the step meets it again, the
-    objective stays where it was) and would until their bound; they stop instead (None).
-    Records f for the set otherwise."""
+    """Whether the working set (with the stalled flag) is left at its optimum for the
+    :data:`CYCLE_RETURNS`-th time without the objective f having decreased (beyond
+    :data:`CYCLE_ROUND_OFF`): the primal steps on a degenerate vertex then cycle (a row leaves,
+    the step meets it again, the objective stays where it was) and would until their bound; they
+    stop instead (None). One return alone does not stop them: whether f moved by a few ε between
+    two visits is round-off, and the compiled twin must take the same decision. Records f for
+    the set otherwise."""
     key = (np.packbits(np.concatenate([upper, lower])).tobytes(), stalled)
     last = seen.get(key)
-    if last is not None and f >= last - CYCLE_ROUND_OFF * max(1.0, abs(last)):
-        return True
-    seen[key] = f
+    if last is not None and f >= last[0] - CYCLE_ROUND_OFF * max(1.0, abs(last[0])):
+        last[1] += 1.0
+        return last[1] >= CYCLE_RETURNS
+    seen[key] = [f, 0.0]
     return False
 
 
@@ -449,6 +451,9 @@ TIE = 1e-12
 #: of a working set did not decrease: a few ε, its round-off. (A slow descent down a nearly
 #: flat valley gains 1e-14 of it per visit on the Talos torque-bound stack, and gets out.)
 CYCLE_ROUND_OFF = 1e-15
+
+#: Returns to a working set without descent that make a cycle.
+CYCLE_RETURNS = 3
 
 
 def _first_max(a: np.ndarray) -> int:
