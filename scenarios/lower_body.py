@@ -15,12 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from scenarios.scenario import ErrorPair, frame_errors, point_errors
 from tasks import CoMTask, ContactTask, ECTSTask, FrameTask, PostureTask
+from tasks.ects_parts import ECTSErrors
 from wbc.robot import Robot
 from wbc.stack import Stack
 from wbc.task import Task
@@ -122,14 +124,26 @@ class LowerBody:
 
 
 def ects_tracked(ects: ECTSTask) -> dict[str, Callable[[], ErrorPair]]:
-    """Tracking-error functions of an ECTS task's absolute and relative parts."""
+    """Tracking-error functions of an ECTS task's absolute and relative parts.
+
+    Both read one evaluation of the errors per state: the second call at the same robot state,
+    references and mode reuses the first one's.
+    """
+    last: dict[str, Any] = {}
+
+    def errors() -> ECTSErrors:
+        robot = ects.robot
+        key = (id(robot.data), robot.update_count, ects.mode, ects._block.tobytes())
+        if last.get("key") != key:
+            last["key"], last["errors"] = key, ects.errors()
+        return last["errors"]
 
     def absolute() -> ErrorPair:
-        e = ects.errors()
+        e = errors()
         return e.absolute_position_norm, e.absolute_orientation_norm
 
     def relative() -> ErrorPair:
-        e = ects.errors()
+        e = errors()
         return e.relative_position_norm, e.relative_orientation_norm
 
     return {f"{ects.name}.absolute": absolute, f"{ects.name}.relative": relative}

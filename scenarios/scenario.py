@@ -211,8 +211,9 @@ class ScenarioSetup:
             t = t % self.duration
             if before is not None:
                 before(t)
-            state["phase"], prepare = self.prepare_at(t, state["phase"])
-            prepare()
+            i = self.phase_at(t)
+            previous, state["phase"] = state["phase"], i
+            self.phases[i].apply(t, enter=i != previous)
 
         return move
 

@@ -177,7 +177,8 @@ class ScissorsTimeline:
         # The absolute variable holds where phase 1 put it: at rest, whatever rates the last
         # phase-1 sample (one tick before its end) carried.
         self.ects.set_absolute_reference(self.ects.absolute_reference.pose)
-        self.state["rel0"] = self.ects.relative_reference.copy().pose
+        self.state["rel0"] = rel0 = self.ects.relative_reference.pose
+        self.state["rel0_rt"] = (rel0.rotation, rel0.translation)  # read once, not per tick
         R_1 = self.robot.frame_placement(self.ects.frames[0]).rotation
         self.state["axis_1"] = R_1.T @ np.array([0, 0, 1.0])
         self.state["phi"] = MinJerkPoint([0.0], [THETA], duration=PHASE2_DURATION, t0=t)
@@ -190,13 +191,10 @@ class ScissorsTimeline:
         """Sample the relative rotation about world z (the scissors' axis) through the pivot."""
         ph = self.state["phi"].sample(t)
         phi, dphi, ddphi = float(ph.position[0]), float(ph.velocity[0]), float(ph.acceleration[0])
-        rel0 = self.state["rel0"]
-        R = pin.exp3(phi * self.state["axis_1"]) @ rel0.rotation
-        self.ects.set_relative_reference(
-            pin.SE3(R, rel0.translation),
-            np.array([0.0, 0.0, 0.0, 0.0, 0.0, dphi]),
-            np.array([0.0, 0.0, 0.0, 0.0, 0.0, ddphi]),
-        )
+        R0, p0 = self.state["rel0_rt"]
+        R = pin.exp3(phi * self.state["axis_1"]) @ R0
+        rates = np.array([0.0, 0.0, 0.0, 0.0, 0.0, dphi, 0.0, 0.0, 0.0, 0.0, 0.0, ddphi])
+        self.ects.set_relative_reference(pin.SE3(R, p0), rates[:6], rates[6:])
         self.lower.update(t)
 
     def phases(self, loop: bool) -> list[Phase]:

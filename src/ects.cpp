@@ -92,4 +92,49 @@ int ects_rows(const EctsTerms& t, OutMat A, OutVec b, Eigen::Vector3d& phi) {
     return status;
 }
 
+void EctsBound::frame(const EctsFrameView& f, const View& v, Eigen::MatrixXd& J,
+                      Eigen::Matrix<double, 6, 1>& twist, Eigen::Matrix<double, 6, 1>& drift,
+                      Eigen::Matrix4d& H) const {
+    const Eigen::Vector3d p(f.t(0), f.t(1), f.t(2));
+    FrameTerms terms;
+    frame_terms(J_, dJ_, v, f.cols, p, terms);
+    J.setZero(6, nv_);
+    for (size_t k = 0; k < f.cols.size(); ++k) {
+        J.col(f.cols[k]) = terms.J.col(static_cast<Eigen::Index>(k));
+    }
+    twist = terms.twist;
+    drift = terms.drift;
+    H.setIdentity();
+    for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 3; ++j) H(i, j) = f.R(i, j);
+        H(i, 3) = p(i);
+    }
+}
+
+int EctsBound::write(const InVec& v, double alpha, double beta, const InVec& phi_prev,
+                     Eigen::Vector3d& phi, OutMat A, OutVec b) const {
+    if (v.size() != nv_ || A.rows() != dim() || A.cols() != nv_ || b.size() != dim()) {
+        return kEctsNotWritten;
+    }
+    const View vv{v.data(), nv_, 1, v.innerStride(), 0};
+    Eigen::MatrixXd J1, J2;
+    Eigen::Matrix<double, 6, 1> v1, d1, v2, d2;
+    Eigen::Matrix4d H1, H2;
+    frame(f1_, vv, J1, v1, d1, H1);
+    frame(f2_, vv, J2, v2, d2, H2);
+    using Mat4R = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
+    using MapVec = Eigen::Map<const Eigen::VectorXd>;
+    const double* prm = params_;
+    const Eigen::Matrix4d H_abs = Eigen::Map<const Mat4R>(prm + 48);
+    const Eigen::Matrix4d H_rel = Eigen::Map<const Mat4R>(prm + 64);
+    const MapVec kp(prm, 12), kd(prm + 12, 12);
+    const MapVec twist_abs(prm + 24, 6), twist_rel(prm + 30, 6);
+    const MapVec acc_abs(prm + 36, 6), acc_rel(prm + 42, 6);
+    const Eigen::Map<const Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>> kept(
+        kept_.data(), static_cast<Eigen::Index>(kept_.size()));
+    return ects_rows({{J1, v1, d1, H1}, {J2, v2, d2, H2}, H_abs, H_rel, twist_abs, twist_rel,
+                      acc_abs, acc_rel, kp, kd, kept, alpha, beta, phi_prev},
+                     A, b, phi);
+}
+
 }  // namespace wbc_kernel

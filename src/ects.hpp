@@ -4,8 +4,11 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <cstdint>
+#include <vector>
 
 #include "rows.hpp"
+#include "standard_rows.hpp"
 
 namespace wbc_kernel {
 
@@ -50,5 +53,51 @@ int ects_rows(const EctsTerms& t, OutMat A, OutVec b, Eigen::Vector3d& phi);
 
 // Exp of a rotation vector (3,), rad: the rotation matrix (Eigen's angle-axis form).
 Eigen::Matrix3d exp3(const Eigen::Vector3d& w);
+
+// ---------------------------------------------------------------- an ECTS task bound once
+// One end effector as the bound rows read it: views of its world translation (3) and rotation
+// (3 × 3) that the robot updates in place, and the velocity columns of its supporting joints.
+struct EctsFrameView {
+    View t, R;
+    std::vector<Eigen::Index> cols;
+};
+
+// Length of an ECTS task's parameter block (tasks.ects_block): kp, kd, ẏ_d, ÿ_d (12 each), then
+// the absolute and the relative reference poses' 4 × 4 homogeneous matrices (row-major).
+constexpr Eigen::Index kEctsParams = 80;
+
+// An ECTS task's rows bound once to the robot's per-tick terms (pinocchio's world joint
+// Jacobian J and its time variation dJ, 6 × nv, and both frames' placements, all views) and to
+// the task's parameter block, read in place: per tick only q̇, the mode and the branch memory
+// go in. Each frame's Jacobian, twist and drift come from frame_terms (as the standard pose
+// rows'), then ects_rows writes the rows.
+class EctsBound {
+public:
+    EctsBound(Eigen::Index nv, View J, View dJ, EctsFrameView f1, EctsFrameView f2,
+              const double* params, std::vector<std::int64_t> kept)
+        : nv_(nv), J_(J), dJ_(dJ), f1_(std::move(f1)), f2_(std::move(f2)), params_(params),
+          kept_(std::move(kept)) {}
+    Eigen::Index nv() const { return nv_; }
+    Eigen::Index dim() const {
+        return kept_.empty() ? 12 : static_cast<Eigen::Index>(kept_.size());
+    }
+
+    // ects_rows at q̇ = v (nv) with the mode (α, β) and the branch memory phi_prev (3, or
+    // empty); the same statuses (kEctsNotWritten when v, A or b does not fit).
+    int write(const InVec& v, double alpha, double beta, const InVec& phi_prev,
+              Eigen::Vector3d& phi, OutMat A, OutVec b) const;
+
+private:
+    // The frame's dense Jacobian (6 × nv, zero off its columns), twist, drift and placement.
+    void frame(const EctsFrameView& f, const View& v, Eigen::MatrixXd& J,
+               Eigen::Matrix<double, 6, 1>& twist, Eigen::Matrix<double, 6, 1>& drift,
+               Eigen::Matrix4d& H) const;
+
+    Eigen::Index nv_;
+    View J_, dJ_;
+    EctsFrameView f1_, f2_;
+    const double* params_;
+    std::vector<std::int64_t> kept_;
+};
 
 }  // namespace wbc_kernel

@@ -1,6 +1,12 @@
 // Python binding of the compiled ECTS rows (wbc._kernel.ects_rows), registered by module.cpp.
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <string>
+#include <vector>
 
 #include "ects.hpp"
 
@@ -29,6 +35,95 @@ int ects_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMa
     return status;
 }
 
+// ---------------------------------------------------------------- an ECTS task bound once
+using AnyArray = nb::ndarray<const double, nb::device::cpu>;
+using IndexArray = nb::ndarray<const std::int64_t, nb::ndim<1>, nb::device::cpu>;
+
+[[noreturn]] void raise_error(const char* cls, const nb::tuple& args) {
+    nb::object type = nb::module_::import_("wbc.errors").attr(cls);
+    nb::object exc = type(*args);
+    PyErr_SetObject(type.ptr(), exc.ptr());
+    throw nb::python_error();
+}
+
+// A view of a (rows × cols) or, with cols = 0, a (rows,) float64 array of any strides.
+wbc_kernel::View view_of(const char* what, const AnyArray& a, long rows, long cols) {
+    const bool matrix = cols > 0;
+    const long got_rows = a.ndim() >= 1 ? static_cast<long>(a.shape(0)) : -1;
+    const long got_cols = a.ndim() == 2 ? static_cast<long>(a.shape(1)) : -1;
+    if (a.ndim() != (matrix ? 2u : 1u) || got_rows != rows || (matrix && got_cols != cols)) {
+        nb::tuple expected = matrix ? nb::make_tuple(rows, cols) : nb::make_tuple(rows);
+        nb::list got;
+        for (size_t i = 0; i < a.ndim(); ++i) got.append(a.shape(i));
+        raise_error("ShapeError", nb::make_tuple(what, expected, nb::tuple(got)));
+    }
+    return {a.data(), rows, matrix ? cols : 1, a.stride(0), matrix ? a.stride(1) : 0};
+}
+
+// Increasing indices in 0..bound−1, else InvalidParameterError.
+std::vector<std::int64_t> indices_of(const char* what, const IndexArray& idx, long bound) {
+    std::vector<std::int64_t> out;
+    for (size_t i = 0; i < idx.shape(0); ++i) {
+        const std::int64_t k = idx.data()[i * idx.stride(0)];
+        if (k < 0 || k >= bound || (!out.empty() && k <= out.back())) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple(std::string(what) + " entry " + std::to_string(k) +
+                                       " at " + std::to_string(i) + " is outside 0.." +
+                                       std::to_string(bound - 1) + " or not increasing"));
+        }
+        out.push_back(k);
+    }
+    return out;
+}
+
+// The bound rows and the arrays they read (kept alive while they are).
+struct EctsBoundPy {
+    wbc_kernel::EctsBound rows;
+    std::vector<AnyArray> keep;
+};
+
+wbc_kernel::EctsFrameView frame_view(const char* t_what, const AnyArray& t, const char* R_what,
+                                     const AnyArray& R, const IndexArray& cols, long nv) {
+    wbc_kernel::EctsFrameView f;
+    f.t = view_of(t_what, t, 3, 0);
+    f.R = view_of(R_what, R, 3, 3);
+    for (std::int64_t c : indices_of("cols", cols, nv)) f.cols.push_back(c);
+    return f;
+}
+
+EctsBoundPy* make_ects_bound(const AnyArray& J, const AnyArray& dJ, const AnyArray& t1,
+                             const AnyArray& R1, const IndexArray& cols1, const AnyArray& t2,
+                             const AnyArray& R2, const IndexArray& cols2, const AnyArray& params,
+                             const IndexArray& kept) {
+    const long nv = J.ndim() == 2 ? std::max(1L, static_cast<long>(J.shape(1))) : 1;
+    const wbc_kernel::View Jv = view_of("J", J, 6, nv), dJv = view_of("dJ", dJ, 6, nv);
+    auto f1 = frame_view("frame 1 translation", t1, "frame 1 rotation", R1, cols1, nv);
+    auto f2 = frame_view("frame 2 translation", t2, "frame 2 rotation", R2, cols2, nv);
+    const long want = static_cast<long>(wbc_kernel::kEctsParams);
+    if (params.ndim() != 1 || static_cast<long>(params.shape(0)) != want || params.stride(0) != 1) {
+        nb::list got;
+        for (size_t i = 0; i < params.ndim(); ++i) got.append(params.shape(i));
+        raise_error("ShapeError", nb::make_tuple("params (contiguous)", nb::make_tuple(want),
+                                                 nb::tuple(got)));
+    }
+    return new EctsBoundPy{
+        wbc_kernel::EctsBound(nv, Jv, dJv, std::move(f1), std::move(f2), params.data(),
+                              indices_of("kept", kept, 12)),
+        {J, dJ, t1, R1, t2, R2, params}};
+}
+
+int ects_bound_write(const EctsBoundPy& self, wbc_kernel::OutMat A, wbc_kernel::OutVec b,
+                     const wbc_kernel::InVec& v, double alpha, double beta,
+                     const wbc_kernel::InVec& phi_prev, wbc_kernel::OutVec phi) {
+    if (phi.size() != 3 || (phi_prev.size() != 0 && phi_prev.size() != 3)) {
+        return wbc_kernel::kEctsNotWritten;
+    }
+    Eigen::Vector3d out = phi;
+    const int status = self.rows.write(v, alpha, beta, phi_prev, out, A, b);
+    phi = out;
+    return status;
+}
+
 }  // namespace
 
 void bind_ects(nb::module_& m) {
@@ -43,4 +138,24 @@ void bind_ects(nb::module_& m) {
           "Log(R1^T R2) (3, or empty). Returns 0 (nothing written: a shape does not fit or an "
           "angle is within 18 degrees of pi), 1 (written) or 2 (written, Log(R1^T R2) "
           "continued through pi); phi receives the Log used when 0 < alpha < 1.");
+    nb::class_<EctsBoundPy>(m, "EctsRows")
+        .def(nb::new_(&make_ects_bound), "J"_a.noconvert(), "dJ"_a.noconvert(),
+             "t1"_a.noconvert(), "R1"_a.noconvert(), "cols1"_a, "t2"_a.noconvert(),
+             "R2"_a.noconvert(), "cols2"_a, "params"_a.noconvert(), "kept"_a,
+             "An ECTS task's rows bound once: views (float64, any strides, read in place at "
+             "every write) of the world joint Jacobian J and its time variation dJ (6 x nv), "
+             "each end effector's world translation (3) and rotation (3x3) with the velocity "
+             "columns of its supporting joints (increasing), the task's parameter block (80, "
+             "contiguous: kp, kd, the reference twists and accelerations (12 each), the "
+             "absolute and relative reference poses' 4x4 matrices, row-major) and its kept "
+             "rows (empty for all).")
+        .def_prop_ro("rows", [](const EctsBoundPy& s) { return static_cast<long>(s.rows.dim()); },
+                     "Rows written (the kept rows).")
+        .def("write", &ects_bound_write, "A"_a.noconvert(), "b"_a.noconvert(), "v"_a,
+             "alpha"_a, "beta"_a, "phi_prev"_a, "phi"_a.noconvert(),
+             "ects_rows() from the bound views at velocity v (nv) and the mode (alpha, beta); "
+             "phi_prev is the last Log(R1^T R2) (3, or empty). Returns 0 (nothing written: a "
+             "shape does not fit or an angle is within 18 degrees of pi), 1 (written) or 2 "
+             "(written, Log(R1^T R2) continued through pi); phi receives the Log used when "
+             "0 < alpha < 1.");
 }

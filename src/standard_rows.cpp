@@ -25,6 +25,30 @@ inline Eigen::Index kept_row(const StandardTask& t, Eigen::Index i) {
 
 }  // namespace
 
+void frame_terms(const View& J, const View& dJ, const View& v,
+                 const std::vector<Eigen::Index>& cols, const Eigen::Vector3d& p,
+                 FrameTerms& out) {
+    const size_t nc = cols.size();
+    auto& Jl = out.J;
+    Jl.resize(6, static_cast<Eigen::Index>(nc));
+    Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero(), dJv = twist;
+    for (size_t k = 0; k < nc; ++k) {
+        const Eigen::Index c = cols[k];
+        const Eigen::Vector3d lin(J(0, c), J(1, c), J(2, c));
+        const Eigen::Vector3d ang(J(3, c), J(4, c), J(5, c));
+        const auto kk = static_cast<Eigen::Index>(k);
+        Jl.col(kk).head<3>() = lin + ang.cross(p);
+        Jl.col(kk).tail<3>() = ang;
+        const double vc = v(c);
+        twist += Jl.col(kk) * vc;
+        for (int i = 0; i < 6; ++i) dJv(i) += dJ(i, c) * vc;
+    }
+    const Eigen::Vector3d omega = twist.tail<3>(), pdot = twist.head<3>();
+    out.drift.head<3>() = dJv.head<3>() + dJv.tail<3>().cross(p) + omega.cross(pdot);
+    out.drift.tail<3>() = dJv.tail<3>();
+    out.twist = twist;
+}
+
 Eigen::Index params_size(Kind kind, int n, Eigen::Index nq) {
     switch (kind) {
         case Kind::pose:
@@ -76,27 +100,12 @@ bool StandardRows::write_pose(const StandardTask& t, const TickTerms& in, double
         if (!log3(R_ref * R.transpose(), w)) return false;
         e.tail<3>() = w;
     }
-    // The frame's LOCAL_WORLD_ALIGNED Jacobian on its supporting columns: the world joint
-    // columns [v_O; ω] moved to the frame origin, v_p = v_O + ω × p; its twist J v and drift
-    // J̇ v = [dJ_lin v + (dJ_ang v) × p + ω × ṗ; dJ_ang v] (the time derivative of v_O + ω × p).
+    FrameTerms f;
+    frame_terms(in.J, in.dJ, in.v, t.cols, p, f);
+    const auto& Jl = f.J;
+    const auto& twist = f.twist;
+    const auto& drift = f.drift;
     const size_t nc = t.cols.size();
-    Eigen::Matrix<double, 6, Eigen::Dynamic> Jl(6, static_cast<Eigen::Index>(nc));
-    Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero(), dJv = twist;
-    for (size_t k = 0; k < nc; ++k) {
-        const Eigen::Index c = t.cols[k];
-        const Eigen::Vector3d lin(in.J(0, c), in.J(1, c), in.J(2, c));
-        const Eigen::Vector3d ang(in.J(3, c), in.J(4, c), in.J(5, c));
-        const auto kk = static_cast<Eigen::Index>(k);
-        Jl.col(kk).head<3>() = lin + ang.cross(p);
-        Jl.col(kk).tail<3>() = ang;
-        const double vc = in.v(c);
-        twist += Jl.col(kk) * vc;
-        for (int i = 0; i < 6; ++i) dJv(i) += in.dJ(i, c) * vc;
-    }
-    Eigen::Matrix<double, 6, 1> drift;
-    const Eigen::Vector3d omega = twist.tail<3>(), pdot = twist.head<3>();
-    drift.head<3>() = dJv.head<3>() + dJv.tail<3>().cross(p) + omega.cross(pdot);
-    drift.tail<3>() = dJv.tail<3>();
     const Eigen::Index d = t.dim();
     for (Eigen::Index i = 0; i < d; ++i) {
         const Eigen::Index r = kept_row(t, i);

@@ -32,6 +32,21 @@ struct TickTerms {
     View q, v;           // configuration (nq), velocity (nv)
 };
 
+// A frame's LOCAL_WORLD_ALIGNED terms on the velocity columns of its supporting joints: its
+// Jacobian J (6 × cols, [linear; angular], world axes), twist J q̇ and drift J̇ q̇ (6 each).
+struct FrameTerms {
+    Eigen::Matrix<double, 6, Eigen::Dynamic> J;
+    Eigen::Matrix<double, 6, 1> twist, drift;
+};
+
+// The terms of a frame at world position p from the world joint Jacobian J, its time variation
+// dJ (6 × nv) and q̇ (nv), on the columns cols: the world joint columns [v_O; ω] moved to the
+// frame origin, v_p = v_O + ω × p; the twist J q̇ and the drift
+// J̇ q̇ = [dJ_lin q̇ + (dJ_ang q̇) × p + ω × ṗ; dJ_ang q̇] (the time derivative of v_O + ω × p).
+void frame_terms(const View& J, const View& dJ, const View& v,
+                 const std::vector<Eigen::Index>& cols, const Eigen::Vector3d& p,
+                 FrameTerms& out);
+
 enum class Kind : int { pose = 0, com = 1, posture = 2 };
 
 struct StandardTask {

@@ -24,6 +24,7 @@ class CoMTask(Task):
     """
 
     _block_n = 3
+    _labels: tuple[str, str, str, str] | None = None
     kp = BlockSlot(0)
     kd = BlockSlot(1)
     reference_velocity = BlockSlot(2)
@@ -51,9 +52,25 @@ class CoMTask(Task):
         """Set the CoM reference position (m), velocity (m/s), acceleration (m/s²), world frame."""
         # validated, then copied into the block the compiled rows read
         c_ref, v_ref, a_ref = self._views
-        store_vector(c_ref, position, f"CoM reference of {self.name!r}")
-        store_vector(v_ref, velocity, f"CoM velocity of {self.name!r}")
-        store_vector(a_ref, acceleration, f"CoM acceleration of {self.name!r}")
+        _, c_what, v_what, a_what = self._reference_labels()
+        store_vector(c_ref, position, c_what)
+        store_vector(v_ref, velocity, v_what)
+        store_vector(a_ref, acceleration, a_what)
+
+    def _reference_labels(self) -> tuple[str, str, str, str]:
+        """The task's name and the names of its reference's parts in messages (built when the
+        name changes, not on every reference update)."""
+        labels = self._labels
+        if labels is None or labels[0] != self.name:
+            n = self.name
+            labels = (
+                n,
+                f"CoM reference of {n!r}",
+                f"CoM velocity of {n!r}",
+                f"CoM acceleration of {n!r}",
+            )
+            self._labels = labels
+        return labels
 
     def _bind_block(self) -> None:
         self._views = self._block[12:15], self._block[6:9], self._block[9:12]

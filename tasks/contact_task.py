@@ -5,9 +5,8 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-import pinocchio as pin
 
-from tasks.frame_task import block_pose, pose_error, pose_views, store_pose, write_pose_rows
+from tasks.frame_task import BlockPose, pose_error, pose_views, write_pose_rows
 from wbc.errors import check_positive
 from wbc.robot import ContactSpec
 from wbc.task import BlockSlot, Task, TaskTerms, pd_gains
@@ -16,7 +15,7 @@ from wbc.task import BlockSlot, Task, TaskTerms, pd_gains
 ContactKind = Literal["6d", "point"]
 
 
-class ContactTask(Task):
+class ContactTask(BlockPose, Task):
     """Hold a contact frame at its reference pose.
 
     Rows: J (6×nv for a flat ``"6d"`` contact, the 3 linear rows for a ``"point"`` contact) and
@@ -39,7 +38,6 @@ class ContactTask(Task):
     """
 
     is_contact = True
-    _reference_pose: pin.SE3 | None = None
     kp = BlockSlot(0)
     kd = BlockSlot(1)
 
@@ -85,19 +83,8 @@ class ContactTask(Task):
         pose = self.robot.frame_placement(self.frame_index) if pose is None else pose
         self.reference_pose = pose
 
-    @property
-    def reference_pose(self) -> pin.SE3:
-        """The pose held (world; a copy: set it whole, by assignment or
-        :meth:`reset_reference`)."""
-        pose = self._reference_pose
-        if pose is None:
-            pose = self._reference_pose = block_pose(self._H_ref)
-        return pose
-
-    @reference_pose.setter
-    def reference_pose(self, pose) -> None:
-        store_pose(self._H_ref, pose, f"reference pose of contact {self.name!r}")
-        self._reference_pose = None
+    def _pose_what(self) -> str:
+        return f"reference pose of contact {self.name!r}"
 
     def _bind_block(self) -> None:
         self._H_ref = pose_views(self._block, self._block_n)[0]

@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from tasks import ects_variables as ev
+from tasks.ects_block import BLOCK_SIZE, PART_NAMES, ReferenceViews
 from tasks.ects_compiled import ENGINES, kernel_available, write_ects_rows
 from tasks.ects_parts import (
     ECTS_MASKS,
@@ -48,7 +49,7 @@ from tasks.ects_tools import tool_frames
 from tasks.mode import Mode
 from tasks.mode_ramp import ModeClock, ModeRamp, as_mode, smoothstep
 from wbc.errors import InputError, InvalidParameterError, check_nonnegative_duration, check_time
-from wbc.task import Task, TaskTerms
+from wbc.task import BlockSlot, Task, TaskTerms
 
 #: The ways :meth:`ECTSTask.set_mode` can re-seed the references.
 Reseed = Literal["state", "goal", "none"]
@@ -105,8 +106,10 @@ class ECTSTask(Task):
             used with another placement.
     """
 
-    _abs_ref: Reference
-    _rel_ref: Reference
+    _block_n = 12
+    kp = BlockSlot(0)
+    kd = BlockSlot(1)
+    _labels: tuple[str, ...] | None = None
 
     def __init__(
         self,
@@ -136,6 +139,8 @@ class ECTSTask(Task):
         #: ``"kernel"`` or ``"python"`` (see ``engine``); ``"python"`` without a built kernel.
         self.engine = engine if kernel_available() else "python"
         mode = as_mode(mode)
+        self._block = np.zeros(BLOCK_SIZE)  # gains and references, read by the compiled rows
+        self._bind_block()
         hand_1, hand_2 = robot.frame_id(frame_1), robot.frame_id(frame_2)
         if hand_1 == hand_2:
             raise InputError(
@@ -260,7 +265,7 @@ class ECTSTask(Task):
         Raises:
             InputError: A pose that is not in SE(3), non-finite or wrongly sized vectors.
         """
-        self._abs_ref = Reference.checked(pose, twist, acceleration, self._what("absolute"))
+        self._refs.store(0, pose, twist, acceleration, self._what(0))
 
     def set_relative_reference(self, pose, twist=None, acceleration=None) -> None:
         """Set the relative reference (in the target mode's variables during a ramp).
@@ -275,10 +280,45 @@ class ECTSTask(Task):
         Raises:
             InputError: A pose that is not in SE(3), non-finite or wrongly sized vectors.
         """
-        self._rel_ref = Reference.checked(pose, twist, acceleration, self._what("relative"))
+        self._refs.store(1, pose, twist, acceleration, self._what(1))
 
-    def _what(self, part: str) -> str:
-        return f"{part} reference of task {self.name!r}"
+    def _what(self, part: int) -> str:
+        """The name of a part's reference in messages (built when the task's name changes,
+        not on every reference update)."""
+        labels = self._labels
+        if labels is None or labels[0] != self.name:
+            n = self.name
+            labels = (n, *(f"{p} reference of task {n!r}" for p in PART_NAMES))
+            self._labels = labels
+        return labels[1 + part]
+
+    def _bind_block(self) -> None:
+        self._refs = ReferenceViews(self._block)
+
+    def __getstate__(self) -> dict:
+        """The task's attributes without its compiled rows bound to the robot's data (a copy
+        binds its own on first use)."""
+        state = self.__dict__.copy()
+        state.pop("_bound", None)
+        return state
+
+    @property
+    def _abs_ref(self) -> Reference:
+        """The absolute reference as set, from the block (shared: read only)."""
+        return self._refs.reference(0)
+
+    @_abs_ref.setter
+    def _abs_ref(self, ref: Reference) -> None:
+        self._refs.assign(0, ref)
+
+    @property
+    def _rel_ref(self) -> Reference:
+        """The relative reference as set, from the block (shared: read only)."""
+        return self._refs.reference(1)
+
+    @_rel_ref.setter
+    def _rel_ref(self, ref: Reference) -> None:
+        self._refs.assign(1, ref)
 
     def reset_references(self) -> None:
         """Hold the current state: references = current variables, zero twist and acceleration."""

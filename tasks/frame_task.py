@@ -59,6 +59,43 @@ def block_pose(H_ref: np.ndarray) -> pin.SE3:
     return pin.SE3(H_ref[:3, :3].copy(), H_ref[:3, 3].copy())
 
 
+class BlockPose:
+    """The ``reference_pose`` of a pose task that keeps it in its parameter block (the 4×4 view
+    ``_H_ref`` the compiled rows read): the frame and contact tasks share it.
+
+    A subclass names the pose in messages (:meth:`_pose_what`).
+    """
+
+    _reference_pose: pin.SE3 | None = None
+    _H_ref: np.ndarray
+
+    def _pose_what(self) -> str:
+        """The reference pose's name in messages."""
+        raise NotImplementedError
+
+    @property
+    def reference_pose(self) -> pin.SE3:
+        """Reference pose in the world (a copy: set it whole, by assignment or the task's
+        setter)."""
+        pose = self._reference_pose
+        if pose is None:
+            pose = self._reference_pose = block_pose(self._H_ref)
+        return pose
+
+    @reference_pose.setter
+    def reference_pose(self, pose) -> None:
+        self._store_pose(pose)
+
+    def _store_pose(self, pose) -> None:
+        """Check a pose and copy it into the block (left as it was when refused).
+
+        Raises:
+            InputError: Not an SE(3) element.
+        """
+        store_pose(self._H_ref, pose, self._pose_what())
+        self._reference_pose = None  # made from the block when read
+
+
 def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) -> bool:
     """A pose task's rows (its ``terms`` from the frame, the PD law) in one compiled call.
 
@@ -101,7 +138,7 @@ def write_pose_rows(task: Task, A: np.ndarray, b: np.ndarray, n: int, v_d, a_d) 
         return False
 
 
-class FrameTask(Task):
+class FrameTask(BlockPose, Task):
     """Track a reference pose, twist and acceleration of one frame.
 
     Rows: J_local_world_aligned (6×nv) and, with e = [p_d − p; Log(R_d Rᵀ)] (world axes),
@@ -125,7 +162,6 @@ class FrameTask(Task):
 
     _labels: tuple[str, str, str, str] | None = None
     _block_n = 6
-    _reference_pose: pin.SE3 | None = None
     kp = BlockSlot(0)
     kd = BlockSlot(1)
     reference_twist = BlockSlot(2)
@@ -166,25 +202,13 @@ class FrameTask(Task):
         Raises:
             InputError: A pose that is not in SE(3), or non-finite / wrongly sized vectors.
         """
-        _, pose_what, twist_what, acc_what = self._reference_labels()
-        store_pose(self._H_ref, pose, pose_what)
-        self._reference_pose = None  # made from the block when read
+        _, _, twist_what, acc_what = self._reference_labels()
+        self._store_pose(pose)
         store_vector(self._twist_ref, twist, twist_what)
         store_vector(self._acc_ref, acceleration, acc_what)
 
-    @property
-    def reference_pose(self) -> pin.SE3:
-        """Reference pose in the world (a copy: set it whole, by assignment or
-        :meth:`set_reference`)."""
-        pose = self._reference_pose
-        if pose is None:
-            pose = self._reference_pose = block_pose(self._H_ref)
-        return pose
-
-    @reference_pose.setter
-    def reference_pose(self, pose) -> None:
-        store_pose(self._H_ref, pose, self._reference_labels()[1])
-        self._reference_pose = None
+    def _pose_what(self) -> str:
+        return self._reference_labels()[1]
 
     def _reference_labels(self) -> tuple[str, str, str, str]:
         """The task's name and the names of its reference's parts in messages (built when the

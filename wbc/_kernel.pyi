@@ -186,6 +186,33 @@ def ects_rows(
     phi: np.ndarray,
 ) -> int: ...
 
+class EctsRows:
+    def __init__(
+        self,
+        J: np.ndarray,
+        dJ: np.ndarray,
+        t1: np.ndarray,
+        R1: np.ndarray,
+        cols1: np.ndarray,
+        t2: np.ndarray,
+        R2: np.ndarray,
+        cols2: np.ndarray,
+        params: np.ndarray,
+        kept: np.ndarray,
+    ) -> None: ...
+    @property
+    def rows(self) -> int: ...
+    def write(
+        self,
+        A: np.ndarray,
+        b: np.ndarray,
+        v: npt.ArrayLike,
+        alpha: float,
+        beta: float,
+        phi_prev: npt.ArrayLike,
+        phi: np.ndarray,
+    ) -> int: ...
+
 class CollisionKernel:
     def __init__(
         self,

@@ -379,6 +379,12 @@ class Robot:
         self._ticks += 1
         return self
 
+    @property
+    def update_count(self) -> int:
+        """How many times :meth:`update` ran (adding a frame runs it too): a stamp of the state,
+        so that a value computed from it stays current while the count is unchanged."""
+        return self._ticks
+
     def add_generalized_force(self, f, name: str | None = None) -> None:
         """Add a known generalized force acting on the robot at this tick, until the next update.
 

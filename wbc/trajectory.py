@@ -31,6 +31,7 @@ the origin), which is what the tasks compare with the frame drift.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,18 @@ PROFILES = ("min_jerk", "min_snap")
 
 #: Smallest axis norm accepted for a non-zero rotation.
 _AXIS_TOLERANCE = 1e-9
+
+
+def _sample_time(t) -> float:
+    """A sample time (s) as a float: a finite float as it is (the per-tick case), anything else
+    through :func:`~wbc.errors.check_time`.
+
+    Raises:
+        InputError: Not a finite number.
+    """
+    if type(t) is float and math.isfinite(t):
+        return t
+    return check_time("sample time", t, InputError)
 
 
 def min_jerk(t: float, duration: float, t0: float = 0.0) -> tuple[float, float, float]:
@@ -175,7 +188,7 @@ class MinJerkPoint:
 
     def sample(self, t: float) -> PointSample:
         """Position, velocity and acceleration at time t (s)."""
-        s, sd, sdd = min_jerk(check_time("sample time", t, InputError), self.duration, self.t0)
+        s, sd, sdd = min_jerk(_sample_time(t), self.duration, self.t0)
         return PointSample(self.start + s * self.delta, sd * self.delta, sdd * self.delta)
 
 
@@ -241,6 +254,7 @@ class MinJerkPose:
             raise InvalidParameterError(f"unknown path {path!r}; valid paths: {list(PATHS)}")
         self.path = path
         self._r0 = p0 - self.pivot
+        self._R0 = self.start.rotation.copy()  # read once, not per sample
         # the pivot path's constants as floats (its per-sample algebra is on 3-vectors)
         self._floats = (
             tuple(self.rotation_vector.tolist()),
@@ -301,7 +315,7 @@ class MinJerkPose:
 
     def sample(self, t: float) -> PoseSample:
         """Pose, twist and acceleration at time t (s), ``LOCAL_WORLD_ALIGNED``."""
-        s, sd, sdd = self._scaling(check_time("sample time", t, InputError), self.duration, self.t0)
+        s, sd, sdd = self._scaling(_sample_time(t), self.duration, self.t0)
         if self.path == "pivot":
             return self._sample_pivot(s, sd, sdd)
         return self._sample_screw(s, sd, sdd)
@@ -338,7 +352,7 @@ class MinJerkPose:
                 sdd * kz,
             ]
         )
-        return PoseSample(pin.SE3(R.dot(self.start.rotation), out[:3]), out[3:9], out[9:])
+        return PoseSample(pin.SE3(R.dot(self._R0), out[:3]), out[3:9], out[9:])
 
     def _sample_screw(self, s: float, sd: float, sdd: float) -> PoseSample:
         # With ξ = [ν; w]: the origin's velocity per unit ṡ is u = ν + w × p, so v = ṡ u and
