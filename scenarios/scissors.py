@@ -50,7 +50,7 @@ from scenarios.scenario import Phase, ScenarioSetup
 from tasks import CentroidalMomentumTask, ECTSTask, Mode
 from wbc.errors import InvalidModeError
 from wbc.robot import Robot
-from wbc.trajectory import MinJerkPoint, MinJerkPose
+from wbc.trajectory import MinJerkPoint, MinJerkPose, se3
 
 __all__ = ["HUBO_COM_HEIGHT", "build", "build_loop", "phase2_mode"]
 
@@ -194,7 +194,7 @@ class ScissorsTimeline:
         R0, p0 = self.state["rel0_rt"]
         R = pin.exp3(phi * self.state["axis_1"]) @ R0
         rates = np.array([0.0, 0.0, 0.0, 0.0, 0.0, dphi, 0.0, 0.0, 0.0, 0.0, 0.0, ddphi])
-        self.ects.set_relative_reference(pin.SE3(R, p0), rates[:6], rates[6:])
+        self.ects.set_relative_reference(se3(R, p0), rates[:6], rates[6:])
         self.lower.update(t)
 
     def phases(self, loop: bool) -> list[Phase]:

@@ -54,6 +54,18 @@ PROFILES = ("min_jerk", "min_snap")
 #: Smallest axis norm accepted for a non-zero rotation.
 _AXIS_TOLERANCE = 1e-9
 
+_IDENTITY = pin.SE3.Identity()
+
+
+def se3(R: np.ndarray, p: np.ndarray) -> pin.SE3:
+    """``pin.SE3(R, p)`` (copies of R and p) made as a copy of the identity with both set:
+    the same pose at about a third of the constructor's cost (it tries its overloads in turn).
+    """
+    M = _IDENTITY.copy()
+    M.rotation = R
+    M.translation = p
+    return M
+
 
 def _sample_time(t) -> float:
     """A sample time (s) as a float: a finite float as it is (the per-tick case), anything else
@@ -352,7 +364,7 @@ class MinJerkPose:
                 sdd * kz,
             ]
         )
-        return PoseSample(pin.SE3(R.dot(self._R0), out[:3]), out[3:9], out[9:])
+        return PoseSample(se3(R.dot(self._R0), out[:3]), out[3:9], out[9:])
 
     def _sample_screw(self, s: float, sd: float, sdd: float) -> PoseSample:
         # With ξ = [ν; w]: the origin's velocity per unit ṡ is u = ν + w × p, so v = ṡ u and
