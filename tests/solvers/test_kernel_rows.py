@@ -447,6 +447,18 @@ def test_standard_tasks_take_the_compiled_path(monkeypatch):
             return ok
 
         monkeypatch.setattr(module, name, spy)
+    bound_class = ects_compiled_module._EctsRows
+
+    class SpiedBound:  # the ECTS rows bound to the robot's data (their per-tick entry: write)
+        def __init__(self, *args):
+            self.rows = bound_class(*args)
+
+        def write(self, *args):
+            ok = self.rows.write(*args)
+            calls.append(f"EctsRows.write:{bool(ok)}")
+            return ok
+
+    monkeypatch.setattr(ects_compiled_module, "_EctsRows", SpiedBound)
     for task in tasks:
         calls.clear()
         task.write_rows(np.empty((task.dim, robot.nv)), np.empty(task.dim))
