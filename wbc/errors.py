@@ -169,6 +169,24 @@ class PeerRunError(PeerUnavailableError):
     """A peer's benchmark subprocess ran but failed or printed no result line."""
 
 
+#: Arrays up to this size are checked by a sum of Python floats (the cheapest test there).
+_SMALL_ARRAY = 64
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """Whether every entry of a float64 array is finite, without a floating-point warning.
+
+    A small array: the sum of its entries as Python floats (NaN and ±inf propagate; an
+    overflowing sum of finite entries is inf too, and is sent to the entrywise test). Python's
+    float sum raises no floating-point warning, numpy's ``x.sum()`` does (overflow, inf − inf).
+    """
+    if x.size <= _SMALL_ARRAY and math.isfinite(sum(x.ravel().tolist())):
+        return True
+    import numpy as np
+
+    return bool(np.isfinite(x).all())
+
+
 def check_finite_array(what: str, x: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Return ``x`` as a float array after checking its shape and finiteness.
 
@@ -186,13 +204,7 @@ def check_finite_array(what: str, x: Any, shape: tuple[int, ...]) -> np.ndarray:
     """
     import numpy as np
 
-    if (
-        type(x) is np.ndarray
-        and x.dtype == np.float64
-        and x.shape == shape
-        # a finite sum means finite entries; an overflowing sum takes the entrywise path
-        and math.isfinite(float(x.sum()))
-    ):
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == shape and _all_finite(x):
         return x
     try:
         arr = np.asarray(x, dtype=float)

@@ -255,6 +255,8 @@ def test_masks_of_booleans_and_zeros_and_ones_are_kept(talos):
     assert a.dim == 3
 
 
+#: The finiteness tests do no arithmetic that overflows or meets inf − inf: no RuntimeWarning.
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 @pytest.mark.parametrize(
     "x, ok",
     [
@@ -276,6 +278,23 @@ def test_reference_vectors_are_copied_and_checked(x, ok):
     out = as_vector(x, 6, "reference twist")
     np.testing.assert_array_equal(out, x)
     assert not np.shares_memory(out, x)  # the caller may change its array afterwards
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("shape", [(6,), (7, 7), (40, 40)])
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf, 1e308, None])
+def test_finite_arrays_are_checked_without_a_floating_point_warning(shape, value):
+    from wbc.errors import NonFiniteError, check_finite_array
+
+    x = np.full(shape, 1e308)  # every sum of two entries overflows
+    if value is not None:
+        x.flat[x.size // 2] = value
+        x.flat[-1] = -np.inf if value == np.inf else x.flat[-1]
+    if value is None or value == 1e308:
+        assert check_finite_array("x", x, shape) is x
+        return
+    with pytest.raises(NonFiniteError):
+        check_finite_array("x", x, shape)
 
 
 def test_compiled_rigid_transform_test_equals_the_float_one():
