@@ -38,18 +38,17 @@ ORIENTATION_RAD = 1e-3
 #: simulator.
 FEET_DRIFT_M = 1e-4
 #: The cutter's known limit on Talos (docs/scenarios/cutter.md): in its approach torque limits
-#: bind; the QP certifies every tick, but from 0.37 s on its q̈ differs from the closed form
-#: re-solved with its active rows held (completed with the rows that closed form breaks) on 3 of
-#: 2500 ticks (disagree, 158 explained): points the QP certifies within its tolerances that an
-#: independent lexicographic reference (quadprog, level by level) puts 1e-8 to 2e-7 away, and a
-#: direction of σ = 5e-8 ‖A‖_F that the re-solve's middle level sees at 4× its round-off
-#: (the ticks, one by one: docs/scenarios/cutter.md).
+#: bind; the QP certifies every tick, but its q̈ differs from the closed form re-solved with its
+#: active rows held (completed with the rows that closed form breaks) on 2 of 2500 ticks
+#: (0.453 and 0.527 s; disagree, 159 explained): on both the QP's point is the independent
+#: lexicographic reference's (quadprog, level by level) to 3e-11, and the re-solve misses a
+#: direction of the optimum (tests/scheduler/test_agreement_reference.py).
 CUTTER_LIMIT = pytest.mark.xfail(
     strict=True,
-    reason="cutter on Talos: torque limits bind in the approach and from 0.37 s on the QP's point "
-    "differs from the closed form with its active rows held on 3 of 2500 ticks: certified "
-    "points 1e-8 to 2e-7 from an independent lexicographic reference, or a direction the "
-    "re-solve sees at 4x its round-off (docs/scenarios/cutter.md, known limit)",
+    reason="cutter on Talos: torque limits bind in the approach and on 2 of 2500 ticks the QP's "
+    "point (the independent reference's optimum) differs from the closed form with its active "
+    "rows held by 1e-8 to 2e-8: the re-solve misses a direction of the optimum "
+    "(docs/scenarios/cutter.md, known limit)",
 )
 
 EXPECTED_FAILURES = {("cutter", "talos"): CUTTER_LIMIT}

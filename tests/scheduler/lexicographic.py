@@ -1,8 +1,11 @@
 """An independent reference of one tick's lexicographic optimum in x = (q̈, f): the base rows of
-the dynamics as equalities, the limit rows as inequalities, then each level, the Gauss cost and
-the force norm in turn, each a QP over the optimal set of the ones before, solved by quadprog
-(proximal-point iterations on the semi-definite stage, then an exact solve on the rows found at a
-bound). No rank threshold: a level's optimal set is {A q̈ = A q̈*}, held as equalities."""
+the dynamics as equalities, the limit rows as inequalities, then each level and the Gauss cost in
+turn, each a QP over the optimal set of the ones before, solved by quadprog (proximal-point
+iterations on the semi-definite stage, then an exact solve on the rows found at a bound). No rank
+threshold of the solvers': a level's optimal set is {A q̈ = A q̈*}, held as equalities, and a
+stage works on every direction its cost resolves (``SEEN_RCOND``, 1000 times finer than the
+solvers' 1e-9). Every point quadprog returns is checked against the rows, and a stage that finds
+no checked step raises: the reference never returns a point that breaks a row."""
 
 from __future__ import annotations
 
@@ -11,6 +14,9 @@ import quadprog
 
 #: Relative singular-value threshold of the equality sets (their dependent rows are exact).
 EQ_RCOND = 1e-12
+#: Relative singular-value threshold of the directions a stage's cost sees (1000 times finer
+#: than the solvers' rank threshold of 1e-9).
+SEEN_RCOND = 1e-12
 #: Proximal weight, relative to the stage's largest curvature.
 PROX = 1e-7
 
@@ -24,28 +30,95 @@ def _affine(G: np.ndarray, g: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def _stage(H, c, Ci, lo, up, iters: int = 400) -> np.ndarray:
-    """min ½ yᵀHy + cᵀy s.t. lo ≤ Ci y ≤ up (H ⪰ 0), from the feasible y = 0."""
+    """min ½yᵀHy + cᵀy s.t. lo ≤ Ci y ≤ up (H ⪰ 0), from the feasible y = 0.
+
+    Every iterate is checked against the rows: quadprog can return a point that breaks its own
+    rows on a degenerate vertex (many nearly dependent rows), by as much as 15 row units. Such
+    a step is refused and taken again with a proximal weight 100 times larger (a shorter step
+    towards the same optimum); a stage that finds no feasible step raises, so the reference
+    never returns a point it has not checked.
+
+    Raises:
+        RuntimeError: No feasible step from an iterate, whatever the proximal weight.
+    """
+    nrm = np.linalg.norm(Ci, axis=1)
+    keep = nrm > 1e-12  # rows constant on this set stay as they are
+    Ci, lo, up, nrm = Ci[keep], lo[keep], up[keep], nrm[keep]
+    lo, up = np.minimum(lo, 0.0), np.maximum(up, 0.0)
+    flat = up - lo <= FLAT_WIDTH * nrm
+    if flat.any():
+        # rows held in a band narrower than the solvers' tolerances (a limit with equal bounds,
+        # a row held at a value): their null space, where they keep the value they have at
+        # y = 0. quadprog, given such a row as two opposite inequalities, returns points that
+        # break them by row units.
+        N = _affine(Ci[flat], None, np.zeros(H.shape[0]))
+        w = _stage(N.T @ H @ N, N.T @ c, Ci[~flat] @ N, lo[~flat], up[~flat], iters)
+        return N @ w
     p = H.shape[0]
-    keep = np.linalg.norm(Ci, axis=1) > 1e-12  # rows constant on this set stay as they are
-    Ci, lo, up = Ci[keep], np.minimum(lo[keep], 0.0), np.maximum(up[keep], 0.0)
     fu, fl = np.isfinite(up), np.isfinite(lo)
     Cq, bq = np.vstack([-Ci[fu], Ci[fl]]), np.concatenate([-up[fu], lo[fl]])
-    eps = PROX * max(float(np.linalg.eigvalsh(H).max()), 1e-300)
+    tol = STEP_TOL * np.concatenate([nrm[fu], nrm[fl]])  # (row units)
+    top = max(float(np.linalg.eigvalsh(H).max()), 1e-300)
+    eps = PROX * top
     y = np.zeros(p)
     for _ in range(iters):
-        for slack in (1e-13, 1e-11, 1e-9):  # quadprog on a degenerate vertex
-            try:
-                yn = quadprog.solve_qp(H + eps * np.eye(p), eps * y - c, Cq.T, bq - slack, 0)[0]
-                break
-            except ValueError:
-                continue
-        else:
-            return y
+        yn = _proximal_step(H, c, Cq, bq, tol, eps, y)
+        while yn is None and eps < PROX_MAX * top:
+            eps *= 100.0
+            yn = _proximal_step(H, c, Cq, bq, tol, eps, y)
+        if yn is None:
+            raise RuntimeError("lexicographic reference: quadprog finds no feasible step")
         done = np.linalg.norm(yn - y) <= 1e-14 * max(1.0, float(np.linalg.norm(yn)))
         y = yn
         if done:
             break
     return _polish(H, c, Ci, lo, up, y)
+
+
+#: Rows whose bounds are closer than this (unit rows) are held at their value in a stage.
+FLAT_WIDTH = 1e-9
+#: Largest proximal weight tried, relative to the stage's largest curvature.
+PROX_MAX = 1.0
+#: Row violation (unit rows) tolerated in a quadprog point: its slack of at most 1e-9, and more.
+STEP_TOL = 1e-8
+
+
+def _proximal_step(H, c, Cq, bq, tol, eps: float, y: np.ndarray) -> np.ndarray | None:
+    """argmin ½zᵀHz + cᵀz + ½ε‖z − y‖² s.t. Cq z ≥ bq, or None when quadprog fails.
+
+    quadprog sees the rows at (or near) a bound at y first and then, round by round, the rows
+    its point breaks as well: on the stage's full set of rows (hundreds, many nearly dependent,
+    around a degenerate vertex) it can return a point that breaks them by row units. The point
+    returned meets every row within ``tol`` (per row).
+    """
+    p = H.shape[0]
+    G, a = H + eps * np.eye(p), eps * y - c
+    work = Cq @ y - bq <= 1e-6 * tol / STEP_TOL
+    for _ in range(Cq.shape[0] + 1):
+        z = _quadprog(G, a, Cq[work], bq[work])
+        if z is None:
+            return None
+        short = bq - Cq @ z
+        if (short[work] > tol[work]).any():  # quadprog broke a row it was given
+            return None
+        new = ~work & (short > 1e-3 * tol)  # rows it was not given: held to 1e-11 row units
+        if not new.any():
+            return z
+        work |= new
+    return None
+
+
+def _quadprog(G, a, Cq, bq) -> np.ndarray | None:
+    """quadprog's argmin ½zᵀGz − aᵀz s.t. Cq z ≥ bq (a slack of up to 1e-9 on a degenerate
+    vertex), or None."""
+    if Cq.shape[0] == 0:
+        return np.linalg.solve(G, a)
+    for slack in (1e-13, 1e-11, 1e-9):
+        try:
+            return quadprog.solve_qp(G, a, Cq.T, bq - slack, 0)[0]
+        except ValueError:
+            continue
+    return None
 
 
 def _polish(H, c, Ci, lo, up, y) -> np.ndarray:
@@ -75,20 +148,33 @@ def lexicographic_optimum(M, h, Jc, nu, levels, C, lower, upper, start) -> np.nd
     """x = (q̈, f) of the stack ``levels`` [(A_k, b_k) on q̈] under the rows lower ≤ C x ≤ upper,
     from a feasible ``start`` (the optimum does not depend on it)."""
     nv, nc = M.shape[0], Jc.shape[0]
-    n = nv + nc
     G, g = np.hstack([M[:nu], -Jc[:, :nu].T]), -h[:nu]
     x = start.copy()
 
-    def solve(Hx: np.ndarray, cx: np.ndarray) -> np.ndarray:
+    def solve(F: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """x after min ½‖F x − t‖² over the optimal set so far, under the rows."""
         Z = _affine(G, g, x)
-        y = _stage(Z.T @ Hx @ Z, Z.T @ (Hx @ x + cx), C @ Z, lower - C @ x, upper - C @ x)
-        return x + Z @ y
+        B = F @ Z
+        if B.size == 0:
+            return x
+        # the directions this stage's cost sees: singular values of F Z above SEEN_RCOND of
+        # ‖F‖. Along the others the cost is constant to round-off (a linear term of 1e-14 over
+        # a curvature of 1e-30 is a step of 1e16, not an optimum); they stay free for later.
+        _, s, Vt = np.linalg.svd(B, full_matrices=False)
+        r = int(np.count_nonzero(s > SEEN_RCOND * np.linalg.norm(F, 2)))
+        if r == 0:
+            return x
+        Y = Z @ Vt[:r].T
+        BY = B @ Vt[:r].T
+        y = _stage(BY.T @ BY, BY.T @ (F @ x - t), C @ Y, lower - C @ x, upper - C @ x)
+        return x + Y @ y
 
     for A, b in levels:
         Ax = np.hstack([A, np.zeros((A.shape[0], nc))])
-        x = solve(Ax.T @ Ax, -Ax.T @ b)
+        x = solve(Ax, b)
         G, g = np.vstack([G, Ax]), np.concatenate([g, Ax @ x])
-    Mx = np.zeros((n, n))
-    Mx[:nv, :nv] = M
-    x = solve(Mx, Mx[:, :nv] @ np.linalg.solve(M, h))
+    # the Gauss cost ½ (q̈ − a)ᵀ M (q̈ − a) = ½ ‖Lᵀ (q̈ − a)‖², M = L Lᵀ
+    L = np.linalg.cholesky(M)
+    F = np.hstack([L.T, np.zeros((nv, nc))])
+    x = solve(F, -L.T @ np.linalg.solve(M, h))
     return x

@@ -3,7 +3,12 @@
 At 0.461 s the closed form with the QP's active rows alone breaks the torque limit of
 leg_left_3_joint by 7 (row units), a row the QP's point meets; completed with the rows it breaks,
 it is the QP's point to 1e-9, and so is the lexicographic optimum built from pinocchio's M and h
-and solved level by level by quadprog (``lexicographic.py``)."""
+and solved level by level by quadprog (``lexicographic.py``).
+
+The reference is the judge of the other binding ticks too: it meets every row on each of them
+(on 364, 379, 388, 404 and 448 s·1e-3 it used to return points that broke rows by up to 18 row
+units), and on the two ticks where the QP and the closed form re-solved with its active rows
+held disagree (453, 527) it sides with the QP."""
 
 from __future__ import annotations
 
@@ -20,6 +25,11 @@ from wbc.scheduler.agreement import EXACT_TOL, held_problem
 from wbc.solvers.constrained_form import closed_form_with_rows
 
 TICKS = (461,)
+#: Binding ticks where quadprog, given all the rows of a flat stage, returned points that broke
+#: rows (the reference now checks every step and leaves out what a stage's cost cannot see).
+REFERENCE_TICKS = (364, 379, 388, 404, 448)
+#: The ticks whose verdict is ``disagree`` (kinematic simulator, no time budget).
+DISAGREE_TICKS = (453, 527)
 DT = 1e-3
 
 
@@ -31,7 +41,7 @@ def captured():
 
     def capturing(g, q, *, robot, rows, **kw):
         ag = assess(g, q, robot=robot, rows=rows, **kw)
-        if count[0] in TICKS:
+        if count[0] in TICKS + REFERENCE_TICKS + DISAGREE_TICKS:
             state = (robot.q.copy(), robot.v.copy(), robot.M.copy(), robot.h.copy())
             out[count[0]] = (ag, q, *state, rows, kw)
         count[0] += 1
@@ -43,7 +53,8 @@ def captured():
     mp.setattr(dispatch, "assess", capturing)
     try:
         options = {"qp_options": {"time_budget": None}}
-        run_setup(setup, dt=DT, duration=(max(TICKS) + 1.5) * DT, scheduler_options=options)
+        last = max(TICKS + REFERENCE_TICKS + DISAGREE_TICKS)
+        run_setup(setup, dt=DT, duration=(last + 1.5) * DT, scheduler_options=options)
     finally:
         mp.undo()
     return robot, out
@@ -52,7 +63,7 @@ def captured():
 @pytest.mark.parametrize("tick", TICKS)
 def test_completed_closed_form_and_the_reference_are_the_qp_point(captured, tick):
     robot, out = captured
-    ag, q, qpos, v, M, h, rows, kw = out[tick]
+    ag, q, _, _, M, h, rows, kw = out[tick]
     assert q.status in ("solved", "solved_after_retry") and q.active
     # the closed form with the active rows alone breaks a row the QP's point meets
     blocks, Jc, held = held_problem(q, robot, rows, kw["prioritized"], kw["active_tol"])
@@ -64,8 +75,18 @@ def test_completed_closed_form_and_the_reference_are_the_qp_point(captured, tick
     # completed: that torque row held at its bound, and the QP's q̈ to EXACT_TOL
     assert ag.verdict == "explained" and ag.exact_rel <= EXACT_TOL, str(ag)
     assert any("held at their bounds: torque[leg_left_3_joint]" in r for r in ag.reasons)
-    # the reference, from pinocchio's M and h, with the QP's x as a (nearly) feasible start: the
-    # bounds widened by the QP's own violations (≤ 1e-8) so that the start is feasible
+    x = _reference(robot, out[tick])
+    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
+    assert np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= EXACT_TOL
+
+
+def _reference(robot, captured_tick) -> np.ndarray:
+    """The lexicographic reference's x of a captured tick, checked to meet every row."""
+    _, q, qpos, v, M, _, rows, kw = captured_tick
+    blocks, Jc, _ = held_problem(q, robot, rows, kw["prioritized"], kw["active_tol"])
+    ineq = q.inequalities
+    # from pinocchio's M and h, with the QP's x as a (nearly) feasible start: the bounds widened
+    # by the QP's own violations (≤ 1e-8) so that the start is feasible
     Mp = pin.crba(robot.model, robot.model.createData(), qpos)
     Mp = np.triu(Mp) + np.triu(Mp, 1).T
     hp = pin.nonLinearEffects(robot.model, robot.model.createData(), qpos, v)
@@ -76,5 +97,46 @@ def test_completed_closed_form_and_the_reference_are_the_qp_point(captured, tick
     c = ineq.C @ x
     # within the QP's own feasibility tolerance (quadprog works with a slack of up to 1e-9)
     assert np.max(np.maximum(lo - c, c - up) / ineq.row_norm) <= 1e-8
+    return x
+
+
+@pytest.mark.parametrize("tick", REFERENCE_TICKS)
+def test_the_reference_meets_every_row_and_is_the_qp_point(captured, tick):
+    robot, out = captured
+    ag, q = out[tick][:2]
+    assert q.status in ("solved", "solved_after_retry") and q.active
+    x = _reference(robot, out[tick])  # (meets every row)
     scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
     assert np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= EXACT_TOL
+    assert ag.verdict in ("agree", "explained")
+
+
+@pytest.mark.parametrize("tick", DISAGREE_TICKS)
+def test_on_the_disagreeing_ticks_the_reference_is_the_qp_point(captured, tick):
+    robot, out = captured
+    q = out[tick][1]
+    x = _reference(robot, out[tick])
+    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
+    # the QP's point is the exact optimum (the reference's, to 3e-11 and 1.4e-12 measured) ...
+    assert np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= 1e-10
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the closed form re-solved with the QP's active rows held misses a direction of the "
+    "optimum. 527: the base rows with the held rows leave a contact-force direction whose q̈ "
+    "part is 1.6e-10 per unit step (the two yaw-torque rows of a foot), which the re-solve "
+    "drops as force-only; combined with the level-0 directions that undo its effect on level 0 "
+    "it moves q̈ by 2e-8 per unit and improves level 2 by 3.5e-9. The QP's null spaces, "
+    "orthonormal in (q̈, f), keep it. 453: the re-solve leaves level 1 1e-10 above its optimum "
+    "for a level 2 4.5e-7 lower (docs/scenarios/cutter.md)",
+)
+@pytest.mark.parametrize("tick", DISAGREE_TICKS)
+def test_on_the_disagreeing_ticks_the_held_row_closed_form_is_the_reference(captured, tick):
+    robot, out = captured
+    ag = out[tick][0]
+    x = _reference(robot, out[tick])
+    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
+    q = out[tick][1]
+    # ... so the re-solve, exact_rel away from the QP, is that far from the optimum
+    assert ag.exact_rel <= EXACT_TOL and np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= 1e-10
