@@ -58,6 +58,28 @@ def test_step_returns_a_full_command(talos):
     assert "agree" in str(a)
 
 
+@pytest.mark.parametrize("arm_bound", [None, 1.0])
+def test_the_agreement_record_has_every_field_and_is_frozen(talos, arm_bound):
+    """The record ``assess`` builds (without the dataclass's ``__init__``) is the dataclass's own:
+    each field set once, no other attribute, equal to the one built field by field, frozen."""
+    from wbc.scheduler.agreement import Agreement
+
+    lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
+    try:
+        if arm_bound is not None:  # a torque row active: the exact comparison runs
+            talos.set_joint_torque_limit("arm_left_4_joint", -arm_bound, arm_bound)
+        sched = Scheduler(talos, gentle_stack(talos), solvers=("gauss", "hqp"))
+        a = sched.step(talos.q_standing, np.zeros(talos.nv), 0.0).agreement
+    finally:
+        talos.set_torque_limits(lo0, hi0)
+    assert list(vars(a)) == [f.name for f in dataclasses.fields(Agreement)]
+    assert (arm_bound is not None) == a.any_active
+    again = Agreement(**vars(a))
+    assert repr(again) == repr(a) and type(again) is type(a)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.verdict = "agree"  # type: ignore[misc]
+
+
 def test_closed_loop_agreement_and_timings(talos):
     """1 s at 500 Hz, closed form and weighted QP with torque limits and friction: they agree on
     every tick (≤ 1e-6 relative q̈); the timings per stage are reported."""

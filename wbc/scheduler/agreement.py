@@ -154,7 +154,7 @@ def assess(
         reasons,
         lambda: exact_comparison(q, robot, rows, prioritized, rcond, damping, active_tol),
     )
-    return Agreement(
+    return _record(
         qdd_abs=d,
         qdd_rel=rel,
         tau_abs=0.0 if q.tau is g.tau else _norm(q.tau - g.tau),
@@ -170,6 +170,15 @@ def assess(
         exact_rel=exact,
         binding_collision=binding,
     )
+
+
+def _record(**fields) -> Agreement:
+    """An :class:`Agreement` of all its fields, built without the frozen dataclass's ``__init__``,
+    which sets each of its 14 fields through ``object.__setattr__`` (half of :func:`assess`'s
+    cost on a tick with nothing active). The record is the same: same fields, still frozen."""
+    rec = object.__new__(Agreement)
+    rec.__dict__.update(fields)
+    return rec
 
 
 def _qdd_difference(g: GaussResult, q: QPResult) -> tuple[float, float]:
