@@ -103,7 +103,12 @@ def test_level_one_is_given_level_zeros_optimal_set(captured):
     y = Z.T @ (x - s["x"])
     assert np.linalg.norm(x - s["x"] - Z @ y) <= 1e-9 * max(1.0, float(np.linalg.norm(x)))
     c = s["CZ"] @ y
-    assert max(np.max(s["lo"] - c), np.max(c - s["hi"])) <= 1e-9
+    # within 1e-9, or within what its start breaks them by: the reference starts at the QP's
+    # level-1 point, which meets the stage's rows to the QP's primal tolerance (1e-8; 1.8e-9
+    # measured), and a row that the stage's cost leaves alone keeps its value from the start
+    cs = s["CZ"] @ (Z.T @ (captured["xs"] - s["x"]))
+    start = max(np.max(s["lo"] - cs), np.max(cs - s["hi"]), 0.0)
+    assert max(np.max(s["lo"] - c), np.max(c - s["hi"])) <= max(1e-9, start + 1e-12)
     # and no worse on level 0
     nv = robot.nv
     assert _residual(blocks, 0, x, nv) <= 1e-9 * max(1.0, float(np.linalg.norm(blocks[0][1])))
