@@ -103,7 +103,10 @@ def test_self_collision_keeps_the_margin_and_the_tasks_resume(name):
 
 #: G1: at 0.345 s, where the wrists' row gives way to the torso's for a tick, the left sole is
 #: unloaded at its cone's apex (every one of its rows active): q̈ jumps by 1010 against 396
-#: elsewhere (with the sliding witness term left out of d̈, 427 against 392).
+#: elsewhere (with the sliding witness term left out of d̈, 427 against 392). The jump is the
+#: lexicographic optimum's own: on 0.335-0.345 s the HQP's q̈ is an independent reference's to
+#: 1e-9, and the reference jumps by the same 893 and 1010 (tests/scheduler/
+#: test_agreement_g1_jump.py): the wrists' row binds on the 0.340 s tick alone.
 G1_APEX = pytest.mark.xfail(
     strict=True,
     reason="G1: a row change at 0.345 s coincides with the left sole at its cone's apex "
