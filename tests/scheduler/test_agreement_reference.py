@@ -6,9 +6,9 @@ it is the QP's point to 1e-9, and so is the lexicographic optimum built from pin
 and solved level by level by quadprog (``lexicographic.py``).
 
 The reference is the judge of the other binding ticks too: it meets every row on each of them
-(on 364, 379, 388, 404 and 448 s·1e-3 it used to return points that broke rows by up to 18 row
-units), and on the two ticks where the QP and the closed form re-solved with its active rows
-held disagree (453, 527) it sides with the QP."""
+(at 0.364, 0.379, 0.388, 0.404 and 0.448 s it used to return points that broke rows by up to 18
+row units), and on the two ticks where the QP and the closed form re-solved with its active rows
+held disagree (0.453 and 0.527 s) it sides with the QP."""
 
 from __future__ import annotations
 
