@@ -305,7 +305,7 @@ def gauss_result_levels(
             if r.is_contact:
                 forces[r.name] = out.f[kc : kc + r.b.shape[0]]
                 kc += r.b.shape[0]
-    return lazy_gauss_result(
+    g = lazy_gauss_result(
         {
             "qdd": out.qdd,
             "u": out.u,
@@ -322,6 +322,10 @@ def gauss_result_levels(
             "levels": lambda: _diagnostics(out, damping),
         },
     )
+    # the levels' numbers as the kernel gave them (not a field): a reader that needs a few
+    # columns (the QP's test of a shareable closed form) takes them without forming the records
+    g.__dict__["_level_table"] = (out.diagnostics, damping)
+    return g
 
 
 def _task_residuals(residual: np.ndarray, levels: Sequence[Sequence[TaskRows]]) -> dict:

@@ -17,12 +17,14 @@ Every row has a name saying what it is (``torque[leg_left_4_joint]``,
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from wbc.errors import InvalidParameterError
+from wbc.solvers.gauss_result import frozen_instance
 from wbc.solvers.limits.config import ContactForceBounds, LimitConfig
 from wbc.solvers.limits.contact_cones import (
     _WRENCH_CONE_UNITS,
@@ -35,6 +37,13 @@ from wbc.solvers.limits.contact_cones import (
 from wbc.solvers.limits.inequalities import Inequalities, RowBlocks
 from wbc.solvers.limits.joint_limits import joint_acceleration_bounds, viable_acceleration_bounds
 from wbc.solvers.limits.self_collision import CollisionRows, SelfCollisionModel, collision_rows
+
+
+_NO_ROWS = np.zeros(0)
+_NO_ROWS.flags.writeable = False
+_NONE_BOUNDED: frozenset[str] = frozenset()
+#: The joint-limit rows with the limit off: no index, no bound.
+_NO_JOINTS: tuple[list[int], np.ndarray, np.ndarray] = ([], _NO_ROWS, _NO_ROWS)
 
 
 @dataclass
@@ -59,6 +68,9 @@ class _Layout:
     # per entry of ``local``: its local rows as 3-vectors ((r·dim/3)×3, for one product with Rᵀ)
     local3: tuple[np.ndarray, ...] = ()
     contact_norm_max: float = 0.0  # the largest of ``contact_norms``
+    # every row's bounds before the tick writes its own (the contact block's plain bounds,
+    # ±∞ elsewhere): copied once per tick instead of filled
+    bounds0: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
 
 
 def _cone_rows(cfg: LimitConfig, c: ContactInfo) -> tuple[np.ndarray, list[str], list[str]]:
@@ -103,6 +115,8 @@ class LimitBuilder:
         self._layout: _Layout | None = None
         self._key: tuple | None = None
         self.last_collisions: CollisionRows | None = None
+        self._contacts_seen: tuple[ContactInfo, ...] = ()
+        self._contacts_tuple: tuple = ()
 
     def _make_layout(
         self,
@@ -167,7 +181,7 @@ class LimitBuilder:
     def _joint_bounds(self, robot) -> tuple[list[int], np.ndarray, np.ndarray]:
         cfg = self.config
         if not cfg.joint_limits:
-            return [], np.zeros(0), np.zeros(0)
+            return _NO_JOINTS
         if cfg.joint_acceleration is not None:
             return viable_acceleration_bounds(robot, cfg.horizon, cfg.joint_acceleration)
         return joint_acceleration_bounds(robot, cfg.horizon)
@@ -216,7 +230,7 @@ class LimitBuilder:
         labels = coll.labels if coll is not None else ()
         lay = self._layout_for(robot, contacts, Jc.shape[0], bounds, jidx, labels)
         m = lay.n_rows
-        lower, upper, offset = np.full(m, -np.inf), np.full(m, np.inf), np.zeros(m)
+        lower, upper, offset = lay.bounds0[0].copy(), lay.bounds0[1].copy(), np.zeros(m)
         torque = self._torque_block(robot, lay, Jc, lower, upper, offset)
         nc = Jc.shape[0]
         normals, cones, contact = self._contact_blocks(robot, lay, nc, bounds, lower, upper)
@@ -233,8 +247,19 @@ class LimitBuilder:
             lower[s:] = coll.lower
             offset[s:] = coll.drift
         nv = robot.nv
-        blocks = RowBlocks(
-            nv + Jc.shape[0], nv, m, torque, normals, cones, joints, collision, contact
+        blocks = frozen_instance(
+            RowBlocks,
+            {
+                "n": nv + Jc.shape[0],
+                "nv": nv,
+                "n_rows": m,
+                "torque": torque,
+                "normals": normals,
+                "cones": cones,
+                "joints": joints,
+                "collision": collision,
+                "contact": contact,
+            },
         )
         ineq = Inequalities(
             lower=lower, upper=upper, offset=offset, names=lay.names, units=lay.units, blocks=blocks
@@ -254,20 +279,25 @@ class LimitBuilder:
     ) -> _Layout:
         """The row layout of this tick, rebuilt only when what it depends on changed."""
         cfg = self.config
-        bounded = frozenset(bounds) if not cfg.friction_on else frozenset()
-        key = (
-            robot.nv,
-            nc,
-            cfg,
-            tuple((c.name, c.kind, c.mu, c.half_length, c.half_width) for c in contacts),
-            bounded,
-            tuple(jidx),
-            labels,
-        )
+        bounded = frozenset(bounds) if bounds and not cfg.friction_on else _NONE_BOUNDED
+        key = (robot.nv, nc, cfg, self._contacts_key(contacts), bounded, tuple(jidx), labels)
         if key != self._key or self._layout is None:
             self._layout = self._make_layout(robot, contacts, bounded, jidx, labels)
             self._key = key
         return self._layout
+
+    def _contacts_key(self, contacts: Sequence[ContactInfo]) -> tuple:
+        """What the layout depends on of the contacts (name, kind, μ, sole size per contact);
+        formed again only when the contacts are other objects than the last build's (each
+        :class:`ContactInfo` is frozen)."""
+        seen = self._contacts_seen
+        if len(seen) == len(contacts) and all(map(operator.is_, seen, contacts)):
+            return self._contacts_tuple
+        self._contacts_seen = tuple(contacts)
+        self._contacts_tuple = tuple(
+            [(c.name, c.kind, c.mu, c.half_length, c.half_width) for c in contacts]
+        )
+        return self._contacts_tuple
 
     @staticmethod
     def _torque_block(robot, lay: _Layout, Jc, lower, upper, offset) -> tuple | None:
@@ -307,10 +337,7 @@ class LimitBuilder:
         so on f they are L Rᵀ per 3-vector: one product per contact."""
         first = lay.n_torque
         Cf = np.zeros((lay.joint_row - first, nc))
-        if lay.local:
-            lo, hi = lay.contact_bounds
-            lower[first : lay.joint_row] = lo
-            upper[first : lay.joint_row] = hi
+        # (the contact block's plain bounds are in the layout's bounds0 the tick starts from)
         normals, cones = [], []
         for (c, start, L), L3 in zip(lay.local, lay.local3, strict=True):
             R = robot.frame_placement(c.frame_index).rotation
@@ -338,6 +365,12 @@ def _with_contact_statics(lay: _Layout, cfg: LimitConfig) -> _Layout:
     lay.local3 = tuple(np.ascontiguousarray(L.reshape(-1, 3)) for _, _, L in lay.local)
     norms = lay.contact_norms
     lay.contact_norm_max = float(norms.max()) if norms.size else 0.0
+    lower, upper = np.full(lay.n_rows, -np.inf), np.full(lay.n_rows, np.inf)
+    lo, hi = lay.contact_bounds
+    lower[lay.n_torque : lay.joint_row] = lo
+    upper[lay.n_torque : lay.joint_row] = hi
+    lower.flags.writeable = upper.flags.writeable = False
+    lay.bounds0 = (lower, upper)
     return lay
 
 

@@ -17,7 +17,7 @@ from wbc.solvers.qp.backends import Backend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.elastic import conflicting_rows
 from wbc.solvers.qp.fallback import KeptPoint, keep_rows, merged_qp
-from wbc.solvers.qp.result import BUDGET, CLOSED_FORM, PARTIAL, RELAXED, QPResult
+from wbc.solvers.qp.result import BUDGET, CLOSED_FORM, PARTIAL, RELAXED, QPResult, lazy_qp_result
 from wbc.solvers.qp.rows import Cascade
 from wbc.solvers.qp.shortcut import smallest_margin
 
@@ -55,52 +55,62 @@ class ResultBuilder:
         if cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET):
             source = None
         shared = getattr(self, "_fast_closed_form", None) if source == "closed_form" else None
+        fields: dict = {}
+        lazy: dict = {}
         if shared is not None:
             u, tau, base_norm, gauss_cost = _shared_dynamics(shared, Jc, f)
-            residuals, level_res = shared[0].residuals, [d.residual_norm for d in shared[0].levels]
+            lazy = _shared_residuals(shared[0])  # the closed form's, read when asked for
         else:
             u, tau, base_norm, gauss_cost = _dynamics(robot, Jc, qdd, f)
             residuals, level_res = self._level_residuals(rows, qdd, nv)
+            fields = {"residuals": residuals, "level_residuals": level_res}
         relaxed = ineq.violations(x, self.feas_tol) if cas.status == RELAXED else []
+        info = self._info(robot, Jc, ineq, cas.status, source)
+        max_violation, active = self._margins(ineq, x, cx)
+        if cas.status == BUDGET:  # the stages certified so far stand (the fallback overrides)
+            info["fallback"] = {"point": "certified", "max_violation": max_violation}
+        cas.timings["total"] = time.perf_counter() - t_start
+        fields.update(
+            {
+                "qdd": qdd,
+                "tau": tau,
+                "f": f,
+                "forces": forces,
+                "u": u,
+                "status": cas.status,
+                "fallback": cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET),
+                "iterations": cas.iterations,
+                "active": active,
+                "relaxed": relaxed,
+                "max_violation": max_violation,
+                "gauss_cost": gauss_cost,
+                "base_residual": base_norm,
+                "dynamics_residual": base_norm,
+                "stages": cas.stages,
+                "inequalities": ineq,
+                "backend": self.backend.name,
+                "timings": dict(cas.timings),
+                "x": x.copy(),
+                "counters": self._clock.counters(),
+                "info": info,
+            }
+        )
+        return lazy_qp_result(fields, lazy)
+
+    def _info(self, robot, Jc: np.ndarray, ineq: Inequalities, status: str, source) -> dict:
+        """The result's ``info``: where an unconstrained point came from, the force references
+        followed, or (limits relaxed) the rows that conflict."""
         info: dict = {}
         if source is not None:
             info["unconstrained"] = source
         if self._force_ref is not None:
             info["force_references"] = list(self._force_ref_names)
-        if cas.status == RELAXED:  # infeasible limits: name the rows that conflict
+        if status == RELAXED:  # infeasible limits: name the rows that conflict
             nu = robot.n_unactuated
             E = np.hstack([robot.M[:nu], -Jc[:, :nu].T])
             report = conflicting_rows(ineq.C, ineq.lower, ineq.upper, ineq.names, E, -robot.h[:nu])
             info = {"conflict": report, "conflicting_rows": list(report.conflicting)}
-        max_violation, active = self._margins(ineq, x, cx)
-        if cas.status == BUDGET:  # the stages certified so far stand (the fallback overrides)
-            info["fallback"] = {"point": "certified", "max_violation": max_violation}
-        cas.timings["total"] = time.perf_counter() - t_start
-        return QPResult(
-            qdd=qdd,
-            tau=tau,
-            f=f,
-            forces=forces,
-            u=u,
-            status=cas.status,
-            fallback=cas.status in (RELAXED, PARTIAL, CLOSED_FORM, BUDGET),
-            iterations=cas.iterations,
-            active=active,
-            relaxed=relaxed,
-            max_violation=max_violation,
-            residuals=residuals,
-            level_residuals=level_res,
-            gauss_cost=gauss_cost,
-            base_residual=base_norm,
-            dynamics_residual=base_norm,
-            stages=cas.stages,
-            inequalities=ineq,
-            backend=self.backend.name,
-            timings=dict(cas.timings),
-            x=x.copy(),
-            counters=self._clock.counters(),
-            info=info,
-        )
+        return info
 
     def _level_residuals(self, rows, qdd: np.ndarray, nv: int):
         """Per-task residual vectors A q̈ − b, and the weighted residual norm of each level (one
@@ -247,6 +257,15 @@ def _dynamics(robot, Jc: np.ndarray, qdd: np.ndarray, f: np.ndarray):
     dyn = u - Jc.T @ f
     nu = robot.n_unactuated
     return u, dyn[nu:], _norm(dyn[:nu]), float(d @ u)
+
+
+def _shared_residuals(g) -> dict:
+    """The lazy ``residuals`` and ``level_residuals`` of a point taken from the closed form
+    ``g``: its own, computed when first read (the closed form's are lazy too)."""
+    return {
+        "residuals": lambda: g.residuals,
+        "level_residuals": lambda: [d.residual_norm for d in g.levels],
+    }
 
 
 def _shared_dynamics(shared, Jc: np.ndarray, f: np.ndarray):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -127,6 +129,41 @@ class QPResult:
     def any_active(self) -> bool:
         """Whether any inequality row is at a bound."""
         return bool(self.active)
+
+    def __getattr__(self, name: str) -> Any:
+        """A field the tick left to be computed when first read (``residuals``,
+        ``level_residuals`` of a point taken from the closed form): computed, then kept."""
+        lazy = self.__dict__.get("_lazy")
+        if lazy is None or name not in lazy:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = lazy.pop(name)()
+        self.__dict__[name] = value
+        return value
+
+    def __getstate__(self) -> dict:
+        """Every field computed (a copy or a pickle holds values, not the means to compute them)."""
+        for name in list(self.__dict__.get("_lazy") or ()):
+            getattr(self, name)
+        state = dict(self.__dict__)
+        state.pop("_lazy", None)
+        return state
+
+
+def lazy_qp_result(fields: dict[str, Any], lazy: dict[str, Callable[[], Any]]) -> QPResult:
+    """A :class:`QPResult` from every field, those in ``lazy`` computed when first read.
+
+    Built as :func:`~wbc.solvers.gauss_result.frozen_instance` builds a record (the same
+    instance as ``QPResult(**fields)``, without the generated ``__init__``'s per-field cost).
+
+    Args:
+        fields: A value for every field not in ``lazy``.
+        lazy: Per field left out of ``fields``, the function that computes it (no argument).
+    """
+    obj = object.__new__(QPResult)
+    obj.__dict__.update(fields)
+    if lazy:
+        obj.__dict__["_lazy"] = dict(lazy)
+    return obj
 
 
 _ORDER = {SOLVED: 0, SOLVED_AFTER_RETRY: 1, BUDGET: 2, PARTIAL: 3, RELAXED: 4, CLOSED_FORM: 5}

@@ -36,6 +36,11 @@ from wbc.solvers.gauss_result import GaussResult
 from wbc.solvers.qp.result import StageInfo
 from wbc.stack import Stack
 
+try:  # the finiteness of the closed form in one compiled call (the numpy sum stays the reference)
+    from wbc._kernel import all_finite as _all_finite
+except ImportError:  # a source tree used without building the kernel
+    _all_finite = None  # type: ignore[assignment]
+
 #: Base-row residual of the closed form's split (N, N·m) under which its forces balance the base.
 BALANCE_TOL = 1e-9
 
@@ -52,13 +57,27 @@ def check_closed_form(g: object, nv: int, nc: int, n_levels: int) -> None:
         raise InvalidParameterError(
             f"closed_form must be the GaussResult of this tick's rows, got {type(g).__name__}"
         )
-    for what, arr, n in (("closed_form.qdd", g.qdd, nv), ("closed_form.u", g.u, nv)):
+    for what, arr, n in (
+        ("closed_form.qdd", g.qdd, nv),
+        ("closed_form.u", g.u, nv),
+        ("closed_form.f", g.f, nc),
+    ):
         if np.shape(arr) != (n,):
             raise ShapeError(what, (n,), np.shape(arr))
-    if np.shape(g.f) != (nc,):
-        raise ShapeError("closed_form.f", (nc,), np.shape(g.f))
-    if len(g.levels) != n_levels:
-        raise ShapeError("closed_form.levels", (n_levels,), (len(g.levels),))
+    n = len(level_numbers(g))
+    if n != n_levels:
+        raise ShapeError("closed_form.levels", (n_levels,), (n,))
+
+
+def level_numbers(g: GaussResult) -> list[tuple[int, int, float, float, int]]:
+    """(rank, truncated, damping, residual_norm, null_space_dim) per level of a closed form:
+    the ``levels`` diagnostics' values, read from the compiled closed form's table when it
+    left one (without forming the records), else from ``g.levels``."""
+    table = g.__dict__.get("_level_table")
+    if table is not None:
+        diags, damping = table
+        return [(int(d[1]), int(d[4]), damping, d[5], int(d[6])) for d in diags.tolist()]
+    return [(d.rank, d.truncated, d.damping, d.residual_norm, d.null_space_dim) for d in g.levels]
 
 
 def closed_form_point(
@@ -90,29 +109,44 @@ def closed_form_point(
         except (FloatingPointError, np.linalg.LinAlgError, ValueError):
             return None  # the solver's own shortcut decides
     seconds = time.perf_counter() - t0 if closed_form is None else 0.0
-    finite = math.isfinite(float(g.qdd.sum() + g.u.sum() + g.f.sum()))
-    if not finite or not shareable(g, len(levels)):
+    if not _finite(g):
         return None
-    point = shared_point(solver, g, levels, nv, weights, Jc, n_in, seconds)
+    numbers = level_numbers(g)
+    if not shareable(g, len(levels), numbers):
+        return None
+    point = shared_point(solver, g, levels, nv, weights, Jc, n_in, seconds, numbers)
     if point is not None:
         f = point[0][nv:]  # the closed form's own split unless weights or references moved it
         solver._fast_closed_form = (g, f.shape == g.f.shape and f.tobytes() == g.f.tobytes())
     return point
 
 
-def shareable(g: GaussResult, n_levels: int) -> bool:
+def _finite(g: GaussResult) -> bool:
+    """Whether the closed form's q̈, u and f are finite."""
+    if _all_finite is not None:
+        try:
+            return _all_finite([g.qdd, g.u, g.f])
+        except TypeError:  # not float64 arrays: the sum below
+            pass
+    return math.isfinite(float(g.qdd.sum() + g.u.sum() + g.f.sum()))
+
+
+def shareable(g: GaussResult, n_levels: int, numbers: list | None = None) -> bool:
     """Whether the closed form's result is the unconstrained cascade's point (module docstring).
 
     Args:
         g: The closed form's result on the QP's levels.
         n_levels: Number of levels of the QP's cascade (one for the weighted QP).
+        numbers: :func:`level_numbers` of ``g`` when already read.
     """
-    if len(g.levels) != n_levels or g.info.get("base_constraint_rows", 0) != 0:
+    if numbers is None:
+        numbers = level_numbers(g)
+    if len(numbers) != n_levels or g.info.get("base_constraint_rows", 0) != 0:
         return False
     nu = g.u.shape[0] - g.tau.shape[0]
     if not g.split_residual <= BALANCE_TOL * max(1.0, float(np.abs(g.u[:nu]).max())):
         return False
-    return all(d.truncated == 0 and d.damping == 0.0 for d in g.levels)
+    return all(truncated == 0 and damping == 0.0 for _, truncated, damping, _, _ in numbers)
 
 
 def shared_point(
@@ -124,6 +158,7 @@ def shared_point(
     Jc: np.ndarray,
     n_in: int,
     seconds: float,
+    numbers: list | None = None,
 ) -> tuple[np.ndarray, list[StageInfo], dict[str, float]] | None:
     """(x*, stage diagnostics, stage timings) of the unconstrained cascade from the closed form.
 
@@ -136,6 +171,7 @@ def shared_point(
         Jc: Stacked contact Jacobian (nc×nv).
         n_in: Number of inequality rows.
         seconds: Wall time of the closed form (s), spread over its level stages.
+        numbers: :func:`level_numbers` of ``g`` when already read.
 
     Returns:
         The point and its stages as the shortcut reports them, or None when the forces cannot be
@@ -147,12 +183,14 @@ def shared_point(
     timings: dict[str, float] = {}
     dt = seconds / max(len(levels), 1)
     p = nv
-    for k, d in enumerate(g.levels):
+    for k, (rank, _, _, residual_norm, null_space_dim) in enumerate(
+        level_numbers(g) if numbers is None else numbers
+    ):
         name = "tasks" if not solver.prioritized else f"level {k}"
-        status = "unconstrained" if d.rank else "skipped"
-        stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, d.rank, d.residual_norm))
+        status = "unconstrained" if rank else "skipped"
+        stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, rank, residual_norm))
         timings[name] = dt
-        p = d.null_space_dim
+        p = null_space_dim
     gauss_status = "unconstrained" if p else "skipped"
     stages.append(StageInfo("gauss", p + extra, n_in, gauss_status, 0, 0, 0.0, p, g.gauss_cost))
     timings["gauss"] = 0.0

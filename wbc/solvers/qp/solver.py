@@ -260,6 +260,8 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._contacts_key: tuple | None = None
         self._stack_skip = 0
         self._contacts: list[ContactInfo] = []
+        self._contacts_tick_key: tuple = ()  # (name, dim) per contact of ``_contacts``
+        self._contact_tasks: list = []  # the stack's contact tasks at the last tick
         #: Contacts key of the last tick when a limit bound on it (its unconstrained attempt is
         #: then skipped on the next tick of the same contacts), else None.
         self._bound_key: tuple | None = None
@@ -277,16 +279,19 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         """``infos(stack, contact_rows)``, reused while the contacts and specs are unchanged."""
         # the specs themselves (not their ids) are kept in the key: an unchanged spec compares
         # by identity, a replaced one by value
+        tasks = stack.contacts
         key = (
             infos,
             id(stack),
             stack.version,
-            tuple((r.name, r.dim) for r in contact_rows),
-            tuple(getattr(t, "spec", None) for t in stack.contacts),
+            tuple([(r.name, r.dim) for r in contact_rows]),
+            tuple([getattr(t, "spec", None) for t in tasks]),
         )
         if key != self._contacts_key:
             self._contacts = infos(stack, contact_rows)
             self._contacts_key = key
+            self._contacts_tick_key = tuple([(c.name, c.dim) for c in self._contacts])
+        self._contact_tasks = tasks
         return self._contacts
 
     def reset(self) -> None:
@@ -391,11 +396,11 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         levels = rows if self.prioritized else [one_level(rows, robot.nv)]
         contact_rows = [r for level in rows for r in level if r.is_contact]
         Jc = contact_jacobian(contact_rows, robot.nv)
-        bounds = dict(contact_bounds or {})
+        bounds = dict(contact_bounds) if contact_bounds else {}
         needs_infos = self.limits.friction_on or bool(bounds)
         infos = contact_infos if needs_infos else plain_infos_of
         contacts = self._contacts_of(infos, stack, contact_rows)
-        unknown = set(bounds) - {c.name for c in contacts}
+        unknown = set(bounds) - {c.name for c in contacts} if bounds else None
         if unknown:
             raise InvalidParameterError(
                 f"contact bounds for {sorted(unknown)}, which are not contacts of the stack "
@@ -403,12 +408,15 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             )
         ineq = self._builder.build(robot, contacts, Jc, bounds)
         weights = np.ones(Jc.shape[0])
-        for c in contacts:
+        for c in contacts if bounds else ():
             b = bounds.get(c.name)
             if b is not None:
                 weights[c.offset : c.offset + c.dim] = b.weight
-        self._force_ref, self._force_ref_names = force_references(stack, contacts, Jc.shape[0])
-        key = (robot.nv + Jc.shape[0], tuple((c.name, c.dim) for c in contacts))
+        if any([getattr(t, "force_reference", None) is not None for t in self._contact_tasks]):
+            self._force_ref, self._force_ref_names = force_references(stack, contacts, Jc.shape[0])
+        else:  # no contact task has a force reference (what force_references would find)
+            self._force_ref, self._force_ref_names = None, []
+        key = (robot.nv + Jc.shape[0], self._contacts_tick_key)
         return _Tick(rows, levels, contact_rows, Jc, ineq, weights, key)
 
     def _unconstrained_result(self, robot, tick: _Tick, fast, t_fast: float) -> QPResult:
