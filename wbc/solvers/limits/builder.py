@@ -38,7 +38,6 @@ from wbc.solvers.limits.inequalities import Inequalities, RowBlocks
 from wbc.solvers.limits.joint_limits import joint_acceleration_bounds, viable_acceleration_bounds
 from wbc.solvers.limits.self_collision import CollisionRows, SelfCollisionModel, collision_rows
 
-
 _NO_ROWS = np.zeros(0)
 _NO_ROWS.flags.writeable = False
 _NONE_BOUNDED: frozenset[str] = frozenset()
