@@ -128,9 +128,10 @@ def choose_command(
     """
     gauss_res, qp_res = candidates.gauss, candidates.qp
     chosen: GaussResult | QPResult | None = gauss_res
+    finite = False  # whether ``chosen`` is known to be finite
     if qp_res is not None and _finite_result(qp_res):
-        chosen = qp_res
-    if chosen is None or not _finite_result(chosen):
+        chosen, finite = qp_res, True
+    if chosen is None or not (finite or _finite_result(chosen)):
         if strict:
             raise SolverError(f"no solver produced finite torques at t = {t:.4f} s")
         warnings.append("no solver produced finite torques: holding the last command")

@@ -116,6 +116,7 @@ class LimitBuilder:
         self.last_collisions: CollisionRows | None = None
         self._contacts_seen: tuple[ContactInfo, ...] = ()
         self._contacts_tuple: tuple = ()
+        self._rotation_views: tuple | None = None  # (robot data, layout, views) of _rotations
 
     def _make_layout(
         self,
@@ -298,6 +299,23 @@ class LimitBuilder:
         )
         return self._contacts_tuple
 
+    def __getstate__(self) -> dict:
+        """Picklable and copyable: the rotation views (of one robot's data) are taken anew."""
+        state = self.__dict__.copy()
+        state["_rotation_views"] = None
+        return state
+
+    def _rotations(self, robot, lay: _Layout) -> list[np.ndarray]:
+        """Each contact frame's world rotation (``robot.frame_placement(frame).rotation``) as a
+        view of the robot's data, which every update refreshes in place: the views are taken
+        once per layout and data."""
+        cached = self._rotation_views
+        if cached is not None and cached[0] is robot.data and cached[1] is lay:
+            return cached[2]
+        views = [robot.frame_placement(c.frame_index).rotation for c, _, _ in lay.local]
+        self._rotation_views = (robot.data, lay, views)
+        return views
+
     @staticmethod
     def _torque_block(robot, lay: _Layout, Jc, lower, upper, offset) -> tuple | None:
         """The torque rows' block (M_a, J_c,aᵀ), their bounds and offset h_a written in place."""
@@ -338,8 +356,9 @@ class LimitBuilder:
         Cf = np.zeros((lay.joint_row - first, nc))
         # (the contact block's plain bounds are in the layout's bounds0 the tick starts from)
         normals, cones = [], []
-        for (c, start, L), L3 in zip(lay.local, lay.local3, strict=True):
-            R = robot.frame_placement(c.frame_index).rotation
+        for (c, start, L), L3, R in zip(
+            lay.local, lay.local3, self._rotations(robot, lay), strict=True
+        ):
             r, dim = L.shape
             blk = Cf[start : start + r, c.offset : c.offset + dim]
             blk[:] = (L3 @ R.T).reshape(r, dim)
