@@ -247,20 +247,7 @@ class LimitBuilder:
             lower[s:] = coll.lower
             offset[s:] = coll.drift
         nv = robot.nv
-        blocks = frozen_instance(
-            RowBlocks,
-            {
-                "n": nv + Jc.shape[0],
-                "nv": nv,
-                "n_rows": m,
-                "torque": torque,
-                "normals": normals,
-                "cones": cones,
-                "joints": joints,
-                "collision": collision,
-                "contact": contact,
-            },
-        )
+        blocks = _row_blocks(nv, Jc.shape[0], m, torque, normals, cones, joints, collision, contact)
         ineq = Inequalities(
             lower=lower, upper=upper, offset=offset, names=lay.names, units=lay.units, blocks=blocks
         )
@@ -374,6 +361,25 @@ class LimitBuilder:
             return (), (), None
         norms = lay.contact_norms
         return tuple(normals), tuple(cones), (first, Cf, norms, lay.contact_norm_max)
+
+
+def _row_blocks(nv, nc, m, torque, normals, cones, joints, collision, contact) -> RowBlocks:
+    """The tick's :class:`RowBlocks` (built as a record of the tick, without the dataclass's
+    per-field ``__init__``)."""
+    return frozen_instance(
+        RowBlocks,
+        {
+            "n": nv + nc,
+            "nv": nv,
+            "n_rows": m,
+            "torque": torque,
+            "normals": normals,
+            "cones": cones,
+            "joints": joints,
+            "collision": collision,
+            "contact": contact,
+        },
+    )
 
 
 def _with_contact_statics(lay: _Layout, cfg: LimitConfig) -> _Layout:
