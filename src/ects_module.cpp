@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "binding_checks.hpp"
 #include "ects.hpp"
 
 namespace nb = nanobind;
@@ -37,45 +38,11 @@ int ects_rows(wbc_kernel::OutMat A, wbc_kernel::OutVec b, const wbc_kernel::InMa
 }
 
 // ---------------------------------------------------------------- an ECTS task bound once
-using AnyArray = nb::ndarray<const double, nb::device::cpu>;
-using IndexArray = nb::ndarray<const std::int64_t, nb::ndim<1>, nb::device::cpu>;
-
-[[noreturn]] void raise_error(const char* cls, const nb::tuple& args) {
-    nb::object type = nb::module_::import_("wbc.errors").attr(cls);
-    nb::object exc = type(*args);
-    PyErr_SetObject(type.ptr(), exc.ptr());
-    throw nb::python_error();
-}
-
-// A view of a (rows × cols) or, with cols = 0, a (rows,) float64 array of any strides.
-wbc_kernel::View view_of(const char* what, const AnyArray& a, long rows, long cols) {
-    const bool matrix = cols > 0;
-    const long got_rows = a.ndim() >= 1 ? static_cast<long>(a.shape(0)) : -1;
-    const long got_cols = a.ndim() == 2 ? static_cast<long>(a.shape(1)) : -1;
-    if (a.ndim() != (matrix ? 2u : 1u) || got_rows != rows || (matrix && got_cols != cols)) {
-        nb::tuple expected = matrix ? nb::make_tuple(rows, cols) : nb::make_tuple(rows);
-        nb::list got;
-        for (size_t i = 0; i < a.ndim(); ++i) got.append(a.shape(i));
-        raise_error("ShapeError", nb::make_tuple(what, expected, nb::tuple(got)));
-    }
-    return {a.data(), rows, matrix ? cols : 1, a.stride(0), matrix ? a.stride(1) : 0};
-}
-
-// Increasing indices in 0..bound−1, else InvalidParameterError.
-std::vector<std::int64_t> indices_of(const char* what, const IndexArray& idx, long bound) {
-    std::vector<std::int64_t> out;
-    for (size_t i = 0; i < idx.shape(0); ++i) {
-        const std::int64_t k = idx.data()[i * idx.stride(0)];
-        if (k < 0 || k >= bound || (!out.empty() && k <= out.back())) {
-            raise_error("InvalidParameterError",
-                        nb::make_tuple(std::string(what) + " entry " + std::to_string(k) +
-                                       " at " + std::to_string(i) + " is outside 0.." +
-                                       std::to_string(bound - 1) + " or not increasing"));
-        }
-        out.push_back(k);
-    }
-    return out;
-}
+using wbc_bindings::AnyArray;
+using wbc_bindings::as_view;
+using wbc_bindings::index_list;
+using wbc_bindings::IndexArray;
+using wbc_bindings::raise_error;
 
 // The bound rows and the arrays they read (kept alive while they are).
 struct EctsBoundPy {
@@ -86,9 +53,9 @@ struct EctsBoundPy {
 wbc_kernel::EctsFrameView frame_view(const char* t_what, const AnyArray& t, const char* R_what,
                                      const AnyArray& R, const IndexArray& cols, long nv) {
     wbc_kernel::EctsFrameView f;
-    f.t = view_of(t_what, t, 3, 0);
-    f.R = view_of(R_what, R, 3, 3);
-    for (std::int64_t c : indices_of("cols", cols, nv)) f.cols.push_back(c);
+    f.t = as_view(t_what, t, 3, 0);
+    f.R = as_view(R_what, R, 3, 3);
+    for (Eigen::Index c : index_list("cols", cols, nv, true)) f.cols.push_back(c);
     return f;
 }
 
@@ -97,7 +64,7 @@ EctsBoundPy* make_ects_bound(const AnyArray& J, const AnyArray& dJ, const AnyArr
                              const AnyArray& R2, const IndexArray& cols2, const AnyArray& params,
                              const IndexArray& kept) {
     const long nv = J.ndim() == 2 ? std::max(1L, static_cast<long>(J.shape(1))) : 1;
-    const wbc_kernel::View Jv = view_of("J", J, 6, nv), dJv = view_of("dJ", dJ, 6, nv);
+    const wbc_kernel::View Jv = as_view("J", J, 6, nv), dJv = as_view("dJ", dJ, 6, nv);
     auto f1 = frame_view("frame 1 translation", t1, "frame 1 rotation", R1, cols1, nv);
     auto f2 = frame_view("frame 2 translation", t2, "frame 2 rotation", R2, cols2, nv);
     const long want = static_cast<long>(wbc_kernel::kEctsParams);
@@ -109,7 +76,7 @@ EctsBoundPy* make_ects_bound(const AnyArray& J, const AnyArray& dJ, const AnyArr
     }
     return new EctsBoundPy{
         wbc_kernel::EctsBound(nv, Jv, dJv, std::move(f1), std::move(f2), params.data(),
-                              indices_of("kept", kept, 12)),
+                              index_list("kept", kept, 12, true)),
         {J, dJ, t1, R1, t2, R2, params}};
 }
 

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "active_set.hpp"
+#include "binding_checks.hpp"
 #include "collision.hpp"
 #include "degenerate.hpp"
 #include "gauss.hpp"
@@ -41,12 +42,7 @@ using Array = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 using MapMatR = Eigen::Map<const MatR>;
 using MapVec = Eigen::Map<const Vec>;
 
-[[noreturn]] void raise_error(const char* cls, const nb::tuple& args) {
-    nb::object type = nb::module_::import_("wbc.errors").attr(cls);
-    nb::object exc = type(*args);
-    PyErr_SetObject(type.ptr(), exc.ptr());
-    throw nb::python_error();
-}
+using wbc_bindings::raise_error;
 
 void check_shape(const char* what, Eigen::Index rows, Eigen::Index cols, Eigen::Index want_rows,
                  Eigen::Index want_cols, bool matrix) {
@@ -632,8 +628,8 @@ nb::object nnls_solve(const Eigen::Ref<const MatR>& A, const Eigen::Ref<const Ve
 
 
 // ---------------------------------------------------------------- the standard tasks' rows
-using AnyArray = nb::ndarray<const double, nb::device::cpu>;
-using IndexArray = nb::ndarray<const std::int64_t, nb::ndim<1>, nb::device::cpu>;
+using wbc_bindings::AnyArray;
+using wbc_bindings::IndexArray;
 
 // The kernel and the arrays it reads every tick (kept alive while it is).
 struct StandardRowsPy {
@@ -655,42 +651,8 @@ StandardRowsPy* make_standard_rows(long nv, long nq) {
     return new StandardRowsPy(nv, nq);
 }
 
-wbc_kernel::View as_view(const char* what, const AnyArray& a, long rows, long cols) {
-    const bool matrix = cols > 0;
-    const long got_rows = a.ndim() >= 1 ? static_cast<long>(a.shape(0)) : -1;
-    const long got_cols = a.ndim() == 2 ? static_cast<long>(a.shape(1)) : -1;
-    if (a.ndim() != (matrix ? 2u : 1u) || got_rows != rows || (matrix && got_cols != cols)) {
-        nb::tuple expected = matrix ? nb::make_tuple(rows, cols) : nb::make_tuple(rows);
-        nb::list got;
-        for (size_t i = 0; i < a.ndim(); ++i) got.append(a.shape(i));
-        raise_error("ShapeError", nb::make_tuple(what, expected, nb::tuple(got)));
-    }
-    wbc_kernel::View v;
-    v.data = a.data();
-    v.rows = rows;
-    v.cols = matrix ? cols : 1;
-    v.row_stride = a.stride(0);
-    v.col_stride = matrix ? a.stride(1) : 0;
-    return v;
-}
-
-std::vector<Eigen::Index> index_list(const char* what, const IndexArray& idx, long bound,
-                                     bool increasing) {
-    std::vector<Eigen::Index> out;
-    for (size_t i = 0; i < idx.shape(0); ++i) {
-        const std::int64_t k = idx.data()[i * idx.stride(0)];
-        const bool order = !increasing || out.empty() || k > out.back();
-        if (k < 0 || k >= bound || !order) {
-            raise_error("InvalidParameterError",
-                        nb::make_tuple(std::string(what) + " entry " + std::to_string(k) +
-                                       " at " + std::to_string(i) + " is outside 0.." +
-                                       std::to_string(bound - 1) +
-                                       (increasing ? " or not increasing" : "")));
-        }
-        out.push_back(static_cast<Eigen::Index>(k));
-    }
-    return out;
-}
+using wbc_bindings::as_view;
+using wbc_bindings::index_list;
 
 int add_task(StandardRowsPy& self, wbc_kernel::StandardTask task, long row,
              const IndexArray& kept, const AnyArray& params, long nq) {

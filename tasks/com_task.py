@@ -10,6 +10,10 @@ from wbc.task import BlockSlot, Task, parse_mask, pd_gains
 COM_MASKS = {"xyz": [True, True, True], "xy": [True, True, False], "z": [False, False, True]}
 
 
+#: The CoM reference's parts in messages (``{0!r}``: the task's name).
+_LABELS = ("CoM reference of {0!r}", "CoM velocity of {0!r}", "CoM acceleration of {0!r}")
+
+
 class CoMTask(Task):
     """Track a CoM reference: c̈_des = c̈_d + K_d (ċ_d − ċ) + K_p (c_d − c), world frame.
 
@@ -24,7 +28,6 @@ class CoMTask(Task):
     """
 
     _block_n = 3
-    _labels: tuple[str, str, str, str] | None = None
     kp = BlockSlot(0)
     kd = BlockSlot(1)
     reference_velocity = BlockSlot(2)
@@ -57,20 +60,9 @@ class CoMTask(Task):
         store_vector(v_ref, velocity, v_what)
         store_vector(a_ref, acceleration, a_what)
 
-    def _reference_labels(self) -> tuple[str, str, str, str]:
-        """The task's name and the names of its reference's parts in messages (built when the
-        name changes, not on every reference update)."""
-        labels = self._labels
-        if labels is None or labels[0] != self.name:
-            n = self.name
-            labels = (
-                n,
-                f"CoM reference of {n!r}",
-                f"CoM velocity of {n!r}",
-                f"CoM acceleration of {n!r}",
-            )
-            self._labels = labels
-        return labels
+    def _reference_labels(self) -> tuple[str, ...]:
+        """The task's name and the names of its reference's parts in messages."""
+        return self._message_labels(_LABELS)
 
     def _bind_block(self) -> None:
         self._views = self._block[12:15], self._block[6:9], self._block[9:12]

@@ -57,6 +57,10 @@ RESEED_CHOICES: tuple[Reseed, ...] = get_args(Reseed)
 
 
 # ---------------------------------------------------------------------- the task
+#: The parts' references in messages (``{0!r}``: the task's name).
+_LABELS = tuple(f"{p} reference of task {{0!r}}" for p in PART_NAMES)
+
+
 class ECTSTask(Task):
     """Drive two end effectors through their ECTS absolute and relative variables.
 
@@ -109,7 +113,6 @@ class ECTSTask(Task):
     _block_n = 12
     kp = BlockSlot(0)
     kd = BlockSlot(1)
-    _labels: tuple[str, ...] | None = None
 
     def __init__(
         self,
@@ -285,12 +288,7 @@ class ECTSTask(Task):
     def _what(self, part: int) -> str:
         """The name of a part's reference in messages (built when the task's name changes,
         not on every reference update)."""
-        labels = self._labels
-        if labels is None or labels[0] != self.name:
-            n = self.name
-            labels = (n, *(f"{p} reference of task {n!r}" for p in PART_NAMES))
-            self._labels = labels
-        return labels[1 + part]
+        return self._message_labels(_LABELS)[1 + part]
 
     def _bind_block(self) -> None:
         self._refs = ReferenceViews(self._block)

@@ -59,6 +59,14 @@ def block_pose(H_ref: np.ndarray) -> pin.SE3:
     return pin.SE3(H_ref[:3, :3].copy(), H_ref[:3, 3].copy())
 
 
+#: The reference's parts in messages (``{0!r}``: the task's name).
+_LABELS = (
+    "reference pose of task {0!r}",
+    "reference twist of task {0!r}",
+    "reference acceleration of task {0!r}",
+)
+
+
 class BlockPose:
     """The ``reference_pose`` of a pose task that keeps it in its parameter block (the 4×4 view
     ``_H_ref`` the compiled rows read): the frame and contact tasks share it.
@@ -160,7 +168,6 @@ class FrameTask(BlockPose, Task):
         reference: Initial reference pose (``pin.SE3`` or 4×4); defaults to the current pose.
     """
 
-    _labels: tuple[str, str, str, str] | None = None
     _block_n = 6
     kp = BlockSlot(0)
     kd = BlockSlot(1)
@@ -210,20 +217,9 @@ class FrameTask(BlockPose, Task):
     def _pose_what(self) -> str:
         return self._reference_labels()[1]
 
-    def _reference_labels(self) -> tuple[str, str, str, str]:
-        """The task's name and the names of its reference's parts in messages (built when the
-        name changes, not on every reference update)."""
-        labels = self._labels
-        if labels is None or labels[0] != self.name:
-            n = self.name
-            labels = (
-                n,
-                f"reference pose of task {n!r}",
-                f"reference twist of task {n!r}",
-                f"reference acceleration of task {n!r}",
-            )
-            self._labels = labels
-        return labels
+    def _reference_labels(self) -> tuple[str, ...]:
+        """The task's name and the names of its reference's parts in messages."""
+        return self._message_labels(_LABELS)
 
     def reset_reference(self) -> None:
         """Hold the current pose (zero reference twist and acceleration)."""

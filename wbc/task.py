@@ -261,12 +261,24 @@ class Task(ABC):
     kd: np.ndarray
     _own_attractor: bool = False
     _compiled_rows: bool = True
+    #: The task's name and its reference parts' names in messages, for that name.
+    _labels: tuple[str, ...] | None = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls._own_attractor = cls.desired_acceleration is not Task.desired_acceleration
         # The compiled PD rows stand for attractor() and _put_rows() only where they are ours.
         cls._compiled_rows = cls.attractor is Task.attractor and cls._put_rows is Task._put_rows
+
+    def _message_labels(self, formats: tuple[str, ...]) -> tuple[str, ...]:
+        """The task's name, then each of ``formats`` with the name filled in (``{0!r}``): the
+        names of its reference's parts in messages, built when the name changes, not on every
+        reference update."""
+        labels = self._labels
+        if labels is None or labels[0] != self.name:
+            labels = (self.name, *(f.format(self.name) for f in formats))
+            self._labels = labels
+        return labels
 
     def __init__(self, robot: Any, name: str, weight: float, mask: np.ndarray):
         self.robot = robot

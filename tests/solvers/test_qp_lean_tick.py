@@ -11,32 +11,17 @@ import copy
 import pickle
 
 import numpy as np
+from test_qp_shared import moving_stack
 
-from tasks import CoMTask, ContactTask, FrameTask, PostureTask
-from wbc import GaussSolver, LimitConfig, QPSolver, Stack
+from wbc import GaussSolver, LimitConfig, QPSolver
 from wbc.solvers.limits import ContactForceBounds, LimitBuilder, contact_infos
 from wbc.solvers.qp.shared import level_numbers
 
 LIMITS = LimitConfig(torque=True, friction=0.3)
 
 
-def standing_stack(robot) -> Stack:
-    """Two flat feet, CoM and a hand a little off their poses, posture, one weighted level."""
-    robot.update(robot.q_standing, np.zeros(robot.nv))
-    feet = [ContactTask(robot, "l_sole"), ContactTask(robot, "r_sole")]
-    for f in feet:
-        f.set_weight(1e3)
-    com = CoMTask(robot)
-    com.set_reference(robot.com + np.array([0.0, 0.005, -0.005]))
-    hand = FrameTask(robot, "l_hand", kp=50)
-    target = hand.reference_pose.copy()
-    target.translation += [0.0, 0.0, 0.01]
-    hand.set_reference(target)
-    return Stack([[*feet, com, hand, PostureTask(robot, weight=1e-2)]])
-
-
 def shared_result(robot):
-    stack = standing_stack(robot)
+    stack = moving_stack(robot, levels=False)
     rows = stack.rows()
     g = GaussSolver(prioritized=False).solve(robot, stack, rows)
     res = QPSolver(LIMITS).solve(robot, stack, rows, closed_form=g)
@@ -71,7 +56,7 @@ def test_lazy_result_copies_and_pickles_with_values(talos):
 
 def test_level_numbers_are_the_levels_records(talos):
     """The numbers read from the compiled closed form's table are its ``levels`` records'."""
-    stack = standing_stack(talos)
+    stack = moving_stack(talos, levels=False)
     for prioritized in (False, True):
         g = GaussSolver(prioritized=prioritized).solve(talos, stack)
         numbers = level_numbers(g)
@@ -87,7 +72,7 @@ def test_builder_follows_the_state_and_the_ramps(talos):
     """One builder over ticks at other states, with a ramp on one tick only, gives the rows
     and bounds of a fresh builder at each tick: the cached rotations follow the robot, and a
     ramp's bounds do not stay in the layout's templates."""
-    stack = standing_stack(talos)
+    stack = moving_stack(talos, levels=False)
     builder = LimitBuilder(LIMITS)
     rng = np.random.default_rng(3)
     q0 = talos.q_standing.copy()

@@ -71,8 +71,30 @@ class ContactSplit:
     residual: float
 
 
+class LazyFields:
+    """Fields of a frozen result record that its solver leaves to be computed when first read
+    (kept in the instance's ``_lazy``: name → function), then kept like the others."""
+
+    def __getattr__(self, name: str) -> Any:
+        """A field left to be computed when first read: computed, then kept."""
+        lazy = self.__dict__.get("_lazy")
+        if lazy is None or name not in lazy:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = lazy.pop(name)()
+        self.__dict__[name] = value
+        return value
+
+    def __getstate__(self) -> dict:
+        """Every field computed (a copy or a pickle holds values, not the means to compute them)."""
+        for name in list(self.__dict__.get("_lazy") or ()):
+            getattr(self, name)
+        state = dict(self.__dict__)
+        state.pop("_lazy", None)
+        return state
+
+
 @dataclass(frozen=True)
-class GaussResult:
+class GaussResult(LazyFields):
     """Result of a closed-form solve.
 
     Attributes:
@@ -99,24 +121,6 @@ class GaussResult:
     split_residual: float
     dynamics_residual: float
     info: dict = field(default_factory=dict)
-
-    def __getattr__(self, name: str) -> Any:
-        """A field the compiled engine leaves to be computed when first read (``residuals``,
-        ``levels``): computed from the tick's output, then kept."""
-        lazy = self.__dict__.get("_lazy")
-        if lazy is None or name not in lazy:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        value = lazy.pop(name)()
-        self.__dict__[name] = value
-        return value
-
-    def __getstate__(self) -> dict:
-        """Every field computed (a copy or a pickle holds values, not the means to compute them)."""
-        for name in list(self.__dict__.get("_lazy") or ()):
-            getattr(self, name)
-        state = dict(self.__dict__)
-        state.pop("_lazy", None)
-        return state
 
 
 def lazy_gauss_result(fields: dict[str, Any], lazy: dict[str, Callable[[], Any]]) -> GaussResult:

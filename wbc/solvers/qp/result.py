@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from wbc.solvers.gauss_result import LazyFields
 from wbc.solvers.limits import ConstraintStatus, Inequalities
 from wbc.solvers.qp.certificate import KKTCertificate
 
@@ -61,7 +62,7 @@ class StageInfo:
 
 
 @dataclass(frozen=True)
-class QPResult:
+class QPResult(LazyFields):
     """Result of a QP or HQP solve.
 
     Attributes:
@@ -129,24 +130,6 @@ class QPResult:
     def any_active(self) -> bool:
         """Whether any inequality row is at a bound."""
         return bool(self.active)
-
-    def __getattr__(self, name: str) -> Any:
-        """A field the tick left to be computed when first read (``residuals``,
-        ``level_residuals`` of a point taken from the closed form): computed, then kept."""
-        lazy = self.__dict__.get("_lazy")
-        if lazy is None or name not in lazy:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        value = lazy.pop(name)()
-        self.__dict__[name] = value
-        return value
-
-    def __getstate__(self) -> dict:
-        """Every field computed (a copy or a pickle holds values, not the means to compute them)."""
-        for name in list(self.__dict__.get("_lazy") or ()):
-            getattr(self, name)
-        state = dict(self.__dict__)
-        state.pop("_lazy", None)
-        return state
 
 
 def lazy_qp_result(fields: dict[str, Any], lazy: dict[str, Callable[[], Any]]) -> QPResult:
