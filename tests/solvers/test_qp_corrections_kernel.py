@@ -20,6 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import nnls
+from stage_fuzz import BAD, small_stage, spoiled
 
 from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
@@ -197,32 +198,18 @@ def test_deadline_in_the_past_still_runs_the_first_solve():
         assert first is None  # the first set failed and no correction may start
 
 
-def _stage(n: int, m: int):
-    rng = np.random.default_rng(n * 100 + m)
-    A = rng.standard_normal((n + 1, n))
-    C = rng.standard_normal((m, n))
-    C /= np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
-    return A.T @ A, A.T @ rng.standard_normal(n + 1), C, -np.ones(m), np.ones(m)
-
-
 @settings(max_examples=60, deadline=None)
 @given(
     n=st.integers(1, 8),
     m=st.integers(0, 8),
     which=st.sampled_from(["H", "g", "C", "lo", "hi", "y", "z"]),
-    bad=st.sampled_from(["shape", "nan", "inf"]),
+    bad=BAD,
 )
 def test_bad_input_raises_wbc_errors(n, m, which, bad):
-    H, g, C, lo, hi = _stage(n, m)
+    H, g, C, lo, hi = small_stage(n, m)
     args = {"H": H, "g": g, "C": C, "lo": lo, "hi": hi, "y": np.zeros(n), "z": np.zeros(m)}
-    a = args[which]
-    if bad == "shape":
-        args[which] = np.zeros((a.shape[0] + 1,) + a.shape[1:])
-    elif a.size:
-        a = a.copy()
-        a.flat[0] = np.nan if bad == "nan" else np.inf
-        args[which] = a
-    else:
+    args = spoiled(args, which, bad)
+    if args is None:
         return
     # ±inf is a bound; a non-finite z only takes the backend's multipliers out of the guess
     valid = (bad == "inf" and which in ("lo", "hi")) or (bad != "shape" and which == "z")
@@ -238,7 +225,7 @@ def test_bad_input_raises_wbc_errors(n, m, which, bad):
 
 
 def test_bad_parameters_raise_invalid_parameter_error():
-    H, g, C, lo, hi = _stage(4, 3)
+    H, g, C, lo, hi = small_stage(4, 3)
     y = np.zeros(4)
     with pytest.raises(InvalidParameterError, match="max_corrections"):
         _kernel.qp_correct_active_set(H, g, C, lo, hi, y, None, -1, np.inf, True)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stage_fuzz import BAD, small_stage, spoiled
 from test_qp_degenerate import sliver_cone
 
 from wbc import _kernel
@@ -121,32 +122,18 @@ def test_an_expired_deadline_stops_after_the_first_set():
     assert out is None or out[4] == 1
 
 
-def _stage(n: int, m: int):
-    rng = np.random.default_rng(n * 100 + m)
-    A = rng.standard_normal((n + 1, n))
-    C = rng.standard_normal((m, n))
-    C /= np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
-    return A.T @ A, A.T @ rng.standard_normal(n + 1), C, -np.ones(m), np.ones(m)
-
-
 @settings(max_examples=80, deadline=None)
 @given(
     n=st.integers(1, 8),
     m=st.integers(0, 8),
     which=st.sampled_from(["H", "g", "C", "lo", "hi", "y"]),
-    bad=st.sampled_from(["shape", "nan", "inf"]),
+    bad=BAD,
 )
 def test_bad_input_raises_wbc_errors(n, m, which, bad):
-    H, g, C, lo, hi = _stage(n, m)
+    H, g, C, lo, hi = small_stage(n, m)
     args = {"H": H, "g": g, "C": C, "lo": lo, "hi": hi, "y": np.zeros(n)}
-    a = args[which]
-    if bad == "shape":
-        args[which] = np.zeros((a.shape[0] + 1,) + a.shape[1:])
-    elif a.size:
-        a = a.copy()
-        a.flat[0] = np.nan if bad == "nan" else np.inf
-        args[which] = a
-    else:
+    args = spoiled(args, which, bad)
+    if args is None:
         return
     call = tuple(args[k] for k in ("H", "g", "C", "lo", "hi", "y"))
     if bad == "inf" and which in ("lo", "hi"):  # ±inf is a bound
@@ -164,6 +151,6 @@ def test_bad_input_raises_wbc_errors(n, m, which, bad):
 
 
 def test_a_nan_deadline_raises_invalid_parameter_error():
-    H, g, C, lo, hi = _stage(4, 3)
+    H, g, C, lo, hi = small_stage(4, 3)
     with pytest.raises(InvalidParameterError, match="remaining"):
         _kernel.qp_resolve_degenerate_vertex(H, g, C, lo, hi, np.zeros(4), np.nan)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stage_fuzz import BAD, small_stage, spoiled
 from test_qp_degenerate_kernel import random_vertex
 
 from wbc import _kernel
@@ -122,32 +123,18 @@ def test_most_random_boxes_certify():
     assert done >= 60, done
 
 
-def _stage(n: int, m: int):
-    rng = np.random.default_rng(n * 100 + m)
-    A = rng.standard_normal((n + 1, n))
-    C = rng.standard_normal((m, n))
-    C /= np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
-    return A.T @ A, A.T @ rng.standard_normal(n + 1), C, -np.ones(m), np.ones(m)
-
-
 @settings(max_examples=80, deadline=None)
 @given(
     n=st.integers(1, 8),
     m=st.integers(0, 8),
     which=st.sampled_from(["H", "g", "C", "lo", "hi", "y"]),
-    bad=st.sampled_from(["shape", "nan", "inf"]),
+    bad=BAD,
 )
 def test_bad_input_raises_wbc_errors(n, m, which, bad):
-    H, g, C, lo, hi = _stage(n, m)
+    H, g, C, lo, hi = small_stage(n, m)
     args = {"H": H, "g": g, "C": C, "lo": lo, "hi": hi, "y": np.zeros(n)}
-    a = args[which]
-    if bad == "shape":
-        args[which] = np.zeros((a.shape[0] + 1,) + a.shape[1:])
-    elif a.size:
-        a = a.copy()
-        a.flat[0] = np.nan if bad == "nan" else np.inf
-        args[which] = a
-    else:
+    args = spoiled(args, which, bad)
+    if args is None:
         return
     call = tuple(args[k] for k in ("H", "g", "C", "lo", "hi", "y"))
     if bad == "inf" and which in ("lo", "hi"):  # ±inf is a bound
@@ -159,7 +146,7 @@ def test_bad_input_raises_wbc_errors(n, m, which, bad):
 
 
 def test_bad_parameters_raise_invalid_parameter_error():
-    H, g, C, lo, hi = _stage(4, 3)
+    H, g, C, lo, hi = small_stage(4, 3)
     y = np.zeros(4)
     with pytest.raises(InvalidParameterError, match="max_steps"):
         _kernel.qp_primal_active_set(H, g, C, lo, hi, y, -1, np.inf)
