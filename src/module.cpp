@@ -738,15 +738,11 @@ void standard_set_terms(StandardRowsPy& self, const AnyArray& J, const AnyArray&
     self.have_terms = true;
 }
 
-std::vector<int> standard_write_tick(
-    const StandardRowsPy& self, nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu> A,
-    nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> b, const AnyArray& q,
-    const AnyArray& v) {
-    if (!self.have_terms) {
-        raise_error("InvalidParameterError",
-                    nb::make_tuple(std::string("register the robot's terms (set_terms) first")));
-    }
-    const long nv = static_cast<long>(self.rows.nv()), nq = static_cast<long>(self.rows.nq());
+using OutRows = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using OutRhs = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+// The rows' outputs: A at least (registered rows × nv), b as many rows as A; else ShapeError.
+void check_outputs(const StandardRowsPy& self, const OutRows& A, const OutRhs& b, long nv) {
     const long m = static_cast<long>(A.shape(0));
     if (m < static_cast<long>(self.m) || static_cast<long>(A.shape(1)) != nv) {
         raise_error("ShapeError", nb::make_tuple("A", nb::make_tuple(static_cast<long>(self.m), nv),
@@ -756,6 +752,18 @@ std::vector<int> standard_write_tick(
         raise_error("ShapeError", nb::make_tuple("b", nb::make_tuple(m),
                                                  nb::make_tuple(static_cast<long>(b.shape(0)))));
     }
+}
+
+std::vector<int> standard_write_tick(
+    const StandardRowsPy& self, nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu> A,
+    nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> b, const AnyArray& q,
+    const AnyArray& v) {
+    if (!self.have_terms) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple(std::string("register the robot's terms (set_terms) first")));
+    }
+    const long nv = static_cast<long>(self.rows.nv()), nq = static_cast<long>(self.rows.nq());
+    check_outputs(self, A, b, nv);
     wbc_kernel::TickTerms in = self.terms;
     in.q = as_view("q", q, nq, 0);
     in.v = as_view("v", v, nv, 0);
@@ -768,15 +776,7 @@ std::vector<int> standard_write(const StandardRowsPy& self, nb::ndarray<double, 
                                 const AnyArray& com, const AnyArray& vcom, const AnyArray& acom,
                                 const AnyArray& q, const AnyArray& v) {
     const long nv = static_cast<long>(self.rows.nv()), nq = static_cast<long>(self.rows.nq());
-    const long m = static_cast<long>(A.shape(0));
-    if (m < static_cast<long>(self.m) || static_cast<long>(A.shape(1)) != nv) {
-        raise_error("ShapeError", nb::make_tuple("A", nb::make_tuple(static_cast<long>(self.m), nv),
-                                                 nb::make_tuple(m, static_cast<long>(A.shape(1)))));
-    }
-    if (static_cast<long>(b.shape(0)) != m) {
-        raise_error("ShapeError", nb::make_tuple("b", nb::make_tuple(m),
-                                                 nb::make_tuple(static_cast<long>(b.shape(0)))));
-    }
+    check_outputs(self, A, b, nv);
     wbc_kernel::TickTerms in;
     in.J = as_view("J", J, 6, nv);
     in.dJ = as_view("dJ", dJ, 6, nv);

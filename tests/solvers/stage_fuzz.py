@@ -34,3 +34,15 @@ def spoiled(args: dict[str, np.ndarray], which: str, bad: str) -> dict[str, np.n
     else:
         return None
     return out
+
+
+def spoiled_call(n: int, m: int, which: str, bad: str) -> tuple[tuple, bool] | None:
+    """(H, g, C, lo, hi, y) of :func:`small_stage` (y = 0) with array ``which`` spoiled, and
+    whether the kernel must reject it (an infinite bound is a bound: it must not); None when
+    there is nothing to spoil."""
+    H, g, C, lo, hi = small_stage(n, m)
+    args = spoiled({"H": H, "g": g, "C": C, "lo": lo, "hi": hi, "y": np.zeros(n)}, which, bad)
+    if args is None:
+        return None
+    call = tuple(args[k] for k in ("H", "g", "C", "lo", "hi", "y"))
+    return call, not (bad == "inf" and which in ("lo", "hi"))

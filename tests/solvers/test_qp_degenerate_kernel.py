@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from stage_fuzz import BAD, small_stage, spoiled
+from stage_fuzz import BAD, small_stage, spoiled_call
 from test_qp_degenerate import sliver_cone
 
 from wbc import _kernel
@@ -130,13 +130,11 @@ def test_an_expired_deadline_stops_after_the_first_set():
     bad=BAD,
 )
 def test_bad_input_raises_wbc_errors(n, m, which, bad):
-    H, g, C, lo, hi = small_stage(n, m)
-    args = {"H": H, "g": g, "C": C, "lo": lo, "hi": hi, "y": np.zeros(n)}
-    args = spoiled(args, which, bad)
-    if args is None:
+    spoilt = spoiled_call(n, m, which, bad)
+    if spoilt is None:
         return
-    call = tuple(args[k] for k in ("H", "g", "C", "lo", "hi", "y"))
-    if bad == "inf" and which in ("lo", "hi"):  # ±inf is a bound
+    call, must_raise = spoilt
+    if not must_raise:
         _kernel.qp_resolve_degenerate_vertex(*call, np.inf)
         return
     with pytest.raises((ShapeError, NonFiniteError)) as info:
