@@ -451,3 +451,32 @@ def test_same_answer_in_fresh_processes(build):
         else:
             assert out["status"] in ("solved", "solved_after_retry"), out["status"]
         assert np.linalg.norm(np.array(out["qdd"]) - ref) <= tol * max(1.0, np.linalg.norm(ref))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fallback_passes_stop_at_their_window(talos, seed, monkeypatch):
+    """A budget tick's held-row passes start only inside the fallback's window: with a window
+    already spent, one pass runs (the first always does) and ``fallback_cut`` says the window
+    ended them; with a window that cannot end, the passes run until they keep the rows or
+    reach their cap, uncut. The merged fallback QP is made to fail, so that the passes run.
+    Counted passes, no clock assertion."""
+    from wbc.solvers.qp import budget, outcome
+
+    monkeypatch.setattr(outcome, "merged_qp", lambda *args: None)
+
+    q, v = standing(talos)
+    stack = reaching_stack(talos, seed, True)
+    lo, hi = bind_torques(talos, stack, True)
+    counters = {}
+    with torque_limits(talos, lo, hi):
+        for window in (1e-12, 1e3):
+            monkeypatch.setattr(budget, "FALLBACK_WINDOW", window)
+            qp = HQPSolver(LimitConfig(torque=True), time_budget=1e-9)
+            cmd = Scheduler(talos, stack, solvers=(qp,)).step(q, v, 0.0)
+            res = cmd.results["hqp"]
+            assert res.status == "budget"
+            assert np.all(cmd.tau <= hi + 1e-9) and np.all(cmd.tau >= lo - 1e-9)
+            counters[window] = (res.counters, res.info["fallback"]["point"])
+    (short, _), (long, _) = counters[1e-12], counters[1e3]
+    assert long["fallback_passes"] > 1 and long["fallback_cut"] == 0, counters
+    assert short["fallback_passes"] == 1 and short["fallback_cut"] == 1, counters

@@ -1,10 +1,11 @@
 """The per-tick time budget of the QP twin and the counters that show it was kept.
 
 A :class:`Clock` is started at the beginning of every constrained solve. The cascade asks
-:meth:`Clock.expired` before every retry path and every backend call, so a tick lasts at most the
-budget plus the one backend call already running when it ran out (backends that iterate in Python,
-such as the proximal-point loop of the qpsolvers backends, and the active-set corrections also
-stop at the deadline). The
+:meth:`Clock.expired` before every retry path and every backend call, so the cascade lasts at most
+the budget plus the one backend call already running when it ran out (backends that iterate in
+Python, such as the proximal-point loop of the qpsolvers backends, and the active-set
+corrections also stop at the deadline). A fallback point then has one window of
+max(budget, ``FALLBACK_WINDOW``) (:meth:`Clock.open_fallback_window`). The
 counters (backend calls, calls started after the deadline, active-set corrections) are reported
 in ``QPResult.counters``: a test can check "at most one call past the budget" without measuring
 time itself.
@@ -21,6 +22,12 @@ from wbc.errors import InvalidParameterError
 
 #: Default per-tick time budget of the constrained cascade (s).
 TIME_BUDGET = 2e-3
+
+#: Shortest window of the fallback point (s): when the budget runs out before a certified point,
+#: the one-call fallback QP and the held-row passes of :mod:`wbc.solvers.qp.fallback` share one
+#: window of max(budget, this) (the time of one backend call), so a tick lasts at most the budget
+#: plus that window plus one closed-form pass, however small the budget.
+FALLBACK_WINDOW = 2e-3
 
 #: Environment variable that overrides the default budget (seconds, or ``none``), for offline
 #: analysis and shared machines where wall-clock time says little.
@@ -85,9 +92,11 @@ class Clock:
         fallback_passes: Closed-form passes with held rows of the fallback point
             (:mod:`wbc.solvers.qp.fallback`); 0 when none ran.
         fallback_calls: Backend calls of the fallback point: at most 1, made only after the
-            cascade ran out with no call past the deadline, so the tick still lasts at most
-            the budget plus one call.
+            cascade ran out with no call past the deadline, within the fallback's window.
         ran_out: Whether the budget ran out during the solve.
+        fallback_deadline: ``time.perf_counter()`` value that ends the fallback's window
+            (:meth:`open_fallback_window`; inf until it opens, and without a budget).
+        fallback_cut: Whether the window ended the held-row passes early.
     """
 
     budget: float = math.inf
@@ -100,6 +109,15 @@ class Clock:
     fallback_passes: int = 0
     fallback_calls: int = 0
     ran_out: bool = False
+    fallback_deadline: float = math.inf
+    fallback_cut: bool = False
+
+    def open_fallback_window(self) -> float:
+        """Start the fallback's window, max(budget, ``FALLBACK_WINDOW``) from now (none
+        without a budget); returns its deadline."""
+        if self.budget != math.inf:
+            self.fallback_deadline = time.perf_counter() + max(self.budget, FALLBACK_WINDOW)
+        return self.fallback_deadline
 
     @property
     def deadline(self) -> float:
@@ -131,4 +149,5 @@ class Clock:
             "fallback_passes": self.fallback_passes,
             "fallback_calls": self.fallback_calls,
             "budget_ran_out": int(self.ran_out),
+            "fallback_cut": int(self.fallback_cut),
         }

@@ -17,10 +17,16 @@ rows). The passes then start over holding only the motion rows (joint limits, se
 rows on q̈ alone, which no torque clip can restore). Points are ranked by their violation of the
 motion rows first, then of all rows; when a violation remains, the caller clips τ to the torque
 limits as a last resort.
+
+The passes share the fallback's time window with the one-call fallback QP
+(:meth:`wbc.solvers.qp.budget.Clock.open_fallback_window`): no pass starts once it is spent,
+except the first, so the fallback costs at most that window plus one closed form.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -56,6 +62,7 @@ class KeptPoint:
         violation: Largest violation of x over the unit-norm rows (0 when every row is kept).
         motion_violation: The same over the motion rows (joint limits, self-collision).
         violated: Rows x still breaks by more than the tolerance (bool).
+        cut: Whether the time window ended the passes before they finished.
     """
 
     x: np.ndarray
@@ -64,6 +71,7 @@ class KeptPoint:
     violation: float
     violated: np.ndarray
     motion_violation: float = 0.0
+    cut: bool = False
 
     def better_than(self, other: KeptPoint) -> bool:
         """Smaller violation of the motion rows, or the same and a smaller one of all rows."""
@@ -124,6 +132,7 @@ def keep_rows(
     *,
     rcond: float,
     tol: float,
+    deadline: float = math.inf,
 ) -> KeptPoint:
     """The closed form ``x0`` moved inside the inequality rows by held-row passes (module
     docstring).
@@ -138,10 +147,11 @@ def keep_rows(
             point, held from the first pass; or None.
         rcond: Relative rank threshold of the level solves.
         tol: Largest accepted violation (unit-norm rows).
+        deadline: ``time.perf_counter()`` value after which no pass but the first starts.
 
     Returns:
         The best point (:meth:`KeptPoint.better_than`) among x0 and the passes; ``passes``
-        counts every pass that ran.
+        counts every pass that ran, ``cut`` says whether the deadline stopped them.
     """
     m = ineq.n_rows
     if not m:
@@ -153,28 +163,34 @@ def keep_rows(
     if not best.violated.any():
         return best
     blocks = [stack_rows(level, robot.nv) for level in levels]
-    ran = 0
+    ran, cut = 0, False
     for eligible in (np.ones(m, dtype=bool), rows.motion):
         if not (best.violated & eligible).any():
             break
-        found, k = _passes(robot, Jc, blocks, rows, x0, hint, eligible, rcond)
+        if ran and time.perf_counter() > deadline:
+            cut = True
+            break
+        found, k, cut = _passes(robot, Jc, blocks, rows, x0, hint, eligible, rcond, deadline, ran)
         ran += k
         if found is not None and found.better_than(best):
             best = found
-        if not best.violated.any():
+        if cut or not best.violated.any():
             break
-    return replace(best, passes=ran)
+    return replace(best, passes=ran, cut=cut)
 
 
-def _passes(robot, Jc, blocks, rows: _Rows, x0, hint, eligible: np.ndarray, rcond: float):
+def _passes(robot, Jc, blocks, rows: _Rows, x0, hint, eligible, rcond, deadline, ran):
     """Up to ``MAX_PASSES`` closed forms, each holding the ``eligible`` rows the points so far
-    broke (and the hint's, from the first); (best point or None, passes run)."""
+    broke (and the hint's, from the first), none but the very first (``ran`` passes before)
+    after ``deadline``; (best point or None, passes run, whether the deadline stopped them)."""
     held_lo, held_hi = rows.sides(x0, eligible, ADD_PER_PASS)
     if hint is not None and hint[0].shape == held_lo.shape:
         held_lo |= hint[0] & eligible & ~held_hi & np.isfinite(rows.ln)
         held_hi |= hint[1] & eligible & ~held_lo & np.isfinite(rows.un)
     best: KeptPoint | None = None
     for k in range(MAX_PASSES):
+        if (ran or k) and time.perf_counter() > deadline:
+            return best, k, True
         held = held_lo | held_hi
         value = np.where(held_lo, rows.ln, rows.un)[held]
         cf = closed_form_with_rows(
@@ -182,7 +198,7 @@ def _passes(robot, Jc, blocks, rows: _Rows, x0, hint, eligible: np.ndarray, rcon
         )
         x = np.concatenate([cf.qdd, cf.f])
         if not (np.all(np.isfinite(x)) and cf.top_residual <= TOP_TOL):
-            return best, k + 1  # the held rows do not fit together
+            return best, k + 1, False  # the held rows do not fit together
         pt = rows.point(x, held, k + 1)
         if best is None or pt.better_than(best):
             best = pt
@@ -191,7 +207,7 @@ def _passes(robot, Jc, blocks, rows: _Rows, x0, hint, eligible: np.ndarray, rcon
             break
         held_lo |= low & ~held_hi
         held_hi |= high & ~held_lo
-    return best, min(k + 1, MAX_PASSES)
+    return best, min(k + 1, MAX_PASSES), False
 
 
 #: Weight ratio between consecutive levels of the one-call fallback QP (each level's rows

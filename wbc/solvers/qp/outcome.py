@@ -174,11 +174,23 @@ class ResultBuilder:
         Jc = contact_jacobian(contact_rows, nv)
         x0 = self._fallback_start(robot, stack, rows, Jc)
         levels = rows if self.prioritized else [one_level(rows, nv)]
-        kept = self._fallback_qp(robot, levels, Jc, ineq)
+        window = self._clock.open_fallback_window()
+        kept = self._fallback_qp(robot, levels, Jc, ineq, window)
         if kept is None:
             hint = self._held_hint(ineq, key, x0.shape[0])
-            kept = keep_rows(robot, levels, Jc, ineq, x0, hint, rcond=self.rcond, tol=self.feas_tol)
+            kept = keep_rows(
+                robot,
+                levels,
+                Jc,
+                ineq,
+                x0,
+                hint,
+                rcond=self.rcond,
+                tol=self.feas_tol,
+                deadline=window,
+            )
         self._clock.fallback_passes = max(kept.passes, 0)
+        self._clock.fallback_cut = kept.cut
         cas.status = status
         self.reset()
         self._x_hint = (key, kept.x.copy())
@@ -198,19 +210,22 @@ class ResultBuilder:
         }
         return res
 
-    def _fallback_qp(self, robot, levels, Jc: np.ndarray, ineq: Inequalities) -> KeptPoint | None:
+    def _fallback_qp(
+        self, robot, levels, Jc: np.ndarray, ineq: Inequalities, window: float
+    ) -> KeptPoint | None:
         """The one-call fallback QP (:func:`wbc.solvers.qp.fallback.merged_qp`) when no backend
         call ran past the deadline (the tick then stays within the budget plus one call) and
-        the point it gives keeps every row (``passes`` = −1 marks it); else None."""
+        the point it gives keeps every row (``passes`` = −1 marks it); else None.
+
+        ``window`` (a ``time.perf_counter()`` value) ends the fallback's time
+        (:meth:`wbc.solvers.qp.budget.Clock.open_fallback_window`): the call's iteration cap
+        is cut to fit it from the measured time per iteration, so a budget tick never lasts
+        the hundreds of milliseconds a full iteration cap can take on a loaded machine; when it
+        does not converge, the held-row passes keep the rows in what is left of the window."""
         if not ineq.n_rows or self._clock.overrun_calls or self._clock.fallback_calls:
             return None  # (one call per tick: a cold re-run of the cascade makes no second)
         self._clock.fallback_calls += 1
-        # the one call after the deadline gets one more budget at most (its iteration cap cut
-        # to fit it from the measured time per iteration): a budget tick lasts at most about
-        # twice the budget, never the hundreds of milliseconds a full iteration cap can take on
-        # a loaded machine; when it does not converge, the held-row passes keep the rows
-        budget = self._clock.budget
-        self.backend.deadline = time.perf_counter() + budget if math.isfinite(budget) else math.inf
+        self.backend.deadline = window
 
         def solve(H, g, C, lo, hi):
             return self.backend.solve("budget fallback", H, g, C, lo, hi, None, None, True)
