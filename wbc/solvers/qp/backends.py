@@ -146,7 +146,12 @@ class ProxsuiteBackend:
 
     def _iteration_cap(self, n: int, m: int, retry: bool) -> int:
         """The call's iteration cap: the configured one, or fewer so that the call ends by the
-        deadline, from the measured time per iteration (seconds per iteration per (n + m)²)."""
+        deadline, from the measured time per iteration (seconds per iteration per (n + m)²).
+
+        proxsuite's ``max_iter`` caps its outer (proximal) iterations, each of which runs up to
+        ``max_iter_in`` inner ones: the time per iteration is measured per outer iteration
+        (``info.iter_ext``), the iterations the cap counts, not per inner one (``info.iter``,
+        3 to 40 times as many), which let a capped call run that many times past its deadline."""
         cap = self.max_iter * (5 if retry else 1)  # a retry gets five times the iterations
         if math.isinf(self.deadline):
             return cap
@@ -155,8 +160,8 @@ class ProxsuiteBackend:
         return max(1, min(cap, int(left / per_iter)))
 
     def _measured(self, n: int, m: int, iterations: int, seconds: float) -> None:
-        """Update the time per iteration from one call (the larger of the last and a decayed
-        estimate, so a slow call is remembered for a while)."""
+        """Update the time per outer iteration from one call (the larger of the last and a
+        decayed estimate, so a slow call is remembered for a while)."""
         if iterations > 0:
             rate = seconds / (iterations * float(n + m) ** 2)
             self._rate = max(rate, 0.9 * self._rate + 0.1 * rate)
@@ -189,7 +194,7 @@ class ProxsuiteBackend:
             qp.solve()
         res = qp.results
         status = res.info.status
-        self._measured(n, m, int(res.info.iter), time.perf_counter() - t0)
+        self._measured(n, m, int(res.info.iter_ext), time.perf_counter() - t0)
         return Attempt(
             y=np.array(res.x),
             z=np.array(res.z),
