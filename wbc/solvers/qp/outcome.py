@@ -38,6 +38,8 @@ class ResultBuilder:
     _x_hint: tuple | None = None
     #: This tick's unconstrained point when it broke a row (the fallback starts from it).
     _fast_point: np.ndarray | None = None
+    #: The one-call fallback QP's last point in its variables (its next call's warm start).
+    _fallback_warm: np.ndarray | None = None
     #: Forget the warm start (``QPSolver.reset``).
     reset: Callable[[], None]
 
@@ -228,7 +230,14 @@ class ResultBuilder:
         self.backend.deadline = window
 
         def solve(H, g, C, lo, hi):
-            return self.backend.solve("budget fallback", H, g, C, lo, hi, None, None, True)
+            # warm-started from the last fallback tick's point when the problem has its shape
+            # (a budget spent on one tick is usually spent on the next ones too)
+            warm = getattr(self, "_fallback_warm", None)
+            y0 = warm if warm is not None and warm.shape == (H.shape[0],) else None
+            a = self.backend.solve("budget fallback", H, g, C, lo, hi, y0, None, y0 is None)
+            if a.y is not None and np.all(np.isfinite(a.y)):
+                self._fallback_warm = a.y.copy()
+            return a
 
         try:
             out = merged_qp(robot, levels, Jc, ineq, solve)
