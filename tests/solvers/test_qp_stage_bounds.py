@@ -166,3 +166,58 @@ def test_stage_range_at_the_threshold(factor):
         assert sv[-1] > 2.0 * STAGE_RANGE_TOL * max(1.0, sv[0]) * 0.999
     R = stage_range(H, g, C, lo, hi)
     assert (R is None) == (ref is None)
+
+
+def _tight_cascade(rng, opposite: bool):
+    """A feasible cascade whose point x sits on some of its unit rows' bounds (two of them
+    opposite, nearly, when ``opposite``)."""
+    from wbc.solvers.qp.rows import Cascade
+
+    n, p, m = 9, 6, 10
+    Z, _ = np.linalg.qr(rng.normal(size=(n, p)))
+    C = _unit(rng.normal(size=(m, n)))
+    if opposite:
+        C[1] = _unit((-C[0] + 1e-7 * rng.normal(size=n))[None, :])[0]
+    x = rng.normal(size=n)
+    cx = C @ x
+    ln, un = cx - rng.uniform(0.1, 1.0, m), cx + rng.uniform(0.1, 1.0, m)
+    tight = rng.random(m) < 0.6
+    tight[:2] = True
+    upper = np.arange(m) % 2 == 0
+    upper[1] = opposite  # both opposite rows at their upper bound: a sliver of width 1e-7
+    un = np.where(tight & upper, cx, un)
+    ln = np.where(tight & ~upper, cx, ln)
+    return Cascade(x=x, Z=Z, Cn=C, ln=ln, un=un, feasible=True)
+
+
+def _stages(rng, n: int):
+    from wbc.solvers.qp.budget import Clock
+    from wbc.solvers.qp.stages import CascadeStages
+
+    st = CascadeStages()
+    st.rcond = 1e-9
+    st._clock = Clock()
+    st._apart_hints = {"forces": rng.normal(size=n)}  # a stale hint: trials must not matter
+    return st
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_a_stage_that_starts_where_no_row_was_pinned_pins_none(seed):
+    """A second search in the same cascade state (a stage skipped in between) is skipped, and
+    answers what a fresh search answers (no row pinned, the basis kept); a search that pinned
+    rows is not taken as one that pinned none."""
+    rng = np.random.default_rng(seed)
+    cas = _tight_cascade(rng, opposite=seed % 2 == 0)
+    st = _stages(rng, cas.x.shape[0])
+    st._implicit_equalities(cas, "gauss")
+    Z, frozen = cas.Z, cas.frozen
+    fresh = _tight_cascade(np.random.default_rng(seed), opposite=seed % 2 == 0)
+    fresh.Z, fresh.frozen = Z, frozen
+    ref = _stages(rng, cas.x.shape[0])._implicit_equalities(fresh, "forces")
+    got = st._implicit_equalities(cas, "forces")
+    assert got == ref
+    if ref == 0:
+        assert cas.Z is Z and fresh.Z is Z and cas.same_state(cas.unpinned)
+    else:
+        assert fresh.frozen is not frozen and not cas.same_state(cas.unpinned)
+        assert np.array_equal(cas.Z, fresh.Z) and np.array_equal(cas.frozen, fresh.frozen)

@@ -271,31 +271,52 @@ class Inequalities:
         lo, hi = self.margins(x)
         return float(max(0.0, -lo.min(), -hi.min()))
 
-    def _statuses(self, x: np.ndarray, thresholds: np.ndarray) -> list[ConstraintStatus]:
+    def _statuses(
+        self, x: np.ndarray, thresholds: np.ndarray, cx: np.ndarray | None = None
+    ) -> list[ConstraintStatus]:
         if not self.n_rows:
             return []
-        cx = self.times(x)
+        if cx is None:
+            cx = self.times(x)
         lo, hi = cx - self.lower, self.upper - cx
-        value = cx + self.offset
         out = []
         for side, marg, bound in (("lower", lo, self.lower), ("upper", hi, self.upper)):
-            for i in np.flatnonzero(marg <= thresholds):
-                out.append(
-                    ConstraintStatus(
-                        name=self.names[i],
-                        side=side,
-                        value=float(value[i]),
-                        bound=float(bound[i] + self.offset[i]),
-                        margin=float(marg[i]),
-                        unit=self.units[i],
-                    )
-                )
+            rows = np.flatnonzero(marg <= thresholds)
+            if rows.size:
+                out.extend(self._rows_status(rows, side, cx, marg, bound))
         out.sort(key=lambda s: s.margin)
         return out
 
-    def active(self, x: np.ndarray, tol: float = 1e-6) -> list[ConstraintStatus]:
-        """Rows at (or beyond) a bound: margin ≤ tol × ‖C[i]‖, sorted by margin."""
-        return self._statuses(x, tol * self.row_norm)
+    def _rows_status(
+        self, rows: np.ndarray, side: str, cx: np.ndarray, marg: np.ndarray, bound: np.ndarray
+    ) -> list[ConstraintStatus]:
+        """The :class:`ConstraintStatus` of the given rows on one side (the values of the
+        dataclass's constructor, set without its per-field frozen ``__setattr__``)."""
+        off = self.offset[rows]
+        values = (cx[rows] + off).tolist()
+        bounds = (bound[rows] + off).tolist()
+        margins = marg[rows].tolist()
+        names, units = self.names, self.units
+        out = []
+        for k, i in enumerate(rows.tolist()):
+            st = object.__new__(ConstraintStatus)
+            st.__dict__.update(
+                name=names[i],
+                side=side,
+                value=values[k],
+                bound=bounds[k],
+                margin=margins[k],
+                unit=units[i],
+            )
+            out.append(st)
+        return out
+
+    def active(
+        self, x: np.ndarray, tol: float = 1e-6, cx: np.ndarray | None = None
+    ) -> list[ConstraintStatus]:
+        """Rows at (or beyond) a bound: margin ≤ tol × ‖C[i]‖, sorted by margin. ``cx``: C x
+        when the caller has it (``times(x)``), else computed here."""
+        return self._statuses(x, tol * self.row_norm, cx)
 
     def violations(self, x: np.ndarray, tol: float = 1e-6) -> list[ConstraintStatus]:
         """Rows violated by more than tol × ‖C[i]‖, sorted by margin (worst first)."""

@@ -152,7 +152,7 @@ class ResultBuilder:
             thr = self.active_tol * ineq.row_norm
             m_lo, m_hi = cx - ineq.lower, ineq.upper - cx
             if bool((m_lo <= thr).any() or (m_hi <= thr).any()):
-                active = ineq.active(x, self.active_tol)
+                active = ineq.active(x, self.active_tol, cx)
         return max_violation, active
 
     def _closed_form(

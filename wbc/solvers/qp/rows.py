@@ -66,6 +66,23 @@ class Cascade:
     timings: dict[str, float] = field(default_factory=dict)
     _cz: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
     _cx: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    #: The state (see :meth:`state`) in which the implicit equalities were last found to pin
+    #: no row (``CascadeStages._implicit_equalities``), or None.
+    unpinned: tuple | None = field(default=None, repr=False, compare=False)
+
+    def state(self) -> tuple:
+        """What the rows a stage starts with depend on: (Z, x, frozen, ln, un, Cn, feasible).
+        The arrays are replaced, never changed in place, so the same objects hold the same
+        values."""
+        return (self.Z, self.x, self.frozen, self.ln, self.un, self.Cn, self.feasible)
+
+    def same_state(self, state: tuple | None) -> bool:
+        """Whether ``state`` (from :meth:`state`) is the current one: the same array objects
+        and the same ``feasible``."""
+        if state is None:
+            return False
+        now = self.state()
+        return state[6] == now[6] and all(a is b for a, b in zip(state[:6], now[:6], strict=True))
 
     def products(self) -> tuple[np.ndarray, np.ndarray]:
         """(C Z, C x) of the current basis and point (normalized rows), each computed once per

@@ -196,7 +196,24 @@ class CascadeStages:
         round-off at 1e-7 of the gradient). They are removed from the basis and frozen for the
         later stages. ``key``: the stage's name (the last direction that showed its tight rows
         apart is tried first on the next tick).
+
+        A stage that starts where the last search pinned nothing (a stage skipped in between:
+        the same basis, point, frozen rows and bounds) skips it: the same S gives the same
+        answer, whichever trial direction comes first (a direction that shows the rows apart
+        bounds every convex combination away from zero by twice the pinning threshold, see
+        :func:`~wbc.solvers.qp.rows.positively_dependent`).
         """
+        if cas.same_state(cas.unpinned):
+            return 0
+        state = cas.state()
+        rank = self._pin_implicit(cas, key)
+        if cas.same_state(state):
+            cas.unpinned = state
+        return rank
+
+    def _pin_implicit(self, cas: Cascade, key: str) -> int:
+        """The search of :meth:`_implicit_equalities` (its rank of the pinned rows, 0 when
+        none)."""
         if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
             return 0
         CZ, cx = cas.products()
