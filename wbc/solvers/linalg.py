@@ -213,6 +213,25 @@ def orthogonal_complement(Bt: np.ndarray, tol: float) -> tuple[int, np.ndarray]:
     return int(np.count_nonzero(diag > tol)), Q
 
 
+#: gelsy's workspace size per (m, n, cond), from its query (the same call every tick).
+_GELSY_LWORK: dict[tuple[int, int, float], int] = {}
+
+
+def _gelsy_lwork(m: int, n: int, cond: float) -> int:
+    """LAPACK ``gelsy``'s optimal workspace for an m×n problem with one right-hand side, queried
+    once per shape (and kept for at most 256 shapes)."""
+    key = (m, n, cond)
+    work = _GELSY_LWORK.get(key)
+    if work is None:
+        query, info = lapack.dgelsy_lwork(m, n, 1, cond)
+        if info != 0:
+            raise ValueError(f"gelsy workspace query failed (info {info})")
+        if len(_GELSY_LWORK) >= 256:
+            _GELSY_LWORK.clear()
+        work = _GELSY_LWORK[key] = int(query)
+    return work
+
+
 def least_squares(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:
     """Minimum-norm least-squares solution of A x = b (LAPACK ``gelsy``, rank from ``cond``).
 
@@ -232,11 +251,9 @@ def least_squares(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:
         return np.zeros(n)
     b1 = np.zeros(n) if m < n else np.empty(m)
     b1[:m] = b
-    work, info = lapack.dgelsy_lwork(m, n, 1, cond)
-    if info != 0:
-        raise ValueError(f"gelsy workspace query failed (info {info})")
+    work = _gelsy_lwork(m, n, cond)
     _, x, _, _, info = lapack.dgelsy(
-        np.array(A, order="F"), b1, np.zeros((n, 1), dtype=np.int32), cond, int(work)
+        np.array(A, order="F"), b1, np.zeros((n, 1), dtype=np.int32), cond, work
     )
     if info < 0:
         raise ValueError(f"illegal value in argument {-info} of gelsy")

@@ -157,7 +157,7 @@ class StagePaths:
         H y = −g.
         """
         y = least_squares(H, -g, KKT_RCOND) if free is None else free
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             return None
         cy = CZ @ y
         if bool((cy < lo).any() or (cy > hi).any()):
@@ -273,7 +273,7 @@ class StagePaths:
             first = trace.first
             if self.rescue is None or first is None or first.y is None:
                 return None
-            if not np.all(np.isfinite(first.y)):
+            if not np.isfinite(first.y).all():
                 return None
             # each rescue backend in turn, until one's point certifies (an active-set backend
             # that reports success may still stop on a degenerate vertex the next one avoids)

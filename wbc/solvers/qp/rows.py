@@ -322,11 +322,11 @@ def _sees_all(H: np.ndarray, g: np.ndarray, Cb: np.ndarray) -> bool:
     fro2 = float(np.einsum("ij,ij->", H, H)) + float(g @ g) + float(np.einsum("ij,ij->", Cb, Cb))
     need = 2.0 * STAGE_RANGE_TOL * max(1.0, math.sqrt(fro2))
     asym = H - H.T
-    lam = _lambda_min_bound(H, (p + 1) * _EPS * float(np.trace(H)))
+    lam = _lambda_min_bound(H, (p + 1) * _EPS * float(H.trace()))
     if lam - math.sqrt(float(np.einsum("ij,ij->", asym, asym))) > need:
         return True
     G = H.T @ H + np.outer(g, g) + Cb.T @ Cb
-    err = (p + 1) * _EPS * float(np.trace(G)) + (Cb.shape[0] + p + 2) * _EPS * fro2
+    err = (p + 1) * _EPS * float(G.trace()) + (Cb.shape[0] + p + 2) * _EPS * fro2
     lam = _lambda_min_bound(G, err)
     return lam > need * need
 
@@ -338,7 +338,7 @@ def _lambda_min_bound(G: np.ndarray, err: float) -> float:
     if info != 0:
         return -1.0
     Li, info = lapack.dtrtri(L, lower=1)
-    if info != 0 or not np.all(np.isfinite(Li)):
+    if info != 0 or not np.isfinite(Li).all():
         return -1.0
     n2 = float(np.einsum("ij,ij->", Li, Li))
     return 0.5 / n2 - 2.0 * err if n2 > 0.0 else -1.0

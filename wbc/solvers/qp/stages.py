@@ -222,15 +222,20 @@ class CascadeStages:
         if cas.frozen is not None:
             up &= ~cas.frozen
             low &= ~cas.frozen
-        idx = np.concatenate([np.flatnonzero(up), np.flatnonzero(low)])
+        n_up = int(np.count_nonzero(up))
+        idx = np.concatenate((np.flatnonzero(up), np.flatnonzero(low)))
         if idx.size < 2:
             return 0
-        S = np.vstack([CZ[up], -CZ[low]])
-        nrm = np.linalg.norm(S, axis=1)
+        S = CZ[idx]  # the signed normals: the upper rows', then the lower rows' negated
+        S[n_up:] *= -1.0
+        nrm = np.sqrt(np.add.reduce(S * S, axis=1))  # np.linalg.norm(S, axis=1)
         keep = nrm > CONSTANT_ROW
-        if keep.sum() < 2:
+        n_keep = int(np.count_nonzero(keep))
+        if n_keep < 2:
             return 0
-        S, idx = S[keep] / nrm[keep, None], idx[keep]
+        if n_keep < keep.size:
+            S, idx, nrm = S[keep], idx[keep], nrm[keep]
+        S /= nrm[:, None]
         # the last witness of this stage (a direction of x) moved into this basis
         hints = self._apart_hints
         last = hints.get(key)
