@@ -177,7 +177,7 @@ def _pivoted_qr_transposed(B: np.ndarray):
     diag = np.abs(np.diagonal(qr)[:k])
     full = np.zeros((p, p), order="F")
     full[:, :k] = qr[:, :k]
-    Q, _, info = lapack.dorgqr(full, tau)
+    Q, _, info = lapack.dorgqr(full, tau, overwrite_a=1)  # (full: this call's own)
     if info != 0:
         raise FloatingPointError(f"forming Q failed (orgqr info {info})")
     return qr, jpvt, tau, diag, Q

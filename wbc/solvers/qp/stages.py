@@ -103,11 +103,11 @@ class CascadeStages:
         rank, N = 0, None
         if p:
             rank, N, _ = null_space(Zq, self.rcond)
-        d = cas.x[:nv] - robot.a_free
         fixed, path, cert = 0, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
         else:
+            d = cas.x[:nv] - robot.a_free
             MZ = robot.M @ Zq
             H = Zq.T @ MZ
             scale = 1.0 / max(float(np.max(np.diag(H))), np.finfo(float).tiny)
