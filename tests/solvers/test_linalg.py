@@ -163,3 +163,15 @@ def test_row_rank_deficient_stack_is_refused():
     B2 = np.vstack([B1[:2], rng.normal(size=(1, 10))])  # repeats two rows of the level above
     B = np.vstack([B1, B2])
     assert solve_levels_stacked(B, rng.normal(size=7), 1e-9 * np.linalg.norm(B)) is None
+
+
+@pytest.mark.parametrize("r, m", [(3, 5), (5, 3), (38, 59), (1, 1), (0, 4)])
+def test_the_upper_part_of_a_packed_factor_is_numpys_triu(r, m):
+    """``_upper`` (a mask kept per shape) gives ``np.triu`` of the factor's leading rows, bit
+    for bit, on Fortran-ordered factors as LAPACK returns them; its mask stays read-only."""
+    from wbc.solvers.linalg import _upper, _upper_mask
+
+    a = np.asfortranarray(np.random.default_rng(r * 100 + m).normal(size=(r + 2, m + 1)))
+    assert np.array_equal(_upper(a, r, m), np.triu(a[:r, :m]))
+    assert np.array_equal(_upper(a, r, m), np.triu(a[:r, :m]))  # from the kept mask
+    assert not _upper_mask(r, m).flags.writeable

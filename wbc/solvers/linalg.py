@@ -15,6 +15,7 @@ of the wrappers off the hot path.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -144,17 +145,31 @@ def _solve_factored(fact, m: int, p: int, e: np.ndarray, tol: float, exact_sigma
         c, _ = lapack.dtrtrs(qr[:r, :m], pe, lower=0, trans=1)  # reads the upper triangle only
         R_top = None
     else:
-        R_top = np.triu(qr[:r, :m])
+        R_top = _upper(qr, r, m)
         _, x, _ = lapack.dgels(np.array(R_top.T, order="F"), pe)
         c = x[:r]
     w = Q[:, :r] @ c
     if exact_sigma:
-        s = lapack.dgesdd(np.triu(qr[:r, :m]) if R_top is None else R_top, compute_uv=0)[1]
+        s = lapack.dgesdd(_upper(qr, r, m) if R_top is None else R_top, compute_uv=0)[1]
         sigma_min = float(s[r - 1])
     else:
         sigma_min = float(diag[r - 1])
     sigma_all = float(diag[k - 1]) if r < k else sigma_min
     return LevelSolution(w, Q[:, r:], r, sigma_min, sigma_all, int(k - r))
+
+
+@functools.lru_cache(maxsize=64)
+def _upper_mask(r: int, m: int) -> np.ndarray:
+    """The r×m mask of the entries on and above the diagonal (read-only, kept per shape)."""
+    mask = np.triu(np.ones((r, m), dtype=bool))
+    mask.flags.writeable = False
+    return mask
+
+
+def _upper(qr: np.ndarray, r: int, m: int) -> np.ndarray:
+    """``np.triu(qr[:r, :m])``: the leading r rows of a packed factor without its reflectors,
+    through a mask kept per shape (the same values, without building the mask each call)."""
+    return np.where(_upper_mask(r, m), qr[:r, :m], 0.0)
 
 
 def _pivoted_qr_transposed(B: np.ndarray):
