@@ -321,10 +321,11 @@ def _sees_all(H: np.ndarray, g: np.ndarray, Cb: np.ndarray) -> bool:
     p = H.shape[0]
     fro2 = float(np.einsum("ij,ij->", H, H)) + float(g @ g) + float(np.einsum("ij,ij->", Cb, Cb))
     need = 2.0 * STAGE_RANGE_TOL * max(1.0, math.sqrt(fro2))
-    asym = H - H.T
     lam = _lambda_min_bound(H, (p + 1) * _EPS * float(H.trace()))
-    if lam - math.sqrt(float(np.einsum("ij,ij->", asym, asym))) > need:
-        return True
+    if lam > need:  # (else lam − ‖H − Hᵀ‖_F ≤ need: the asymmetry need not be formed)
+        asym = H - H.T
+        if lam - math.sqrt(float(np.einsum("ij,ij->", asym, asym))) > need:
+            return True
     G = H.T @ H + np.outer(g, g) + Cb.T @ Cb
     err = (p + 1) * _EPS * float(G.trace()) + (Cb.shape[0] + p + 2) * _EPS * fro2
     lam = _lambda_min_bound(G, err)
