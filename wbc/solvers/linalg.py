@@ -15,6 +15,7 @@ of the wrappers off the hot path.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -144,17 +145,31 @@ def _solve_factored(fact, m: int, p: int, e: np.ndarray, tol: float, exact_sigma
         c, _ = lapack.dtrtrs(qr[:r, :m], pe, lower=0, trans=1)  # reads the upper triangle only
         R_top = None
     else:
-        R_top = np.triu(qr[:r, :m])
+        R_top = _upper(qr, r, m)
         _, x, _ = lapack.dgels(np.array(R_top.T, order="F"), pe)
         c = x[:r]
     w = Q[:, :r] @ c
     if exact_sigma:
-        s = lapack.dgesdd(np.triu(qr[:r, :m]) if R_top is None else R_top, compute_uv=0)[1]
+        s = lapack.dgesdd(_upper(qr, r, m) if R_top is None else R_top, compute_uv=0)[1]
         sigma_min = float(s[r - 1])
     else:
         sigma_min = float(diag[r - 1])
     sigma_all = float(diag[k - 1]) if r < k else sigma_min
     return LevelSolution(w, Q[:, r:], r, sigma_min, sigma_all, int(k - r))
+
+
+@functools.lru_cache(maxsize=64)
+def _upper_mask(r: int, m: int) -> np.ndarray:
+    """The r×m mask of the entries on and above the diagonal (read-only, kept per shape)."""
+    mask = np.triu(np.ones((r, m), dtype=bool))
+    mask.flags.writeable = False
+    return mask
+
+
+def _upper(qr: np.ndarray, r: int, m: int) -> np.ndarray:
+    """``np.triu(qr[:r, :m])``: the leading r rows of a packed factor without its reflectors,
+    through a mask kept per shape (the same values, without building the mask each call)."""
+    return np.where(_upper_mask(r, m), qr[:r, :m], 0.0)
 
 
 def _pivoted_qr_transposed(B: np.ndarray):
@@ -177,7 +192,7 @@ def _pivoted_qr_transposed(B: np.ndarray):
     diag = np.abs(np.diagonal(qr)[:k])
     full = np.zeros((p, p), order="F")
     full[:, :k] = qr[:, :k]
-    Q, _, info = lapack.dorgqr(full, tau)
+    Q, _, info = lapack.dorgqr(full, tau, overwrite_a=1)  # (full: this call's own)
     if info != 0:
         raise FloatingPointError(f"forming Q failed (orgqr info {info})")
     return qr, jpvt, tau, diag, Q
@@ -213,6 +228,25 @@ def orthogonal_complement(Bt: np.ndarray, tol: float) -> tuple[int, np.ndarray]:
     return int(np.count_nonzero(diag > tol)), Q
 
 
+#: gelsy's workspace size per (m, n, cond), from its query (the same call every tick).
+_GELSY_LWORK: dict[tuple[int, int, float], int] = {}
+
+
+def _gelsy_lwork(m: int, n: int, cond: float) -> int:
+    """LAPACK ``gelsy``'s optimal workspace for an m×n problem with one right-hand side, queried
+    once per shape (and kept for at most 256 shapes)."""
+    key = (m, n, cond)
+    work = _GELSY_LWORK.get(key)
+    if work is None:
+        query, info = lapack.dgelsy_lwork(m, n, 1, cond)
+        if info != 0:
+            raise ValueError(f"gelsy workspace query failed (info {info})")
+        if len(_GELSY_LWORK) >= 256:
+            _GELSY_LWORK.clear()
+        work = _GELSY_LWORK[key] = int(query)
+    return work
+
+
 def least_squares(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:
     """Minimum-norm least-squares solution of A x = b (LAPACK ``gelsy``, rank from ``cond``).
 
@@ -232,11 +266,9 @@ def least_squares(A: np.ndarray, b: np.ndarray, cond: float) -> np.ndarray:
         return np.zeros(n)
     b1 = np.zeros(n) if m < n else np.empty(m)
     b1[:m] = b
-    work, info = lapack.dgelsy_lwork(m, n, 1, cond)
-    if info != 0:
-        raise ValueError(f"gelsy workspace query failed (info {info})")
+    work = _gelsy_lwork(m, n, cond)
     _, x, _, _, info = lapack.dgelsy(
-        np.array(A, order="F"), b1, np.zeros((n, 1), dtype=np.int32), cond, int(work)
+        np.array(A, order="F"), b1, np.zeros((n, 1), dtype=np.int32), cond, work
     )
     if info < 0:
         raise ValueError(f"illegal value in argument {-info} of gelsy")

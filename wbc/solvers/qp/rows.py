@@ -66,6 +66,23 @@ class Cascade:
     timings: dict[str, float] = field(default_factory=dict)
     _cz: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
     _cx: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    #: The state (see :meth:`state`) in which the implicit equalities were last found to pin
+    #: no row (``CascadeStages._implicit_equalities``), or None.
+    unpinned: tuple | None = field(default=None, repr=False, compare=False)
+
+    def state(self) -> tuple:
+        """What the rows a stage starts with depend on: (Z, x, frozen, ln, un, Cn, feasible).
+        The arrays are replaced, never changed in place, so the same objects hold the same
+        values."""
+        return (self.Z, self.x, self.frozen, self.ln, self.un, self.Cn, self.feasible)
+
+    def same_state(self, state: tuple | None) -> bool:
+        """Whether ``state`` (from :meth:`state`) is the current one: the same array objects
+        and the same ``feasible``."""
+        if state is None:
+            return False
+        now = self.state()
+        return state[6] == now[6] and all(a is b for a, b in zip(state[:6], now[:6], strict=True))
 
     def products(self) -> tuple[np.ndarray, np.ndarray]:
         """(C Z, C x) of the current basis and point (normalized rows), each computed once per
@@ -304,12 +321,13 @@ def _sees_all(H: np.ndarray, g: np.ndarray, Cb: np.ndarray) -> bool:
     p = H.shape[0]
     fro2 = float(np.einsum("ij,ij->", H, H)) + float(g @ g) + float(np.einsum("ij,ij->", Cb, Cb))
     need = 2.0 * STAGE_RANGE_TOL * max(1.0, math.sqrt(fro2))
-    asym = H - H.T
-    lam = _lambda_min_bound(H, (p + 1) * _EPS * float(np.trace(H)))
-    if lam - math.sqrt(float(np.einsum("ij,ij->", asym, asym))) > need:
-        return True
+    lam = _lambda_min_bound(H, (p + 1) * _EPS * float(H.trace()))
+    if lam > need:  # (else lam − ‖H − Hᵀ‖_F ≤ need: the asymmetry need not be formed)
+        asym = H - H.T
+        if lam - math.sqrt(float(np.einsum("ij,ij->", asym, asym))) > need:
+            return True
     G = H.T @ H + np.outer(g, g) + Cb.T @ Cb
-    err = (p + 1) * _EPS * float(np.trace(G)) + (Cb.shape[0] + p + 2) * _EPS * fro2
+    err = (p + 1) * _EPS * float(G.trace()) + (Cb.shape[0] + p + 2) * _EPS * fro2
     lam = _lambda_min_bound(G, err)
     return lam > need * need
 
@@ -321,7 +339,7 @@ def _lambda_min_bound(G: np.ndarray, err: float) -> float:
     if info != 0:
         return -1.0
     Li, info = lapack.dtrtri(L, lower=1)
-    if info != 0 or not np.all(np.isfinite(Li)):
+    if info != 0 or not np.isfinite(Li).all():
         return -1.0
     n2 = float(np.einsum("ij,ij->", Li, Li))
     return 0.5 / n2 - 2.0 * err if n2 > 0.0 else -1.0

@@ -103,11 +103,11 @@ class CascadeStages:
         rank, N = 0, None
         if p:
             rank, N, _ = null_space(Zq, self.rcond)
-        d = cas.x[:nv] - robot.a_free
         fixed, path, cert = 0, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
         else:
+            d = cas.x[:nv] - robot.a_free
             MZ = robot.M @ Zq
             H = Zq.T @ MZ
             scale = 1.0 / max(float(np.max(np.diag(H))), np.finfo(float).tiny)
@@ -196,7 +196,24 @@ class CascadeStages:
         round-off at 1e-7 of the gradient). They are removed from the basis and frozen for the
         later stages. ``key``: the stage's name (the last direction that showed its tight rows
         apart is tried first on the next tick).
+
+        A stage that starts where the last search pinned nothing (a stage skipped in between:
+        the same basis, point, frozen rows and bounds) skips it: the same S gives the same
+        answer, whichever trial direction comes first (a direction that shows the rows apart
+        bounds every convex combination away from zero by twice the pinning threshold, see
+        :func:`~wbc.solvers.qp.rows.positively_dependent`).
         """
+        if cas.same_state(cas.unpinned):
+            return 0
+        state = cas.state()
+        rank = self._pin_implicit(cas, key)
+        if cas.same_state(state):
+            cas.unpinned = state
+        return rank
+
+    def _pin_implicit(self, cas: Cascade, key: str) -> int:
+        """The search of :meth:`_implicit_equalities` (its rank of the pinned rows, 0 when
+        none)."""
         if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
             return 0
         CZ, cx = cas.products()
@@ -205,15 +222,20 @@ class CascadeStages:
         if cas.frozen is not None:
             up &= ~cas.frozen
             low &= ~cas.frozen
-        idx = np.concatenate([np.flatnonzero(up), np.flatnonzero(low)])
+        n_up = int(np.count_nonzero(up))
+        idx = np.concatenate((np.flatnonzero(up), np.flatnonzero(low)))
         if idx.size < 2:
             return 0
-        S = np.vstack([CZ[up], -CZ[low]])
-        nrm = np.linalg.norm(S, axis=1)
+        S = CZ[idx]  # the signed normals: the upper rows', then the lower rows' negated
+        S[n_up:] *= -1.0
+        nrm = np.sqrt(np.add.reduce(S * S, axis=1))  # np.linalg.norm(S, axis=1)
         keep = nrm > CONSTANT_ROW
-        if keep.sum() < 2:
+        n_keep = int(np.count_nonzero(keep))
+        if n_keep < 2:
             return 0
-        S, idx = S[keep] / nrm[keep, None], idx[keep]
+        if n_keep < keep.size:
+            S, idx, nrm = S[keep], idx[keep], nrm[keep]
+        S /= nrm[:, None]
         # the last witness of this stage (a direction of x) moved into this basis
         hints = self._apart_hints
         last = hints.get(key)
