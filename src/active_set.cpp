@@ -139,10 +139,21 @@ VecS signed_multipliers(const Stage& s, const Side& side, const VecS& y) {
 }
 
 bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
-                             int max_corrections, const Deadline& deadline, StagePoint& out) {
+                             int max_corrections, const Deadline& deadline, StagePoint& out,
+                             const std::vector<std::int8_t>* start) {
+    if (start != nullptr) {
+        // the start set's KKT point from y, then the corrections from that point and its
+        // multipliers (the set guessed there: the start set itself unless a row it leaves free
+        // sits on its bound there); their first solve from that point refines it (a point
+        // solved from a far start carries round-off of the far step, 1e-9 of a level's cost)
+        VecS y1, z1;
+        ws.kkt_point(s.H, s.g, s.C, s.lo, s.hi, start->data(), y, y1, z1);
+        if (!y1.allFinite()) return false;
+        return guessed_set_corrections(ws, s, y1, &z1, max_corrections, deadline, out);
+    }
     Side side = guess(s, y, z);
-    std::vector<Side> seen;
     VecS yp, zp;
+    std::vector<Side> seen;
     for (int k = 0; k <= max_corrections; ++k) {
         if (k && deadline.expired()) return false;
         if (seen_before(seen, side)) return false;  // cycling: the set came back

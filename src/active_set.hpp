@@ -60,9 +60,12 @@ struct StagePoint {
 
 // Corrections of the guessed active set from (y, z) (z may be null) until the certificate
 // passes: true with `out` set, false when it does not within max_corrections (cycle, a
-// consistent set that fails, a non-finite solve, the deadline).
+// consistent set that fails, a non-finite solve, the deadline). With `start` (one entry per
+// row: +1 upper, -1 lower, 0 free), y is the start of that set's KKT point, and the
+// corrections run from that point and its multipliers (one call instead of two).
 bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
-                             int max_corrections, const Deadline& deadline, StagePoint& out);
+                             int max_corrections, const Deadline& deadline, StagePoint& out,
+                             const std::vector<std::int8_t>* start = nullptr);
 
 // The stage's exact optimum from a certified point (refine.tighten); `point` is left as it is
 // (and false returned) when no change is due or the tightened point is not accepted.

@@ -529,20 +529,38 @@ nb::object point_tuple(const wbc_kernel::StagePoint& p) {
                           p.corrections);
 }
 
+// The entries of an active-set mask (one per row of C: +1 upper, -1 lower, 0 free), checked.
+std::vector<std::int8_t> side_entries(const Mask& side, Eigen::Index rows) {
+    check_shape("side", static_cast<Eigen::Index>(side.shape(0)), 1, rows, 1, false);
+    std::vector<std::int8_t> sd(side.data(), side.data() + side.shape(0));
+    for (size_t i = 0; i < sd.size(); ++i) {
+        if (sd[i] < -1 || sd[i] > 1) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("side must hold -1 (lower), 0 (free) or +1 (upper), got " +
+                                       std::to_string(int(sd[i])) + " at row " +
+                                       std::to_string(i)));
+        }
+    }
+    return sd;
+}
+
 nb::object qp_correct_active_set(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
                                  const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
                                  const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
                                  const std::optional<Vec>& z, int max_corrections,
-                                 double remaining, bool tighten) {
+                                 double remaining, bool tighten, const std::optional<Mask>& start) {
     check_stage(H, g, C, lo, hi, y);
     if (z) check_shape("z", z->size(), 1, C.rows(), 1, false);
     check_correction_args(max_corrections, remaining);
+    std::vector<std::int8_t> sd;
+    if (start) sd = side_entries(*start, C.rows());
     const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
     const wbc_kernel::Deadline deadline(remaining);
     wbc_kernel::StagePoint p;
     const Vec y0 = y;
     if (!wbc_kernel::guessed_set_corrections(stage_workspace(), s, y0, z ? &*z : nullptr,
-                                             max_corrections, deadline, p)) {
+                                             max_corrections, deadline, p,
+                                             start ? &sd : nullptr)) {
         return nb::none();
     }
     if (tighten) wbc_kernel::tighten(stage_workspace(), s, p, deadline);
@@ -557,17 +575,8 @@ nb::object qp_tighten(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Ve
     check_stage(H, g, C, lo, hi, y);
     check_shape("z", z.size(), 1, C.rows(), 1, false);
     check_finite("z", z);
-    check_shape("side", static_cast<Eigen::Index>(side.shape(0)), 1, C.rows(), 1, false);
     check_correction_args(corrections, remaining);
-    std::vector<std::int8_t> sd(side.data(), side.data() + side.shape(0));
-    for (size_t i = 0; i < sd.size(); ++i) {
-        if (sd[i] < -1 || sd[i] > 1) {
-            raise_error("InvalidParameterError",
-                        nb::make_tuple("side must hold -1 (lower), 0 (free) or +1 (upper), got " +
-                                       std::to_string(int(sd[i])) + " at row " +
-                                       std::to_string(i)));
-        }
-    }
+    std::vector<std::int8_t> sd = side_entries(side, C.rows());
     const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
     wbc_kernel::StagePoint p{Vec(y), Vec(z), std::move(sd), {}, corrections};
     if (!wbc_kernel::tighten(stage_workspace(), s, p, wbc_kernel::Deadline(remaining))) {
@@ -847,8 +856,10 @@ NB_MODULE(_kernel, m) {
           "rows. Returns (qdd, f, top residual).");
     m.def("qp_correct_active_set", &qp_correct_active_set, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
           "y"_a, "z"_a.none(), "max_corrections"_a, "remaining"_a, "tighten"_a,
+          "start"_a.none() = nb::none(),
           "Active-set corrections of the stage from the point y and multipliers z (or None): "
-          "the guessed set solved exactly and corrected until its KKT certificate passes, then "
+          "the guessed set (or the set `start`, int8 per row: +1 upper, -1 lower, 0 free) "
+          "solved exactly and corrected until its KKT certificate passes, then "
           "(tighten) tightened to the exact optimum; no correction starts after `remaining` "
           "seconds (inf: none). Returns (y, z, side int8, (primal, stationarity, dual, "
           "complementarity, active rows, face gap), corrections), or None when no set "

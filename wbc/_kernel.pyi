@@ -287,6 +287,7 @@ def qp_correct_active_set(
     max_corrections: int,
     remaining: float,
     tighten: bool,
+    start: npt.ArrayLike | None = None,
 ) -> (
     tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
     | None

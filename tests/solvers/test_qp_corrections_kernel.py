@@ -26,7 +26,7 @@ from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
 from wbc.solvers.qp import certificate as cert_mod
 from wbc.solvers.qp.active_set import _guessed_set_corrections, certified_optimum
-from wbc.solvers.qp.equality import CertifiedPoint
+from wbc.solvers.qp.equality import CertifiedPoint, solve_on_active_set
 from wbc.solvers.qp.refine import tighten, tighten_reference
 
 #: Agreement of the engines (relative to max(1, the quantity's largest entry)).
@@ -151,6 +151,57 @@ def test_compiled_loop_is_the_numpy_loop_on_the_compiled_solves(seed):
     assert np.array_equal(side > 0, ref.upper) and np.array_equal(side < 0, ref.lower)
     assert corrections == ref.certificate.corrections
     assert rel(yk, ref.y) <= AGREE and rel(zk, ref.z) <= AGREE
+
+
+def previous_set(seed: int, H, g, C, lo, hi, change: str):
+    """A start set as the previous tick leaves it: the optimum's own active set, one held row
+    freed, or one more row held (a free row at its nearer bound)."""
+    with engine("kernel"):  # (its fallbacks certify degenerate vertices numpy's may not)
+        opt = certified_optimum(H, g, C, lo, hi, np.zeros(H.shape[0]), None)
+    assert opt is not None
+    upper, lower = opt.upper.copy(), opt.lower.copy()
+    rng = np.random.default_rng(20_000 + seed)
+    held, free = np.flatnonzero(upper | lower), np.flatnonzero(~(upper | lower))
+    if change == "freed" and held.size:
+        upper[held[rng.integers(held.size)]] = lower[held[rng.integers(held.size)]] = False
+    if change == "added" and free.size:
+        i = free[rng.integers(free.size)]
+        near_hi = np.isfinite(hi[i]) and (not np.isfinite(lo[i]) or rng.random() < 0.5)
+        (upper if near_hi else lower)[i] = True
+    return upper, lower
+
+
+@pytest.mark.parametrize("change", ["same", "freed", "added"])
+@pytest.mark.parametrize("seed", range(10))
+def test_start_set_matches_the_reference(seed, change):
+    """From the previous tick's active set (exact, one row short, one row extra) and a start
+    point off the optimum: both engines reach the same set, point and multipliers; and both
+    give what the corrections give from that set's KKT point (the start they replace)."""
+    H, g, C, lo, hi = talos_like_stage(400 + seed)
+    start = previous_set(seed, H, g, C, lo, hi, change)
+    y0 = np.random.default_rng(seed).standard_normal(H.shape[0]) * 0.1
+    with engine("python"):
+        ref = certified_optimum(H, g, C, lo, hi, y0, None, start=start)
+    with engine("kernel"):
+        out = certified_optimum(H, g, C, lo, hi, y0, None, start=start)
+    assert_same(ref, out)
+    with engine("python"):
+        yp, zp = solve_on_active_set(H, g, C, lo, hi, start[0], start[1], y0)
+        two = certified_optimum(H, g, C, lo, hi, yp, zp)
+    assert_same(two, ref)
+
+
+def test_start_set_is_checked():
+    H, g, C, lo, hi = small_stage(4, 6)
+    y = np.zeros(4)
+    with pytest.raises(ShapeError, match="side"):
+        _kernel.qp_correct_active_set(
+            H, g, C, lo, hi, y, None, 5, np.inf, True, np.zeros(5, np.int8)
+        )
+    with pytest.raises(InvalidParameterError, match="side must hold"):
+        bad = np.zeros(6, np.int8)
+        bad[2] = 3
+        _kernel.qp_correct_active_set(H, g, C, lo, hi, y, None, 5, np.inf, True, bad)
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -84,6 +84,7 @@ def correct_active_set(
     z: np.ndarray | None,
     max_corrections: int = 40,
     deadline: float = math.inf,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CertifiedPoint | None:
     """The exact KKT point reached from a backend's (y, z) by active-set corrections.
 
@@ -107,6 +108,9 @@ def correct_active_set(
         max_corrections: Bound on the set changes.
         deadline: ``time.perf_counter()`` value after which no further correction starts (the
             time budget of the tick).
+        start: (upper, lower) masks of a set to start from instead of the guess at (y, z) (the
+            previous tick's active set; y is then the start of its KKT point), or None. When
+            the corrections fail, the fallbacks below start from that set's KKT point.
 
     Returns:
         The certified point, or None (non-finite input, or no certificate within the bound).
@@ -114,10 +118,21 @@ def correct_active_set(
     if not np.all(np.isfinite(y)):
         return None
     if kkt_engine() == "kernel":  # the compiled twin of the guessed-set corrections
-        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, False)
+        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, False, start)
     else:
-        out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline)
-    return out if out is not None else _after_corrections(H, g, C, lo, hi, y, z, deadline)
+        out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+    if out is not None:
+        return out
+    y, z = _start_point(H, g, C, lo, hi, y, z, start)
+    return _after_corrections(H, g, C, lo, hi, y, z, deadline) if np.all(np.isfinite(y)) else None
+
+
+def _start_point(H, g, C, lo, hi, y, z, start):
+    """(y, z) the fallbacks start from: the KKT point of the set ``start`` from y, or (y, z)
+    itself without one."""
+    if start is None:
+        return y, z
+    return solve_on_active_set(H, g, C, lo, hi, start[0], start[1], y)
 
 
 def certified_optimum(
@@ -130,6 +145,7 @@ def certified_optimum(
     z: np.ndarray | None,
     max_corrections: int = 40,
     deadline: float = math.inf,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CertifiedPoint | None:
     """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point, then
     :func:`wbc.solvers.qp.flat.descend_flat_face` (a point left on a flat direction of its face
@@ -141,12 +157,13 @@ def certified_optimum(
     degenerate-vertex resolution and the primal active-set steps when the guessed sets fail.
 
     Args:
-        H, g, C, lo, hi, y, z, max_corrections, deadline: As for :func:`correct_active_set`.
+        H, g, C, lo, hi, y, z, max_corrections, deadline, start: As for
+            :func:`correct_active_set`.
 
     Returns:
         The tightened certified point, or None (non-finite input, or no certificate).
     """
-    out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline)
+    out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
     if out is None:
         return None
 
@@ -156,18 +173,23 @@ def certified_optimum(
     return descend_flat_face(H, g, C, lo, hi, out, restart, deadline)
 
 
-def _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline) -> CertifiedPoint | None:
+def _tightened(
+    H, g, C, lo, hi, y, z, max_corrections, deadline, start=None
+) -> CertifiedPoint | None:
     """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` (in one kernel
     call with the compiled engine)."""
     if not np.all(np.isfinite(y)):
         return None
     if kkt_engine() == "kernel":
-        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, True)
+        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, True, start)
         if out is not None:
             return out
+        y, z = _start_point(H, g, C, lo, hi, y, z, start)
+        if not np.all(np.isfinite(y)):
+            return None  # the start set's KKT point is not finite: nothing to fall back from
         out = _after_corrections(H, g, C, lo, hi, y, z, deadline)
     else:
-        out = correct_active_set(H, g, C, lo, hi, y, z, max_corrections, deadline)
+        out = correct_active_set(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
     return None if out is None else tighten(H, g, C, lo, hi, out, deadline)
 
 
@@ -200,9 +222,18 @@ def _as_given(H, g, C, lo, hi, y, z) -> CertifiedPoint | None:
 
 
 def _guessed_set_corrections(
-    H, g, C, lo, hi, y, z, max_corrections, deadline=math.inf
+    H, g, C, lo, hi, y, z, max_corrections, deadline=math.inf, start=None
 ) -> CertifiedPoint | None:
-    """Corrections of the guessed set without step lengths (fast when the guess is close)."""
+    """Corrections of the guessed set without step lengths (fast when the guess is close).
+
+    With ``start`` (upper, lower masks), y is the start of that set's KKT point and the
+    corrections run from that point and its multipliers (their first solve, from that point,
+    refines it: a point solved from a far start carries the round-off of the far step)."""
+    if start is not None:
+        yp, zp = solve_on_active_set(H, g, C, lo, hi, start[0], start[1], y)
+        if not np.all(np.isfinite(yp)):
+            return None
+        return _guessed_set_corrections(H, g, C, lo, hi, yp, zp, max_corrections, deadline)
     upper, lower = guess_active_set(C, lo, hi, y, z)
     seen: set[bytes] = set()
     for k in range(max_corrections + 1):

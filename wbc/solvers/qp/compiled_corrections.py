@@ -41,6 +41,7 @@ def corrections_kernel(
     max_corrections: int,
     deadline: float,
     tighten: bool,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CertifiedPoint | None:
     """The guessed-set corrections from (y, z) in one compiled call, then (``tighten``) the
     tightening of the certified point.
@@ -52,6 +53,8 @@ def corrections_kernel(
         max_corrections: Bound on the set changes.
         deadline: ``time.perf_counter()`` value after which no further correction starts.
         tighten: Whether :func:`wbc.solvers.qp.refine.tighten` follows in the same call.
+        start: (upper, lower) boolean masks of the set the corrections start from instead of
+            the guess (the previous tick's active set), or None.
 
     Returns:
         The certified point, or None when no guessed set certifies.
@@ -62,8 +65,9 @@ def corrections_kernel(
         InvalidParameterError: A negative ``max_corrections`` or a NaN deadline.
     """
     zz = z if (z is not None and z.shape == lo.shape) else None
+    side = None if start is None else start[0].astype(np.int8) - (start[1] & ~start[0])
     out = _kernel.qp_correct_active_set(
-        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), tighten
+        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), tighten, side
     )
     return None if out is None else _point(out)
 

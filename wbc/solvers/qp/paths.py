@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wbc.solvers.linalg import least_squares, null_space
-from wbc.solvers.qp.active_set import certified_optimum, solve_on_active_set
+from wbc.solvers.qp.active_set import certified_optimum
 from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify
@@ -123,13 +123,14 @@ class StagePaths:
         z0 = self._duals.get(key) if (self.warm_start and not retry) else None
         return self._call(self.backend, key, H, g, CZ, lo, hi, y0, z0, retry)
 
-    def _certified(self, H, g, CZ, lo, hi, y, z) -> _Accepted | None:
-        """The certified KKT point reached from (y, z) by active-set corrections, or None."""
+    def _certified(self, H, g, CZ, lo, hi, y, z, start=None) -> _Accepted | None:
+        """The certified KKT point reached from (y, z) (or from the set ``start``, from y) by
+        active-set corrections, or None."""
         if y is None:
             return None
         # the exact optimum, not only a point within the certificate's tolerances: the same
         # whichever certified set the backend's last digits led to (tightened)
-        pt = certified_optimum(H, g, CZ, lo, hi, y, z, deadline=self._clock.deadline)
+        pt = certified_optimum(H, g, CZ, lo, hi, y, z, deadline=self._clock.deadline, start=start)
         if pt is None:
             return None
         self._clock.corrections += pt.certificate.corrections
@@ -176,11 +177,10 @@ class StagePaths:
         if prev is None or prev[0].shape != lo.shape or not (prev[0] | prev[1]).any():
             return None
         y = np.zeros(H.shape[0]) if y0 is None else y0
-        yp, zp = solve_on_active_set(H, g, CZ, lo, hi, prev[0], prev[1], y)
-        # the active-set corrections from there (a held row whose least-squares multiplier has
-        # the wrong sign at a degenerate vertex, a row the change of the tick moved past its
-        # bound): the certificate decides, as for a backend's point
-        return self._certified(H, g, CZ, lo, hi, yp, zp)
+        # the active-set corrections from that set's KKT point (a held row whose least-squares
+        # multiplier has the wrong sign at a degenerate vertex, a row the change of the tick
+        # moved past its bound): the certificate decides, as for a backend's point
+        return self._certified(H, g, CZ, lo, hi, y, None, start=prev)
 
     def _run(self, cas: Cascade, key: str, H, g, x_warm, free: np.ndarray | None = None):
         """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,
