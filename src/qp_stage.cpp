@@ -56,8 +56,22 @@ double face_gap_bound(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const Ve
     return 0.5 * rN.squaredNorm() / (kFlatRcond * lower) / cost;
 }
 
+double top_eigenvalue_of(const Eigen::Ref<const MatS>& H) {
+    if (H.size() == 0) return 0.0;
+    const MatS Hs = 0.5 * (H + H.transpose());
+    Eigen::SelfAdjointEigenSolver<MatS> eig_h(Hs, Eigen::EigenvaluesOnly);
+    return eig_h.eigenvalues().maxCoeff();
+}
+
 double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                    const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y) {
+    if (y.size() == 0 || N.cols() == 0) return 0.0;
+    return face_gap_on(H, g, N, y, top_eigenvalue_of(H));
+}
+
+double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                   const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y,
+                   double top_h) {
     if (y.size() == 0 || N.cols() == 0) return 0.0;
     const VecS grad = H * y + g;
     MatS P = N.transpose() * H * N;
@@ -65,9 +79,6 @@ double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>
     const VecS rN = N.transpose() * grad;
     // flat is relative to the stage's Hessian, not to P: on a face the held rows leave flat, P
     // is round-off of H, and its own largest eigenvalue is no curvature scale
-    const MatS Hs = 0.5 * (H + H.transpose());
-    Eigen::SelfAdjointEigenSolver<MatS> eig_h(Hs, Eigen::EigenvaluesOnly);
-    const double top_h = eig_h.eigenvalues().maxCoeff();
     const double top = std::max(top_h, 1e-300);
     // the stage's cost scale: ½ ‖g‖² / λ_max(H) bounds its cost at y = 0 from below
     const double start = top_h > 0.0 ? 0.5 * g.squaredNorm() / top_h : 0.0;
@@ -112,6 +123,13 @@ constexpr double kWellConditioned = 1e-8;
 //: direction and both give the unique solution.
 constexpr double kThresholdMargin = 1e4;
 
+//: Margin under a rank threshold of the pivoted diagonal of the held rows that the one-QR
+//: path of rank-deficient held rows needs on the dropped side (|R_rr| ≤ threshold / margin).
+//: A dropped direction's singular value is at most √(min(n, k) − r) |R_rr| ≤ 6 |R_rr| at the
+//: sizes of a stage, and the held rows of a degenerate vertex are dependent to round-off
+//: (|R_rr| ~ 1e-16 of the rows' scale, 1e-5 of the default threshold).
+constexpr double kDropMargin = 1e3;
+
 // w = P⁻¹ rhs by Cholesky when P is well conditioned, else the minimum-norm least squares at
 // the relative rank threshold `cond`.
 VecS solve_projected(const MatS& P, const VecS& rhs, double cond = kKktRcond) {
@@ -147,6 +165,122 @@ VecS StageWorkspace::face_gradient(const VecS& grad) {
     return (qr_.householderQ().adjoint() * grad).tail(face_dim_);
 }
 
+void StageWorkspace::gather_held(const Eigen::Ref<const MatS>& C,
+                                 const Eigen::Ref<const VecS>& lo,
+                                 const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
+                                 const Eigen::Ref<const VecS>& y, VecS& r1) {
+    const Eigen::Index m = C.rows();
+    Eigen::Index k = 0;
+    for (Eigen::Index i = 0; i < m; ++i) k += side[i] != 0;
+    CA_.resize(k, C.cols());
+    r1.resize(k);
+    for (Eigen::Index i = 0, j = 0; i < m; ++i) {
+        if (side[i] == 0) continue;
+        CA_.row(j) = C.row(i);
+        r1(j) = (side[i] > 0 ? hi(i) : lo(i)) - C.row(i).dot(y);
+        ++j;
+    }
+}
+
+// The rank decisions. CAᵀ Π = Q R (pivoted QR, |R_ii| non-increasing) with d_i = |R_ii|,
+// top the largest |entry| of CA and r = #{d_i > rcond × top} (the rank of null_space, hence
+// of the face N = Q₂). The reference decides three ranks (gelsy on CA at rcond for dp, gelsy
+// on CAᵀ at KKT_RCOND for the multipliers, the face at rcond × top); one factorization
+// serves all three only where no round-off can make them differ:
+//  - full:  k ≤ n and d_{k−1} > max(kWellConditioned, kThresholdMargin rcond) d_0 (every
+//           test keeps all k rows, and the minimum-norm solutions are the unique ones);
+//  - gap:   d_{r−1} > max(kWellConditioned, kThresholdMargin max(rcond, KKT_RCOND)) d_0 and
+//           (r = min(n, k) or d_r ≤ min(rcond, KKT_RCOND) top / kDropMargin): a gap of 1e7
+//           above and 1e3 below both thresholds, so every test finds rank r; then CA is
+//           Π [R11 R12]ᵀ Q₁ᵀ to round-off and both minimum-norm solutions come from one small
+//           Householder QR [R11 R12]ᵀ = Q̃ R̃ (k×r, full column rank);
+//  - general: otherwise (a direction near a threshold) the complete orthogonal decompositions
+//           of CA and CAᵀ, each deciding its own rank as the reference does.
+void StageWorkspace::factor_held(double rcond) {
+    const Eigen::Index k = CA_.rows(), n = CA_.cols(), d = std::min(n, k);
+    const double top = std::max(CA_.cwiseAbs().maxCoeff(), 1e-300);
+    qr_.compute(CA_.transpose());
+    const MatS& QR = qr_.matrixQR();
+    const auto diag = [&](Eigen::Index i) { return std::abs(QR(i, i)); };
+    const auto rank_at = [&](double tol) {
+        Eigen::Index r = 0;
+        for (Eigen::Index i = 0; i < d; ++i) r += diag(i) > tol * top;
+        return r;
+    };
+    rcond_ = rcond;
+    if (k <= n && diag(k - 1) > std::max(kWellConditioned, kThresholdMargin * rcond) * diag(0)) {
+        range_ = Range::full;
+        rank_ = k;
+        face_ok_ = true;
+        return;
+    }
+    rank_ = rank_at(rcond);
+    face_ok_ = rank_ == rank_at(kKktRcond);
+    const double keep =
+        std::max(kWellConditioned, kThresholdMargin * std::max(rcond, kKktRcond)) * diag(0);
+    const double drop = std::min(rcond, kKktRcond) * top / kDropMargin;
+    const Eigen::Index r = rank_;
+    range_ = Range::general;
+    if (r == 0 || !(diag(r - 1) > keep) || (r < d && !(diag(r) <= drop))) return;
+    T_ = QR.topRows(r);
+    T_.triangularView<Eigen::StrictlyLower>().setZero();
+    small_.compute(T_.transpose());
+    range_ = Range::gap;
+}
+
+VecS StageWorkspace::range_step(const VecS& r1) const {
+    const Eigen::Index n = CA_.cols(), r = rank_;
+    if (range_ == Range::general) return least_squares(CA_, r1, rcond_);
+    // dp = Q₁ w: Rᵀ w = Πᵀ r1 (full), or w the least-squares solution of [R11 R12]ᵀ w = Πᵀ r1
+    const VecS pr = qr_.colsPermutation().transpose() * r1;
+    VecS t = VecS::Zero(n);
+    if (range_ == Range::full) {
+        const auto R = qr_.matrixQR().topLeftCorner(r, r).triangularView<Eigen::Upper>();
+        t.head(r) = R.transpose().solve(pr);
+    } else {
+        const auto Rs = small_.matrixQR().topLeftCorner(r, r).triangularView<Eigen::Upper>();
+        t.head(r) = Rs.solve((small_.householderQ().adjoint() * pr).head(r));
+    }
+    return qr_.householderQ() * t;
+}
+
+VecS StageWorkspace::range_multipliers(const VecS& grad) const {
+    const Eigen::Index k = CA_.rows(), r = rank_;
+    if (range_ == Range::general) return least_squares(CA_.transpose(), grad, kKktRcond);
+    // za = Π v: R v = (Qᵀ grad)₁ (full), or v = Q̃ R̃⁻ᵀ (Qᵀ grad)₁, the minimum-norm solution
+    // of [R11 R12] v = (Qᵀ grad)₁
+    const VecS qg = (qr_.householderQ().adjoint() * grad).head(r);
+    VecS v;
+    if (range_ == Range::full) {
+        v = qr_.matrixQR().topLeftCorner(k, k).triangularView<Eigen::Upper>().solve(qg);
+    } else {
+        VecS u = VecS::Zero(k);
+        const auto Rs = small_.matrixQR().topLeftCorner(r, r).triangularView<Eigen::Upper>();
+        u.head(r) = Rs.transpose().solve(qg);
+        v = small_.householderQ() * u;
+    }
+    return qr_.colsPermutation() * v;
+}
+
+VecS StageWorkspace::face_step(const Eigen::Ref<const MatS>& H, const VecS& dp) {
+    // N = Q₂, the trailing columns of Q past the rank of the held rows, and P = Nᵀ H N
+    const Eigen::Index n = CA_.cols();
+    N_ = MatS::Zero(n, face_dim_);
+    N_.bottomRows(face_dim_).setIdentity();
+    N_.applyOnTheLeft(qr_.householderQ());
+    n_ready_ = true;
+    const MatS HN = H * N_;
+    P_.noalias() = N_.transpose() * HN;
+    return N_ * projected_step(H, N_.transpose() * (r_ - H * dp));
+}
+
+VecS StageWorkspace::held_multipliers(const Eigen::Ref<const MatS>& CA, const VecS& grad) const {
+    const bool same =
+        factor_valid_ && CA_.rows() == CA.rows() && CA_.cols() == CA.cols() && CA_ == CA;
+    if (same) return range_multipliers(grad);
+    return least_squares(CA.transpose(), grad, kKktRcond);
+}
+
 void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                                const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
                                const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
@@ -154,77 +288,43 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
                                double rcond) {
     const Eigen::Index n = y.size(), m = C.rows();
     z.setZero(m);
-    held_valid_ = false;
+    held_valid_ = factor_valid_ = false;
     if (n == 0) {
         yp = y;
         return;
     }
     r_ = -(H * y + g);
-    Eigen::Index k = 0;
-    for (Eigen::Index i = 0; i < m; ++i) k += side[i] != 0;
-    if (k == 0) {
+    VecS r1;
+    gather_held(C, lo, hi, side, y, r1);
+    if (CA_.rows() == 0) {
         yp = y + solve_projected(H, r_);
         return;
     }
-    CA_.resize(k, n);
-    VecS r1(k);
-    for (Eigen::Index i = 0, j = 0; i < m; ++i) {
-        if (side[i] == 0) continue;
-        CA_.row(j) = C.row(i);
-        r1(j) = (side[i] > 0 ? hi(i) : lo(i)) - C.row(i).dot(y);
-        ++j;
-    }
-    const double top = std::max(CA_.cwiseAbs().maxCoeff(), 1e-300);
-    qr_.compute(CA_.transpose());
-    const MatS& QR = qr_.matrixQR();
-    full_ = k <= n && std::abs(QR(k - 1, k - 1)) >
-                          std::max(kWellConditioned, kThresholdMargin * rcond) * std::abs(QR(0, 0));
-    // N = Q₂, the trailing columns of CAᵀ Π = Q R past the rank of the held rows (all k of
-    // them when full_, else those with |R_ii| > rcond × their largest entry, as null_space),
-    // and P = Nᵀ H N the trailing block of Qᵀ H Q: the reflectors applied on both sides, Q
-    // never formed
-    const auto hq = qr_.householderQ();
-    VecS dp;
-    Eigen::Index rank = k;
-    if (full_) {
-        // CA of full row rank: dp = Q₁ R⁻ᵀ Πᵀ r1 (the minimum-norm solution of CA dp = r1),
-        // and below z = Π R⁻¹ Q₁ᵀ (−(H y' + g))
-        const auto R = QR.topLeftCorner(k, k).triangularView<Eigen::Upper>();
-        VecS t = VecS::Zero(n);
-        t.head(k) = R.transpose().solve(qr_.colsPermutation().transpose() * r1);
-        dp = hq * t;
-    } else {
-        dp = least_squares(CA_, r1, rcond);
-        rank = 0;
-        for (Eigen::Index i = 0; i < std::min(n, k); ++i) rank += std::abs(QR(i, i)) > rcond * top;
-    }
-    face_dim_ = n - rank;
+    factor_held(rcond);
+    const VecS dp = range_step(r1);
+    face_dim_ = n - rank_;
     n_ready_ = false;
-    VecS delta = dp;
-    if (face_dim_) {
-        W_ = H;
-        W_.applyOnTheLeft(hq.adjoint());
-        W_.applyOnTheRight(hq);
-        P_ = W_.bottomRightCorner(face_dim_, face_dim_);
-        VecS u = VecS::Zero(n);
-        u.tail(face_dim_) = projected_step(H, (hq.adjoint() * (r_ - H * dp)).tail(face_dim_));
-        delta += hq * u;
-    }
-    yp = y + delta;
+    yp = y + dp;
+    if (face_dim_) yp += face_step(H, dp);
     grad_ = -(H * yp + g);
-    VecS za;
-    if (full_) {
-        const auto R = QR.topLeftCorner(k, k).triangularView<Eigen::Upper>();
-        const VecS qg = qr_.householderQ().adjoint() * grad_;
-        za = qr_.colsPermutation() * R.solve(qg.head(k));
-    } else {
-        za = least_squares(CA_.transpose(), grad_, kKktRcond);
-    }
+    const VecS za = range_multipliers(grad_);
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (side[i] != 0) z(i) = za(j++);
     }
-    held_ = CA_;
-    held_valid_ = true;
+    factor_valid_ = true;
+    // the certificate's face is at KKT_RCOND: it is this one when both ranks agree
+    held_valid_ = face_ok_;
+}
+
+double StageWorkspace::top_eigenvalue(const Eigen::Ref<const MatS>& H) {
+    const bool same =
+        h_valid_ && h_seen_.rows() == H.rows() && h_seen_.cols() == H.cols() && h_seen_ == H;
+    if (!same) {
+        h_seen_ = H;
+        h_top_ = top_eigenvalue_of(H);
+        h_valid_ = true;
+    }
+    return h_top_;
 }
 
 KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
@@ -259,23 +359,24 @@ KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
     out.complementarity = comp / zs;
     out.dual = bad / zs;
     out.active = static_cast<int>(held);
-    CA_.resize(held, C.cols());
+    CZ_.resize(held, C.cols());
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
-        if (z(i) != 0.0) CA_.row(j++) = C.row(i);
+        if (z(i) != 0.0) CZ_.row(j++) = C.row(i);
     }
-    const bool known = held_valid_ && held_.rows() == CA_.rows() &&
-                       held_.cols() == CA_.cols() && held_ == CA_;
+    const bool known = held_valid_ && CA_.rows() == CZ_.rows() && CA_.cols() == CZ_.cols() &&
+                       CA_ == CZ_;
     if (!known) {
         held_valid_ = false;  // N_ below is this point's face, no longer the KKT point's
-        const double top = CA_.size() ? std::max(CA_.cwiseAbs().maxCoeff(), 1e-300) : 1.0;
-        N_ = CA_.rows() ? null_space(CA_, kKktRcond * top) : MatS::Identity(C.cols(), C.cols());
+        const double top = CZ_.size() ? std::max(CZ_.cwiseAbs().maxCoeff(), 1e-300) : 1.0;
+        N_ = CZ_.rows() ? null_space(CZ_, kKktRcond * top) : MatS::Identity(C.cols(), C.cols());
         n_ready_ = true;
     }
     // the face of the last KKT point when it is this one (its basis known); the bound first,
     // the eigenvalues only when it does not settle the test with a margin
     const VecS rN = face_gradient(Hy + g);
     const double bound = rN.size() ? face_gap_bound(H, g, rN, y) : 0.0;
-    out.gap = bound <= kGapBound ? bound : face_gap_on(H, g, face_basis(), y);
+    out.gap =
+        bound <= kGapBound ? bound : face_gap_on(H, g, face_basis(), y, top_eigenvalue(H));
     return out;
 }
 

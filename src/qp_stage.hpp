@@ -54,21 +54,50 @@ public:
                          const Eigen::Ref<const VecS>& hi, const Eigen::Ref<const VecS>& y,
                          const Eigen::Ref<const VecS>& z);
 
+    // The least-squares multipliers za (k) of the held rows CA (k×n) at the gradient grad
+    // (min-norm solution of CAᵀ za = grad at kKktRcond), from the factorization of the last
+    // KKT point when its held rows are CA, else by least_squares.
+    VecS held_multipliers(const Eigen::Ref<const MatS>& CA, const VecS& grad) const;
+
 private:
+    // How the held rows' range is solved: one triangular solve (full row rank), one small QR
+    // of the leading rows of R (a clear rank gap), or complete orthogonal decompositions.
+    enum class Range { full, gap, general };
+    // Gathers the held rows into CA_ and their targets minus C y into r1.
+    void gather_held(const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
+                     const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
+                     const Eigen::Ref<const VecS>& y, VecS& r1);
+    // Factors CA_ (qr_, and small_ on a clear rank gap): rank_, range_, face_ok_.
+    void factor_held(double rcond);
+    // The minimum-norm least-squares solution dp of CA dp = r1.
+    VecS range_step(const VecS& r1) const;
+    // The minimum-norm least-squares solution za of CAᵀ za = grad (rank at kKktRcond).
+    VecS range_multipliers(const VecS& grad) const;
+    // The step along the face N (formed here): N w with w the projected Hessian's solution.
+    VecS face_step(const Eigen::Ref<const MatS>& H, const VecS& dp);
     // The step along the face from the projected Hessian P_ and its right-hand side.
     VecS projected_step(const Eigen::Ref<const MatS>& H, const VecS& rhs) const;
     // An orthonormal basis N of the face (formed from the reflectors of qr_ on first use).
     const MatS& face_basis();
     // Nᵀ grad on the face.
     VecS face_gradient(const VecS& grad);
+    // λ_max of the symmetric part of H, kept for the next call with the same H.
+    double top_eigenvalue(const Eigen::Ref<const MatS>& H);
 
-    Eigen::ColPivHouseholderQR<MatS> qr_;  // of the held rows' transpose (full_: N is Q₂)
-    MatS CA_, N_, P_, W_, held_;
+    Eigen::ColPivHouseholderQR<MatS> qr_;  // of the held rows' transpose (N is Q₂)
+    Eigen::HouseholderQR<MatS> small_;     // of [R11 R12]ᵀ (range_ == gap)
+    MatS CA_, CZ_, N_, P_, T_, h_seen_;  // CA_: the KKT point's held rows, CZ_: certify's
     VecS r_, grad_;
     Eigen::Index face_dim_ = 0;  // columns of N
-    bool full_ = false;
+    Eigen::Index rank_ = 0;      // of the held rows at the call's rcond
+    double rcond_ = kKktRcond;
+    double h_top_ = 0.0;  // top_eigenvalue(h_seen_)
+    Range range_ = Range::general;
+    bool face_ok_ = false;     // the rank at kKktRcond is rank_ (the certificate's face)
     bool n_ready_ = false;     // N_ holds the face basis (else it comes from qr_)
-    bool held_valid_ = false;  // held_ and the face are the last KKT point's held rows
+    bool held_valid_ = false;    // N_ (or qr_'s Q₂) is the face of CA_ at kKktRcond
+    bool factor_valid_ = false;  // qr_ (and small_) factor CA_
+    bool h_valid_ = false;       // h_seen_ and h_top_ are set
 };
 
 // Minimum-norm least-squares solution of A x = b; pivots ≤ cond × the largest are dropped.
@@ -84,7 +113,14 @@ MatS null_space(const Eigen::Ref<const MatS>& B, double tol);
 double face_gap_bound(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                       const Eigen::Ref<const VecS>& rN, const Eigen::Ref<const VecS>& y);
 
-// The same on the face spanned by the orthonormal columns of N.
+// The largest eigenvalue of ½ (H + Hᵀ) (0 for an empty H).
+double top_eigenvalue_of(const Eigen::Ref<const MatS>& H);
+
+// The same on the face spanned by the orthonormal columns of N; top_h is
+// top_eigenvalue_of(H).
+double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
+                   const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y,
+                   double top_h);
 double face_gap_on(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                    const Eigen::Ref<const MatS>& N, const Eigen::Ref<const VecS>& y);
 

@@ -51,8 +51,10 @@ bool change(const Stage& s, const VecS& y, const VecS& z, Side& side) {
     return false;
 }
 
-// The least-squares multipliers of the held rows at y (m), zero off them.
-VecS least_squares_multipliers(const Stage& s, const VecS& y, const Side& side) {
+// The least-squares multipliers of the held rows at y (m), zero off them (from the last KKT
+// point's factorization when it held these rows).
+VecS least_squares_multipliers(const StageWorkspace& ws, const Stage& s, const VecS& y,
+                               const Side& side) {
     const Eigen::Index m = s.C.rows();
     VecS z = VecS::Zero(m);
     const auto k = std::count_if(side.begin(), side.end(), [](std::int8_t v) { return v != 0; });
@@ -61,7 +63,7 @@ VecS least_squares_multipliers(const Stage& s, const VecS& y, const Side& side) 
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (side[i] != 0) CA.row(j++) = s.C.row(i);
     }
-    const VecS za = least_squares(CA.transpose(), -(s.H * y + s.g), kKktRcond);
+    const VecS za = ws.held_multipliers(CA, -(s.H * y + s.g));
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (side[i] != 0) z(i) = za(j++);
     }
@@ -90,7 +92,7 @@ bool tighten(StageWorkspace& ws, const Stage& s, StagePoint& point, const Deadli
     VecS y = point.y, yn, zn;
     // the given multipliers may be sign-constrained ones (NNLS) that hide a held row pulling
     // the point to its bound: the least-squares ones at the same point show it
-    VecS z = multipliers(s, y, least_squares_multipliers(s, y, side), side);
+    VecS z = multipliers(s, y, least_squares_multipliers(ws, s, y, side), side);
     std::vector<Side> seen{side};
     bool settled = false;
     int changes = 0;
