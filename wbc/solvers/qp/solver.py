@@ -507,6 +507,10 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         if not cas.feasible and ineq.n_rows and self._elastic(cas) is None:
             # no stage could run (no freedom left) and the elastic check failed
             return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
+        fast = self._fast_point
+        if cas.status == BUDGET and fast is not None:
+            # the levels the budget cut: toward this tick's closed form, inside every row
+            cas.x = toward_point(cas, fast)
         x = cas.x
         if not np.all(np.isfinite(x)):
             return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
@@ -524,3 +528,46 @@ class HQPSolver(QPSolver):
 
     name = "hqp"
     prioritized = True
+
+
+#: Margin (unit-norm rows) under which a row is at its bound for :func:`toward_point`.
+TIGHT = 1e-9
+
+
+def toward_point(cas: Cascade, target: np.ndarray) -> np.ndarray:
+    """The point of a cascade the budget cut, moved toward ``target`` (this tick's closed form,
+    which solves every level but ignores the limits) along the directions the certified
+    stages left free (the span of ``cas.Z``), as far as every row allows (a ratio test from
+    the feasible point): the levels the budget cut are then served as far as the limits let
+    them, not left where the last certified stage put them (which lets a posture drift for as
+    long as the budget keeps cutting it), while the certified levels' optima (the move lies in
+    their null space), the base rows and every inequality row are kept.
+
+    Args:
+        cas: The cut cascade (its point ``x`` meets every row, ``Z`` spans what is left free).
+        target: A point (q̈, f) of the same contacts.
+
+    Returns:
+        x + α d, d = Z w with w the part of Zᵀ (target − x) that leaves the rows at their
+        bound at x where they are (least squares), and the largest α ∈ [0, 1] that keeps
+        every other row.
+    """
+    Z = cas.Z
+    if Z.shape[1] == 0 or target.shape != cas.x.shape or not np.all(np.isfinite(target)):
+        return cas.x
+    cx = cas.Cn @ cas.x
+    w = Z.T @ (target - cas.x)
+    tight = (cx - cas.ln <= TIGHT) | (cas.un - cx <= TIGHT)
+    if tight.any():
+        A = cas.Cn[tight] @ Z
+        w = w - np.linalg.pinv(A, rcond=1e-10) @ (A @ w)
+    d = Z @ w
+    cd = cas.Cn @ d
+    cd[tight] = 0.0  # (round-off of the projection: those rows stay at their bound)
+    alpha = 1.0
+    up, dn = cd > 0.0, cd < 0.0
+    if up.any():
+        alpha = min(alpha, float(np.min((cas.un[up] - cx[up]) / cd[up])))
+    if dn.any():
+        alpha = min(alpha, float(np.min((cas.ln[dn] - cx[dn]) / cd[dn])))
+    return cas.x + max(alpha, 0.0) * d
