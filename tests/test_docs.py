@@ -185,6 +185,7 @@ NAMED = {
     "cases": "<case>",
     "cases.<case>.stages_us": "<stage>",
     "cases.<case>.ticks_per_second": "<config>",
+    "cases.<case>.restarts": "<config>",
     "versions": "<package>",
     "vs.versions": "<package>",
 }

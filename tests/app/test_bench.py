@@ -232,3 +232,27 @@ def test_comparison_names_the_peer_ticks_where_a_lowered_torque_limit_binds():
     text = console.export_text()
     assert "talos-torque-bound: placo's lowered torque limits bind on 300, 298 ticks" in text
     assert "b: placo's" not in text
+
+
+def test_a_loop_that_leaves_the_physical_states_restarts_and_says_so():
+    """A closed loop whose state is past the physical speed bound (as a q̈ that a budget cut
+    tick after tick drives there) starts again from the case's start state, counted in
+    ``restarts`` and not timed; the next ticks are timed as usual, and the table says so."""
+    from wbc.app.bench_cases import CASES
+    from wbc.app.bench_loop import ClosedLoop
+    from wbc.app.cli_tables import bench_table
+
+    case = CASES["talos-standing-hands"]()
+    loop = ClosedLoop(case, "gauss")
+    loop.run(2)
+    assert loop.restarts == 0 and len(loop.stages["tick"]) == 2
+    loop.v = np.full_like(loop.v, 2000.0)  # beyond |v_i| <= 1000
+    loop.run(3)
+    assert loop.restarts == 1 and len(loop.stages["tick"]) == 4
+    assert np.abs(loop.v).max() < 10.0  # from the start state (zero speed) again
+    name = "talos-standing-hands"
+    out = bench.run_case(name, ticks=2)
+    assert out["restarts"] == dict.fromkeys(case.configs, 0)
+    assert bench_table({name: out}, [name]).caption is None
+    out["restarts"]["qp"] = 2
+    assert f"{name} qp ×2" in str(bench_table({name: out}, [name]).caption)

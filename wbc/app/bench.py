@@ -71,18 +71,25 @@ def run_config(case: BenchCase, config: str, ticks: int, dt: float = 1e-3) -> di
     """Run one solver configuration of a case for ``ticks`` ticks (:class:`ClosedLoop`).
 
     Returns:
-        ``{"stages": {stage: [seconds per tick]}, "rows": int, "qp_size": dict | None}``.
+        ``{"stages": {stage: [seconds per tick]}, "rows": int, "qp_size": dict | None,
+        "restarts": int}`` (:attr:`ClosedLoop.restarts`).
     """
     loop = ClosedLoop(case, config, dt)
     loop.run(ticks)
-    return {"stages": loop.stages, "rows": loop.rows, "qp_size": loop.qp_size}
+    return {
+        "stages": loop.stages,
+        "rows": loop.rows,
+        "qp_size": loop.qp_size,
+        "restarts": loop.restarts,
+    }
 
 
 def run_case(name: str, ticks: int = 2000, repeats: int = 1) -> dict:
     """Benchmark one case: every configuration, ``repeats`` × ``ticks`` ticks.
 
     Returns:
-        ``{"stages_us": {stage: {"median", "p99"}}, "nv", "rows", "qp_size", "ticks_per_second"}``.
+        ``{"stages_us": {stage: {"median", "p99"}}, "nv", "rows", "qp_size", "ticks_per_second",
+        "default_tick", "restarts"}``.
     """
     if name not in CASES:
         raise UnknownNameError("benchmark case", name, CASES)
@@ -99,9 +106,11 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
     collected: dict[str, list[float]] = {}
     counts: dict[str, list[float]] = {}
     rows, qp_size = 0, None
+    restarts = dict.fromkeys(case.configs, 0)
     for _ in range(repeats):
         for config in case.configs:
             out = run_config(case, config, ticks)
+            restarts[config] += out["restarts"]
             rows = max(rows, out["rows"])
             qp_size = qp_size or out["qp_size"]
             for stage, values in out["stages"].items():
@@ -124,6 +133,7 @@ def _run_case(case: BenchCase, ticks: int, repeats: int) -> dict:
             k[5:]: 1e6 / v["median"] for k, v in stages_us.items() if k.startswith("tick_")
         },
         "default_tick": tick_key,
+        "restarts": restarts,
     }
     if counts:
         out["collision"] = {

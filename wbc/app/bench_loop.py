@@ -13,6 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.app.bench_cases import BenchCase
+from wbc.errors import StateBoundError
 from wbc.scheduler import Scheduler
 from wbc.solvers.qp import QPResult
 
@@ -36,11 +37,12 @@ class ClosedLoop:
         backend_calls: Per tick, the QP backend calls (0 when the unconstrained shortcut
             held); empty for a configuration without a QP.
         qdd_max: Largest |q̈_i| commanded so far (m/s², rad/s²): a physical run stays small.
+        restarts: Times the loop's state left the physical bounds (its q̈ drove it there, e.g.
+            under a time budget that cuts the same levels tick after tick) and the loop started
+            again from the case's start state; that tick is not timed. 0 in a sound run.
     """
 
     def __init__(self, case: BenchCase, config: str, dt: float = 1e-3):
-        from tasks import ContactTask
-
         solvers, which = case.configs[config]
         self.case = case
         self.stack = case.weighted if which == "weighted" else case.leveled
@@ -49,17 +51,24 @@ class ClosedLoop:
         self.scheduler = Scheduler(
             robot, self.stack, solvers=solvers, torque_limits=True, friction=True, **case.options
         )
-        self.q, self.v = case.q0.copy(), np.zeros(robot.nv)
-        robot.update(self.q, self.v)
-        for task in self.stack:
-            if isinstance(task, ContactTask):
-                task.reset_reference()
+        self._start()
+        self.restarts = 0
         self.k = 0
         self.stages: dict[str, list[float]] = {}
         self.backend_calls: list[int] = []
         self.rows = 0
         self.qp_size: dict[str, int] | None = None
         self.qdd_max = 0.0
+
+    def _start(self) -> None:
+        """The case's start state (zero speed), the contacts' references where the feet are."""
+        from tasks import ContactTask
+
+        self.q, self.v = self.case.q0.copy(), np.zeros(self.case.robot.nv)
+        self.case.robot.update(self.q, self.v)
+        for task in self.stack:
+            if isinstance(task, ContactTask):
+                task.reset_reference()
 
     def run(self, ticks: int) -> None:
         """Run ``ticks`` more ticks, appending their timings."""
@@ -74,7 +83,14 @@ class ClosedLoop:
                 ref_time[0] = time.perf_counter() - t0
 
             cpu = time.thread_time()
-            cmd = self.scheduler.step(self.q, self.v, t, prepare=prepare)
+            try:
+                cmd = self.scheduler.step(self.q, self.v, t, prepare=prepare)
+            except StateBoundError:
+                self.restarts += 1
+                self.scheduler.reset()
+                self._start()
+                self.k += 1
+                continue
             cpu = time.thread_time() - cpu
             timings = dict(cmd.timings)
             timings["update"] -= ref_time[0]  # the prepare hook runs inside the update stage

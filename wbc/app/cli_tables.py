@@ -120,6 +120,14 @@ def bench_table(results: dict, names: list[str]) -> Table:
         vals = [results[n]["ticks_per_second"].get(cfg) for n in names]
         if any(v is not None for v in vals):
             table.add_row(f"ticks/s ({cfg})", *["—" if v is None else f"{v:.0f}" for v in vals])
+    restarted = [
+        f"{n} {cfg} ×{k}" for n in names for cfg, k in results[n].get("restarts", {}).items() if k
+    ]
+    if restarted:
+        table.caption = (
+            "restarted from the start state (the state left its physical bounds): "
+            + ", ".join(restarted)
+        )
     return table
 
 
