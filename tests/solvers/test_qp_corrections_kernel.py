@@ -12,38 +12,22 @@ multipliers to 1e-12. Bad shapes, NaN and bad parameters raise :mod:`wbc.errors`
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from kkt_engines import engine, rel
 from scipy.optimize import nnls
 from stage_fuzz import BAD, small_stage, spoiled
 
 from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
-from wbc.solvers.qp import certificate as cert_mod
 from wbc.solvers.qp.active_set import _guessed_set_corrections, certified_optimum
 from wbc.solvers.qp.equality import CertifiedPoint, solve_on_active_set
 from wbc.solvers.qp.refine import tighten, tighten_reference
 
 #: Agreement of the engines (relative to max(1, the quantity's largest entry)).
 AGREE = 1e-10
-
-
-@contextmanager
-def engine(name: str) -> Iterator[None]:
-    old = cert_mod.set_kkt_engine(name)
-    try:
-        yield
-    finally:
-        cert_mod.set_kkt_engine(old)
-
-
-def rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(a - b).max(initial=0.0)) / max(1.0, float(np.abs(b).max(initial=0.0)))
 
 
 def talos_like_stage(seed: int, degenerate: bool = False):

@@ -11,30 +11,15 @@ direction sits near a rank threshold; both must give the reference's point and m
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-
 import numpy as np
 import pytest
+from kkt_engines import engine, rel
 
 from wbc.solvers.qp import certificate as cert_mod
 from wbc.solvers.qp.equality import solve_on_active_set
 
 #: Agreement of the two engines, relative to max(1, the quantity's largest entry).
 AGREE = 1e-10
-
-
-@contextmanager
-def engine(name: str) -> Iterator[None]:
-    old = cert_mod.set_kkt_engine(name)
-    try:
-        yield
-    finally:
-        cert_mod.set_kkt_engine(old)
-
-
-def rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(a - b).max(initial=0.0)) / max(1.0, float(np.abs(b).max(initial=0.0)))
 
 
 def dependent_stage(seed: int, tall: bool, sliver: float = 0.0):

@@ -9,13 +9,11 @@ and out-of-range sides raise :mod:`wbc.errors` exceptions (fuzzed with hypothesi
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from kkt_engines import engine, rel
 
 import robots
 from wbc import HQPSolver, LimitConfig, QPSolver, _kernel
@@ -28,15 +26,6 @@ from wbc.solvers.qp.active_set import correct_active_set, solve_on_active_set
 #: stages (condition numbers below ~1e4) round-off differences stay near 1e-13, so the margin
 #: is about 1000x.
 AGREE = 1e-10
-
-
-@contextmanager
-def engine(name: str) -> Iterator[None]:
-    old = cert_mod.set_kkt_engine(name)
-    try:
-        yield
-    finally:
-        cert_mod.set_kkt_engine(old)
 
 
 def random_stage(seed: int):
@@ -61,10 +50,6 @@ def random_stage(seed: int):
     upper = (rng.random(m) < 0.25) & np.isfinite(hi)
     lower = (rng.random(m) < 0.25) & ~upper & np.isfinite(lo)
     return H, g, C, lo, hi, upper, lower, y
-
-
-def rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(a - b).max(initial=0.0)) / max(1.0, float(np.abs(b).max(initial=0.0)))
 
 
 @pytest.mark.parametrize("seed", range(60))
