@@ -108,9 +108,10 @@ def correct_active_set(
         max_corrections: Bound on the set changes.
         deadline: ``time.perf_counter()`` value after which no further correction starts (the
             time budget of the tick).
-        start: (upper, lower) masks of a set to start from instead of the guess at (y, z) (the
-            previous tick's active set; y is then the start of its KKT point), or None. When
-            the corrections fail, the fallbacks below start from that set's KKT point.
+        start: (upper, lower) masks of a set (the previous tick's active set), or None. With
+            one, y is the start of that set's KKT point, and the corrections run from that
+            point and its multipliers (z is not used); when they fail, so do the fallbacks
+            below.
 
     Returns:
         The certified point, or None (non-finite input, or no certificate within the bound).

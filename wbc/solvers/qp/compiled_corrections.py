@@ -53,8 +53,9 @@ def corrections_kernel(
         max_corrections: Bound on the set changes.
         deadline: ``time.perf_counter()`` value after which no further correction starts.
         tighten: Whether :func:`wbc.solvers.qp.refine.tighten` follows in the same call.
-        start: (upper, lower) boolean masks of the set the corrections start from instead of
-            the guess (the previous tick's active set), or None.
+        start: (upper, lower) boolean masks of a set (the previous tick's active set), or
+            None: with one, y is the start of that set's KKT point and the corrections run
+            from that point and its multipliers, in the same call.
 
     Returns:
         The certified point, or None when no guessed set certifies.
