@@ -76,8 +76,13 @@ def test_completed_closed_form_and_the_reference_are_the_qp_point(captured, tick
     assert ag.verdict == "explained" and ag.exact_rel <= EXACT_TOL, str(ag)
     assert any("held at their bounds: torque[leg_left_3_joint]" in r for r in ag.reasons)
     x = _reference(robot, out[tick])
-    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
-    assert np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= EXACT_TOL
+    assert _qdd_gap(robot, q, x) <= EXACT_TOL
+
+
+def _qdd_gap(robot, q, x: np.ndarray) -> float:
+    """|q̈ of the QP result q − the q̈ part of x| relative to max(1, |that part|)."""
+    ref = x[: robot.nv]
+    return float(np.linalg.norm(q.qdd - ref)) / max(float(np.linalg.norm(ref)), 1.0)
 
 
 def _reference(robot, captured_tick) -> np.ndarray:
@@ -106,8 +111,7 @@ def test_the_reference_meets_every_row_and_is_the_qp_point(captured, tick):
     ag, q = out[tick][:2]
     assert q.status in ("solved", "solved_after_retry") and q.active
     x = _reference(robot, out[tick])  # (meets every row)
-    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
-    assert np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= EXACT_TOL
+    assert _qdd_gap(robot, q, x) <= EXACT_TOL
     assert ag.verdict in ("agree", "explained")
 
 
@@ -116,9 +120,8 @@ def test_on_the_disagreeing_ticks_the_reference_is_the_qp_point(captured, tick):
     robot, out = captured
     q = out[tick][1]
     x = _reference(robot, out[tick])
-    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
     # the QP's point is the exact optimum (the reference's, to 3e-11 and 1.4e-12 measured) ...
-    assert np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= 1e-10
+    assert _qdd_gap(robot, q, x) <= 1e-10
 
 
 @pytest.mark.xfail(
@@ -136,7 +139,6 @@ def test_on_the_disagreeing_ticks_the_held_row_closed_form_is_the_reference(capt
     robot, out = captured
     ag = out[tick][0]
     x = _reference(robot, out[tick])
-    scale = max(float(np.linalg.norm(x[: robot.nv])), 1.0)
     q = out[tick][1]
     # ... so the re-solve, exact_rel away from the QP, is that far from the optimum
-    assert ag.exact_rel <= EXACT_TOL and np.linalg.norm(q.qdd - x[: robot.nv]) / scale <= 1e-10
+    assert ag.exact_rel <= EXACT_TOL and _qdd_gap(robot, q, x) <= 1e-10
