@@ -29,9 +29,50 @@ execute_process(
   COMMAND_ERROR_IS_FATAL ANY)
 find_package(nanobind CONFIG REQUIRED)
 
-# NOMINSIZE: optimise for speed (-O3) instead of nanobind's default -Os. No -march=native: the
-# wheel must run on any x86-64 machine. Eigen's own threading stays off (the kernel spawns no
-# threads).
+# The kernel's instruction set (WBC_KERNEL_ISA):
+#   auto       x86-64-v3 (AVX2, FMA, BMI2) when the target is x86-64, the compiler knows the level
+#              and the building machine runs it; the compiler's default otherwise. The default: a
+#              build from source runs where it is built.
+#   baseline   the compiler's default target (a wheel that must run on any x86-64 machine).
+#   x86-64-v3  forced.
+# The level chosen is written to wbc/_kernel_build.py; importing wbc checks that the processor
+# runs it (a clear ImportError instead of an illegal instruction).
+set(WBC_KERNEL_ISA "auto" CACHE STRING "Instruction set of the compiled kernel")
+set_property(CACHE WBC_KERNEL_ISA PROPERTY STRINGS auto baseline x86-64-v3)
+set(_isa_flags "")
+set(_isa_name "baseline")
+if(WBC_KERNEL_ISA STREQUAL "x86-64-v3")
+  set(_isa_name "x86-64-v3")
+elseif(WBC_KERNEL_ISA STREQUAL "auto")
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$" AND NOT CMAKE_CROSSCOMPILING)
+    include(CheckCXXSourceRuns)
+    set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v3")
+    check_cxx_source_runs("
+      int main() {
+        __builtin_cpu_init();
+        return __builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\")
+               && __builtin_cpu_supports(\"bmi2\") ? 0 : 1;
+      }" WBC_RUNS_X86_64_V3)
+    unset(CMAKE_REQUIRED_FLAGS)
+    if(WBC_RUNS_X86_64_V3)
+      set(_isa_name "x86-64-v3")
+    endif()
+  endif()
+elseif(NOT WBC_KERNEL_ISA STREQUAL "baseline")
+  message(FATAL_ERROR "WBC_KERNEL_ISA=${WBC_KERNEL_ISA}: expected auto, baseline or x86-64-v3")
+endif()
+if(_isa_name STREQUAL "x86-64-v3")
+  # No contraction of a*b + c in the kernel's own scalar code: its rows stay bit-identical to
+  # pinocchio's and numpy's (built without FMA). Eigen's products use FMA instructions either way.
+  set(_isa_flags "-march=x86-64-v3;-ffp-contract=off")
+endif()
+message(STATUS "wbc kernel instruction set: ${_isa_name}")
+file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/_kernel_build.py"
+  "\"\"\"How the compiled kernel was built (written by its CMake build).\"\"\"\n\n"
+  "ISA = \"${_isa_name}\"\n")
+
+# NOMINSIZE: optimise for speed (-O3) instead of nanobind's default -Os. Eigen's own threading
+# stays off (the kernel spawns no threads).
 nanobind_add_module(_kernel NOMINSIZE
   src/module.cpp
   src/gauss.cpp
@@ -50,6 +91,8 @@ nanobind_add_module(_kernel NOMINSIZE
   src/nnls.cpp)
 target_link_libraries(_kernel PRIVATE Eigen3::Eigen)
 target_compile_definitions(_kernel PRIVATE EIGEN_DONT_PARALLELIZE)
-target_compile_options(_kernel PRIVATE -Wall -Wextra)
+target_compile_options(_kernel PRIVATE -Wall -Wextra ${_isa_flags})
+target_compile_definitions(_kernel PRIVATE WBC_KERNEL_ISA_NAME="${_isa_name}")
 
 install(TARGETS _kernel LIBRARY DESTINATION wbc)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/_kernel_build.py" DESTINATION wbc)

@@ -805,6 +805,7 @@ NB_MODULE(_kernel, m) {
     m.attr("DIAGNOSTIC_COLUMNS") =
         nb::make_tuple("rows", "rank", "sigma_min", "sigma_min_all", "truncated",
                        "residual_norm", "null_space_dim");
+    m.attr("ISA") = WBC_KERNEL_ISA_NAME;
     m.attr("EIGEN_VERSION") = std::to_string(EIGEN_WORLD_VERSION) + "." +
                               std::to_string(EIGEN_MAJOR_VERSION) + "." +
                               std::to_string(EIGEN_MINOR_VERSION);

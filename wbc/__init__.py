@@ -4,7 +4,8 @@ Extended Cooperative Task Space (Park & Lee, ICRA 2015), Gauss's principle of le
 closed form, and an equivalent QP, computed side by side every control tick.
 """
 
-from wbc import _legacy_paths, errors
+# kernel_isa checks the processor before anything below loads the compiled kernel
+from wbc import _legacy_paths, errors, kernel_isa  # noqa: F401
 from wbc.robot import ContactSpec, Robot
 from wbc.scheduler import Agreement, Command, Scheduler
 from wbc.solvers import (

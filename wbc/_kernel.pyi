@@ -7,6 +7,7 @@ import numpy.typing as npt
 
 DIAGNOSTIC_COLUMNS: tuple[str, ...]
 EIGEN_VERSION: str
+ISA: str
 
 class StandardRows:
     def __init__(self, nv: int, nq: int) -> None: ...

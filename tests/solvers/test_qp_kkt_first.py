@@ -96,9 +96,10 @@ def test_kkt_first_gives_the_default_level_costs_on_the_friction_bound_hqp():
 #: Level costs of the two cascades on the Talos HQP of ``talos-torque-bound`` agree to this
 #: (relative to max(1, cost)): the CoM and hands level there is a nearly flat valley whose
 #: vertices, 100–300 units apart, cost 4e-8 apart; its stage counts from a start 2e3 above the
-#: level's cost in the ``kkt_first`` cascade, whose round-off (1e-12 of that) bounds what the
-#: descent of :mod:`wbc.solvers.qp.flat` can resolve.
-AGREE_FLAT = 5e-9
+#: level's cost in the ``kkt_first`` cascade, whose round-off (1e-12 of that, times the
+#: valley's conditioning: 5.3e-9 measured on an x86-64-v3 build, 4e-9 on a baseline one) bounds
+#: what the descent of :mod:`wbc.solvers.qp.flat` can resolve.
+AGREE_FLAT = 1e-8
 
 
 def test_kkt_first_gives_the_default_level_costs_on_the_torque_bound_hqp():

@@ -21,8 +21,12 @@ from test_qp_degenerate_kernel import random_vertex
 from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
 from wbc.solvers.qp.active_set import primal_active_set
-from wbc.solvers.qp.certificate import set_kkt_engine
+from wbc.solvers.qp.certificate import STATIONARITY_TOL, set_kkt_engine
 from wbc.solvers.qp.compiled_corrections import primal_kernel
+
+#: A certified point whose stationarity is above this fraction of its tolerance is at the
+#: threshold: the other implementation's rounding may leave it just above and fail that stage.
+BORDERLINE = 0.5
 
 
 def box_stage(seed: int):
@@ -63,13 +67,17 @@ def vertex_room(C, lo, hi, y) -> float:
 
 
 def agree(ref, out, H, g, C, engine: str, room: float = 0.0) -> None:
-    """Same outcome (on the compiled solves) and objective (1e-10); on a strictly convex stage
+    """Same outcome (on the compiled solves, unless the one certified point sits at its
+    stationarity tolerance) and objective (1e-10); on a strictly convex stage
     the same point (1e-10) and force of the held rows (1e-9). A semi-definite stage's optimal
     set is a face, and two certified runs may end at different points of it. On the numpy
     solves, whose rank decisions on a semi-definite stage are not the compiled ones, the
     outcome may differ (:func:`test_outcomes_on_the_numpy_solves_rarely_differ`)."""
-    if engine == "kernel":
-        assert (ref is None) == (out is None)
+    if engine == "kernel" and (ref is None) != (out is None):
+        # the same arithmetic rounded differently (the compiled loop's fused products) may
+        # flip a certificate that sits at its tolerance: only such a point may stand alone
+        cert = (ref if ref is not None else out).certificate
+        assert cert.stationarity > BORDERLINE * STATIONARITY_TOL, cert
     if ref is None or out is None:
         return
     assert ref.certificate.passed and out.certificate.passed

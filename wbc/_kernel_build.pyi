@@ -1,0 +1,3 @@
+"""Type stub of the build record the kernel's CMake build writes beside the module."""
+
+ISA: str
