@@ -161,7 +161,9 @@ bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, 
         ws.kkt_point(s.H, s.g, s.C, s.lo, s.hi, side.data(), y, yp, zp);
         KKTResiduals cert = certify_point(ws, s, yp, zp);
         const bool finite = yp.allFinite();
-        if (!passed(cert) && finite) {
+        // sign-constrained multipliers change z only: they cannot mend a point that breaks a
+        // row (the primal residual is y's), so the NNLS runs only on a primal-feasible point
+        if (!passed(cert) && finite && cert.primal <= kPrimalTol) {
             VecS zn = signed_multipliers(s, side, yp);
             const KKTResiduals cn = certify_point(ws, s, yp, zn);
             if (passed(cn)) {

@@ -156,6 +156,7 @@ const MatS& StageWorkspace::face_basis() {
         const Eigen::Index n = qr_.rows();
         N_ = (qr_.householderQ() * MatS::Identity(n, n)).rightCols(face_dim_);
         n_ready_ = true;
+        face_kept_ = false;  // formed otherwise than face_step's (round-off apart)
     }
     return N_;
 }
@@ -165,21 +166,24 @@ VecS StageWorkspace::face_gradient(const VecS& grad) {
     return (qr_.householderQ().adjoint() * grad).tail(face_dim_);
 }
 
-void StageWorkspace::gather_held(const Eigen::Ref<const MatS>& C,
+bool StageWorkspace::gather_held(const Eigen::Ref<const MatS>& C,
                                  const Eigen::Ref<const VecS>& lo,
                                  const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
                                  const Eigen::Ref<const VecS>& y, VecS& r1) {
     const Eigen::Index m = C.rows();
     Eigen::Index k = 0;
     for (Eigen::Index i = 0; i < m; ++i) k += side[i] != 0;
-    CA_.resize(k, C.cols());
+    CG_.resize(k, C.cols());
     r1.resize(k);
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (side[i] == 0) continue;
-        CA_.row(j) = C.row(i);
+        CG_.row(j) = C.row(i);
         r1(j) = (side[i] > 0 ? hi(i) : lo(i)) - C.row(i).dot(y);
         ++j;
     }
+    const bool same = factored_ && CA_.rows() == k && CA_.cols() == C.cols() && CA_ == CG_;
+    if (!same) CA_.swap(CG_);
+    return same;
 }
 
 // The rank decisions. CAᵀ Π = Q R (pivoted QR, |R_ii| non-increasing) with d_i = |R_ii|,
@@ -264,13 +268,20 @@ VecS StageWorkspace::range_multipliers(const VecS& grad) const {
 
 VecS StageWorkspace::face_step(const Eigen::Ref<const MatS>& H, const VecS& dp) {
     // N = Q₂, the trailing columns of Q past the rank of the held rows, and P = Nᵀ H N
-    const Eigen::Index n = CA_.cols();
-    N_ = MatS::Zero(n, face_dim_);
-    N_.bottomRows(face_dim_).setIdentity();
-    N_.applyOnTheLeft(qr_.householderQ());
+    // N and P depend on the factorization and H only: a second solve on the same rows (the
+    // refinement from the first solve's point, a correction that comes back) keeps them
+    const bool kept = face_kept_ && HP_.rows() == H.rows() && HP_.cols() == H.cols() && HP_ == H;
+    if (!kept) {
+        const Eigen::Index n = CA_.cols();
+        N_ = MatS::Zero(n, face_dim_);
+        N_.bottomRows(face_dim_).setIdentity();
+        N_.applyOnTheLeft(qr_.householderQ());
+        const MatS HN = H * N_;
+        P_.noalias() = N_.transpose() * HN;
+        HP_ = H;
+        face_kept_ = true;
+    }
     n_ready_ = true;
-    const MatS HN = H * N_;
-    P_.noalias() = N_.transpose() * HN;
     return N_ * projected_step(H, N_.transpose() * (r_ - H * dp));
 }
 
@@ -295,12 +306,17 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
     }
     r_ = -(H * y + g);
     VecS r1;
-    gather_held(C, lo, hi, side, y, r1);
+    const bool factored = gather_held(C, lo, hi, side, y, r1) && rcond == rcond_;
     if (CA_.rows() == 0) {
+        factored_ = false;
         yp = y + solve_projected(H, r_);
         return;
     }
-    factor_held(rcond);
+    if (!factored) {
+        face_kept_ = false;
+        factor_held(rcond);
+        factored_ = true;
+    }
     const VecS dp = range_step(r1);
     face_dim_ = n - rank_;
     n_ready_ = false;
@@ -367,6 +383,7 @@ KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
                        CA_ == CZ_;
     if (!known) {
         held_valid_ = false;  // N_ below is this point's face, no longer the KKT point's
+        face_kept_ = false;
         const double top = CZ_.size() ? std::max(CZ_.cwiseAbs().maxCoeff(), 1e-300) : 1.0;
         N_ = CZ_.rows() ? null_space(CZ_, kKktRcond * top) : MatS::Identity(C.cols(), C.cols());
         n_ready_ = true;

@@ -63,8 +63,9 @@ private:
     // How the held rows' range is solved: one triangular solve (full row rank), one small QR
     // of the leading rows of R (a clear rank gap), or complete orthogonal decompositions.
     enum class Range { full, gap, general };
-    // Gathers the held rows into CA_ and their targets minus C y into r1.
-    void gather_held(const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
+    // Gathers the held rows into CA_ and their targets minus C y into r1. True when they are
+    // the rows the factorization in qr_ (at rcond_) was computed from: it stands.
+    bool gather_held(const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
                      const Eigen::Ref<const VecS>& hi, const std::int8_t* side,
                      const Eigen::Ref<const VecS>& y, VecS& r1);
     // Factors CA_ (qr_, and small_ on a clear rank gap): rank_, range_, face_ok_.
@@ -87,6 +88,7 @@ private:
     Eigen::ColPivHouseholderQR<MatS> qr_;  // of the held rows' transpose (N is Q₂)
     Eigen::HouseholderQR<MatS> small_;     // of [R11 R12]ᵀ (range_ == gap)
     MatS CA_, CZ_, N_, P_, T_, h_seen_;  // CA_: the KKT point's held rows, CZ_: certify's
+    MatS CG_, HP_;  // gather_held's scratch; the H that P_ = Nᵀ H N was formed with
     VecS r_, grad_;
     Eigen::Index face_dim_ = 0;  // columns of N
     Eigen::Index rank_ = 0;      // of the held rows at the call's rcond
@@ -98,6 +100,8 @@ private:
     bool held_valid_ = false;    // N_ (or qr_'s Q₂) is the face of CA_ at kKktRcond
     bool factor_valid_ = false;  // qr_ (and small_) factor CA_
     bool h_valid_ = false;       // h_seen_ and h_top_ are set
+    bool factored_ = false;      // qr_, small_, rank_, range_, face_ok_ factor CA_ at rcond_
+    bool face_kept_ = false;     // N_ and P_ are face_step's of that factorization with HP_
 };
 
 // Minimum-norm least-squares solution of A x = b; pivots ≤ cond × the largest are dropped.

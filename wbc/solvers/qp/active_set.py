@@ -246,7 +246,9 @@ def _guessed_set_corrections(
         seen.add(key)
         yp, zp = solve_on_active_set(H, g, C, lo, hi, upper, lower, y)
         cert = certify(H, g, C, lo, hi, yp, zp, k)
-        if not cert.passed and np.all(np.isfinite(yp)):
+        # sign-constrained multipliers change z only: they cannot mend a point that breaks a
+        # row (the primal residual is y's), so the NNLS runs only on a primal-feasible point
+        if not cert.passed and cert.primal <= PRIMAL_TOL and np.all(np.isfinite(yp)):
             zn = signed_multipliers(H, g, C, upper, lower, yp)
             cert_n = certify(H, g, C, lo, hi, yp, zn, k)
             if cert_n.passed:
