@@ -23,6 +23,7 @@ from stage_fuzz import BAD, small_stage, spoiled
 from wbc import _kernel
 from wbc.errors import InputError, InvalidParameterError, NonFiniteError, ShapeError
 from wbc.solvers.qp.active_set import _guessed_set_corrections, certified_optimum
+from wbc.solvers.qp.certificate import KKT_RCOND
 from wbc.solvers.qp.equality import CertifiedPoint, solve_on_active_set
 from wbc.solvers.qp.refine import tighten, tighten_reference
 
@@ -273,3 +274,80 @@ def test_bad_parameters_raise_invalid_parameter_error():
         _kernel.nnls(np.eye(3), np.ones(3), 0)
     with pytest.raises(ShapeError):
         _kernel.nnls(np.eye(3), np.ones(4), 10)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_kept_factorization_of_the_held_rows_is_theirs(seed):
+    """The kernel keeps the held rows' factorization, the face and its projected Hessian from
+    one KKT solve to the next on the same rows: whatever was solved between (the same rows with
+    another H, g, start or rank threshold; other rows), a solve gives the bits it gives on a
+    fresh factorization."""
+    H, g, C, lo, hi = talos_like_stage(600 + seed)
+    upper, lower = previous_set(seed, H, g, C, lo, hi, "same")
+    side = upper.astype(np.int8) - (lower & ~upper)
+    rng = np.random.default_rng(700 + seed)
+    y0 = rng.standard_normal(H.shape[0]) * 0.1
+    other = np.zeros_like(side)
+    other[rng.permutation(C.shape[0])[: max(1, int(np.count_nonzero(side)) // 2)]] = 1
+    _kernel.qp_kkt_point(H, g, C, lo, hi, other, y0)  # other rows: a fresh factorization next
+    ref = _kernel.qp_kkt_point(H, g, C, lo, hi, side, y0, KKT_RCOND)
+    B = rng.standard_normal(H.shape)
+    between = [
+        (H + 0.1 * B @ B.T, g, side, y0, KKT_RCOND),  # the same rows, another H: P is not kept
+        (H, 2.0 * g, side, 2.0 * y0, KKT_RCOND),
+        (H, g, side, y0, 1e-6),  # another rank threshold: the factorization is not kept
+        (H, g, other, y0, KKT_RCOND),
+    ]
+
+    def solve(Hs, gs, ss, ys, rcond=KKT_RCOND):
+        return _kernel.qp_kkt_point(Hs, gs, C, lo, hi, ss, ys, rcond)
+
+    for b in between:
+        solve(H, g, other, y0)
+        fresh = solve(*b)
+        solve(H, g, side, y0)  # b right after the reference's rows, then the reference again
+        for kept, own in ((solve(*b), fresh), (solve(H, g, side, y0), ref)):
+            assert np.array_equal(kept[0], own[0], equal_nan=True)
+            assert np.array_equal(kept[1], own[1], equal_nan=True)
+
+
+def _kernel_point(H, g, C, lo, hi, y, start):
+    """The kernel's corrected point from the set ``start`` (None when none certifies)."""
+    side = start[0].astype(np.int8) - (start[1] & ~start[0])
+    return _kernel.qp_correct_active_set(H, g, C, lo, hi, y, None, 50, np.inf, True, side)
+
+
+def _same_bits(a, b) -> None:
+    """Two kernel outputs (y, z, side, residuals, corrections) are the same bits."""
+    for x, y in zip(a[:3], b[:3], strict=True):
+        assert np.array_equal(x, y)
+    assert a[3:] == b[3:]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_kept_factorization_is_the_rows_own(seed):
+    """The kernel keeps the held rows' factorization (and the face's projected Hessian) from one
+    solve to the next when the rows are the same: a stage solved right after another with the
+    same rows but another H, g or bound, or after an unrelated stage, gives the same bits as
+    solved after itself."""
+    H, g, C, lo, hi = talos_like_stage(600 + seed)
+    start = previous_set(seed, H, g, C, lo, hi, "same")
+    y0 = np.random.default_rng(seed).standard_normal(H.shape[0]) * 0.1
+    ref = _kernel_point(H, g, C, lo, hi, y0, start)
+    assert ref is not None
+    _same_bits(ref, _kernel_point(H, g, C, lo, hi, y0, start))  # right after itself
+    rng = np.random.default_rng(700 + seed)
+    B = rng.standard_normal(H.shape)
+    others = [
+        (H + 0.1 * B @ B.T, g, lo, hi),  # the same rows, another H: P must not be kept
+        (H, 2.0 * g, lo, hi),
+        (H, g, lo - 0.01, hi + 0.01),
+    ]
+    for Ho, go, loo, hio in others:
+        _kernel_point(Ho, go, C, loo, hio, y0, start)
+        _same_bits(ref, _kernel_point(H, g, C, lo, hi, y0, start))
+    H2, g2, C2, lo2, hi2 = talos_like_stage(900 + seed)  # an unrelated stage between
+    _kernel.qp_correct_active_set(
+        H2, g2, C2, lo2, hi2, np.zeros(H2.shape[0]), None, 50, np.inf, True, None
+    )
+    _same_bits(ref, _kernel_point(H, g, C, lo, hi, y0, start))
