@@ -1,10 +1,11 @@
 """Whether this processor runs the instruction set the compiled kernel was built for.
 
 A build from source targets the building machine (x86-64-v3: AVX2, FMA, BMI2, when it runs
-them; see ``WBC_KERNEL_ISA`` in the installation guide). A kernel built that way and then run
-on an older processor would stop the interpreter with an illegal instruction on its first
-call; importing this module (``wbc`` does it first) runs :func:`check`, which turns that into
-an ``ImportError`` naming the missing features and how to rebuild.
+them; the CMake option ``WBC_KERNEL_ISA`` chooses, see "How it is built" in docs/kernel.md).
+A kernel built that way and then run on an older processor would stop the interpreter with an
+illegal instruction on its first call; importing this module (``wbc`` does it first) runs
+:func:`check`, which turns that into an ``ImportError`` naming the missing features and how to
+rebuild.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import platform
 from pathlib import Path
 
 #: The processor features (Linux ``/proc/cpuinfo`` flag names) that x86-64-v3 adds to the
-#: baseline and the compiler may use under ``-march=x86-64-v3``.
-X86_64_V3_FLAGS = ("avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave")
+#: baseline and the compiler may use under ``-march=x86-64-v3`` (``abm``: LZCNT).
+X86_64_V3_FLAGS = ("abm", "avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave")
 
 REBUILD = (
     "python -m pip install --force-reinstall --no-deps "

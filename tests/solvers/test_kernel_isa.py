@@ -12,7 +12,7 @@ from wbc import kernel_isa
 
 CPUINFO_V3 = """processor\t: 0
 vendor_id\t: AuthenticAMD
-flags\t\t: fpu sse sse2 ssse3 sse4_1 sse4_2 avx avx2 bmi1 bmi2 f16c fma movbe xsave popcnt
+flags\t\t: fpu sse sse2 ssse3 sse4_1 sse4_2 abm avx avx2 bmi1 bmi2 f16c fma movbe xsave popcnt
 processor\t: 1
 flags\t\t: fpu
 """
@@ -29,7 +29,7 @@ def test_the_build_record_names_the_modules_instruction_set():
 def test_cpu_flags_are_the_first_processors():
     flags = kernel_isa.cpu_flags(CPUINFO_V3)
     assert {"avx2", "fma", "bmi2"} <= flags
-    assert "fpu" in flags and len(flags) == 15
+    assert "fpu" in flags and len(flags) == 16
     assert kernel_isa.cpu_flags("no flags line") == set()
 
 
@@ -38,6 +38,7 @@ def test_missing_features():
     old = kernel_isa.cpu_flags(CPUINFO_OLD)
     assert kernel_isa.missing_features("x86-64-v3", v3) == []
     assert kernel_isa.missing_features("x86-64-v3", old) == [
+        "abm",
         "avx2",
         "bmi1",
         "bmi2",
@@ -58,7 +59,9 @@ def _record(monkeypatch, isa: str) -> None:
 def test_a_v3_kernel_on_an_older_processor_is_an_import_error(monkeypatch):
     _record(monkeypatch, "x86-64-v3")
     monkeypatch.setattr(kernel_isa, "_this_cpu_flags", lambda: kernel_isa.cpu_flags(CPUINFO_OLD))
-    with pytest.raises(ImportError, match=r"x86-64-v3.*lacks avx2, bmi1.*WBC_KERNEL_ISA=baseline"):
+    with pytest.raises(
+        ImportError, match=r"x86-64-v3.*lacks abm, avx2, bmi1.*WBC_KERNEL_ISA=baseline"
+    ):
         kernel_isa.check()
 
 
