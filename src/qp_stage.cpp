@@ -287,7 +287,7 @@ VecS StageWorkspace::face_step(const Eigen::Ref<const MatS>& H, const VecS& dp) 
 
 VecS StageWorkspace::held_multipliers(const Eigen::Ref<const MatS>& CA, const VecS& grad) const {
     const bool same =
-        factor_valid_ && CA_.rows() == CA.rows() && CA_.cols() == CA.cols() && CA_ == CA;
+        factored_ && CA_.rows() == CA.rows() && CA_.cols() == CA.cols() && CA_ == CA;
     if (same) return range_multipliers(grad);
     return least_squares(CA.transpose(), grad, kKktRcond);
 }
@@ -299,7 +299,7 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
                                double rcond) {
     const Eigen::Index n = y.size(), m = C.rows();
     z.setZero(m);
-    held_valid_ = factor_valid_ = false;
+    held_valid_ = false;
     if (n == 0) {
         yp = y;
         return;
@@ -327,7 +327,6 @@ void StageWorkspace::kkt_point(const Eigen::Ref<const MatS>& H, const Eigen::Ref
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (side[i] != 0) z(i) = za(j++);
     }
-    factor_valid_ = true;
     // the certificate's face is at KKT_RCOND: it is this one when both ranks agree
     held_valid_ = face_ok_;
 }

@@ -98,7 +98,6 @@ private:
     bool face_ok_ = false;     // the rank at kKktRcond is rank_ (the certificate's face)
     bool n_ready_ = false;     // N_ holds the face basis (else it comes from qr_)
     bool held_valid_ = false;    // N_ (or qr_'s Q₂) is the face of CA_ at kKktRcond
-    bool factor_valid_ = false;  // qr_ (and small_) factor CA_
     bool h_valid_ = false;       // h_seen_ and h_top_ are set
     bool factored_ = false;      // qr_, small_, rank_, range_, face_ok_ factor CA_ at rcond_
     bool face_kept_ = false;     // N_ and P_ are face_step's of that factorization with HP_

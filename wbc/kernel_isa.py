@@ -59,6 +59,8 @@ def check() -> None:
         from wbc._kernel_build import ISA
     except ImportError:
         return
+    if ISA == "baseline":
+        return  # nothing to check: /proc/cpuinfo is not read
     missing = missing_features(ISA, _this_cpu_flags())
     if missing:
         raise ImportError(
