@@ -77,6 +77,7 @@ nanobind_add_module(_kernel NOMINSIZE
   src/module.cpp
   src/gauss.cpp
   src/levels.cpp
+  src/level_stage.cpp
   src/rows.cpp
   src/ects.cpp
   src/ects_module.cpp
@@ -85,6 +86,8 @@ nanobind_add_module(_kernel NOMINSIZE
   src/qp_stage.cpp
   src/held_rows.cpp
   src/active_set.cpp
+  src/certified.cpp
+  src/stage_paths.cpp
   src/degenerate.cpp
   src/primal.cpp
   src/tighten.cpp

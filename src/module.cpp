@@ -18,14 +18,17 @@
 
 #include "active_set.hpp"
 #include "binding_checks.hpp"
+#include "certified.hpp"
 #include "collision.hpp"
 #include "degenerate.hpp"
 #include "gauss.hpp"
 #include "held_rows.hpp"
+#include "level_stage.hpp"
 #include "nnls.hpp"
 #include "primal.hpp"
 #include "qp_stage.hpp"
 #include "rows.hpp"
+#include "stage_paths.hpp"
 #include "standard_rows.hpp"
 
 void bind_ects(nanobind::module_& m);  // ects_module.cpp
@@ -567,6 +570,112 @@ nb::object qp_correct_active_set(const Eigen::Ref<const MatR>& H, const Eigen::R
     return point_tuple(p);
 }
 
+nb::object qp_certified_optimum(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                                const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                                const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
+                                const std::optional<Vec>& z, int max_corrections,
+                                double remaining, const std::optional<Mask>& start) {
+    check_stage(H, g, C, lo, hi, y);
+    if (z) check_shape("z", z->size(), 1, C.rows(), 1, false);
+    check_correction_args(max_corrections, remaining);
+    std::vector<std::int8_t> sd;
+    if (start) sd = side_entries(*start, C.rows());
+    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    wbc_kernel::StagePoint p;
+    if (!wbc_kernel::certified_optimum(stage_workspace(), s, Vec(y), z ? &*z : nullptr,
+                                       max_corrections, wbc_kernel::Deadline(remaining),
+                                       start ? &sd : nullptr, p)) {
+        return nb::none();
+    }
+    return point_tuple(p);
+}
+
+nb::object qp_stage_first(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                          const Eigen::Ref<const MatR>& CZ, const Eigen::Ref<const Vec>& cx,
+                          const Eigen::Ref<const Vec>& ln, const Eigen::Ref<const Vec>& un,
+                          bool feasible, const std::optional<Mask>& frozen,
+                          const std::optional<Vec>& y0, const std::optional<Vec>& free,
+                          const std::optional<Mask>& start, bool kkt_first, double remaining) {
+    const Eigen::Index n = H.rows(), m = CZ.rows();
+    check_shape("H", H.rows(), H.cols(), n, n, true);
+    check_shape("g", g.size(), 1, n, 1, false);
+    check_shape("CZ", CZ.rows(), CZ.cols(), m, n, true);
+    check_shape("cx", cx.size(), 1, m, 1, false);
+    check_shape("ln", ln.size(), 1, m, 1, false);
+    check_shape("un", un.size(), 1, m, 1, false);
+    if (y0) check_shape("y0", y0->size(), 1, n, 1, false);
+    if (free) check_shape("free", free->size(), 1, n, 1, false);
+    check_finite("H", H);
+    check_finite("g", g);
+    check_finite("CZ", CZ);
+    check_finite("cx", cx);
+    if (y0) check_finite("y0", *y0);
+    check_not_nan("ln", ln);
+    check_not_nan("un", un);
+    check_correction_args(0, remaining);
+    wbc_kernel::StageStart in;
+    in.H = H;
+    in.g = g;
+    in.CZ = CZ;
+    in.cx = cx;
+    in.ln = ln;
+    in.un = un;
+    in.feasible = feasible;
+    if (frozen) {
+        const std::vector<std::int8_t> fz = side_entries(*frozen, m);
+        in.frozen.assign(fz.begin(), fz.end());
+    }
+    in.y0 = y0;
+    in.free = free;
+    if (start) in.start = side_entries(*start, m);
+    in.kkt_first = kkt_first;
+    wbc_kernel::StageFirst out;
+    wbc_kernel::stage_first_paths(stage_workspace(), in, wbc_kernel::Deadline(remaining), out);
+    const bool reduced = out.R.has_value();
+    const bool done = out.path == wbc_kernel::FirstPath::unconstrained ||
+                      out.path == wbc_kernel::FirstPath::kkt_first;
+    const auto opt = [](std::optional<Vec>& v) -> nb::object {
+        return v ? to_numpy(std::move(*v)) : nb::none();
+    };
+    return nb::make_tuple(
+        static_cast<int>(out.path), to_numpy(std::move(out.lo)), to_numpy(std::move(out.hi)),
+        to_numpy(std::move(out.CZ)), reduced ? to_numpy(std::move(*out.R)) : nb::none(),
+        reduced ? to_numpy(std::move(out.H)) : nb::none(),
+        reduced ? to_numpy(std::move(out.g)) : nb::none(), reduced ? opt(out.y0) : nb::none(),
+        reduced ? opt(out.free) : nb::none(), done ? point_tuple(out.point) : nb::none(),
+        done ? side_array(out.strict) : nb::none());
+}
+
+nb::tuple qp_level_stage(const Eigen::Ref<const MatR>& B, const Eigen::Ref<const Vec>& e,
+                         double tol) {
+    check_shape("e", e.size(), 1, B.rows(), 1, false);
+    check_finite("B", B);
+    check_finite("e", e);
+    if (!(tol >= 0.0) || !std::isfinite(tol)) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("tol must be a finite threshold >= 0, got " +
+                                   std::to_string(tol)));
+    }
+    wbc_kernel::LevelStage out;
+    wbc_kernel::level_stage(wbc_kernel::Mat(B), e, tol, out);
+    const bool seen = out.rank > 0;
+    return nb::make_tuple(out.rank, to_numpy(std::move(out.N)),
+                          seen ? to_numpy(std::move(out.free)) : nb::none(),
+                          seen ? to_numpy(std::move(out.H)) : nb::none(),
+                          seen ? to_numpy(std::move(out.g)) : nb::none());
+}
+
+nb::tuple qp_null_space(const Eigen::Ref<const MatR>& B, double tol) {
+    check_finite("B", B);
+    if (!(tol >= 0.0) || !std::isfinite(tol)) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("tol must be a finite threshold >= 0, got " +
+                                   std::to_string(tol)));
+    }
+    wbc_kernel::NullSpace out = wbc_kernel::null_space_of(wbc_kernel::Mat(B), tol);
+    return nb::make_tuple(out.rank, to_numpy(std::move(out.N)), out.lead);
+}
+
 nb::object qp_tighten(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
                       const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
                       const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
@@ -865,6 +974,36 @@ NB_MODULE(_kernel, m) {
           "seconds (inf: none). Returns (y, z, side int8, (primal, stationarity, dual, "
           "complementarity, active rows, face gap), corrections), or None when no set "
           "certifies.");
+    m.def("qp_certified_optimum", &qp_certified_optimum, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
+          "y"_a, "z"_a.none(), "max_corrections"_a, "remaining"_a,
+          "start"_a.none() = nb::none(),
+          "The stage's exact optimum reached from (y, z) (or from the set `start` as in "
+          "qp_correct_active_set): the guessed-set corrections, or when they fail the "
+          "degenerate-vertex resolution, the primal active-set steps (from a feasible point) "
+          "and the point as given; then the tightening and the descent along the flat "
+          "directions of its face; no step starts after `remaining` seconds (inf: none). "
+          "Returns the point as qp_correct_active_set does, or None.");
+    m.def("qp_stage_first", &qp_stage_first, "H"_a, "g"_a, "CZ"_a, "cx"_a, "ln"_a, "un"_a,
+          "feasible"_a, "frozen"_a.none(), "y0"_a.none(), "free"_a.none(), "start"_a.none(),
+          "kkt_first"_a, "remaining"_a,
+          "The first paths of a cascade stage (H, g in y; rows CZ, their values cx at the start "
+          "point and their bounds ln, un in x): the stage's bounds and constant rows (frozen: "
+          "int8 per row), its unconstrained optimum (`free`, or H's minimum-norm one) when it "
+          "meets every row, the directions it sees, the previous set `start` corrected until "
+          "certified from y0 (kkt_first); no path after the first starts after `remaining` "
+          "seconds. Returns (path: 0 unconstrained, 1 kkt_first, 2 skipped, 3 open; lo, hi, "
+          "CZ, and when reduced R, H, g, y0, free; the point as qp_correct_active_set returns "
+          "it and the strictly active rows int8, or None).");
+    m.def("qp_level_stage", &qp_level_stage, "B"_a, "e"_a, "tol"_a,
+          "The stage data of a priority level with rows B (m x p, in the stage's basis) and "
+          "residual e: (rank at the absolute pivot threshold tol, null-space basis N, the "
+          "level's minimum-norm optimum, H = Bt^T Bt / lead^2 and g = -Bt^T e / lead^2 with Bt "
+          "= B without its part along N and lead its largest row norm); the last three None at "
+          "rank 0.");
+    m.def("qp_null_space", &qp_null_space, "B"_a, "tol"_a,
+          "Rank of B (m x p) at the absolute pivot threshold tol, an orthonormal basis N (p x "
+          "(p - rank)) of its null space and its leading pivot |R_00| (0 for an empty B), from "
+          "the pivoted QR of B^T.");
     m.def("qp_resolve_degenerate_vertex", &qp_resolve_degenerate_vertex, "H"_a, "g"_a, "C"_a,
           "lo"_a, "hi"_a, "y"_a, "remaining"_a,
           "The certified point of the rows near their bound at y (a degenerate vertex), held on "

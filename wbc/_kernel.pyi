@@ -293,6 +293,53 @@ def qp_correct_active_set(
     tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
     | None
 ): ...
+def qp_certified_optimum(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike | None,
+    max_corrections: int,
+    remaining: float,
+    start: npt.ArrayLike | None = None,
+) -> (
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None
+): ...
+def qp_stage_first(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    CZ: npt.ArrayLike,
+    cx: npt.ArrayLike,
+    ln: npt.ArrayLike,
+    un: npt.ArrayLike,
+    feasible: bool,
+    frozen: npt.ArrayLike | None,
+    y0: npt.ArrayLike | None,
+    free: npt.ArrayLike | None,
+    start: npt.ArrayLike | None,
+    kkt_first: bool,
+    remaining: float,
+) -> tuple[
+    int,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray | None,
+    np.ndarray | None,
+    np.ndarray | None,
+    np.ndarray | None,
+    np.ndarray | None,
+    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
+    | None,
+    np.ndarray | None,
+]: ...
+def qp_null_space(B: npt.ArrayLike, tol: float) -> tuple[int, np.ndarray, float]: ...
+def qp_level_stage(
+    B: npt.ArrayLike, e: npt.ArrayLike, tol: float
+) -> tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]: ...
 def nnls(A: npt.ArrayLike, b: npt.ArrayLike, maxiter: int) -> np.ndarray | None: ...
 def qp_tighten(
     H: npt.ArrayLike,

@@ -27,7 +27,7 @@ from wbc.solvers.qp.certificate import (
     certify,
     kkt_engine,
 )
-from wbc.solvers.qp.compiled_corrections import corrections_kernel, primal_kernel
+from wbc.solvers.qp.compiled_corrections import certified_kernel, corrections_kernel, primal_kernel
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 from wbc.solvers.qp.flat import descend_flat_face
@@ -36,6 +36,7 @@ from wbc.solvers.qp.refine import tighten
 __all__ = [
     "CertifiedPoint",
     "certified_optimum",
+    "certified_optimum_reference",
     "correct_active_set",
     "guess_active_set",
     "primal_active_set",
@@ -153,9 +154,11 @@ def certified_optimum(
     with a slope is taken down it, and corrected again): the stage's exact optimum reached from
     a backend's (y, z).
 
-    With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`), the guessed-set
-    corrections and the tightening run in one call of the kernel, and so do the
-    degenerate-vertex resolution and the primal active-set steps when the guessed sets fail.
+    With the compiled engine (:func:`wbc.solvers.qp.certificate.kkt_engine`) all of it is one
+    call of the kernel (:func:`wbc.solvers.qp.compiled_corrections.certified_kernel`): the
+    guessed-set corrections, the degenerate-vertex resolution and the primal active-set steps
+    when the guessed sets fail, the tightening and the descent;
+    :func:`certified_optimum_reference` takes the same steps one call at a time.
 
     Args:
         H, g, C, lo, hi, y, z, max_corrections, deadline, start: As for
@@ -164,6 +167,28 @@ def certified_optimum(
     Returns:
         The tightened certified point, or None (non-finite input, or no certificate).
     """
+    if not np.all(np.isfinite(y)):
+        return None
+    if kkt_engine() == "kernel":  # the whole of the reference below in one compiled call
+        return certified_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+    return certified_optimum_reference(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+
+
+def certified_optimum_reference(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray | None,
+    max_corrections: int = 40,
+    deadline: float = math.inf,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
+) -> CertifiedPoint | None:
+    """:func:`certified_optimum` step by step in Python (its solves, corrections and
+    certificates by :func:`wbc.solvers.qp.certificate.kkt_engine`): the reference of the
+    compiled call."""
     out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
     if out is None:
         return None

@@ -73,6 +73,35 @@ def corrections_kernel(
     return None if out is None else _point(out)
 
 
+def certified_kernel(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray | None,
+    max_corrections: int,
+    deadline: float,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
+) -> CertifiedPoint | None:
+    """The compiled twin of :func:`wbc.solvers.qp.active_set.certified_optimum_reference` (same
+    arguments and result) in one call of ``wbc._kernel.qp_certified_optimum``: the guessed-set
+    corrections, their fallbacks, the tightening and the flat-face descent.
+
+    Raises:
+        ShapeError: An argument of the wrong shape.
+        NonFiniteError: NaN or ±inf in H, g, C or y, NaN in a bound.
+        InvalidParameterError: A negative ``max_corrections`` or a NaN deadline.
+    """
+    zz = z if (z is not None and z.shape == lo.shape) else None
+    side = None if start is None else start[0].astype(np.int8) - (start[1] & ~start[0])
+    out = _kernel.qp_certified_optimum(
+        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), side
+    )
+    return None if out is None else _point(out)
+
+
 def tighten_kernel(
     H: np.ndarray,
     g: np.ndarray,

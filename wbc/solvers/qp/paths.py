@@ -13,7 +13,8 @@ from wbc.solvers.linalg import least_squares, null_space
 from wbc.solvers.qp.active_set import certified_optimum
 from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
-from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify
+from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify, kkt_engine
+from wbc.solvers.qp.first_paths import first_paths_kernel
 from wbc.solvers.qp.result import BUDGET, PARTIAL, RELAXED, SOLVED_AFTER_RETRY, StageInfo, worse
 from wbc.solvers.qp.rows import (
     Cascade,
@@ -195,31 +196,20 @@ class StagePaths:
         set pins (``face``), a cold solve (``cold``) and, with no feasible point known, the
         elastic stage (``elastic``). The first three give ``solved``, the others
         ``solved_after_retry``. Before every path the time budget is checked; once it is spent
-        the stage keeps its start point and the result says ``budget``.
+        the stage keeps its start point and the result says ``budget``. With the compiled KKT
+        engine the first two paths run in one kernel call
+        (:func:`wbc.solvers.qp.first_paths.first_paths_kernel`).
         """
         Z = cas.Z
         CZ, cx = cas.products()
-        lo, hi = stage_bounds(cas, cx)
-        CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
         y0 = None if x_warm is None else Z.T @ (x_warm - cas.x)
         trace = _Trace(free=free)
-        # the level's unconstrained optimum lies in range(H), inside the directions the stage
-        # sees: it is tried on the whole basis, before (and instead of) the reduction below
-        early = self.kkt_first and free is not None and cas.feasible
-        acc = self._path("unconstrained", cas, key, H, g, CZ, lo, hi, y0, trace) if early else None
-        trace.path = "unconstrained" if acc is not None else ""
-        # a feasible stage is solved on the directions it sees (y = R w); the elastic path
-        # (no feasible point yet) needs the whole basis
-        R = stage_range(H, g, CZ, lo, hi) if (cas.feasible and acc is None) else None
-        if R is not None:
-            if R.shape[1] == 0:  # the stage sees no direction: y = 0 is its optimum
-                return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
-            H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
-            y0 = None if y0 is None else R.T @ y0
-            trace.free = None if free is None else R.T @ free
-        for path in _PATHS if acc is None else ():
-            if path == "unconstrained" and early:
-                continue
+        first = self._first_paths if kkt_engine() == "kernel" else self._first_paths_reference
+        out = first(cas, key, H, g, CZ, cx, y0, trace)
+        if out is None:  # the stage sees no direction: y = 0 is its optimum
+            return np.zeros(Z.shape[1]), "skipped", 0, 0, None, "", None
+        H, g, CZ, lo, hi, y0, R, acc, later = out
+        for path in later if acc is None else ():
             if self._clock.expired():
                 cas.status = worse(cas.status, BUDGET)
                 trace.path = "budget"
@@ -239,6 +229,54 @@ class StagePaths:
             cas.status = worse(cas.status, PARTIAL)
             trace.path = "failed"
         return np.zeros(Z.shape[1]), trace.path, trace.iterations, trace.retries, None, "", None
+
+    def _first_paths_reference(self, cas: Cascade, key: str, H, g, CZ, cx, y0, trace: _Trace):
+        """The stage's bounds, constant rows, unconstrained optimum on the whole basis, its
+        range and reduction (numpy): (H, g, CZ, lo, hi, y0, R, accepted point or None, paths
+        left to try), or None when the stage sees no direction."""
+        lo, hi = stage_bounds(cas, cx)
+        CZ, lo, hi = drop_constant_rows(cas, CZ, lo, hi)
+        free = trace.free
+        # the level's unconstrained optimum lies in range(H), inside the directions the stage
+        # sees: it is tried on the whole basis, before (and instead of) the reduction below
+        early = self.kkt_first and free is not None and cas.feasible
+        acc = self._path("unconstrained", cas, key, H, g, CZ, lo, hi, y0, trace) if early else None
+        trace.path = "unconstrained" if acc is not None else ""
+        # a feasible stage is solved on the directions it sees (y = R w); the elastic path
+        # (no feasible point yet) needs the whole basis
+        R = stage_range(H, g, CZ, lo, hi) if (cas.feasible and acc is None) else None
+        if R is not None:
+            if R.shape[1] == 0:
+                return None
+            H, g, CZ = R.T @ H @ R, R.T @ g, CZ @ R
+            y0 = None if y0 is None else R.T @ y0
+            trace.free = None if free is None else R.T @ free
+        later = _PATHS[1:] if early else _PATHS
+        return H, g, CZ, lo, hi, y0, R, acc, later
+
+    def _first_paths(self, cas: Cascade, key: str, H, g, CZ, cx, y0, trace: _Trace):
+        """:meth:`_first_paths_reference` and the ``unconstrained`` and ``kkt_first`` paths in
+        one kernel call; the same return value."""
+        prev = self._masks.get(key)
+        valid = prev is not None and prev[0].shape == cx.shape and bool((prev[0] | prev[1]).any())
+        first = first_paths_kernel(
+            H, g, CZ, cx, cas.ln, cas.un, cas.feasible, cas.frozen, y0, trace.free,
+            prev if valid else None, self.kkt_first, self._clock.deadline,
+        )  # fmt: skip
+        if first.path == "skipped":
+            return None
+        if first.R is not None:
+            H, g, y0, trace.free = first.H, first.g, first.y0, first.free
+        acc = None
+        pt = first.point
+        if pt is not None and first.strict is not None:
+            trace.path = first.path
+            if first.path == "unconstrained":
+                trace.status = "unconstrained"
+            else:
+                self._clock.corrections += pt.certificate.corrections
+            acc = _Accepted(pt.y, first.strict, (pt.upper, pt.lower), pt.certificate)
+        return H, g, first.CZ, first.lo, first.hi, y0, first.R, acc, _PATHS[2:]
 
     def _accept(self, cas: Cascade, key: str, acc: _Accepted, trace: _Trace, R) -> tuple:
         """The return value of :meth:`_run` for a certified point (lifted by R when the stage

@@ -12,7 +12,7 @@ from wbc.solvers.gauss import stack_rows
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import null_space, null_space_and_solution
 from wbc.solvers.qp.budget import Clock
-from wbc.solvers.qp.certificate import KKTCertificate
+from wbc.solvers.qp.certificate import KKTCertificate, _kernel, kkt_engine
 from wbc.solvers.qp.result import BUDGET, StageInfo, worse
 from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade, positively_dependent
 
@@ -34,6 +34,36 @@ def _truncated(B: np.ndarray, N: np.ndarray) -> np.ndarray:
     if N.shape[1] == 0:
         return B
     return B - (B @ N) @ N.T
+
+
+def stage_null_space(B: np.ndarray, tol: float) -> tuple[int, np.ndarray, float]:
+    """:func:`wbc.solvers.linalg.null_space` of B at the absolute pivot threshold ``tol``: the
+    compiled pivoted QR with the compiled engine (``wbc._kernel.qp_null_space``), LAPACK's with
+    the other."""
+    if kkt_engine() == "kernel":
+        return _kernel.qp_null_space(B, tol)
+    return null_space(B, tol)
+
+
+def level_stage(B: np.ndarray, e: np.ndarray, tol: float) -> tuple:
+    """A level's stage data from its rows B (m×p, in the stage's basis) and residual e at the
+    absolute pivot threshold ``tol``: (rank, null-space basis N, the level's unconstrained
+    optimum, H, g), the last three None at rank 0.
+
+    The null space and the optimum come from one factorization of B (the closed form's kernel,
+    on B, not on H = BᵀB, whose condition number is squared); H = Btᵀ Bt and g = −Btᵀ e on the
+    rows without their truncated directions (:func:`_truncated`), scaled by 1 / |R₀₀|² (the
+    largest row norm of B). One kernel call with the compiled engine
+    (``wbc._kernel.qp_level_stage``), numpy and LAPACK with the other.
+    """
+    if kkt_engine() == "kernel":
+        return _kernel.qp_level_stage(B, e, tol)
+    rank, N, lead, free = null_space_and_solution(B, e, tol)
+    if rank == 0:
+        return rank, N, None, None, None
+    scale = 1.0 / (lead * lead)
+    Bt = _truncated(B, N)
+    return rank, N, free, (Bt.T @ Bt) * scale, -(Bt.T @ e) * scale
 
 
 class CascadeStages:
@@ -71,17 +101,11 @@ class CascadeStages:
             return _norm(r_vec)
         B = A @ Z[:nv]
         tol = self.rcond * max(_norm(A), _TINY)
-        # the level's null space and its unconstrained optimum (the closed form's kernel, on B,
-        # not on H = BᵀB, whose condition number is squared) from one factorization
-        rank, N, lead, free = null_space_and_solution(B, r_vec, tol)
+        rank, N, free, H, g = level_stage(B, r_vec, tol)
         strict, path, cert = None, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
         else:
-            scale = 1.0 / (lead * lead)
-            Bt = _truncated(B, N)
-            H = (Bt.T @ Bt) * scale
-            g = -(Bt.T @ r_vec) * scale
             # (no backend call when the unconstrained optimum meets the rows)
             if self._out_of_time(cas, name, t0):  # the factorizations may use up the budget
                 return float("nan")
@@ -102,7 +126,7 @@ class CascadeStages:
         Zq = Z[:nv]
         rank, N = 0, None
         if p:
-            rank, N, _ = null_space(Zq, self.rcond)
+            rank, N, _ = stage_null_space(Zq, self.rcond)
         fixed, path, cert = 0, "", None
         if rank == 0:
             status, iters, retries = "skipped", 0, 0
@@ -248,7 +272,7 @@ class CascadeStages:
             return 0
         rows = np.zeros(cas.Cn.shape[0], dtype=bool)
         rows[idx[pair]] = True
-        rank, N, _ = null_space(CZ[rows], self.rcond)
+        rank, N, _ = stage_null_space(CZ[rows], self.rcond)
         cas.Z = cas.Z @ N
         cas.frozen = rows if cas.frozen is None else (cas.frozen | rows)
         return rank
@@ -264,7 +288,7 @@ class CascadeStages:
         if strict is None or not strict.any() or Z.shape[1] == 0 or self._clock.expired():
             cas.Z = Z  # (out of time: no later stage runs, the basis is not needed)
             return 0
-        rank, N, _ = null_space(cas.Cn[strict] @ Z, self.rcond)
+        rank, N, _ = stage_null_space(cas.Cn[strict] @ Z, self.rcond)
         cas.Z = Z @ N
         cas.frozen = strict if cas.frozen is None else (cas.frozen | strict)
         return rank
