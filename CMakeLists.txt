@@ -88,6 +88,7 @@ nanobind_add_module(_kernel NOMINSIZE
   src/active_set.cpp
   src/certified.cpp
   src/stage_paths.cpp
+  src/pinning.cpp
   src/degenerate.cpp
   src/primal.cpp
   src/tighten.cpp

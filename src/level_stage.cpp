@@ -49,4 +49,23 @@ NullSpace null_space_of(const Eigen::Ref<const Mat>& B, double tol) {
     return out;
 }
 
+bool base_rows(const Eigen::Ref<const MatR>& Mb, const Eigen::Ref<const MatR>& Jc,
+               const Eigen::Ref<const Vec>& hb, Vec& x0, Mat& Z) {
+    const Eigen::Index nu = Mb.rows(), nv = Mb.cols(), n = nv + Jc.rows();
+    Mat Et(n, nu);
+    Et.topRows(nv) = Mb.transpose();
+    Et.bottomRows(Jc.rows()) = -Jc.leftCols(nu);
+    Eigen::HouseholderQR<Mat> qr(Et);
+    const auto R = qr.matrixQR().topRows(nu).triangularView<Eigen::Upper>();
+    for (Eigen::Index i = 0; i < nu; ++i) {
+        if (qr.matrixQR()(i, i) == 0.0) return false;
+    }
+    const Vec c = R.transpose().solve(-hb);
+    Mat Q = Mat::Identity(n, n);
+    Q.applyOnTheLeft(qr.householderQ());
+    x0 = Q.leftCols(nu) * c;
+    Z = Q.rightCols(n - nu);
+    return true;
+}
+
 }  // namespace wbc_kernel

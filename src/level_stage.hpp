@@ -32,4 +32,11 @@ struct NullSpace {
 };
 NullSpace null_space_of(const Eigen::Ref<const Mat>& B, double tol);
 
+// The base rows of the dynamics E x = −h_b, E = [M_b, −(J_cᵀ)_b] (nu × n, n = nv + nc): the
+// minimum-norm solution x0 and an orthonormal basis Z of their null space from the Householder
+// QR Eᵀ = Q R (x0 = Q₁ R⁻ᵀ (−h_b), Z = Q₂; rows.base_rows). False when R has a zero pivot (E
+// row-rank deficient).
+bool base_rows(const Eigen::Ref<const MatR>& Mb, const Eigen::Ref<const MatR>& Jc,
+               const Eigen::Ref<const Vec>& hb, Vec& x0, Mat& Z);
+
 }  // namespace wbc_kernel

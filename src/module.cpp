@@ -25,6 +25,7 @@
 #include "held_rows.hpp"
 #include "level_stage.hpp"
 #include "nnls.hpp"
+#include "pinning.hpp"
 #include "primal.hpp"
 #include "qp_stage.hpp"
 #include "rows.hpp"
@@ -676,6 +677,49 @@ nb::tuple qp_null_space(const Eigen::Ref<const MatR>& B, double tol) {
     return nb::make_tuple(out.rank, to_numpy(std::move(out.N)), out.lead);
 }
 
+nb::tuple qp_pin_search(const Eigen::Ref<const MatR>& CZ, const Eigen::Ref<const Vec>& cx,
+                        const Eigen::Ref<const Vec>& ln, const Eigen::Ref<const Vec>& un,
+                        const std::optional<Mask>& frozen, const std::optional<Vec>& trial) {
+    const Eigen::Index m = CZ.rows(), p = CZ.cols();
+    check_shape("cx", cx.size(), 1, m, 1, false);
+    check_shape("ln", ln.size(), 1, m, 1, false);
+    check_shape("un", un.size(), 1, m, 1, false);
+    if (trial) check_shape("trial", trial->size(), 1, p, 1, false);
+    check_finite("CZ", CZ);
+    check_finite("cx", cx);
+    if (trial) check_finite("trial", *trial);
+    check_not_nan("ln", ln);
+    check_not_nan("un", un);
+    std::vector<bool> fz;
+    if (frozen) {
+        const std::vector<std::int8_t> f = side_entries(*frozen, m);
+        fz.assign(f.begin(), f.end());
+    }
+    wbc_kernel::PinSearch out =
+        wbc_kernel::pin_search(wbc_kernel::MatS(CZ), cx, ln, un, fz, trial);
+    return nb::make_tuple(out.rows.empty() ? nb::none() : side_array(out.rows),
+                          out.witness ? to_numpy(std::move(*out.witness)) : nb::none());
+}
+
+nb::object qp_base_rows(const Eigen::Ref<const MatR>& Mb, const Eigen::Ref<const MatR>& Jc,
+                        const Eigen::Ref<const Vec>& hb) {
+    const Eigen::Index nu = Mb.rows(), nv = Mb.cols();
+    if (nu > nv || nu == 0) {
+        raise_error("InvalidParameterError",
+                    nb::make_tuple("M_b must have 0 < rows <= columns, got " +
+                                   std::to_string(nu) + " x " + std::to_string(nv)));
+    }
+    check_shape("Jc", Jc.rows(), Jc.cols(), Jc.rows(), nv, true);
+    check_shape("h_b", hb.size(), 1, nu, 1, false);
+    check_finite("M_b", Mb);
+    check_finite("Jc", Jc);
+    check_finite("h_b", hb);
+    wbc_kernel::Vec x0;
+    wbc_kernel::Mat Z;
+    if (!wbc_kernel::base_rows(Mb, Jc, hb, x0, Z)) return nb::none();
+    return nb::make_tuple(to_numpy(std::move(x0)), to_numpy(std::move(Z)));
+}
+
 nb::object qp_tighten(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
                       const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
                       const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
@@ -1004,6 +1048,16 @@ NB_MODULE(_kernel, m) {
           "Rank of B (m x p) at the absolute pivot threshold tol, an orthonormal basis N (p x "
           "(p - rank)) of its null space and its leading pivot |R_00| (0 for an empty B), from "
           "the pivoted QR of B^T.");
+    m.def("qp_pin_search", &qp_pin_search, "CZ"_a, "cx"_a, "ln"_a, "un"_a, "frozen"_a.none(),
+          "trial"_a.none(),
+          "The rows of CZ tight at the start point (values cx, bounds ln, un; frozen rows, int8, "
+          "left out) that a nearly vanishing convex combination of their signed unit normals "
+          "pins, and the direction that showed the tight rows apart (`trial` tried first). "
+          "Returns (rows int8 or None when none is pinned, witness or None).");
+    m.def("qp_base_rows", &qp_base_rows, "Mb"_a, "Jc"_a, "hb"_a,
+          "The base rows E x = -h_b of the dynamics, E = [M_b, -(J_c^T)_b]: (x0, Z), the "
+          "minimum-norm solution and an orthonormal basis of the null space from the "
+          "Householder QR of E^T, or None when E is row-rank deficient.");
     m.def("qp_resolve_degenerate_vertex", &qp_resolve_degenerate_vertex, "H"_a, "g"_a, "C"_a,
           "lo"_a, "hi"_a, "y"_a, "remaining"_a,
           "The certified point of the rows near their bound at y (a degenerate vertex), held on "

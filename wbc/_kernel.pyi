@@ -336,6 +336,17 @@ def qp_stage_first(
     | None,
     np.ndarray | None,
 ]: ...
+def qp_pin_search(
+    CZ: npt.ArrayLike,
+    cx: npt.ArrayLike,
+    ln: npt.ArrayLike,
+    un: npt.ArrayLike,
+    frozen: npt.ArrayLike | None,
+    trial: npt.ArrayLike | None,
+) -> tuple[np.ndarray | None, np.ndarray | None]: ...
+def qp_base_rows(
+    Mb: npt.ArrayLike, Jc: npt.ArrayLike, hb: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray] | None: ...
 def qp_null_space(B: npt.ArrayLike, tol: float) -> tuple[int, np.ndarray, float]: ...
 def qp_level_stage(
     B: npt.ArrayLike, e: npt.ArrayLike, tol: float

@@ -1,6 +1,7 @@
-"""The compiled stage data of a priority level and the compiled null spaces of the cascade
-against their numpy/LAPACK references (:func:`wbc.solvers.qp.stages.level_stage` and
-:func:`wbc.solvers.qp.stages.stage_null_space` on both KKT engines).
+"""The compiled stage data of a priority level, the compiled null spaces of the cascade and its
+base rows against their numpy/LAPACK references (:func:`wbc.solvers.qp.stages.level_stage`,
+:func:`wbc.solvers.qp.stages.stage_null_space` and :func:`wbc.solvers.qp.rows.base_rows` on
+both KKT engines).
 
 Levels shaped like the cascade's (wide and tall, of full and deficient rank, a rank-0 level, no
 rows): the same rank, the same null space (as a span), the same unconstrained optimum, H and g
@@ -15,6 +16,7 @@ from kkt_engines import engine
 
 from wbc import _kernel
 from wbc.errors import InvalidParameterError, NonFiniteError, ShapeError
+from wbc.solvers.qp.rows import base_rows
 from wbc.solvers.qp.stages import level_stage, stage_null_space
 
 #: Agreement of the two, relative to max(1, the reference's largest entry).
@@ -85,3 +87,35 @@ def test_bad_arguments_raise_wbc_errors():
         _kernel.qp_level_stage(B, e, float("nan"))
     with pytest.raises(InvalidParameterError):
         _kernel.qp_null_space(B, -1.0)
+
+
+@pytest.mark.parametrize("nc", [0, 6, 12, 24])
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_base_rows_are_the_reference(seed, nc):
+    """The base rows of the dynamics (nu = 6, nv = 20, nc contact forces): the same minimum-norm
+    point and null space as LAPACK's QR, and both satisfy E x0 = −h_b, E Z = 0."""
+    rng = np.random.default_rng(seed)
+    nu, nv = 6, 20
+    A = rng.standard_normal((nv, nv))
+    M = A @ A.T + nv * np.eye(nv)
+    Jc, hb = rng.standard_normal((nc, nv)), rng.standard_normal(nu)
+    with engine("python"):
+        x_ref, Z_ref = base_rows(M[:nu], Jc, hb)
+    with engine("kernel"):
+        x0, Z = base_rows(M[:nu], Jc, hb)
+    E = np.hstack([M[:nu], -Jc[:, :nu].T])
+    assert _close(x0, x_ref)
+    assert Z.shape == Z_ref.shape == (nv + nc, nv + nc - nu)
+    assert _close(Z @ Z.T, Z_ref @ Z_ref.T)
+    np.testing.assert_allclose(E @ x0, -hb, rtol=0, atol=1e-12 * np.abs(E).max())
+    np.testing.assert_allclose(E @ Z, 0.0, rtol=0, atol=1e-12 * np.abs(E).max())
+
+
+def test_rank_deficient_base_rows_raise_on_both_engines():
+    nu, nv = 6, 10
+    Mb = np.zeros((nu, nv))
+    Mb[:, :nu] = np.eye(nu)
+    Mb[5] = 0.0  # a base row of zeros: E has rank 5
+    for name in ("python", "kernel"):
+        with engine(name), pytest.raises(np.linalg.LinAlgError):
+            base_rows(Mb, np.zeros((0, nv)), np.ones(nu))

@@ -11,6 +11,7 @@ from scipy.linalg import lapack
 from scipy.optimize import linprog, nnls
 
 from wbc.solvers.limits import ContactInfo
+from wbc.solvers.qp.certificate import _kernel, kkt_engine
 from wbc.solvers.qp.result import SOLVED, StageInfo
 
 #: Rows within this margin (unit-norm rows) of a bound are tight at a stage's start point.
@@ -26,6 +27,11 @@ BOUND_SLACK = 2e-9
 #: ‖Σ u_i s_i‖ / u_i under this are pinned: relaxing row i by t moves y by t u_i / ‖Σ u_j s_j‖.
 #: For a pair it is the test cos < −1 + 1e-9 (‖s₁ + s₂‖ < √(2e-9), u = ½).
 DEPENDENT_TOL = float(np.sqrt(2e-9))
+
+#: Round-off of ‖Σ u_i s_i‖ for unit normals s_i and Σ u_i = 1 (a few ulp times the rows):
+#: a smaller residual is taken as this, so that a row pinned by the test above carries a
+#: weight u_i > RESIDUAL_ROUND_OFF / DEPENDENT_TOL (2e-10), not one at round-off level.
+RESIDUAL_ROUND_OFF = 1e-14
 
 #: Directions of a stage that its Hessian, its linear term and its bounded rows all see below
 #: this (relative to max(1, the largest singular value of [H; gᵀ; C])) are left out of it.
@@ -100,6 +106,11 @@ def base_rows(Mb: np.ndarray, Jc: np.ndarray, hb: np.ndarray) -> tuple[np.ndarra
 
     M_b are the first nu rows of M (nu = ``robot.n_unactuated``, M_b's row count).
     """
+    if kkt_engine() == "kernel":  # the same QR in one compiled call
+        out = _kernel.qp_base_rows(Mb, Jc, hb)
+        if out is None:
+            raise np.linalg.LinAlgError("base rows rank deficient (a zero pivot of their QR)")
+        return out
     nu, nv = Mb.shape
     n = nv + Jc.shape[0]
     Et = np.empty((n, nu), order="F")
@@ -265,7 +276,9 @@ def positively_dependent(S: np.ndarray, trials=(), witness: list | None = None) 
         if total <= 0.0:
             break
         u /= total
-        resid = float(np.linalg.norm(S[rest].T @ u))
+        # (a residual under its round-off counts as that: a weight of round-off size next to
+        # an exact pair does not pin its row, whichever way the last digits fall)
+        resid = max(float(np.linalg.norm(S[rest].T @ u)), RESIDUAL_ROUND_OFF)
         hit = (u > 0.0) & (resid < DEPENDENT_TOL * u)
         if hit.sum() < 2:
             v = S[rest].T @ u

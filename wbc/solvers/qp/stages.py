@@ -13,8 +13,9 @@ from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.linalg import null_space, null_space_and_solution
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate, _kernel, kkt_engine
+from wbc.solvers.qp.pinning import pin_search
 from wbc.solvers.qp.result import BUDGET, StageInfo, worse
-from wbc.solvers.qp.rows import CONSTANT_ROW, TIGHT_MARGIN, Cascade, positively_dependent
+from wbc.solvers.qp.rows import Cascade
 
 _TINY = float(np.finfo(float).tiny)
 
@@ -241,37 +242,15 @@ class CascadeStages:
         if not cas.feasible or cas.Z.shape[1] == 0 or cas.Cn.shape[0] == 0:
             return 0
         CZ, cx = cas.products()
-        up = (cas.un - cx) <= TIGHT_MARGIN
-        low = (cx - cas.ln) <= TIGHT_MARGIN
-        if cas.frozen is not None:
-            up &= ~cas.frozen
-            low &= ~cas.frozen
-        n_up = int(np.count_nonzero(up))
-        idx = np.concatenate((np.flatnonzero(up), np.flatnonzero(low)))
-        if idx.size < 2:
-            return 0
-        S = CZ[idx]  # the signed normals: the upper rows', then the lower rows' negated
-        S[n_up:] *= -1.0
-        nrm = np.sqrt(np.add.reduce(S * S, axis=1))  # np.linalg.norm(S, axis=1)
-        keep = nrm > CONSTANT_ROW
-        n_keep = int(np.count_nonzero(keep))
-        if n_keep < 2:
-            return 0
-        if n_keep < keep.size:
-            S, idx, nrm = S[keep], idx[keep], nrm[keep]
-        S /= nrm[:, None]
         # the last witness of this stage (a direction of x) moved into this basis
         hints = self._apart_hints
         last = hints.get(key)
-        trials = () if last is None or last.shape[0] != cas.Z.shape[0] else (cas.Z.T @ last,)
-        witness: list[np.ndarray] = []
-        pair = positively_dependent(S, trials, witness)
-        if witness:
-            hints[key] = cas.Z @ witness[0]
-        if not pair.any():
+        trial = None if last is None or last.shape[0] != cas.Z.shape[0] else cas.Z.T @ last
+        rows, witness = pin_search(CZ, cx, cas.ln, cas.un, cas.frozen, trial)
+        if witness is not None:
+            hints[key] = cas.Z @ witness
+        if rows is None:
             return 0
-        rows = np.zeros(cas.Cn.shape[0], dtype=bool)
-        rows[idx[pair]] = True
         rank, N, _ = stage_null_space(CZ[rows], self.rcond)
         cas.Z = cas.Z @ N
         cas.frozen = rows if cas.frozen is None else (cas.frozen | rows)
