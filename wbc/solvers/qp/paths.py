@@ -1,5 +1,5 @@
 """One stage of the QP twin, solved and certified: the retry paths in order, the time budget
-checked before each, the elastic stage where no feasible point is known. (Past 400 lines: the
+checked before each, the elastic stage where no feasible point is known. (Past 500 lines: the
 paths share one trace and one certificate step, and split apart they would pass both around.)"""
 
 from __future__ import annotations
