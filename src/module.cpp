@@ -14,6 +14,7 @@
 #include <optional>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "active_set.hpp"
@@ -548,17 +549,27 @@ std::vector<std::int8_t> side_entries(const Mask& side, Eigen::Index rows) {
     return sd;
 }
 
-nb::object qp_correct_active_set(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
-                                 const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
-                                 const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
-                                 const std::optional<Vec>& z, int max_corrections,
-                                 double remaining, bool tighten, const std::optional<Mask>& start) {
+// The checked stage of a corrections call from a point (y, z) or a start set: its copy and the
+// start set's entries (empty without one).
+std::pair<wbc_kernel::Stage, std::vector<std::int8_t>> correction_call(
+    const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+    const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+    const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y, const std::optional<Vec>& z,
+    int max_corrections, double remaining, const std::optional<Mask>& start) {
     check_stage(H, g, C, lo, hi, y);
     if (z) check_shape("z", z->size(), 1, C.rows(), 1, false);
     check_correction_args(max_corrections, remaining);
     std::vector<std::int8_t> sd;
     if (start) sd = side_entries(*start, C.rows());
-    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    return {stage_copy(H, g, C, lo, hi), std::move(sd)};
+}
+
+nb::object qp_correct_active_set(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
+                                 const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
+                                 const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
+                                 const std::optional<Vec>& z, int max_corrections,
+                                 double remaining, bool tighten, const std::optional<Mask>& start) {
+    const auto [s, sd] = correction_call(H, g, C, lo, hi, y, z, max_corrections, remaining, start);
     const wbc_kernel::Deadline deadline(remaining);
     wbc_kernel::StagePoint p;
     const Vec y0 = y;
@@ -576,12 +587,7 @@ nb::object qp_certified_optimum(const Eigen::Ref<const MatR>& H, const Eigen::Re
                                 const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
                                 const std::optional<Vec>& z, int max_corrections,
                                 double remaining, const std::optional<Mask>& start) {
-    check_stage(H, g, C, lo, hi, y);
-    if (z) check_shape("z", z->size(), 1, C.rows(), 1, false);
-    check_correction_args(max_corrections, remaining);
-    std::vector<std::int8_t> sd;
-    if (start) sd = side_entries(*start, C.rows());
-    const wbc_kernel::Stage s = stage_copy(H, g, C, lo, hi);
+    const auto [s, sd] = correction_call(H, g, C, lo, hi, y, z, max_corrections, remaining, start);
     wbc_kernel::StagePoint p;
     if (!wbc_kernel::certified_optimum(stage_workspace(), s, Vec(y), z ? &*z : nullptr,
                                        max_corrections, wbc_kernel::Deadline(remaining),
