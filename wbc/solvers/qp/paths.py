@@ -171,11 +171,19 @@ class StagePaths:
         none = np.zeros(CZ.shape[0], dtype=bool)
         return _Accepted(y, none, (none, none.copy()), cert)
 
+    def _previous_set(self, key: str, m: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The previous tick's active set of stage ``key`` (upper, lower masks) when it has m
+        rows and holds one (an empty set is the ``unconstrained`` path's), else None."""
+        prev = self._masks.get(key)
+        if prev is None or prev[0].shape != (m,) or not (prev[0] | prev[1]).any():
+            return None
+        return prev
+
     def _kkt_first(self, key, H, g, CZ, lo, hi, y0) -> _Accepted | None:
         """The KKT point of the previous tick's active set, corrected until certified, before any
         backend call (an empty set is the ``unconstrained`` path's)."""
-        prev = self._masks.get(key)
-        if prev is None or prev[0].shape != lo.shape or not (prev[0] | prev[1]).any():
+        prev = self._previous_set(key, lo.shape[0])
+        if prev is None:
             return None
         y = np.zeros(H.shape[0]) if y0 is None else y0
         # the active-set corrections from that set's KKT point (a held row whose least-squares
@@ -257,11 +265,9 @@ class StagePaths:
     def _first_paths(self, cas: Cascade, key: str, H, g, CZ, cx, y0, trace: _Trace):
         """:meth:`_first_paths_reference` and the ``unconstrained`` and ``kkt_first`` paths in
         one kernel call; the same return value."""
-        prev = self._masks.get(key)
-        valid = prev is not None and prev[0].shape == cx.shape and bool((prev[0] | prev[1]).any())
         first = first_paths_kernel(
             H, g, CZ, cx, cas.ln, cas.un, cas.feasible, cas.frozen, y0, trace.free,
-            prev if valid else None, self.kkt_first, self._clock.deadline,
+            self._previous_set(key, cx.shape[0]), self.kkt_first, self._clock.deadline,
         )  # fmt: skip
         if first.path == "skipped":
             return None
