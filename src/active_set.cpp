@@ -14,8 +14,6 @@ namespace {
 using Side = std::vector<std::int8_t>;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-double inf_norm(const VecS& a) { return a.size() ? a.cwiseAbs().maxCoeff() : 0.0; }
-
 bool seen_before(const std::vector<Side>& seen, const Side& side) {
     return std::find(seen.begin(), seen.end(), side) != seen.end();
 }

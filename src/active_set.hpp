@@ -58,6 +58,11 @@ struct StagePoint {
     int corrections = 0;
 };
 
+// The stage's objective ½ yᵀ H y + gᵀ y.
+inline double objective(const Stage& s, const VecS& y) {
+    return 0.5 * y.dot(s.H * y) + s.g.dot(y);
+}
+
 // Corrections of the guessed active set from (y, z) (z may be null) until the certificate
 // passes: true with `out` set, false when it does not within max_corrections (cycle, a
 // consistent set that fails, a non-finite solve, the deadline). With `start` (one entry per

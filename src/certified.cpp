@@ -15,10 +15,6 @@ namespace {
 using Side = std::vector<std::int8_t>;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-double inf_norm(const VecS& a) { return a.size() ? a.cwiseAbs().maxCoeff() : 0.0; }
-
-double objective(const Stage& s, const VecS& y) { return (0.5 * y).dot(s.H * y) + s.g.dot(y); }
-
 // Largest violation of the rows at y (0 when there are none).
 double violation(const Stage& s, const VecS& y) {
     if (s.C.rows() == 0) return 0.0;

@@ -63,15 +63,15 @@ std::vector<bool> positively_dependent(const MatS& S, const std::optional<VecS>&
         u /= total;
         const VecS v = Sr.transpose() * u;
         const double resid = std::max(v.norm(), kResidualRoundOff);
-        int hits = 0;
-        for (Eigen::Index j = 0; j < r; ++j) hits += u(j) > 0.0 && resid < kDependentTol * u(j);
-        if (hits < 2) {
+        std::vector<Eigen::Index> hit;
+        for (Eigen::Index j = 0; j < r; ++j) {
+            if (u(j) > 0.0 && resid < kDependentTol * u(j)) hit.push_back(rest[static_cast<size_t>(j)]);
+        }
+        if (hit.size() < 2) {
             if (it == 0 && shows_apart(S, v)) witness = v;
             break;
         }
-        for (Eigen::Index j = 0; j < r; ++j) {
-            if (u(j) > 0.0 && resid < kDependentTol * u(j)) pinned[static_cast<size_t>(rest[j])] = true;
-        }
+        for (Eigen::Index i : hit) pinned[static_cast<size_t>(i)] = true;
     }
     return pinned;
 }

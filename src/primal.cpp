@@ -15,10 +15,6 @@ using Side = std::vector<std::int8_t>;
 using Mask = std::vector<bool>;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-double inf_norm(const VecS& a) { return a.size() ? a.cwiseAbs().maxCoeff() : 0.0; }
-
-double objective(const Stage& s, const VecS& y) { return 0.5 * y.dot(s.H * y) + s.g.dot(y); }
-
 // Rank of the held rows at KKT_RCOND of their largest singular value (active_set._rank).
 Eigen::Index held_rank(const Stage& s, const Side& side) {
     Eigen::Index k = 0;

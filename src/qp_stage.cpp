@@ -7,14 +7,6 @@
 
 namespace wbc_kernel {
 
-namespace {
-
-double inf_norm(const Eigen::Ref<const VecS>& a) {
-    return a.size() ? a.cwiseAbs().maxCoeff() : 0.0;
-}
-
-}  // namespace
-
 VecS least_squares(const Eigen::Ref<const MatS>& A, const Eigen::Ref<const VecS>& b, double cond) {
     const Eigen::Index m = A.rows(), n = A.cols();
     if (m == 0 || n == 0) return VecS::Zero(n);

@@ -27,6 +27,11 @@ constexpr double kFlatGuard = 1e-8;
 //: the certificate passes on it (and with a margin) whatever the exact value below it is.
 constexpr double kGapBound = 1e-12;
 
+// The largest |entry| of a (0 for an empty vector).
+inline double inf_norm(const Eigen::Ref<const VecS>& a) {
+    return a.size() ? a.cwiseAbs().maxCoeff() : 0.0;
+}
+
 struct KKTResiduals {
     double primal = 0.0;
     double stationarity = 0.0;

@@ -14,8 +14,6 @@ namespace {
 using Side = std::vector<std::int8_t>;
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 
-double inf_norm(const VecS& a) { return a.size() ? a.cwiseAbs().maxCoeff() : 0.0; }
-
 // A lower bound of λ_min of the symmetric G (its lower triangle) from its Cholesky factor:
 // ½ / ‖L⁻¹‖_F² − 2 err, or −1 when G is not positive definite in floating point
 // (rows._lambda_min_bound).

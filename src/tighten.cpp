@@ -11,8 +11,6 @@ namespace {
 
 using Side = std::vector<std::int8_t>;
 
-double inf_norm(const VecS& a) { return a.size() ? a.cwiseAbs().maxCoeff() : 0.0; }
-
 // How far each held row's multiplier has the wrong sign, 0 on rows whose bounds are within
 // `ranged_tol` of each other (either sign holds them) (refine._wrong_sign).
 VecS wrong_sign(const Stage& s, const VecS& z, const Side& side, double ranged_tol) {
@@ -82,8 +80,6 @@ VecS multipliers(const Stage& s, const VecS& y, VecS z, const Side& side) {
     const double scale = std::max({inf_norm(s.g), inf_norm(Hy), 1e-12});
     return stat <= kTight * scale ? zn : z;
 }
-
-double objective(const Stage& s, const VecS& y) { return 0.5 * y.dot(s.H * y) + s.g.dot(y); }
 
 }  // namespace
 
