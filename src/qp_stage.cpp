@@ -133,14 +133,39 @@ VecS solve_projected(const MatS& P, const VecS& rhs, double cond = kKktRcond) {
 
 }  // namespace
 
-VecS StageWorkspace::projected_step(const Eigen::Ref<const MatS>& H, const VecS& rhs) const {
+void StageWorkspace::factor_projected(const Eigen::Ref<const MatS>& H) {
     // the rank threshold of the projected Hessian is relative to H: on a face the held rows
     // make flat, P is round-off of H and a threshold relative to P itself would take that
-    // round-off for curvature (and step 1e16 times the gradient along it)
+    // round-off for curvature (and step 1e16 times the gradient along it); the factorization
+    // is solve_projected's, kept for every step on the same face
     const double p_top = P_.size() ? P_.cwiseAbs().maxCoeff() : 0.0;
     const double floor = kKktRcond * (H.size() ? H.cwiseAbs().maxCoeff() : 0.0);
-    if (!(p_top > floor)) return VecS::Zero(rhs.size());
-    return solve_projected(P_, rhs, std::max(kKktRcond, floor / p_top));
+    if (!(p_top > floor)) {
+        p_solve_ = ProjectedSolve::flat;
+        return;
+    }
+    const double cond = std::max(kKktRcond, floor / p_top);
+    p_llt_.compute(P_);
+    const double rc = p_llt_.info() == Eigen::Success ? p_llt_.rcond() : 0.0;
+    if (rc > kWellConditioned && rc > kThresholdMargin * cond) {
+        p_solve_ = ProjectedSolve::cholesky;
+        return;
+    }
+    p_cod_.setThreshold(cond);
+    p_cod_.compute(P_);
+    p_solve_ = ProjectedSolve::least_squares;
+}
+
+VecS StageWorkspace::projected_step(const VecS& rhs) const {
+    switch (p_solve_) {
+        case ProjectedSolve::cholesky:
+            return p_llt_.solve(rhs);
+        case ProjectedSolve::least_squares:
+            return p_cod_.solve(rhs);
+        case ProjectedSolve::flat:
+            break;
+    }
+    return VecS::Zero(rhs.size());
 }
 
 const MatS& StageWorkspace::face_basis() {
@@ -271,10 +296,11 @@ VecS StageWorkspace::face_step(const Eigen::Ref<const MatS>& H, const VecS& dp) 
         const MatS HN = H * N_;
         P_.noalias() = N_.transpose() * HN;
         HP_ = H;
+        factor_projected(H);
         face_kept_ = true;
     }
     n_ready_ = true;
-    return N_ * projected_step(H, N_.transpose() * (r_ - H * dp));
+    return N_ * projected_step(N_.transpose() * (r_ - H * dp));
 }
 
 VecS StageWorkspace::held_multipliers(const Eigen::Ref<const MatS>& CA, const VecS& grad) const {
