@@ -14,15 +14,38 @@ void level_stage(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e,
         out.N = Mat::Identity(p, p);
         return;
     }
-    LevelSolution sol;
-    solve_level_qr(B, e, tol, false, sol);
-    out.rank = sol.rank;
-    out.N = std::move(sol.null_basis);
-    if (out.rank == 0) return;
-    out.free = std::move(sol.w);
+    // one pivoted QR of Bᵀ (Bᵀ Π = Q R) decides the rank and gives N = Q₂; a tall B of full
+    // column rank is then solved as solve_level_qr solves it (solve_level_tall), the others
+    // from this QR (a rank-deficient tall B never tries the tall kernel, whose rank tests
+    // would fail)
+    Eigen::ColPivHouseholderQR<Mat> qr(B.transpose());
+    const Mat& QR = qr.matrixQR();
+    const Eigen::Index k = std::min(m, p);
+    Eigen::Index r = 0;
+    for (Eigen::Index i = 0; i < k; ++i) r += std::abs(QR(i, i)) > tol;
+    out.rank = static_cast<int>(r);
+    const Eigen::Index d = p - r;
+    out.N = Mat::Zero(p, d);  // the trailing columns of Q, Q applied to [0; I]
+    out.N.bottomRows(d).setIdentity();
+    out.N.applyOnTheLeft(qr.householderQ());
+    if (r == 0) return;
+    LevelSolution tall;
+    if (m > p && r == p && solve_level_tall(B, e, tol, false, tall)) {
+        out.free = std::move(tall.w);
+    } else {  // w = Q₁ c, c the (unique) least-squares solution of R_topᵀ c = Πᵀ e
+        const Vec pe = qr.colsPermutation().transpose() * e;
+        Vec t = Vec::Zero(p);
+        if (r == m) {
+            t.head(r) = QR.topLeftCorner(r, r).triangularView<Eigen::Upper>().transpose().solve(pe);
+        } else {
+            const Mat R_top = QR.topRows(r).triangularView<Eigen::Upper>();  // r × m
+            t.head(r) = R_top.transpose().householderQr().solve(pe);
+        }
+        out.free = qr.householderQ() * t;
+    }
     // the directions the rank threshold truncated are left out, as the closed form leaves them
     Mat Bt = B;
-    if (out.N.cols()) Bt.noalias() -= (B * out.N) * out.N.transpose();
+    if (d) Bt.noalias() -= (B * out.N) * out.N.transpose();
     const double lead = B.rowwise().norm().maxCoeff();
     const double scale = 1.0 / (lead * lead);
     out.H.noalias() = Bt.transpose() * Bt;

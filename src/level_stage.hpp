@@ -17,9 +17,10 @@ struct LevelStage {
 };
 
 // The level's rows B (m × p, in the stage's basis) and residual e (m) with the rank threshold
-// tol (absolute, on the pivots of Bᵀ): solve_level_qr for the rank, N and the optimum, and the
-// stage's H and g scaled by 1 / lead² (lead the largest row norm of B, |R₀₀| of the pivoted
-// QR). At rank 0, N is the identity and free, H, g are empty.
+// tol (absolute, on the pivots of Bᵀ): the rank, N and the optimum of solve_level_qr from one
+// pivoted QR of Bᵀ (the tall kernel only for a tall B of full column rank), and the stage's H
+// and g scaled by 1 / lead² (lead the largest row norm of B, |R₀₀| of the pivoted
+// QR). At rank 0, N is an orthonormal basis of the whole space and free, H, g are empty.
 void level_stage(const Eigen::Ref<const Mat>& B, const Eigen::Ref<const Vec>& e, double tol,
                  LevelStage& out);
 

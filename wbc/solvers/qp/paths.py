@@ -173,15 +173,21 @@ class StagePaths:
 
     def _previous_set(self, key: str, m: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The previous tick's active set of stage ``key`` (upper, lower masks) when it has m
-        rows and holds one (an empty set is the ``unconstrained`` path's), else None."""
+        rows, else None.
+
+        An empty set is kept too. On a stage whose Hessian is singular, the minimum-norm
+        unconstrained optimum (the ``unconstrained`` path) can break a row while another point
+        of the same optimal set meets every row: the previous tick's optimum was such a point,
+        and the empty set's KKT point from the warm start (the optimum nearest to it) is this
+        tick's, found without a backend call."""
         prev = self._masks.get(key)
-        if prev is None or prev[0].shape != (m,) or not (prev[0] | prev[1]).any():
+        if prev is None or prev[0].shape != (m,):
             return None
         return prev
 
     def _kkt_first(self, key, H, g, CZ, lo, hi, y0) -> _Accepted | None:
-        """The KKT point of the previous tick's active set, corrected until certified, before any
-        backend call (an empty set is the ``unconstrained`` path's)."""
+        """The KKT point of the previous tick's active set (possibly empty: see
+        :meth:`_previous_set`), corrected until certified, before any backend call."""
         prev = self._previous_set(key, lo.shape[0])
         if prev is None:
             return None
