@@ -138,7 +138,7 @@ VecS signed_multipliers(const Stage& s, const Side& side, const VecS& y) {
 
 bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
                              int max_corrections, const Deadline& deadline, StagePoint& out,
-                             const std::vector<std::int8_t>* start) {
+                             const std::vector<std::int8_t>* start, VecS* feasible) {
     if (start != nullptr) {
         // the start set's KKT point from y, then the corrections from that point and its
         // multipliers (the set guessed there: the start set itself unless a row it leaves free
@@ -147,11 +147,14 @@ bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, 
         VecS y1, z1;
         ws.kkt_point(s.H, s.g, s.C, s.lo, s.hi, start->data(), y, y1, z1);
         if (!y1.allFinite()) return false;
-        return guessed_set_corrections(ws, s, y1, &z1, max_corrections, deadline, out);
+        return guessed_set_corrections(ws, s, y1, &z1, max_corrections, deadline, out, nullptr,
+                                       feasible);
     }
     Side side = guess(s, y, z);
     VecS yp, zp;
     std::vector<Side> seen;
+    double least = kInf;  // the objective at *feasible
+    if (feasible != nullptr) feasible->resize(0);
     for (int k = 0; k <= max_corrections; ++k) {
         if (k && deadline.expired()) return false;
         if (seen_before(seen, side)) return false;  // cycling: the set came back
@@ -172,6 +175,13 @@ bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, 
         if (passed(cert)) {
             out = StagePoint{yp, zp, side, cert, k};
             return true;
+        }
+        if (feasible != nullptr && finite && cert.primal <= kPrimalTol) {
+            const double f = objective(s, yp);
+            if (f < least) {
+                least = f;
+                *feasible = yp;
+            }
         }
         if (!finite || !correct(s, yp, zp, side)) return false;
     }

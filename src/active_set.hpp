@@ -67,10 +67,14 @@ inline double objective(const Stage& s, const VecS& y) {
 // passes: true with `out` set, false when it does not within max_corrections (cycle, a
 // consistent set that fails, a non-finite solve, the deadline). With `start` (one entry per
 // row: +1 upper, -1 lower, 0 free), y is the start of that set's KKT point, and the
-// corrections run from that point and its multipliers (one call instead of two).
+// corrections run from that point and its multipliers (one call instead of two). With
+// `feasible`, a failure leaves there the feasible point of least objective the corrections
+// solved (primal residual within kPrimalTol), empty when none was: where the start is not
+// feasible, the fallbacks start from it.
 bool guessed_set_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
                              int max_corrections, const Deadline& deadline, StagePoint& out,
-                             const std::vector<std::int8_t>* start = nullptr);
+                             const std::vector<std::int8_t>* start = nullptr,
+                             VecS* feasible = nullptr);
 
 // The stage's exact optimum from a certified point (refine.tighten); `point` is left as it is
 // (and false returned) when no change is due or the tightened point is not accepted.

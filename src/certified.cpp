@@ -54,7 +54,8 @@ bool tightened(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
                int max_corrections, const Deadline& deadline, const Side* start,
                StagePoint& out) {
     if (!y.allFinite()) return false;
-    if (guessed_set_corrections(ws, s, y, z, max_corrections, deadline, out, start)) {
+    VecS visited;
+    if (guessed_set_corrections(ws, s, y, z, max_corrections, deadline, out, start, &visited)) {
         tighten(ws, s, out, deadline);
         return true;
     }
@@ -64,6 +65,11 @@ bool tightened(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
         ws.kkt_point(s.H, s.g, s.C, s.lo, s.hi, start->data(), y, y1, z1);
         if (!y1.allFinite()) return false;
         zp = &z1;
+    }
+    if (visited.size() && violation(s, y1) > kPrimalTol) {
+        // not feasible: the feasible point of least objective the corrections solved
+        y1 = std::move(visited);
+        zp = nullptr;
     }
     if (!after_corrections(ws, s, y1, zp, deadline, out)) return false;
     tighten(ws, s, out, deadline);

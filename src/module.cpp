@@ -568,18 +568,22 @@ nb::object qp_correct_active_set(const Eigen::Ref<const MatR>& H, const Eigen::R
                                  const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
                                  const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
                                  const std::optional<Vec>& z, int max_corrections,
-                                 double remaining, bool tighten, const std::optional<Mask>& start) {
+                                 double remaining, bool tighten, const std::optional<Mask>& start,
+                                 bool feasible) {
     const auto [s, sd] = correction_call(H, g, C, lo, hi, y, z, max_corrections, remaining, start);
     const wbc_kernel::Deadline deadline(remaining);
     wbc_kernel::StagePoint p;
     const Vec y0 = y;
+    Vec visited;
     if (!wbc_kernel::guessed_set_corrections(stage_workspace(), s, y0, z ? &*z : nullptr,
                                              max_corrections, deadline, p,
-                                             start ? &sd : nullptr)) {
-        return nb::none();
+                                             start ? &sd : nullptr, &visited)) {
+        if (!feasible) return nb::none();
+        return nb::make_tuple(nb::none(), visited.size() ? nb::cast(visited) : nb::none());
     }
     if (tighten) wbc_kernel::tighten(stage_workspace(), s, p, deadline);
-    return point_tuple(p);
+    if (!feasible) return point_tuple(p);
+    return nb::make_tuple(point_tuple(p), nb::none());
 }
 
 nb::object qp_certified_optimum(const Eigen::Ref<const MatR>& H, const Eigen::Ref<const Vec>& g,
@@ -1016,14 +1020,15 @@ NB_MODULE(_kernel, m) {
           "rows. Returns (qdd, f, top residual).");
     m.def("qp_correct_active_set", &qp_correct_active_set, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
           "y"_a, "z"_a.none(), "max_corrections"_a, "remaining"_a, "tighten"_a,
-          "start"_a.none() = nb::none(),
+          "start"_a.none() = nb::none(), "feasible"_a = false,
           "Active-set corrections of the stage from the point y and multipliers z (or None): "
           "the guessed set (or the set `start`, int8 per row: +1 upper, -1 lower, 0 free) "
           "solved exactly and corrected until its KKT certificate passes, then "
           "(tighten) tightened to the exact optimum; no correction starts after `remaining` "
           "seconds (inf: none). Returns (y, z, side int8, (primal, stationarity, dual, "
           "complementarity, active rows, face gap), corrections), or None when no set "
-          "certifies.");
+          "certifies. With `feasible`: (that tuple or None, and on failure the feasible point "
+          "of least objective the corrections solved, or None).");
     m.def("qp_certified_optimum", &qp_certified_optimum, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
           "y"_a, "z"_a.none(), "max_corrections"_a, "remaining"_a,
           "start"_a.none() = nb::none(),

@@ -30,8 +30,8 @@ SAME_COST = 1e-12
 
 #: How many of the 36 starts from points and of the 24 starts from sets below certify (as
 #: measured, on both).
-CERTIFIED_FROM_POINTS = 21
-CERTIFIED_FROM_SETS = 16
+CERTIFIED_FROM_POINTS = 23
+CERTIFIED_FROM_SETS = 17
 
 
 def objective(H, g, y) -> float:

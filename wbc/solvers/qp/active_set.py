@@ -27,7 +27,11 @@ from wbc.solvers.qp.certificate import (
     certify,
     kkt_engine,
 )
-from wbc.solvers.qp.compiled_corrections import certified_kernel, corrections_kernel, primal_kernel
+from wbc.solvers.qp.compiled_corrections import (
+    certified_kernel,
+    corrections_and_feasible,
+    primal_kernel,
+)
 from wbc.solvers.qp.degenerate import resolve_degenerate_vertex
 from wbc.solvers.qp.equality import CertifiedPoint, signed_multipliers, solve_on_active_set
 from wbc.solvers.qp.flat import descend_flat_face
@@ -100,7 +104,11 @@ def correct_active_set(
     corrections fail at a feasible point on a degenerate vertex (dependent rows near their
     bound), :func:`wbc.solvers.qp.degenerate.resolve_degenerate_vertex` tries the
     well-conditioned subsets of those rows in a fixed order; then primal active-set steps; and
-    last the backend's own point, when its certificate passes as it is.
+    last the backend's own point, when its certificate passes as it is. These fallbacks start
+    from the start point when it is feasible, else from the feasible point of least objective
+    the corrections solved (on a flat face of a singular stage the corrections can cycle
+    between two sets a row apart, each point within round-off of the optimum: the primal steps
+    from there end it).
 
     Args:
         H, g, C, lo, hi: The stage (module docstring).
@@ -119,22 +127,26 @@ def correct_active_set(
     """
     if not np.all(np.isfinite(y)):
         return None
+    args = (H, g, C, lo, hi, y, z, max_corrections, deadline)
     if kkt_engine() == "kernel":  # the compiled twin of the guessed-set corrections
-        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, False, start)
+        out, feasible = corrections_and_feasible(*args, False, start)
     else:
-        out = _guessed_set_corrections(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+        out, feasible = _corrections(*args, start)
     if out is not None:
         return out
-    y, z = _start_point(H, g, C, lo, hi, y, z, start)
+    y, z = _fallback_start(H, g, C, lo, hi, y, z, start, feasible)
     return _after_corrections(H, g, C, lo, hi, y, z, deadline) if np.all(np.isfinite(y)) else None
 
 
-def _start_point(H, g, C, lo, hi, y, z, start):
+def _fallback_start(H, g, C, lo, hi, y, z, start, feasible):
     """(y, z) the fallbacks start from: the KKT point of the set ``start`` from y, or (y, z)
-    itself without one."""
-    if start is None:
-        return y, z
-    return solve_on_active_set(H, g, C, lo, hi, start[0], start[1], y)
+    itself without one; when that point breaks a row, the corrections' ``feasible`` point
+    (with no multipliers) where they solved one."""
+    if start is not None:
+        y, z = solve_on_active_set(H, g, C, lo, hi, start[0], start[1], y)
+    if feasible is not None and np.all(np.isfinite(y)) and _violation(C @ y, lo, hi) > PRIMAL_TOL:
+        return feasible, None
+    return y, z
 
 
 def certified_optimum(
@@ -207,10 +219,12 @@ def _tightened(
     if not np.all(np.isfinite(y)):
         return None
     if kkt_engine() == "kernel":
-        out = corrections_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, True, start)
+        out, feasible = corrections_and_feasible(
+            H, g, C, lo, hi, y, z, max_corrections, deadline, True, start
+        )
         if out is not None:
             return out
-        y, z = _start_point(H, g, C, lo, hi, y, z, start)
+        y, z = _fallback_start(H, g, C, lo, hi, y, z, start, feasible)
         if not np.all(np.isfinite(y)):
             return None  # the start set's KKT point is not finite: nothing to fall back from
         out = _after_corrections(H, g, C, lo, hi, y, z, deadline)
@@ -255,19 +269,28 @@ def _guessed_set_corrections(
     With ``start`` (upper, lower masks), y is the start of that set's KKT point and the
     corrections run from that point and its multipliers (their first solve, from that point,
     refines it: a point solved from a far start carries the round-off of the far step)."""
+    return _corrections(H, g, C, lo, hi, y, z, max_corrections, deadline, start)[0]
+
+
+def _corrections(
+    H, g, C, lo, hi, y, z, max_corrections, deadline=math.inf, start=None
+) -> tuple[CertifiedPoint | None, np.ndarray | None]:
+    """:func:`_guessed_set_corrections`, and when it fails, the feasible point of least
+    objective its corrections solved (primal residual within PRIMAL_TOL), or None."""
     if start is not None:
         yp, zp = solve_on_active_set(H, g, C, lo, hi, start[0], start[1], y)
         if not np.all(np.isfinite(yp)):
-            return None
-        return _guessed_set_corrections(H, g, C, lo, hi, yp, zp, max_corrections, deadline)
+            return None, None
+        return _corrections(H, g, C, lo, hi, yp, zp, max_corrections, deadline)
     upper, lower = guess_active_set(C, lo, hi, y, z)
     seen: set[bytes] = set()
+    feasible, least = None, math.inf
     for k in range(max_corrections + 1):
         if k and time.perf_counter() > deadline:
-            return None
+            return None, feasible
         key = np.packbits(np.concatenate([upper, lower])).tobytes()
         if key in seen:
-            return None  # cycling: the set came back
+            return None, feasible  # cycling: the set came back
         seen.add(key)
         yp, zp = solve_on_active_set(H, g, C, lo, hi, upper, lower, y)
         cert = certify(H, g, C, lo, hi, yp, zp, k)
@@ -279,9 +302,11 @@ def _guessed_set_corrections(
             if cert_n.passed:
                 cert, zp = cert_n, zn
         if cert.passed:
-            return CertifiedPoint(yp, zp, upper.copy(), lower.copy(), cert)
+            return CertifiedPoint(yp, zp, upper.copy(), lower.copy(), cert), None
         if not np.all(np.isfinite(yp)):
-            return None
+            return None, feasible
+        if cert.primal <= PRIMAL_TOL and _objective(H, g, yp) < least:
+            feasible, least = yp.copy(), _objective(H, g, yp)
         cy = C @ yp
         v_hi, v_lo = cy - hi, lo - cy
         worst = np.maximum(v_hi, v_lo)
@@ -297,9 +322,9 @@ def _guessed_set_corrections(
         wrong = np.where(upper, -zp, 0.0) + np.where(lower, zp, 0.0)
         j = _first_max(wrong) if wrong.size else 0
         if not wrong.size or wrong[j] <= 0.0:
-            return None  # stationarity or complementarity fails on a consistent set
+            return None, feasible  # stationarity or complementarity fails on a consistent set
         upper[j] = lower[j] = False
-    return None
+    return None, feasible
 
 
 def primal_active_set(

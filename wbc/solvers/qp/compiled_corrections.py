@@ -44,7 +44,8 @@ def corrections_kernel(
     start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CertifiedPoint | None:
     """The guessed-set corrections from (y, z) in one compiled call, then (``tighten``) the
-    tightening of the certified point.
+    tightening of the certified point (:func:`corrections_and_feasible` without the feasible
+    point).
 
     Args:
         H, g, C, lo, hi: The stage (:mod:`wbc.solvers.qp.certificate`).
@@ -65,12 +66,39 @@ def corrections_kernel(
         NonFiniteError: NaN or ±inf in H, g, C or y, NaN in a bound.
         InvalidParameterError: A negative ``max_corrections`` or a NaN deadline.
     """
+    args = (H, g, C, lo, hi, y, z, max_corrections, deadline, tighten, start)
+    return corrections_and_feasible(*args)[0]
+
+
+def corrections_and_feasible(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray | None,
+    max_corrections: int,
+    deadline: float,
+    tighten: bool,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[CertifiedPoint | None, np.ndarray | None]:
+    """:func:`corrections_kernel`, and when no guessed set certifies, the feasible point of
+    least objective the corrections solved (primal residual within the certificate's
+    tolerance), or None when none was: where the start is not feasible, the fallbacks start
+    from it.
+
+    Args and raises: as :func:`corrections_kernel`.
+
+    Returns:
+        (the certified point or None, the feasible point (n,) or None).
+    """
     zz = z if (z is not None and z.shape == lo.shape) else None
     side = None if start is None else start[0].astype(np.int8) - (start[1] & ~start[0])
-    out = _kernel.qp_correct_active_set(
-        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), tighten, side
+    out, feasible = _kernel.qp_correct_active_set(
+        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), tighten, side, True
     )
-    return None if out is None else _point(out)
+    return (None if out is None else _point(out)), feasible
 
 
 def certified_kernel(
