@@ -102,20 +102,36 @@ def test_kkt_first_gives_the_default_level_costs_on_the_friction_bound_hqp():
 AGREE_FLAT = 1e-8
 
 
+#: Stages of the ``kkt_first`` cascade certified on the ``regularized`` path over those 300
+#: ticks, and main or rescue backend calls after the first tick (as measured: 40 and 2; the
+#: bounds leave a fifth and two calls of margin). The default cascade calls them 592 times.
+REGULARIZED_TORQUE_BOUND = 40
+BACKENDS_AFTER_FIRST_TICK = 4
+
+
 def test_kkt_first_gives_the_default_level_costs_on_the_torque_bound_hqp():
     """``talos-torque-bound``, HQP, 300 ticks: every level cost of the ``kkt_first`` cascade
     equals the default cascade's to AGREE_FLAT (without the descent along flat directions of
     :mod:`wbc.solvers.qp.flat`, ticks 5–10 differ by up to 7e-5), every tick certified, with
-    under a third of the backend calls."""
+    under a third of the backend calls. After the first tick its stages hardly call the main or
+    the rescue backends: where the previous tick's set fails, one regularized quadprog call
+    (counted as a backend call) certifies the stage."""
     _, pairs = _twins("talos-torque-bound", "hqp", 300)
     calls = [0, 0]
+    regularized = backends = 0
     for k, (a, b, _) in enumerate(pairs):
         assert b.status in ("solved", "solved_after_retry"), (k, b.status)
         for ca, cb in zip(_levels(a), _levels(b), strict=True):
             assert abs(ca - cb) <= AGREE_FLAT * max(1.0, abs(ca)), (k, _levels(a), _levels(b))
         calls[0] += a.counters["backend_calls"]
         calls[1] += b.counters["backend_calls"]
+        paths = [s.path for s in b.stages]
+        if k:
+            backends += sum(paths.count(p) for p in ("backend", "rescue", "cold"))
+        regularized += paths.count("regularized")
     assert calls[1] < calls[0] / 3, calls
+    assert regularized >= 0.8 * REGULARIZED_TORQUE_BOUND, regularized
+    assert backends <= BACKENDS_AFTER_FIRST_TICK, backends
 
 
 def test_both_cascades_meet_the_lexicographic_reference_on_the_nearly_parallel_rows():

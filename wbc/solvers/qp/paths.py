@@ -28,6 +28,7 @@ from wbc.solvers.qp.rows import (
 _PATHS = (
     "unconstrained",
     "kkt_first",
+    "regularized",
     "backend",
     "rescue",
     "start",
@@ -37,7 +38,7 @@ _PATHS = (
 )
 
 #: The paths whose certified point makes the stage ``solved`` (the others: solved after retry).
-_FIRST_TRY = ("unconstrained", "kkt_first", "backend")
+_FIRST_TRY = ("unconstrained", "kkt_first", "regularized", "backend")
 
 #: A row is taken as strictly active when the stage's objective gradient at its solution is
 #: above STRICT_GRAD × max(1, ‖g‖∞) (the limits do push back) and the row's multiplier is
@@ -75,6 +76,7 @@ class _Trace:
     z: np.ndarray | None = None
     first: Attempt | None = None
     free: np.ndarray | None = None
+    regularized: bool = False
 
     def note(self, a: Attempt) -> None:
         """Count an attempt and keep its status (and its multipliers when it succeeded)."""
@@ -204,11 +206,12 @@ class StagePaths:
 
         The paths, in order, each certified (:mod:`wbc.solvers.qp.certificate`) before it is
         accepted: the stage's unconstrained optimum when it meets every row
-        (``unconstrained``), the previous tick's active set (``kkt_first``), the main backend
+        (``unconstrained``), the previous tick's active set (``kkt_first``), when that set
+        failed one regularized dual active-set solve (``regularized``), the main backend
         warm-started (``backend``), the rescue backend from that point (``rescue``), the active-set
         correction from the feasible start y = 0 (``start``), the face of the rows the feasible
         set pins (``face``), a cold solve (``cold``) and, with no feasible point known, the
-        elastic stage (``elastic``). The first three give ``solved``, the others
+        elastic stage (``elastic``). The first four give ``solved``, the others
         ``solved_after_retry``. Before every path the time budget is checked; once it is spent
         the stage keeps its start point and the result says ``budget``. With the compiled KKT
         engine the first two paths run in one kernel call
@@ -314,6 +317,12 @@ class StagePaths:
             return acc
         if path == "kkt_first":
             return self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
+        if path == "regularized":
+            # after a previous tick's set that failed (the first tick, with none, takes the
+            # backend's point: kkt_first then follows that vertex of the optimal set)
+            if not self.kkt_first or self._previous_set(key, lo.shape[0]) is None:
+                return None
+            return self._regularized(key, H, g, CZ, lo, hi, trace)
         if path == "backend":
             a = self._attempt(key, H, g, CZ, lo, hi, y0, retry=False)
             trace.note(a)
@@ -335,7 +344,7 @@ class StagePaths:
                 acc = self._verified(b, H, g, CZ, lo, hi)
                 if acc is not None:
                     return acc
-            return self._regularized(key, H, g, CZ, lo, hi, trace)
+            return None if trace.regularized else self._regularized(key, H, g, CZ, lo, hi, trace)
         if path == "start":
             if not cas.feasible:
                 return None
@@ -350,11 +359,21 @@ class StagePaths:
         raise ValueError(f"unknown stage path {path!r}")
 
     def _regularized(self, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
-        """The end of the ``rescue`` path: each rescue backend that needs H ≻ 0 once on
-        H + ε I (:meth:`~wbc.solvers.qp.backends.QpsolversBackend.solve_regularized`), its
-        point certified as any other. On a semi-definite stage the proximal-point loop of
-        such a backend can stop along a flat direction, within its own tolerance but past what
-        the active-set correction can repair (a G1 level with a foot at its cone's apex)."""
+        """The ``regularized`` path (with ``kkt_first``, before the main backend; else the end
+        of the ``rescue`` path): each rescue backend that needs H ≻ 0 once on H + ε I
+        (:meth:`~wbc.solvers.qp.backends.QpsolversBackend.solve_regularized`), its point
+        certified as any other.
+
+        A dual active-set solver (quadprog's Goldfarb–Idnani) on H + ε I, ε = 1e-12 of H, ends
+        at the optimum nearest the minimum-norm one, whose active set the corrections then
+        hold on the exact stage. On the singular stages of an HQP where the previous tick's
+        set fails (the middle level of ``talos-torque-bound``: 32 directions, a Hessian of rank
+        15), that takes one call of under a millisecond and no correction, where the main
+        backend's proximal iterations take 3–6 ms. And on a semi-definite stage the
+        proximal-point loop of such a backend can stop along a flat direction, within its own
+        tolerance but past what the active-set correction can repair (a G1 level with a foot
+        at its cone's apex)."""
+        trace.regularized = True
         for backend in _each(self.rescue):
             if not getattr(backend, "needs_pd", False) or self._clock.expired():
                 continue

@@ -66,6 +66,8 @@ cascade's point goes out if it meets every row, so the answer is the one trying 
 * ``unconstrained`` (with ``kkt_first=True``): the stage's unconstrained optimum (the closed
   form's level kernel), when it meets every row; no backend call;
 * ``kkt_first`` (with ``kkt_first=True``): the previous tick's active set, no backend call;
+* ``regularized`` (with ``kkt_first=True``, when the previous tick's set failed): quadprog once
+  on H + εI, its point corrected until certified;
 * ``backend``: the main backend, warm-started;
 * ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
   from the main backend's point;
