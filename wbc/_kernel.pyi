@@ -1,9 +1,16 @@
 """Type stub of the compiled closed form (built from src/ by CMake and nanobind)."""
 
 from collections.abc import Sequence
+from typing import Literal, overload
 
 import numpy as np
 import numpy.typing as npt
+
+#: A certified stage point: (y, z, side int8, (primal, stationarity, dual, complementarity,
+#: active rows, face gap), corrections).
+_StagePoint = tuple[
+    np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int
+]
 
 DIAGNOSTIC_COLUMNS: tuple[str, ...]
 EIGEN_VERSION: str
@@ -277,6 +284,7 @@ def held_rows_closed_form(
     damping: float,
     nu: int,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float]: ...
+@overload
 def qp_correct_active_set(
     H: npt.ArrayLike,
     g: npt.ArrayLike,
@@ -289,10 +297,23 @@ def qp_correct_active_set(
     remaining: float,
     tighten: bool,
     start: npt.ArrayLike | None = None,
-) -> (
-    tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
-    | None
-): ...
+    feasible: Literal[False] = False,
+) -> _StagePoint | None: ...
+@overload
+def qp_correct_active_set(
+    H: npt.ArrayLike,
+    g: npt.ArrayLike,
+    C: npt.ArrayLike,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    y: npt.ArrayLike,
+    z: npt.ArrayLike | None,
+    max_corrections: int,
+    remaining: float,
+    tighten: bool,
+    start: npt.ArrayLike | None,
+    feasible: Literal[True],
+) -> tuple[_StagePoint | None, npt.NDArray[np.float64] | None]: ...
 def qp_certified_optimum(
     H: npt.ArrayLike,
     g: npt.ArrayLike,
