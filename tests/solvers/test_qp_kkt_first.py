@@ -134,6 +134,36 @@ def test_kkt_first_gives_the_default_level_costs_on_the_torque_bound_hqp():
     assert backends <= BACKENDS_AFTER_FIRST_TICK, backends
 
 
+#: Backend calls of the lowest HQP level of ``hubo2plus-friction-bound`` over 200 ticks without
+#: rescue backends (hence without the ``regularized`` path): 3 as measured (33 when an empty
+#: previous set is not tried); the bound leaves a factor two.
+LOWEST_LEVEL_BACKENDS = 6
+
+
+def test_an_empty_previous_set_is_tried_before_the_backend():
+    """The lowest level of that HQP is singular: its minimum-norm optimum breaks a friction
+    row while another of its optima meets every row. The previous tick's optimum was such a
+    point with no row held; the empty set's KKT point from the warm start certifies without a
+    backend call on all but a few ticks."""
+    bench = CASES["hubo2plus-friction-bound"]()
+    bench.options = dict(bench.options, qp_options={"time_budget": None, "rescue": None})
+    loop = ClosedLoop(bench, "hqp")
+    backends = 0
+    count = loop._count
+
+    def counted(cmd):
+        nonlocal backends
+        for res in cmd.results.values():
+            if isinstance(res, QPResult):
+                assert res.status in ("solved", "solved_after_retry"), res.status
+                backends += sum(s.name == "level 2" and s.path == "backend" for s in res.stages)
+        count(cmd)
+
+    loop._count = counted  # type: ignore[method-assign]
+    loop.run(200)
+    assert backends <= LOWEST_LEVEL_BACKENDS, backends
+
+
 def test_both_cascades_meet_the_lexicographic_reference_on_the_nearly_parallel_rows():
     """Tick 169 of that run (the two friction rows strictly active and nearly parallel): both
     cascades' level costs equal the lexicographic reference's (dense QPs level by level, daqp

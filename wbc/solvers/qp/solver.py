@@ -183,15 +183,17 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         feas_tol: Largest accepted row violation of a stage's point (unit-norm rows).
         active_tol: A row is reported active when its margin ≤ active_tol × ‖C_i‖.
         kkt_first: Before calling the backend, try the stage's unconstrained optimum (when it
-            meets every row), then the KKT point of the previous tick's active set; when one's
-            certificate passes, the backend is not called. Exact (a certified KKT point is the
+            meets every row), then the KKT point of the previous tick's active set, and when
+            that set fails, one regularized solve of a rescue backend that needs H ≻ 0
+            (quadprog on H + εI, the ``regularized`` path); when one's certificate passes, the
+            main backend is not called. Exact (a certified KKT point is the
             stage's optimum) and much cheaper: the backend then runs only on the stages a
             binding limit touches, when their active set changes. It puts a stage at another
             point of its optimal set than the backend's (a vertex); a tick where a later stage
             then fails to certify is solved once more cold (:meth:`_constrained`). On by
             default: on the binding benchmark cases its level costs are the default cascade's
             to 3e-9 (relative) or better, both within their certificates' resolution, with
-            0.01–0.6 backend calls per tick instead of 1.7–3.8. ``False`` gives the backend
+            0.01–0.15 backend calls per tick instead of 1.7–3.8. ``False`` gives the backend
             cascade.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
             closed-form stages, LAPACK directly, no backend) and keep that point when it meets
