@@ -30,46 +30,6 @@ def _point(out: tuple) -> CertifiedPoint:
     return CertifiedPoint(y, z, side > 0, side < 0, cert)
 
 
-def corrections_kernel(
-    H: np.ndarray,
-    g: np.ndarray,
-    C: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    y: np.ndarray,
-    z: np.ndarray | None,
-    max_corrections: int,
-    deadline: float,
-    tighten: bool,
-    start: tuple[np.ndarray, np.ndarray] | None = None,
-) -> CertifiedPoint | None:
-    """The guessed-set corrections from (y, z) in one compiled call, then (``tighten``) the
-    tightening of the certified point (:func:`corrections_and_feasible` without the feasible
-    point).
-
-    Args:
-        H, g, C, lo, hi: The stage (:mod:`wbc.solvers.qp.certificate`).
-        y: The start point (n,), finite.
-        z: Multipliers (m,) of the guess, or None (ignored when of another shape).
-        max_corrections: Bound on the set changes.
-        deadline: ``time.perf_counter()`` value after which no further correction starts.
-        tighten: Whether :func:`wbc.solvers.qp.refine.tighten` follows in the same call.
-        start: (upper, lower) boolean masks of a set (the previous tick's active set), or
-            None: with one, y is the start of that set's KKT point and the corrections run
-            from that point and its multipliers, in the same call.
-
-    Returns:
-        The certified point, or None when no guessed set certifies.
-
-    Raises:
-        ShapeError: An argument of the wrong shape.
-        NonFiniteError: NaN or ±inf in H, g, C or y, NaN in a bound.
-        InvalidParameterError: A negative ``max_corrections`` or a NaN deadline.
-    """
-    args = (H, g, C, lo, hi, y, z, max_corrections, deadline, tighten, start)
-    return corrections_and_feasible(*args)[0]
-
-
 def corrections_and_feasible(
     H: np.ndarray,
     g: np.ndarray,
@@ -83,15 +43,30 @@ def corrections_and_feasible(
     tighten: bool,
     start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[CertifiedPoint | None, np.ndarray | None]:
-    """:func:`corrections_kernel`, and when no guessed set certifies, the feasible point of
+    """The guessed-set corrections from (y, z) in one compiled call, then (``tighten``) the
+    tightening of the certified point; when no guessed set certifies, the feasible point of
     least objective the corrections solved (primal residual within the certificate's
     tolerance), or None when none was: where the start is not feasible, the fallbacks start
     from it.
 
-    Args and raises: as :func:`corrections_kernel`.
+    Args:
+        H, g, C, lo, hi: The stage (:mod:`wbc.solvers.qp.certificate`).
+        y: The start point (n,), finite.
+        z: Multipliers (m,) of the guess, or None (ignored when of another shape).
+        max_corrections: Bound on the set changes.
+        deadline: ``time.perf_counter()`` value after which no further correction starts.
+        tighten: Whether :func:`wbc.solvers.qp.refine.tighten` follows in the same call.
+        start: (upper, lower) boolean masks of a set (the previous tick's active set), or
+            None: with one, y is the start of that set's KKT point and the corrections run
+            from that point and its multipliers, in the same call.
 
     Returns:
         (the certified point or None, the feasible point (n,) or None).
+
+    Raises:
+        ShapeError: An argument of the wrong shape.
+        NonFiniteError: NaN or ±inf in H, g, C or y, NaN in a bound.
+        InvalidParameterError: A negative ``max_corrections`` or a NaN deadline.
     """
     zz = z if (z is not None and z.shape == lo.shape) else None
     side = None if start is None else start[0].astype(np.int8) - (start[1] & ~start[0])
