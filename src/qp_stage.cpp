@@ -122,16 +122,31 @@ constexpr double kThresholdMargin = 1e4;
 //: (|R_rr| ~ 1e-16 of the rows' scale, 1e-5 of the default threshold).
 constexpr double kDropMargin = 1e3;
 
-// w = P⁻¹ rhs by Cholesky when P is well conditioned, else the minimum-norm least squares at
-// the relative rank threshold `cond`.
+// w = P⁻¹ rhs, factored once (SymmetricSolve).
 VecS solve_projected(const MatS& P, const VecS& rhs, double cond = kKktRcond) {
-    Eigen::LLT<MatS> llt(P);
-    const double rc = llt.info() == Eigen::Success ? llt.rcond() : 0.0;
-    if (rc > kWellConditioned && rc > kThresholdMargin * cond) return llt.solve(rhs);
-    return least_squares(P, rhs, cond);
+    SymmetricSolve s;
+    s.compute(P, cond);
+    return s.solve(rhs);
 }
 
 }  // namespace
+
+void SymmetricSolve::compute(const MatS& P, double cond) {
+    empty_ = P.size() == 0;
+    cholesky_ = false;
+    if (empty_) return;
+    llt_.compute(P);
+    const double rc = llt_.info() == Eigen::Success ? llt_.rcond() : 0.0;
+    cholesky_ = rc > kWellConditioned && rc > kThresholdMargin * cond;
+    if (cholesky_) return;
+    cod_.setThreshold(cond);
+    cod_.compute(P);
+}
+
+VecS SymmetricSolve::solve(const VecS& rhs) const {
+    if (empty_) return VecS::Zero(rhs.size());
+    return cholesky_ ? VecS(llt_.solve(rhs)) : VecS(cod_.solve(rhs));
+}
 
 void StageWorkspace::factor_projected(const Eigen::Ref<const MatS>& H) {
     // the rank threshold of the projected Hessian is relative to H: on a face the held rows
@@ -140,32 +155,12 @@ void StageWorkspace::factor_projected(const Eigen::Ref<const MatS>& H) {
     // is solve_projected's, kept for every step on the same face
     const double p_top = P_.size() ? P_.cwiseAbs().maxCoeff() : 0.0;
     const double floor = kKktRcond * (H.size() ? H.cwiseAbs().maxCoeff() : 0.0);
-    if (!(p_top > floor)) {
-        p_solve_ = ProjectedSolve::flat;
-        return;
-    }
-    const double cond = std::max(kKktRcond, floor / p_top);
-    p_llt_.compute(P_);
-    const double rc = p_llt_.info() == Eigen::Success ? p_llt_.rcond() : 0.0;
-    if (rc > kWellConditioned && rc > kThresholdMargin * cond) {
-        p_solve_ = ProjectedSolve::cholesky;
-        return;
-    }
-    p_cod_.setThreshold(cond);
-    p_cod_.compute(P_);
-    p_solve_ = ProjectedSolve::least_squares;
+    p_flat_ = !(p_top > floor);
+    if (!p_flat_) p_solve_.compute(P_, std::max(kKktRcond, floor / p_top));
 }
 
 VecS StageWorkspace::projected_step(const VecS& rhs) const {
-    switch (p_solve_) {
-        case ProjectedSolve::cholesky:
-            return p_llt_.solve(rhs);
-        case ProjectedSolve::least_squares:
-            return p_cod_.solve(rhs);
-        case ProjectedSolve::flat:
-            break;
-    }
-    return VecS::Zero(rhs.size());
+    return p_flat_ ? VecS::Zero(rhs.size()) : p_solve_.solve(rhs);
 }
 
 const MatS& StageWorkspace::face_basis() {

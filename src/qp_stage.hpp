@@ -41,6 +41,21 @@ struct KKTResiduals {
     int active = 0;
 };
 
+// w = P⁻¹ rhs for a symmetric P, factored once: by Cholesky when P is well conditioned
+// (rcond above kWellConditioned and kThresholdMargin × cond), else the minimum-norm least
+// squares at the relative rank threshold cond (a complete orthogonal decomposition).
+class SymmetricSolve {
+public:
+    void compute(const MatS& P, double cond);
+    VecS solve(const VecS& rhs) const;
+
+private:
+    Eigen::LLT<MatS> llt_;
+    Eigen::CompleteOrthogonalDecomposition<MatS> cod_;
+    bool empty_ = true;
+    bool cholesky_ = false;
+};
+
 // Reusable work space of the stage solves (sized on first use, kept between calls).
 class StageWorkspace {
 public:
@@ -68,9 +83,6 @@ private:
     // How the held rows' range is solved: one triangular solve (full row rank), one small QR
     // of the leading rows of R (a clear rank gap), or complete orthogonal decompositions.
     enum class Range { full, gap, general };
-    // How the projected Hessian is solved: no step (round-off of H only), Cholesky (well
-    // conditioned), minimum-norm least squares (near singular).
-    enum class ProjectedSolve { flat, cholesky, least_squares };
     // Gathers the held rows into CA_ and their targets minus C y into r1. True when they are
     // the rows the factorization in qr_ (at rcond_) was computed from: it stands.
     bool gather_held(const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
@@ -84,7 +96,7 @@ private:
     VecS range_multipliers(const VecS& grad) const;
     // The step along the face N (formed here): N w with w the projected Hessian's solution.
     VecS face_step(const Eigen::Ref<const MatS>& H, const VecS& dp);
-    // Factors the projected Hessian P_ formed with H (p_solve_, p_llt_ or p_cod_).
+    // Factors the projected Hessian P_ formed with H (p_solve_, unless p_flat_).
     void factor_projected(const Eigen::Ref<const MatS>& H);
     // The step along the face from the factored projected Hessian and its right-hand side.
     VecS projected_step(const VecS& rhs) const;
@@ -97,9 +109,8 @@ private:
 
     Eigen::ColPivHouseholderQR<MatS> qr_;  // of the held rows' transpose (N is Q₂)
     Eigen::HouseholderQR<MatS> small_;     // of [R11 R12]ᵀ (range_ == gap)
-    Eigen::LLT<MatS> p_llt_;                          // of P_ (p_solve_ == cholesky)
-    Eigen::CompleteOrthogonalDecomposition<MatS> p_cod_;  // of P_ (least_squares)
-    ProjectedSolve p_solve_ = ProjectedSolve::flat;
+    SymmetricSolve p_solve_;  // of P_, unless p_flat_ (P_ is round-off of H: no step)
+    bool p_flat_ = true;
     MatS CA_, CZ_, N_, P_, T_, h_seen_;  // CA_: the KKT point's held rows, CZ_: certify's
     MatS CG_, HP_;  // gather_held's scratch; the H that P_ = Nᵀ H N was formed with
     VecS r_, grad_;

@@ -305,8 +305,10 @@ def _corrections(
             return CertifiedPoint(yp, zp, upper.copy(), lower.copy(), cert), None
         if not np.all(np.isfinite(yp)):
             return None, feasible
-        if cert.primal <= PRIMAL_TOL and _objective(H, g, yp) < least:
-            feasible, least = yp.copy(), _objective(H, g, yp)
+        if cert.primal <= PRIMAL_TOL:
+            f = _objective(H, g, yp)
+            if f < least:
+                feasible, least = yp.copy(), f
         cy = C @ yp
         v_hi, v_lo = cy - hi, lo - cy
         worst = np.maximum(v_hi, v_lo)

@@ -318,8 +318,8 @@ class StagePaths:
         if path == "kkt_first":
             return self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
         if path == "regularized":
-            # after a previous tick's set that failed (the first tick, with none, takes the
-            # backend's point: kkt_first then follows that vertex of the optimal set)
+            # only after a previous tick's set failed: a stage with none (the first tick) takes
+            # the backend's point, whose vertex of the optimal set kkt_first then follows
             if not self.kkt_first or self._previous_set(key, lo.shape[0]) is None:
                 return None
             return self._regularized(key, H, g, CZ, lo, hi, trace)
