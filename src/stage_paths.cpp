@@ -176,7 +176,10 @@ void stage_first_paths(StageWorkspace& ws, const StageStart& in, const Deadline&
     if (!in.start || deadline.expired()) return;
     const VecS y = out.y0 ? *out.y0 : VecS::Zero(H->rows());
     const Stage s{*H, out.CZ, *g, out.lo, out.hi};
-    if (!certified_optimum(ws, s, y, nullptr, 40, deadline, &*in.start, out.point)) return;
+    if (!certified_optimum(ws, s, y, nullptr, kKktFirstCorrections, deadline, &*in.start,
+                           out.point)) {
+        return;
+    }
     out.path = FirstPath::kkt_first;
     out.strict = strict_rows(*H, *g, out.point);
 }

@@ -22,6 +22,8 @@ constexpr double kStageRangeTol = 1e-10;
 //: kStrictDual × the largest (paths.STRICT_GRAD, paths.STRICT_DUAL).
 constexpr double kStrictGrad = 1e-8;
 constexpr double kStrictDual = 1e-6;
+//: Bound on the set changes of the kkt_first path (paths.KKT_FIRST_CORRECTIONS).
+constexpr int kKktFirstCorrections = 16;
 
 // What a stage starts from: its Hessian and linear term in y, its rows C Z (unit norm in x)
 // and their values C x at the start point, the rows' bounds in x, and what the cascade knows.

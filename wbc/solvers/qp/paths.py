@@ -51,6 +51,14 @@ _FIRST_TRY = ("unconstrained", "kkt_first", "regularized", "backend")
 STRICT_GRAD = 1e-8
 STRICT_DUAL = 1e-6
 
+#: Bound on the set changes of the ``kkt_first`` path (a backend's point gets 40). The
+#: previous tick's set is usually a few rows from this tick's (0–7 changes on the binding
+#: cases); a stage that needs more is past what the path is for, and each change costs a
+#: factorization (0.3–0.4 ms on the 44 directions of Talos's first HQP level), where the
+#: ``regularized`` path that follows takes one solve (on ``talos-torque-bound`` with the HQP:
+#: 12.3 M instructions per tick with 40, 12.05 M with 16).
+KKT_FIRST_CORRECTIONS = 16
+
 #: An elastic violation above this (unit-norm rows) means the limits are truly infeasible.
 ELASTIC_TOL = 1e-6
 
@@ -126,14 +134,17 @@ class StagePaths:
         z0 = self._duals.get(key) if (self.warm_start and not retry) else None
         return self._call(self.backend, key, H, g, CZ, lo, hi, y0, z0, retry)
 
-    def _certified(self, H, g, CZ, lo, hi, y, z, start=None) -> _Accepted | None:
+    def _certified(self, H, g, CZ, lo, hi, y, z, start=None, corrections=40) -> _Accepted | None:
         """The certified KKT point reached from (y, z) (or from the set ``start``, from y) by
-        active-set corrections, or None."""
+        at most ``corrections`` active-set corrections, or None."""
         if y is None:
             return None
         # the exact optimum, not only a point within the certificate's tolerances: the same
         # whichever certified set the backend's last digits led to (tightened)
-        pt = certified_optimum(H, g, CZ, lo, hi, y, z, deadline=self._clock.deadline, start=start)
+        pt = certified_optimum(
+            H, g, CZ, lo, hi, y, z,
+            max_corrections=corrections, deadline=self._clock.deadline, start=start,
+        )  # fmt: skip
         if pt is None:
             return None
         self._clock.corrections += pt.certificate.corrections
@@ -197,7 +208,7 @@ class StagePaths:
         # the active-set corrections from that set's KKT point (a held row whose least-squares
         # multiplier has the wrong sign at a degenerate vertex, a row the change of the tick
         # moved past its bound): the certificate decides, as for a backend's point
-        return self._certified(H, g, CZ, lo, hi, y, None, start=prev)
+        return self._certified(H, g, CZ, lo, hi, y, None, prev, KKT_FIRST_CORRECTIONS)
 
     def _run(self, cas: Cascade, key: str, H, g, x_warm, free: np.ndarray | None = None):
         """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,

@@ -192,7 +192,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             point of its optimal set than the backend's (a vertex); a tick where a later stage
             then fails to certify is solved once more cold (:meth:`_constrained`). On by
             default: on the binding benchmark cases its level costs are the default cascade's
-            to 3e-9 (relative) or better, both within their certificates' resolution, with
+            to 4e-9 (relative) or better, both within their certificates' resolution, with
             0.01–0.15 backend calls per tick instead of 1.7–3.8. ``False`` gives the backend
             cascade.
         unconstrained_first: Before the cascade, solve it without the inequality rows (the
