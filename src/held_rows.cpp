@@ -7,10 +7,12 @@ namespace wbc_kernel {
 
 namespace {
 
-// The directions of the orthonormal basis Z ((nv + nc) × p) that move q̈, scaled so that their
-// q̈ parts are orthonormal (_qdd_directions in constrained_form.py).
-Mat qdd_directions(const Mat& Z, Eigen::Index nv) {
-    if (Z.cols() == 0) return Z;
+// How far (a factor either way) a pivot of the pivoted QR of Z's q̈ part must stay from
+// kQddRcond for its rank to be the SVD's (otherwise the SVD decides).
+constexpr double kQddRankMargin = 1e3;
+
+// qdd_directions by the SVD: Z V_k S_k⁻¹ (the reference's own formula).
+Mat qdd_directions_svd(const Mat& Z, Eigen::Index nv) {
     Eigen::BDCSVD<Mat> svd(Z.topRows(nv), Eigen::ComputeThinV);
     const Vec& s = svd.singularValues();
     Eigen::Index k = 0;
@@ -18,6 +20,34 @@ Mat qdd_directions(const Mat& Z, Eigen::Index nv) {
     Mat V = svd.matrixV().leftCols(k);
     for (Eigen::Index i = 0; i < k; ++i) V.col(i) /= s(i);
     return Z * V;
+}
+
+// The directions of the orthonormal basis Z ((nv + nc) × p) that move q̈, scaled so that their
+// q̈ parts are orthonormal (_qdd_directions in constrained_form.py): Z W with W spanning the
+// row space of the q̈ part Z_q (the span of V_k in Z_q = U S Vᵀ) and Z_q W orthonormal. The
+// same directions as Z V_k S_k⁻¹ up to an orthogonal k × k factor, which changes no result.
+// From two QRs instead of the SVD: Z_qᵀ Π = Q R (pivoted) gives the row space Q_1 and the rank,
+// Z_q Q_1 = Q̃ R̃ the scale W = Q_1 R̃⁻¹. A rank that round-off could decide otherwise (a pivot
+// within kQddRankMargin of kQddRcond) goes to the SVD.
+Mat qdd_directions(const Mat& Z, Eigen::Index nv) {
+    if (Z.cols() == 0) return Z;
+    const Eigen::Index p = Z.cols();
+    Eigen::ColPivHouseholderQR<Mat> qr(Z.topRows(nv).transpose());
+    Eigen::Index k = 0;
+    for (Eigen::Index i = 0; i < std::min(p, nv); ++i) {
+        const double r = std::abs(qr.matrixQR()(i, i));
+        if (r > kQddRcond / kQddRankMargin && r < kQddRcond * kQddRankMargin) {
+            return qdd_directions_svd(Z, nv);
+        }
+        k += r > kQddRcond ? 1 : 0;
+    }
+    if (k == 0) return Mat(Z.rows(), 0);
+    const Mat ZQ = Z * (qr.householderQ() * Mat::Identity(p, k));
+    const Eigen::HouseholderQR<Mat> scale(ZQ.topRows(nv));
+    const Mat R = scale.matrixQR().topRows(k).triangularView<Eigen::Upper>();
+    Mat D = ZQ;
+    R.triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(D);
+    return D;
 }
 
 // Minimum-norm least squares with a relative pivot threshold (gelsy's rule).

@@ -138,7 +138,8 @@ class ResultBuilder:
         """The largest row violation and the active rows (the same values as
         ``ineq.max_violation`` / ``ineq.active``), the per-row test only when some row is near
         a bound."""
-        max_violation, active = 0.0, list[ConstraintStatus]()
+        max_violation = 0.0
+        active: list[ConstraintStatus] = []
         if not ineq.n_rows:
             return max_violation, active
         known = getattr(self, "_fast_margins", None)

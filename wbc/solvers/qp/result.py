@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from wbc.solvers.gauss_result import LazyFields
+from wbc.solvers.gauss_result import LazyFields, frozen_instance
 from wbc.solvers.limits import ConstraintStatus, Inequalities
 from wbc.solvers.qp.certificate import KKTCertificate
 
@@ -59,6 +59,41 @@ class StageInfo:
     fixed: int = 0
     path: str = ""
     certificate: KKTCertificate | None = None
+
+
+def stage_info(
+    name: str,
+    n: int,
+    n_in: int,
+    status: str,
+    iterations: int,
+    retries: int,
+    seconds: float,
+    rank: int,
+    objective: float,
+    fixed: int = 0,
+    path: str = "",
+    certificate: KKTCertificate | None = None,
+) -> StageInfo:
+    """``StageInfo(...)`` of the same arguments, built without the frozen dataclass's per-field
+    ``__setattr__`` (the same record: a tick makes one per stage)."""
+    return frozen_instance(
+        StageInfo,
+        {
+            "name": name,
+            "n": n,
+            "n_in": n_in,
+            "status": status,
+            "iterations": iterations,
+            "retries": retries,
+            "seconds": seconds,
+            "rank": rank,
+            "objective": objective,
+            "fixed": fixed,
+            "path": path,
+            "certificate": certificate,
+        },
+    )
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ import numpy as np
 from wbc.errors import InvalidParameterError, ShapeError
 from wbc.solvers.gauss import GaussSolver
 from wbc.solvers.gauss_result import GaussResult
-from wbc.solvers.qp.result import StageInfo
+from wbc.solvers.qp.result import StageInfo, stage_info
 from wbc.stack import Stack
 
 try:  # the finiteness of the closed form in one compiled call (the numpy sum stays the reference)
@@ -188,11 +188,11 @@ def shared_point(
     ):
         name = "tasks" if not solver.prioritized else f"level {k}"
         status = "unconstrained" if rank else "skipped"
-        stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, rank, residual_norm))
+        stages.append(stage_info(name, p + extra, n_in, status, 0, 0, dt, rank, residual_norm))
         timings[name] = dt
         p = null_space_dim
     gauss_status = "unconstrained" if p else "skipped"
-    stages.append(StageInfo("gauss", p + extra, n_in, gauss_status, 0, 0, 0.0, p, g.gauss_cost))
+    stages.append(stage_info("gauss", p + extra, n_in, gauss_status, 0, 0, 0.0, p, g.gauss_cost))
     timings["gauss"] = 0.0
     t0 = time.perf_counter()
     f = _forces(solver, g, weights, Jc, nu)
@@ -203,7 +203,7 @@ def shared_point(
     dt_f = time.perf_counter() - t0
     status = "unconstrained" if extra else "skipped"
     cost = float(fw @ (weights * fw))
-    stages.append(StageInfo("forces", extra, n_in, status, 0, 0, dt_f, extra, cost))
+    stages.append(stage_info("forces", extra, n_in, status, 0, 0, dt_f, extra, cost))
     timings["forces"] = dt_f
     return x, stages, timings
 

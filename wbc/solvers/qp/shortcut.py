@@ -25,7 +25,7 @@ from wbc.solvers.linalg import (
     stacked_prefix,
 )
 from wbc.solvers.qp.budget import Clock
-from wbc.solvers.qp.result import StageInfo
+from wbc.solvers.qp.result import StageInfo, stage_info
 from wbc.solvers.qp.rows import base_rows, spd_solve
 from wbc.solvers.qp.shared import closed_form_point
 from wbc.task import TaskRows
@@ -175,7 +175,7 @@ class UnconstrainedShortcut:
         dt = time.perf_counter() - t0 + t_split
         status = "unconstrained" if extra else "skipped"
         cost = float(f @ (weights * f))
-        stages.append(StageInfo("forces", extra, n_in, status, 0, 0, dt, extra, cost))
+        stages.append(stage_info("forces", extra, n_in, status, 0, 0, dt, extra, cost))
         timings["forces"] = dt
         return x, stages, timings
 
@@ -232,7 +232,7 @@ class UnconstrainedShortcut:
             if res is None:
                 res = _norm(A @ qdd - b)
             dt = time.perf_counter() - t0
-            stages.append(StageInfo(name, p + extra, n_in, status, 0, 0, dt, rank, res))
+            stages.append(stage_info(name, p + extra, n_in, status, 0, 0, dt, rank, res))
             timings[name] = dt
         return qdd, N, stages, timings
 
@@ -257,7 +257,7 @@ class UnconstrainedShortcut:
         d = qdd - robot.a_free
         Md = robot.mass_times(d)  # M (q̈ − a) = M q̈ + h
         dt = time.perf_counter() - t0
-        stage = StageInfo("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ Md))
+        stage = stage_info("gauss", p + extra, n_in, status, 0, 0, dt, p, float(d @ Md))
         return qdd, Md, stage, dt
 
     def _stacked_levels(self, blocks, nv: int, n_in: int, extra: int):
@@ -289,7 +289,7 @@ class UnconstrainedShortcut:
             m = ms[k]
             name = f"level {k}"
             stages.append(
-                StageInfo(
+                stage_info(
                     name,
                     nv - start + extra,
                     n_in,
@@ -336,7 +336,7 @@ class UnconstrainedShortcut:
                 Z = Z @ sol.null_basis
             res = _norm(A @ x[:nv] - b)
             dt = time.perf_counter() - t0
-            stages.append(StageInfo(name, p, n_in, status, 0, 0, dt, rank, res))
+            stages.append(stage_info(name, p, n_in, status, 0, 0, dt, rank, res))
             timings[name] = dt
         x, Z, stage = self._full_gauss(robot, x, Z, nv, n_in)
         stages.append(stage)
@@ -356,7 +356,7 @@ class UnconstrainedShortcut:
             status = "unconstrained"
         f = x[nv:] if ref is None else x[nv:] - ref
         dt = time.perf_counter() - t0
-        stages.append(StageInfo("forces", p, n_in, status, 0, 0, dt, p, float(f @ (weights * f))))
+        stages.append(stage_info("forces", p, n_in, status, 0, 0, dt, p, float(f @ (weights * f))))
         timings["forces"] = dt
         return x, stages, timings
 
@@ -386,7 +386,7 @@ class UnconstrainedShortcut:
         d = x[:nv] - robot.a_free
         dt = time.perf_counter() - t0
         cost = float(d @ robot.M @ d)
-        return x, Z, StageInfo("gauss", p, n_in, status, 0, 0, dt, rank, cost)
+        return x, Z, stage_info("gauss", p, n_in, status, 0, 0, dt, rank, cost)
 
 
 def _split_forces(split, u_b: np.ndarray) -> np.ndarray | None:

@@ -14,7 +14,7 @@ from wbc.solvers.linalg import null_space, null_space_and_solution
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKTCertificate, _kernel, kkt_engine
 from wbc.solvers.qp.pinning import pin_search
-from wbc.solvers.qp.result import BUDGET, StageInfo, worse
+from wbc.solvers.qp.result import BUDGET, stage_info, worse
 from wbc.solvers.qp.rows import Cascade
 
 _TINY = float(np.finfo(float).tiny)
@@ -191,7 +191,7 @@ class CascadeStages:
         """Append the stage's :class:`StageInfo` and its wall time since t0 (s) to the cascade."""
         seconds = time.perf_counter() - t0
         cas.stages.append(
-            StageInfo(
+            stage_info(
                 name,
                 p,
                 cas.Cn.shape[0],
