@@ -51,6 +51,16 @@ PROX_RHO = 1e-6
 #: Relative Tikhonov term of :meth:`QpsolversBackend.solve_regularized` (× max |H_ij|).
 TIKHONOV_RCOND = 1e-12
 
+#: Relative Tikhonov term of :func:`regularized_solve` (× max |H_ij|). daqp's LDLᵀ factors refuse
+#: pivots under about 4e-11 (its ``sing_tol``): at 1e-12 it stops on the singular stages this
+#: solve is for, at 1e-9 it certifies 70 of the 71 failing stages of 420 ``talos-torque-bound``
+#: ticks (median 82 µs a call).
+REGULARIZED_RCOND = 1e-9
+
+#: Working-set changes :func:`regularized_solve` may take (daqp's ``iter_limit``): a bound on its
+#: time, which quadprog (no iteration limit) lacks.
+REGULARIZED_ITER_LIMIT = 1000
+
 #: The proximal-point iterations stop when ‖H Δy‖ ≤ PROX_TOL max(1, ‖g‖).
 PROX_TOL = 1e-10
 
@@ -383,6 +393,41 @@ class ChainBackend:
             if a.ok:
                 break
         return Attempt(a.y, a.z, a.status, iters, a.ok)
+
+
+def regularized_solve(
+    H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> Attempt:
+    """One solve of the stage ½ yᵀ H y + gᵀ y, lower ≤ C y ≤ upper with H + ε I, ε =
+    ``REGULARIZED_RCOND`` × max |H_ij|, by daqp's dual active-set method (no proximal-point
+    loop), capped at ``REGULARIZED_ITER_LIMIT`` working-set changes.
+
+    On a singular stage it ends at the optimum nearest the minimum-norm one; the caller's
+    active-set correction then removes the ε-bias from the active set this point shows.
+
+    Returns:
+        The attempt: y and the row multipliers z (positive at an upper bound), or no point when
+        daqp reports a failure (its exit flag in ``status``).
+    """
+    if H.shape[0] == 0:
+        return _empty(lower, upper)
+    import daqp
+
+    m = C.shape[0]
+    eps = REGULARIZED_RCOND * max(float(np.abs(H).max()), 1e-300)
+    Hr = np.ascontiguousarray(H + eps * np.eye(H.shape[0]))
+    hi = np.where(np.isfinite(upper), upper, 1e30)
+    lo = np.where(np.isfinite(lower), lower, -1e30)
+    x, _, flag, info = daqp.solve(
+        Hr, np.ascontiguousarray(g, dtype=float), np.ascontiguousarray(C), hi, lo,
+        np.zeros(m, dtype=np.int32), primal_tol=1e-9, eps_prox=0.0,
+        iter_limit=REGULARIZED_ITER_LIMIT,
+    )  # fmt: skip
+    iterations = int(info.get("iterations", 0))
+    if flag < 1:
+        return Attempt(None, None, f"daqp exit flag {flag}", iterations, False)
+    z = np.asarray(info["lam"], dtype=float)[:m]
+    return Attempt(np.asarray(x, dtype=float), z, f"found (daqp {flag})", iterations, True)
 
 
 def _empty(lower: np.ndarray, upper: np.ndarray) -> Attempt:

@@ -11,7 +11,7 @@ import numpy as np
 
 from wbc.solvers.linalg import least_squares, null_space
 from wbc.solvers.qp.active_set import certified_optimum
-from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
+from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend, regularized_solve
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify, kkt_engine
 from wbc.solvers.qp.first_paths import first_paths_kernel
@@ -371,25 +371,40 @@ class StagePaths:
 
     def _regularized(self, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
         """The ``regularized`` path (with ``kkt_first``, before the main backend; else the end
-        of the ``rescue`` path): each rescue backend that needs H ≻ 0 once on H + ε I
-        (:meth:`~wbc.solvers.qp.backends.QpsolversBackend.solve_regularized`), its point
+        of the ``rescue`` path; not without rescue backends): one daqp solve on H + ε I with
+        an iteration cap (:func:`~wbc.solvers.qp.backends.regularized_solve`), then, where its
+        point does not certify, each rescue backend that needs H ≻ 0 once on H + ε I
+        (:meth:`~wbc.solvers.qp.backends.QpsolversBackend.solve_regularized`), each point
         certified as any other.
 
-        A dual active-set solver (quadprog's Goldfarb–Idnani) on H + ε I, ε = 1e-12 of H, ends
-        at the optimum nearest the minimum-norm one, whose active set the corrections then
-        hold on the exact stage. On the singular stages of an HQP where the previous tick's
-        set fails (the middle level of ``talos-torque-bound``: 32 directions, a Hessian of rank
-        15), that takes one call of under a millisecond and no correction, where the main
-        backend's proximal iterations take 3–6 ms. And on a semi-definite stage the
-        proximal-point loop of such a backend can stop along a flat direction, within its own
-        tolerance but past what the active-set correction can repair (a G1 level with a foot
-        at its cone's apex)."""
+        A dual active-set solver on H + ε I ends at the optimum nearest the minimum-norm one,
+        whose active set the corrections then hold on the exact stage. On the singular stages
+        of an HQP where the previous tick's set fails (the middle level of
+        ``talos-torque-bound``: 32 directions, a Hessian of rank 15), that takes one call of
+        about 0.1 ms (daqp) to 1 ms (quadprog), where the main backend's proximal iterations
+        take 3–6 ms. And on a semi-definite stage the proximal-point loop of a backend can stop
+        along a flat direction, within its own tolerance but past what the active-set
+        correction can repair (a G1 level with a foot at its cone's apex: there quadprog's
+        point, ε = 1e-12 of H, certifies where daqp's, ε = 1e-9, does not). daqp comes first
+        because its iterations are capped: quadprog's are not, and on one stage of the
+        Scheduler's fuzzed soak it looped without end."""
         trace.regularized = True
+        if self.rescue is None:
+            return None
+        if not self._clock.expired():
+            self._clock.calls += 1
+            b = regularized_solve(H, g, CZ, lo, hi)
+            self._clock.finished_call()  # (a call that ran past the deadline is an overrun)
+            trace.note(b)
+            acc = self._verified(b, H, g, CZ, lo, hi)
+            if acc is not None:
+                return acc
         for backend in _each(self.rescue):
             if not getattr(backend, "needs_pd", False) or self._clock.expired():
                 continue
             self._clock.calls += 1
             b = backend.solve_regularized(key, H, g, CZ, lo, hi)
+            self._clock.finished_call()
             trace.note(b)
             acc = self._verified(b, H, g, CZ, lo, hi)
             if acc is not None:

@@ -66,8 +66,9 @@ cascade's point goes out if it meets every row, so the answer is the one trying 
 * ``unconstrained`` (with ``kkt_first=True``): the stage's unconstrained optimum (the closed
   form's level kernel), when it meets every row; no backend call;
 * ``kkt_first`` (with ``kkt_first=True``): the previous tick's active set, no backend call;
-* ``regularized`` (with ``kkt_first=True``, when the previous tick's set failed): quadprog once
-  on H + εI, its point corrected until certified;
+* ``regularized`` (with ``kkt_first=True``, when the previous tick's set failed): daqp once on
+  H + εI (an iteration cap), then quadprog where daqp's point does not certify, each point
+  corrected until certified;
 * ``backend``: the main backend, warm-started;
 * ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
   from the main backend's point;
@@ -184,8 +185,8 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         active_tol: A row is reported active when its margin ≤ active_tol × ‖C_i‖.
         kkt_first: Before calling the backend, try the stage's unconstrained optimum (when it
             meets every row), then the KKT point of the previous tick's active set, and when
-            that set fails, one regularized solve of a rescue backend that needs H ≻ 0
-            (quadprog on H + εI, the ``regularized`` path); when one's certificate passes, the
+            that set fails, one regularized solve (daqp on H + εI, then quadprog where daqp's
+            point does not certify: the ``regularized`` path); when one's certificate passes, the
             main backend is not called. Exact (a certified KKT point is the
             stage's optimum) and much cheaper: the backend then runs only on the stages a
             binding limit touches, when their active set changes. It puts a stage at another
@@ -382,8 +383,8 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._fast_source = self._fast_closed_form = self._fast_margins = None
         t0 = time.perf_counter()
         res = self._constrained(robot, stack, tick, 0.0)
-        if self._binds(res):
-            return res
+        if self._binds(res) or self._clock.expired():
+            return res  # (out of time: the certified answer stands, no shortcut step starts)
         t_fast = time.perf_counter()
         fast = self._unconstrained(
             robot, tick.levels, robot.nv, tick.weights, tick.Jc, tick.ineq, closed_form
