@@ -44,9 +44,8 @@ Mat qdd_directions(const Mat& Z, Eigen::Index nv) {
     if (k == 0) return Mat(Z.rows(), 0);
     const Mat ZQ = Z * (qr.householderQ() * Mat::Identity(p, k));
     const Eigen::HouseholderQR<Mat> scale(ZQ.topRows(nv));
-    const Mat R = scale.matrixQR().topRows(k).triangularView<Eigen::Upper>();
     Mat D = ZQ;
-    R.triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(D);
+    scale.matrixQR().topRows(k).triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(D);
     return D;
 }
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -391,20 +392,17 @@ class StagePaths:
         trace.regularized = True
         if self.rescue is None:
             return None
-        if not self._clock.expired():
+        solves = [regularized_solve] + [
+            partial(backend.solve_regularized, key)
+            for backend in _each(self.rescue)
+            if getattr(backend, "needs_pd", False)
+        ]
+        for solve in solves:
+            if self._clock.expired():
+                return None
             self._clock.calls += 1
-            b = regularized_solve(H, g, CZ, lo, hi)
+            b = solve(H, g, CZ, lo, hi)
             self._clock.finished_call()  # (a call that ran past the deadline is an overrun)
-            trace.note(b)
-            acc = self._verified(b, H, g, CZ, lo, hi)
-            if acc is not None:
-                return acc
-        for backend in _each(self.rescue):
-            if not getattr(backend, "needs_pd", False) or self._clock.expired():
-                continue
-            self._clock.calls += 1
-            b = backend.solve_regularized(key, H, g, CZ, lo, hi)
-            self._clock.finished_call()
             trace.note(b)
             acc = self._verified(b, H, g, CZ, lo, hi)
             if acc is not None:
