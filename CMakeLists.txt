@@ -98,5 +98,19 @@ target_compile_definitions(_kernel PRIVATE EIGEN_DONT_PARALLELIZE)
 target_compile_options(_kernel PRIVATE -Wall -Wextra ${_isa_flags})
 target_compile_definitions(_kernel PRIVATE WBC_KERNEL_ISA_NAME="${_isa_name}")
 
-install(TARGETS _kernel LIBRARY DESTINATION wbc)
+# The capped Goldfarb–Idnani solve of the QP stages' regularized path, by eiquadprog (the
+# eiquadprog wheel: its shared library and CMake files under the same cmeel prefix). Built for the
+# compiler's default target, as eiquadprog is: Eigen objects cross between the two libraries, so
+# both must align them alike. At run time the library is found next to the installed package
+# (site-packages/cmeel.prefix/lib).
+find_package(eiquadprog 1.2 REQUIRED CONFIG)
+nanobind_add_module(_goldfarb_idnani NOMINSIZE src/goldfarb_idnani.cpp)
+target_link_libraries(_goldfarb_idnani PRIVATE eiquadprog::eiquadprog Eigen3::Eigen)
+target_compile_definitions(_goldfarb_idnani PRIVATE EIGEN_DONT_PARALLELIZE)
+target_compile_options(_goldfarb_idnani PRIVATE -Wall -Wextra)
+set_target_properties(_goldfarb_idnani PROPERTIES
+  INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib"
+  BUILD_WITH_INSTALL_RPATH ON)
+
+install(TARGETS _kernel _goldfarb_idnani LIBRARY DESTINATION wbc)
 install(FILES "${CMAKE_CURRENT_BINARY_DIR}/_kernel_build.py" DESTINATION wbc)

@@ -656,21 +656,23 @@ def test_a_cold_cascade_is_not_run_twice(talos, monkeypatch):
 
 def test_rescue_ends_on_one_regularized_solve(talos, monkeypatch):
     """A stage where no backend's point certifies, the main backend's nor the rescue
-    backend's proximal loop's, is certified from the rescue backend's single solve on H + ε I:
-    path ``rescue``, the optimum of the default solve."""
+    backend's proximal loop's, is certified from one capped solve on H + ε I (the
+    Goldfarb–Idnani dual active set): path ``rescue``, the optimum of the default solve."""
     import wbc.solvers.qp.solver as qp_solver
-    from wbc.solvers.qp.backends import QpsolversBackend
+    from wbc.solvers.qp import backends
 
     lo0, hi0 = talos.tau_min.copy(), talos.tau_max.copy()
     stack, rows, lo, hi = _binding_standing(talos)
     calls = []
-    real_regularized = QpsolversBackend.solve_regularized
     real_verified = qp_solver.QPSolver._verified
 
-    def regularized(self, key, *args):
-        calls.append(key)
-        a = real_regularized(self, key, *args)
-        return Attempt(a.y, a.z, "regularized", a.iterations, a.ok)
+    def marked(solve):
+        def run(H, *args):
+            calls.append((solve.__name__, H.shape[0]))
+            a = solve(H, *args)
+            return Attempt(a.y, a.z, "regularized", a.iterations, a.ok)
+
+        return run
 
     def verified(self, a, H, *args):
         # on the stages of level 2's size only the regularized point counts
@@ -684,13 +686,14 @@ def test_rescue_ends_on_one_regularized_solve(talos, monkeypatch):
         ok = HQPSolver(LimitConfig(torque=True), time_budget=None).solve(talos, stack, rows)
         LEVEL2_SIZE[0] = next(s for s in ok.stages if s.name == "level 2").n
         solver = HQPSolver(LimitConfig(torque=True), rescue="quadprog", time_budget=None)
-        monkeypatch.setattr(QpsolversBackend, "solve_regularized", regularized)
+        solves = tuple(marked(f) for f in backends.REGULARIZED_SOLVES)
+        monkeypatch.setattr(backends, "REGULARIZED_SOLVES", solves)
         monkeypatch.setattr(qp_solver.QPSolver, "_verified", verified)
         res = solver.solve(talos, stack, rows)
     finally:
         talos.set_torque_limits(lo0, hi0)
     level2 = next(s for s in res.stages if s.name == "level 2")
-    assert calls == ["level 2"] and level2.path == "rescue", [
+    assert calls == [("goldfarb_idnani_solve", LEVEL2_SIZE[0])] and level2.path == "rescue", [
         (s.name, s.path, s.status) for s in res.stages
     ]
     assert res.status == "solved_after_retry" and not res.fallback

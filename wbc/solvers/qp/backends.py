@@ -48,17 +48,19 @@ SPARSE_SOLVERS = frozenset({"osqp", "clarabel", "scs", "ecos", "highs", "qpalm"}
 #: Proximal weight ρ of the proximal-point iterations, relative to max |H_ij|.
 PROX_RHO = 1e-6
 
-#: Relative Tikhonov term of :meth:`QpsolversBackend.solve_regularized` (× max |H_ij|).
-TIKHONOV_RCOND = 1e-12
+#: Relative Tikhonov term of :func:`goldfarb_idnani_solve` (× max |H_ij|). On the 139 regularized
+#: stages of the agreement tests and the soak's stage in ``tests/solvers/cases``, its point
+#: certifies on 138 at 1e-12 (135 at 1e-10, 133 at 1e-9), median 68 µs a call, at most 127
+#: active-set changes.
+GOLDFARB_IDNANI_RCOND = 1e-12
 
-#: Relative Tikhonov term of :func:`regularized_solve` (× max |H_ij|). daqp's LDLᵀ factors refuse
-#: pivots under about 4e-11 (its ``sing_tol``): at 1e-12 it stops on the singular stages this
-#: solve is for, at 1e-9 it certifies 70 of the 71 failing stages of 420 ``talos-torque-bound``
-#: ticks (median 82 µs a call).
+#: Relative Tikhonov term of :func:`daqp_regularized_solve` (× max |H_ij|). daqp's LDLᵀ factors
+#: refuse pivots under about 4e-11 (its ``sing_tol``): at 1e-12 it stops on the singular stages
+#: this solve is for; at 1e-9 it certifies 121 of the 139 stages above.
 REGULARIZED_RCOND = 1e-9
 
-#: Working-set changes :func:`regularized_solve` may take (daqp's ``iter_limit``): a bound on its
-#: time, which quadprog (no iteration limit) lacks.
+#: Active-set changes each solve of the regularized path may take: a bound on its time, which
+#: quadprog (the Goldfarb–Idnani method without a cap) lacks.
 REGULARIZED_ITER_LIMIT = 1000
 
 #: The proximal-point iterations stop when ‖H Δy‖ ≤ PROX_TOL max(1, ‖g‖).
@@ -314,20 +316,6 @@ class QpsolversBackend:
             return None, f"not found {detail}".strip()
         return sol, f"found {detail}".strip()
 
-    def solve_regularized(self, key, H, g, C, lower, upper) -> Attempt:
-        """One solve of the stage with H + ε I, ε = ``TIKHONOV_RCOND`` × max |H_ij|: no
-        proximal-point loop, whose stopping test leaves a slowly converging flat direction
-        short of the optimum (the caller's active-set correction then removes the ε-bias from
-        the active set this point shows). For solvers that need H ≻ 0."""
-        if H.shape[0] == 0:
-            return _empty(lower, upper)
-        G, h = self._one_sided(C, lower, upper)
-        eps = TIKHONOV_RCOND * max(float(np.abs(H).max()), 1e-300)
-        sol, status = self._solve_once(H + eps * np.eye(H.shape[0]), g, G, h, None)
-        if sol is None:
-            return Attempt(None, None, status, 1, False)
-        return Attempt(np.asarray(sol.x, float), self._dual(sol, lower, upper), status, 1, True)
-
     def solve(self, key, H, g, C, lower, upper, y0, z0, retry) -> Attempt:
         if H.shape[0] == 0:
             return _empty(lower, upper)
@@ -395,15 +383,46 @@ class ChainBackend:
         return Attempt(a.y, a.z, a.status, iters, a.ok)
 
 
-def regularized_solve(
+def goldfarb_idnani_solve(
     H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> Attempt:
     """One solve of the stage ½ yᵀ H y + gᵀ y, lower ≤ C y ≤ upper with H + ε I, ε =
-    ``REGULARIZED_RCOND`` × max |H_ij|, by daqp's dual active-set method (no proximal-point
-    loop), capped at ``REGULARIZED_ITER_LIMIT`` working-set changes.
+    ``GOLDFARB_IDNANI_RCOND`` × max |H_ij|, by the Goldfarb–Idnani dual active-set method
+    (eiquadprog, compiled in :mod:`wbc._goldfarb_idnani`), capped at
+    ``REGULARIZED_ITER_LIMIT`` active-set changes.
 
     On a singular stage it ends at the optimum nearest the minimum-norm one; the caller's
     active-set correction then removes the ε-bias from the active set this point shows.
+
+    Returns:
+        The attempt: y and the row multipliers z (positive at an upper bound), or no point when
+        the solve stops short (infeasible, unbounded, the cap reached: the reason in
+        ``status``).
+    """
+    if H.shape[0] == 0:
+        return _empty(lower, upper)
+    from wbc._goldfarb_idnani import solve
+
+    status, y, z, iterations = solve(
+        np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
+        np.ascontiguousarray(C, dtype=float), np.ascontiguousarray(lower, dtype=float),
+        np.ascontiguousarray(upper, dtype=float), GOLDFARB_IDNANI_RCOND, REGULARIZED_ITER_LIMIT,
+    )  # fmt: skip
+    if status != 0:
+        reason = _GI_STATUS.get(status, f"status {status}")
+        return Attempt(None, None, f"goldfarb-idnani: {reason}", int(iterations), False)
+    return Attempt(y, z, "found (goldfarb-idnani)", int(iterations), True)
+
+
+_GI_STATUS = {1: "infeasible", 2: "unbounded", 3: "iteration limit", 4: "redundant equalities"}
+
+
+def daqp_regularized_solve(
+    H: np.ndarray, g: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> Attempt:
+    """One solve of the stage with H + ε I, ε = ``REGULARIZED_RCOND`` × max |H_ij|, by daqp's
+    dual active-set method (no proximal-point loop), capped at ``REGULARIZED_ITER_LIMIT``
+    working-set changes.
 
     Returns:
         The attempt: y and the row multipliers z (positive at an upper bound), or no point when
@@ -428,6 +447,10 @@ def regularized_solve(
         return Attempt(None, None, f"daqp exit flag {flag}", iterations, False)
     z = np.asarray(info["lam"], dtype=float)[:m]
     return Attempt(np.asarray(x, dtype=float), z, f"found (daqp {flag})", iterations, True)
+
+
+#: The regularized path's solves, in turn until one's point certifies: both capped.
+REGULARIZED_SOLVES = (goldfarb_idnani_solve, daqp_regularized_solve)
 
 
 def _empty(lower: np.ndarray, upper: np.ndarray) -> Attempt:

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
 from wbc.solvers.linalg import least_squares, null_space
+from wbc.solvers.qp import backends
 from wbc.solvers.qp.active_set import certified_optimum
-from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend, regularized_solve
+from wbc.solvers.qp.backends import Attempt, Backend, ChainBackend
 from wbc.solvers.qp.budget import Clock
 from wbc.solvers.qp.certificate import KKT_RCOND, KKTCertificate, certify, kkt_engine
 from wbc.solvers.qp.first_paths import first_paths_kernel
@@ -372,32 +372,26 @@ class StagePaths:
 
     def _regularized(self, key, H, g, CZ, lo, hi, trace) -> _Accepted | None:
         """The ``regularized`` path (with ``kkt_first``, before the main backend; else the end
-        of the ``rescue`` path; not without rescue backends): one daqp solve on H + ε I with
-        an iteration cap (:func:`~wbc.solvers.qp.backends.regularized_solve`), then, where its
-        point does not certify, each rescue backend that needs H ≻ 0 once on H + ε I
-        (:meth:`~wbc.solvers.qp.backends.QpsolversBackend.solve_regularized`), each point
-        certified as any other.
+        of the ``rescue`` path; not without rescue backends): the capped solves of
+        :data:`~wbc.solvers.qp.backends.REGULARIZED_SOLVES` on H + ε I in turn, the
+        Goldfarb–Idnani dual active set (eiquadprog, ε = 1e-12 of H) and then daqp's
+        (ε = 1e-9), until one's point certifies as any other.
 
         A dual active-set solver on H + ε I ends at the optimum nearest the minimum-norm one,
         whose active set the corrections then hold on the exact stage. On the singular stages
         of an HQP where the previous tick's set fails (the middle level of
         ``talos-torque-bound``: 32 directions, a Hessian of rank 15), that takes one call of
-        about 0.1 ms (daqp) to 1 ms (quadprog), where the main backend's proximal iterations
-        take 3–6 ms. And on a semi-definite stage the proximal-point loop of a backend can stop
-        along a flat direction, within its own tolerance but past what the active-set
-        correction can repair (a G1 level with a foot at its cone's apex: there quadprog's
-        point, ε = 1e-12 of H, certifies where daqp's, ε = 1e-9, does not). daqp comes first
-        because its iterations are capped: quadprog's are not, and on one stage of the
-        Scheduler's fuzzed soak it looped without end."""
+        about 0.1 ms, where the main backend's proximal iterations take 3–6 ms. And on a
+        semi-definite stage the proximal-point loop of a backend can stop along a flat
+        direction, within its own tolerance but past what the active-set correction can
+        repair (a G1 level with a foot at its cone's apex: there the point on H + 1e-12 I
+        certifies where daqp's on H + 1e-9 I does not). Both solves are capped at
+        ``REGULARIZED_ITER_LIMIT`` active-set changes: quadprog, the same method without a
+        cap, looped without end on one stage of the Scheduler's fuzzed soak."""
         trace.regularized = True
         if self.rescue is None:
             return None
-        solves = [regularized_solve] + [
-            partial(backend.solve_regularized, key)
-            for backend in _each(self.rescue)
-            if getattr(backend, "needs_pd", False)
-        ]
-        for solve in solves:
+        for solve in backends.REGULARIZED_SOLVES:
             if self._clock.expired():
                 return None
             self._clock.calls += 1

@@ -66,9 +66,9 @@ cascade's point goes out if it meets every row, so the answer is the one trying 
 * ``unconstrained`` (with ``kkt_first=True``): the stage's unconstrained optimum (the closed
   form's level kernel), when it meets every row; no backend call;
 * ``kkt_first`` (with ``kkt_first=True``): the previous tick's active set, no backend call;
-* ``regularized`` (with ``kkt_first=True``, when the previous tick's set failed): daqp once on
-  H + εI (an iteration cap), then quadprog where daqp's point does not certify, each point
-  corrected until certified;
+* ``regularized`` (with ``kkt_first=True``, when the previous tick's set failed): one
+  Goldfarb–Idnani dual active-set solve (eiquadprog) on H + εI, then daqp's where that point
+  does not certify, both with an iteration cap, each point corrected until certified;
 * ``backend``: the main backend, warm-started;
 * ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
   from the main backend's point;
@@ -185,9 +185,9 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         active_tol: A row is reported active when its margin ≤ active_tol × ‖C_i‖.
         kkt_first: Before calling the backend, try the stage's unconstrained optimum (when it
             meets every row), then the KKT point of the previous tick's active set, and when
-            that set fails, one regularized solve (daqp on H + εI, then quadprog where daqp's
-            point does not certify: the ``regularized`` path); when one's certificate passes, the
-            main backend is not called. Exact (a certified KKT point is the
+            that set fails, one regularized solve (Goldfarb–Idnani on H + εI, then daqp where
+            that point does not certify: the ``regularized`` path); when one's certificate
+            passes, the main backend is not called. Exact (a certified KKT point is the
             stage's optimum) and much cheaper: the backend then runs only on the stages a
             binding limit touches, when their active set changes. It puts a stage at another
             point of its optimal set than the backend's (a vertex); a tick where a later stage
