@@ -52,13 +52,14 @@ bool after_corrections(StageWorkspace& ws, const Stage& s, const VecS& y, const 
 // (active_set._tightened).
 bool tightened(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
                int max_corrections, const Deadline& deadline, const Side* start,
-               StagePoint& out) {
+               StagePoint& out, bool fallbacks = true) {
     if (!y.allFinite()) return false;
     VecS visited;
     if (guessed_set_corrections(ws, s, y, z, max_corrections, deadline, out, start, &visited)) {
         tighten(ws, s, out, deadline);
         return true;
     }
+    if (!fallbacks) return false;
     VecS y1 = y, z1;
     const VecS* zp = z;
     if (start != nullptr) {  // the fallbacks start from the start set's KKT point
@@ -218,8 +219,8 @@ void descend_flat_face(StageWorkspace& ws, const Stage& s, int max_corrections,
 
 bool certified_optimum(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
                        int max_corrections, const Deadline& deadline, const Side* start,
-                       StagePoint& out) {
-    if (!tightened(ws, s, y, z, max_corrections, deadline, start, out)) return false;
+                       StagePoint& out, bool fallbacks) {
+    if (!tightened(ws, s, y, z, max_corrections, deadline, start, out, fallbacks)) return false;
     descend_flat_face(ws, s, max_corrections, deadline, out);
     return true;
 }

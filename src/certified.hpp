@@ -25,10 +25,12 @@ constexpr int kMaxBlocks = 16;
 // guessed_set_corrections; with `start`, y is the start of that set's KKT point): the
 // corrections, or when they fail the degenerate-vertex resolution and the primal active-set
 // steps from a feasible point, or the point as given when its certificate passes; then the
-// tightening and the flat-face descent. False when no certified point is reached.
+// tightening and the flat-face descent. Without `fallbacks`, the corrections alone (a caller
+// with a cheaper next path). False when no certified point is reached.
 bool certified_optimum(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS* z,
                        int max_corrections, const Deadline& deadline,
-                       const std::vector<std::int8_t>* start, StagePoint& out);
+                       const std::vector<std::int8_t>* start, StagePoint& out,
+                       bool fallbacks = true);
 
 // The certified point reached from `point` down the flat directions of its face, or `point`
 // itself when its face gap is under kAbsGap (in cost units) and no held row has a wrong-signed

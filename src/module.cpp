@@ -590,12 +590,13 @@ nb::object qp_certified_optimum(const Eigen::Ref<const MatR>& H, const Eigen::Re
                                 const Eigen::Ref<const MatR>& C, const Eigen::Ref<const Vec>& lo,
                                 const Eigen::Ref<const Vec>& hi, const Eigen::Ref<const Vec>& y,
                                 const std::optional<Vec>& z, int max_corrections,
-                                double remaining, const std::optional<Mask>& start) {
+                                double remaining, const std::optional<Mask>& start,
+                                bool fallbacks) {
     const auto [s, sd] = correction_call(H, g, C, lo, hi, y, z, max_corrections, remaining, start);
     wbc_kernel::StagePoint p;
     if (!wbc_kernel::certified_optimum(stage_workspace(), s, Vec(y), z ? &*z : nullptr,
                                        max_corrections, wbc_kernel::Deadline(remaining),
-                                       start ? &sd : nullptr, p)) {
+                                       start ? &sd : nullptr, p, fallbacks)) {
         return nb::none();
     }
     return point_tuple(p);
@@ -1031,11 +1032,11 @@ NB_MODULE(_kernel, m) {
           "of least objective the corrections solved, or None).");
     m.def("qp_certified_optimum", &qp_certified_optimum, "H"_a, "g"_a, "C"_a, "lo"_a, "hi"_a,
           "y"_a, "z"_a.none(), "max_corrections"_a, "remaining"_a,
-          "start"_a.none() = nb::none(),
+          "start"_a.none() = nb::none(), "fallbacks"_a = true,
           "The stage's exact optimum reached from (y, z) (or from the set `start` as in "
-          "qp_correct_active_set): the guessed-set corrections, or when they fail the "
-          "degenerate-vertex resolution, the primal active-set steps (from a feasible point) "
-          "and the point as given; then the tightening and the descent along the flat "
+          "qp_correct_active_set): the guessed-set corrections, or when they fail (and "
+          "`fallbacks`) the degenerate-vertex resolution, the primal active-set steps (from a "
+          "feasible point) and the point as given; then the tightening and the descent along the flat "
           "directions of its face; no step starts after `remaining` seconds (inf: none). "
           "Returns the point as qp_correct_active_set does, or None.");
     m.def("qp_stage_first", &qp_stage_first, "H"_a, "g"_a, "CZ"_a, "cx"_a, "ln"_a, "un"_a,

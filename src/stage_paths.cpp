@@ -176,8 +176,10 @@ void stage_first_paths(StageWorkspace& ws, const StageStart& in, const Deadline&
     if (!in.start || deadline.expired()) return;
     const VecS y = out.y0 ? *out.y0 : VecS::Zero(H->rows());
     const Stage s{*H, out.CZ, *g, out.lo, out.hi};
+    // the corrections alone: where they fail, the regularized path that follows is cheaper
+    // than the fallbacks (hundreds of primal steps on a degenerate stage)
     if (!certified_optimum(ws, s, y, nullptr, kKktFirstCorrections, deadline, &*in.start,
-                           out.point)) {
+                           out.point, false)) {
         return;
     }
     out.path = FirstPath::kkt_first;

@@ -325,6 +325,7 @@ def qp_certified_optimum(
     max_corrections: int,
     remaining: float,
     start: npt.ArrayLike | None = None,
+    fallbacks: bool = True,
 ) -> (
     tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float, float, float, int, float], int]
     | None

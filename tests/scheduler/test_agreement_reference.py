@@ -7,8 +7,8 @@ and solved level by level by quadprog (``lexicographic.py``).
 
 The reference is the judge of the other binding ticks too: it meets every row on each of them
 (at 0.364, 0.379, 0.388, 0.404 and 0.448 s it used to return points that broke rows by up to 18
-row units), and on the two ticks where the QP and the closed form re-solved with its active rows
-held disagree (0.453 and 0.527 s) it sides with the QP."""
+row units), and on the four ticks where the QP and the closed form re-solved with its active
+rows held disagree (0.373, 0.442, 0.444 and 0.527 s) it sides with the QP."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ TICKS = (461,)
 #: rows (the reference now checks every step and leaves out what a stage's cost cannot see).
 REFERENCE_TICKS = (364, 379, 388, 404, 448)
 #: The ticks whose verdict is ``disagree`` (kinematic simulator, no time budget).
-DISAGREE_TICKS = (453, 527)
+DISAGREE_TICKS = (373, 442, 444, 527)
 DT = 1e-3
 
 
@@ -120,19 +120,22 @@ def test_on_the_disagreeing_ticks_the_reference_is_the_qp_point(captured, tick):
     robot, out = captured
     q = out[tick][1]
     x = _reference(robot, out[tick])
-    # the QP's point is the exact optimum (the reference's, to 3e-11 and 1.4e-12 measured) ...
-    assert _qdd_gap(robot, q, x) <= 1e-10
+    # the QP's point is the exact optimum: the reference's, to 5.8e-11, 6.5e-10, 1.5e-10 and
+    # 3.4e-11 measured ...
+    assert _qdd_gap(robot, q, x) <= 1e-9
 
 
 @pytest.mark.xfail(
     strict=True,
     reason="the closed form re-solved with the QP's active rows held misses a direction of the "
-    "optimum. 527: the base rows with the held rows leave a contact-force direction whose q̈ "
-    "part is 1.6e-10 per unit step (the two yaw-torque rows of a foot), which the re-solve "
-    "drops as force-only; combined with the level-0 directions that undo its effect on level 0 "
-    "it moves q̈ by 2e-8 per unit and improves level 2 by 3.5e-9. The QP's null spaces, "
-    "orthonormal in (q̈, f), keep it. 453: the re-solve leaves level 1 1e-10 above its optimum "
-    "for a level 2 4.5e-7 lower (docs/scenarios/cutter.md)",
+    "optimum. 373, 527: the base rows with the held rows leave a contact-force direction whose "
+    "q̈ part is 1.3e-11 / 1.6e-10 per unit step (the two yaw-torque rows of a foot), which the "
+    "re-solve drops as force-only; combined with the level-0 directions that undo its effect "
+    "on level 0 it moves q̈ and improves level 2. The QP's null spaces, orthonormal in (q̈, f), "
+    "keep it. 442, 444: the re-solve's level 1 is the others' to round-off (6e-14 and 2e-14 "
+    "relative) for a level 2 lower by 6.5e-8 and 1.7e-8 relative: a direction that the "
+    "re-solve counts in level 1's null space and the QP and the reference do not "
+    "(docs/scenarios/cutter.md)",
 )
 @pytest.mark.parametrize("tick", DISAGREE_TICKS)
 def test_on_the_disagreeing_ticks_the_held_row_closed_form_is_the_reference(captured, tick):
@@ -141,4 +144,4 @@ def test_on_the_disagreeing_ticks_the_held_row_closed_form_is_the_reference(capt
     x = _reference(robot, out[tick])
     q = out[tick][1]
     # ... so the re-solve, exact_rel away from the QP, is that far from the optimum
-    assert ag.exact_rel <= EXACT_TOL and _qdd_gap(robot, q, x) <= 1e-10
+    assert ag.exact_rel <= EXACT_TOL and _qdd_gap(robot, q, x) <= 1e-9

@@ -90,6 +90,7 @@ def correct_active_set(
     max_corrections: int = 40,
     deadline: float = math.inf,
     start: tuple[np.ndarray, np.ndarray] | None = None,
+    fallbacks: bool = True,
 ) -> CertifiedPoint | None:
     """The exact KKT point reached from a backend's (y, z) by active-set corrections.
 
@@ -121,6 +122,7 @@ def correct_active_set(
             one, y is the start of that set's KKT point, and the corrections run from that
             point and its multipliers (z is not used); when they fail, so do the fallbacks
             below.
+        fallbacks: Whether the fallbacks run when the corrections fail (False: None then).
 
     Returns:
         The certified point, or None (non-finite input, or no certificate within the bound).
@@ -132,7 +134,7 @@ def correct_active_set(
         out, feasible = corrections_and_feasible(*args, False, start)
     else:
         out, feasible = _corrections(*args, start)
-    if out is not None:
+    if out is not None or not fallbacks:
         return out
     y, z = _fallback_start(H, g, C, lo, hi, y, z, start, feasible)
     return _after_corrections(H, g, C, lo, hi, y, z, deadline) if np.all(np.isfinite(y)) else None
@@ -160,6 +162,7 @@ def certified_optimum(
     max_corrections: int = 40,
     deadline: float = math.inf,
     start: tuple[np.ndarray, np.ndarray] | None = None,
+    fallbacks: bool = True,
 ) -> CertifiedPoint | None:
     """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` of its point, then
     :func:`wbc.solvers.qp.flat.descend_flat_face` (a point left on a flat direction of its face
@@ -175,15 +178,18 @@ def certified_optimum(
     Args:
         H, g, C, lo, hi, y, z, max_corrections, deadline, start: As for
             :func:`correct_active_set`.
+        fallbacks: Whether the fallbacks run when the guessed-set corrections fail (False:
+            the corrections alone, for a caller whose next path costs less).
 
     Returns:
         The tightened certified point, or None (non-finite input, or no certificate).
     """
     if not np.all(np.isfinite(y)):
         return None
+    args = (H, g, C, lo, hi, y, z, max_corrections, deadline, start, fallbacks)
     if kkt_engine() == "kernel":  # the whole of the reference below in one compiled call
-        return certified_kernel(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
-    return certified_optimum_reference(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+        return certified_kernel(*args)
+    return certified_optimum_reference(*args)
 
 
 def certified_optimum_reference(
@@ -197,11 +203,12 @@ def certified_optimum_reference(
     max_corrections: int = 40,
     deadline: float = math.inf,
     start: tuple[np.ndarray, np.ndarray] | None = None,
+    fallbacks: bool = True,
 ) -> CertifiedPoint | None:
     """:func:`certified_optimum` step by step in Python (its solves, corrections and
     certificates by :func:`wbc.solvers.qp.certificate.kkt_engine`): the reference of the
     compiled call."""
-    out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+    out = _tightened(H, g, C, lo, hi, y, z, max_corrections, deadline, start, fallbacks)
     if out is None:
         return None
 
@@ -212,24 +219,25 @@ def certified_optimum_reference(
 
 
 def _tightened(
-    H, g, C, lo, hi, y, z, max_corrections, deadline, start=None
+    H, g, C, lo, hi, y, z, max_corrections, deadline, start=None, fallbacks=True
 ) -> CertifiedPoint | None:
     """:func:`correct_active_set`, then :func:`wbc.solvers.qp.refine.tighten` (in one kernel
-    call with the compiled engine)."""
+    call with the compiled engine); without ``fallbacks``, None when the guessed-set
+    corrections fail."""
     if not np.all(np.isfinite(y)):
         return None
     if kkt_engine() == "kernel":
         out, feasible = corrections_and_feasible(
             H, g, C, lo, hi, y, z, max_corrections, deadline, True, start
         )
-        if out is not None:
+        if out is not None or not fallbacks:
             return out
         y, z = _fallback_start(H, g, C, lo, hi, y, z, start, feasible)
         if not np.all(np.isfinite(y)):
             return None  # the start set's KKT point is not finite: nothing to fall back from
         out = _after_corrections(H, g, C, lo, hi, y, z, deadline)
     else:
-        out = correct_active_set(H, g, C, lo, hi, y, z, max_corrections, deadline, start)
+        out = correct_active_set(H, g, C, lo, hi, y, z, max_corrections, deadline, start, fallbacks)
     return None if out is None else tighten(H, g, C, lo, hi, out, deadline)
 
 

@@ -87,10 +87,12 @@ def certified_kernel(
     max_corrections: int,
     deadline: float,
     start: tuple[np.ndarray, np.ndarray] | None = None,
+    fallbacks: bool = True,
 ) -> CertifiedPoint | None:
     """The compiled twin of :func:`wbc.solvers.qp.active_set.certified_optimum_reference` (same
     arguments and result) in one call of ``wbc._kernel.qp_certified_optimum``: the guessed-set
-    corrections, their fallbacks, the tightening and the flat-face descent.
+    corrections, their fallbacks (with ``fallbacks``), the tightening and the flat-face
+    descent.
 
     Raises:
         ShapeError: An argument of the wrong shape.
@@ -100,7 +102,7 @@ def certified_kernel(
     zz = z if (z is not None and z.shape == lo.shape) else None
     side = None if start is None else start[0].astype(np.int8) - (start[1] & ~start[0])
     out = _kernel.qp_certified_optimum(
-        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), side
+        H, g, C, lo, hi, y, zz, max_corrections, _remaining(deadline), side, fallbacks
     )
     return None if out is None else _point(out)
 

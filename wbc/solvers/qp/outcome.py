@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from wbc.level_rows import level_rows, one_level
-from wbc.solvers.gauss import GaussSolver, contact_jacobian
+from wbc.solvers.gauss import GaussResult, GaussSolver, contact_jacobian
 from wbc.solvers.limits import ConstraintStatus, Inequalities, LimitConfig
 from wbc.solvers.linalg import frobenius as _norm
 from wbc.solvers.qp.backends import Backend
@@ -38,6 +38,8 @@ class ResultBuilder:
     _x_hint: tuple | None = None
     #: This tick's unconstrained point when it broke a row (the fallback starts from it).
     _fast_point: np.ndarray | None = None
+    #: The closed form given to this tick's ``solve`` (a fallback may start from it), or None.
+    _given_closed_form: GaussResult | None = None
     #: The one-call fallback QP's last point in its variables (its next call's warm start).
     _fallback_warm: np.ndarray | None = None
     #: Forget the warm start (``QPSolver.reset``).
@@ -251,10 +253,14 @@ class ResultBuilder:
 
     def _fallback_start(self, robot, stack, rows, Jc: np.ndarray) -> np.ndarray:
         """This tick's closed form (q̈, f): the unconstrained attempt's point when it ran (it
-        broke a row), else the closed form solved here."""
+        broke a row), else the one the caller gave (``QPSolver.solve(closed_form=...)``), else
+        the closed form solved here."""
         fast = getattr(self, "_fast_point", None)
         if fast is not None and fast.shape[0] == robot.nv + Jc.shape[0]:
             return fast
+        given = getattr(self, "_given_closed_form", None)
+        if given is not None and given.f.shape == (Jc.shape[0],):
+            return np.concatenate([given.qdd, given.f])
         g = GaussSolver(prioritized=self.prioritized, rcond=self.rcond).solve(robot, stack, rows)
         return np.concatenate([g.qdd, g.f])
 

@@ -120,6 +120,9 @@ class StagePaths:
     _clock: Clock
     _duals: dict[str, np.ndarray]
     _masks: dict[str, tuple[np.ndarray, np.ndarray]]
+    #: Stages the budget cut on their last tick (``QPSolver._mark_cut_stages``): the
+    #: ``regularized`` path is open to them without a previous set.
+    _cut_stages: set[str]
     _stack_skip: int
 
     def _call(self, backend, key, H, g, C, lo, hi, y0, z0, retry) -> Attempt:
@@ -135,9 +138,12 @@ class StagePaths:
         z0 = self._duals.get(key) if (self.warm_start and not retry) else None
         return self._call(self.backend, key, H, g, CZ, lo, hi, y0, z0, retry)
 
-    def _certified(self, H, g, CZ, lo, hi, y, z, start=None, corrections=40) -> _Accepted | None:
+    def _certified(
+        self, H, g, CZ, lo, hi, y, z, start=None, corrections=40, fallbacks=True
+    ) -> _Accepted | None:
         """The certified KKT point reached from (y, z) (or from the set ``start``, from y) by
-        at most ``corrections`` active-set corrections, or None."""
+        at most ``corrections`` active-set corrections (and, with ``fallbacks``, their
+        fallbacks: :func:`wbc.solvers.qp.active_set.certified_optimum`), or None."""
         if y is None:
             return None
         # the exact optimum, not only a point within the certificate's tolerances: the same
@@ -145,6 +151,7 @@ class StagePaths:
         pt = certified_optimum(
             H, g, CZ, lo, hi, y, z,
             max_corrections=corrections, deadline=self._clock.deadline, start=start,
+            fallbacks=fallbacks,
         )  # fmt: skip
         if pt is None:
             return None
@@ -208,8 +215,10 @@ class StagePaths:
         y = np.zeros(H.shape[0]) if y0 is None else y0
         # the active-set corrections from that set's KKT point (a held row whose least-squares
         # multiplier has the wrong sign at a degenerate vertex, a row the change of the tick
-        # moved past its bound): the certificate decides, as for a backend's point
-        return self._certified(H, g, CZ, lo, hi, y, None, prev, KKT_FIRST_CORRECTIONS)
+        # moved past its bound): the certificate decides, as for a backend's point. Without
+        # their fallbacks: where the corrections fail, the regularized path that follows costs
+        # less than the fallbacks' primal steps (hundreds on a degenerate stage)
+        return self._certified(H, g, CZ, lo, hi, y, None, prev, KKT_FIRST_CORRECTIONS, False)
 
     def _run(self, cas: Cascade, key: str, H, g, x_warm, free: np.ndarray | None = None):
         """Solve one stage in y; returns (y, status, iterations, retries, strictly active rows,
@@ -312,6 +321,7 @@ class StagePaths:
             cas.status = worse(cas.status, SOLVED_AFTER_RETRY)
         cas.feasible = True
         self._masks[key] = acc.masks
+        self._cut_stages.discard(key)
         if trace.z is not None:
             self._duals[key] = trace.z
         status = trace.status or trace.path
@@ -331,8 +341,12 @@ class StagePaths:
             return self._kkt_first(key, H, g, CZ, lo, hi, y0) if self.kkt_first else None
         if path == "regularized":
             # only after a previous tick's set failed: a stage with none (the first tick) takes
-            # the backend's point, whose vertex of the optimal set kkt_first then follows
-            if not self.kkt_first or self._previous_set(key, lo.shape[0]) is None:
+            # the backend's point, whose vertex of the optimal set kkt_first then follows; a
+            # stage the budget cut last tick has none either, and takes this path all the same
+            # (its backend call would be cut again)
+            if not self.kkt_first:
+                return None
+            if self._previous_set(key, lo.shape[0]) is None and key not in self._cut_stages:
                 return None
             return self._regularized(key, H, g, CZ, lo, hi, trace)
         if path == "backend":

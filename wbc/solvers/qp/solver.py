@@ -252,6 +252,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self.kkt_first = bool(kkt_first)
         self.unconstrained_first = bool(unconstrained_first)
         self._masks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._cut_stages: set[str] = set()
         self._apart_hints: dict[str, np.ndarray] = {}
         self.solver = solver
         self.backend = make_backend(solver, self.eps, max_iter, solver_options)
@@ -307,6 +308,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         self._bound_key = None
         self._duals.clear()
         self._masks.clear()
+        self._cut_stages.clear()
         self._apart_hints.clear()
         self.backend.reset()
 
@@ -344,6 +346,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         # the budget covers the cascade (the rows above are built once per tick either way)
         self._clock = Clock(self.time_budget)
         self._fast_point = None
+        self._given_closed_form = closed_form
         if closed_form is not None:
             check_closed_form(closed_form, robot.nv, tick.Jc.shape[0], len(tick.levels))
         if not self.unconstrained_first:
@@ -359,13 +362,18 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         else:
             res = self._bound_again(robot, stack, tick, closed_form)
         # the next tick skips the unconstrained attempt while a limit binds (strictly: a row
-        # with a positive multiplier in a stage; not after a fallback)
+        # with a positive multiplier in a stage; not after a fallback other than the budget's)
         self._bound_key = tick.key if self._binds(res) else None
         return res
 
     def _binds(self, res: QPResult) -> bool:
         """Whether a row bound strictly (positive multiplier) in a stage of the cascade that
-        gave ``res``, a certified point."""
+        gave ``res``, a certified point; after a budget cut, whether a row is at its bound."""
+        if res.status == BUDGET:
+            # the cut stages decide nothing: a row at its bound at the point that went out (the
+            # levels cut moved toward the closed form until one blocked) says the unconstrained
+            # cascade breaks a row, and trying it costs the next tick's budget
+            return bool(res.active)
         return self._strict_rows and bool(res.active) and not res.fallback
 
     def _restrict(self, cas: Cascade, Z: np.ndarray, strict: np.ndarray | None) -> int:
@@ -445,6 +453,7 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
         # what the next backend solve should start from
         self._duals.clear()
         self._masks.clear()
+        self._cut_stages.clear()
         return self._result(
             robot, tick.rows, tick.contact_rows, tick.Jc, tick.ineq, cas, x, tick.t_start, cx
         )
@@ -513,14 +522,31 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             # no stage could run (no freedom left) and the elastic check failed
             return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
         fast = self._fast_point
+        if cas.status == BUDGET and fast is None:  # the unconstrained attempt did not run
+            fast = self._fallback_start(robot, stack, rows, tick.Jc)
         if cas.status == BUDGET and fast is not None:
             # the levels the budget cut: toward this tick's closed form, inside every row
             cas.x = toward_point(cas, fast)
+        if cas.status == BUDGET:
+            self._mark_cut_stages(cas)
         x = cas.x
         if not np.all(np.isfinite(x)):
             return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
         self._x_prev, self._x_key = x.copy(), tick.key
         return self._result(robot, rows, tick.contact_rows, tick.Jc, ineq, cas, x, t_start)
+
+    def _mark_cut_stages(self, cas: Cascade) -> None:
+        """Note the stages the budget cut (``_cut_stages``): the ``regularized`` path stays open
+        to each on its next tick even without a previous active set.
+
+        A stage cut from its first binding tick on never has a set of its own: without one the
+        ``regularized`` path is closed to it (a first tick takes the backend's vertex) and it
+        goes to the main backend, whose proximal iterations the budget then cuts again (on the
+        middle level of ``talos-torque-bound``: 1 ms of a 2 ms budget, tick after tick). A set
+        from an earlier tick is kept: its corrections are tried first, as on any tick."""
+        for st in cas.stages:
+            if st.status == BUDGET and st.name != "elastic":
+                self._cut_stages.add(st.name)
 
 
 class HQPSolver(QPSolver):
