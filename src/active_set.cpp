@@ -24,13 +24,19 @@ double nan_max(double a, double b) {
                                             : std::max(a, b);
 }
 
+bool passes_but_gap(const KKTResiduals& r) {
+    return r.primal <= kPrimalTol && r.stationarity <= kStationarityTol && r.dual <= kDualTol &&
+           r.complementarity <= kComplementarityTol;
+}
+
 KKTResiduals certify_point(StageWorkspace& ws, const Stage& s, const VecS& y, const VecS& z) {
     if (!(y.allFinite() && z.allFinite())) {
         KKTResiduals r;
         r.primal = r.stationarity = r.dual = r.complementarity = kInf;
         return r;
     }
-    return ws.certify(s.H, s.g, s.C, s.lo, s.hi, y, z);
+    // the corrections only ask whether a point passes: no face gap where another test fails
+    return ws.certify(s.H, s.g, s.C, s.lo, s.hi, y, z, &passes_but_gap);
 }
 
 // Rows near a bound, or within the wider margin with a matching multiplier
@@ -103,10 +109,7 @@ Eigen::Index first_max_tied(const VecS& a) {
     return 0;
 }
 
-bool passed(const KKTResiduals& r) {
-    return r.primal <= kPrimalTol && r.stationarity <= kStationarityTol && r.dual <= kDualTol &&
-           r.complementarity <= kComplementarityTol && r.gap <= kGapTol;
-}
+bool passed(const KKTResiduals& r) { return passes_but_gap(r) && r.gap <= kGapTol; }
 
 Deadline::Deadline(double remaining) : none_(!(remaining < 1e9)) {
     if (!none_) {

@@ -361,7 +361,8 @@ KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
                                      const Eigen::Ref<const VecS>& lo,
                                      const Eigen::Ref<const VecS>& hi,
                                      const Eigen::Ref<const VecS>& y,
-                                     const Eigen::Ref<const VecS>& z) {
+                                     const Eigen::Ref<const VecS>& z,
+                                     bool (*need_gap)(const KKTResiduals&)) {
     const Eigen::Index m = C.rows();
     KKTResiduals out;
     const VecS cy = C * y;
@@ -387,6 +388,10 @@ KKTResiduals StageWorkspace::certify(const Eigen::Ref<const MatS>& H,
     out.complementarity = comp / zs;
     out.dual = bad / zs;
     out.active = static_cast<int>(held);
+    if (need_gap != nullptr && !need_gap(out)) {
+        out.gap = std::numeric_limits<double>::infinity();
+        return out;  // (the workspace's face basis is left as it was)
+    }
     CZ_.resize(held, C.cols());
     for (Eigen::Index i = 0, j = 0; i < m; ++i) {
         if (z(i) != 0.0) CZ_.row(j++) = C.row(i);

@@ -68,11 +68,15 @@ public:
                    const Eigen::Ref<const VecS>& y, VecS& yp, VecS& z,
                    double rcond = kKktRcond);
 
-    // The certificate residuals of (y, z) (finite y and z).
+    // The certificate residuals of (y, z) (finite y and z). With `need_gap`, the face gap (the
+    // costly part: the held rows' null space and the Hessian on it) is computed only when
+    // need_gap(the other residuals) says so, else left at +inf: a caller that only asks
+    // whether the point passes skips it where another residual already fails.
     KKTResiduals certify(const Eigen::Ref<const MatS>& H, const Eigen::Ref<const VecS>& g,
                          const Eigen::Ref<const MatS>& C, const Eigen::Ref<const VecS>& lo,
                          const Eigen::Ref<const VecS>& hi, const Eigen::Ref<const VecS>& y,
-                         const Eigen::Ref<const VecS>& z);
+                         const Eigen::Ref<const VecS>& z,
+                         bool (*need_gap)(const KKTResiduals&) = nullptr);
 
     // The least-squares multipliers za (k) of the held rows CA (k×n) at the gradient grad
     // (min-norm solution of CAᵀ za = grad at kKktRcond), from the factorization of the last

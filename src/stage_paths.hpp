@@ -23,7 +23,7 @@ constexpr double kStageRangeTol = 1e-10;
 constexpr double kStrictGrad = 1e-8;
 constexpr double kStrictDual = 1e-6;
 //: Bound on the set changes of the kkt_first path (paths.KKT_FIRST_CORRECTIONS).
-constexpr int kKktFirstCorrections = 16;
+constexpr int kKktFirstCorrections = 8;
 
 // What a stage starts from: its Hessian and linear term in y, its rows C Z (unit norm in x)
 // and their values C x at the start point, the rows' bounds in x, and what the cascade knows.

@@ -25,8 +25,8 @@ WARM = 20
 
 
 class _Cuts:
-    """The closed loop of ``talos-torque-bound`` (no budget) whose ``level 1`` the clock cuts
-    on the ticks ``cut`` says.
+    """The closed loop of ``talos-torque-bound`` (no budget) whose ``cut_level`` (``level 1``
+    by default) the clock cuts on the ticks ``cut`` says.
 
     Attributes:
         results: The QP result of every tick.
@@ -34,7 +34,7 @@ class _Cuts:
         targets: (target, the cut cascade's x) of every ``toward_point`` call.
     """
 
-    def __init__(self, config: str, monkeypatch, mark: bool = True):
+    def __init__(self, config: str, monkeypatch, mark: bool = True, cut_level: str = "level 1"):
         case = CASES["talos-torque-bound"]()
         case.options = dict(case.options, qp_options={"time_budget": None})
         case.configs["gauss+hqp"] = (("gauss", "hqp"), "leveled")
@@ -45,7 +45,7 @@ class _Cuts:
         task_stage = qp._task_stage
 
         def cutting(cas, name, level, nv, x_warm):
-            if self.cut and name == "level 1":
+            if self.cut and name == cut_level:
                 qp._clock.ran_out = True  # the budget is spent as the level starts
             return task_stage(cas, name, level, nv, x_warm)
 
@@ -125,6 +125,48 @@ def test_a_level_cut_after_certified_ticks_keeps_its_set(monkeypatch):
     assert nxt.status == "solved", nxt.status
     assert _level(nxt).path in ("kkt_first", "regularized"), _level(nxt).path
     assert _no_backend(nxt)
+
+
+def _first_level_cuts(monkeypatch, forget: bool) -> _Cuts:
+    run = _Cuts("hqp", monkeypatch, cut_level="level 0")
+    if forget:  # what a cut of the first level did before: forget every set, as on a failure
+        qp = run.loop.scheduler.qp
+        closed_form = qp._closed_form
+
+        def forgetting(*args, **kwargs):
+            res = closed_form(*args, **kwargs)
+            qp.reset()
+            return res
+
+        monkeypatch.setattr(qp, "_closed_form", forgetting)
+    run.run(WARM, cut=False)
+    run.run(CUT, cut=True)
+    run.run(AFTER, cut=False)
+    return run
+
+
+def test_a_first_level_cut_keeps_the_warm_start_and_its_set(monkeypatch):
+    """Cut before the first level is certified, the tick goes out as the limit-keeping fallback
+    point (``budget``); the solver keeps the warm start and the last certified sets, so the
+    tick after the cuts certifies the first level on the ``kkt_first`` or ``regularized`` path
+    with no backend call. Before, the fallback forgot them: the first level went back to the
+    main backend, whose proximal iterations the budget cut again (on ``talos-torque-bound``
+    HQP under the 2 ms budget, for runs of 30 to 45 ticks)."""
+    run = _first_level_cuts(monkeypatch, forget=False)
+    for res in run.results[WARM : WARM + CUT]:
+        assert res.status == "budget" and res.fallback and res.max_violation <= 1e-8
+        assert _level(res, "level 0").status == "budget"
+    nxt = run.results[WARM + CUT]
+    assert nxt.status == "solved", nxt.status
+    assert _level(nxt, "level 0").path in ("kkt_first", "regularized")
+    assert _no_backend(nxt), [st.path for st in nxt.stages]
+
+
+def test_forgetting_the_sets_sends_the_first_level_to_the_backend(monkeypatch):
+    """The same cuts with the sets forgotten after each (the behaviour the test above guards
+    against): the first level of the next tick goes to the main backend."""
+    run = _first_level_cuts(monkeypatch, forget=True)
+    assert _level(run.results[WARM + CUT], "level 0").path in ("backend", "rescue")
 
 
 @pytest.mark.parametrize("config", ["hqp", "gauss+hqp"])

@@ -105,9 +105,9 @@ AGREE_FLAT = 3e-8
 
 
 #: Stages of the ``kkt_first`` cascade certified on the ``regularized`` path over those 300
-#: ticks, and main or rescue backend calls after the first tick (as measured: 107 and 2; the
+#: ticks, and main or rescue backend calls after the first tick (as measured: 127 and 2; the
 #: bounds leave a fifth and two calls of margin). The default cascade makes 665 backend calls.
-REGULARIZED_TORQUE_BOUND = 107
+REGULARIZED_TORQUE_BOUND = 127
 BACKENDS_AFTER_FIRST_TICK = 4
 
 

@@ -166,6 +166,10 @@ class ResultBuilder:
         """The closed form kept inside the inequality rows, flagged (``status``
         ``"closed_form"`` or ``"budget"``).
 
+        After a budget cut the warm start and the active sets of the last certified tick stay
+        (``status`` ``"budget"``: the caller notes the cut stages); otherwise they are
+        forgotten (:meth:`reset`).
+
         The point is this tick's closed form (the unconstrained attempt's when it ran, else
         solved here), moved inside every inequality row it breaks by the held-row passes of
         :func:`wbc.solvers.qp.fallback.keep_rows`, with the rows active at the last certified
@@ -197,7 +201,11 @@ class ResultBuilder:
         self._clock.fallback_passes = max(kept.passes, 0)
         self._clock.fallback_cut = kept.cut
         cas.status = status
-        self.reset()
+        if status != BUDGET:
+            # a level that failed: nothing of this tick's cascade is a guess worth keeping. A
+            # budget cut keeps the warm start and the last certified active sets, or the next
+            # tick would start the cut level over from the backend, which the budget cuts again
+            self.reset()
         self._x_hint = (key, kept.x.copy())
         res = self._result(robot, rows, contact_rows, Jc, ineq, cas, kept.x, t_start)
         clipped = bool(kept.violated.any())

@@ -56,9 +56,12 @@ STRICT_DUAL = 1e-6
 #: previous tick's set is usually a few rows from this tick's (0–7 changes on the binding
 #: cases); a stage that needs more is past what the path is for, and each change costs a
 #: factorization (0.3–0.4 ms on the 44 directions of Talos's first HQP level), where the
-#: ``regularized`` path that follows takes one solve (on ``talos-torque-bound`` with the HQP:
-#: 12.3 M instructions per tick with 40, 12.05 M with 16).
-KKT_FIRST_CORRECTIONS = 16
+#: ``regularized`` path that follows takes one capped solve (on ``talos-torque-bound`` with
+#: the HQP: 12.3 M instructions per tick with 40, 12.05 M with 16; with the capped
+#: Goldfarb–Idnani solve, 9.01 M with 16 and 8.48 M with 8, whose cutter ticks and level
+#: costs are the same as with 16, where 4 moves a binding cutter tick 1.2e-7 along a flat
+#: direction).
+KKT_FIRST_CORRECTIONS = 8
 
 #: An elastic violation above this (unit-norm rows) means the limits are truly infeasible.
 ELASTIC_TOL = 1e-6

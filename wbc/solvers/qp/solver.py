@@ -512,7 +512,8 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
                 return self._closed_form(robot, stack, rows, ineq, cas, t_start, key=tick.key)
             if cas.status == BUDGET and not any(st.certificate for st in cas.stages):
                 # out of time before the first level was certified: the closed form, kept in
-                # the limits
+                # the limits (the cut level may take the regularized path next tick)
+                self._mark_cut_stages(cas)
                 return self._closed_form(
                     robot, stack, rows, ineq, cas, t_start, BUDGET, key=tick.key
                 )
