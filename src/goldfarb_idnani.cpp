@@ -63,6 +63,75 @@ void require_finite(const char* what, const Eigen::MatrixBase<Derived>& x) {
     raise_error("NonFiniteError", nb::make_tuple(what, bad));
 }
 
+// The stage's rows in eiquadprog's form, CE y + ce0 = 0 and CI y + ci0 ≥ 0: a row whose bounds
+// coincide is an equality, each finite bound of the others one inequality (the lower ones
+// first). `eq`, `lower` and `upper` say which row of C each of them came from.
+struct OneSided {
+    std::vector<Index> eq, lower, upper;
+    MatrixXd CE, CI;
+    VectorXd ce0, ci0;
+};
+
+OneSided one_sided(const Eigen::Map<const MatR>& C, const Eigen::Map<const VectorXd>& lo,
+                   const Eigen::Map<const VectorXd>& hi) {
+    OneSided f;
+    for (Index i = 0; i < C.rows(); ++i) {
+        if (std::isnan(lo(i)) || std::isnan(hi(i)) || lo(i) > hi(i)) {
+            raise_error("InvalidParameterError",
+                        nb::make_tuple("row " + std::to_string(i) + ": bounds [" +
+                                       std::to_string(lo(i)) + ", " + std::to_string(hi(i)) +
+                                       "] are not an interval"));
+        }
+        if (lo(i) == hi(i)) {
+            f.eq.push_back(i);
+            continue;
+        }
+        if (std::isfinite(lo(i))) f.lower.push_back(i);
+        if (std::isfinite(hi(i))) f.upper.push_back(i);
+    }
+    const auto ne = static_cast<Index>(f.eq.size());
+    const auto nl = static_cast<Index>(f.lower.size());
+    const Index ni = nl + static_cast<Index>(f.upper.size());
+    f.CE.resize(ne, C.cols());
+    f.CI.resize(ni, C.cols());
+    f.ce0.resize(ne);
+    f.ci0.resize(ni);
+    for (Index j = 0; j < ne; ++j) {
+        f.CE.row(j) = C.row(f.eq[j]);
+        f.ce0(j) = -lo(f.eq[j]);
+    }
+    for (Index j = 0; j < nl; ++j) {
+        f.CI.row(j) = C.row(f.lower[j]);
+        f.ci0(j) = -lo(f.lower[j]);
+    }
+    for (Index j = nl; j < ni; ++j) {
+        f.CI.row(j) = -C.row(f.upper[j - nl]);
+        f.ci0(j) = hi(f.upper[j - nl]);
+    }
+    return f;
+}
+
+// One multiplier per row of C from eiquadprog's (u ≥ 0 with H y + g = CEᵀ u_E + CIᵀ u_I on
+// its active set): positive at an upper bound, negative at a lower one.
+VectorXd row_multipliers(const eiquadprog::solvers::EiquadprogFast& qp, const OneSided& f,
+                         Index m) {
+    VectorXd z = VectorXd::Zero(m);
+    const Eigen::VectorXi& active = qp.getActiveSet();
+    const VectorXd& u = qp.getLagrangeMultipliers();
+    const auto nl = static_cast<Index>(f.lower.size());
+    for (Index k = 0; k < static_cast<Index>(qp.getActiveSetSize()); ++k) {
+        const int idx = active(k);
+        if (idx < 0) {
+            z(f.eq[static_cast<size_t>(-idx - 1)]) -= u(k);
+        } else if (idx < nl) {
+            z(f.lower[static_cast<size_t>(idx)]) -= u(k);
+        } else {
+            z(f.upper[static_cast<size_t>(idx - nl)]) += u(k);
+        }
+    }
+    return z;
+}
+
 // One solve; returns (status, y, z, iterations). status is eiquadprog's: 0 optimal,
 // 1 infeasible, 2 unbounded, 3 iteration limit reached, 4 redundant equalities. z holds one
 // multiplier per row of C, positive where the upper bound binds, negative at the lower one, so
@@ -89,67 +158,21 @@ nb::tuple solve(const Array& H_in, const Array& g_in, const Array& C_in, const A
         raise_error("InvalidParameterError",
                     nb::make_tuple("max_iter must be >= 1, got " + std::to_string(max_iter)));
     }
-    std::vector<Index> eq, lower, upper;
-    for (Index i = 0; i < m; ++i) {
-        if (std::isnan(lo(i)) || std::isnan(hi(i)) || lo(i) > hi(i)) {
-            raise_error("InvalidParameterError",
-                        nb::make_tuple("row " + std::to_string(i) + ": bounds [" +
-                                       std::to_string(lo(i)) + ", " + std::to_string(hi(i)) +
-                                       "] are not an interval"));
-        }
-        if (lo(i) == hi(i)) {
-            eq.push_back(i);
-            continue;
-        }
-        if (std::isfinite(lo(i))) lower.push_back(i);
-        if (std::isfinite(hi(i))) upper.push_back(i);
-    }
-    const Index ne = static_cast<Index>(eq.size());
-    const Index nl = static_cast<Index>(lower.size());
-    const Index ni = nl + static_cast<Index>(upper.size());
-    // eiquadprog's form: CE y + ce0 = 0, CI y + ci0 ≥ 0
-    MatrixXd CE(ne, n), CI(ni, n);
-    VectorXd ce0(ne), ci0(ni);
-    for (Index j = 0; j < ne; ++j) {
-        CE.row(j) = C.row(eq[j]);
-        ce0(j) = -lo(eq[j]);
-    }
-    for (Index j = 0; j < nl; ++j) {
-        CI.row(j) = C.row(lower[j]);
-        ci0(j) = -lo(lower[j]);
-    }
-    for (Index j = nl; j < ni; ++j) {
-        CI.row(j) = -C.row(upper[j - nl]);
-        ci0(j) = hi(upper[j - nl]);
-    }
-    const double scale = n > 0 ? H.cwiseAbs().maxCoeff() : 0.0;
+    const OneSided f = one_sided(C, lo, hi);
     MatrixXd Hr = H;
+    const double scale = n > 0 ? H.cwiseAbs().maxCoeff() : 0.0;
     Hr.diagonal().array() += regularization * std::max(scale, 1e-300);
-    VectorXd gv = g;
+    const VectorXd gv = g;
     VectorXd y = VectorXd::Zero(n);
     eiquadprog::solvers::EiquadprogFast qp;
-    qp.reset(static_cast<size_t>(n), static_cast<size_t>(ne), static_cast<size_t>(ni));
+    qp.reset(static_cast<size_t>(n), f.eq.size(), f.lower.size() + f.upper.size());
     qp.setMaxIter(max_iter);
     int status;
     {
         nb::gil_scoped_release release;
-        status = static_cast<int>(qp.solve_quadprog(Hr, gv, CE, ce0, CI, ci0, y));
+        status = static_cast<int>(qp.solve_quadprog(Hr, gv, f.CE, f.ce0, f.CI, f.ci0, y));
     }
-    // multipliers: eiquadprog's u ≥ 0 satisfies H y + g = CEᵀ u_E + CIᵀ u_I on the active set
-    VectorXd z = VectorXd::Zero(m);
-    const Eigen::VectorXi& active = qp.getActiveSet();
-    const VectorXd& u = qp.getLagrangeMultipliers();
-    for (Index k = 0; k < static_cast<Index>(qp.getActiveSetSize()); ++k) {
-        const int idx = active(k);
-        if (idx < 0) {
-            z(eq[static_cast<size_t>(-idx - 1)]) -= u(k);
-        } else if (idx < nl) {
-            z(lower[static_cast<size_t>(idx)]) -= u(k);
-        } else {
-            z(upper[static_cast<size_t>(idx - nl)]) += u(k);
-        }
-    }
-    return nb::make_tuple(status, y, z, qp.getIteratios());
+    return nb::make_tuple(status, y, row_multipliers(qp, f, m), qp.getIteratios());
 }
 
 }  // namespace

@@ -1036,8 +1036,8 @@ NB_MODULE(_kernel, m) {
           "The stage's exact optimum reached from (y, z) (or from the set `start` as in "
           "qp_correct_active_set): the guessed-set corrections, or when they fail (and "
           "`fallbacks`) the degenerate-vertex resolution, the primal active-set steps (from a "
-          "feasible point) and the point as given; then the tightening and the descent along the flat "
-          "directions of its face; no step starts after `remaining` seconds (inf: none). "
+          "feasible point) and the point as given; then the tightening and the descent along "
+          "the flat directions of its face; no step starts after `remaining` seconds (inf: none). "
           "Returns the point as qp_correct_active_set does, or None.");
     m.def("qp_stage_first", &qp_stage_first, "H"_a, "g"_a, "CZ"_a, "cx"_a, "ln"_a, "un"_a,
           "feasible"_a, "frozen"_a.none(), "y0"_a.none(), "free"_a.none(), "start"_a.none(),
