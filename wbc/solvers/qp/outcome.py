@@ -167,8 +167,8 @@ class ResultBuilder:
         ``"closed_form"`` or ``"budget"``).
 
         After a budget cut the warm start and the active sets of the last certified tick stay
-        (``status`` ``"budget"``: the caller notes the cut stages); otherwise they are
-        forgotten (:meth:`reset`).
+        (the caller notes the cut stages), else the next tick would start the cut level over
+        from the main backend, which the budget cuts again; otherwise they are forgotten.
 
         The point is this tick's closed form (the unconstrained attempt's when it ran, else
         solved here), moved inside every inequality row it breaks by the held-row passes of
@@ -201,10 +201,7 @@ class ResultBuilder:
         self._clock.fallback_passes = max(kept.passes, 0)
         self._clock.fallback_cut = kept.cut
         cas.status = status
-        if status != BUDGET:
-            # a level that failed: nothing of this tick's cascade is a guess worth keeping. A
-            # budget cut keeps the warm start and the last certified active sets, or the next
-            # tick would start the cut level over from the backend, which the budget cuts again
+        if status != BUDGET:  # (a budget cut keeps the warm start and sets: docstring)
             self.reset()
         self._x_hint = (key, kept.x.copy())
         res = self._result(robot, rows, contact_rows, Jc, ineq, cas, kept.x, t_start)
