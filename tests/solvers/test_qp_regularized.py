@@ -212,3 +212,28 @@ def test_infinite_bounds_are_no_rows():
     C = np.eye(2)
     status, y, z, _ = _call(H, g, C, np.full(2, -np.inf), np.full(2, np.inf), 0.0)
     assert status == 0 and np.allclose(y, [1.0, 1.0]) and not z.any()
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 25), m=st.integers(1, 30))
+def test_the_goldfarb_idnani_backend_reaches_proxsuites_cost(seed, n, m):
+    """The rescue backend ``goldfarb-idnani`` (its proximal-point loop, each inner solve capped)
+    on random semi-definite stages: its point certifies at proxsuite's cost."""
+    rng = np.random.default_rng(seed)
+    H, g, C, lo, hi = _random_stage(rng, n, m, max(1, n // 2), 0)
+    backend = backends.make_backend("goldfarb-idnani", 1e-9, 1000, None)
+    a = backend.solve("stage", H, g, C, lo, hi, None, None, False)
+    assert a.ok, a.status
+    pt = certified_optimum(H, g, C, lo, hi, a.y, a.z)
+    assert pt is not None
+    ref = _proxsuite_cost(H, g, C, lo, hi)
+    assert abs(_objective(H, g, pt.y) - ref) <= 1e-7 * max(1.0, abs(ref))
+
+
+def test_the_default_rescue_chain_ends_on_the_capped_backend():
+    """``rescue="auto"``: daqp (when installed), then the capped Goldfarb–Idnani backend; no
+    solver without an iteration cap."""
+    chain = backends.rescue_backend("auto", "proxsuite", 1e-9, 1000)
+    names = [b.name for b in getattr(chain, "backends", [chain])]
+    assert names[-1] == "goldfarb-idnani" and "quadprog" not in names
+    assert backends.make_backend("eiquadprog", 1e-9, 1000, None).name == "goldfarb-idnani"

@@ -24,6 +24,10 @@ whether the status is a success, and the solver decides what to do (retry, fallb
   minimizer of the semi-definite stage; ``daqp`` uses its own proximal regularization
   (``eps_prox``). The retry of every qpsolvers backend is a cold run of those proximal-point
   iterations (a strictly convex subproblem cannot be reported dual infeasible).
+* ``"goldfarb-idnani"`` (alias ``"eiquadprog"``): the same proximal-point iterations, each
+  inner solve by the compiled Goldfarb–Idnani dual active set of eiquadprog
+  (:mod:`wbc._goldfarb_idnani`), capped at ``REGULARIZED_ITER_LIMIT`` active-set changes: the
+  last backend of the default rescue chain.
 """
 
 from __future__ import annotations
@@ -352,6 +356,42 @@ class QpsolversBackend:
         )
 
 
+class GoldfarbIdnaniBackend(QpsolversBackend):
+    """The Goldfarb–Idnani dual active set of :mod:`wbc._goldfarb_idnani` (eiquadprog) as a
+    backend: the proximal-point iterations of the solvers that need H ≻ 0, each inner solve
+    capped at ``REGULARIZED_ITER_LIMIT`` active-set changes (quadprog's are not capped).
+
+    Args:
+        eps: Unused (the active set is exact); kept for the common signature.
+        max_iter: Unused (the proximal loop has its own bound).
+        options: Unused.
+    """
+
+    def __init__(self, eps: float, max_iter: int, options: dict | None = None):
+        self.name = "goldfarb-idnani"
+        self.eps = eps
+        self.max_iter = max_iter
+        self.options = dict(options or {})
+        self.needs_pd = True
+
+    def _solve_once(self, H, g, G, h, y0, retry=False):
+        from types import SimpleNamespace
+
+        from wbc._goldfarb_idnani import solve
+
+        n = H.shape[0]
+        if G is None:
+            G, h = np.zeros((0, n)), np.zeros(0)
+        status, y, z, _ = solve(
+            np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
+            np.ascontiguousarray(G, dtype=float), np.full(h.shape[0], -np.inf),
+            np.ascontiguousarray(h, dtype=float), 0.0, REGULARIZED_ITER_LIMIT,
+        )  # fmt: skip
+        if status != 0:
+            return None, f"not found ({_GI_STATUS.get(status, status)})"
+        return SimpleNamespace(x=y, z=z), "found"
+
+
 class ChainBackend:
     """Several backends tried in turn; the first attempt a backend reports ok is returned.
 
@@ -460,13 +500,16 @@ def _empty(lower: np.ndarray, upper: np.ndarray) -> Attempt:
 
 
 def make_backend(solver: str, eps: float, max_iter: int, options: dict | None) -> Backend:
-    """The backend for a solver name: ``"proxsuite"`` (alias ``"proxqp"``) or a qpsolvers name.
+    """The backend for a solver name: ``"proxsuite"`` (alias ``"proxqp"``), ``"goldfarb-idnani"``
+    (alias ``"eiquadprog"``) or a qpsolvers name.
 
     Raises:
         InvalidParameterError: Unknown solver name or option.
     """
     if not isinstance(solver, str):
         raise InvalidParameterError(f"solver must be a name, got {solver!r}")
+    if solver in ("goldfarb-idnani", "eiquadprog"):
+        return GoldfarbIdnaniBackend(eps, max_iter, options)
     if solver in ("proxsuite", "proxqp"):
         # qpsolvers' own "proxqp" route cannot reach eps_dual_inf and then reports the false
         # dual infeasibility of semi-definite stages: the name goes to the native backend
@@ -475,13 +518,15 @@ def make_backend(solver: str, eps: float, max_iter: int, options: dict | None) -
 
 
 def rescue_backend(rescue, primary: str, eps: float, max_iter: int):
-    """The retry backend: None, a name, a sequence of names (tried in turn), or "auto"."""
+    """The retry backend: None, a name, a sequence of names (tried in turn), or "auto" (daqp
+    where installed, then the capped Goldfarb–Idnani backend)."""
     if rescue is None:
         return None
     if rescue == "auto":
         qpsolvers = import_qpsolvers()
 
-        rescue = [n for n in ("daqp", "quadprog") if n in qpsolvers.available_solvers]
+        rescue = [n for n in ("daqp",) if n in qpsolvers.available_solvers]
+        rescue.append("goldfarb-idnani")
     names = [rescue] if isinstance(rescue, str) else list(rescue)
     names = [n for n in names if n != primary]
     if not names:

@@ -70,7 +70,7 @@ cascade's point goes out if it meets every row, so the answer is the one trying 
   Goldfarb–Idnani dual active-set solve (eiquadprog) on H + εI, then daqp's where that point
   does not certify, both with an iteration cap, each point corrected until certified;
 * ``backend``: the main backend, warm-started;
-* ``rescue``: the rescue backend (``rescue``, default ``daqp`` or ``quadprog`` when installed)
+* ``rescue``: the rescue backends (``rescue``, default ``daqp`` then ``goldfarb-idnani``)
   from the main backend's point;
 * ``start``: the active-set correction from the stage's feasible start point y = 0 (the stages
   above often leave little room);
@@ -174,8 +174,9 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
     Args:
         limits: Which inequality constraints to enforce (:class:`wbc.solvers.limits.LimitConfig`);
             default: torque limits only.
-        solver: ``"proxsuite"`` (dense, default) or any ``qpsolvers`` name (``"osqp"``,
-            ``"daqp"``, ``"quadprog"``, ``"proxqp"``, ...).
+        solver: ``"proxsuite"`` (dense, default), ``"goldfarb-idnani"`` (alias
+            ``"eiquadprog"``) or any ``qpsolvers`` name (``"osqp"``, ``"daqp"``,
+            ``"quadprog"``, ``"proxqp"``, ...).
         eps: Backend accuracy (proxsuite ``eps_abs`` on unit-norm rows and normalized costs).
         max_iter: Backend iteration budget of a first attempt.
         rcond: Relative singular-value threshold of the null-space updates (same meaning as
@@ -203,7 +204,8 @@ class QPSolver(UnconstrainedShortcut, CascadeStages, StagePaths, ResultBuilder):
             only on ticks where a limit binds.
         rescue: Backend(s) of the retry: a qpsolvers name or a sequence of names tried in turn
             (active-set solvers suit: they land on degenerate vertices); ``"auto"`` takes
-            ``"daqp"`` then ``"quadprog"`` where installed (never ``solver`` itself); None
+            ``"daqp"`` (where installed) then ``"goldfarb-idnani"`` (the compiled, capped
+            Goldfarb–Idnani dual active set; never ``solver`` itself); None
             retries with the main backend.
         solver_options: Extra backend settings (proxsuite ``Settings`` attributes or
             ``qpsolvers`` keyword arguments).
