@@ -237,3 +237,5 @@ def test_the_default_rescue_chain_ends_on_the_capped_backend():
     names = [b.name for b in getattr(chain, "backends", [chain])]
     assert names[-1] == "goldfarb-idnani" and "quadprog" not in names
     assert backends.make_backend("eiquadprog", 1e-9, 1000, None).name == "goldfarb-idnani"
+    with pytest.raises(InvalidParameterError, match="no solver options"):
+        backends.make_backend("goldfarb-idnani", 1e-9, 1000, {"max_iter": 5})

@@ -36,6 +36,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, Protocol
 
 import numpy as np
@@ -364,10 +365,17 @@ class GoldfarbIdnaniBackend(QpsolversBackend):
     Args:
         eps: Unused (the active set is exact); kept for the common signature.
         max_iter: Unused (the proximal loop has its own bound).
-        options: Unused.
+        options: None or empty: the solve takes no settings.
+
+    Raises:
+        InvalidParameterError: Options given.
     """
 
     def __init__(self, eps: float, max_iter: int, options: dict | None = None):
+        if options:
+            raise InvalidParameterError(
+                f"the goldfarb-idnani backend takes no solver options, got {sorted(options)}"
+            )
         self.name = "goldfarb-idnani"
         self.eps = eps
         self.max_iter = max_iter
@@ -375,8 +383,6 @@ class GoldfarbIdnaniBackend(QpsolversBackend):
         self.needs_pd = True
 
     def _solve_once(self, H, g, G, h, y0, retry=False):
-        from types import SimpleNamespace
-
         from wbc._goldfarb_idnani import solve
 
         n = H.shape[0]
