@@ -383,16 +383,9 @@ class GoldfarbIdnaniBackend(QpsolversBackend):
         self.needs_pd = True
 
     def _solve_once(self, H, g, G, h, y0, retry=False):
-        from wbc._goldfarb_idnani import solve
-
-        n = H.shape[0]
         if G is None:
-            G, h = np.zeros((0, n)), np.zeros(0)
-        status, y, z, _ = solve(
-            np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
-            np.ascontiguousarray(G, dtype=float), np.full(h.shape[0], -np.inf),
-            np.ascontiguousarray(h, dtype=float), 0.0, REGULARIZED_ITER_LIMIT,
-        )  # fmt: skip
+            G, h = np.zeros((0, H.shape[0])), np.zeros(0)
+        status, y, z, _ = _goldfarb_idnani(H, g, G, np.full(h.shape[0], -np.inf), h, 0.0)
         if status != 0:
             return None, f"not found ({_GI_STATUS.get(status, status)})"
         return SimpleNamespace(x=y, z=z), "found"
@@ -447,17 +440,20 @@ def goldfarb_idnani_solve(
     """
     if H.shape[0] == 0:
         return _empty(lower, upper)
-    from wbc._goldfarb_idnani import solve
-
-    status, y, z, iterations = solve(
-        np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
-        np.ascontiguousarray(C, dtype=float), np.ascontiguousarray(lower, dtype=float),
-        np.ascontiguousarray(upper, dtype=float), GOLDFARB_IDNANI_RCOND, REGULARIZED_ITER_LIMIT,
-    )  # fmt: skip
+    status, y, z, iterations = _goldfarb_idnani(H, g, C, lower, upper, GOLDFARB_IDNANI_RCOND)
     if status != 0:
         reason = _GI_STATUS.get(status, f"status {status}")
         return Attempt(None, None, f"goldfarb-idnani: {reason}", int(iterations), False)
     return Attempt(y, z, "found (goldfarb-idnani)", int(iterations), True)
+
+
+def _goldfarb_idnani(H, g, C, lower, upper, rcond: float) -> tuple:
+    """The compiled capped solve (:func:`wbc._goldfarb_idnani.solve`) on float64 C-ordered
+    copies where needed: (status, y, z, iterations)."""
+    from wbc._goldfarb_idnani import solve
+
+    H, g, C, lower, upper = (np.ascontiguousarray(a, dtype=float) for a in (H, g, C, lower, upper))
+    return solve(H, g, C, lower, upper, rcond, REGULARIZED_ITER_LIMIT)
 
 
 _GI_STATUS = {1: "infeasible", 2: "unbounded", 3: "iteration limit", 4: "redundant equalities"}
